@@ -1,0 +1,1 @@
+"""sdeform's applications: the ``sdeform`` command line and the desktop editor."""

@@ -1,0 +1,1 @@
+"""sdeform's built-in plugins, registered through the ``sdeform`` entry-point group."""

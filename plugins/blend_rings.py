@@ -1,0 +1,1 @@
+"""Built-in plugin blend_rings (being written; registers no component yet)."""

@@ -1,0 +1,1 @@
+"""Built-in plugin constraint_rigid_segments (being written; registers no component yet)."""

@@ -1,0 +1,1 @@
+"""Built-in plugin source_skeleton (being written; registers no component yet)."""

@@ -1,0 +1,1 @@
+"""Built-in plugin source_sketch (being written; registers no component yet)."""

@@ -1,0 +1,1 @@
+"""Built-in plugin source_suggestive_contours (being written; registers no component yet)."""

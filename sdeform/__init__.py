@@ -1,0 +1,32 @@
+"""sdeform: pose raw 3D scans by sketching, linking and dragging curves.
+
+The public API (DESIGN 4.1)::
+
+    mesh = sdeform.load_mesh("horse.ply")
+    doc = sdeform.Document(mesh)
+    ids = doc.add_handle("polyline", points=xyz)
+    doc.move_control_points(ids[0], {2: (x, y, z)}, drag="drag-1")
+    doc.positions
+"""
+
+from .camera import Camera, CameraError
+from .curves import catmull_rom, catmull_rom_tangents, hermite_curve
+from .document import Document
+from .errors import (CommandError, ConstraintViolation, CurveError, HandleError, MeshError, PluginError,
+                     SdeformError, SessionError)
+from .frames import FrameField
+from .history import Command, CommandStack
+from .io import load_mesh
+from .mesh import Mesh
+from .pluginmanager import get_plugin_manager, hookimpl
+from .protocols import END, ROI, START, HandleSpec
+from .skeleton import Curve
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Camera", "CameraError", "Command", "CommandError", "CommandStack", "ConstraintViolation", "Curve",
+    "CurveError", "Document", "END", "FrameField", "HandleError", "HandleSpec", "Mesh", "MeshError",
+    "PluginError", "ROI", "START", "SdeformError", "SessionError", "catmull_rom", "catmull_rom_tangents",
+    "get_plugin_manager", "hermite_curve", "hookimpl", "load_mesh",
+]

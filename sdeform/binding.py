@@ -1,0 +1,186 @@
+"""Binding vertices to a frame field and reconstructing them (thesis 5.2, DESIGN 2.3).
+
+Every vertex bound to a curve falls in one *group* with its own 7x3 matrix
+built from the deformed frames, and carries 7 features
+``f = (1, beta, gamma, r, r*beta, r*gamma, alpha_fixed)``; its deformed
+position is ``f @ M[group]``. Groups:
+
+* ``0``: the start side, moved rigidly with the first frame;
+* ``1 .. K-1``: slab k = group-1 between planes pi_k and pi_{k+1}, with the
+  stretch ratio r of equation 5.4 (``alpha_fixed = 0``);
+* ``K``: the end side, moved rigidly with the last frame;
+* ``K+1``: vertices this curve does not move (identity: features hold the
+  coordinates, the matrix the unit axes, so the product is exact).
+
+Bound vertices are stored sorted by group, so one update is one small matrix
+product per group into contiguous slices, then one gather into vertex order.
+Slab vertices whose distance to the next plane is degenerate (inside a bend,
+past the planes' intersection) keep their alpha instead of a ratio.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .frames import FrameField
+
+N_FEATURES = 7
+
+
+@dataclass(frozen=True)
+class Binding:
+    """Per-curve setup: vertices sorted by group with their features.
+
+    Attributes
+    ----------
+    order : (n,) int64 vertex index at each sorted position.
+    inverse : (n,) int64 sorted position of each vertex (``order[inverse] == arange(n)``).
+    bounds : (K+3,) int64 group start offsets into the sorted arrays.
+    groups : (n,) int64 group of each sorted position.
+    features : (n, 7) float64 sorted features.
+    n_frames : K.
+    """
+
+    order: np.ndarray
+    inverse: np.ndarray
+    bounds: np.ndarray
+    groups: np.ndarray
+    features: np.ndarray
+    n_frames: int
+
+    @property
+    def identity_group(self) -> int:
+        return self.n_frames + 1
+
+    def vertices_in(self, group_lo: int, group_hi: int) -> np.ndarray:
+        """Vertex indices in groups [group_lo, group_hi)."""
+        return self.order[self.bounds[group_lo]:self.bounds[group_hi]]
+
+
+def assign_slabs(points: np.ndarray, frames: FrameField) -> np.ndarray:
+    """(n,) group of each point among 0 (before pi_0) .. K (after pi_{K-1}).
+
+    The nearest frame origin p_j decides between the slabs on either side of
+    pi_j by the sign of the point's distance to pi_j.
+    """
+    K = frames.n_frames
+    if len(points) == 0:
+        return np.zeros(0, dtype=np.int64)
+    _, j = cKDTree(frames.positions).query(points, workers=-1)
+    side = np.einsum("ij,ij->i", points - frames.positions[j], frames.u[j])
+    slab = np.where(side >= 0, j, j - 1)
+    # slab -1 -> group 0 (start); slab K-1 (past the last plane) -> group K (end)
+    return np.clip(slab + 1, 0, K).astype(np.int64)
+
+
+def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end) -> Binding:
+    """Bind a curve's vertices to its rest frame field.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64 rest positions of the whole mesh.
+    frames : the rest frame field (K frames).
+    roi : (a,) int vertex indices deformed by the frames (ROI owned by the curve).
+    start, end : (b,), (c,) int vertex indices moved rigidly with the first / last frame.
+        Every other vertex is left where it is.
+    """
+    n = vertices.shape[0]
+    K = frames.n_frames
+    roi = np.asarray(roi, dtype=np.int64)
+    group = np.full(n, K + 1, dtype=np.int64)
+    group[np.asarray(start, dtype=np.int64)] = 0
+    group[np.asarray(end, dtype=np.int64)] = K
+    group[roi] = assign_slabs(vertices[roi], frames)
+    order = np.argsort(group, kind="stable")
+    groups = group[order]
+    bounds = np.searchsorted(groups, np.arange(K + 3)).astype(np.int64)
+    inverse = np.empty(n, dtype=np.int64)
+    inverse[order] = np.arange(n)
+
+    x = vertices[order]
+    feats = np.zeros((n, N_FEATURES), dtype=np.float64)
+    # Rigid ends: coordinates in the first / last frame.
+    for g, k in ((0, 0), (K, K - 1)):
+        s, e = bounds[g], bounds[g + 1]
+        d = x[s:e] - frames.positions[k]
+        feats[s:e, 0] = 1.0
+        feats[s:e, 1] = d @ frames.v[k]
+        feats[s:e, 2] = d @ frames.w[k]
+        feats[s:e, 6] = d @ frames.u[k]
+    # Slabs: coordinates in frame k plus the stretch ratio r (equation 5.4).
+    s, e = bounds[1], bounds[K]
+    k = groups[s:e] - 1
+    p, u, v, w = frames.positions, frames.u, frames.v, frames.w
+    d = x[s:e] - p[k]
+    alpha = np.einsum("ij,ij->i", d, u[k])
+    beta = np.einsum("ij,ij->i", d, v[k])
+    gamma = np.einsum("ij,ij->i", d, w[k])
+    A, B, C, D = slab_terms(frames)
+    d_rest = (A[k] - beta * B[k] - gamma * C[k]) / D[k]
+    chord = np.linalg.norm(p[1:] - p[:-1], axis=1)
+    stretch = d_rest > 0.05 * np.maximum(chord[k], 1e-300)
+    r = np.where(stretch, alpha / np.where(stretch, d_rest, 1.0), 0.0)
+    feats[s:e, 0] = 1.0
+    feats[s:e, 1] = beta
+    feats[s:e, 2] = gamma
+    feats[s:e, 3] = r
+    feats[s:e, 4] = r * beta
+    feats[s:e, 5] = r * gamma
+    feats[s:e, 6] = np.where(stretch, 0.0, alpha)
+    # Identity group: the product with the unit-axes matrix returns x exactly.
+    s = bounds[K + 1]
+    feats[s:, 1] = x[s:, 0]
+    feats[s:, 2] = x[s:, 1]
+    feats[s:, 6] = x[s:, 2]
+    for arr in (order, inverse, bounds, groups, feats):
+        arr.flags.writeable = False
+    return Binding(order, inverse, bounds, groups, feats, K)
+
+
+def slab_terms(frames: FrameField):
+    """Per-slab A, B, C, D (K-1,) of DESIGN 2.3, with D kept away from zero."""
+    p, u, v, w = frames.positions, frames.u, frames.v, frames.w
+    un = u[1:]
+    A = np.einsum("ij,ij->i", p[1:] - p[:-1], un)
+    B = np.einsum("ij,ij->i", v[:-1], un)
+    C = np.einsum("ij,ij->i", w[:-1], un)
+    D = np.einsum("ij,ij->i", u[:-1], un)
+    D = np.where(np.abs(D) < 1e-6, np.copysign(1e-6, D), D)
+    return A, B, C, D
+
+
+def group_matrices(frames: FrameField) -> np.ndarray:
+    """(K+2, 7, 3) matrices of every group for the (deformed) frames."""
+    K = frames.n_frames
+    p, u, v, w = frames.positions, frames.u, frames.v, frames.w
+    M = np.zeros((K + 2, N_FEATURES, 3), dtype=np.float64)
+    for g, k in ((0, 0), (K, K - 1)):
+        M[g, 0], M[g, 1], M[g, 2], M[g, 6] = p[k], v[k], w[k], u[k]
+    A, B, C, D = slab_terms(frames)
+    M[1:K, 0] = p[:-1]
+    M[1:K, 1] = v[:-1]
+    M[1:K, 2] = w[:-1]
+    M[1:K, 3] = (A / D)[:, None] * u[:-1]
+    M[1:K, 4] = -(B / D)[:, None] * u[:-1]
+    M[1:K, 5] = -(C / D)[:, None] * u[:-1]
+    M[1:K, 6] = u[:-1]
+    M[K + 1, 1] = (1.0, 0.0, 0.0)
+    M[K + 1, 2] = (0.0, 1.0, 0.0)
+    M[K + 1, 6] = (0.0, 0.0, 1.0)
+    return M
+
+
+def deform_sorted(binding: Binding, matrices: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """(n, 3) deformed positions in sorted (group) order: one product per group."""
+    feats = binding.features
+    if out is None:
+        out = np.empty((feats.shape[0], 3), dtype=np.float64)
+    b = binding.bounds.tolist()
+    for g in range(len(b) - 1):
+        s, e = b[g], b[g + 1]
+        if e > s:
+            np.matmul(feats[s:e], matrices[g], out=out[s:e])
+    return out

@@ -1,0 +1,220 @@
+"""The core's commands: add handle, delete curve, and edits of a curve's fields."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .errors import CommandError
+from .history import Command
+from .serial import decode_array, encode_array
+from .skeleton import Curve
+
+#: Curve fields an EditCurve may change, with how they are stored.
+_ARRAY_FIELDS = {"control_points": "<f8", "twist": "<f8", "twist_spread": "<f8",
+                 "scale": "<f8", "scale_spread": "<f8"}
+_PLAIN_FIELDS = {"roll", "blend", "constraints"}
+
+
+def freeze_params(params: dict) -> tuple:
+    """Parameters as a sorted tuple of (key, value) pairs: hashable, comparable."""
+    return tuple(sorted((str(k), _plain(v)) for k, v in params.items()))
+
+
+def _plain(value):
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (list, tuple)):
+        return tuple(_plain(v) for v in value)
+    return value
+
+
+def _same_value(a, b) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.array_equal(a, b)
+    return a == b
+
+
+def encode_value(value) -> Any:
+    if isinstance(value, np.ndarray):
+        return encode_array(value)
+    if isinstance(value, tuple):
+        return {"tuple": [encode_value(v) for v in value]}
+    return value
+
+
+def decode_value(value) -> Any:
+    if isinstance(value, dict) and set(value) == {"tuple"}:
+        return tuple(decode_value(v) for v in value["tuple"])
+    if isinstance(value, dict):
+        return decode_array(value, "command value")
+    if isinstance(value, list):
+        return tuple(decode_value(v) for v in value)
+    return value
+
+
+def encode_curve(curve: Curve) -> dict:
+    """A msgpack-ready dict holding every field of ``curve``."""
+    return {
+        "id": curve.id, "kind": curve.kind, "roll": curve.roll, "n_frames": curve.n_frames,
+        "source": curve.source, "blend": encode_value(curve.blend),
+        "constraints": encode_value(curve.constraints),
+        **{name: encode_array(getattr(curve, name)) for name in (
+            "rest_control_points", "control_points", "twist", "twist_spread", "scale", "scale_spread")},
+        "roi": encode_array(np.flatnonzero(curve.region == 1).astype("<i8")),
+        "end": encode_array(np.flatnonzero(curve.region == 2).astype("<i8")),
+    }
+
+
+def decode_curve(data: dict, n_vertices: int) -> Curve:
+    """The Curve in ``data``; raises SessionError/CommandError on any fault."""
+    from .errors import SessionError
+
+    try:
+        k = None
+        arrays = {}
+        for name in ("rest_control_points", "control_points", "twist", "twist_spread", "scale", "scale_spread"):
+            arrays[name] = decode_array(data[name], f"curve {name}", dtype="<f8")
+        k = arrays["rest_control_points"].shape[0]
+        shapes = {"rest_control_points": (k, 3), "control_points": (k, 3), "twist": (k,),
+                  "twist_spread": (k,), "scale": (k, 2), "scale_spread": (k,)}
+        for name, shape in shapes.items():
+            if arrays[name].shape != shape:
+                raise SessionError(f"curve {name} has shape {arrays[name].shape}, expected {shape}")
+            if not np.isfinite(arrays[name]).all():
+                raise SessionError(f"curve {name} holds non-finite values")
+        if k < 2:
+            raise SessionError("curve has fewer than 2 control points")
+        if (arrays["scale"] <= 0).any() or (arrays["twist_spread"] <= 0).any() or (arrays["scale_spread"] <= 0).any():
+            raise SessionError("curve scale or spread values are not positive")
+        region = np.zeros(n_vertices, dtype=np.int8)
+        for name, label in (("roi", 1), ("end", 2)):
+            idx = decode_array(data[name], f"curve {name}", dtype="<i8", ndim=1, max_items=n_vertices)
+            if idx.size and (idx.min() < 0 or idx.max() >= n_vertices):
+                raise SessionError(f"curve {name} indices out of range [0, {n_vertices})")
+            region[idx] = label
+        if not (region == 1).any():
+            raise SessionError("curve has an empty region of interest")
+        kind = data["kind"]
+        if kind not in ("surface", "skeleton"):
+            raise SessionError(f"curve kind {kind!r} is unknown")
+        n_frames = data["n_frames"]
+        if not isinstance(n_frames, int) or not 2 <= n_frames <= 100000:
+            raise SessionError(f"curve frame count {n_frames!r} is out of range")
+        roll = float(data["roll"])
+        if not np.isfinite(roll):
+            raise SessionError("curve roll is not finite")
+        return Curve(id=int(data["id"]), kind=kind, region=region, roll=roll, n_frames=n_frames,
+                     source=str(data["source"]), blend=decode_value(data["blend"]),
+                     constraints=decode_value(data["constraints"]), **arrays)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise SessionError(f"curve record is malformed: {type(exc).__name__}: {exc}") from None
+
+
+class AddHandle(Command):
+    """Adds the curves a handle source made; undo removes them."""
+
+    name = "add-handle"
+
+    def __init__(self, source: str, curves: list[Curve]):
+        self.source = source
+        self.curves = list(curves)
+        n = len(self.curves)
+        self.label = f"Add {source} handle" + (f" ({n} curves)" if n > 1 else "")
+
+    def apply(self, doc):
+        for curve in self.curves:
+            doc._insert_curve(curve)
+
+    def revert(self, doc):
+        for curve in reversed(self.curves):
+            doc._remove_curve(curve.id)
+
+    def is_noop(self) -> bool:
+        return not self.curves
+
+    def to_dict(self):
+        return {"source": self.source, "curves": [encode_curve(c) for c in self.curves]}
+
+    @classmethod
+    def from_dict(cls, data, n_vertices: int = 0):
+        return cls(str(data["source"]), [decode_curve(c, n_vertices) for c in data["curves"]])
+
+
+class DeleteCurve(Command):
+    """Removes a curve; undo puts the very same curve back."""
+
+    name = "delete-curve"
+
+    def __init__(self, curve: Curve):
+        self.curve = curve
+        self.label = f"Delete curve {curve.id}"
+
+    def apply(self, doc):
+        doc._remove_curve(self.curve.id)
+
+    def revert(self, doc):
+        doc._insert_curve(self.curve)
+
+    def to_dict(self):
+        return {"curve": encode_curve(self.curve)}
+
+    @classmethod
+    def from_dict(cls, data, n_vertices: int = 0):
+        return cls(decode_curve(data["curve"], n_vertices))
+
+
+class EditCurve(Command):
+    """Changes some fields of one curve (points, twist, scale, roll, blend, constraints).
+
+    Edits with the same drag token, curve and fields merge into one step.
+    """
+
+    name = "edit-curve"
+
+    def __init__(self, curve_id: int, old: dict, new: dict, label: str, drag: Any = None):
+        unknown = set(new) - set(_ARRAY_FIELDS) - _PLAIN_FIELDS
+        if unknown or set(old) != set(new):
+            raise CommandError(f"cannot edit curve fields {sorted(unknown or set(old) ^ set(new))}")
+        self.curve_id = int(curve_id)
+        self.old = dict(old)
+        self.new = dict(new)
+        self.label = label
+        self.drag = drag
+
+    def apply(self, doc):
+        doc._replace_curve(self.curve_id, self.new)
+
+    def revert(self, doc):
+        doc._replace_curve(self.curve_id, self.old)
+
+    def merge_key(self):
+        if self.drag is None:
+            return None
+        return ("edit", self.curve_id, tuple(sorted(self.new)), self.label, self.drag)
+
+    def merge(self, other: Command) -> bool:
+        if not isinstance(other, EditCurve):
+            return False
+        self.new = dict(other.new)
+        return True
+
+    def is_noop(self) -> bool:
+        return all(_same_value(self.old[k], self.new[k]) for k in self.new)
+
+    def to_dict(self):
+        drag = self.drag if isinstance(self.drag, (str, int)) or self.drag is None else repr(self.drag)
+        return {"curve": self.curve_id, "label": self.label, "drag": drag,
+                "old": {k: encode_value(v) for k, v in self.old.items()},
+                "new": {k: encode_value(v) for k, v in self.new.items()}}
+
+    @classmethod
+    def from_dict(cls, data, n_vertices: int = 0):
+        old = {str(k): decode_value(v) for k, v in data["old"].items()}
+        new = {str(k): decode_value(v) for k, v in data["new"].items()}
+        return cls(int(data["curve"]), old, new, str(data["label"]), data.get("drag"))
+
+
+#: The commands the core itself defines, by name.
+CORE_COMMANDS = {cls.name: cls for cls in (AddHandle, DeleteCurve, EditCurve)}

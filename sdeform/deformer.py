@@ -1,0 +1,196 @@
+"""The deformer: positions of the mesh as a pure function of its curves.
+
+Setup (rest frames, binding) is cached per curve and redone only when the
+curve's rest shape, region, ownership, frame count or shape constraints
+change; the per-frame path (current frames, group matrices, one product per
+group, one gather) is redone only for curves whose edits changed.
+
+Composition (DESIGN 2.5): positions = rest + the sum over curves of each
+curve's displacement, summed in curve-id order so the result is a
+deterministic function of the state (undo is bit-exact).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .binding import Binding, bind_vertices, deform_sorted, group_matrices
+from .curves import catmull_rom_tangents
+from .frames import FrameField, interpolate_values, rest_frames, transported_frames, twist_and_scale
+from .mesh import Mesh
+from .skeleton import Curve
+
+
+@dataclass(eq=False)
+class _Setup:
+    refs: tuple  # the objects the setup was built from, compared by identity
+    owner_key: tuple
+    owned: np.ndarray
+    rest: FrameField
+    binding: Binding
+
+
+@dataclass(eq=False)
+class _Pose:
+    curve: Curve
+    setup: _Setup
+    frames: FrameField
+    sorted_positions: np.ndarray
+    displacement: np.ndarray | None = None
+
+
+def _same(a: tuple, b: tuple) -> bool:
+    """Element-wise identity (equality for plain values) of two key tuples."""
+    return len(a) == len(b) and all(
+        x is y or (not isinstance(x, (np.ndarray, _Pose)) and type(x) is type(y) and x == y)
+        for x, y in zip(a, b)
+    )
+
+
+class Deformer:
+    """Deforms one rest mesh by a set of curves.
+
+    Parameters
+    ----------
+    mesh : the rest mesh.
+    constraint_lookup : callable name -> Constraint component, for curves
+        that carry constraints.
+    """
+
+    def __init__(self, mesh: Mesh, constraint_lookup: Callable | None = None):
+        self.mesh = mesh
+        self._lookup = constraint_lookup
+        self._setups: dict[int, _Setup] = {}
+        self._poses: dict[int, _Pose] = {}
+        self._owner_key = None
+        self._owner = None
+        self._result_key = None
+        self._result = None
+        self.timings: dict[str, float] = {}
+
+    # -- setup ---------------------------------------------------------------
+
+    def _constraints(self, curve: Curve):
+        if not curve.constraints or self._lookup is None:
+            return []
+        return [(self._lookup(name), dict(params)) for name, params in curve.constraints]
+
+    def tangents(self, curve: Curve, points: np.ndarray) -> np.ndarray:
+        """(k, 3) Hermite tangents of the curve through ``points`` after constraints."""
+        tangents = catmull_rom_tangents(points)
+        for constraint, params in self._constraints(curve):
+            reshape = getattr(constraint, "tangents", None)
+            if reshape is not None:
+                tangents = reshape(points, tangents, **params)
+        return tangents
+
+    def owners(self, curves: list[Curve]) -> np.ndarray:
+        """(n,) id of the curve owning each vertex (-1 for none): the latest ROI wins."""
+        key = tuple((c.id, c.region) for c in curves)
+        if self._owner_key is None or not _same(tuple(x for pair in key for x in pair),
+                                                tuple(x for pair in self._owner_key for x in pair)):
+            owner = np.full(self.mesh.n_vertices, -1, dtype=np.int64)
+            for c in sorted(curves, key=lambda c: c.id):
+                owner[c.region == 1] = c.id
+            self._owner_key, self._owner = key, owner
+        return self._owner
+
+    def setup(self, curve: Curve, owner: np.ndarray) -> _Setup:
+        """Rest frames and binding of ``curve`` (cached)."""
+        shaping = tuple((n, p) for n, p in curve.constraints
+                        if getattr(self._lookup(n) if self._lookup else None, "tangents", None) is not None)
+        refs = (curve.rest_control_points, curve.region, curve.n_frames, shaping)
+        cached = self._setups.get(curve.id)
+        if cached is not None and _same(cached.refs, refs):
+            if cached.owner_key is self._owner_key:
+                return cached
+            owned = (curve.region == 1) & (owner == curve.id)
+            if np.array_equal(owned, cached.owned):
+                cached.owner_key = self._owner_key
+                return cached
+        else:
+            owned = (curve.region == 1) & (owner == curve.id)
+        rest_pts = curve.rest_control_points
+        rest = rest_frames(rest_pts, self.tangents(curve, rest_pts), curve.n_frames)
+        binding = bind_vertices(self.mesh.vertices, rest, np.flatnonzero(owned),
+                                curve.start_side, curve.end_side)
+        setup = _Setup(refs, self._owner_key, owned, rest, binding)
+        self._setups[curve.id] = setup
+        self._poses.pop(curve.id, None)
+        return setup
+
+    # -- per frame -----------------------------------------------------------
+
+    def frames(self, curve: Curve, rest: FrameField) -> FrameField:
+        """Current frames of ``curve``: transported, rolled, twisted, scaled, constrained."""
+        pts = curve.control_points
+        frames = transported_frames(pts, self.tangents(curve, pts), rest)
+        n = curve.n_points
+        angles = curve.roll + interpolate_values(curve.twist, curve.twist_spread, n, frames.t)
+        log_scale = np.log(curve.scale)
+        sv = np.exp(interpolate_values(log_scale[:, 0], curve.scale_spread, n, frames.t))
+        sw = np.exp(interpolate_values(log_scale[:, 1], curve.scale_spread, n, frames.t))
+        frames = twist_and_scale(frames, angles, sv, sw)
+        for constraint, params in self._constraints(curve):
+            adjust = getattr(constraint, "adjust_frames", None)
+            if adjust is not None:
+                frames = adjust(frames, rest, self.radii(curve), **params)
+        return frames
+
+    def radii(self, curve: Curve) -> np.ndarray:
+        """(K,) radius of each plane's circle of influence (thesis 5.5): the largest
+        distance from p_k of the bound vertices of slab k projected on pi_k."""
+        setup = self._setups[curve.id]
+        b = setup.binding
+        K = b.n_frames
+        s, e = b.bounds[1], b.bounds[K]
+        rho = np.hypot(b.features[s:e, 1], b.features[s:e, 2])
+        radii = np.zeros(K)
+        np.maximum.at(radii, b.groups[s:e] - 1, rho)
+        return radii
+
+    def pose(self, curve: Curve, setup: _Setup) -> _Pose:
+        """Current frames and sorted deformed positions of ``curve`` (cached)."""
+        cached = self._poses.get(curve.id)
+        if cached is not None and cached.curve is curve and cached.setup is setup:
+            return cached
+        frames = self.frames(curve, setup.rest)
+        out = deform_sorted(setup.binding, group_matrices(frames))
+        pose = _Pose(curve, setup, frames, out)
+        self._poses[curve.id] = pose
+        return pose
+
+    def positions(self, curves: list[Curve]) -> np.ndarray:
+        """(n, 3) deformed positions for these curves (a cached, read-only array)."""
+        curves = sorted(curves, key=lambda c: c.id)
+        rest = self.mesh.vertices
+        if not curves:
+            return rest
+        owner = self.owners(curves)
+        for cid in list(self._setups):
+            if cid not in {c.id for c in curves}:
+                self._setups.pop(cid)
+                self._poses.pop(cid, None)
+        poses = [self.pose(c, self.setup(c, owner)) for c in curves]
+        key = tuple(poses)
+        if self._result_key is not None and _same(key, self._result_key):
+            return self._result
+        if len(curves) == 1:
+            result = np.take(poses[0].sorted_positions, self._setups[curves[0].id].binding.inverse, axis=0)
+        else:
+            result = rest.copy()
+            for c, p in zip(curves, poses):
+                if p.displacement is None:
+                    b = self._setups[c.id].binding
+                    p.displacement = np.take(p.sorted_positions, b.inverse, axis=0) - rest
+                result += p.displacement
+        result.flags.writeable = False
+        self._result_key, self._result = key, result
+        return result
+
+    def frame_field(self, curve: Curve) -> FrameField:
+        """The current frame field of a curve already posed by :meth:`positions`."""
+        return self._poses[curve.id].frames

@@ -1,0 +1,302 @@
+"""The Document: a rest mesh, its curves and the history that edits them."""
+
+from __future__ import annotations
+
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+from .commands import AddHandle, DeleteCurve, EditCurve, freeze_params
+from .deformer import Deformer
+from .errors import CommandError, CurveError, HandleError, MeshError, PluginError, SdeformError
+from .frames import DEFAULT_FRAMES
+from .history import Command, CommandStack
+from .mesh import Mesh
+from .pluginmanager import call_observers, collect_components, get_plugin_manager
+from .skeleton import Curve
+
+
+def _as_point(value, what: str) -> np.ndarray:
+    try:
+        p = np.asarray(value, dtype=np.float64).reshape(3)
+    except (TypeError, ValueError):
+        raise CommandError(f"{what} must be 3 numbers, got {value!r}") from None
+    if not np.isfinite(p).all():
+        raise CommandError(f"{what} must be finite, got {p.tolist()}")
+    return p
+
+
+class Document:
+    """The only mutable object: a rest mesh, its curves and their history.
+
+    Every change is a command on ``self.history``, so every change can be
+    undone, redone and saved. ``positions`` is a pure function of the rest
+    mesh and the state; undo returns bit-identical positions.
+
+    Parameters
+    ----------
+    mesh : the rest mesh.
+    plugins : extra plugin objects to register besides the entry points.
+    plugin_manager : a ready manager to use instead of building one.
+    n_frames : frames per new curve (K).
+    """
+
+    def __init__(self, mesh: Mesh, plugins: Iterable[Any] = (), plugin_manager=None,
+                 n_frames: int = DEFAULT_FRAMES):
+        if not isinstance(mesh, Mesh):
+            raise MeshError(f"Document needs a sdeform.Mesh, got {type(mesh).__name__}")
+        self.mesh = mesh
+        self.plugin_manager = plugin_manager if plugin_manager is not None else get_plugin_manager(plugins)
+        self.components = collect_components(self.plugin_manager)
+        self.n_frames = int(n_frames)
+        self._curves: dict[int, Curve] = {}
+        self._next_id = 1
+        self.version = 0
+        self.history = CommandStack(self)
+        self.deformer = Deformer(mesh, self.components.constraints.get)
+
+    # -- state ---------------------------------------------------------------
+
+    @property
+    def curves(self) -> Mapping[int, Curve]:
+        """Curves by id, in creation order (a read-only view)."""
+        return dict(self._curves)
+
+    @property
+    def positions(self) -> np.ndarray:
+        """(n, 3) float64 deformed vertex positions (read-only)."""
+        return self.deformer.positions(list(self._curves.values()))
+
+    def frame_field(self, curve_id: int):
+        """The current FrameField of a curve."""
+        curve = self.curve(curve_id)
+        self.positions
+        return self.deformer.frame_field(curve)
+
+    def curve(self, curve_id) -> Curve:
+        try:
+            return self._curves[int(curve_id)]
+        except (KeyError, TypeError, ValueError):
+            known = ", ".join(map(str, self._curves)) or "none"
+            raise CommandError(f"no curve with id {curve_id!r} (curves: {known})") from None
+
+    @property
+    def can_undo(self) -> bool:
+        return self.history.can_undo
+
+    @property
+    def can_redo(self) -> bool:
+        return self.history.can_redo
+
+    @property
+    def is_dirty(self) -> bool:
+        """True if the document changed since it was last saved or opened."""
+        return not self.history.is_clean
+
+    # -- mutation, only through commands -------------------------------------
+
+    def _insert_curve(self, curve: Curve) -> None:
+        if curve.id in self._curves:
+            raise CommandError(f"curve id {curve.id} already exists")
+        if curve.region.shape != (self.mesh.n_vertices,):
+            raise CommandError(f"curve {curve.id} region does not match the mesh")
+        self._curves[curve.id] = curve
+        self._curves = dict(sorted(self._curves.items()))
+        self._next_id = max(self._next_id, curve.id + 1)
+
+    def _remove_curve(self, curve_id: int) -> None:
+        self.curve(curve_id)
+        del self._curves[curve_id]
+
+    def _replace_curve(self, curve_id: int, fields: dict) -> None:
+        self._curves[curve_id] = self.curve(curve_id).replace(**fields)
+
+    def _snapshot(self):
+        return dict(self._curves), self._next_id
+
+    def _restore(self, snapshot) -> None:
+        self._curves, self._next_id = dict(snapshot[0]), snapshot[1]
+
+    def _changed(self) -> None:
+        self.version += 1
+
+    def _run(self, command: Command, direction: str) -> None:
+        """Apply or revert ``command``, then deform; on any error restore the state."""
+        snapshot = self._snapshot()
+        try:
+            if direction == "undo":
+                command.revert(self)
+            else:
+                command.apply(self)
+            self.positions  # constraints may veto here; bindings are built here
+        except BaseException:
+            self._restore(snapshot)
+            raise
+        self._changed()
+        call_observers(self.plugin_manager, document=self, command=command, direction=direction)
+
+    def push(self, command: Command) -> bool:
+        """Apply a command and record it for undo; False if it changed nothing."""
+        return self.history.push(command)
+
+    def macro(self, label: str):
+        """``with doc.macro("Pose arm"):`` groups the edits inside into one undo step."""
+        return self.history.macro(label)
+
+    def undo(self) -> Command | None:
+        return self.history.undo()
+
+    def redo(self) -> Command | None:
+        return self.history.redo()
+
+    # -- the public edits ----------------------------------------------------
+
+    def add_handle(self, source: str, n_frames: int | None = None, **params) -> list[int]:
+        """Create curves with the handle source ``source``; return their ids.
+
+        ``params`` go to the source (e.g. ``points=`` for ``"polyline"``,
+        ``stroke=`` and ``camera=`` for ``"sketch"``).
+        """
+        try:
+            handle_source = self.components.handle_sources.get(source)
+        except PluginError as exc:
+            raise HandleError(str(exc)) from None
+        try:
+            specs = handle_source.create(self.mesh, **params)
+        except SdeformError:
+            raise
+        except TypeError as exc:
+            raise HandleError(f"handle source {source!r}: {exc}") from None
+        if not specs:
+            raise HandleError(f"handle source {source!r} made no handle from this input")
+        K = int(n_frames or self.n_frames)
+        if K < 2:
+            raise HandleError(f"a curve needs at least 2 frames, got {K}")
+        curves = []
+        for i, spec in enumerate(specs):
+            spec = spec.validate(self.mesh.n_vertices, source)
+            blend = spec.params.pop("blend", ("gaussian", ()))
+            curves.append(Curve.new(self._next_id + i, spec.control_points, spec.region, kind=spec.kind,
+                                    n_frames=K, source=source, blend=blend))
+        self.push(AddHandle(source, curves))
+        return [c.id for c in curves]
+
+    def delete_curve(self, curve_id: int) -> None:
+        """Remove a curve (undoable)."""
+        self.push(DeleteCurve(self.curve(curve_id)))
+
+    def _edit(self, curve_id, label: str, drag=None, **new) -> bool:
+        curve = self.curve(curve_id)
+        old = {k: getattr(curve, k) for k in new}
+        return self.push(EditCurve(curve.id, old, new, label, drag))
+
+    def _index(self, curve: Curve, index) -> int:
+        try:
+            i = int(index)
+        except (TypeError, ValueError):
+            raise CommandError(f"control point index must be an integer, got {index!r}") from None
+        if not 0 <= i < curve.n_points:
+            raise CommandError(f"curve {curve.id} has control points 0..{curve.n_points - 1}, not {index!r}")
+        return i
+
+    def move_control_points(self, curve_id: int, moves: Mapping[int, Any], drag: Any = None) -> bool:
+        """Move control points: ``moves`` maps index -> new (x, y, z).
+
+        Calls with the same non-None ``drag`` token on the same curve merge
+        into one undo step (one mouse drag).
+        """
+        curve = self.curve(curve_id)
+        points = np.array(curve.control_points)
+        for index, value in dict(moves).items():
+            points[self._index(curve, index)] = _as_point(value, f"new position of control point {index}")
+        return self._edit(curve.id, f"Move curve {curve.id}", drag, control_points=points)
+
+    def transform_curve(self, curve_id: int, rotation, translation=(0.0, 0.0, 0.0), drag: Any = None) -> bool:
+        """Move a whole handle rigidly: the mesh it binds moves by exactly this motion.
+
+        ``rotation`` is a 3x3 rotation matrix. The curve's roll is updated so
+        that the frames rotate with the curve (DESIGN 2.2).
+        """
+        curve = self.curve(curve_id)
+        R = np.asarray(rotation, dtype=np.float64)
+        if R.shape != (3, 3) or not np.isfinite(R).all():
+            raise CommandError(f"rotation must be a finite 3x3 matrix, got shape {R.shape}")
+        if not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) <= 0:
+            raise CommandError("rotation must be a proper rotation matrix (orthonormal, det +1)")
+        t = _as_point(translation, "translation")
+        points = curve.control_points @ R.T + t
+        roll = curve.roll + _roll_correction(self, curve, R, points)
+        return self._edit(curve.id, f"Transform curve {curve.id}", drag, control_points=points, roll=roll)
+
+    def set_twist(self, curve_id: int, index: int, angle: float, spread: float = 1, drag: Any = None) -> bool:
+        """Twist the frames at a control point by ``angle`` radians, spread over neighbours."""
+        curve = self.curve(curve_id)
+        i = self._index(curve, index)
+        angle, spread = float(angle), float(spread)
+        if not np.isfinite(angle):
+            raise CommandError(f"twist angle must be finite, got {angle}")
+        if not (np.isfinite(spread) and spread > 0):
+            raise CommandError(f"twist spread must be a positive number of control points, got {spread}")
+        twist, spreads = np.array(curve.twist), np.array(curve.twist_spread)
+        twist[i], spreads[i] = angle, spread
+        return self._edit(curve.id, f"Twist curve {curve.id}", drag, twist=twist, twist_spread=spreads)
+
+    def set_scale(self, curve_id: int, index: int, factor, spread: float = 1, axis: str = "both",
+                  drag: Any = None) -> bool:
+        """Scale the cross-section at a control point (``axis`` "both", "v" or "w")."""
+        curve = self.curve(curve_id)
+        i = self._index(curve, index)
+        factor, spread = float(factor), float(spread)
+        if not (np.isfinite(factor) and factor > 0):
+            raise CommandError(f"scale factor must be a positive number, got {factor}")
+        if not (np.isfinite(spread) and spread > 0):
+            raise CommandError(f"scale spread must be a positive number of control points, got {spread}")
+        columns = {"both": [0, 1], "v": [0], "w": [1]}.get(axis)
+        if columns is None:
+            raise CommandError(f"scale axis must be 'both', 'v' or 'w', got {axis!r}")
+        scale, spreads = np.array(curve.scale), np.array(curve.scale_spread)
+        scale[i, columns] = factor
+        spreads[i] = spread
+        return self._edit(curve.id, f"Scale curve {curve.id}", drag, scale=scale, scale_spread=spreads)
+
+    def set_constraint(self, curve_id: int, name: str, enabled: bool = True, **params) -> bool:
+        """Switch a constraint on a curve on (with ``params``) or off (undoable)."""
+        curve = self.curve(curve_id)
+        constraint = self.components.constraints.get(name)
+        entries = [(n, p) for n, p in curve.constraints if n != name]
+        if enabled:
+            checked = constraint.validate(**params) if hasattr(constraint, "validate") else dict(params)
+            entries.append((name, freeze_params(checked)))
+        label = f"{'Enable' if enabled else 'Disable'} {name} on curve {curve.id}"
+        return self._edit(curve.id, label, constraints=tuple(sorted(entries)))
+
+    def set_blend(self, curve_id: int, scheme: str, **params) -> bool:
+        """Choose the blend scheme (and its parameters) used at a curve's linked ends."""
+        curve = self.curve(curve_id)
+        component = self.components.blend_schemes.get(scheme)
+        checked = component.validate(**params) if hasattr(component, "validate") else dict(params)
+        return self._edit(curve.id, f"Blend curve {curve.id} with {scheme}", blend=(scheme, freeze_params(checked)))
+
+    # -- files -----------------------------------------------------------------
+
+    def export_mesh(self, path) -> None:
+        """Write the posed mesh to ``path`` (format from the suffix)."""
+        from .io import write_mesh
+
+        write_mesh(self.plugin_manager, path, self.positions, self.mesh.faces)
+
+
+def _roll_correction(doc: Document, curve: Curve, R: np.ndarray, new_points: np.ndarray) -> float:
+    """The roll change that makes the new first frame R times the current one.
+
+    The transported first frame only follows the first tangent, so a
+    rotation with a component about it would be lost; this angle restores it.
+    """
+    from .frames import rotate_onto, sample_curve
+
+    rest = doc.deformer.setup(curve, doc.deformer.owners(list(doc._curves.values()))).rest
+    u_now = sample_curve(curve.control_points, doc.deformer.tangents(curve, curve.control_points), 2)[2][0]
+    u_new = sample_curve(new_points, doc.deformer.tangents(curve, new_points), 2)[2][0]
+    target = R @ rotate_onto(rest.u[0], u_now, rest.v[0])
+    moved = rotate_onto(rest.u[0], u_new, rest.v[0])
+    return float(np.arctan2(np.dot(np.cross(moved, target), u_new), np.dot(moved, target)))

@@ -1,0 +1,189 @@
+"""Undo history: commands and the stack that applies, merges and reverts them.
+
+Follows Qt's QUndoStack: ``push`` applies; a new command merges only into
+the top one, never across the clean (saved) index; a command that changes
+nothing is dropped, and one that becomes a no-op after merging is removed
+(Qt's "obsolete"); macros undo their children in reverse order. A command
+that raises leaves the document exactly as it was.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+from typing import TYPE_CHECKING, Any, ClassVar
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .document import Document
+
+
+class Command:
+    """One undoable change. Subclasses are small: old and new values, no mesh copies.
+
+    Class attribute ``name`` is the registered name sessions use to find the
+    class again; ``to_dict`` / ``from_dict`` (de)serialise the instance.
+    """
+
+    name: ClassVar[str] = ""
+    label: str = ""
+
+    def apply(self, doc: "Document") -> None:
+        raise NotImplementedError
+
+    def revert(self, doc: "Document") -> None:
+        raise NotImplementedError
+
+    def merge_key(self) -> Any:
+        """Commands with equal, non-None keys may merge (e.g. one mouse drag)."""
+        return None
+
+    def merge(self, other: "Command") -> bool:
+        """Absorb ``other`` (already applied) into self; return True if merged."""
+        return False
+
+    def is_noop(self) -> bool:
+        """True if applying this command would change nothing."""
+        return False
+
+    def to_dict(self) -> dict:
+        raise NotImplementedError
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "Command":
+        raise NotImplementedError
+
+
+class Macro(Command):
+    """Several commands undone and redone as one step."""
+
+    name = "macro"
+
+    def __init__(self, label: str, children: list[Command] | None = None):
+        self.label = label
+        self.children = list(children or [])
+
+    def apply(self, doc):
+        for child in self.children:
+            child.apply(doc)
+
+    def revert(self, doc):
+        for child in reversed(self.children):
+            child.revert(doc)
+
+    def is_noop(self) -> bool:
+        return all(c.is_noop() for c in self.children)
+
+    def to_dict(self) -> dict:
+        return {"label": self.label, "children": [{"name": c.name, "data": c.to_dict()} for c in self.children]}
+
+    @classmethod
+    def from_dict(cls, data: dict, lookup=None) -> "Macro":
+        children = [lookup(c["name"]).from_dict(c["data"]) for c in data["children"]]
+        return cls(data["label"], children)
+
+
+class CommandStack:
+    """The document's history: commands, the current index and the clean index."""
+
+    def __init__(self, doc: "Document"):
+        self._doc = doc
+        self.commands: list[Command] = []
+        self.index = 0  # commands[:index] are applied
+        self.clean_index: int | None = 0
+        self._macro: list[Macro] = []
+
+    # -- state --------------------------------------------------------------
+
+    @property
+    def can_undo(self) -> bool:
+        return not self._macro and self.index > 0
+
+    @property
+    def can_redo(self) -> bool:
+        return not self._macro and self.index < len(self.commands)
+
+    @property
+    def undo_label(self) -> str:
+        return self.commands[self.index - 1].label if self.can_undo else ""
+
+    @property
+    def redo_label(self) -> str:
+        return self.commands[self.index].label if self.can_redo else ""
+
+    @property
+    def is_clean(self) -> bool:
+        return self.clean_index == self.index
+
+    def set_clean(self) -> None:
+        self.clean_index = self.index
+
+    # -- changes ------------------------------------------------------------
+
+    def push(self, command: Command) -> bool:
+        """Apply ``command`` and record it; return False if it changed nothing."""
+        if command.is_noop():
+            return False
+        self._doc._run(command, "do")
+        if self._macro:
+            self._macro[-1].children.append(command)
+            return True
+        self._record(command)
+        return True
+
+    def _record(self, command: Command) -> None:
+        del self.commands[self.index:]
+        if self.clean_index is not None and self.clean_index > self.index:
+            self.clean_index = None  # the saved state can no longer be reached
+        top = self.commands[-1] if self.commands and self.index != self.clean_index else None
+        key = command.merge_key()
+        if top is not None and key is not None and top.merge_key() == key and top.merge(command):
+            if top.is_noop():  # obsolete: the merged edits cancel out
+                self.commands.pop()
+                self.index -= 1
+            return
+        self.commands.append(command)
+        self.index += 1
+
+    def undo(self) -> Command | None:
+        if not self.can_undo:
+            return None
+        command = self.commands[self.index - 1]
+        self._doc._run(command, "undo")
+        self.index -= 1
+        return command
+
+    def redo(self) -> Command | None:
+        if not self.can_redo:
+            return None
+        command = self.commands[self.index]
+        self._doc._run(command, "redo")
+        self.index += 1
+        return command
+
+    @contextmanager
+    def macro(self, label: str):
+        """Group the commands pushed inside the block into one undo step.
+
+        If the block raises, the children already applied are reverted and
+        the error propagates: the document is as before the block.
+        """
+        macro = Macro(label)
+        self._macro.append(macro)
+        try:
+            yield macro
+        except BaseException:
+            self._macro.pop()
+            for child in reversed(macro.children):
+                child.revert(self._doc)
+            self._doc._changed()
+            raise
+        self._macro.pop()
+        if macro.children:
+            if self._macro:
+                self._macro[-1].children.append(macro)
+            else:
+                self._record(macro)
+
+    def clear(self) -> None:
+        self.commands.clear()
+        self.index = 0
+        self.clean_index = 0

@@ -1,0 +1,125 @@
+"""Every hook an sdeform plugin can implement.
+
+Plugins are modules (or objects) with functions marked ``@sdeform.hookimpl``
+and registered under the entry-point group ``sdeform``. Components (handle
+sources, blend schemes, constraints, commands) are *returned* by hooks once,
+when a plugin manager is built; per-frame work goes through the components'
+own methods, never through hooks.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import pluggy
+
+if TYPE_CHECKING:  # pragma: no cover - typing only
+    import argparse
+
+    from .document import Document
+    from .history import Command
+    from .mesh import Mesh
+    from .protocols import BlendScheme, Constraint, HandleSource
+
+hookspec = pluggy.HookspecMarker("sdeform")
+
+
+@hookspec
+def sdeform_handle_sources() -> "list[HandleSource]":
+    """Return the handle sources this plugin provides.
+
+    Called once per plugin manager. A handle source turns a request (a stroke
+    and a camera, 3D points, or a camera alone) into one or more
+    :class:`~sdeform.protocols.HandleSpec`; ``Document.add_handle(name, ...)``
+    finds it by its ``name``.
+
+    :return: a list of objects following :class:`sdeform.protocols.HandleSource`.
+    """
+
+
+@hookspec
+def sdeform_blend_schemes() -> "list[BlendScheme]":
+    """Return the blend schemes this plugin provides.
+
+    Called once per plugin manager. A blend scheme computes, when two control
+    points are linked, the weights with which a curve's end motion spreads
+    over the vertices around the link; ``Document.set_blend`` names it.
+
+    :return: a list of objects following :class:`sdeform.protocols.BlendScheme`.
+    """
+
+
+@hookspec
+def sdeform_constraints() -> "list[Constraint]":
+    """Return the constraints this plugin provides.
+
+    Called once per plugin manager. A constraint may reshape a curve (its
+    tangents), adjust its frames, or veto an edit with a reason;
+    ``Document.set_constraint`` names it.
+
+    :return: a list of objects following :class:`sdeform.protocols.Constraint`.
+    """
+
+
+@hookspec
+def sdeform_commands() -> "list[type[Command]]":
+    """Return the command classes this plugin adds.
+
+    Called once per plugin manager, so that sessions holding these commands
+    in their history can be reopened: each class has a unique ``name`` and
+    ``to_dict`` / ``from_dict``.
+
+    :return: a list of :class:`sdeform.history.Command` subclasses.
+    """
+
+
+@hookspec(firstresult=True)
+def sdeform_read_mesh(path: str) -> "Mesh | None":
+    """Read the mesh file at ``path``, or return ``None`` if this plugin cannot.
+
+    Called by :func:`sdeform.load_mesh` after it has checked that the file
+    exists; the first plugin returning a mesh wins. Raise
+    :class:`sdeform.MeshError` for a file of a known format that is broken.
+
+    :param path: path of an existing file.
+    :return: a :class:`sdeform.Mesh`, or ``None`` for a format it does not know.
+    """
+
+
+@hookspec(firstresult=True)
+def sdeform_write_mesh(path: str, vertices: Any, faces: Any) -> "bool | None":
+    """Write a triangle mesh to ``path``, or return ``None`` if this plugin cannot.
+
+    Called by ``Document.export_mesh``; the first plugin returning ``True`` wins.
+
+    :param path: destination path; its suffix names the format.
+    :param vertices: (n, 3) float64 positions.
+    :param faces: (m, 3) int64 triangles.
+    :return: ``True`` once written, ``None`` for a format it does not know.
+    """
+
+
+@hookspec
+def sdeform_command_applied(document: "Document", command: "Command", direction: str) -> None:
+    """Observe a change to a document.
+
+    Called after a command is applied (``direction="do"``), undone
+    (``"undo"``) or redone (``"redo"``). A UI subscribes here to refresh.
+
+    :param document: the document that changed.
+    :param command: the command that was applied, undone or redone.
+    :param direction: ``"do"``, ``"undo"`` or ``"redo"``.
+    """
+
+
+@hookspec
+def sdeform_cli_subcommands(subparsers: "argparse._SubParsersAction") -> None:
+    """Add verbs to the ``sdeform`` command line.
+
+    Called once when the CLI builds its parser. Add a parser with
+    ``subparsers.add_parser(name)`` and set ``func`` with
+    ``parser.set_defaults(func=callable)``; the callable gets the parsed
+    arguments and returns an exit code.
+
+    :param subparsers: the CLI's ``argparse`` subparsers object.
+    """

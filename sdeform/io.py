@@ -1,0 +1,35 @@
+"""Reading and writing mesh files through the plugins' hooks."""
+
+from __future__ import annotations
+
+import os
+
+from .errors import MeshError
+from .mesh import Mesh
+from .pluginmanager import get_plugin_manager
+
+
+def load_mesh(path, plugin_manager=None) -> Mesh:
+    """Read a mesh file (.ply .obj .off .stl .glb .gltf with the built-in reader).
+
+    Raises :class:`MeshError` for a missing file, an unknown format or a
+    broken file, naming the path.
+    """
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise MeshError(f"{path}: no such file")
+    if os.path.isdir(path):
+        raise MeshError(f"{path}: is a folder, not a mesh file")
+    pm = plugin_manager or get_plugin_manager()
+    mesh = pm.hook.sdeform_read_mesh(path=path)
+    if mesh is None:
+        raise MeshError(f"{path}: unknown mesh format {os.path.splitext(path)[1] or '(no suffix)'!r}")
+    return mesh
+
+
+def write_mesh(plugin_manager, path, vertices, faces) -> None:
+    """Write a triangle mesh through the ``sdeform_write_mesh`` hook."""
+    path = os.fspath(path)
+    pm = plugin_manager or get_plugin_manager()
+    if not pm.hook.sdeform_write_mesh(path=path, vertices=vertices, faces=faces):
+        raise MeshError(f"{path}: no plugin writes {os.path.splitext(path)[1] or '(no suffix)'!r} files")

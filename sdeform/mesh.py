@@ -1,0 +1,203 @@
+"""Triangle meshes: validated, read-only arrays with lazily cached topology."""
+
+from __future__ import annotations
+
+from functools import cached_property
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+
+from .errors import MeshError
+
+
+class Mesh:
+    """An immutable triangle mesh.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        Rest positions. Stored as read-only float64.
+    faces : (m, 3) int
+        Vertex indices of each triangle. Stored as read-only int64.
+    name : str, optional
+        Where the mesh came from, used in error messages.
+
+    Non-manifold edges, several components, holes, duplicated, unreferenced
+    vertices and zero-area faces are all accepted: the deformation lives on
+    curves, not on the surface. What is refused (with :class:`MeshError`) is
+    what no operation could use: no vertices, no faces, non-finite
+    coordinates, indices out of range, or all vertices at one point.
+    """
+
+    def __init__(self, vertices, faces, name: str = "mesh"):
+        self.name = str(name)
+        try:
+            v = np.array(vertices, dtype=np.float64, copy=True)
+        except (TypeError, ValueError) as exc:
+            raise MeshError(f"{self.name}: vertices are not numbers ({exc})") from None
+        try:
+            f = np.array(faces, copy=True)
+        except (TypeError, ValueError) as exc:
+            raise MeshError(f"{self.name}: faces are not integers ({exc})") from None
+        if v.ndim != 2 or v.shape[1] != 3:
+            raise MeshError(f"{self.name}: vertices must be an (n, 3) array, got shape {v.shape}")
+        if v.shape[0] == 0:
+            raise MeshError(f"{self.name}: the mesh is empty (no vertices)")
+        if f.size == 0:
+            raise MeshError(f"{self.name}: the mesh has no faces")
+        if f.ndim != 2 or f.shape[1] != 3:
+            raise MeshError(f"{self.name}: faces must be an (m, 3) array of triangles, got shape {f.shape}")
+        if not np.issubdtype(f.dtype, np.integer):
+            if not np.all(np.isfinite(f)) or np.any(f != np.round(f)):
+                raise MeshError(f"{self.name}: face indices must be integers")
+        f = f.astype(np.int64)
+        bad = ~np.isfinite(v).all(axis=1)
+        if bad.any():
+            first = int(np.flatnonzero(bad)[0])
+            raise MeshError(
+                f"{self.name}: {int(bad.sum())} vertices have non-finite coordinates "
+                f"(first: vertex {first} = {v[first].tolist()})"
+            )
+        out = (f < 0) | (f >= v.shape[0])
+        if out.any():
+            face = int(np.flatnonzero(out.any(axis=1))[0])
+            raise MeshError(
+                f"{self.name}: face indices out of range [0, {v.shape[0]}): "
+                f"face {face} is {f[face].tolist()}"
+            )
+        used = np.unique(f)
+        extent = np.ptp(v[used], axis=0).max()
+        if not extent > 0:
+            raise MeshError(f"{self.name}: degenerate mesh (all vertices at one point)")
+        v.flags.writeable = False
+        f.flags.writeable = False
+        self._vertices = v
+        self._faces = f
+
+    @property
+    def vertices(self) -> np.ndarray:
+        """(n, 3) float64 rest positions, read-only."""
+        return self._vertices
+
+    @property
+    def faces(self) -> np.ndarray:
+        """(m, 3) int64 triangle indices, read-only."""
+        return self._faces
+
+    @property
+    def n_vertices(self) -> int:
+        return self._vertices.shape[0]
+
+    @property
+    def n_faces(self) -> int:
+        return self._faces.shape[0]
+
+    def __repr__(self) -> str:
+        return f"Mesh({self.name!r}, {self.n_vertices} vertices, {self.n_faces} faces)"
+
+    # -- derived, cached: the arrays never change, so neither do these ------
+
+    @cached_property
+    def edges(self) -> np.ndarray:
+        """(e, 2) int64 unique undirected edges, smaller index first."""
+        f = self._faces
+        e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+        e.sort(axis=1)
+        e = e[e[:, 0] != e[:, 1]]
+        return np.unique(e, axis=0)
+
+    @cached_property
+    def vertex_adjacency(self) -> sp.csr_matrix:
+        """(n, n) symmetric CSR matrix, 1 where two vertices share an edge."""
+        n = self.n_vertices
+        e = self.edges
+        data = np.ones(2 * len(e), dtype=np.int8)
+        rows = np.concatenate([e[:, 0], e[:, 1]])
+        cols = np.concatenate([e[:, 1], e[:, 0]])
+        return sp.csr_matrix((data, (rows, cols)), shape=(n, n))
+
+    @cached_property
+    def vertex_faces(self) -> sp.csr_matrix:
+        """(n, m) CSR incidence matrix, 1 where a vertex is a corner of a face."""
+        m = self.n_faces
+        rows = self._faces.ravel()
+        cols = np.repeat(np.arange(m), 3)
+        return sp.csr_matrix((np.ones(3 * m, dtype=np.int8), (rows, cols)), shape=(self.n_vertices, m))
+
+    @cached_property
+    def face_adjacency(self) -> sp.csr_matrix:
+        """(m, m) CSR matrix, non-zero where two faces share at least one vertex."""
+        vf = self.vertex_faces.astype(np.int32)
+        adj = (vf.T @ vf).tocsr()
+        adj.setdiag(0)
+        adj.eliminate_zeros()
+        return adj
+
+    @cached_property
+    def components(self) -> np.ndarray:
+        """(n,) int64 connected-component label of each vertex (edge connectivity)."""
+        _, labels = csgraph.connected_components(self.vertex_adjacency, directed=False)
+        return labels.astype(np.int64)
+
+    @cached_property
+    def n_components(self) -> int:
+        return int(self.components.max()) + 1
+
+    @cached_property
+    def referenced(self) -> np.ndarray:
+        """(n,) bool, True for vertices used by at least one face."""
+        mask = np.zeros(self.n_vertices, dtype=bool)
+        mask[self._faces.ravel()] = True
+        return mask
+
+    @cached_property
+    def bounding_sphere(self) -> tuple[np.ndarray, float]:
+        """Center (3,) and radius of a sphere holding every referenced vertex.
+
+        The center is the bounding box center; the radius the largest
+        distance from it. Not minimal, but stable and cheap.
+        """
+        v = self._vertices[self.referenced]
+        center = 0.5 * (v.min(axis=0) + v.max(axis=0))
+        radius = float(np.sqrt(((v - center) ** 2).sum(axis=1).max()))
+        center.flags.writeable = False
+        return center, radius
+
+    @property
+    def radius(self) -> float:
+        """Bounding radius R, the unit in which tolerances are expressed."""
+        return self.bounding_sphere[1]
+
+    @cached_property
+    def face_normals(self) -> np.ndarray:
+        """(m, 3) unit face normals at rest (zero for degenerate faces)."""
+        return face_normals(self._vertices, self._faces)
+
+    @cached_property
+    def vertex_normals(self) -> np.ndarray:
+        """(n, 3) area-weighted unit vertex normals at rest."""
+        return vertex_normals(self._vertices, self._faces)
+
+    def with_vertices(self, vertices) -> "Mesh":
+        """A mesh with these positions and the same faces."""
+        return Mesh(vertices, self._faces, name=self.name)
+
+
+def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(m, 3) unit normals of the triangles, zero where a face has no area."""
+    a = vertices[faces[:, 0]]
+    n = np.cross(vertices[faces[:, 1]] - a, vertices[faces[:, 2]] - a)
+    length = np.linalg.norm(n, axis=1, keepdims=True)
+    return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(n, 3) area-weighted unit vertex normals (zero for isolated vertices)."""
+    a = vertices[faces[:, 0]]
+    fn = np.cross(vertices[faces[:, 1]] - a, vertices[faces[:, 2]] - a)
+    out = np.zeros_like(vertices)
+    for corner in range(3):
+        np.add.at(out, faces[:, corner], fn)
+    length = np.linalg.norm(out, axis=1, keepdims=True)
+    return np.divide(out, length, out=np.zeros_like(out), where=length > 0)

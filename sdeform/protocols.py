@@ -1,0 +1,99 @@
+"""What plugin components look like: handle sources, blend schemes, constraints."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from .errors import HandleError
+
+#: Region labels of a handle: which side of the curve's ROI a vertex is on.
+START, ROI, END = 0, 1, 2
+
+
+@dataclass
+class HandleSpec:
+    """What a handle source produces: one curve and the part of the mesh it binds.
+
+    Attributes
+    ----------
+    control_points : (k, 3) float64
+        Rest control points, k >= 2.
+    region : (n,) int8
+        For every mesh vertex: ``ROI`` (1) if bound to the curve, else
+        ``START`` (0) or ``END`` (2), the cutting plane whose side it is on.
+    kind : str
+        ``"surface"`` or ``"skeleton"``.
+    params : dict
+        Settings to carry on the curve (e.g. ``blend``), msgpack-serialisable.
+    """
+
+    control_points: np.ndarray
+    region: np.ndarray
+    kind: str = "surface"
+    params: dict = field(default_factory=dict)
+
+    def validate(self, n_vertices: int, source: str) -> "HandleSpec":
+        cp = np.asarray(self.control_points, dtype=np.float64)
+        if cp.ndim != 2 or cp.shape[1] != 3 or cp.shape[0] < 2:
+            raise HandleError(f"handle source {source!r} produced control points of shape {cp.shape}; need (k>=2, 3)")
+        if not np.isfinite(cp).all():
+            raise HandleError(f"handle source {source!r} produced non-finite control points")
+        region = np.asarray(self.region)
+        if region.shape != (n_vertices,):
+            raise HandleError(f"handle source {source!r} produced a region of shape {region.shape}, mesh has {n_vertices} vertices")
+        if not np.isin(region, (START, ROI, END)).all():
+            raise HandleError(f"handle source {source!r} produced region labels other than 0, 1, 2")
+        if not (region == ROI).any():
+            raise HandleError(f"handle source {source!r} produced an empty region of interest")
+        if self.kind not in ("surface", "skeleton"):
+            raise HandleError(f"handle source {source!r} produced unknown curve kind {self.kind!r}")
+        return HandleSpec(cp, region.astype(np.int8), self.kind, dict(self.params))
+
+
+@runtime_checkable
+class HandleSource(Protocol):
+    """Turns a request into handle specs. Found by ``name``."""
+
+    name: str
+    version: str
+
+    def create(self, mesh, **params: Any) -> list[HandleSpec]:
+        """Return the handles for this request; raise HandleError if there are none."""
+
+
+@runtime_checkable
+class BlendScheme(Protocol):
+    """Weights with which a linked curve end's motion spreads over the mesh.
+
+    ``precompute`` runs once, when a link is made or the scheme changes;
+    its result is frozen and the per-frame path only reads it.
+    """
+
+    name: str
+    version: str
+
+    def validate(self, **params: Any) -> dict:
+        """Return the checked parameters (defaults filled in); raise CommandError."""
+
+    def precompute(self, mesh, curve, control_index: int, linked_points: np.ndarray, **params: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Return (vertex indices (j,) int64, weights (j,) float64 in [0, 1])."""
+
+
+@runtime_checkable
+class Constraint(Protocol):
+    """Reshapes a curve, adjusts its frames, or vetoes an edit with a reason."""
+
+    name: str
+    version: str
+
+    def validate(self, **params: Any) -> dict:
+        """Return the checked parameters (defaults filled in); raise CommandError."""
+
+    def tangents(self, control_points: np.ndarray, tangents: np.ndarray, **params: Any) -> np.ndarray:
+        """Return the Hermite tangents (k, 3) the curve should use."""
+
+    def adjust_frames(self, frames, rest_frames, radii: np.ndarray, **params: Any):
+        """Return the frames to deform with; raise ConstraintViolation to refuse."""
