@@ -64,6 +64,8 @@ def encode_curve(curve: Curve) -> dict:
             "rest_control_points", "control_points", "twist", "twist_spread", "scale", "scale_spread")},
         "roi": encode_array(np.flatnonzero(curve.region == 1).astype("<i8")),
         "end": encode_array(np.flatnonzero(curve.region == 2).astype("<i8")),
+        "fixed": encode_array(np.flatnonzero(curve.region == 3).astype("<i8")),
+        "influence": None if curve.influence is None else encode_array(curve.influence),
     }
 
 
@@ -89,7 +91,7 @@ def decode_curve(data: dict, n_vertices: int) -> Curve:
         if (arrays["scale"] <= 0).any() or (arrays["twist_spread"] <= 0).any() or (arrays["scale_spread"] <= 0).any():
             raise SessionError("curve scale or spread values are not positive")
         region = np.zeros(n_vertices, dtype=np.int8)
-        for name, label in (("roi", 1), ("end", 2)):
+        for name, label in (("roi", 1), ("end", 2), ("fixed", 3)):
             idx = decode_array(data[name], f"curve {name}", dtype="<i8", ndim=1, max_items=n_vertices)
             if idx.size and (idx.min() < 0 or idx.max() >= n_vertices):
                 raise SessionError(f"curve {name} indices out of range [0, {n_vertices})")
@@ -105,7 +107,13 @@ def decode_curve(data: dict, n_vertices: int) -> Curve:
         roll = float(data["roll"])
         if not np.isfinite(roll):
             raise SessionError("curve roll is not finite")
+        influence = data.get("influence")
+        if influence is not None:
+            influence = decode_array(influence, "curve influence", dtype="<f8", ndim=1, max_items=n_vertices)
+            if influence.shape != (n_vertices,) or not np.isfinite(influence).all():
+                raise SessionError("curve influence does not match the mesh or is not finite")
         return Curve(id=int(data["id"]), kind=kind, region=region, roll=roll, n_frames=n_frames,
+                     influence=influence,
                      source=str(data["source"]), blend=decode_value(data["blend"]),
                      constraints=decode_value(data["constraints"]), **arrays)
     except (KeyError, TypeError, ValueError) as exc:

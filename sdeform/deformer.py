@@ -103,6 +103,7 @@ class Deformer:
         shaping = tuple((n, p) for n, p in curve.constraints
                         if getattr(self._lookup(n) if self._lookup else None, "tangents", None) is not None)
         refs = (curve.rest_control_points, curve.region, curve.n_frames, shaping)
+        # FIXED (3) vertices fall in the identity group: neither ROI nor a side.
         cached = self._setups.get(curve.id)
         if cached is not None and _same(cached.refs, refs):
             if cached.owner_key is self._owner_key:
@@ -178,7 +179,7 @@ class Deformer:
         key = tuple(poses)
         if self._result_key is not None and _same(key, self._result_key):
             return self._result
-        if len(curves) == 1:
+        if len(curves) == 1 and curves[0].influence is None:
             result = np.take(poses[0].sorted_positions, self._setups[curves[0].id].binding.inverse, axis=0)
         else:
             result = rest.copy()
@@ -186,6 +187,8 @@ class Deformer:
                 if p.displacement is None:
                     b = self._setups[c.id].binding
                     p.displacement = np.take(p.sorted_positions, b.inverse, axis=0) - rest
+                    if c.influence is not None:
+                        p.displacement *= c.influence[:, None]
                 result += p.displacement
         result.flags.writeable = False
         self._result_key, self._result = key, result

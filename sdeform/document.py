@@ -177,7 +177,7 @@ class Document:
             spec = spec.validate(self.mesh.n_vertices, source)
             blend = spec.params.pop("blend", ("gaussian", ()))
             curves.append(Curve.new(self._next_id + i, spec.control_points, spec.region, kind=spec.kind,
-                                    n_frames=K, source=source, blend=blend))
+                                    n_frames=K, source=source, blend=blend, influence=spec.influence))
         self.push(AddHandle(source, curves))
         return [c.id for c in curves]
 

@@ -9,8 +9,9 @@ import numpy as np
 
 from .errors import HandleError
 
-#: Region labels of a handle: which side of the curve's ROI a vertex is on.
-START, ROI, END = 0, 1, 2
+#: Region labels of a handle: which side of the curve's ROI a vertex is on,
+#: or FIXED for vertices the curve never moves (e.g. beyond a ring limit).
+START, ROI, END, FIXED = 0, 1, 2, 3
 
 
 @dataclass
@@ -28,12 +29,16 @@ class HandleSpec:
         ``"surface"`` or ``"skeleton"``.
     params : dict
         Settings to carry on the curve (e.g. ``blend``), msgpack-serialisable.
+    influence : (n,) float64 in [0, 1], optional
+        Per-vertex factor on the curve's displacement (1 = full, the
+        default); e.g. a ring-geodesic falloff around a line.
     """
 
     control_points: np.ndarray
     region: np.ndarray
     kind: str = "surface"
     params: dict = field(default_factory=dict)
+    influence: np.ndarray | None = None
 
     def validate(self, n_vertices: int, source: str) -> "HandleSpec":
         cp = np.asarray(self.control_points, dtype=np.float64)
@@ -44,13 +49,19 @@ class HandleSpec:
         region = np.asarray(self.region)
         if region.shape != (n_vertices,):
             raise HandleError(f"handle source {source!r} produced a region of shape {region.shape}, mesh has {n_vertices} vertices")
-        if not np.isin(region, (START, ROI, END)).all():
-            raise HandleError(f"handle source {source!r} produced region labels other than 0, 1, 2")
+        if not np.isin(region, (START, ROI, END, FIXED)).all():
+            raise HandleError(f"handle source {source!r} produced region labels other than 0, 1, 2, 3")
         if not (region == ROI).any():
             raise HandleError(f"handle source {source!r} produced an empty region of interest")
         if self.kind not in ("surface", "skeleton"):
             raise HandleError(f"handle source {source!r} produced unknown curve kind {self.kind!r}")
-        return HandleSpec(cp, region.astype(np.int8), self.kind, dict(self.params))
+        influence = None
+        if self.influence is not None:
+            influence = np.asarray(self.influence, dtype=np.float64)
+            if influence.shape != (n_vertices,) or not np.isfinite(influence).all():
+                raise HandleError(f"handle source {source!r} produced a bad influence array")
+            influence = np.clip(influence, 0.0, 1.0)
+        return HandleSpec(cp, region.astype(np.int8), self.kind, dict(self.params), influence)
 
 
 @runtime_checkable

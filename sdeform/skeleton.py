@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -40,6 +40,7 @@ class Curve:
     blend : (scheme name, params) used at linked ends.
     constraints : tuple of (name, params) pairs, sorted by name.
     source : name of the handle source that made it.
+    influence : (n,) float64 factor on the displacement of each vertex, or None (all 1).
     """
 
     id: int
@@ -56,7 +57,7 @@ class Curve:
     blend: tuple = ("gaussian", ())
     constraints: tuple = ()
     source: str = ""
-    meta: dict = field(default_factory=dict)
+    influence: np.ndarray | None = None
 
     def __post_init__(self):
         k = np.asarray(self.rest_control_points).shape[0]
@@ -66,6 +67,8 @@ class Curve:
             value = getattr(self, name)
             if not (isinstance(value, np.ndarray) and not value.flags.writeable and value.dtype == dtype):
                 object.__setattr__(self, name, _frozen(value, dtype))
+        if self.influence is not None and not (isinstance(self.influence, np.ndarray) and not self.influence.flags.writeable):
+            object.__setattr__(self, "influence", _frozen(self.influence, np.float64))
         if self.control_points.shape != (k, 3) or self.scale.shape != (k, 2) or self.twist.shape != (k,):
             raise CurveError(f"curve {self.id}: control point arrays disagree in length")
         object.__setattr__(self, "roll", float(self.roll))
