@@ -20,6 +20,7 @@ from .io import load_mesh
 from .mesh import Mesh
 from .pluginmanager import get_plugin_manager, hookimpl
 from .protocols import END, ROI, START, HandleSpec
+from .session import open_session
 from .skeleton import Curve
 
 __version__ = "0.1.0"
@@ -28,5 +29,5 @@ __all__ = [
     "Camera", "CameraError", "Command", "CommandError", "CommandStack", "ConstraintViolation", "Curve",
     "CurveError", "Document", "END", "FrameField", "HandleError", "HandleSpec", "Mesh", "MeshError",
     "PluginError", "ROI", "START", "SdeformError", "SessionError", "catmull_rom", "catmull_rom_tangents",
-    "get_plugin_manager", "hermite_curve", "hookimpl", "load_mesh",
+    "get_plugin_manager", "hermite_curve", "hookimpl", "load_mesh", "open_session",
 ]

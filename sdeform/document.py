@@ -279,6 +279,15 @@ class Document:
 
     # -- files -----------------------------------------------------------------
 
+    def save(self, path) -> None:
+        """Save the session (rest mesh, curves, full undo history) to ``path`` atomically; marks it clean.
+
+        See :func:`sdeform.session.save_session`; reopen with :func:`sdeform.open_session`.
+        """
+        from .session import save_session
+
+        save_session(self, path)
+
     def export_mesh(self, path) -> None:
         """Write the posed mesh to ``path`` (format from the suffix)."""
         from .io import write_mesh
