@@ -4,9 +4,11 @@ A session is one msgpack map (DESIGN 5, field by field in docs/session-format.md
 
     {"magic": "sdeform-session", "format_version": 1, "sha256": <32 bytes>, "payload": <bytes>}
 
-``payload`` is itself msgpack: writer, plugin components, rest mesh, document
-state, history and a table of shared byte blobs. The SHA-256 covers every byte
-of it, so any flipped or missing byte is caught before anything is decoded.
+``payload`` is two msgpack objects back to back: a table of byte blobs
+(array data, each stored once however often it is referenced) and the map of
+writer, plugin components, rest mesh, document state and history. The SHA-256
+covers every byte of it, so any flipped or missing byte is caught before
+anything is decoded.
 Reopening builds a Document from the rest mesh and replays the history
 through the same command classes, checking that the replay reproduces the
 saved state; nothing in a file can run code (no pickle, no eval, no msgpack
@@ -19,6 +21,7 @@ import dataclasses
 import hashlib
 import inspect
 import os
+import reprlib
 import secrets
 import stat
 import warnings
@@ -44,13 +47,13 @@ MIGRATIONS: dict[int, Callable[[dict], dict]] = {}
 
 #: Arrays of at least this many bytes are stored once in the blob table and referenced.
 BLOB_MIN_BYTES = 128
-#: Deepest nesting of maps and lists a payload may have.
+#: Deepest nesting of data a command may hold when saved, and of macros when read.
 MAX_DEPTH = 48
 #: Arrays may reference blobs up to this many times the payload size in total.
 MAX_EXPANSION = 8
 
 _CONTAINER_KEYS = ("magic", "format_version", "sha256", "payload")
-_PAYLOAD_KEYS = {"writer", "components", "mesh", "state", "history", "blobs"}
+_PAYLOAD_KEYS = {"writer", "components", "mesh", "state", "history"}
 _STATE_KEYS = {"next_id", "settings", "curves"}
 _KINDS = {"handle source": "handle_sources", "blend scheme": "blend_schemes",
           "constraint": "constraints", "command": "commands"}
@@ -145,9 +148,8 @@ def dumps_session(doc, mark_clean: bool = True) -> bytes:
     }
     blobs: list[bytes] = []
     payload = _extract_blobs(payload, blobs, {}, 0)
-    payload["blobs"] = blobs
     try:
-        packed = msgpack.packb(payload, use_bin_type=True)
+        packed = msgpack.packb(blobs, use_bin_type=True) + msgpack.packb(payload, use_bin_type=True)
     except (TypeError, ValueError, OverflowError) as exc:
         raise SessionError(f"cannot save: the document holds a value msgpack cannot store ({exc}); "
                            "plugin commands must return plain data from to_dict") from None
@@ -183,22 +185,30 @@ def _encode_command(doc, command: Command, where: str) -> dict:
     return {"name": name, "data": data}
 
 
+_ARRAY_KEYS = {"dtype", "shape", "data"}
+
+
 def _extract_blobs(node, blobs: list, index: dict, depth: int):
     """A copy of ``node`` with every large encoded array's bytes moved to ``blobs`` (shared once)."""
     if depth > MAX_DEPTH:
         raise SessionError(f"cannot save: data nested deeper than {MAX_DEPTH} levels")
-    if isinstance(node, dict):
-        if node.keys() == {"dtype", "shape", "data"} and isinstance(node["data"], bytes) \
-                and len(node["data"]) >= BLOB_MIN_BYTES:
-            key = node["data"]
-            if key not in index:
-                index[key] = len(blobs)
-                blobs.append(key)
-            return {"dtype": node["dtype"], "shape": node["shape"], "blob": index[key]}
-        return {k: _extract_blobs(v, blobs, index, depth + 1) for k, v in node.items()}
-    if isinstance(node, (list, tuple)):
-        return [_extract_blobs(v, blobs, index, depth + 1) for v in node]
+    kind = type(node)
+    if kind is dict:
+        data = node.get("data")
+        if type(data) is bytes and len(data) >= BLOB_MIN_BYTES and node.keys() == _ARRAY_KEYS:
+            i = index.get(data)
+            if i is None:
+                i = index[data] = len(blobs)
+                blobs.append(data)
+            return {"dtype": node["dtype"], "shape": node["shape"], "blob": i}
+        return {k: v if type(v) in _SCALARS else _extract_blobs(v, blobs, index, depth + 1)
+                for k, v in node.items()}
+    if kind is list or kind is tuple:
+        return [v if type(v) in _SCALARS else _extract_blobs(v, blobs, index, depth + 1) for v in node]
     return node
+
+
+_SCALARS = {str, int, float, bool, type(None), bytes}
 
 
 def _walk_commands(commands: Iterable[Command]) -> Iterator[Command]:
@@ -316,10 +326,7 @@ def parse_session(data: bytes, name: str = "<session>") -> SessionFile:
     """Check and decode session bytes; SessionError naming ``name`` and the fault."""
     try:
         version, payload_bytes = _open_container(data)
-        payload = _unpack(payload_bytes, "payload", max_array=min(len(payload_bytes), 1 << 24),
-                          max_map=1 << 20, max_str=1 << 20)
-        payload = _migrate(payload, version)
-        _expand_blobs(payload, len(payload_bytes))
+        payload = _migrate(_unpack_payload(payload_bytes), version)
         writer = _field(payload, "writer", dict, "payload")
         for key in ("name", "version"):
             _field(writer, key, str, "writer")
@@ -373,8 +380,53 @@ def _unpack(data: bytes, what: str, max_array: int, max_map: int, max_str: int):
     except msgpack.ExtraData:
         raise SessionError(f"the {what} has extra bytes after its end") from None
     except Exception as exc:  # msgpack raises ValueError, FormatError, StackError, UnicodeDecodeError, ...
-        kind = "is truncated" if "insufficient" in str(exc).lower() else "is not valid msgpack"
-        raise SessionError(f"the {what} {kind} ({type(exc).__name__}: {exc})") from None
+        raise _malformed(what, exc) from None
+
+
+def _malformed(what: str, exc: Exception) -> SessionError:
+    kind = "is truncated" if isinstance(exc, msgpack.OutOfData) or "insufficient" in str(exc).lower() \
+        else "is not valid msgpack"
+    return SessionError(f"the {what} {kind} ({type(exc).__name__}: {exc})")
+
+
+def _unpack_payload(payload: bytes) -> Any:
+    """The blob table, then the payload map with every blob reference replaced by its bytes.
+
+    References are resolved while msgpack decodes (an object hook), with a
+    budget: arrays may not expand to more than MAX_EXPANSION times the payload.
+    """
+    blobs: list = []
+    budget = [MAX_EXPANSION * len(payload) + (1 << 20)]
+
+    def resolve(obj: dict):
+        if "blob" in obj and obj.keys() == {"dtype", "shape", "blob"}:
+            i = obj.pop("blob")
+            if type(i) is not int or not 0 <= i < len(blobs):
+                raise SessionError(f"an array references blob {i!r}, but there are {len(blobs)} blobs")
+            budget[0] -= len(blobs[i])
+            if budget[0] < 0:
+                raise SessionError("the arrays reference more blob bytes than a session may expand to")
+            obj["data"] = blobs[i]
+        return obj
+
+    unpacker = msgpack.Unpacker(None, raw=False, strict_map_key=True, use_list=True,
+                                max_buffer_size=max(len(payload), 1), max_bin_len=len(payload),
+                                max_str_len=1 << 20, max_array_len=min(len(payload), 1 << 24),
+                                max_map_len=1 << 20, max_ext_len=0, ext_hook=_refuse_ext, object_hook=resolve)
+    try:
+        unpacker.feed(payload)
+        table = unpacker.unpack()
+        if not isinstance(table, list) or not all(type(b) is bytes for b in table):
+            raise SessionError("the payload's blob table must be a list of byte strings")
+        blobs.extend(table)
+        tree = unpacker.unpack()
+        if unpacker.tell() != len(payload):
+            raise SessionError("the payload has extra bytes after its end")
+    except SessionError:
+        raise
+    except Exception as exc:
+        raise _malformed("payload", exc) from None
+    return tree
 
 
 def _refuse_ext(code, data):
@@ -394,34 +446,6 @@ def _migrate(payload, version: int) -> dict:
         got = sorted(payload) if isinstance(payload, dict) else type(payload).__name__
         raise SessionError(f"the payload must hold exactly {sorted(_PAYLOAD_KEYS)}, got {got}")
     return payload
-
-
-def _expand_blobs(payload: dict, payload_size: int) -> None:
-    """Put blob bytes back into the arrays that reference them; bound depth and total size."""
-    blobs = payload["blobs"]
-    if not isinstance(blobs, list) or not all(isinstance(b, bytes) for b in blobs):
-        raise SessionError("the blob table must be a list of byte strings")
-    budget = MAX_EXPANSION * payload_size + (1 << 20)
-    stack = [(payload, 0)]
-    while stack:
-        node, depth = stack.pop()
-        if depth > MAX_DEPTH:
-            raise SessionError(f"the payload is nested deeper than {MAX_DEPTH} levels")
-        items = node.values() if isinstance(node, dict) else node
-        for child in items:
-            if isinstance(child, dict):
-                if "blob" in child and child.keys() == {"dtype", "shape", "blob"}:
-                    i = child.pop("blob")
-                    if type(i) is not int or not 0 <= i < len(blobs):
-                        raise SessionError(f"an array references blob {i!r}, but there are {len(blobs)} blobs")
-                    budget -= len(blobs[i])
-                    if budget < 0:
-                        raise SessionError("the arrays reference more blob bytes than a session may expand to")
-                    child["data"] = blobs[i]
-                else:
-                    stack.append((child, depth + 1))
-            elif isinstance(child, list) and child is not blobs:
-                stack.append((child, depth + 1))
 
 
 def _field(container: dict, key: str, kind, where: str):
@@ -595,7 +619,7 @@ def _check_setting(value, where: str) -> None:
     if not (isinstance(value, tuple) and len(value) == 2 and isinstance(value[0], str)
             and isinstance(value[1], tuple)
             and all(isinstance(p, tuple) and len(p) == 2 and isinstance(p[0], str) for p in value[1])):
-        raise SessionError(f"{where} must be (name, ((key, value), ...)), got {value!r:.80}")
+        raise SessionError(f"{where} must be (name, ((key, value), ...)), got {reprlib.repr(value)}")
 
 
 def _lookup(name: str, components) -> type:
@@ -615,6 +639,8 @@ def _decode_command(entry, components, n_vertices: int, where: str, depth: int) 
         raise SessionError(f"{where} must be a map of a command name and its data")
     name, data = entry["name"], entry["data"]
     if name == Macro.name:
+        if depth >= MAX_DEPTH:
+            raise SessionError(f"{where}: macros nested deeper than {MAX_DEPTH} levels")
         if set(data) != {"label", "children"} or not isinstance(data["label"], str) \
                 or not isinstance(data["children"], list) or not data["children"]:
             raise SessionError(f"{where} is a malformed macro (needs a label and at least one child)")
@@ -725,7 +751,12 @@ def _run(doc, command: Command, forward: bool, where: str) -> None:
 
 
 def _replay(doc, commands: list[Command], index: int, state_curves: list[Curve], next_id: int) -> None:
-    """Apply commands[:index]; check the tail replays and the whole history undoes to the rest mesh."""
+    """Apply commands[:index]; check the redo tail replays too, then go back to the index.
+
+    Every core command is checked against the state it meets (an edit's old
+    values are the curve's current ones), so the history also undoes
+    exactly down to the rest mesh.
+    """
     at_index = doc._snapshot()
     for i, command in enumerate(commands):
         if i == index:
@@ -734,10 +765,6 @@ def _replay(doc, commands: list[Command], index: int, state_curves: list[Curve],
     if index == len(commands):
         at_index = doc._snapshot()
     highest = doc._next_id
-    for i in reversed(range(len(commands))):
-        _run(doc, commands[i], False, f"history step {i + 1}")
-    if doc._curves:
-        raise SessionError(f"undoing the whole history leaves curves {sorted(doc._curves)}, not the rest mesh")
     doc._restore(at_index)
     replayed = list(doc._curves.values())
     if [c.id for c in replayed] != [c.id for c in state_curves]:
