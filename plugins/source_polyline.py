@@ -10,8 +10,6 @@ labelled start or end by flooding.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
-
 import sdeform
 from sdeform.curves import catmull_rom, resample_polyline
 from sdeform.errors import CurveError, HandleError
@@ -19,12 +17,6 @@ from sdeform.protocols import HandleSpec
 from sdeform.regions import segment_between_planes
 
 VERSION = "1.0"
-
-
-def _seed_vertices(mesh, samples: np.ndarray) -> np.ndarray:
-    referenced = np.flatnonzero(mesh.referenced)
-    _, nearest = cKDTree(mesh.vertices[referenced]).query(samples)
-    return np.unique(referenced[nearest])
 
 
 class PolylineSource:
@@ -55,7 +47,7 @@ class PolylineSource:
         t = np.linspace(0.0, 1.0, 64)
         samples, derivs = catmull_rom(pts, t)
         region = segment_between_planes(
-            mesh, pts[0], derivs[0], pts[-1], -derivs[-1], _seed_vertices(mesh, samples)
+            mesh, pts[0], derivs[0], pts[-1], -derivs[-1], np.unique(mesh.nearest_vertices(samples))
         )
         if not (region == sdeform.ROI).any():
             raise HandleError("polyline handle: no mesh vertex lies between its end planes near the curve")

@@ -9,11 +9,16 @@ position is ``f @ M[group]``. Groups:
 * ``1 .. K-1``: slab k = group-1 between planes pi_k and pi_{k+1}, with the
   stretch ratio r of equation 5.4 (``alpha_fixed = 0``);
 * ``K``: the end side, moved rigidly with the last frame;
-* ``K+1``: vertices this curve does not move (identity: features hold the
-  coordinates, the matrix the unit axes, so the product is exact).
+* ``K+1``: vertices this curve does not move.
 
-Bound vertices are stored sorted by group, so one update is one small matrix
-product per group into contiguous slices, then one gather into vertex order.
+The kernel computes *displacements*: ``f @ (M[group] - M_rest[group])``,
+since ``f @ M_rest`` is the rest position by construction. So an unedited
+curve (or any group whose frame did not change) displaces by exactly zero,
+and the products run in float32 (half the memory traffic of float64, which
+is what the update's time is) with errors proportional to the motion, not
+to the coordinates. Bound vertices are stored sorted by group, so one update
+is one small product per group into contiguous slices, then one gather into
+vertex order.
 Slab vertices whose distance to the next plane is degenerate (inside a bend,
 past the planes' intersection) keep their alpha instead of a ratio.
 """
@@ -37,10 +42,11 @@ class Binding:
     Attributes
     ----------
     order : (n,) int64 vertex index at each sorted position.
-    inverse : (n,) int64 sorted position of each vertex (``order[inverse] == arange(n)``).
+    inverse : (n,) intp sorted position of each vertex (``order[inverse] == arange(n)``).
     bounds : (K+3,) int64 group start offsets into the sorted arrays.
     groups : (n,) int64 group of each sorted position.
-    features : (n, 7) float64 sorted features.
+    features : (n, 7) float32 sorted features.
+    rest_matrices : (K+2, 7, 3) float64 group matrices of the rest frames.
     n_frames : K.
     """
 
@@ -49,6 +55,7 @@ class Binding:
     bounds: np.ndarray
     groups: np.ndarray
     features: np.ndarray
+    rest_matrices: np.ndarray
     n_frames: int
 
     @property
@@ -69,7 +76,8 @@ def assign_slabs(points: np.ndarray, frames: FrameField) -> np.ndarray:
     K = frames.n_frames
     if len(points) == 0:
         return np.zeros(0, dtype=np.int64)
-    _, j = cKDTree(frames.positions).query(points, workers=-1)
+    # One thread: with K ~ 200 the query is short and thread start-up costs more.
+    _, j = cKDTree(frames.positions).query(points)
     side = np.einsum("ij,ij->i", points - frames.positions[j], frames.u[j])
     slab = np.where(side >= 0, j, j - 1)
     # slab -1 -> group 0 (start); slab K-1 (past the last plane) -> group K (end)
@@ -94,10 +102,13 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end) -> 
     group[np.asarray(start, dtype=np.int64)] = 0
     group[np.asarray(end, dtype=np.int64)] = K
     group[roi] = assign_slabs(vertices[roi], frames)
-    order = np.argsort(group, kind="stable")
+    # A stable argsort of 16-bit keys is a radix sort in numpy: several times
+    # faster than sorting int64.
+    key = group.astype(np.int16) if K + 2 < 2**15 else group
+    order = np.argsort(key, kind="stable")
     groups = group[order]
     bounds = np.searchsorted(groups, np.arange(K + 3)).astype(np.int64)
-    inverse = np.empty(n, dtype=np.int64)
+    inverse = np.empty(n, dtype=np.intp)  # np.take converts any other index type per call
     inverse[order] = np.arange(n)
 
     x = vertices[order]
@@ -130,14 +141,12 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end) -> 
     feats[s:e, 4] = r * beta
     feats[s:e, 5] = r * gamma
     feats[s:e, 6] = np.where(stretch, 0.0, alpha)
-    # Identity group: the product with the unit-axes matrix returns x exactly.
-    s = bounds[K + 1]
-    feats[s:, 1] = x[s:, 0]
-    feats[s:, 2] = x[s:, 1]
-    feats[s:, 6] = x[s:, 2]
-    for arr in (order, inverse, bounds, groups, feats):
+    # The identity group keeps zero features: it never moves.
+    feats = feats.astype(np.float32)
+    rest_matrices = group_matrices(frames)
+    for arr in (order, inverse, bounds, groups, feats, rest_matrices):
         arr.flags.writeable = False
-    return Binding(order, inverse, bounds, groups, feats, K)
+    return Binding(order, inverse, bounds, groups, feats, rest_matrices, K)
 
 
 def slab_terms(frames: FrameField):
@@ -167,20 +176,22 @@ def group_matrices(frames: FrameField) -> np.ndarray:
     M[1:K, 4] = -(B / D)[:, None] * u[:-1]
     M[1:K, 5] = -(C / D)[:, None] * u[:-1]
     M[1:K, 6] = u[:-1]
-    M[K + 1, 1] = (1.0, 0.0, 0.0)
-    M[K + 1, 2] = (0.0, 1.0, 0.0)
-    M[K + 1, 6] = (0.0, 0.0, 1.0)
-    return M
+    return M  # the identity group K+1 stays zero
 
 
-def deform_sorted(binding: Binding, matrices: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """(n, 3) deformed positions in sorted (group) order: one product per group."""
+def displace_sorted(binding: Binding, matrices: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """(n, 3) float32 displacements in sorted (group) order: one product per moved group."""
     feats = binding.features
     if out is None:
-        out = np.empty((feats.shape[0], 3), dtype=np.float64)
+        out = np.empty((feats.shape[0], 3), dtype=np.float32)
+    delta = (matrices - binding.rest_matrices).astype(np.float32)
+    moved = np.any(delta != 0, axis=(1, 2)).tolist()
     b = binding.bounds.tolist()
     for g in range(len(b) - 1):
         s, e = b[g], b[g + 1]
         if e > s:
-            np.matmul(feats[s:e], matrices[g], out=out[s:e])
+            if moved[g]:
+                np.matmul(feats[s:e], delta[g], out=out[s:e])
+            else:
+                out[s:e] = 0.0
     return out

@@ -17,7 +17,7 @@ from typing import Callable
 
 import numpy as np
 
-from .binding import Binding, bind_vertices, deform_sorted, group_matrices
+from .binding import Binding, bind_vertices, displace_sorted, group_matrices
 from .curves import catmull_rom_tangents
 from .frames import FrameField, interpolate_values, rest_frames, transported_frames, twist_and_scale
 from .mesh import Mesh
@@ -31,6 +31,7 @@ class _Setup:
     owned: np.ndarray
     rest: FrameField
     binding: Binding
+    radii: np.ndarray | None = None  # circles of influence, computed on first use
 
 
 @dataclass(eq=False)
@@ -38,8 +39,8 @@ class _Pose:
     curve: Curve
     setup: _Setup
     frames: FrameField
-    sorted_positions: np.ndarray
-    displacement: np.ndarray | None = None
+    sorted_displacement: np.ndarray  # (n, 3) float32, group order
+    displacement: np.ndarray | None = None  # (n, 3) float32, vertex order, influence applied
 
 
 def _same(a: tuple, b: tuple) -> bool:
@@ -145,12 +146,16 @@ class Deformer:
         """(K,) radius of each plane's circle of influence (thesis 5.5): the largest
         distance from p_k of the bound vertices of slab k projected on pi_k."""
         setup = self._setups[curve.id]
+        if setup.radii is not None:  # a per-vertex pass: once per binding, not per frame
+            return setup.radii
         b = setup.binding
         K = b.n_frames
         s, e = b.bounds[1], b.bounds[K]
         rho = np.hypot(b.features[s:e, 1], b.features[s:e, 2])
         radii = np.zeros(K)
         np.maximum.at(radii, b.groups[s:e] - 1, rho)
+        radii.flags.writeable = False
+        setup.radii = radii
         return radii
 
     def pose(self, curve: Curve, setup: _Setup) -> _Pose:
@@ -159,7 +164,7 @@ class Deformer:
         if cached is not None and cached.curve is curve and cached.setup is setup:
             return cached
         frames = self.frames(curve, setup.rest)
-        out = deform_sorted(setup.binding, group_matrices(frames))
+        out = displace_sorted(setup.binding, group_matrices(frames))
         pose = _Pose(curve, setup, frames, out)
         self._poses[curve.id] = pose
         return pose
@@ -179,17 +184,14 @@ class Deformer:
         key = tuple(poses)
         if self._result_key is not None and _same(key, self._result_key):
             return self._result
-        if len(curves) == 1 and curves[0].influence is None:
-            result = np.take(poses[0].sorted_positions, self._setups[curves[0].id].binding.inverse, axis=0)
-        else:
-            result = rest.copy()
-            for c, p in zip(curves, poses):
-                if p.displacement is None:
-                    b = self._setups[c.id].binding
-                    p.displacement = np.take(p.sorted_positions, b.inverse, axis=0) - rest
-                    if c.influence is not None:
-                        p.displacement *= c.influence[:, None]
-                result += p.displacement
+        result = rest.copy()
+        for c, p in zip(curves, poses):  # fixed order: the sum is a function of the state
+            if p.displacement is None:
+                b = self._setups[c.id].binding
+                p.displacement = np.take(p.sorted_displacement, b.inverse, axis=0)
+                if c.influence is not None:
+                    p.displacement *= c.influence[:, None].astype(np.float32)
+            result += p.displacement
         result.flags.writeable = False
         self._result_key, self._result = key, result
         return result

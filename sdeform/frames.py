@@ -136,7 +136,7 @@ def propagate_frames(positions: np.ndarray, tangents: np.ndarray, v0) -> tuple[n
         # Reflection 1 across the bisector plane of x0, x1.
         a = [x1[0] - x0[0], x1[1] - x0[1], x1[2] - x0[2]]
         c1 = a[0] * a[0] + a[1] * a[1] + a[2] * a[2]
-        if c1 > 0:
+        if c1 > 1e-200:  # guard: 2/c1 must not overflow (or go denormal)
             f = 2.0 / c1 * (a[0] * ri[0] + a[1] * ri[1] + a[2] * ri[2])
             rl = [ri[0] - f * a[0], ri[1] - f * a[1], ri[2] - f * a[2]]
             f = 2.0 / c1 * (a[0] * ti[0] + a[1] * ti[1] + a[2] * ti[2])
@@ -146,7 +146,7 @@ def propagate_frames(positions: np.ndarray, tangents: np.ndarray, v0) -> tuple[n
         # Reflection 2 takes the reflected tangent onto the next tangent.
         b = [tj[0] - tl[0], tj[1] - tl[1], tj[2] - tl[2]]
         c2 = b[0] * b[0] + b[1] * b[1] + b[2] * b[2]
-        if c2 > 0:
+        if c2 > 1e-200:
             f = 2.0 / c2 * (b[0] * rl[0] + b[1] * rl[1] + b[2] * rl[2])
             r = [rl[0] - f * b[0], rl[1] - f * b[1], rl[2] - f * b[2]]
         else:

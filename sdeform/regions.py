@@ -32,14 +32,30 @@ def grow_region(mesh: Mesh, inside: np.ndarray, seeds) -> np.ndarray:
     result = np.zeros(mesh.n_vertices, dtype=bool)
     if seeds.size == 0:
         return result
-    idx = np.flatnonzero(inside)
-    sub = mesh.vertex_adjacency[idx][:, idx]
-    _, labels = csgraph.connected_components(sub, directed=False)
-    local = np.full(mesh.n_vertices, -1, dtype=np.int64)
-    local[idx] = np.arange(idx.size)
-    keep = np.unique(labels[local[seeds]])
-    result[idx[np.isin(labels, keep)]] = True
-    return result
+    labels = _component_labels(mesh, inside)
+    hit = np.zeros(labels.max() + 1, dtype=bool)
+    hit[labels[seeds]] = True
+    return hit[labels] & inside
+
+
+def _restricted_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
+    """(n, n) adjacency keeping only edges with both ends in ``mask`` (no re-indexing).
+
+    Filters the cached CSR arrays directly: no COO build, no sort.
+    """
+    adj = mesh.vertex_adjacency
+    n = mesh.n_vertices
+    rows = np.repeat(mask, np.diff(adj.indptr))
+    keep = rows & mask[adj.indices]
+    indptr = np.zeros(n + 1, dtype=adj.indptr.dtype)
+    np.cumsum(np.bincount(np.repeat(np.arange(n), np.diff(adj.indptr))[keep], minlength=n), out=indptr[1:])
+    return sp.csr_matrix((adj.data[keep], adj.indices[keep], indptr), shape=(n, n))
+
+
+def _component_labels(mesh: Mesh, mask: np.ndarray) -> np.ndarray:
+    """(n,) component label of every vertex in the graph restricted to ``mask``."""
+    _, labels = csgraph.connected_components(_restricted_graph(mesh, mask), directed=False)
+    return labels
 
 
 def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value: np.ndarray) -> np.ndarray:
@@ -65,22 +81,18 @@ def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value:
     seed_start = border & (start_value < end_value)
     seed_end = border & ~seed_start
     idx = np.flatnonzero(outside)
-    local = np.full(n, -1, dtype=np.int64)
-    local[idx] = np.arange(idx.size)
-    sub = adj[idx][:, idx]
-    m = idx.size
-    # Two super-nodes joined to their seeds; the flood is a BFS from each.
-    dist = []
-    for seeds in (seed_start, seed_end):
-        s = local[np.flatnonzero(seeds)]
-        if s.size == 0:
-            dist.append(np.full(m, np.inf))
-            continue
-        extra = sp.csr_matrix((np.ones(s.size), (np.full(s.size, m), s)), shape=(m + 1, m + 1))
-        graph = sp.bmat([[sp.csr_matrix(sub, dtype=np.float64), None], [None, sp.csr_matrix((1, 1))]]).tocsr() + extra
-        d = csgraph.shortest_path(graph, directed=True, unweighted=True, indices=m)
-        dist.append(d[:m])
-    d_start, d_end = dist
+    # One BFS from all seeds at once; each vertex takes its nearest seed's side.
+    graph = _restricted_graph(mesh, outside)
+    seeds = np.flatnonzero(border)
+    if seeds.size:
+        d, _, source = csgraph.dijkstra(graph, directed=False, indices=seeds, unweighted=True,
+                                        min_only=True, return_predecessors=True)
+    else:
+        d, source = np.full(n, np.inf), np.full(n, -9999)
+    reached = np.isfinite(d[idx])
+    src = source[idx]
+    d_start = np.where(reached & seed_start[np.maximum(src, 0)], 0.0, np.inf)
+    d_end = np.where(reached & ~seed_start[np.maximum(src, 0)], 0.0, np.inf)
     label = np.where(d_start <= d_end, START, END).astype(np.int8)
     unreached = ~np.isfinite(d_start) & ~np.isfinite(d_end)
     if unreached.any():

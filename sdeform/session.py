@@ -462,10 +462,11 @@ def _check_components(records: list) -> list[dict]:
     for record in records:
         if not isinstance(record, dict) or set(record) != _COMPONENT_KEYS:
             raise SessionError(f"a component record must hold exactly {sorted(_COMPONENT_KEYS)}")
-        if record["kind"] not in _KINDS or not isinstance(record["name"], str):
-            raise SessionError(f"component record has unknown kind {record['kind']!r}")
-        if any(record[k] is not None and not isinstance(record[k], str) for k in _COMPONENT_KEYS):
-            raise SessionError(f"component {record['name']!r} has a record with non-text fields")
+        if not isinstance(record["kind"], str) or record["kind"] not in _KINDS:
+            raise SessionError(f"component record has unknown kind {reprlib.repr(record['kind'])}")
+        if not isinstance(record["name"], str) or any(
+                record[k] is not None and not isinstance(record[k], str) for k in _COMPONENT_KEYS):
+            raise SessionError(f"component {reprlib.repr(record['name'])} has a record with non-text fields")
     return records
 
 

@@ -160,7 +160,7 @@ def test_bending_moves_end_side_rigidly_and_leaves_start(block_mesh):
     a, b = rest[end] - rest[end].mean(0), out[end] - out[end].mean(0)
     U, _, Vt = np.linalg.svd(a.T @ b)
     R = (U @ Vt).T
-    assert np.abs(a @ R.T - b).max() < 1e-9
+    assert np.abs(a @ R.T - b).max() < 1e-6  # float32 kernel
     assert np.abs(out[end] - rest[end]).max() > 0.5
 
 
