@@ -542,8 +542,9 @@ def build_document(session: SessionFile, plugins: Iterable[Any] = (), plugin_man
         components = collect_components(pm)
         recorded = _check_installed(session.components, components)
         n = session.mesh.n_vertices
-        state_curves = _decode_state_curves(session.state, n)
-        commands = [_decode_command(c, components, n, f"history step {i + 1}", 0)
+        bounds = session.mesh.bounding_sphere
+        state_curves = _decode_state_curves(session.state, n, bounds)
+        commands = [_decode_command(c, components, n, f"history step {i + 1}", 0, bounds)
                     for i, c in enumerate(session.history["commands"])]
         for kind, name in sorted(_used_names(state_curves, commands)):
             if (kind, name) not in recorded and name not in getattr(components, _KINDS[kind]):
@@ -585,7 +586,7 @@ def _check_installed(records: list[dict], components) -> set[tuple[str, str]]:
     return seen
 
 
-def _decode_state_curves(state: dict, n_vertices: int) -> list[Curve]:
+def _decode_state_curves(state: dict, n_vertices: int, bounds) -> list[Curve]:
     curves = []
     for i, data in enumerate(state["curves"]):
         if not isinstance(data, dict):
@@ -596,7 +597,7 @@ def _decode_state_curves(state: dict, n_vertices: int) -> list[Curve]:
             raise
         except Exception as exc:  # e.g. CurveError, OverflowError on absurd numbers
             raise SessionError(f"state curve {i + 1} is malformed: {type(exc).__name__}: {exc}") from None
-        _check_curve(curve, f"state curve {curve.id}")
+        _check_curve(curve, f"state curve {curve.id}", bounds)
         curves.append(curve)
     ids = [c.id for c in curves]
     if ids != sorted(set(ids)):
@@ -604,9 +605,11 @@ def _decode_state_curves(state: dict, n_vertices: int) -> list[Curve]:
     return curves
 
 
-def _check_curve(curve: Curve, where: str) -> None:
+def _check_curve(curve: Curve, where: str, bounds) -> None:
     if not 1 <= curve.id < 2**53:
         raise SessionError(f"{where}: id {curve.id} is out of range")
+    for key in ("rest_control_points", "control_points", "twist", "twist_spread", "scale", "scale_spread", "roll"):
+        _check_value(key, getattr(curve, key), where, bounds)
     _check_setting(curve.blend, f"{where} blend")
     constraints = curve.constraints
     if not isinstance(constraints, tuple):
@@ -634,7 +637,7 @@ def _lookup(name: str, components) -> type:
 _ACCEPTS_N_VERTICES: dict[type, bool] = {}
 
 
-def _decode_command(entry, components, n_vertices: int, where: str, depth: int) -> Command:
+def _decode_command(entry, components, n_vertices: int, where: str, depth: int, bounds) -> Command:
     if not isinstance(entry, dict) or set(entry) != {"name", "data"} or not isinstance(entry["name"], str) \
             or not isinstance(entry["data"], dict):
         raise SessionError(f"{where} must be a map of a command name and its data")
@@ -645,7 +648,7 @@ def _decode_command(entry, components, n_vertices: int, where: str, depth: int) 
         if set(data) != {"label", "children"} or not isinstance(data["label"], str) \
                 or not isinstance(data["children"], list) or not data["children"]:
             raise SessionError(f"{where} is a malformed macro (needs a label and at least one child)")
-        children = [_decode_command(c, components, n_vertices, f"{where}, part {j + 1}", depth + 1)
+        children = [_decode_command(c, components, n_vertices, f"{where}, part {j + 1}", depth + 1, bounds)
                     for j, c in enumerate(data["children"])]
         return Macro(data["label"], children)
     cls = _lookup(name, components)
@@ -666,25 +669,47 @@ def _decode_command(entry, components, n_vertices: int, where: str, depth: int) 
     if not isinstance(command, Command):
         raise SessionError(f"{where} ({name}): from_dict returned {type(command).__name__}, not a Command")
     if isinstance(command, EditCurve):
-        _check_edit(command, where)
+        _check_edit(command, where, bounds)
     for curve in _curves_held(command):
-        _check_curve(curve, f"{where} ({name}) curve {curve.id}")
+        _check_curve(curve, f"{where} ({name}) curve {curve.id}", bounds)
     return command
 
 
-_POSITIVE = {"twist_spread", "scale", "scale_spread"}
+#: Ranges of the values a curve may hold in a session: far beyond any pose an artist makes
+#: (a million times the model's size, a millionfold scale), near enough that deforming
+#: stays finite. Points are relative to the mesh's bounding sphere (center, R).
+_RANGES = {"twist": (-1e6, 1e6), "roll": (-1e6, 1e6), "twist_spread": (1e-6, 1e6),
+           "scale": (1e-6, 1e6), "scale_spread": (1e-6, 1e6)}
+_MAX_REACH = 1e6
 
 
-def _check_edit(command: EditCurve, where: str) -> None:
+def _check_value(key: str, value, where: str, bounds) -> None:
+    """A curve field's value is a finite float64 array (or number) in its range."""
+    if key == "roll":
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise SessionError(f"{where}: roll must be a number")
+        value = np.float64(value)
+    elif not isinstance(value, np.ndarray) or value.dtype != np.float64:
+        raise SessionError(f"{where}: {key} must be a float64 array")
+    if not np.isfinite(value).all():
+        raise SessionError(f"{where}: {key} must be finite")
+    if key in _RANGES:
+        low, high = _RANGES[key]
+        if value.size and (value.min() < low or value.max() > high):
+            raise SessionError(f"{where}: {key} is outside [{low:g}, {high:g}]")
+    else:  # control points
+        center, radius = bounds
+        if value.size and np.abs(value - center).max() > _MAX_REACH * max(radius, 1e-300):
+            raise SessionError(f"{where}: {key} lie more than {_MAX_REACH:g} mesh radii from the mesh")
+
+
+def _check_edit(command: EditCurve, where: str, bounds) -> None:
     """The values an EditCurve sets are what the Document's edits could have made."""
     if not (command.drag is None or isinstance(command.drag, (str, int))):
         raise SessionError(f"{where}: drag token must be text or an integer")
     for side in (command.old, command.new):
         for key, value in side.items():
-            if key == "roll":
-                if not isinstance(value, (int, float)) or isinstance(value, bool) or not np.isfinite(value):
-                    raise SessionError(f"{where}: roll must be a finite number")
-            elif key == "blend":
+            if key == "blend":
                 _check_setting(value, f"{where} blend")
             elif key == "constraints":
                 if not isinstance(value, tuple):
@@ -692,10 +717,7 @@ def _check_edit(command: EditCurve, where: str) -> None:
                 for entry in value:
                     _check_setting(entry, f"{where} constraint")
             else:
-                if not isinstance(value, np.ndarray) or value.dtype != np.float64 or not np.isfinite(value).all():
-                    raise SessionError(f"{where}: {key} must be a finite float64 array")
-                if key in _POSITIVE and (value <= 0).any():
-                    raise SessionError(f"{where}: {key} must be positive")
+                _check_value(key, value, where, bounds)
 
 
 def _differs(a: Curve, b: Curve) -> str | None:
