@@ -1,1 +1,122 @@
-"""Built-in plugin source_skeleton (being written; registers no component yet)."""
+"""Handle source ``skeleton``: a stroke over the mesh becomes a curve inside it (thesis 4.2).
+
+The stroke selects exactly what the ``sketch`` source selects (same
+filtering, ray casting, cutting planes, ROI and start/end labels) and gives
+the same surface curve C with k control points. The skeleton curve S then
+takes, for each control point of C, the centroid of the ROI vertices in its
+*slab*: the space between the planes normal to C halfway to the
+neighbouring control points (the first and last slabs are half as long, and
+open towards the cutting planes). Centroids are area-weighted (each vertex
+counts with a third of the area of its triangles), so unevenly sampled scans
+do not pull the points towards their dense parts. Only ROI vertices count,
+so a part hidden behind the stroke (the far leg) never pulls the curve.
+
+A vertex belongs to slab j when it lies in front of the first j halfway
+planes: for planes that do not cross inside the ROI this is exactly
+"between planes j-1 and j"; where a bent curve's planes cross, every vertex
+still gets one slab. A slab without any ROI vertex gives no control point.
+"""
+
+from __future__ import annotations
+
+import threading
+import weakref
+
+import numpy as np
+
+import sdeform
+from sdeform.curves import catmull_rom
+from sdeform.errors import HandleError
+from sdeform.protocols import HandleSpec
+
+from .source_sketch import DEFAULT_DELTA, DEFAULT_POINTS, select_from_stroke
+
+VERSION = "1.0"
+
+_AREAS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_LOCK = threading.Lock()
+
+
+def vertex_areas(mesh) -> np.ndarray:
+    """(n,) a third of the area of each vertex's triangles (cached per mesh)."""
+    with _LOCK:
+        areas = _AREAS.get(mesh)
+    if areas is None:
+        v, f = mesh.vertices, mesh.faces
+        a = v[f[:, 0]]
+        face_area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - a, v[f[:, 2]] - a), axis=1)
+        areas = np.bincount(f.ravel(), weights=np.repeat(face_area / 3.0, 3), minlength=mesh.n_vertices)
+        areas.flags.writeable = False
+        with _LOCK:
+            _AREAS[mesh] = areas
+    return areas
+
+
+def slab_planes(control_points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Origins (k-1, 3) and unit normals (k-1, 3) of the planes normal to the curve halfway
+    between consecutive control points (thesis 4.2, step 1)."""
+    k = len(control_points)
+    t = (np.arange(k - 1) + 0.5) / (k - 1)
+    pos, der = catmull_rom(control_points, t)
+    length = np.linalg.norm(der, axis=1, keepdims=True)
+    chord = np.diff(control_points, axis=0)
+    der = np.where(length > 0, der, chord)
+    return pos, der / np.linalg.norm(der, axis=1, keepdims=True)
+
+
+def slab_of(points: np.ndarray, control_points: np.ndarray) -> np.ndarray:
+    """(a,) slab 0 .. k-1 of each point: how many halfway planes it lies in front of.
+
+    Between planes j-1 and j this is j, the thesis' two dot products. Where
+    a bent curve's planes cross inside the mesh, a point in front of one and
+    behind an earlier one still gets one slab, between the two.
+    """
+    origins, normals = slab_planes(control_points)
+    ahead = np.einsum("ajc,jc->aj", points[:, None, :] - origins[None], normals) >= 0
+    return ahead.sum(axis=1)
+
+
+def skeleton_control_points(mesh, roi: np.ndarray, surface_points: np.ndarray) -> np.ndarray:
+    """(k', 3) area-weighted centroids of the ROI in the slabs of the surface curve (k' <= k).
+
+    Parameters
+    ----------
+    mesh : the mesh.
+    roi : (a,) int vertex indices of the region of interest.
+    surface_points : (k, 3) control points of the surface curve C.
+    """
+    k = len(surface_points)
+    x = mesh.vertices[roi]
+    slab = slab_of(x, surface_points)
+    w = vertex_areas(mesh)[roi]
+    if not (w > 0).any():
+        w = np.ones(len(roi))
+    weight = np.bincount(slab, weights=w, minlength=k)
+    sums = np.stack([np.bincount(slab, weights=w * x[:, i], minlength=k) for i in range(3)], axis=1)
+    full = weight > 0
+    return sums[full] / weight[full, None]
+
+
+class SkeletonSource:
+    """A skeleton curve inside the part of the mesh under a stroke (thesis 4.2)."""
+
+    name = "skeleton"
+    version = VERSION
+
+    def create(self, mesh, stroke=None, camera=None, n_points: int = DEFAULT_POINTS,
+               delta: float = DEFAULT_DELTA, **extra):
+        if extra:
+            raise HandleError(f"skeleton handle: unknown parameters {sorted(extra)} "
+                              "(it takes stroke, camera, n_points, delta)")
+        sel = select_from_stroke(mesh, stroke, camera, n_points, delta, source="skeleton")
+        points = skeleton_control_points(mesh, sel.roi, sel.control_points)
+        if len(points) < 2 or (np.linalg.norm(np.diff(points, axis=0), axis=1) == 0).any():
+            raise HandleError(f"skeleton stroke selects too little of the mesh for a curve inside it "
+                              f"({len(sel.roi)} vertices, {len(points)} non-empty slabs of {n_points}): "
+                              "draw a longer stroke or use fewer points")
+        return [HandleSpec(points, sel.region, "skeleton")]
+
+
+@sdeform.hookimpl
+def sdeform_handle_sources():
+    return [SkeletonSource()]

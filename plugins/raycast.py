@@ -1,0 +1,114 @@
+"""Ray casting against a mesh with Open3D's ``RaycastingScene`` (Embree), cached per mesh.
+
+A :class:`sdeform.Mesh` never changes, so its scene is built once, on the
+first cast, and kept while the mesh lives (a ``WeakKeyDictionary`` keyed by
+the mesh object): a new mesh, e.g. a deformed copy, gets a new scene, and a
+dropped mesh frees its scene. The scene holds the vertices in float32
+relative to the mesh's bounding centre, so precision does not depend on
+where the mesh sits in the world; hit points are returned in float64.
+"""
+
+from __future__ import annotations
+
+import threading
+import weakref
+from dataclasses import dataclass
+
+import numpy as np
+
+_SCENES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+_LOCK = threading.Lock()
+
+
+@dataclass(frozen=True)
+class RayHits:
+    """First hits of n rays.
+
+    Attributes
+    ----------
+    hit : (n,) bool, True where the ray meets the mesh.
+    distance : (n,) float64 ray parameter of the hit (inf for a miss); rays
+        have unit directions, so this is the distance from the origin.
+    triangle : (n,) int64 index of the hit face (-1 for a miss).
+    points : (n, 3) float64 hit points (NaN for a miss).
+    """
+
+    hit: np.ndarray
+    distance: np.ndarray
+    triangle: np.ndarray
+    points: np.ndarray
+
+
+class _Scene:
+    def __init__(self, mesh):
+        import open3d as o3d
+
+        self.center = np.asarray(mesh.bounding_sphere[0], dtype=np.float64)
+        self.scene = o3d.t.geometry.RaycastingScene()
+        vertices = o3d.core.Tensor(np.ascontiguousarray(mesh.vertices - self.center, dtype=np.float32))
+        faces = o3d.core.Tensor(np.ascontiguousarray(mesh.faces, dtype=np.uint32))
+        self.scene.add_triangles(vertices, faces)
+        self._o3d = o3d
+
+
+def scene_for(mesh) -> _Scene:
+    """The cached ray-casting scene of ``mesh`` (built on first use)."""
+    with _LOCK:
+        scene = _SCENES.get(mesh)
+        if scene is None:
+            scene = _Scene(mesh)
+            _SCENES[mesh] = scene
+        return scene
+
+
+def cast_rays(mesh, origins, directions) -> RayHits:
+    """First hits of the rays ``origins`` (n, 3) + t ``directions`` (n, 3, unit), t > 0."""
+    origins = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+    directions = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+    n = len(origins)
+    if n == 0:
+        return RayHits(np.zeros(0, bool), np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 3)))
+    s = scene_for(mesh)
+    rays = np.empty((n, 6), dtype=np.float32)
+    rays[:, :3] = origins - s.center
+    rays[:, 3:] = directions
+    answer = s.scene.cast_rays(s._o3d.core.Tensor(rays))
+    t = answer["t_hit"].numpy().astype(np.float64)
+    hit = np.isfinite(t)
+    triangle = np.where(hit, answer["primitive_ids"].numpy().astype(np.int64), -1)
+    with np.errstate(invalid="ignore"):
+        points = np.where(hit[:, None], origins + t[:, None] * directions, np.nan)
+    return RayHits(hit, np.where(hit, t, np.inf), triangle, points)
+
+
+def in_view(camera, pixels) -> np.ndarray:
+    """(n,) bool: the pixels (n, 2) lie inside the camera's image."""
+    px = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+    return (np.isfinite(px).all(axis=1) & (px[:, 0] >= 0) & (px[:, 0] <= camera.width)
+            & (px[:, 1] >= 0) & (px[:, 1] <= camera.height))
+
+
+def cast_pixels(mesh, camera, pixels) -> RayHits:
+    """First hits of the camera rays through ``pixels`` (n, 2); pixels outside the image miss.
+
+    What the user cannot see cannot be picked: a pixel outside the
+    camera's image never hits, even if its ray would meet the mesh.
+    """
+    px = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+    visible = in_view(camera, px)
+    n = len(px)
+    hits = RayHits(np.zeros(n, bool), np.full(n, np.inf), np.full(n, -1, np.int64), np.full((n, 3), np.nan))
+    if visible.any():
+        origins, directions = camera.rays(px[visible])
+        sub = cast_rays(mesh, origins, directions)
+        for name in ("hit", "distance", "triangle", "points"):
+            getattr(hits, name)[visible] = getattr(sub, name)
+    return hits
+
+
+def distance_to_surface(mesh, points) -> np.ndarray:
+    """(n,) unsigned distances of points (n, 3) to the mesh surface."""
+    s = scene_for(mesh)
+    q = np.asarray(points, dtype=np.float64).reshape(-1, 3) - s.center
+    d = s.scene.compute_distance(s._o3d.core.Tensor(q.astype(np.float32)))
+    return d.numpy().astype(np.float64)
