@@ -1,0 +1,126 @@
+"""CLI verbs on session files: ``sdeform info``, ``sdeform export``, ``sdeform render``.
+
+``info`` reads and checks the file without replaying it, so it also works
+(and says what is missing) when a plugin the session needs is not installed;
+``export`` and ``render`` reopen the session and use its saved pose.
+"""
+
+from __future__ import annotations
+
+import os
+
+import sdeform
+from sdeform.commands import decode_curve
+from sdeform.errors import PluginError, SdeformError
+from sdeform.pluginmanager import collect_components
+from sdeform.session import _KINDS, read_session
+
+#: Formats ``export`` writes (through the ``sdeform_write_mesh`` hook).
+EXPORT_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb")
+VIEWS = ("front", "side", "top", "iso")
+
+
+def add_subcommands(subparsers) -> None:
+    p = subparsers.add_parser("info", help="describe a session: mesh, curves, links, plugins, history")
+    p.add_argument("session", help="a .sdeform session file")
+    p.set_defaults(func=cmd_info)
+    p = subparsers.add_parser("export", help="write the posed mesh of a session")
+    p.add_argument("session", help="a .sdeform session file")
+    p.add_argument("out", help="output mesh: OUT.ply, .obj, .off, .stl or .glb")
+    p.set_defaults(func=cmd_export)
+    p = subparsers.add_parser("render", help="render the posed mesh of a session to a PNG picture")
+    p.add_argument("session", help="a .sdeform session file")
+    p.add_argument("out", help="output picture, OUT.png")
+    p.add_argument("--view", choices=VIEWS, default="front", help="camera direction (default: front)")
+    p.add_argument("--width", type=int, default=1024, help="picture width in pixels (default 1024)")
+    p.add_argument("--height", type=int, default=768, help="picture height in pixels (default 768)")
+    p.add_argument("--no-curves", action="store_true", help="draw the mesh only, without curves and control points")
+    p.set_defaults(func=cmd_render)
+
+
+def _size(n_bytes: int) -> str:
+    for unit in ("bytes", "kB", "MB", "GB"):
+        if n_bytes < 1000 or unit == "GB":
+            return f"{n_bytes:.0f} {unit}" if unit == "bytes" else f"{n_bytes:.1f} {unit}"
+        n_bytes /= 1000
+    return ""
+
+
+def _installed():
+    """The installed components, or None (and the reason) if the plugins fail to load."""
+    try:
+        return collect_components(sdeform.get_plugin_manager()), ""
+    except PluginError as exc:
+        return None, str(exc)
+
+
+def cmd_info(args) -> int:
+    """Print what a session holds, and whether its plugins are installed."""
+    info = read_session(args.session)
+    mesh, state, history = info.mesh, info.state, info.history
+    print(f"session   {args.session} ({_size(info.n_bytes)}, format version {info.format_version}, "
+          f"written by {info.writer['name']} {info.writer['version']})")
+    print(f"mesh      {mesh.name}: {mesh.n_vertices:,} vertices, {mesh.n_faces:,} faces")
+    curves = [decode_curve(c, mesh.n_vertices) for c in state["curves"]]
+    print(f"curves    {len(curves)}")
+    for c in curves:
+        constraints = ", ".join(name for name, _ in c.constraints) or "none"
+        print(f"  {c.id:>4}  {c.kind:<8}  from {c.source or '?':<20}  {c.n_points} control points  "
+              f"ROI {c.roi.size:,} vertices  {'posed' if c.is_edited else 'at rest'}  "
+              f"blend {c.blend[0]}  constraints {constraints}")
+    print(f"links     {len(state.get('links', ()))}")
+    n, index = len(history["commands"]), history["index"]
+    print(f"history   {n:,} steps, at step {index:,} ({n - index:,} to redo)")
+    components, problem = _installed()
+    print(f"plugins   {len(info.components)} components used" + (f" (plugins failed to load: {problem})" if problem else ""))
+    for r in info.components:
+        if r["plugin"] is None:
+            status = "not installed when saved"
+        elif components is None:
+            status = "unknown"
+        else:
+            registry = getattr(components, _KINDS[r["kind"]])
+            if r["name"] not in registry:
+                status = "missing"
+            elif registry.version(r["name"]) != r["version"]:
+                status = f"installed, version {registry.version(r['name'])}"
+            else:
+                status = "installed"
+        source = f"plugin {r['plugin']} {r['version']}" if r["plugin"] else "no plugin"
+        if r["distribution"]:
+            source += f" ({r['distribution']} {r['distribution_version']})"
+        print(f"  {r['kind']:<13}  {r['name']:<22}  {source:<48}  {status}")
+    return 0
+
+
+def cmd_export(args) -> int:
+    """Write the session's posed mesh; the format comes from the suffix."""
+    suffix = os.path.splitext(args.out)[1].lower()
+    if suffix not in EXPORT_SUFFIXES:
+        raise sdeform.MeshError(f"{args.out}: export writes {', '.join(EXPORT_SUFFIXES)}, not {suffix or 'no suffix'!r}")
+    doc = sdeform.open_session(args.session)
+    doc.export_mesh(args.out)
+    print(f"wrote {args.out} ({doc.mesh.n_vertices:,} vertices, {doc.mesh.n_faces:,} faces)")
+    return 0
+
+
+def cmd_render(args) -> int:
+    """Render the session's posed mesh (and its curves) offscreen to a PNG."""
+    if os.path.splitext(args.out)[1].lower() != ".png":
+        raise SdeformError(f"{args.out}: render writes PNG pictures (OUT.png)")
+    if args.width < 16 or args.height < 16:
+        raise SdeformError(f"picture size {args.width}x{args.height} is too small (at least 16x16)")
+    doc = sdeform.open_session(args.session)
+    from sdeform_builtins.render import LineItem, MarkerItem, MeshItem, camera_for, polyline_segments, render_meshes
+
+    positions = doc.positions
+    items = [MeshItem(positions, doc.mesh.faces)]
+    if not args.no_curves:
+        for cid in doc.curves:
+            field = doc.frame_field(cid)
+            items.append(LineItem(polyline_segments(field.positions)))
+            items.append(MarkerItem(doc.curves[cid].control_points))
+    camera = camera_for(positions, view=args.view, width=args.width, height=args.height)
+    render_meshes(items, camera, path=args.out)
+    print(f"wrote {args.out} ({args.width}x{args.height}, {args.view} view)")
+    return 0
