@@ -9,7 +9,7 @@ import sys
 import sdeform
 
 #: App modules that add verbs; each has ``add_subcommands(subparsers)``.
-APP_MODULES = ["sdeform_apps.demo"]
+APP_MODULES = ["sdeform_apps.demo", "sdeform_apps.session_cli"]
 
 
 def cmd_plugins(args) -> int:
