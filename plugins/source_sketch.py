@@ -21,8 +21,9 @@ From pixels to a bound curve (thesis 3.1 and 4.1, DESIGN 2.4):
 6. Control points: ``n_points`` samples at equal arc length along the
    filtered stroke (algorithms 4, 5), ray cast onto the mesh. Where a sample
    misses the mesh (over a gap between two pieces, a hole), the point is
-   bridged: it is placed under its pixel at the depth interpolated, along
-   the stroke, between the nearest hits on either side.
+   bridged: it is placed under its pixel at the view depth interpolated,
+   along the stroke, between the nearest control points on either side
+   that hit (the ends always do), so the curve spans the gap smoothly.
 
 :func:`select_from_stroke` does steps 1 to 6 and is shared with the
 ``skeleton`` source. :func:`region_colors` colours a handle's segmentation
@@ -192,7 +193,7 @@ def _plane_normal(camera: Camera, a, b, depth: float) -> np.ndarray:
 
 
 def _bridge(camera: Camera, pixels, at, hit_at, hit_depth) -> np.ndarray:
-    """Points under ``pixels`` at the depth interpolated along the stroke between hits."""
+    """Points under ``pixels`` at the depth interpolated along the stroke between the hits at ``hit_at``."""
     depth = np.interp(at, hit_at, hit_depth)
     return camera.unproject(pixels, depth)
 
@@ -221,12 +222,14 @@ def select_from_stroke(mesh, stroke, camera, n_points: int = DEFAULT_POINTS, del
         raise HandleError(f"{source} stroke lies entirely outside the camera's {camera.width}x{camera.height} "
                           f"image (first point {_describe(px[0])})")
     filtered = filter_stroke(px, delta)
-    if len(filtered) < 2:
-        raise HandleError(f"{source} stroke is shorter than delta={delta} pixels")
-
-    # Seed rays every pixel along the filtered stroke; they include its ends.
     along = arc_length(filtered)
     total = along[-1]
+    extent = np.linalg.norm(px - px[0], axis=1).max()
+    if extent < delta:
+        raise HandleError(f"{source} stroke spans {extent:.1f} pixels, less than delta={delta:g}: too short "
+                          "to tell its direction (draw a longer stroke or lower delta)")
+
+    # Seed rays every pixel along the filtered stroke; they include its ends.
     n_seed = int(np.clip(np.ceil(total / SEED_SPACING) + 1, 2, MAX_SEED_RAYS))
     seed_at = np.linspace(0.0, total, n_seed)
     seed_px = np.stack([np.interp(seed_at, along, filtered[:, i]) for i in range(2)], axis=1)
@@ -260,7 +263,8 @@ def select_from_stroke(mesh, stroke, camera, n_points: int = DEFAULT_POINTS, del
     bridged = np.zeros(n_points, dtype=bool)
     bridged[1:-1] = ~cp_hits.hit
     if bridged.any():
-        points[bridged] = _bridge(camera, cp_px[bridged], cp_at[bridged], seed_at[hits.hit], depth)
+        _, cp_depth = camera.project(points[~bridged])
+        points[bridged] = _bridge(camera, cp_px[bridged], cp_at[bridged], cp_at[~bridged], cp_depth)
     if (np.linalg.norm(np.diff(points, axis=0), axis=1) == 0).any():
         raise HandleError(f"{source} stroke gives coincident control points: draw a longer stroke or "
                           f"use fewer than n_points={n_points}")
@@ -325,8 +329,8 @@ def region_colors(mesh, curve, bands: int = 10) -> np.ndarray:
     colors[curve.region == FIXED] = FIXED_COLOR
     roi = slab >= 0
     t = slab[roi] / max(n_slabs - 1, 1)
-    stripe = (np.floor(t * bands).astype(np.int64) % 2) * 0.18
-    green = np.stack([0.75 - 0.65 * t, 0.85 - stripe, 0.2 + 0.45 * t], axis=1)
+    stripe = (np.floor(t * bands).astype(np.int64) % 2) * 0.2
+    green = np.stack([0.6 - 0.55 * t, 0.92 - stripe, 0.15 + 0.5 * t], axis=1)
     colors[roi] = np.clip(green, 0.0, 1.0)
     return colors
 
