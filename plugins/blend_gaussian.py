@@ -1,1 +1,54 @@
-"""Built-in plugin blend_gaussian (being written; registers no component yet)."""
+"""Blend scheme ``gaussian``: a Euclidean Gaussian around the linked control point (thesis 5.4).
+
+weight = exp(-d^2 / (2 sigma^2)), d the distance to the linked end point p.
+The thesis sets sigma = sqrt(dist(p, a)), a the mean of the points linked to
+p; that depends on the mesh's unit, so it is taken in units of the bounding
+radius R: sigma = R * sqrt(dist(p, a) / R) (DESIGN 2.5), times the user's
+``sigma_scale``. When the linked points sit on p itself (a joint made by
+linking coincident points), dist(p, a) is the distance from p to the next
+control point along the curve instead: the bone's own length sets the width.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+import sdeform
+from sdeform.errors import CommandError
+
+
+class GaussianBlend:
+    name = "gaussian"
+    version = "1.0"
+
+    def validate(self, sigma_scale: float = 1.0, **extra) -> dict:
+        if extra:
+            raise CommandError(f"blend scheme 'gaussian': unknown parameters {sorted(extra)}")
+        try:
+            s = float(sigma_scale)
+        except (TypeError, ValueError):
+            raise CommandError(f"gaussian sigma_scale must be a number, got {sigma_scale!r}") from None
+        if not (np.isfinite(s) and s > 0):
+            raise CommandError(f"gaussian sigma_scale must be positive, got {sigma_scale!r}")
+        return {"sigma_scale": s}
+
+    def sigma(self, context, sigma_scale: float = 1.0) -> float:
+        """The Gaussian's width for this link, in mesh units."""
+        R = context.mesh.radius
+        p = np.asarray(context.joint)
+        dist = np.linalg.norm(p - np.mean(context.linked_points, axis=0)) if len(context.linked_points) else 0.0
+        if dist < 1e-3 * R:
+            cps = context.curve.rest_control_points
+            neighbour = cps[1] if context.end == "start" else cps[-2]
+            dist = np.linalg.norm(neighbour - p)
+        return float(R * np.sqrt(max(dist, 1e-12 * R) / R) * sigma_scale)
+
+    def precompute(self, context, sigma_scale: float = 1.0) -> np.ndarray:
+        sigma = self.sigma(context, sigma_scale)
+        d2 = ((context.mesh.vertices - context.joint) ** 2).sum(axis=1)
+        return np.where(context.allowed, np.exp(-d2 / (2 * sigma * sigma)), 0.0)
+
+
+@sdeform.hookimpl
+def sdeform_blend_schemes():
+    return [GaussianBlend()]

@@ -9,7 +9,9 @@ position is ``f @ M[group]``. Groups:
 * ``1 .. K-1``: slab k = group-1 between planes pi_k and pi_{k+1}, with the
   stretch ratio r of equation 5.4 (``alpha_fixed = 0``);
 * ``K``: the end side, moved rigidly with the last frame;
-* ``K+1``: vertices this curve does not move.
+* ``K+1``: vertices this curve does not move;
+* ``K+2+i``: vertices carried rigidly by frame ``carried_frames[i]`` (the
+  descendants of a child curve attached at that control point).
 
 The kernel computes *displacements*: ``f @ (M[group] - M_rest[group])``,
 since ``f @ M_rest`` is the rest position by construction. So an unedited
@@ -46,8 +48,9 @@ class Binding:
     bounds : (K+3,) int64 group start offsets into the sorted arrays.
     groups : (n,) int64 group of each sorted position.
     features : (n, 7) float32 sorted features.
-    rest_matrices : (K+2, 7, 3) float64 group matrices of the rest frames.
+    rest_matrices : (G, 7, 3) float64 group matrices of the rest frames.
     n_frames : K.
+    carried_frames : (c,) int64 frame index of each carried group.
     """
 
     order: np.ndarray
@@ -57,6 +60,7 @@ class Binding:
     features: np.ndarray
     rest_matrices: np.ndarray
     n_frames: int
+    carried_frames: np.ndarray
 
     @property
     def identity_group(self) -> int:
@@ -84,7 +88,7 @@ def assign_slabs(points: np.ndarray, frames: FrameField) -> np.ndarray:
     return np.clip(slab + 1, 0, K).astype(np.int64)
 
 
-def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end) -> Binding:
+def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, carried=()) -> Binding:
     """Bind a curve's vertices to its rest frame field.
 
     Parameters
@@ -93,6 +97,8 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end) -> 
     frames : the rest frame field (K frames).
     roi : (a,) int vertex indices deformed by the frames (ROI owned by the curve).
     start, end : (b,), (c,) int vertex indices moved rigidly with the first / last frame.
+    carried : sequence of (frame index, (d,) int vertex indices) moved rigidly
+        with that frame; they take precedence over roi, start and end.
         Every other vertex is left where it is.
     """
     n = vertices.shape[0]
@@ -102,19 +108,23 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end) -> 
     group[np.asarray(start, dtype=np.int64)] = 0
     group[np.asarray(end, dtype=np.int64)] = K
     group[roi] = assign_slabs(vertices[roi], frames)
+    carried_frames = np.array([int(k) for k, _ in carried], dtype=np.int64)
+    for i, (_, idx) in enumerate(carried):
+        group[np.asarray(idx, dtype=np.int64)] = K + 2 + i
+    G = K + 2 + len(carried_frames)
     # A stable argsort of 16-bit keys is a radix sort in numpy: several times
     # faster than sorting int64.
-    key = group.astype(np.int16) if K + 2 < 2**15 else group
+    key = group.astype(np.int16) if G < 2**15 else group
     order = np.argsort(key, kind="stable")
     groups = group[order]
-    bounds = np.searchsorted(groups, np.arange(K + 3)).astype(np.int64)
+    bounds = np.searchsorted(groups, np.arange(G + 1)).astype(np.int64)
     inverse = np.empty(n, dtype=np.intp)  # np.take converts any other index type per call
     inverse[order] = np.arange(n)
 
     x = vertices[order]
     feats = np.zeros((n, N_FEATURES), dtype=np.float64)
-    # Rigid ends: coordinates in the first / last frame.
-    for g, k in ((0, 0), (K, K - 1)):
+    # Rigid groups: coordinates in the first / last / carrying frame.
+    for g, k in ((0, 0), (K, K - 1), *((K + 2 + i, k) for i, k in enumerate(carried_frames.tolist()))):
         s, e = bounds[g], bounds[g + 1]
         d = x[s:e] - frames.positions[k]
         feats[s:e, 0] = 1.0
@@ -143,10 +153,10 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end) -> 
     feats[s:e, 6] = np.where(stretch, 0.0, alpha)
     # The identity group keeps zero features: it never moves.
     feats = feats.astype(np.float32)
-    rest_matrices = group_matrices(frames)
-    for arr in (order, inverse, bounds, groups, feats, rest_matrices):
+    rest_matrices = group_matrices(frames, carried_frames)
+    for arr in (order, inverse, bounds, groups, feats, rest_matrices, carried_frames):
         arr.flags.writeable = False
-    return Binding(order, inverse, bounds, groups, feats, rest_matrices, K)
+    return Binding(order, inverse, bounds, groups, feats, rest_matrices, K, carried_frames)
 
 
 def slab_terms(frames: FrameField):
@@ -161,13 +171,15 @@ def slab_terms(frames: FrameField):
     return A, B, C, D
 
 
-def group_matrices(frames: FrameField) -> np.ndarray:
-    """(K+2, 7, 3) matrices of every group for the (deformed) frames."""
+def group_matrices(frames: FrameField, carried_frames=()) -> np.ndarray:
+    """(K+2+c, 7, 3) matrices of every group for the (deformed) frames."""
     K = frames.n_frames
     p, u, v, w = frames.positions, frames.u, frames.v, frames.w
-    M = np.zeros((K + 2, N_FEATURES, 3), dtype=np.float64)
-    for g, k in ((0, 0), (K, K - 1)):
-        M[g, 0], M[g, 1], M[g, 2], M[g, 6] = p[k], v[k], w[k], u[k]
+    carried_frames = np.asarray(carried_frames, dtype=np.int64)
+    M = np.zeros((K + 2 + len(carried_frames), N_FEATURES, 3), dtype=np.float64)
+    rigid = np.concatenate([[0, K, ], K + 2 + np.arange(len(carried_frames))]).astype(np.int64)
+    frame = np.concatenate([[0, K - 1], carried_frames]).astype(np.int64)
+    M[rigid, 0], M[rigid, 1], M[rigid, 2], M[rigid, 6] = p[frame], v[frame], w[frame], u[frame]
     A, B, C, D = slab_terms(frames)
     M[1:K, 0] = p[:-1]
     M[1:K, 1] = v[:-1]
@@ -177,6 +189,7 @@ def group_matrices(frames: FrameField) -> np.ndarray:
     M[1:K, 5] = -(C / D)[:, None] * u[:-1]
     M[1:K, 6] = u[:-1]
     return M  # the identity group K+1 stays zero
+
 
 
 def displace_sorted(binding: Binding, matrices: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:

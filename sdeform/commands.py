@@ -224,5 +224,110 @@ class EditCurve(Command):
         return cls(int(data["curve"]), old, new, str(data["label"]), data.get("drag"))
 
 
+
+
+def _encode_links(links) -> list:
+    return [[int(a[0]), int(a[1]), int(b[0]), int(b[1])] for a, b in sorted(links)]
+
+
+def _decode_links(data) -> frozenset:
+    from .errors import SessionError
+
+    out = set()
+    for item in data:
+        if not (isinstance(item, (list, tuple)) and len(item) == 4 and all(isinstance(x, int) for x in item)):
+            raise SessionError(f"link record {item!r} is not four integers")
+        out.add(((item[0], item[1]), (item[2], item[3])))
+    return frozenset(out)
+
+
+class SetLinks(Command):
+    """Replaces the set of links between control points (link, unlink, relink)."""
+
+    name = "set-links"
+
+    def __init__(self, old, new, label: str):
+        self.old = frozenset(old)
+        self.new = frozenset(new)
+        self.label = label
+
+    def apply(self, doc):
+        doc._set_links(self.new)
+
+    def revert(self, doc):
+        doc._set_links(self.old)
+
+    def is_noop(self) -> bool:
+        return self.old == self.new
+
+    def to_dict(self):
+        return {"old": _encode_links(self.old), "new": _encode_links(self.new), "label": self.label}
+
+    @classmethod
+    def from_dict(cls, data, n_vertices: int = 0):
+        return cls(_decode_links(data["old"]), _decode_links(data["new"]), str(data["label"]))
+
+
+def _reversed(curve: Curve) -> dict:
+    """Fields of ``curve`` with its control points in reverse order and sides swapped."""
+    region = np.array(curve.region)
+    start, end = region == 0, region == 2
+    region[start], region[end] = 2, 0
+    return {
+        "rest_control_points": curve.rest_control_points[::-1], "control_points": curve.control_points[::-1],
+        "twist": curve.twist[::-1], "twist_spread": curve.twist_spread[::-1], "scale": curve.scale[::-1],
+        "scale_spread": curve.scale_spread[::-1], "region": region,
+    }
+
+
+def merge_curve_data(a: Curve, b: Curve, links, new_id: int, radius: float):
+    """The curve joining ``a`` and ``b`` at a shared end, and the joint remap.
+
+    The shared end is a link between an end of each, or end points that
+    coincide at rest (within 1e-6 of the bounding radius). Control points,
+    twist and scale are kept; coincident joint points are kept once; the
+    roll and blend are the first curve's.
+    """
+    ends_a = {0: "start", a.n_points - 1: "end"}
+    ends_b = {0: "start", b.n_points - 1: "end"}
+    shared = None
+    for (c1, i1), (c2, i2) in sorted(links):
+        for (x, i), (y, j) in (((c1, i1), (c2, i2)), ((c2, i2), (c1, i1))):
+            if x == a.id and y == b.id and i in ends_a and j in ends_b:
+                shared = shared or (ends_a[i], ends_b[j])
+    if shared is None:
+        for i, ea in ends_a.items():
+            for j, eb in ends_b.items():
+                if shared is None and np.linalg.norm(a.rest_control_points[i] - b.rest_control_points[j]) <= 1e-6 * radius:
+                    shared = (ea, eb)
+    if shared is None:
+        raise CommandError(f"curves {a.id} and {b.id} do not share an end: link an end of each, or make them meet")
+    fa = _reversed(a) if shared[0] == "start" else {k: getattr(a, k) for k in _reversed(a)}
+    fb = _reversed(b) if shared[1] == "end" else {k: getattr(b, k) for k in _reversed(b)}
+    same = np.linalg.norm(fa["rest_control_points"][-1] - fb["rest_control_points"][0]) <= 1e-6 * radius
+    skip = 1 if same else 0
+    cat = {k: np.concatenate([fa[k], fb[k][skip:]]) for k in fa if k != "region"}
+    ra, rb = fa["region"], fb["region"]
+    region = np.full(ra.shape, 1, dtype=np.int8)
+    roi = (ra == 1) | (rb == 1)
+    region[~roi & (ra == 0)] = 0
+    region[~roi & (rb == 2) & (ra != 0)] = 2
+    region[(ra == 3) & (rb == 3)] = 3
+    influence = None
+    if a.influence is not None or b.influence is not None:
+        ia = a.influence if a.influence is not None else (a.region != 3).astype(float)
+        ib = b.influence if b.influence is not None else (b.region != 3).astype(float)
+        influence = np.maximum(ia, ib)
+    merged = Curve(id=new_id, kind=a.kind, region=region, roll=a.roll, n_frames=max(a.n_frames, b.n_frames),
+                   blend=a.blend, constraints=a.constraints, source="merge", influence=influence, **cat)
+    remap = {}
+    for i in range(a.n_points):
+        remap[(a.id, i)] = (new_id, a.n_points - 1 - i if shared[0] == "start" else i)
+    for j in range(b.n_points):
+        k = b.n_points - 1 - j if shared[1] == "end" else j
+        remap[(b.id, j)] = (new_id, a.n_points - skip + k if k >= skip else a.n_points - 1)
+    return merged, remap
+
+
 #: The commands the core itself defines, by name.
-CORE_COMMANDS = {cls.name: cls for cls in (AddHandle, DeleteCurve, EditCurve)}
+CORE_COMMANDS = {cls.name: cls for cls in (AddHandle, DeleteCurve, EditCurve, SetLinks)}

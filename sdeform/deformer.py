@@ -17,6 +17,7 @@ from typing import Callable
 
 import numpy as np
 
+from .blending import CurveBlend, compute_blends
 from .binding import Binding, bind_vertices, displace_sorted, group_matrices
 from .curves import catmull_rom_tangents
 from .frames import FrameField, interpolate_values, rest_frames, transported_frames, twist_and_scale
@@ -41,6 +42,9 @@ class _Pose:
     frames: FrameField
     sorted_displacement: np.ndarray  # (n, 3) float32, group order
     displacement: np.ndarray | None = None  # (n, 3) float32, vertex order, influence applied
+
+
+_NO_BLEND = CurveBlend((), None)
 
 
 def _same(a: tuple, b: tuple) -> bool:
@@ -70,7 +74,10 @@ class Deformer:
         self._owner = None
         self._result_key = None
         self._result = None
-        self.timings: dict[str, float] = {}
+        self._blend_key = None
+        self._blends: dict = {}
+        self._seams: dict = {}
+        self.scheme_lookup: Callable | None = None
 
     # -- setup ---------------------------------------------------------------
 
@@ -99,11 +106,26 @@ class Deformer:
             self._owner_key, self._owner = key, owner
         return self._owner
 
-    def setup(self, curve: Curve, owner: np.ndarray) -> _Setup:
+    def blends(self, curves: list[Curve], links, owner: np.ndarray) -> dict:
+        """Carried sets and end weights of every curve (cached on links and rest data)."""
+        key = (self._owner_key, frozenset(links),
+               tuple(x for c in curves for x in (c.id, c.blend, c.rest_control_points, c.region)))
+        if self._blend_key is None or not (key[0] is self._blend_key[0] and key[1] == self._blend_key[1]
+                                           and _same(key[2], self._blend_key[2])):
+            if links:
+                self._blends = compute_blends(self.mesh, {c.id: c for c in curves}, links, owner,
+                                              self.scheme_lookup)
+            else:
+                self._blends = {}
+            self._blend_key = key
+        return self._blends
+
+    def setup(self, curve: Curve, owner: np.ndarray, carried: tuple = ()) -> _Setup:
         """Rest frames and binding of ``curve`` (cached)."""
         shaping = tuple((n, p) for n, p in curve.constraints
                         if getattr(self._lookup(n) if self._lookup else None, "tangents", None) is not None)
-        refs = (curve.rest_control_points, curve.region, curve.n_frames, shaping)
+        refs = (curve.rest_control_points, curve.region, curve.n_frames, shaping,
+                tuple(k for k, _ in carried), *(idx for _, idx in carried))
         # FIXED (3) vertices fall in the identity group: neither ROI nor a side.
         cached = self._setups.get(curve.id)
         if cached is not None and _same(cached.refs, refs):
@@ -118,7 +140,7 @@ class Deformer:
         rest_pts = curve.rest_control_points
         rest = rest_frames(rest_pts, self.tangents(curve, rest_pts), curve.n_frames)
         binding = bind_vertices(self.mesh.vertices, rest, np.flatnonzero(owned),
-                                curve.start_side, curve.end_side)
+                                curve.start_side, curve.end_side, carried)
         setup = _Setup(refs, self._owner_key, owned, rest, binding)
         self._setups[curve.id] = setup
         self._poses.pop(curve.id, None)
@@ -164,13 +186,13 @@ class Deformer:
         if cached is not None and cached.curve is curve and cached.setup is setup:
             return cached
         frames = self.frames(curve, setup.rest)
-        out = displace_sorted(setup.binding, group_matrices(frames))
+        out = displace_sorted(setup.binding, group_matrices(frames, setup.binding.carried_frames))
         pose = _Pose(curve, setup, frames, out)
         self._poses[curve.id] = pose
         return pose
 
-    def positions(self, curves: list[Curve]) -> np.ndarray:
-        """(n, 3) deformed positions for these curves (a cached, read-only array)."""
+    def positions(self, curves: list[Curve], links=frozenset()) -> np.ndarray:
+        """(n, 3) deformed positions for these curves and links (a cached, read-only array)."""
         curves = sorted(curves, key=lambda c: c.id)
         rest = self.mesh.vertices
         if not curves:
@@ -180,21 +202,50 @@ class Deformer:
             if cid not in {c.id for c in curves}:
                 self._setups.pop(cid)
                 self._poses.pop(cid, None)
-        poses = [self.pose(c, self.setup(c, owner)) for c in curves]
-        key = tuple(poses)
+        blends = self.blends(curves, links, owner)
+        none = _NO_BLEND
+        poses = [self.pose(c, self.setup(c, owner, blends.get(c.id, none).carried)) for c in curves]
+        weights = [blends.get(c.id, none).weights for c in curves]
+        seams = [self.seam(c, blends.get(c.id, none), poses[i].frames) for i, c in enumerate(curves)]
+        key = tuple(poses) + tuple(weights)
         if self._result_key is not None and _same(key, self._result_key):
             return self._result
         result = rest.copy()
-        for c, p in zip(curves, poses):  # fixed order: the sum is a function of the state
+        for c, p, w in zip(curves, poses, weights):  # fixed order: the sum is a function of the state
             if p.displacement is None:
                 b = self._setups[c.id].binding
                 p.displacement = np.take(p.sorted_displacement, b.inverse, axis=0)
                 if c.influence is not None:
                     p.displacement *= c.influence[:, None].astype(np.float32)
-            result += p.displacement
+            if w is not None:
+                result += p.displacement * w[:, None]
+            else:
+                result += p.displacement
+        for seam in seams:
+            if seam is not None:
+                idx, disp = seam
+                result[idx] += disp
         result.flags.writeable = False
         self._result_key, self._result = key, result
         return result
+
+    def seam(self, curve: Curve, blend: CurveBlend, frames: FrameField):
+        """(vertices, displacement) of the parent's slab deformation on a child's joint seam."""
+        if blend.seam is None:
+            return None
+        cached = self._seams.get(curve.id)
+        rest = self._setups[curve.id].rest
+        if cached is None or cached[0] is not blend or cached[1] is not rest:
+            empty = np.zeros(0, dtype=np.int64)
+            binding = bind_vertices(self.mesh.vertices[blend.seam], rest, np.arange(blend.seam.size), empty, empty)
+            cached = (blend, rest, binding, None, None)
+        blend_, rest_, binding, last_frames, last = cached
+        if last_frames is not frames:
+            out = np.take(displace_sorted(binding, group_matrices(frames)), binding.inverse, axis=0)
+            last = (blend.seam, out * blend.seam_share[:, None])
+            cached = (blend_, rest_, binding, frames, last)
+        self._seams[curve.id] = cached
+        return last
 
     def frame_field(self, curve: Curve) -> FrameField:
         """The current frame field of a curve already posed by :meth:`positions`."""

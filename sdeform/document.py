@@ -6,14 +6,14 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from .commands import AddHandle, DeleteCurve, EditCurve, freeze_params
+from .commands import AddHandle, DeleteCurve, EditCurve, SetLinks, freeze_params, merge_curve_data
 from .deformer import Deformer
 from .errors import CommandError, CurveError, HandleError, MeshError, PluginError, SdeformError
 from .frames import DEFAULT_FRAMES
 from .history import Command, CommandStack
 from .mesh import Mesh
 from .pluginmanager import call_observers, collect_components, get_plugin_manager
-from .skeleton import Curve
+from .skeleton import Curve, normalise_link
 
 
 def _as_point(value, what: str) -> np.ndarray:
@@ -50,10 +50,12 @@ class Document:
         self.components = collect_components(self.plugin_manager)
         self.n_frames = int(n_frames)
         self._curves: dict[int, Curve] = {}
+        self._links: frozenset = frozenset()
         self._next_id = 1
         self.version = 0
         self.history = CommandStack(self)
         self.deformer = Deformer(mesh, self.components.constraints.get)
+        self.deformer.scheme_lookup = self.components.blend_schemes.get
 
     # -- state ---------------------------------------------------------------
 
@@ -65,7 +67,12 @@ class Document:
     @property
     def positions(self) -> np.ndarray:
         """(n, 3) float64 deformed vertex positions (read-only)."""
-        return self.deformer.positions(list(self._curves.values()))
+        return self.deformer.positions(list(self._curves.values()), self._links)
+
+    @property
+    def links(self) -> frozenset:
+        """Links as pairs ((curve id, index), (curve id, index)), smaller first."""
+        return self._links
 
     def frame_field(self, curve_id: int):
         """The current FrameField of a curve."""
@@ -106,16 +113,26 @@ class Document:
 
     def _remove_curve(self, curve_id: int) -> None:
         self.curve(curve_id)
+        if any(curve_id in (a[0], b[0]) for a, b in self._links):
+            raise CommandError(f"curve {curve_id} still has links; unlink it first")
         del self._curves[curve_id]
+
+    def _set_links(self, links) -> None:
+        for a, b in links:
+            for cid, index in (a, b):
+                curve = self.curve(cid)
+                if not 0 <= index < curve.n_points:
+                    raise CommandError(f"link to control point {index} of curve {cid}, which has {curve.n_points}")
+        self._links = frozenset(links)
 
     def _replace_curve(self, curve_id: int, fields: dict) -> None:
         self._curves[curve_id] = self.curve(curve_id).replace(**fields)
 
     def _snapshot(self):
-        return dict(self._curves), self._next_id
+        return dict(self._curves), self._next_id, self._links
 
     def _restore(self, snapshot) -> None:
-        self._curves, self._next_id = dict(snapshot[0]), snapshot[1]
+        self._curves, self._next_id, self._links = dict(snapshot[0]), snapshot[1], snapshot[2]
 
     def _changed(self) -> None:
         self.version += 1
@@ -182,8 +199,63 @@ class Document:
         return [c.id for c in curves]
 
     def delete_curve(self, curve_id: int) -> None:
-        """Remove a curve (undoable)."""
-        self.push(DeleteCurve(self.curve(curve_id)))
+        """Remove a curve and its links (one undoable step)."""
+        curve = self.curve(curve_id)
+        mine = {l for l in self._links if curve.id in (l[0][0], l[1][0])}
+        if not mine:
+            self.push(DeleteCurve(curve))
+            return
+        with self.macro(f"Delete curve {curve.id}"):
+            self.push(SetLinks(self._links, self._links - mine, f"Unlink curve {curve.id}"))
+            self.push(DeleteCurve(curve))
+
+    def _joint(self, joint, what: str) -> tuple[int, int]:
+        try:
+            cid, index = joint
+        except (TypeError, ValueError):
+            raise CommandError(f"{what} must be (curve id, control point index), got {joint!r}") from None
+        curve = self.curve(cid)
+        return curve.id, self._index(curve, index)
+
+    def link(self, a, b) -> bool:
+        """Link control point ``a = (curve, index)`` to ``b`` (undoable).
+
+        A link from a curve's end makes that curve a child of the other: the
+        other's frame at the linked point carries it, and the blend scheme
+        smooths the mesh around the joint (docs/skeletons.md).
+        """
+        a, b = self._joint(a, "first joint"), self._joint(b, "second joint")
+        if a[0] == b[0]:
+            raise CommandError(f"cannot link curve {a[0]} to itself")
+        pair = normalise_link(a, b)
+        return self.push(SetLinks(self._links, self._links | {pair}, f"Link {a} to {b}"))
+
+    def unlink(self, a, b) -> bool:
+        """Remove the link between control points ``a`` and ``b`` (undoable)."""
+        pair = normalise_link(self._joint(a, "first joint"), self._joint(b, "second joint"))
+        if pair not in self._links:
+            raise CommandError(f"control points {pair[0]} and {pair[1]} are not linked")
+        return self.push(SetLinks(self._links, self._links - {pair}, f"Unlink {pair[0]} from {pair[1]}"))
+
+    def merge_curves(self, a: int, b: int) -> int:
+        """Join two curves that share an end into one; return the new curve's id (undoable)."""
+        ca, cb = self.curve(a), self.curve(b)
+        if ca.id == cb.id:
+            raise CommandError(f"cannot merge curve {ca.id} with itself")
+        merged, remap = merge_curve_data(ca, cb, self._links, self._next_id, self.mesh.radius)
+        new_links = set()
+        for l in self._links:
+            ends = [remap.get(j, j) for j in l]
+            if ends[0][0] == ends[1][0]:
+                continue  # the link between the two merged curves disappears
+            new_links.add(normalise_link(*ends))
+        with self.macro(f"Merge curves {ca.id} and {cb.id}"):
+            self.push(SetLinks(self._links, frozenset(), "Unlink for merge"))
+            self.push(DeleteCurve(cb))
+            self.push(DeleteCurve(ca))
+            self.push(AddHandle("merge", [merged]))
+            self.push(SetLinks(frozenset(), frozenset(new_links), "Relink merged curve"))
+        return merged.id
 
     def _edit(self, curve_id, label: str, drag=None, **new) -> bool:
         curve = self.curve(curve_id)

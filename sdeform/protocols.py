@@ -75,12 +75,39 @@ class HandleSource(Protocol):
         """Return the handles for this request; raise HandleError if there are none."""
 
 
+@dataclass(frozen=True)
+class BlendContext:
+    """What a blend scheme sees when a curve end is linked (all at rest).
+
+    Attributes
+    ----------
+    mesh : the rest Mesh.
+    curve : the Curve whose end is linked.
+    end : ``"start"`` or ``"end"``.
+    joint : (3,) rest position of the linked end control point.
+    linked_points : (m, 3) rest positions of the control points it is linked to.
+    allowed : (n,) bool, vertices that may take a weight: that end's side, less
+        the vertices of curves not linked there and of the curve's children.
+    seeds : (n,) bool, the vertices of that side touching the curve's ROI.
+    blocked : (n,) bool, vertices of other curves' ROIs not linked at this end.
+    """
+
+    mesh: Any
+    curve: Any
+    end: str
+    joint: np.ndarray
+    linked_points: np.ndarray
+    allowed: np.ndarray
+    seeds: np.ndarray
+    blocked: np.ndarray
+
+
 @runtime_checkable
 class BlendScheme(Protocol):
-    """Weights with which a linked curve end's motion spreads over the mesh.
+    """Weights with which a linked curve end's rigid motion spreads over its side.
 
-    ``precompute`` runs once, when a link is made or the scheme changes;
-    its result is frozen and the per-frame path only reads it.
+    ``precompute`` runs when a link is made or the scheme changes (not per
+    frame); the deformer keeps its result and only multiplies by it.
     """
 
     name: str
@@ -89,8 +116,8 @@ class BlendScheme(Protocol):
     def validate(self, **params: Any) -> dict:
         """Return the checked parameters (defaults filled in); raise CommandError."""
 
-    def precompute(self, mesh, curve, control_index: int, linked_points: np.ndarray, **params: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Return (vertex indices (j,) int64, weights (j,) float64 in [0, 1])."""
+    def precompute(self, context: BlendContext, **params: Any) -> np.ndarray:
+        """Return (n,) float64 weights in [0, 1], zero where not ``context.allowed``."""
 
 
 @runtime_checkable

@@ -120,3 +120,24 @@ def segment_between_planes(mesh: Mesh, origin0, normal0, origin1, normal1, seeds
     inside = (s0 >= -tol) & (s1 >= -tol) & mesh.referenced
     roi = grow_region(mesh, inside, seeds)
     return label_sides(mesh, roi, s0, s1)
+
+
+def vertex_rings(mesh: Mesh, seeds: np.ndarray, allowed: np.ndarray, max_rings: int) -> np.ndarray:
+    """(n,) int64 breadth-first ring index from ``seeds`` through ``allowed`` vertices; -1 beyond.
+
+    Ring 0 is the seeds; ring k the allowed vertices first reached from ring
+    k-1 over an edge. Vertices not allowed are never entered, so a ring
+    cannot bridge through them. One sparse product per ring.
+    """
+    seeds = np.asarray(seeds, dtype=bool) & np.asarray(allowed, dtype=bool)
+    dist = np.full(mesh.n_vertices, -1, dtype=np.int64)
+    dist[seeds] = 0
+    frontier = seeds.astype(np.int8)
+    adj = mesh.vertex_adjacency
+    for ring in range(1, int(max_rings) + 1):
+        new = (np.asarray(adj @ frontier).ravel() > 0) & (dist < 0) & allowed
+        if not new.any():
+            break
+        dist[new] = ring
+        frontier = new.astype(np.int8)
+    return dist

@@ -83,3 +83,63 @@ def cylinder(radius: float = 0.5, length: float = 4.0, segments: int = 48, rings
     v = np.concatenate(verts)
     v = np.roll(v, axis, axis=1)
     return Mesh(v, np.concatenate(faces), name=name)
+
+
+def voxel_surface(occupied: np.ndarray, spacing: float = 0.1, origin=(0.0, 0.0, 0.0),
+                  name: str = "voxels") -> Mesh:
+    """The closed boundary surface of a boolean voxel grid, as one welded triangle mesh.
+
+    Every face between a filled and an empty voxel becomes two triangles with
+    outward normals, so unions of boxes come out fused (one surface, no
+    internal walls): T- and U-shapes for skeleton tests.
+    """
+    occ = np.pad(np.asarray(occupied, dtype=bool), 1)
+    org = np.asarray(origin, dtype=np.float64) - spacing
+    quads = []
+    corners = {  # the 4 corners of the +axis face of a voxel, counter-clockwise seen from outside
+        0: np.array([[1, 0, 0], [1, 1, 0], [1, 1, 1], [1, 0, 1]]),
+        1: np.array([[0, 1, 0], [0, 1, 1], [1, 1, 1], [1, 1, 0]]),
+        2: np.array([[0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]]),
+    }
+    for axis in range(3):
+        a = occ
+        b = np.roll(occ, -1, axis=axis)
+        for sign, mask in ((1, a & ~b), (-1, ~a & b)):
+            idx = np.argwhere(mask)
+            c = corners[axis]
+            if sign < 0:  # face seen from the other side: the filled voxel is the next one
+                c = c[::-1]
+            quads.append(idx[:, None, :] + c[None, :, :])
+    q = np.concatenate(quads)  # (f, 4, 3) integer lattice corners
+    flat = q.reshape(-1, 3)
+    key = (flat[:, 0] * (occ.shape[1] + 2) + flat[:, 1]) * (occ.shape[2] + 2) + flat[:, 2]
+    uniq, inverse = np.unique(key, return_inverse=True)
+    first = np.zeros(uniq.size, dtype=np.int64)
+    first[inverse] = np.arange(flat.shape[0])
+    vertices = org + spacing * flat[first].astype(np.float64)
+    quad = inverse.reshape(-1, 4)
+    faces = np.concatenate([quad[:, [0, 1, 2]], quad[:, [0, 2, 3]]])
+    return Mesh(vertices, faces, name=name)
+
+
+def t_shape(spacing: float = 0.05, name: str = "T") -> Mesh:
+    """A trunk 4 long along x (0.6 x 0.6 section, centred at the origin) and a
+    0.6 x 0.6 branch fused on top of its middle, reaching y = 2.3."""
+    n = lambda length: int(round(length / spacing))  # noqa: E731
+    occ = np.zeros((n(4.0), n(2.6), n(0.6)), dtype=bool)
+    occ[:, : n(0.6), :] = True
+    mid = n(2.0)
+    occ[mid - n(0.3): mid + n(0.3), :, :] = True
+    return voxel_surface(occ, spacing, origin=(-2.0, -0.3, -0.3), name=name)
+
+
+def u_shape(spacing: float = 0.05, gap: float = 0.1, name: str = "U") -> Mesh:
+    """Two parallel arms along y (0.4 x 0.4, 3 long) a ``gap`` apart, joined at
+    the bottom by a base along x: close in space, far along the surface."""
+    n = lambda length: int(round(length / spacing))  # noqa: E731
+    w, g = n(0.4), n(gap)
+    occ = np.zeros((2 * w + g, n(3.4), w), dtype=bool)
+    occ[:, : n(0.4), :] = True  # base
+    occ[:w, :, :] = True  # left arm
+    occ[w + g:, :, :] = True  # right arm
+    return voxel_surface(occ, spacing, origin=(-(w + g / 2) * spacing, 0.0, -0.2), name=name)

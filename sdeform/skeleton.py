@@ -121,3 +121,92 @@ class Curve:
             np.array_equal(self.control_points, self.rest_control_points)
             and not self.twist.any() and np.all(self.scale == 1.0) and self.roll == 0.0
         )
+
+
+# -- links between control points of different curves -------------------------
+
+#: One end of a link: (curve id, control point index).
+Joint = tuple
+
+
+def normalise_link(a: Joint, b: Joint) -> tuple[Joint, Joint]:
+    """A link as an ordered pair of (curve id, index) tuples, smaller first."""
+    a = (int(a[0]), int(a[1]))
+    b = (int(b[0]), int(b[1]))
+    return (a, b) if a <= b else (b, a)
+
+
+@dataclass(frozen=True)
+class Attachment:
+    """A child curve's end fastened to a control point of its parent curve.
+
+    When the parent moves, the child's vertices (and its descendants') are
+    carried by the parent's frame at that control point; the child's own
+    edits add on top (DESIGN 2.5, docs/skeletons.md).
+    """
+
+    child: int
+    child_end: str  # "start" or "end"
+    parent: int
+    parent_index: int
+
+
+def end_of(curve: Curve, index: int) -> str | None:
+    """"start" or "end" if ``index`` is the curve's first or last control point."""
+    if index == 0:
+        return "start"
+    if index == curve.n_points - 1:
+        return "end"
+    return None
+
+
+def attachments(curves: dict, links) -> list[Attachment]:
+    """The parent/child relations the links define.
+
+    A link from an end control point of one curve to a control point of
+    another makes the first the child. When both are ends, the curve created
+    later (larger id) is the child. A link between two middle points joins
+    nothing. A curve has at most one parent per end; cycles are cut at the
+    link that would close them (links are taken in sorted order).
+    """
+    result: list[Attachment] = []
+    parent_of: dict[int, int] = {}
+    taken: set[tuple[int, str]] = set()
+
+    def ancestors(cid):
+        seen = set()
+        while cid in parent_of and cid not in seen:
+            seen.add(cid)
+            cid = parent_of[cid]
+        return seen | {cid}
+
+    for (ca, ia), (cb, ib) in sorted(links):
+        if ca not in curves or cb not in curves:
+            continue
+        ea, eb = end_of(curves[ca], ia), end_of(curves[cb], ib)
+        if ea and eb:
+            child, cend, parent, pidx = (cb, eb, ca, ia) if cb > ca else (ca, ea, cb, ib)
+        elif ea:
+            child, cend, parent, pidx = ca, ea, cb, ib
+        elif eb:
+            child, cend, parent, pidx = cb, eb, ca, ia
+        else:
+            continue
+        if (child, cend) in taken or child in ancestors(parent):
+            continue
+        taken.add((child, cend))
+        parent_of.setdefault(child, parent)
+        result.append(Attachment(child, cend, parent, pidx))
+    return result
+
+
+def linked_ends(curves: dict, links) -> dict[tuple[int, str], list[Joint]]:
+    """For each (curve, "start"/"end") end that is linked, the joints it is linked to."""
+    out: dict[tuple[int, str], list[Joint]] = {}
+    for a, b in sorted(links):
+        for (c, i), other in ((a, b), (b, a)):
+            if c in curves:
+                end = end_of(curves[c], i)
+                if end:
+                    out.setdefault((c, end), []).append(other)
+    return out

@@ -1,0 +1,150 @@
+"""How linked curves share the mesh: carried children and blended ends (DESIGN 2.5).
+
+For every curve this works out, from the links and the ROI ownership:
+
+* which vertices its frame at a control point *carries* rigidly: those of
+  the child curves attached there and of their descendants;
+* the weight of its rigid end motion on each vertex of its start and end
+  sides: 1 for an unlinked end; the blend scheme's weight for a linked end,
+  normalised where several curves' blend weights sum above 1, and zero on
+  vertices owned by curves unrelated to that link (so other limbs stay put).
+
+All of it depends only on rest data and links, so it is computed when links
+change, never per frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import PluginError
+from .mesh import Mesh
+from .protocols import END, ROI, START, BlendContext
+from .skeleton import attachments, linked_ends
+
+
+@dataclass(eq=False)
+class CurveBlend:
+    """Per-curve result: carried vertex sets by frame index, and vertex weights.
+
+    ``seam`` holds the carried vertices near a child's joint, with the
+    share ``1 - s`` of the parent's own slab deformation they take (the rest,
+    ``s``, is the carrying frame's rigid motion, folded into ``weights``), so
+    the child leaves the parent's surface without a crease.
+    """
+
+    carried: tuple  # ((frame_index, (c,) int64 vertices), ...)
+    weights: np.ndarray | None  # (n,) float32 or None for all ones
+    seam: np.ndarray | None = None  # (m,) int64 vertices
+    seam_share: np.ndarray | None = None  # (m,) float32 in (0, 1]
+
+
+def smoothstep(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def joint_share(child, child_end: str, vertices: np.ndarray) -> np.ndarray:
+    """(m,) s in [0, 1]: 0 at the child's plane at the joint, 1 one bone segment along it."""
+    cps = child.rest_control_points
+    p, q = (cps[0], cps[1]) if child_end == "start" else (cps[-1], cps[-2])
+    axis = q - p
+    length = np.linalg.norm(axis)
+    if length == 0:
+        return np.ones(len(vertices))
+    return smoothstep(((vertices - p) @ axis) / (length * length))
+
+
+def frame_index(curve, control_index: int) -> int:
+    """The frame nearest a control point's parameter."""
+    t = control_index / (curve.n_points - 1)
+    return int(round(t * (curve.n_frames - 1)))
+
+
+def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lookup) -> dict[int, CurveBlend]:
+    """CurveBlend for every curve id (curves without links get no carried set, weights None)."""
+    n = mesh.n_vertices
+    atts = attachments(curves, links)
+    ends = linked_ends(curves, links)
+    children: dict[int, list] = {}
+    for a in atts:
+        children.setdefault(a.parent, []).append(a)
+
+    def subtree(cid: int, seen: set) -> np.ndarray:
+        """(n,) bool: vertices owned by cid and its descendants, and their free far sides."""
+        mask = owner == cid
+        c = curves[cid]
+        parent_ends = [a.child_end for a in atts if a.child == cid]
+        for end in ("start", "end"):
+            if end not in parent_ends:  # the side away from the parent
+                mask |= (c.region == (START if end == "start" else END)) & (owner == -1)
+        for a in children.get(cid, []):
+            if a.child not in seen:
+                seen.add(a.child)
+                mask |= subtree(a.child, seen)
+        return mask
+
+    result: dict[int, CurveBlend] = {}
+    carried_mask: dict[int, np.ndarray] = {}
+    shares: dict[int, np.ndarray] = {}
+    for cid, c in curves.items():
+        carried = []
+        union = np.zeros(n, dtype=bool)
+        share = np.ones(n)
+        for a in children.get(cid, []):
+            m = subtree(a.child, {cid, a.child}) & ~union & (owner != cid)
+            if m.any():
+                carried.append((frame_index(c, a.parent_index), np.flatnonzero(m)))
+                union |= m
+                near = m & (owner == a.child)
+                share[near] = joint_share(curves[a.child], a.child_end, mesh.vertices[near])
+        carried_mask[cid] = union
+        shares[cid] = share
+        seam = np.flatnonzero(union & (share < 1.0))
+        result[cid] = CurveBlend(tuple(carried), None, seam if seam.size else None,
+                                 (1.0 - share[seam]).astype(np.float32) if seam.size else None)
+
+    # Blend weights of linked ends, then normalisation across curves.
+    raw: dict[tuple[int, str], np.ndarray] = {}
+    for (cid, end), others in ends.items():
+        c = curves[cid]
+        side = c.region == (START if end == "start" else END)
+        related = {cid} | {o[0] for o in others}
+        blocked = (owner >= 0) & ~np.isin(owner, list(related))
+        allowed = side & ~blocked & ~carried_mask[cid]
+        roi = c.region == ROI
+        adj = mesh.vertex_adjacency
+        seeds = side & (np.asarray(adj @ roi.astype(np.int8)).ravel() > 0)
+        index = 0 if end == "start" else c.n_points - 1
+        linked_points = np.array([curves[o[0]].rest_control_points[o[1]] for o in others if o[0] in curves])
+        name, params = c.blend
+        try:
+            scheme = scheme_lookup(name)
+        except PluginError:
+            raise
+        context = BlendContext(mesh, c, end, c.rest_control_points[index], linked_points, allowed, seeds, blocked)
+        w = np.asarray(scheme.precompute(context, **dict(params)), dtype=np.float64)
+        if w.shape != (n,) or not np.isfinite(w).all():
+            raise PluginError(f"blend scheme {name!r} returned weights of shape {w.shape} or non-finite values")
+        raw[(cid, end)] = np.where(allowed, np.clip(w, 0.0, 1.0), 0.0)
+    total = np.zeros(n)
+    for w in raw.values():
+        total += w
+    scale = 1.0 / np.maximum(total, 1.0)
+    for cid, c in curves.items():
+        s_end = raw.get((cid, "start"))
+        e_end = raw.get((cid, "end"))
+        if s_end is None and e_end is None and not carried_mask[cid].any():
+            continue
+        weights = np.ones(n)
+        if s_end is not None:
+            side = c.region == START
+            weights[side] = (s_end * scale)[side]
+        if e_end is not None:
+            side = c.region == END
+            weights[side] = (e_end * scale)[side]
+        weights[carried_mask[cid]] = shares[cid][carried_mask[cid]]
+        result[cid].weights = weights.astype(np.float32)
+    return result

@@ -1,0 +1,196 @@
+"""Skeletons: links carry children, blend schemes smooth the joints."""
+
+import numpy as np
+import pytest
+
+import sdeform
+from sdeform.blending import frame_index
+from sdeform.shapes import t_shape, u_shape
+
+
+def rot_z(deg):
+    t = np.radians(deg)
+    return np.array([[np.cos(t), -np.sin(t), 0], [np.sin(t), np.cos(t), 0], [0, 0, 1.0]])
+
+
+@pytest.fixture(scope="module")
+def tee():
+    return t_shape()
+
+
+def tee_doc(mesh, linked=True):
+    doc = sdeform.Document(mesh)
+    trunk = doc.add_handle("polyline", points=[[-2, 0, 0], [-1, 0, 0], [0, 0, 0], [1, 0, 0], [2, 0, 0]])[0]
+    branch = doc.add_handle("polyline", points=[[0, 0.35, 0], [0, 1.0, 0], [0, 1.65, 0], [0, 2.3, 0]])[0]
+    if linked:
+        doc.link((branch, 0), (trunk, 2))
+    return doc, trunk, branch
+
+
+def bend_right_half(doc, trunk, degrees=60):
+    R = rot_z(degrees)
+    pts = doc.curves[trunk].control_points
+    doc.move_control_points(trunk, {3: R @ pts[3], 4: R @ pts[4]})
+
+
+def edge_ratio(mesh, positions):
+    f = mesh.faces
+    before = np.linalg.norm(mesh.vertices[f[:, [1, 2, 0]]] - mesh.vertices[f], axis=2)
+    after = np.linalg.norm(positions[f[:, [1, 2, 0]]] - positions[f], axis=2)
+    return after / before
+
+
+def test_bending_the_trunk_carries_the_linked_branch(tee):
+    doc, trunk, branch = tee_doc(tee)
+    bend_right_half(doc, trunk)
+    V, P = tee.vertices, doc.positions
+    rest, cur = doc.deformer._setups[trunk].rest, doc.frame_field(trunk)
+    k = frame_index(doc.curves[trunk], 2)
+    A = np.stack([rest.u[k], rest.v[k], rest.w[k]])
+    B = np.stack([cur.u[k], cur.v[k], cur.w[k]])
+    expected = cur.positions[k] + (V - rest.positions[k]) @ A.T @ B
+    far = V[:, 1] > 1.2  # along the branch, away from the joint
+    assert np.abs(P[far] - V[far]).max() > 0.5  # it did move
+    assert np.abs(P[far] - expected[far]).max() < 1e-6 * tee.radius  # rigidly with the trunk's joint frame
+    joint = np.abs(V[tee.faces].mean(1)[:, 0]) < 0.8
+    assert edge_ratio(tee, P)[joint].max() < 3.0
+
+
+def test_unlinked_curves_are_independent_rigid_end_curves(tee):
+    doc, trunk, branch = tee_doc(tee, linked=False)
+    linked, _, _ = tee_doc(tee)
+    bend_right_half(doc, trunk)
+    bend_right_half(linked, trunk)
+    V, P = tee.vertices, doc.positions
+    owned_branch = doc.deformer.owners(list(doc.curves.values())) == branch
+    far = owned_branch & (V[:, 1] > 0.5)
+    np.testing.assert_array_equal(P[far], V[far])  # nobody carries the branch
+    # and every vertex the trunk owns moves exactly as with the link
+    owned_trunk = doc.deformer.owners(list(doc.curves.values())) == trunk
+    np.testing.assert_allclose(P[owned_trunk], linked.positions[owned_trunk], atol=1e-12)
+    # the foundation rule: the branch's start side moves with its first frame, weight 1
+    doc.move_control_points(branch, {1: (0.3, 1.0, 0.0), 2: (0.6, 1.6, 0), 3: (0.9, 2.2, 0)})
+    start = doc.curves[branch].start_side
+    far_trunk = start[np.abs(V[start, 0]) > 1.5]
+    assert np.abs(doc.positions[far_trunk] - P[far_trunk]).max() > 0.05
+
+
+def test_link_unlink_are_undoable_and_exact(tee):
+    doc, trunk, branch = tee_doc(tee, linked=False)
+    bend_right_half(doc, trunk)
+    unlinked = np.array(doc.positions)
+    doc.link((branch, 0), (trunk, 2))
+    linked = np.array(doc.positions)
+    assert not np.array_equal(linked, unlinked)
+    doc.undo()
+    assert np.array_equal(doc.positions, unlinked)
+    doc.redo()
+    assert np.array_equal(doc.positions, linked)
+    doc.unlink((trunk, 2), (branch, 0))
+    assert np.array_equal(doc.positions, unlinked)
+    doc.undo()
+    assert np.array_equal(doc.positions, linked)
+
+
+def u_doc(scheme):
+    mesh = u_shape()
+    doc = sdeform.Document(mesh)
+    x = -0.25  # centre of the left arm
+    lower = doc.add_handle("polyline", points=[[x, 0.45, 0], [x, 1.1, 0], [x, 1.8, 0]])[0]
+    upper = doc.add_handle("polyline", points=[[x, 1.85, 0], [x, 2.6, 0], [x, 3.4, 0]])[0]
+    doc.link((upper, 0), (lower, 2))
+    doc.set_blend(upper, scheme)
+    return mesh, doc, upper
+
+
+@pytest.mark.parametrize("scheme, moves", [("gaussian", True), ("rings", False)])
+def test_ring_geodesic_blend_does_not_leak_across_a_gap(scheme, moves):
+    mesh, doc, upper = u_doc(scheme)
+    V = mesh.vertices
+    pts = doc.curves[upper].control_points
+    R = rot_z(-40)
+    doc.move_control_points(upper, {i: R @ (pts[i] - pts[0]) + pts[0] for i in (1, 2)})
+    far_arm = (V[:, 0] > 0.05) & (V[:, 1] > 1.2)  # close in space to the joint, far along the surface
+    moved = np.abs(doc.positions[far_arm] - V[far_arm]).max()
+    if moves:
+        assert moved > 1e-3 * mesh.radius
+    else:
+        assert moved < 1e-6 * mesh.radius
+    # the joint itself is blended smoothly in both schemes
+    assert edge_ratio(mesh, doc.positions).max() < 3.0
+
+
+def test_merge_curves_joins_points_and_roi(tee):
+    doc = sdeform.Document(tee)
+    a = doc.add_handle("polyline", points=[[-2, 0, 0], [-1, 0, 0], [0, 0, 0]])[0]
+    b = doc.add_handle("polyline", points=[[0, 0, 0], [1, 0, 0], [2, 0, 0]])[0]
+    roi = set(doc.curves[a].roi) | set(doc.curves[b].roi)
+    before = np.array(doc.positions)
+    m = doc.merge_curves(a, b)
+    c = doc.curves[m]
+    assert set(doc.curves) == {m}
+    np.testing.assert_allclose(c.control_points[:, 0], [-2, -1, 0, 1, 2])
+    assert set(c.roi) >= roi
+    doc.move_control_points(m, {4: (2, 1, 0)})
+    doc.undo()
+    doc.undo()  # the merge is one step
+    assert set(doc.curves) == {a, b}
+    assert np.array_equal(doc.positions, before)
+
+
+def test_merge_reverses_curves_to_meet_and_keeps_links(tee):
+    doc = sdeform.Document(tee)
+    a = doc.add_handle("polyline", points=[[0, 0, 0], [-1, 0, 0], [-2, 0, 0]])[0]  # starts at the joint
+    b = doc.add_handle("polyline", points=[[2, 0, 0], [1, 0, 0], [0.1, 0, 0]])[0]  # ends near it
+    c = doc.add_handle("polyline", points=[[0, 0.35, 0], [0, 1.3, 0], [0, 2.3, 0]])[0]
+    doc.link((a, 0), (b, 2))
+    doc.link((c, 0), (b, 1))
+    m = doc.merge_curves(a, b)
+    cps = doc.curves[m].control_points
+    assert len(cps) == 6
+    assert doc.links == {sdeform.skeleton.normalise_link((c, 0), (m, int(np.argmin(np.abs(cps[:, 0] - 1.0)))))}
+
+
+@pytest.mark.parametrize("call, error", [
+    (lambda d, t, b: d.link((t, 0), (t, 3)), "itself"),
+    (lambda d, t, b: d.link((t, 0), (99, 0)), "no curve"),
+    (lambda d, t, b: d.link((t, 9), (b, 0)), "control points"),
+    (lambda d, t, b: d.unlink((t, 0), (b, 0)), "not linked"),
+    (lambda d, t, b: d.merge_curves(t, b), "do not share an end"),
+    (lambda d, t, b: d.merge_curves(t, t), "itself"),
+    (lambda d, t, b: d.set_blend(t, "voronoi"), "unknown blend scheme"),
+    (lambda d, t, b: d.set_blend(t, "gaussian", sigma_scale=-1), "positive"),
+    (lambda d, t, b: d.set_blend(t, "rings", max_rings=-2), "positive"),
+    (lambda d, t, b: d.set_blend(t, "rings", max_rings=4, sigma=0), "positive"),
+])
+def test_bad_skeleton_edits_leave_the_document(tee, call, error):
+    doc, trunk, branch = tee_doc(tee)
+    bend_right_half(doc, trunk, 30)
+    before, n, links = np.array(doc.positions), len(doc.history.commands), doc.links
+    with pytest.raises(sdeform.SdeformError, match=error):
+        call(doc, trunk, branch)
+    assert np.array_equal(doc.positions, before)
+    assert len(doc.history.commands) == n and doc.links == links
+
+
+def test_deleting_a_linked_curve_removes_its_links_in_one_step(tee):
+    doc, trunk, branch = tee_doc(tee)
+    bend_right_half(doc, trunk)
+    posed = np.array(doc.positions)
+    doc.delete_curve(branch)
+    assert not doc.links and branch not in doc.curves
+    doc.undo()
+    assert doc.links and np.array_equal(doc.positions, posed)
+
+
+def test_set_blend_is_undoable(tee):
+    doc, trunk, branch = tee_doc(tee)
+    doc.move_control_points(branch, {1: (0.3, 1.0, 0), 2: (0.6, 1.6, 0), 3: (0.9, 2.2, 0)})
+    gauss = np.array(doc.positions)
+    doc.set_blend(branch, "rings", max_rings=4)
+    rings = np.array(doc.positions)
+    assert not np.array_equal(gauss, rings)
+    doc.undo()
+    assert np.array_equal(doc.positions, gauss)
+    doc.redo()
+    assert np.array_equal(doc.positions, rings)
