@@ -1,0 +1,690 @@
+"""The editor's controller: modes, picking, and gestures turned into Document commands.
+
+Nothing here imports Open3D, so every rule of the editor's behaviour is
+unit-tested without a window. The window feeds :class:`Pointer` events and
+key chords in; the controller edits the Document only through its public
+methods and reports what must be redrawn.
+
+A mouse gesture is one generator (napari's mouse-binding pattern): the code
+before the first ``yield`` runs on press, the loop runs once per move, the
+code after the loop on release. A control-point drag sends every move with
+one drag token, so the whole drag is one undo step.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Callable, Iterator
+
+import numpy as np
+
+import sdeform
+
+
+class Mode(str, Enum):
+    """What a left-drag in the view does."""
+
+    CAMERA = "camera"  # orbit / pan / zoom only
+    SKETCH = "sketch"  # draw a stroke: a new surface (or skeleton) curve
+    EDIT = "edit"      # pick and drag control points
+    LINK = "link"      # click two control points to link them
+
+
+#: Pixels of slack around a control point's drawn sphere that still pick it.
+PICK_TOLERANCE_PX = 6.0
+#: Fewest stroke samples (after dropping repeats) that make a handle.
+MIN_STROKE_POINTS = 2
+
+
+@dataclass(frozen=True)
+class Pointer:
+    """One mouse event in view pixels (origin top-left of the 3D view, y down)."""
+
+    kind: str  # "press", "move" or "release"
+    x: float
+    y: float
+    camera: sdeform.Camera
+    shift: bool = False
+    ctrl: bool = False
+    alt: bool = False
+
+    @property
+    def pixel(self) -> np.ndarray:
+        return np.array([self.x, self.y], dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class Selection:
+    """The selected curve and, optionally, one of its control points."""
+
+    curve: int
+    point: int | None = None
+
+
+# -- picking and drag maths ----------------------------------------------------
+
+
+def camera_from_matrices(view: np.ndarray, projection: np.ndarray, width: int, height: int) -> sdeform.Camera:
+    """The sdeform Camera matching an OpenGL view (world to eye) and projection matrix.
+
+    The eye looks down its -z axis with +y up (OpenGL), so the camera sits at
+    the view matrix's inverse translation, looks along -z and keeps y up; the
+    vertical field of view comes from ``projection[1, 1] = 1 / tan(fov_y / 2)``.
+    """
+    view = np.asarray(view, dtype=np.float64).reshape(4, 4)
+    projection = np.asarray(projection, dtype=np.float64).reshape(4, 4)
+    model = np.linalg.inv(view)
+    eye = model[:3, 3]
+    forward = -model[:3, 2]
+    up = model[:3, 1]
+    fov_y = float(np.degrees(2.0 * np.arctan(1.0 / projection[1, 1])))
+    return sdeform.Camera.look_at(eye, eye + forward, up, fov_y=fov_y, width=max(int(width), 1),
+                                  height=max(int(height), 1))
+
+
+def pixel_radius(camera: sdeform.Camera, centers: np.ndarray, radius: float) -> np.ndarray:
+    """(n,) on-screen radius in pixels of spheres of world ``radius`` at ``centers``."""
+    _, depth = camera.project(centers)
+    with np.errstate(divide="ignore"):
+        return np.where(depth > 0, camera.focal * radius / np.maximum(depth, 1e-300), 0.0)
+
+
+def pick_sphere(camera: sdeform.Camera, centers, radius: float, pixel,
+                tolerance_px: float = PICK_TOLERANCE_PX) -> int | None:
+    """Index of the front-most sphere the ray through ``pixel`` hits, or None.
+
+    The ray is cast against spheres of world ``radius`` at ``centers`` (k, 3),
+    each grown by ``tolerance_px`` pixels at its depth so a click a few
+    pixels off the drawn sphere still picks it. Spheres behind the eye are
+    never hit.
+    """
+    centers = np.asarray(centers, dtype=np.float64).reshape(-1, 3)
+    if len(centers) == 0:
+        return None
+    origin, direction = camera.rays(np.asarray(pixel, dtype=np.float64).reshape(1, 2))
+    origin, direction = origin[0], direction[0]
+    rel = centers - origin
+    along = rel @ direction  # ray parameter of the closest approach
+    miss = np.linalg.norm(rel - along[:, None] * direction, axis=1)
+    _, depth = camera.project(centers)
+    grown = radius + tolerance_px * np.maximum(depth, 0.0) / camera.focal
+    hit = (along > 0) & (depth > 0) & (miss <= grown)
+    if not hit.any():
+        return None
+    candidates = np.flatnonzero(hit)
+    # Front-most entry point along the ray; a point exactly under the cursor wins ties.
+    entry = along[candidates] - np.sqrt(np.maximum(grown[candidates] ** 2 - miss[candidates] ** 2, 0.0))
+    return int(candidates[np.lexsort((miss[candidates], entry))[0]])
+
+
+def drag_target(camera: sdeform.Camera, anchor, pixel) -> np.ndarray:
+    """(3,) point under ``pixel`` on the plane through ``anchor`` facing the camera."""
+    anchor = np.asarray(anchor, dtype=np.float64).reshape(3)
+    origin, direction = camera.rays(np.asarray(pixel, dtype=np.float64).reshape(1, 2))
+    _, _, forward = camera.basis
+    denom = float(direction[0] @ forward)
+    if abs(denom) < 1e-12:  # cannot happen for a pixel in a perspective view
+        return anchor.copy()
+    s = float((anchor - origin[0]) @ forward) / denom
+    return origin[0] + s * direction[0]
+
+
+def clean_stroke(pixels) -> np.ndarray:
+    """(s, 2) stroke pixels without consecutive repeats (a still mouse sends some)."""
+    p = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+    if len(p) == 0:
+        return p
+    keep = np.concatenate([[True], np.any(np.diff(p, axis=0) != 0, axis=1)])
+    return p[keep]
+
+
+# -- keys ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Chord:
+    """A key with its modifiers, e.g. ``Chord("z", ctrl=True, shift=True)``."""
+
+    key: str
+    ctrl: bool = False
+    shift: bool = False
+    alt: bool = False
+
+    def __str__(self) -> str:
+        mods = [name for name, on in (("Ctrl", self.ctrl), ("Shift", self.shift), ("Alt", self.alt)) if on]
+        return "+".join(mods + [self.key.upper() if len(self.key) == 1 else self.key.capitalize()])
+
+
+#: Key bindings: chord -> action name. The window's menus and docs/editor.md list these.
+KEYMAP: dict[Chord, str] = {
+    Chord("z", ctrl=True): "undo",
+    Chord("z", ctrl=True, shift=True): "redo",
+    Chord("y", ctrl=True): "redo",
+    Chord("o", ctrl=True): "open",
+    Chord("s", ctrl=True): "save",
+    Chord("s", ctrl=True, shift=True): "save_as",
+    Chord("e", ctrl=True): "export",
+    Chord("q", ctrl=True): "quit",
+    Chord("1"): "mode_camera",
+    Chord("2"): "mode_sketch",
+    Chord("3"): "mode_edit",
+    Chord("4"): "mode_link",
+    Chord("k"): "toggle_skeleton",
+    Chord("r"): "toggle_roi",
+    Chord("delete"): "delete_curve",
+    Chord("backspace"): "delete_curve",
+    Chord("escape"): "cancel",
+}
+
+
+def action_for(chord: Chord) -> str | None:
+    """The action bound to ``chord`` (shift is ignored on plain digit and letter keys)."""
+    action = KEYMAP.get(chord)
+    if action is None and chord.shift and not chord.ctrl:
+        action = KEYMAP.get(Chord(chord.key, alt=chord.alt))
+    return action
+
+
+def shortcut_of(action: str) -> str:
+    """The first chord bound to ``action`` as text ("Ctrl+Z"), or ""."""
+    for chord, name in KEYMAP.items():
+        if name == action:
+            return str(chord)
+    return ""
+
+
+# -- what the library offers ---------------------------------------------------
+
+
+def capabilities(doc: sdeform.Document) -> frozenset[str]:
+    """Names of the features this Document's installed library and plugins support.
+
+    The editor shows a control only when its feature is here, so a plugin
+    or core method that is not installed never appears as a dead button.
+    """
+    found = set()
+    sources = doc.components.handle_sources
+    for name in ("sketch", "skeleton", "suggestive-contours", "polyline"):
+        if name in sources:
+            found.add(name)
+    for method in ("link", "unlink", "merge_curves", "save"):
+        if callable(getattr(doc, method, None)):
+            found.add(method)
+    if list(doc.components.blend_schemes):
+        found.add("blend")
+    if list(doc.components.constraints):
+        found.add("constraints")
+    if callable(getattr(sdeform, "open_session", None)):
+        found.add("open_session")
+    return frozenset(found)
+
+
+# -- the controller ------------------------------------------------------------
+
+
+def run_now(job: Callable[[], object], done: Callable[[object, BaseException | None], None]) -> None:
+    """Run a job synchronously (tests, and the default without a window)."""
+    try:
+        result = job()
+    except BaseException as exc:  # the window shows it; the document is unchanged
+        done(None, exc)
+        return
+    done(result, None)
+
+
+@dataclass
+class Changes:
+    """What the view must refresh after an event."""
+
+    mesh: bool = False      # vertex positions changed
+    curves: bool = False    # curves, control points or selection changed
+    overlay: bool = False   # the stroke overlay changed
+    panel: bool = False     # the side panel and title must be refreshed
+    dragging: bool = False  # positions changed by a live drag (cheap path is fine)
+
+    def __or__(self, other: "Changes") -> "Changes":
+        return Changes(*(a or b for a, b in zip(vars(self).values(), vars(other).values())))
+
+    @property
+    def any(self) -> bool:
+        return any(vars(self).values())
+
+
+@dataclass
+class _PendingMove:
+    curve: int
+    point: int
+    target: np.ndarray
+    token: str
+
+
+@dataclass
+class Controller:
+    """Turns modes, clicks, drags and keys into Document commands.
+
+    Parameters
+    ----------
+    doc : the Document being edited.
+    point_radius : world radius of the drawn control-point spheres (picking uses it).
+    run_job : ``run_job(job, done)`` runs ``job()`` and calls ``done(result, error)``;
+        the window passes one that runs jobs on a worker thread.
+    """
+
+    doc: sdeform.Document
+    point_radius: float = 0.01
+    run_job: Callable = run_now
+    mode: Mode = Mode.SKETCH
+    skeleton: bool = False
+    n_points: int = 6
+    n_frames: int = 200
+    spread: float = 1.0
+    show_roi: bool = False
+    selection: Selection | None = None
+    link_first: tuple[int, int] | None = None
+    stroke: list = field(default_factory=list)
+    message: str = ""
+    error: BaseException | None = None
+    busy: bool = False
+    on_error: Callable[[str, BaseException], None] | None = None
+    on_changes: Callable[[Changes], None] | None = None
+    _gesture: Iterator | None = None
+    _event: Pointer | None = None
+    _pending: _PendingMove | None = None
+    _tokens: Iterator[int] = field(default_factory=lambda: itertools.count(1))
+    _slider_token: tuple | None = None
+
+    # -- state queries ---------------------------------------------------------
+
+    @property
+    def features(self) -> frozenset[str]:
+        return capabilities(self.doc)
+
+    def control_points(self) -> tuple[np.ndarray, list[tuple[int, int]]]:
+        """All control points (k, 3) and their (curve id, index) labels, in curve order."""
+        points, labels = [], []
+        for cid, curve in self.doc.curves.items():
+            points.append(curve.control_points)
+            labels.extend((cid, i) for i in range(curve.n_points))
+        if not points:
+            return np.zeros((0, 3)), []
+        return np.concatenate(points), labels
+
+    def pick(self, camera: sdeform.Camera, pixel) -> tuple[int, int] | None:
+        """The (curve id, control point index) under ``pixel``, or None."""
+        points, labels = self.control_points()
+        index = pick_sphere(camera, points, self.point_radius, pixel)
+        return None if index is None else labels[index]
+
+    @property
+    def dragging(self) -> bool:
+        return self._gesture is not None
+
+    def hint(self) -> str:
+        """One line telling the user what the current mode does."""
+        skeleton = "skeleton" in self.features and self.skeleton
+        return {
+            Mode.CAMERA: "Camera: drag to orbit, right-drag or Ctrl+drag to pan, wheel to zoom",
+            Mode.SKETCH: ("Sketch: drag over the model to draw a " + ("skeleton" if skeleton else "surface")
+                          + " curve (Shift+drag: " + ("surface" if skeleton else "skeleton") + ")"
+                          if "skeleton" in self.features else
+                          "Sketch: drag over the model to draw a surface curve"),
+            Mode.EDIT: "Edit: click a control point, drag it in the view plane; click empty space to deselect",
+            Mode.LINK: ("Link: click a control point, then one on another curve"
+                        if self.link_first is None else
+                        f"Link: now click the control point to link with curve {self.link_first[0]} "
+                        f"point {self.link_first[1]}"),
+        }[self.mode]
+
+    # -- mode and selection ----------------------------------------------------
+
+    def set_mode(self, mode: Mode | str) -> Changes:
+        mode = Mode(mode)
+        if mode is self.mode:
+            return Changes()
+        self.cancel()
+        self.mode = mode
+        self.link_first = None
+        self.message = ""
+        return Changes(panel=True, curves=True)
+
+    def select(self, selection: Selection | None) -> Changes:
+        if selection is not None and selection.curve not in self.doc.curves:
+            selection = None
+        if selection == self.selection:
+            return Changes()
+        self.selection = selection
+        self._slider_token = None
+        return Changes(curves=True, panel=True, mesh=self.show_roi)
+
+    def _validate_selection(self) -> None:
+        """Drop a selection whose curve or point an undo removed."""
+        sel = self.selection
+        if sel is None:
+            return
+        curve = self.doc.curves.get(sel.curve)
+        if curve is None:
+            self.selection = None
+        elif sel.point is not None and sel.point >= curve.n_points:
+            self.selection = Selection(sel.curve, None)
+
+    # -- pointer gestures ------------------------------------------------------
+
+    def pointer(self, event: Pointer) -> tuple[bool, Changes]:
+        """Feed one pointer event; returns (consumed, changes).
+
+        Events the controller does not consume belong to the camera.
+        """
+        if event.kind == "press":
+            if self.busy or event.alt or self.mode is Mode.CAMERA:
+                return False, Changes()
+            gesture = {Mode.SKETCH: self._sketch_gesture, Mode.EDIT: self._edit_gesture,
+                       Mode.LINK: self._link_gesture}[self.mode]()
+            self._event, self._gesture = event, gesture
+            return True, self._step()
+        if self._gesture is None:
+            return False, Changes()
+        self._event = event
+        return True, self._step()
+
+    def _step(self) -> Changes:
+        try:
+            changes = next(self._gesture) or Changes()
+        except StopIteration as stop:
+            self._gesture = None
+            changes = stop.value or Changes()
+        except sdeform.SdeformError as exc:
+            self._gesture = None
+            changes = self._report(exc)
+        if self._event.kind == "release" and self._gesture is not None:
+            self._gesture.close()
+            self._gesture = None
+        return changes
+
+    def _report(self, exc: BaseException) -> Changes:
+        self.error = exc
+        self.message = str(exc)
+        if self.on_error is not None:
+            self.on_error("The edit was refused", exc)
+        return Changes(panel=True, curves=True, mesh=True)
+
+    def _sketch_gesture(self):
+        self.stroke = [(self._event.x, self._event.y)]
+        camera = self._event.camera  # the stroke is read in the camera it was drawn in
+        skeleton = self.skeleton != self._event.shift
+        yield Changes(overlay=True)
+        while self._event.kind == "move":
+            self.stroke.append((self._event.x, self._event.y))
+            yield Changes(overlay=True)
+        stroke = clean_stroke(self.stroke + [(self._event.x, self._event.y)])
+        self.stroke = []
+        if len(stroke) < MIN_STROKE_POINTS:
+            self.message = "Stroke too short: drag across the model"
+            return Changes(overlay=True, panel=True)
+        self.create_from_stroke(stroke, camera, skeleton)
+        return Changes(overlay=True, panel=True)
+
+    def create_from_stroke(self, stroke: np.ndarray, camera: sdeform.Camera, skeleton: bool = False) -> None:
+        """Make a surface (or skeleton) curve from a stroke; runs as a job."""
+        source = "skeleton" if skeleton and "skeleton" in self.features else "sketch"
+        if source not in self.features:
+            self.message = "No sketch handle source is installed"
+            return
+        params = dict(stroke=np.asarray(stroke, dtype=np.float64), camera=camera)
+        if source == "sketch":
+            params["n_points"] = int(self.n_points)
+        self.add_handle(source, **params)
+
+    def add_handle(self, source: str, **params) -> None:
+        """Create curves with a handle source (as a job) and select the first one."""
+        doc, n_frames = self.doc, int(self.n_frames)
+        self.busy = True
+        self.message = f"Creating {source} curve..."
+
+        def job():
+            return doc.add_handle(source, n_frames=n_frames, **params)
+
+        def done(ids, error):
+            self.busy = False
+            if error is not None:
+                changes = self._report(error)
+            else:
+                self.message = f"Added curve {', '.join(map(str, ids))}"
+                self.selection = Selection(ids[0], None)
+                changes = Changes(mesh=True, curves=True, panel=True)
+            if self.on_changes is not None:
+                self.on_changes(changes)
+
+        self.run_job(job, done)
+
+    def _edit_gesture(self):
+        event = self._event
+        hit = self.pick(event.camera, event.pixel)
+        if hit is None:
+            changes = self.select(None)
+            yield changes
+            while self._event.kind == "move":
+                yield Changes()
+            return Changes()
+        curve_id, index = hit
+        changes = self.select(Selection(curve_id, index))
+        anchor = np.array(self.doc.curves[curve_id].control_points[index])
+        # Keep the grab offset: the point does not jump to the cursor on the first move.
+        anchor_pixel = event.camera.project(anchor[None])[0][0]
+        offset = anchor_pixel - event.pixel
+        token = f"drag-{next(self._tokens)}"
+        camera = event.camera
+        yield changes
+        moved = False
+        while self._event.kind == "move":
+            target = drag_target(camera, anchor, self._event.pixel + offset)
+            self._pending = _PendingMove(curve_id, index, target, token)
+            moved = True
+            yield Changes()
+        if moved:
+            target = drag_target(camera, anchor, self._event.pixel + offset)
+            self._pending = _PendingMove(curve_id, index, target, token)
+        changes = self.flush() | Changes(mesh=moved, curves=True, panel=True)
+        changes.dragging = False  # the drag is over: the view may take the exact path now
+        return changes
+
+    def flush(self) -> Changes:
+        """Apply the latest pending drag move (the window calls this once per frame).
+
+        Moves arriving faster than the display are coalesced: only the
+        newest target is applied, with the drag's token, so the undo step is
+        the same whichever moves were skipped.
+        """
+        pending, self._pending = self._pending, None
+        if pending is None:
+            return Changes()
+        try:
+            changed = self.doc.move_control_points(pending.curve, {pending.point: pending.target},
+                                                   drag=pending.token)
+        except sdeform.SdeformError as exc:
+            return self._report(exc)
+        return Changes(mesh=changed, curves=changed, dragging=changed, panel=changed)
+
+    def _link_gesture(self):
+        event = self._event
+        hit = self.pick(event.camera, event.pixel)
+        yield Changes()
+        while self._event.kind == "move":
+            yield Changes()
+        if hit is None:
+            self.link_first = None
+            return self.select(None) | Changes(panel=True)
+        if "link" not in self.features:
+            self.message = "Linking is not available in this version of sdeform"
+            return Changes(panel=True)
+        if self.link_first is None or self.link_first[0] == hit[0]:
+            self.link_first = hit
+            return self.select(Selection(*hit)) | Changes(panel=True)
+        first, self.link_first = self.link_first, None
+        try:
+            self.doc.link(first, hit)
+        except sdeform.SdeformError as exc:
+            return self._report(exc)
+        self.message = f"Linked curve {first[0]} point {first[1]} with curve {hit[0]} point {hit[1]}"
+        return self.select(Selection(*hit)) | Changes(mesh=True, curves=True, panel=True)
+
+    def cancel(self) -> Changes:
+        """Abandon the current gesture (Escape): a stroke is dropped, a drag is undone."""
+        changes = Changes()
+        if self._gesture is not None:
+            self._gesture.close()
+            self._gesture = None
+            self._pending = None
+            if self.stroke:
+                self.stroke = []
+                changes = changes | Changes(overlay=True)
+        self.link_first = None
+        return changes
+
+    # -- panel edits (sliders and buttons) -------------------------------------
+
+    def _slider_drag(self, what: str) -> str:
+        """One undo step per slider gesture: the token lives until the selection or kind changes."""
+        sel = self.selection
+        key = (what, sel.curve, sel.point)
+        if self._slider_token is None or self._slider_token[0] != key:
+            self._slider_token = (key, f"{what}-{next(self._tokens)}")
+        return self._slider_token[1]
+
+    def _needs_point(self) -> Selection | None:
+        sel = self.selection
+        if sel is None or sel.point is None:
+            self.message = "Select a control point first (Edit mode, click a sphere)"
+            return None
+        return sel
+
+    def end_slider(self) -> None:
+        """Finish the current slider gesture: the next slider change is a new undo step."""
+        self._slider_token = None
+
+    def set_twist(self, degrees: float) -> Changes:
+        sel = self._needs_point()
+        if sel is None:
+            return Changes(panel=True)
+        try:
+            changed = self.doc.set_twist(sel.curve, sel.point, np.radians(degrees), spread=self.spread,
+                                         drag=self._slider_drag("twist"))
+        except sdeform.SdeformError as exc:
+            return self._report(exc)
+        return Changes(mesh=changed, curves=changed, dragging=changed, panel=changed)
+
+    def set_scale(self, factor: float) -> Changes:
+        sel = self._needs_point()
+        if sel is None:
+            return Changes(panel=True)
+        try:
+            changed = self.doc.set_scale(sel.curve, sel.point, factor, spread=self.spread,
+                                         drag=self._slider_drag("scale"))
+        except sdeform.SdeformError as exc:
+            return self._report(exc)
+        return Changes(mesh=changed, curves=changed, dragging=changed, panel=changed)
+
+    def selected_twist_scale(self) -> tuple[float, float]:
+        """Twist (degrees) and scale at the selected control point, (0, 1) if none."""
+        sel = self.selection
+        if sel is None or sel.point is None:
+            return 0.0, 1.0
+        curve = self.doc.curves[sel.curve]
+        return float(np.degrees(curve.twist[sel.point])), float(curve.scale[sel.point].mean())
+
+    def set_constraint(self, name: str, enabled: bool) -> Changes:
+        sel = self.selection
+        if sel is None:
+            self.message = "Select a curve first"
+            return Changes(panel=True)
+        try:
+            changed = self.doc.set_constraint(sel.curve, name, enabled=enabled)
+        except sdeform.SdeformError as exc:
+            return self._report(exc)
+        return Changes(mesh=changed, curves=changed, panel=True)
+
+    def set_blend(self, scheme: str, **params) -> Changes:
+        sel = self.selection
+        if sel is None:
+            self.message = "Select a curve first"
+            return Changes(panel=True)
+        try:
+            changed = self.doc.set_blend(sel.curve, scheme, **params)
+        except sdeform.SdeformError as exc:
+            return self._report(exc)
+        return Changes(mesh=changed, panel=True)
+
+    # -- actions (keys, menus, buttons) ----------------------------------------
+
+    def perform(self, action: str) -> Changes | None:
+        """Run a document action by name; None if the action belongs to the window."""
+        if action.startswith("mode_"):
+            return self.set_mode(action[5:])
+        handler = {
+            "undo": self.undo, "redo": self.redo, "delete_curve": self.delete_curve,
+            "cancel": self.cancel, "toggle_skeleton": self.toggle_skeleton,
+            "toggle_roi": self.toggle_roi, "merge_curves": self.merge_selected,
+        }.get(action)
+        return None if handler is None else handler()
+
+    def _history_step(self, step: str) -> Changes:
+        if self.dragging:
+            return Changes()
+        command = getattr(self.doc, step)()
+        if command is None:
+            self.message = f"Nothing to {step}"
+            return Changes(panel=True)
+        self._slider_token = None
+        self._validate_selection()
+        self.message = f"{step.capitalize()}: {command.label}"
+        return Changes(mesh=True, curves=True, panel=True)
+
+    def undo(self) -> Changes:
+        return self._history_step("undo")
+
+    def redo(self) -> Changes:
+        return self._history_step("redo")
+
+    def delete_curve(self) -> Changes:
+        sel = self.selection
+        if sel is None:
+            self.message = "Select a curve to delete"
+            return Changes(panel=True)
+        self.doc.delete_curve(sel.curve)
+        self.selection = None
+        self.message = f"Deleted curve {sel.curve}"
+        return Changes(mesh=True, curves=True, panel=True)
+
+    def merge_selected(self) -> Changes:
+        """Merge the curve of the last link click into the selected curve."""
+        sel = self.selection
+        if "merge_curves" not in self.features:
+            self.message = "Merging is not available in this version of sdeform"
+            return Changes(panel=True)
+        if sel is None or self.link_first is None or self.link_first[0] == sel.curve:
+            self.message = "Merge: in Link mode click a point of each curve, then Merge"
+            return Changes(panel=True)
+        try:
+            self.doc.merge_curves(self.link_first[0], sel.curve)
+        except sdeform.SdeformError as exc:
+            return self._report(exc)
+        self.link_first = None
+        self._validate_selection()
+        return Changes(mesh=True, curves=True, panel=True)
+
+    def toggle_skeleton(self) -> Changes:
+        self.skeleton = not self.skeleton
+        return Changes(panel=True)
+
+    def toggle_roi(self) -> Changes:
+        self.show_roi = not self.show_roi
+        return Changes(mesh=True, panel=True)
+
+
+def window_title(path: str | None, dirty: bool, app: str = "sdeform editor") -> str:
+    """"horse.sdeform* - sdeform editor": the file name with an unsaved-changes mark."""
+    import os
+
+    name = os.path.basename(path) if path else "untitled"
+    return f"{name}{'*' if dirty else ''} - {app}"

@@ -1,0 +1,52 @@
+"""``sdeform-editor [MESH | SESSION]``: open the desktop editor."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="sdeform-editor",
+                                     description="Sketch, drag, twist and save curves on a 3D scan.")
+    parser.add_argument("path", nargs="?", help="a mesh (.ply .obj .off .stl .glb) or a session (.sdeform)")
+    parser.add_argument("--demo-block", action="store_true", help="start on the procedural block instead of a file")
+    parser.add_argument("--save-as", metavar="PATH",
+                        help="where Save (Ctrl+S) writes a document opened from a mesh, instead of asking")
+    parser.add_argument("--size", default="1280x800", metavar="WxH", help="window size in pixels")
+    parser.add_argument("--trace", metavar="PATH", help="append JSON lines of cameras, edits and timings to PATH")
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        width, height = (int(v) for v in args.size.lower().split("x"))
+    except ValueError:
+        print(f"sdeform-editor: error: --size must be WxH, got {args.size!r}", file=sys.stderr)
+        return 2
+
+    import sdeform
+    from sdeform.shapes import block
+    import open3d.visualization.gui as gui
+
+    from .window import EditorWindow, OpenDocument, load_document
+
+    document = None
+    try:
+        if args.demo_block:
+            document = OpenDocument(sdeform.Document(block()), None, None)
+        elif args.path:
+            document = load_document(args.path)
+    except sdeform.SdeformError as exc:
+        print(f"sdeform-editor: error: {exc}", file=sys.stderr)
+        return 1
+    app = gui.Application.instance
+    app.initialize()
+    EditorWindow(document, save_as=args.save_as, size=(width, height), trace=args.trace)
+    app.run()
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

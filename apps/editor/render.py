@@ -1,0 +1,261 @@
+"""What the editor puts in the Open3D scene, and how it keeps it current cheaply.
+
+The model is one tensor TriangleMesh added once per document. Its vertex
+positions and colours are then rewritten in place with
+``Scene.update_geometry(name, point_cloud, POINTS | COLORS)``: 0.4 to 0.8 ms
+at 173k vertices against 100 to 300 ms for removing and re-adding it
+(measured in docs/editor.md). Normals cannot be updated in place in Open3D
+0.20, so the mesh is unlit and its colours carry the shading
+(:mod:`shading`). Curves, control-point spheres and the stroke overlay are
+small and simply re-added when they change.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+
+import numpy as np
+import open3d as o3d
+import open3d.visualization.rendering as rendering
+
+import sdeform
+
+from .shading import BASE_COLOUR, CarriedNormals, headlight, normalised, region_albedo
+
+MESH = "model"
+STROKE = "stroke"
+CURVE_COLOUR = (0.10, 0.45, 0.90)
+SKELETON_COLOUR = (0.55, 0.20, 0.85)
+POINT_COLOUR = np.array([0.12, 0.50, 0.95])
+SELECTED_COLOUR = np.array([1.00, 0.55, 0.05])
+LINK_COLOUR = np.array([0.10, 0.80, 0.30])
+STROKE_COLOUR = (0.95, 0.20, 0.20)
+#: GUI ticks a replaced geometry stays in the scene (hidden) before it is removed.
+RETIRE_TICKS = 10
+
+
+def _material(shader: str, **settings) -> rendering.MaterialRecord:
+    mat = rendering.MaterialRecord()
+    mat.shader = shader
+    for key, value in settings.items():
+        setattr(mat, key, value)
+    return mat
+
+
+class SceneView:
+    """The editor's scene: model, curves, control points, stroke overlay.
+
+    Parameters
+    ----------
+    scene : the ``rendering.Open3DScene`` of a SceneWidget (or an offscreen renderer).
+    """
+
+    def __init__(self, scene: rendering.Open3DScene):
+        self.scene = scene
+        self.mesh_material = _material("defaultUnlit")
+        self.line_material = _material("unlitLine", line_width=3.0)
+        self.stroke_material = _material("unlitLine", line_width=2.0)
+        self.point_material = _material("defaultLit")
+        self._in_flight: list = []
+        self._shown: dict[str, str] = {}  # key -> scene name of the geometry shown for it
+        self._retired: list[tuple[str, int]] = []  # (scene name, tick after which to remove it)
+        self._serial = itertools.count(1)
+        self._ticks = 0
+        self._tmesh = None
+        self._normals_mesh = None
+        self.positions = None
+        self.normals = None
+        self.albedo = None
+        self.view_direction = np.array([0.0, 0.0, -1.0])
+        self.last_update_ms = 0.0
+        self.radius = 1.0
+        self.center = np.zeros(3)
+
+    # -- the model -------------------------------------------------------------
+
+    def set_mesh(self, mesh: sdeform.Mesh, positions: np.ndarray, normals: np.ndarray | None = None) -> None:
+        """Show a new model (once per document): the one full upload."""
+        if self.scene.has_geometry(MESH):
+            self.scene.remove_geometry(MESH)
+        v = np.asarray(positions, dtype=np.float32)
+        self.center = mesh.vertices.mean(axis=0)
+        self.radius = float(np.linalg.norm(mesh.vertices - self.center, axis=1).max())
+        tmesh = o3d.t.geometry.TriangleMesh()
+        tmesh.vertex.positions = o3d.core.Tensor(v)
+        tmesh.triangle.indices = o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.int32))
+        self._normals_mesh = tmesh.clone()
+        self.positions = v
+        self.normals = self.exact_normals(v) if normals is None else np.asarray(normals, dtype=np.float32)
+        self.albedo = np.broadcast_to(BASE_COLOUR, v.shape).copy()
+        tmesh.vertex.normals = o3d.core.Tensor(self.normals)
+        tmesh.vertex.colors = o3d.core.Tensor(headlight(self.normals, self.view_direction, self.albedo))
+        self._tmesh = tmesh
+        self.scene.add_geometry(MESH, tmesh, self.mesh_material)
+
+    def exact_normals(self, positions: np.ndarray) -> np.ndarray:
+        """(n, 3) float32 area-weighted normals of the model at ``positions`` (Open3D, ~5 ms at 173k)."""
+        self._normals_mesh.vertex.positions = o3d.core.Tensor(np.asarray(positions, dtype=np.float32))
+        self._normals_mesh.compute_vertex_normals(normalized=True)
+        return normalised(self._normals_mesh.vertex.normals.numpy())
+
+    def update_mesh(self, positions: np.ndarray, normals: np.ndarray | None = None,
+                    albedo: np.ndarray | None = None) -> float:
+        """Rewrite the model's positions and colours in place; return the time taken in ms.
+
+        ``normals`` None means exact normals from the triangles; pass carried
+        normals during a drag.
+        """
+        t0 = time.perf_counter()
+        self.positions = np.asarray(positions, dtype=np.float32)
+        self.normals = self.exact_normals(self.positions) if normals is None else np.asarray(normals, dtype=np.float32)
+        if albedo is not None:
+            self.albedo = albedo
+        self._push(points=True)
+        self.last_update_ms = (time.perf_counter() - t0) * 1e3
+        return self.last_update_ms
+
+    def set_view_direction(self, forward) -> bool:
+        """Relight for a new camera direction; True if the colours changed."""
+        forward = np.asarray(forward, dtype=np.float64)
+        if self._tmesh is None or np.allclose(forward, self.view_direction, atol=1e-4):
+            return False
+        self.view_direction = forward
+        self._push(points=False)
+        return True
+
+    def _push(self, points: bool) -> None:
+        colours = headlight(self.normals, self.view_direction, self.albedo)
+        cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(self.positions))
+        cloud.point.colors = o3d.core.Tensor(colours)
+        flags = rendering.Scene.UPDATE_COLORS_FLAG | (rendering.Scene.UPDATE_POINTS_FLAG if points else 0)
+        self.scene.scene.update_geometry(MESH, cloud, flags)
+        # Filament uploads from this memory later, on its render thread, without
+        # copying it: the cloud must outlive the next few frames.
+        self._in_flight.append(cloud)
+        del self._in_flight[:-8]
+
+    # -- curves and control points ---------------------------------------------
+
+    def set_curves(self, doc: sdeform.Document, selection=None, link_first=None, point_radius: float = 0.01,
+                   camera: sdeform.Camera | None = None) -> None:
+        """Redraw every curve (its K frame origins) and its control-point spheres.
+
+        Surface curves lie on the surface, so the lines are drawn nudged a
+        little towards the eye (redrawn when the view turns) instead of
+        z-fighting with the triangles under them.
+        """
+        keep = set()
+        eye = None if camera is None else np.asarray(camera.eye)
+        forward = self.view_direction
+        for cid, curve in doc.curves.items():
+            path = np.asarray(doc.frame_field(cid).positions)
+            if eye is not None:
+                towards = eye - path
+                towards /= np.maximum(np.linalg.norm(towards, axis=1, keepdims=True), 1e-300)
+                path = path + 0.006 * self.radius * towards
+            lines = o3d.geometry.LineSet(o3d.utility.Vector3dVector(path),
+                                         o3d.utility.Vector2iVector(np.stack([np.arange(len(path) - 1),
+                                                                              np.arange(1, len(path))], 1)))
+            lines.paint_uniform_color(SKELETON_COLOUR if curve.kind == "skeleton" else CURVE_COLOUR)
+            self._replace(f"curve-{cid}", lines, self.line_material)
+            keep.add(f"curve-{cid}")
+            ball = o3d.geometry.TriangleMesh.create_sphere(point_radius, resolution=12)
+            ball.compute_vertex_normals()
+            ball_v, ball_f = np.asarray(ball.vertices), np.asarray(ball.triangles)
+            ball_n = np.asarray(ball.vertex_normals)
+            k = curve.n_points
+            colours = np.tile(POINT_COLOUR, (k, 1))
+            if selection is not None and selection.curve == cid:
+                colours[:] = 0.5 * (POINT_COLOUR + SELECTED_COLOUR)
+                if selection.point is not None:
+                    colours[selection.point] = SELECTED_COLOUR
+            if link_first is not None and link_first[0] == cid:
+                colours[link_first[1]] = LINK_COLOUR
+            spheres = o3d.geometry.TriangleMesh()
+            spheres.vertices = o3d.utility.Vector3dVector(
+                (ball_v[None] + curve.control_points[:, None]).reshape(-1, 3))
+            spheres.triangles = o3d.utility.Vector3iVector(
+                (ball_f[None] + len(ball_v) * np.arange(k)[:, None, None]).reshape(-1, 3))
+            shade = headlight(np.tile(ball_n, (k, 1)), forward, np.repeat(colours, len(ball_v), axis=0))
+            spheres.vertex_colors = o3d.utility.Vector3dVector(shade.astype(np.float64))
+            self._replace(f"points-{cid}", spheres, self.mesh_material)
+            keep.add(f"points-{cid}")
+        for key in [k for k in self._shown if k.startswith(("curve-", "points-")) and k not in keep]:
+            self._drop(key)
+
+    # -- stroke overlay --------------------------------------------------------
+
+    def set_stroke(self, stroke, camera: sdeform.Camera | None) -> None:
+        """Draw the stroke being sketched just in front of the near plane (an overlay)."""
+        if camera is None or len(stroke) < 2:
+            self._drop(STROKE)
+            return
+        eye = np.asarray(camera.eye)
+        depth = max(float(np.linalg.norm(eye - self.center)) - 1.05 * self.radius, 1e-3 * self.radius)
+        points = camera.unproject(np.asarray(stroke, dtype=np.float64), depth)
+        n = len(points)
+        lines = o3d.geometry.LineSet(o3d.utility.Vector3dVector(points),
+                                     o3d.utility.Vector2iVector(np.stack([np.arange(n - 1), np.arange(1, n)], 1)))
+        lines.paint_uniform_color(STROKE_COLOUR)
+        self._replace(STROKE, lines, self.stroke_material)
+
+    # -- replacing small geometries safely ---------------------------------------
+
+    def _replace(self, key: str, geometry, material) -> None:
+        """Show ``geometry`` for ``key`` under a fresh name; the old one is hidden now, removed later.
+
+        Removing a geometry and adding one under the same name at event rate
+        crashes Open3D 0.20 (a buffer freed while the render thread still
+        draws it), so names are never reused and removals wait a few frames.
+        """
+        name = f"{key}#{next(self._serial)}"
+        self.scene.add_geometry(name, geometry, material)
+        self._drop(key)
+        self._shown[key] = name
+
+    def _drop(self, key: str) -> None:
+        old = self._shown.pop(key, None)
+        if old is not None:
+            self.scene.show_geometry(old, False)
+            self._retired.append((old, self._ticks + RETIRE_TICKS))
+
+    def tick(self) -> None:
+        """Once per GUI tick: remove geometries retired long enough ago."""
+        self._ticks += 1
+        due = [name for name, when in self._retired if when <= self._ticks]
+        self._retired = [(name, when) for name, when in self._retired if when > self._ticks]
+        for name in due:
+            self.scene.remove_geometry(name)
+
+
+class LiveMesh:
+    """Hands the renderer the Document's current positions: carried normals while dragging.
+
+    Parameters
+    ----------
+    view : the SceneView showing the model.
+    doc : the Document.
+    carried : the CarriedNormals for this document's mesh (may be None: exact normals only).
+    """
+
+    def __init__(self, view: SceneView, doc: sdeform.Document, carried: CarriedNormals | None):
+        self.view = view
+        self.doc = doc
+        self.carried = carried
+
+    def refresh(self, dragging: bool, show_roi: bool = False, selected: int | None = None) -> float:
+        """Push the document's positions to the view; return the time taken in ms."""
+        t0 = time.perf_counter()
+        doc = self.doc
+        positions = doc.positions
+        curves = list(doc.curves.values())
+        normals = None
+        if dragging and self.carried is not None:
+            normals = self.carried(curves, positions)
+        albedo = region_albedo(doc.mesh.n_vertices, curves, selected) if show_roi else \
+            np.broadcast_to(BASE_COLOUR, positions.shape).astype(np.float32)
+        self.view.update_mesh(positions, normals, albedo)
+        ms = (time.perf_counter() - t0) * 1e3
+        self.view.last_update_ms = ms
+        return ms

@@ -1,0 +1,795 @@
+"""The editor window: Open3D gui widgets, menus, dialogs and event wiring.
+
+One app class owns the window and its callbacks (the Open3D examples'
+pattern). All editing goes through :class:`~.interaction.Controller`, which
+speaks only the Document's public API; this module translates Open3D events
+into controller calls and controller changes into scene updates. Slow work
+(opening, saving, creating a handle) runs on a worker thread and comes back
+with ``gui.Application.instance.post_to_main_thread``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import threading
+import time
+
+import numpy as np
+import open3d.visualization.gui as gui
+import open3d.visualization.rendering as rendering
+
+import sdeform
+
+from .interaction import Chord, Changes, Controller, Mode, Pointer, Selection, action_for, camera_from_matrices, \
+    shortcut_of, window_title
+from .render import LiveMesh, SceneView
+from .shading import CarriedNormals
+
+SESSION_SUFFIX = ".sdeform"
+MESH_FILTER = ".ply .obj .off .stl .glb .gltf"
+#: Seconds without slider movement after which the next slider change is a new undo step.
+SLIDER_GESTURE_GAP = 0.6
+#: Frames drawn after a change: Filament's Vulkan swapchain holds a few images in flight,
+#: so the last frame of an edit is only presented once a few more have been drawn.
+REDRAW_FRAMES = 6
+
+_KEY_NAMES = {getattr(gui.KeyName, n): n.lower() for n in dir(gui.KeyName)
+              if not n.startswith("_") and isinstance(getattr(gui.KeyName, n), gui.KeyName)}
+_DIGITS = {"zero": "0", "one": "1", "two": "2", "three": "3", "four": "4", "five": "5", "six": "6",
+           "seven": "7", "eight": "8", "nine": "9"}
+_MODIFIERS = {"left_control": "ctrl", "right_control": "ctrl", "left_shift": "shift", "right_shift": "shift",
+              "alt": "alt", "meta": "ctrl"}
+
+
+class OpenDocument:
+    """The open document with where it lives on disk."""
+
+    def __init__(self, doc: sdeform.Document, source_path: str | None, session_path: str | None):
+        self.doc = doc
+        self.source_path = source_path  # the mesh or session it was opened from
+        self.session_path = session_path  # where Save writes (None: ask)
+
+
+def load_document(path: str) -> OpenDocument:
+    """Open a mesh or a session file as a Document (raises SdeformError)."""
+    if path.endswith(SESSION_SUFFIX):
+        open_session = getattr(sdeform, "open_session", None)
+        if open_session is None:
+            raise sdeform.SessionError(f"{path}: this version of sdeform cannot open sessions")
+        return OpenDocument(open_session(path), path, path)
+    return OpenDocument(sdeform.Document(sdeform.load_mesh(path)), path, None)
+
+
+class EditorWindow:
+    """The sdeform editor: a 3D view, a side panel, a status line and menus.
+
+    Parameters
+    ----------
+    document : the Document to edit first (None: an empty window).
+    save_as : where Save writes a document that has no session file yet
+        (instead of asking), e.g. for scripted sessions.
+    size : window size in pixels.
+    trace : a path to append JSON lines of timings and cameras to (or None).
+    """
+
+    MENU_OPEN, MENU_SAVE, MENU_SAVE_AS, MENU_EXPORT, MENU_QUIT = 1, 2, 3, 4, 5
+    MENU_UNDO, MENU_REDO, MENU_DELETE = 11, 12, 13
+    MENU_MODES = {21: Mode.CAMERA, 22: Mode.SKETCH, 23: Mode.EDIT, 24: Mode.LINK}
+    MENU_ROI, MENU_RESET_VIEW, MENU_KEYS = 31, 32, 41
+
+    def __init__(self, document: OpenDocument | None = None, save_as: str | None = None,
+                 size: tuple[int, int] = (1280, 800), trace: str | None = None):
+        self.app = gui.Application.instance
+        self.window = self.app.create_window("sdeform editor", *size)
+        self.save_as_default = save_as
+        self.trace_path = trace
+        self.document: OpenDocument | None = None
+        self.controller: Controller | None = None
+        self.live: LiveMesh | None = None
+        self._modifiers = {"ctrl": False, "shift": False, "alt": False}
+        self._frame_times: list[float] = []
+        self._last_tick = None
+        self._last_slider = 0.0
+        self._closing = False
+        self._updating_panel = False
+        self._menu_state = None
+        self._view_size = None
+        self._last_status = 0.0
+        self._redraw_frames = 0
+        self._stroke_dirty = False
+
+        self.widget = gui.SceneWidget()
+        self.widget.scene = rendering.Open3DScene(self.window.renderer)
+        self.widget.scene.set_background([0.16, 0.17, 0.19, 1.0])
+        self.widget.set_view_controls(gui.SceneWidget.Controls.ROTATE_CAMERA)
+        self.view = SceneView(self.widget.scene)
+        self.widget.set_on_mouse(self._on_mouse)
+        self.window.add_child(self.widget)
+
+        self._build_panel()
+        self.status = gui.Label("")
+        self.window.add_child(self.status)
+        self.window.set_on_layout(self._on_layout)
+        self.window.set_on_key(self._on_key)
+        self.window.set_on_close(self._on_close)
+        self.window.set_on_tick_event(self._on_tick)
+        self._build_menus(force=True)
+        if document is not None:
+            self.set_document(document)
+        else:
+            self._refresh_panel()
+
+    # -- layout ------------------------------------------------------------------
+
+    def _build_panel(self) -> None:
+        em = self.window.theme.font_size
+        self.panel_width = int(20 * em)
+        panel = gui.ScrollableVert(int(0.4 * em), gui.Margins(int(0.6 * em), int(0.6 * em), int(0.6 * em), int(0.6 * em)))
+        self.panel = panel
+
+        panel.add_child(gui.Label("Mode"))
+        self.mode_radio = gui.RadioButton(gui.RadioButton.VERT)
+        self.mode_radio.set_on_selection_changed(self._on_mode_radio)
+        panel.add_child(self.mode_radio)
+        self.skeleton_check = gui.Checkbox("Skeleton curve (K, or Shift+drag)")
+        self.skeleton_check.set_on_checked(lambda on: self._do(self._ctl_toggle_skeleton(on)))
+        panel.add_child(self.skeleton_check)
+
+        grid = gui.VGrid(2, int(0.3 * em))
+        self.points_edit = gui.NumberEdit(gui.NumberEdit.INT)
+        self.points_edit.set_limits(2, 32)
+        self.points_edit.set_on_value_changed(self._on_points)
+        grid.add_child(gui.Label("Control points"))
+        grid.add_child(self.points_edit)
+        self.frames_edit = gui.NumberEdit(gui.NumberEdit.INT)
+        self.frames_edit.set_limits(8, 4000)
+        self.frames_edit.set_on_value_changed(self._on_frames)
+        grid.add_child(gui.Label("Frames K"))
+        grid.add_child(self.frames_edit)
+        panel.add_child(grid)
+
+        panel.add_fixed(int(0.5 * em))
+        self.selection_label = gui.Label("No curve selected")
+        panel.add_child(self.selection_label)
+        grid = gui.VGrid(2, int(0.3 * em))
+        self.twist_slider = gui.Slider(gui.Slider.DOUBLE)
+        self.twist_slider.set_limits(-180.0, 180.0)
+        self.twist_slider.set_on_value_changed(self._on_twist)
+        grid.add_child(gui.Label("Twist (deg)"))
+        grid.add_child(self.twist_slider)
+        self.scale_slider = gui.Slider(gui.Slider.DOUBLE)
+        self.scale_slider.set_limits(0.2, 3.0)
+        self.scale_slider.set_on_value_changed(self._on_scale)
+        grid.add_child(gui.Label("Scale"))
+        grid.add_child(self.scale_slider)
+        self.spread_edit = gui.NumberEdit(gui.NumberEdit.DOUBLE)
+        self.spread_edit.set_limits(0.25, 32.0)
+        self.spread_edit.set_on_value_changed(self._on_spread)
+        grid.add_child(gui.Label("Spread (points)"))
+        grid.add_child(self.spread_edit)
+        panel.add_child(grid)
+
+        self.constraints_box = gui.Vert(int(0.2 * em))
+        panel.add_child(self.constraints_box)
+        self.constraint_checks: dict[str, gui.Checkbox] = {}
+        self.blend_box = gui.Vert(int(0.2 * em))
+        panel.add_child(self.blend_box)
+        self.blend_combo = None
+
+        self.roi_check = gui.Checkbox("Show regions of interest (R)")
+        self.roi_check.set_on_checked(lambda on: self._do(self._ctl_toggle_roi(on)))
+        panel.add_child(self.roi_check)
+
+        row = gui.Horiz(int(0.3 * em))
+        self.delete_button = gui.Button("Delete curve")
+        self.delete_button.set_on_clicked(lambda: self._action("delete_curve"))
+        row.add_child(self.delete_button)
+        self.merge_button = gui.Button("Merge")
+        self.merge_button.set_on_clicked(lambda: self._action("merge_curves"))
+        row.add_child(self.merge_button)
+        panel.add_child(row)
+        self.contours_button = gui.Button("Suggestive contours from this view")
+        self.contours_button.set_on_clicked(self._on_contours)
+        panel.add_child(self.contours_button)
+
+        panel.add_fixed(int(0.5 * em))
+        self.undo_button = gui.Button("Undo")
+        self.undo_button.set_on_clicked(lambda: self._action("undo"))
+        panel.add_child(self.undo_button)
+        self.redo_button = gui.Button("Redo")
+        self.redo_button.set_on_clicked(lambda: self._action("redo"))
+        panel.add_child(self.redo_button)
+        self.info_label = gui.Label("")
+        panel.add_child(self.info_label)
+        self.window.add_child(panel)
+
+    def _on_layout(self, context) -> None:
+        r = self.window.content_rect
+        em = self.window.theme.font_size
+        status_h = int(1.8 * em)
+        self.widget.frame = gui.Rect(r.x, r.y, r.width - self.panel_width, r.height - status_h)
+        self.panel.frame = gui.Rect(r.get_right() - self.panel_width, r.y, self.panel_width, r.height - status_h)
+        self.status.frame = gui.Rect(r.x + int(0.5 * em), r.get_bottom() - status_h, r.width - em, status_h)
+        size = (self.widget.frame.width, self.widget.frame.height)
+        if self.controller is not None and size != self._view_size:
+            first = self._view_size is None
+            self._view_size = size
+            if first:
+                self.reset_view()
+            else:
+                self._trace("camera", **self.camera().to_dict(), frame=self._frame())
+
+    # -- menus -------------------------------------------------------------------
+
+    def _build_menus(self, force: bool = False) -> None:
+        """Rebuild the menubar when the undo/redo labels or mode changed (Open3D menus have fixed texts)."""
+        ctl = self.controller
+        hist = ctl.doc.history if ctl else None
+        state = (hist.undo_label if hist else "", hist.redo_label if hist else "", ctl.mode if ctl else None,
+                 ctl.show_roi if ctl else False, self.document is not None,
+                 frozenset(ctl.features) if ctl else frozenset())
+        if not force and state == self._menu_state:
+            return
+        self._menu_state = state
+        features = ctl.features if ctl else frozenset()
+
+        def label(text, action):
+            keys = shortcut_of(action)
+            return f"{text}    {keys}" if keys else text
+
+        file_menu = gui.Menu()
+        file_menu.add_item(label("Open...", "open"), self.MENU_OPEN)
+        file_menu.add_item(label("Save", "save"), self.MENU_SAVE)
+        file_menu.add_item(label("Save As...", "save_as"), self.MENU_SAVE_AS)
+        file_menu.add_item(label("Export posed mesh...", "export"), self.MENU_EXPORT)
+        file_menu.add_separator()
+        file_menu.add_item(label("Quit", "quit"), self.MENU_QUIT)
+        edit_menu = gui.Menu()
+        undo = f"Undo {state[0]}" if state[0] else "Undo"
+        redo = f"Redo {state[1]}" if state[1] else "Redo"
+        edit_menu.add_item(label(undo, "undo"), self.MENU_UNDO)
+        edit_menu.add_item(label(redo, "redo"), self.MENU_REDO)
+        edit_menu.add_separator()
+        edit_menu.add_item(label("Delete curve", "delete_curve"), self.MENU_DELETE)
+        mode_menu = gui.Menu()
+        for item, mode in self.MENU_MODES.items():
+            if mode is Mode.LINK and "link" not in features:
+                continue
+            mode_menu.add_item(label(mode.value.capitalize(), f"mode_{mode.value}"), item)
+            mode_menu.set_checked(item, ctl is not None and ctl.mode is mode)
+        view_menu = gui.Menu()
+        view_menu.add_item(label("Show regions of interest", "toggle_roi"), self.MENU_ROI)
+        view_menu.set_checked(self.MENU_ROI, bool(state[3]))
+        view_menu.add_item("Reset view", self.MENU_RESET_VIEW)
+        help_menu = gui.Menu()
+        help_menu.add_item("Keys", self.MENU_KEYS)
+        menu = gui.Menu()
+        menu.add_menu("File", file_menu)
+        menu.add_menu("Edit", edit_menu)
+        menu.add_menu("Mode", mode_menu)
+        menu.add_menu("View", view_menu)
+        menu.add_menu("Help", help_menu)
+        has_doc = ctl is not None
+        for item in (self.MENU_SAVE, self.MENU_SAVE_AS):
+            file_menu.set_enabled(item, has_doc and "save" in features)
+        file_menu.set_enabled(self.MENU_EXPORT, has_doc)
+        edit_menu.set_enabled(self.MENU_UNDO, bool(state[0]))
+        edit_menu.set_enabled(self.MENU_REDO, bool(state[1]))
+        edit_menu.set_enabled(self.MENU_DELETE, has_doc and ctl.selection is not None)
+        self.app.menubar = menu
+        actions = {self.MENU_OPEN: "open", self.MENU_SAVE: "save", self.MENU_SAVE_AS: "save_as",
+                   self.MENU_EXPORT: "export", self.MENU_QUIT: "quit", self.MENU_UNDO: "undo",
+                   self.MENU_REDO: "redo", self.MENU_DELETE: "delete_curve", self.MENU_ROI: "toggle_roi",
+                   self.MENU_RESET_VIEW: "reset_view", self.MENU_KEYS: "keys"}
+        actions.update({item: f"mode_{mode.value}" for item, mode in self.MENU_MODES.items()})
+        for item, action in actions.items():
+            self.window.set_on_menu_item_activated(item, lambda a=action: self._action(a))
+
+    # -- document ----------------------------------------------------------------
+
+    def set_document(self, document: OpenDocument) -> None:
+        """Show ``document`` (its mesh is uploaded once; curves are bound off the GUI thread)."""
+        doc = document.doc
+        self.document = document
+        old = self.controller
+        rest_normals = None
+        self.view.set_mesh(doc.mesh, doc.positions)
+        rest_normals = self.view.exact_normals(doc.mesh.vertices)
+        radius = self.view.radius
+        self.controller = Controller(doc, point_radius=0.015 * radius, run_job=self.run_job,
+                                     on_changes=self._post_changes,
+                                     on_error=lambda title, exc: self.show_error(title, exc))
+        if old is not None:
+            for name in ("mode", "skeleton", "n_points", "n_frames", "spread", "show_roi"):
+                setattr(self.controller, name, getattr(old, name))
+        self.live = LiveMesh(self.view, doc, None)
+        if self._view_size is not None:
+            self.reset_view()
+        self._apply(Changes(mesh=True, curves=True, panel=True))
+        carried_for = doc
+
+        def job():
+            carried = CarriedNormals(doc.mesh, rest_normals, doc.components.constraints.get)
+            carried.prepare(doc.curves.values())
+            return carried
+
+        def done(carried, error):
+            if error is None and self.document is not None and self.document.doc is carried_for:
+                self.live.carried = carried
+
+        self.run_job(job, done, busy=False)
+
+    def reset_view(self) -> None:
+        """Look at the whole model from the front (+z), a little from the right and above, y up."""
+        c, r = self.view.center, self.view.radius
+        bbox = self.widget.scene.bounding_box
+        self.widget.setup_camera(45.0, bbox, c.astype(np.float32))
+        direction = np.array([0.3, 0.25, 1.0]) / np.linalg.norm([0.3, 0.25, 1.0])
+        self.widget.look_at(c.astype(np.float32), (c + 2.6 * r * direction).astype(np.float32),
+                            np.array([0.0, 1.0, 0.0], dtype=np.float32))
+        self._trace("camera", **self.camera().to_dict(), frame=self._frame())
+
+    def camera(self) -> sdeform.Camera:
+        """The view's camera in sdeform terms (pixels relative to the 3D view)."""
+        cam = self.widget.scene.camera
+        f = self.widget.frame
+        return camera_from_matrices(cam.get_view_matrix(), cam.get_projection_matrix(), f.width, f.height)
+
+    def _frame(self) -> list[int]:
+        f = self.widget.frame
+        return [f.x, f.y, f.width, f.height]
+
+    # -- jobs ----------------------------------------------------------------------
+
+    def run_job(self, job, done, busy: bool = True) -> None:
+        """Run ``job`` on a worker thread, then ``done(result, error)`` on the GUI thread."""
+        if busy:
+            self._set_status("Working...")
+
+        def work():
+            try:
+                result, error = job(), None
+            except BaseException as exc:  # reported in the GUI thread
+                result, error = None, exc
+            self.app.post_to_main_thread(self.window, lambda: done(result, error))
+
+        threading.Thread(target=work, daemon=True).start()
+
+    def _post_changes(self, changes: Changes) -> None:
+        self._apply(changes)
+
+    # -- events --------------------------------------------------------------------
+
+    def _pointer(self, event, kind: str) -> Pointer:
+        f = self.widget.frame
+        return Pointer(kind, float(event.x - f.x), float(event.y - f.y), self.camera(),
+                       shift=event.is_modifier_down(gui.KeyModifier.SHIFT),
+                       ctrl=event.is_modifier_down(gui.KeyModifier.CTRL),
+                       alt=event.is_modifier_down(gui.KeyModifier.ALT))
+
+    def _on_mouse(self, event):
+        ctl = self.controller
+        if ctl is None:
+            return gui.Widget.EventCallbackResult.IGNORED
+        t = event.type
+        kind = None
+        if t == gui.MouseEvent.Type.BUTTON_DOWN and event.is_button_down(gui.MouseButton.LEFT):
+            kind = "press"
+        elif t == gui.MouseEvent.Type.DRAG and ctl.dragging:
+            kind = "move"
+        elif t == gui.MouseEvent.Type.BUTTON_UP and ctl.dragging:
+            kind = "release"
+        if kind is None:
+            return gui.Widget.EventCallbackResult.IGNORED
+        pointer = self._pointer(event, kind)
+        if kind == "press":
+            self._trace("press", x=pointer.x, y=pointer.y, mode=ctl.mode.value, camera=pointer.camera.to_dict())
+        consumed, changes = ctl.pointer(pointer)
+        if kind == "release" and consumed:
+            self._trace("release", x=pointer.x, y=pointer.y)
+        self._apply(changes)
+        return gui.Widget.EventCallbackResult.CONSUMED if consumed else gui.Widget.EventCallbackResult.IGNORED
+
+    def _on_key(self, event) -> bool:
+        name = _KEY_NAMES.get(event.key, "")
+        name = _DIGITS.get(name, name)
+        if name in _MODIFIERS:
+            self._modifiers[_MODIFIERS[name]] = event.type == gui.KeyEvent.Type.DOWN
+            return False
+        if event.type != gui.KeyEvent.Type.DOWN:
+            return False
+        chord = Chord(name, ctrl=self._modifiers["ctrl"], shift=self._modifiers["shift"],
+                      alt=self._modifiers["alt"])
+        action = action_for(chord)
+        if action is None:
+            return False
+        if not chord.ctrl and self._typing():
+            return False
+        self._action(action)
+        return True
+
+    def _typing(self) -> bool:
+        """Plain keys belong to a focused number field, not to the shortcuts (best effort)."""
+        return False
+
+    def _on_tick(self) -> bool:
+        now = time.perf_counter()
+        if self._last_tick is not None:
+            self._frame_times.append((now - self._last_tick) * 1e3)
+            del self._frame_times[:-60]
+        self._last_tick = now
+        ctl = self.controller
+        redraw = self._redraw_frames > 0
+        self._redraw_frames = max(self._redraw_frames - 1, 0)
+        self.view.tick()
+        if ctl is not None and self._stroke_dirty:
+            self._stroke_dirty = False
+            self.view.set_stroke(ctl.stroke, self.camera() if ctl.stroke else None)
+            redraw = True
+        if ctl is not None:
+            if ctl.dragging:
+                changes = ctl.flush()
+                if changes.any:
+                    self._apply(changes)
+                    redraw = True
+            forward = self.camera().basis[2]
+            if self.view.set_view_direction(forward):
+                self.view.set_curves(ctl.doc, ctl.selection, ctl.link_first, ctl.point_radius, self.camera())
+                redraw = True
+            if now - self._last_status > 0.5:
+                self._last_status = now
+                self._set_status(ctl.message or None)
+                redraw = True
+        return redraw
+
+    def _on_close(self) -> bool:
+        if self._closing or self.document is None or not self.document.doc.is_dirty:
+            return True
+        self._ask_unsaved(lambda: self._close_now())
+        return False
+
+    def _close_now(self) -> None:
+        self._closing = True
+        self._trace("quit")
+        self.window.close()
+        self.app.quit()
+
+    # -- applying changes ------------------------------------------------------------
+
+    def _apply(self, changes: Changes) -> None:
+        ctl = self.controller
+        if ctl is None or not changes.any:
+            return
+        sel = ctl.selection
+        if changes.mesh:
+            ms = self.live.refresh(changes.dragging, ctl.show_roi, sel.curve if sel else None)
+            self._trace("update", ms=round(ms, 3), dragging=changes.dragging)
+        if changes.curves:
+            self.view.set_curves(ctl.doc, sel, ctl.link_first, ctl.point_radius, self.camera())
+        if changes.overlay:
+            self._stroke_dirty = True
+            if not ctl.stroke:  # the stroke ended: drop the overlay now
+                self.view.set_stroke([], None)
+                self._stroke_dirty = False
+        if changes.panel or changes.mesh:
+            self._refresh_panel()
+        if self.trace_path and (changes.panel or changes.curves) and not changes.dragging:
+            hist = ctl.doc.history
+            self._trace("state", mode=ctl.mode.value, index=hist.index, n_commands=len(hist.commands),
+                        undo=hist.undo_label, redo=hist.redo_label, dirty=ctl.doc.is_dirty, busy=ctl.busy,
+                        selection=None if sel is None else [sel.curve, sel.point],
+                        curves={cid: c.control_points for cid, c in ctl.doc.curves.items()},
+                        camera=self.camera().to_dict())
+        self._redraw_frames = REDRAW_FRAMES
+        self.widget.force_redraw()
+        self.window.post_redraw()
+
+    def _refresh_panel(self) -> None:
+        ctl = self.controller
+        self._updating_panel = True
+        try:
+            features = ctl.features if ctl else frozenset()
+            modes = [Mode.CAMERA, Mode.SKETCH, Mode.EDIT] + ([Mode.LINK] if "link" in features else [])
+            self._modes = modes
+            self.mode_radio.set_items([f"{m.value.capitalize()} ({shortcut_of('mode_' + m.value)})" for m in modes])
+            if ctl is not None:
+                self.mode_radio.selected_index = modes.index(ctl.mode) if ctl.mode in modes else 0
+                self.skeleton_check.visible = "skeleton" in features
+                self.skeleton_check.checked = ctl.skeleton
+                self.points_edit.int_value = ctl.n_points
+                self.frames_edit.int_value = ctl.n_frames
+                self.spread_edit.double_value = ctl.spread
+                self.roi_check.checked = ctl.show_roi
+                twist, scale = ctl.selected_twist_scale()
+                self.twist_slider.double_value = twist
+                self.scale_slider.double_value = scale
+                sel = ctl.selection
+                if sel is None:
+                    self.selection_label.text = "No curve selected"
+                else:
+                    curve = ctl.doc.curves[sel.curve]
+                    point = "" if sel.point is None else f", point {sel.point + 1} of {curve.n_points}"
+                    self.selection_label.text = (f"Curve {sel.curve} ({curve.kind}){point}\n"
+                                                 f"ROI {curve.roi.size:,} vertices")
+                has_point = sel is not None and sel.point is not None
+                self.twist_slider.enabled = has_point
+                self.scale_slider.enabled = has_point
+                self.delete_button.enabled = sel is not None
+                self.merge_button.visible = "merge_curves" in features
+                self.contours_button.visible = "suggestive-contours" in features
+                self._refresh_constraints(features, sel)
+                hist = ctl.doc.history
+                self.undo_button.text = f"Undo {hist.undo_label}" if hist.undo_label else "Undo"
+                self.redo_button.text = f"Redo {hist.redo_label}" if hist.redo_label else "Redo"
+                self.undo_button.enabled = bool(hist.undo_label)
+                self.redo_button.enabled = bool(hist.redo_label)
+                self.window.title = window_title(self.document.session_path or self.document.source_path,
+                                                 ctl.doc.is_dirty)
+            else:
+                self.window.title = window_title(None, False)
+        finally:
+            self._updating_panel = False
+        self._build_menus()
+        self._set_status(ctl.message if ctl and ctl.message else None)
+        self.window.set_needs_layout()
+
+    def _refresh_constraints(self, features, sel) -> None:
+        if "constraints" not in features or self.constraint_checks:
+            pass
+        if "constraints" in features and not self.constraint_checks:
+            for name in self.controller.doc.components.constraints:
+                check = gui.Checkbox(f"Constraint: {name}")
+                check.set_on_checked(lambda on, n=name: self._do(self.controller.set_constraint(n, on)))
+                self.constraints_box.add_child(check)
+                self.constraint_checks[name] = check
+        for name, check in self.constraint_checks.items():
+            check.enabled = sel is not None
+            curve = self.controller.doc.curves.get(sel.curve) if sel is not None else None
+            check.checked = curve is not None and curve.constraint_params(name) is not None
+
+    def _set_status(self, message: str | None) -> None:
+        ctl = self.controller
+        if ctl is None:
+            self.status.text = message or "Open a mesh or a session (Ctrl+O)"
+            return
+        mesh = ctl.doc.mesh
+        frame = float(np.median(self._frame_times)) if self._frame_times else 0.0
+        text = (f"{mesh.name}: {mesh.n_vertices:,} vertices, {mesh.n_faces:,} faces  |  "
+                f"update {self.view.last_update_ms:.1f} ms  |  frame {frame:.0f} ms  |  {message or ctl.hint()}")
+        self.status.text = text
+
+    # -- panel callbacks ---------------------------------------------------------------
+
+    def _do(self, changes: Changes | None) -> None:
+        if changes is not None:
+            self._apply(changes)
+
+    def _ctl_toggle_skeleton(self, on: bool) -> Changes | None:
+        if self._updating_panel or self.controller is None or self.controller.skeleton == on:
+            return None
+        return self.controller.toggle_skeleton()
+
+    def _ctl_toggle_roi(self, on: bool) -> Changes | None:
+        if self._updating_panel or self.controller is None or self.controller.show_roi == on:
+            return None
+        return self.controller.toggle_roi()
+
+    def _on_mode_radio(self, index: int) -> None:
+        if self._updating_panel or self.controller is None:
+            return
+        self._do(self.controller.set_mode(self._modes[index]))
+
+    def _on_points(self, value) -> None:
+        if self.controller is not None and not self._updating_panel:
+            self.controller.n_points = int(value)
+
+    def _on_frames(self, value) -> None:
+        if self.controller is not None and not self._updating_panel:
+            self.controller.n_frames = int(value)
+
+    def _on_spread(self, value) -> None:
+        if self.controller is not None and not self._updating_panel:
+            self.controller.spread = float(value)
+
+    def _slider_gesture(self) -> None:
+        now = time.perf_counter()
+        if now - self._last_slider > SLIDER_GESTURE_GAP:
+            self.controller.end_slider()
+        self._last_slider = now
+
+    def _on_twist(self, value) -> None:
+        if self.controller is None or self._updating_panel:
+            return
+        self._slider_gesture()
+        self._do(self.controller.set_twist(float(value)))
+
+    def _on_scale(self, value) -> None:
+        if self.controller is None or self._updating_panel:
+            return
+        self._slider_gesture()
+        self._do(self.controller.set_scale(float(value)))
+
+    def _on_contours(self) -> None:
+        ctl = self.controller
+        if ctl is None or "suggestive-contours" not in ctl.features:
+            return
+        ctl.add_handle("suggestive-contours", camera=self.camera())
+
+    # -- actions -------------------------------------------------------------------------
+
+    def _action(self, action: str) -> None:
+        ctl = self.controller
+        window_actions = {"open": self.open_dialog, "save": self.save, "save_as": self.save_as_dialog,
+                          "export": self.export_dialog, "quit": self.quit, "reset_view": self._reset_and_draw,
+                          "keys": self.show_keys}
+        if action in window_actions:
+            self._trace("action", name=action)
+            window_actions[action]()
+            return
+        if ctl is None or (ctl.busy and action not in ("cancel",) and not action.startswith("mode_")):
+            return
+        changes = ctl.perform(action)
+        self._trace("action", name=action, undo=ctl.doc.history.undo_label, index=ctl.doc.history.index)
+        self._do(changes)
+
+    def _reset_and_draw(self) -> None:
+        self.reset_view()
+        self.widget.force_redraw()
+
+    def quit(self) -> None:
+        if self.document is not None and self.document.doc.is_dirty:
+            self._ask_unsaved(self._close_now)
+            return
+        self._close_now()
+
+    def show_keys(self) -> None:
+        from .interaction import KEYMAP
+
+        rows = "\n".join(f"{str(chord):<16} {action.replace('_', ' ')}" for chord, action in KEYMAP.items())
+        self.window.show_message_box("Keys", rows)
+
+    # -- files ---------------------------------------------------------------------------
+
+    def _file_dialog(self, mode, title: str, filters, on_done) -> None:
+        dlg = gui.FileDialog(mode, title, self.window.theme)
+        for pattern, text in filters:
+            dlg.add_filter(pattern, text)
+        dlg.set_on_cancel(self.window.close_dialog)
+
+        def done(path):
+            self.window.close_dialog()
+            on_done(path)
+
+        dlg.set_on_done(done)
+        self.window.show_dialog(dlg)
+
+    def open_dialog(self) -> None:
+        def choose():
+            self._file_dialog(gui.FileDialog.OPEN, "Open mesh or session",
+                              [(f"{MESH_FILTER} {SESSION_SUFFIX}", "Meshes and sessions"),
+                               (SESSION_SUFFIX, "Sessions"), (MESH_FILTER, "Meshes"), ("", "All files")],
+                              self.open_path)
+
+        if self.document is not None and self.document.doc.is_dirty:
+            self._ask_unsaved(choose)
+        else:
+            choose()
+
+    def open_path(self, path: str) -> None:
+        """Open a mesh or session; on failure show why and keep the current document."""
+        def done(document, error):
+            if error is not None:
+                self.show_error(f"Could not open {os.path.basename(path)}", error)
+                self._set_status(None)
+                return
+            self.set_document(document)
+
+        self.run_job(lambda: load_document(path), done)
+
+    def save(self, then=None) -> None:
+        ctl = self.controller
+        if ctl is None:
+            return
+        if "save" not in ctl.features:
+            self.show_error("Cannot save", sdeform.SessionError("this version of sdeform cannot save sessions"))
+            return
+        path = self.document.session_path or self.save_as_default
+        if path is None:
+            self.save_as_dialog(then)
+            return
+        self.save_to(path, then)
+
+    def save_to(self, path: str, then=None) -> None:
+        if not path.endswith(SESSION_SUFFIX):
+            path += SESSION_SUFFIX
+        doc = self.document.doc
+
+        def done(_, error):
+            if error is not None:
+                self.show_error(f"Could not save {os.path.basename(path)}", error)
+                return
+            self.document.session_path = path
+            self.controller.message = f"Saved {path}"
+            self._trace("saved", path=path, index=doc.history.index, n_commands=len(doc.history.commands))
+            self._refresh_panel()
+            if then is not None:
+                then()
+
+        self.run_job(lambda: doc.save(path), done)
+
+    def save_as_dialog(self, then=None) -> None:
+        if self.controller is None:
+            return
+        self._file_dialog(gui.FileDialog.SAVE, "Save session", [(SESSION_SUFFIX, "sdeform sessions")],
+                          lambda path: self.save_to(path, then))
+
+    def export_dialog(self) -> None:
+        ctl = self.controller
+        if ctl is None:
+            return
+
+        def export(path):
+            doc = ctl.doc
+
+            def done(_, error):
+                if error is not None:
+                    self.show_error(f"Could not export {os.path.basename(path)}", error)
+                else:
+                    ctl.message = f"Exported the posed mesh to {path}"
+                    self._refresh_panel()
+
+            self.run_job(lambda: doc.export_mesh(path), done)
+
+        self._file_dialog(gui.FileDialog.SAVE, "Export posed mesh",
+                          [(".ply", "PLY"), (".obj", "OBJ"), (".off", "OFF"), (".stl", "STL"), (".glb", "glTF binary")],
+                          export)
+
+    # -- dialogs ----------------------------------------------------------------------
+
+    def show_error(self, title: str, error: BaseException) -> None:
+        """Show an error in a dialog; the document stays as it was."""
+        message = str(error) if isinstance(error, sdeform.SdeformError) else f"{type(error).__name__}: {error}"
+        self._trace("error", title=title, message=message)
+        self.window.show_message_box(title, message)
+
+    def _ask_unsaved(self, proceed) -> None:
+        """Save / Discard / Cancel before an action that would lose unsaved changes."""
+        em = self.window.theme.font_size
+        dlg = gui.Dialog("Unsaved changes")
+        layout = gui.Vert(em, gui.Margins(em, em, em, em))
+        name = os.path.basename(self.document.session_path or self.document.source_path or "untitled")
+        layout.add_child(gui.Label(f"{name} has unsaved changes. Save them first?"))
+        row = gui.Horiz(int(0.5 * em))
+        for text, handler in (("Save", lambda: self.save(then=proceed)), ("Discard", proceed), ("Cancel", None)):
+            button = gui.Button(text)
+
+            def clicked(h=handler):
+                self.window.close_dialog()
+                if h is not None:
+                    h()
+
+            button.set_on_clicked(clicked)
+            row.add_child(button)
+        layout.add_child(row)
+        dlg.add_child(layout)
+        self.window.show_dialog(dlg)
+
+    # -- tracing -----------------------------------------------------------------------
+
+    def _trace(self, event: str, **data) -> None:
+        if not self.trace_path:
+            return
+        data = {"event": event, "t": time.time(), **data}
+        if event == "update":
+            data["frame_ms"] = round(float(np.median(self._frame_times)), 2) if self._frame_times else None
+        with open(self.trace_path, "a", encoding="utf-8") as fh:
+            fh.write(json.dumps(data, default=_jsonable) + "\n")
+
+
+def _jsonable(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    return str(value)
