@@ -5,8 +5,10 @@ derivatives on triangle meshes"): per face, the second fundamental form is
 the least-squares fit to the change of the vertex normals along the three
 edges, and the derivative tensor the fit to the change of the (projected)
 vertex curvature tensors along them; both are rotated into each corner
-vertex's tangent frame and averaged with Voronoi ("mixed") corner-area
-weights (Meyer et al. 2003). Everything is vectorised over faces and
+vertex's tangent frame and averaged with Voronoi corner-area weights
+(Meyer et al. 2003 for acute triangles; in an obtuse one the acute corners
+get their Voronoi cells clipped to the triangle and the obtuse corner the
+rest, as trimesh2 does). Everything is vectorised over faces and
 corners; results are cached per (immutable) :class:`sdeform.Mesh`.
 
 Sign convention: with outward normals, a convex surface has positive
@@ -191,7 +193,7 @@ def _corner_normal_weights(l2):
 
 
 def _corner_areas(e, l2, area, valid):
-    """Three (k,) mixed Voronoi areas of the corners (Meyer et al. 2003); they sum to the face area."""
+    """Three (k,) Voronoi areas of the corners, clipped to the triangle; they sum to the face area."""
     ew = [l2[j] * (l2[(j + 1) % 3] + l2[(j + 2) % 3] - l2[j]) for j in range(3)]  # > 0 iff corner j acute
     total = ew[0] + ew[1] + ew[2]
     scale = 0.5 * area / np.where(total != 0, total, 1.0)
@@ -220,7 +222,7 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 
 
 def corner_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(m, 3) mixed Voronoi area of each face corner (Meyer et al. 2003); they sum to the face area."""
+    """(m, 3) Voronoi area of each face corner clipped to its triangle; they sum to the face area."""
     cols = _rows(np.asarray(vertices, dtype=np.float64))
     faces = np.asarray(faces, dtype=np.int64)
     out = np.zeros((len(faces), 3))

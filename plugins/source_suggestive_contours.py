@@ -1,1 +1,220 @@
-"""Built-in plugin source_suggestive_contours (being written; registers no component yet)."""
+"""Handle source ``suggestive-contours``: the lines that convey a shape from a view become curves (thesis ch. 6).
+
+``doc.add_handle("suggestive-contours", camera=cam)`` finds the contours and
+suggestive contours of the mesh seen from the camera (:mod:`.lines`, DeCarlo
+et al. 2003), chains them into polylines (algorithm 7), keeps the ones the
+user can see that are at least ``min_length`` long (default a quarter of the
+bounding radius R), drops the ones listed in ``exclude`` and makes one
+surface curve per remaining line, all in one undo step:
+
+* control points: ``n_points`` at equal arc length along the 3D polyline;
+* region: the ring-geodesic neighbourhood of the triangles the line
+  crosses (:mod:`.rings`), at most ``max_rings`` rings, never entering
+  another kept line's triangles. Those vertices are the ROI, with influence
+  a Gaussian of the ring index (1 on the line, 0 just past the last ring);
+  every other vertex is ``FIXED``: the curve never moves it.
+
+:func:`suggestive_lines` returns the lines this source would use, in the
+same order (longest first), so a UI can show them numbered and pass the
+numbers of unwanted ones as ``exclude``.
+"""
+
+from __future__ import annotations
+
+from numbers import Integral, Real
+
+import numpy as np
+
+import sdeform
+from sdeform.camera import Camera, CameraError
+from sdeform.curves import resample_polyline
+from sdeform.errors import HandleError
+from sdeform.protocols import FIXED, ROI, HandleSpec
+
+from .lines import DEFAULT_THRESHOLD, KINDS, Polyline, chain_lines, extract_lines
+from .rings import ring_distance, ring_weights
+
+VERSION = "1.0"
+NAME = "suggestive-contours"
+
+#: Defaults: control points per curve, rings of influence, minimum line length as a fraction of R.
+DEFAULT_POINTS = 6
+DEFAULT_RINGS = 10
+DEFAULT_MIN_LENGTH = 0.25
+#: A line counts as seen when at least this fraction of its length is unoccluded and on screen.
+VISIBLE_FRACTION = 0.5
+
+
+# -- checks ------------------------------------------------------------------------
+
+
+def _check_camera(camera) -> Camera:
+    if isinstance(camera, Camera):
+        return camera
+    if isinstance(camera, dict):
+        try:
+            return Camera.from_dict(camera)
+        except (KeyError, TypeError, ValueError, CameraError) as exc:
+            raise HandleError(f"{NAME}: camera dict is not a camera: {exc}") from None
+    if camera is None:
+        raise HandleError(f"{NAME} handle needs camera=sdeform.Camera(...): the lines depend on the view")
+    raise HandleError(f"{NAME}: camera must be a sdeform.Camera, got {type(camera).__name__}")
+
+
+def _number(value, name: str, minimum: float, integer: bool = False, strict: bool = False):
+    ok = isinstance(value, (Integral, Real)) and not isinstance(value, bool) and np.isfinite(value)
+    if ok and integer:
+        ok = int(value) == value
+    if ok:
+        ok = value > minimum if strict else value >= minimum
+    if not ok:
+        kind = "a whole number" if integer else "a number"
+        rel = ">" if strict else ">="
+        raise HandleError(f"{NAME}: {name} must be {kind} {rel} {minimum}, got {value!r}")
+    return int(value) if integer else float(value)
+
+
+def winding_number(mesh, point) -> float:
+    """Generalised winding number of ``mesh`` around ``point`` (1 inside a closed outward mesh, 0 outside).
+
+    The sum of the signed solid angles of the triangles seen from the point
+    (Van Oosterom and Strackee), divided by 4 pi; vectorised over faces.
+    """
+    p = np.asarray(point, dtype=np.float64)
+    total = 0.0
+    f = mesh.faces
+    for s in range(0, len(f), 65536):
+        fc = f[s:s + 65536]
+        a, b, c = (mesh.vertices[fc[:, j]] - p for j in range(3))
+        la, lb, lc = (np.linalg.norm(x, axis=1) for x in (a, b, c))
+        det = np.einsum("ij,ij->i", a, np.cross(b, c))
+        den = (la * lb * lc + np.einsum("ij,ij->i", a, b) * lc + np.einsum("ij,ij->i", a, c) * lb
+               + np.einsum("ij,ij->i", b, c) * la)
+        total += float(np.sum(2.0 * np.arctan2(det, den)))
+    return total / (4.0 * np.pi)
+
+
+def check_view(mesh, camera: Camera) -> None:
+    """Refuse a camera inside the mesh or one that sees none of it, with what to do."""
+    eye = np.asarray(camera.eye)
+    if abs(winding_number(mesh, eye)) > 0.5:
+        raise HandleError(f"{NAME}: the camera eye {np.round(eye, 6).tolist()} is inside the mesh; contours "
+                          "are seen from outside: move the camera out of the model")
+    pixels, depth = camera.project(mesh.vertices[mesh.referenced])
+    on_screen = (depth > 0) & (pixels[:, 0] >= 0) & (pixels[:, 0] <= camera.width) \
+        & (pixels[:, 1] >= 0) & (pixels[:, 1] <= camera.height)
+    if not on_screen.any():
+        raise HandleError(f"{NAME}: the camera at {np.round(eye, 6).tolist()} looking at "
+                          f"{np.round(camera.target, 6).tolist()} sees no part of the mesh: turn it towards the model")
+
+
+# -- lines the user can see ------------------------------------------------------------
+
+
+def _visible_fraction(mesh, camera: Camera, line: Polyline) -> float:
+    """Fraction of the line's length on screen and not hidden behind the mesh (ray cast to each segment)."""
+    from .raycast import cast_rays
+
+    mid = 0.5 * (line.points[1:] + line.points[:-1])
+    seg = np.linalg.norm(np.diff(line.points, axis=0), axis=1)
+    if seg.sum() <= 0:
+        return 0.0
+    pixels, depth = camera.project(mid)
+    on_screen = (depth > 0) & (pixels[:, 0] >= 0) & (pixels[:, 0] <= camera.width) \
+        & (pixels[:, 1] >= 0) & (pixels[:, 1] <= camera.height)
+    eye = np.asarray(camera.eye)
+    to = mid - eye
+    dist = np.linalg.norm(to, axis=1)
+    hits = cast_rays(mesh, np.broadcast_to(eye, mid.shape), to / dist[:, None])
+    # A line point lies on the surface, often at a grazing angle (contours):
+    # it is seen if the first hit is not clearly in front of it.
+    tol = 0.01 * mesh.radius
+    seen = on_screen & (~hits.hit | (hits.distance >= dist - tol))
+    return float(seg[seen].sum() / seg.sum())
+
+
+def suggestive_lines(mesh, camera, min_length: float | None = None, threshold: float = DEFAULT_THRESHOLD,
+                     kinds=KINDS, visible_only: bool = True) -> list[Polyline]:
+    """The chained contour / suggestive-contour lines seen from ``camera``, longest first.
+
+    Parameters
+    ----------
+    min_length : shortest line kept (default a quarter of the bounding radius).
+    threshold : suggestive-contour threshold (see :func:`.lines.extract_lines`).
+    kinds : which kinds of line, a subset of ``("contour", "suggestive")``.
+    visible_only : keep only lines at least half on screen and unoccluded.
+    """
+    camera = _check_camera(camera)
+    kinds = tuple(kinds)
+    unknown = [k for k in kinds if k not in KINDS]
+    if unknown or not kinds:
+        raise HandleError(f"{NAME}: kinds must be a non-empty subset of {list(KINDS)}, got {list(kinds)}")
+    if min_length is None:
+        min_length = DEFAULT_MIN_LENGTH * mesh.radius
+    min_length = _number(min_length, "min_length", 0.0)
+    threshold = _number(threshold, "threshold", 0.0)
+    lines = extract_lines(mesh, camera, threshold, contours="contour" in kinds, suggestive="suggestive" in kinds)
+    found = chain_lines(lines, min_length)
+    if visible_only:
+        found = [line for line in found if _visible_fraction(mesh, camera, line) >= VISIBLE_FRACTION]
+    return found
+
+
+def control_points(line: Polyline, n_points: int) -> np.ndarray:
+    """(n_points, 3) points at equal arc length along the line (a loop is opened at its start)."""
+    if line.closed:
+        return resample_polyline(line.points, n_points + 1)[:-1]
+    return resample_polyline(line.points, n_points)
+
+
+def line_region(mesh, line: Polyline, others, max_rings: int, sigma: float | None = None):
+    """(region (n,) int8, influence (n,) float64) of a curve on ``line``, the other lines' triangles as barriers."""
+    barrier = np.concatenate([o.faces for o in others]) if others else None
+    dist = ring_distance(mesh, line.faces, max_rings, barrier)
+    region = np.where(dist >= 0, ROI, FIXED).astype(np.int8)
+    return region, ring_weights(dist, max_rings, sigma)
+
+
+class SuggestiveContourSource:
+    """Curves on the contours and suggestive contours seen from a camera."""
+
+    name = NAME
+    version = VERSION
+
+    def create(self, mesh, camera=None, min_length: float | None = None, max_rings: int = DEFAULT_RINGS,
+               threshold: float = DEFAULT_THRESHOLD, n_points: int = DEFAULT_POINTS, exclude=(),
+               kinds=KINDS, sigma: float | None = None, visible_only: bool = True, **extra):
+        if extra:
+            raise HandleError(f"{NAME} handle: unknown parameters {sorted(extra)} (known: camera, min_length, "
+                              "max_rings, threshold, n_points, exclude, kinds, sigma, visible_only)")
+        camera = _check_camera(camera)
+        max_rings = _number(max_rings, "max_rings", 0, integer=True)
+        n_points = _number(n_points, "n_points", 2, integer=True)
+        if sigma is not None:
+            sigma = _number(sigma, "sigma (rings)", 0.0, strict=True)
+        check_view(mesh, camera)
+        found = suggestive_lines(mesh, camera, min_length, threshold, kinds, visible_only)
+        if not found:
+            length = DEFAULT_MIN_LENGTH * mesh.radius if min_length is None else min_length
+            raise HandleError(f"{NAME}: no {' or '.join(kinds)} line of length >= {length:.4g} is seen from this "
+                              "view: move the camera, or lower min_length or threshold")
+        try:
+            excluded = {int(i) for i in exclude}
+        except (TypeError, ValueError):
+            raise HandleError(f"{NAME}: exclude must be a list of line numbers, got {exclude!r}") from None
+        bad = sorted(i for i in excluded if not 0 <= i < len(found))
+        if bad:
+            raise HandleError(f"{NAME}: exclude names lines {bad}, but this view has lines 0..{len(found) - 1}")
+        kept = [line for i, line in enumerate(found) if i not in excluded]
+        if not kept:
+            raise HandleError(f"{NAME}: every line of this view is excluded; nothing to make a curve from")
+        specs = []
+        for i, line in enumerate(kept):  # one curve per line
+            region, influence = line_region(mesh, line, kept[:i] + kept[i + 1:], max_rings, sigma)
+            specs.append(HandleSpec(control_points(line, n_points), region, "surface", {}, influence))
+        return specs
+
+
+@sdeform.hookimpl
+def sdeform_handle_sources():
+    return [SuggestiveContourSource()]
