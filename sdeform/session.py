@@ -31,7 +31,8 @@ from typing import Any, Callable, Iterable, Iterator
 import msgpack
 import numpy as np
 
-from .commands import CORE_COMMANDS, AddHandle, DeleteCurve, EditCurve, encode_curve, decode_curve
+from .commands import (CORE_COMMANDS, AddHandle, DeleteCurve, EditCurve, SetLinks, _decode_links, _encode_links,
+                       decode_curve, encode_curve)
 from .errors import MeshError, SdeformError, SessionError
 from .history import Command, Macro
 from .mesh import Mesh
@@ -54,7 +55,7 @@ MAX_EXPANSION = 8
 
 _CONTAINER_KEYS = ("magic", "format_version", "sha256", "payload")
 _PAYLOAD_KEYS = {"writer", "components", "mesh", "state", "history"}
-_STATE_KEYS = {"next_id", "settings", "curves"}
+_STATE_KEYS = {"next_id", "settings", "curves", "links"}
 _KINDS = {"handle source": "handle_sources", "blend scheme": "blend_schemes",
           "constraint": "constraints", "command": "commands"}
 _COMPONENT_KEYS = {"kind", "name", "plugin", "version", "distribution", "distribution_version"}
@@ -161,7 +162,7 @@ def dumps_session(doc, mark_clean: bool = True) -> bytes:
 def encode_state(doc) -> dict:
     """The document state map. A new kind of state (links, ...) is a new key and a new format version."""
     return {"next_id": int(doc._next_id), "settings": {"n_frames": int(doc.n_frames)},
-            "curves": [encode_curve(c) for c in doc._curves.values()]}
+            "curves": [encode_curve(c) for c in doc._curves.values()], "links": _encode_links(doc._links)}
 
 
 def _encode_mesh(mesh: Mesh) -> dict:
@@ -492,6 +493,7 @@ def _check_state_keys(state: dict) -> None:
         raise SessionError(f"the document state must hold exactly {sorted(_STATE_KEYS)}{hint}")
     _field(state, "next_id", int, "state")
     _field(state, "curves", list, "state")
+    _field(state, "links", list, "state")
     settings = _field(state, "settings", dict, "state")
     if set(settings) != {"n_frames"}:
         raise SessionError("the state settings must hold exactly n_frames")
@@ -544,13 +546,14 @@ def build_document(session: SessionFile, plugins: Iterable[Any] = (), plugin_man
         n = session.mesh.n_vertices
         bounds = session.mesh.bounding_sphere
         state_curves = _decode_state_curves(session.state, n, bounds)
+        state_links = _checked_links(session.state["links"], "state links")
         commands = [_decode_command(c, components, n, f"history step {i + 1}", 0, bounds)
                     for i, c in enumerate(session.history["commands"])]
         for kind, name in sorted(_used_names(state_curves, commands)):
             if (kind, name) not in recorded and name not in getattr(components, _KINDS[kind]):
                 raise SessionError(f"the session uses {kind} {name!r}, which no installed plugin provides")
         doc = Document(session.mesh, plugin_manager=pm, n_frames=session.state["settings"]["n_frames"])
-        _replay(doc, commands, session.history["index"], state_curves, session.state["next_id"])
+        _replay(doc, commands, session.history["index"], state_curves, state_links, session.state["next_id"])
         _check_params(doc, state_curves)
         if deform:
             try:
@@ -626,6 +629,21 @@ def _check_setting(value, where: str) -> None:
         raise SessionError(f"{where} must be (name, ((key, value), ...)), got {reprlib.repr(value)}")
 
 
+def _checked_links(records, where: str) -> frozenset:
+    """Links from [curve, index, curve, index] records, each normalised (smaller joint first, two curves)."""
+    if not isinstance(records, list):
+        raise SessionError(f"{where} must be a list")
+    for item in records:
+        if not (isinstance(item, list) and len(item) == 4 and all(type(x) is int and 0 <= x < 2**53 for x in item)):
+            raise SessionError(f"{where}: {reprlib.repr(item)} is not [curve, index, curve, index]")
+        if not (item[0], item[1]) < (item[2], item[3]) or item[0] == item[2]:
+            raise SessionError(f"{where}: link {item} must join two curves, smaller joint first")
+    links = _decode_links(records)
+    if len(links) != len(records):
+        raise SessionError(f"{where} repeat a link")
+    return links
+
+
 def _lookup(name: str, components) -> type:
     if name in CORE_COMMANDS:
         return CORE_COMMANDS[name]
@@ -670,6 +688,9 @@ def _decode_command(entry, components, n_vertices: int, where: str, depth: int, 
         raise SessionError(f"{where} ({name}): from_dict returned {type(command).__name__}, not a Command")
     if isinstance(command, EditCurve):
         _check_edit(command, where, bounds)
+    if isinstance(command, SetLinks):
+        for side, links in (("old", command.old), ("new", command.new)):
+            _checked_links([[*a, *b] for a, b in sorted(links)], f"{where} {side} links")
     for curve in _curves_held(command):
         _check_curve(curve, f"{where} ({name}) curve {curve.id}", bounds)
     return command
@@ -754,6 +775,9 @@ def _check_before(doc, command: Command, forward: bool, where: str) -> None:
             field = "absent" if present is None else _differs(present, curve)
             if field:
                 raise SessionError(f"{where} removes curve {curve.id}, which differs there ({field})")
+    elif isinstance(command, SetLinks):
+        if doc._links != (command.old if forward else command.new):
+            raise SessionError(f"{where} expects other links than there are: the history is inconsistent")
     elif isinstance(command, Macro):
         return  # children are checked as they run
 
@@ -773,7 +797,8 @@ def _run(doc, command: Command, forward: bool, where: str) -> None:
         raise SessionError(f"{where} ({command.name}) does not {action}: {type(exc).__name__}: {exc}") from None
 
 
-def _replay(doc, commands: list[Command], index: int, state_curves: list[Curve], next_id: int) -> None:
+def _replay(doc, commands: list[Command], index: int, state_curves: list[Curve], state_links: frozenset,
+            next_id: int) -> None:
     """Apply commands[:index]; check the redo tail replays too, then go back to the index.
 
     Every core command is checked against the state it meets (an edit's old
@@ -797,6 +822,9 @@ def _replay(doc, commands: list[Command], index: int, state_curves: list[Curve],
         field = _differs(mine, saved)
         if field:
             raise SessionError(f"replaying the history gives curve {mine.id} a different {field} than saved")
+    if doc._links != state_links:
+        raise SessionError(f"replaying the history gives links {sorted(doc._links)}, the saved state has "
+                           f"{sorted(state_links)}")
     if next_id < highest:
         raise SessionError(f"state next_id {next_id} is below ids the history uses (up to {highest - 1})")
     doc._next_id = next_id

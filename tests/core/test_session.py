@@ -185,6 +185,71 @@ def test_an_empty_document_round_trips(tmp_path):
     assert again.positions.tobytes() == doc.mesh.vertices.tobytes()
 
 
+def skeleton_document():
+    """A T-shaped mesh: a linked trunk and branch, a rings blend, a bend, a merge, a deleted linked curve."""
+    from sdeform.shapes import t_shape
+
+    doc = sdeform.Document(t_shape())
+    trunk, = doc.add_handle("polyline", points=[[-2, 0, 0], [-1, 0, 0], [0, 0, 0], [1, 0, 0], [2, 0, 0]])
+    branch, = doc.add_handle("polyline", points=[[0, 0.35, 0], [0, 1.0, 0], [0, 1.65, 0], [0, 2.3, 0]])
+    doc.link((branch, 0), (trunk, 2))
+    doc.set_blend(branch, "rings", max_rings=6)
+    points = doc.curves[trunk].control_points
+    angle = np.radians(40)
+    rotation = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
+    doc.move_control_points(trunk, {3: rotation @ points[3], 4: rotation @ points[4]}, drag="bend")
+    doc.set_twist(branch, 3, 0.5)
+    tip, = doc.add_handle("polyline", points=[[0, 2.3, 0], [0, 2.4, 0]])
+    doc.link((tip, 0), (branch, 3))
+    doc.delete_curve(tip)  # a macro: unlink, then delete
+    return doc
+
+
+def test_a_linked_skeleton_round_trips_exactly(tmp_path):
+    doc = skeleton_document()
+    assert doc.links and any(c.name == "macro" for c in doc.history.commands)
+    positions = doc.positions.copy()
+    doc.save(tmp_path / "skeleton.sdeform")
+    again = sdeform.open_session(tmp_path / "skeleton.sdeform")
+    assert again.links == doc.links
+    assert again.positions.tobytes() == positions.tobytes()
+    while again.can_undo:
+        again.undo()
+    assert again.links == frozenset() and again.positions.tobytes() == again.mesh.vertices.tobytes()
+    while again.can_redo:
+        again.redo()
+    assert again.positions.tobytes() == positions.tobytes()
+    assert session.dumps_session(again) == (tmp_path / "skeleton.sdeform").read_bytes()
+    blend = {r["name"]: r for r in session.read_session(tmp_path / "skeleton.sdeform").components}["rings"]
+    assert blend["kind"] == "blend scheme" and blend["plugin"] == "blend_rings"
+
+
+def test_merged_curves_round_trip(tmp_path):
+    from sdeform.shapes import t_shape
+
+    doc = sdeform.Document(t_shape())
+    a, = doc.add_handle("polyline", points=[[-2, 0, 0], [-1, 0, 0], [0, 0, 0]])
+    b, = doc.add_handle("polyline", points=[[0, 0, 0], [1, 0, 0], [2, 0, 0]])
+    merged = doc.merge_curves(a, b)
+    doc.move_control_points(merged, {4: (2.0, 0.6, 0.0)})
+    doc.save(tmp_path / "merged.sdeform")
+    again = sdeform.open_session(tmp_path / "merged.sdeform")
+    assert list(again.curves) == [merged]
+    assert again.positions.tobytes() == doc.positions.tobytes()
+    again.undo()
+    again.undo()
+    assert set(again.curves) == {a, b}
+
+
+def test_links_that_disagree_with_the_history_are_refused(tmp_path):
+    data = session.dumps_session(skeleton_document())
+    outer, payload = containers(data)
+    step = next(c for c in payload["history"]["commands"] if c["name"] == "set-links")
+    step["data"]["old"] = [[1, 0, 2, 0]]
+    with pytest.raises(SessionError, match="links.*inconsistent"):
+        session.loads_session(resign(outer, payload))
+
+
 # --------------------------------------------------------------------------- corruption
 
 
@@ -407,7 +472,11 @@ def _edit_index(payload) -> int:
     (lambda p: p["history"].update(index=-1), "out of range"),
     (lambda p: p["history"].update(clean_index=1000), "clean index"),
     (lambda p: p["state"].update(next_id=1), "next_id"),
-    (lambda p: p["state"].update(links=[]), "unknown.*links"),
+    (lambda p: p["state"].update(layers=[]), "unknown.*layers"),
+    (lambda p: p["state"].update(links=[[1, 0, 1, 2]]), "join two curves"),
+    (lambda p: p["state"].update(links=[[2, 0, 1, 2]]), "smaller joint first"),
+    (lambda p: p["state"].update(links=[[1, 0, 2, True]]), "not \\[curve, index"),
+    (lambda p: p["state"].update(links=[[1, 2, 2, 0]]), "gives links"),
     (lambda p: p["state"]["settings"].update(n_frames=1), "n_frames"),
     (lambda p: p["history"]["commands"][_edit_index(p)]["data"].pop("old"), "malformed data: KeyError"),
     (lambda p: p["history"]["commands"][_edit_index(p)]["data"].update(curve="x"), "malformed data"),

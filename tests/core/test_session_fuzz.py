@@ -29,6 +29,7 @@ def _small_session() -> bytes:
     doc = sdeform.Document(sdeform.shapes.block(divisions=(16, 4, 4)), n_frames=24)
     a, = doc.add_handle("polyline", points=[[-1.8, 0, 0], [-1.2, 0, 0], [-0.6, 0, 0]])
     b, = doc.add_handle("polyline", points=[[0.3, 0, 0], [1.0, 0, 0], [1.7, 0, 0]])
+    doc.link((b, 0), (a, 2))
     for i in range(3):
         doc.move_control_points(a, {2: (-0.6, 0.05 * (i + 1), 0)}, drag="d")
     doc.set_twist(b, 1, 0.5)
