@@ -286,12 +286,21 @@ def extract_lines(mesh, camera, threshold: float = DEFAULT_THRESHOLD, contours: 
     if contours:
         faces = np.flatnonzero((acc & 3) == 3)
         F = topo.faces[faces]
-        parts.append((0, _face_segments(topo, faces, ndotv[F], [(kr[F], False)])))
+        krF = kr[F]
+        alive = krF.max(axis=1) >= 0  # kappa_r interpolates the corners: all negative, no visible contour
+        faces, F, krF = faces[alive], F[alive], krF[alive]
+        parts.append((0, _face_segments(topo, faces, ndotv[F], [(krF, False)])))
     if suggestive:
         # kappa_r changes sign, and some corner faces the viewer
         faces = np.flatnonzero((acc & 13) == 13)
         F = topo.faces[faces]
-        test = _sc_test(c, ndotv, u, v, threshold, F.ravel()).reshape(F.shape)
+        # the test at the candidates' vertices only, each vertex once
+        used = np.zeros(topo.n, dtype=bool)
+        used[F.ravel()] = True
+        idx = np.flatnonzero(used)
+        at = np.zeros(topo.n)
+        at[idx] = _sc_test(c, ndotv, u, v, threshold, idx)
+        test = at[F]
         alive = test.max(axis=1) >= 0  # the test interpolates corners: all negative, no line
         faces, F, test = faces[alive], F[alive], test[alive]
         parts.append((1, _face_segments(topo, faces, kr[F], [(test, False), (ndotv[F], True)])))

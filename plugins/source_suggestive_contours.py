@@ -31,6 +31,7 @@ from sdeform.curves import resample_polyline
 from sdeform.errors import HandleError
 from sdeform.protocols import FIXED, ROI, HandleSpec
 
+from .line_render import visible_points
 from .lines import DEFAULT_THRESHOLD, KINDS, Polyline, chain_lines, extract_lines
 from .rings import ring_distance, ring_weights
 
@@ -112,24 +113,11 @@ def check_view(mesh, camera: Camera) -> None:
 
 
 def _visible_fraction(mesh, camera: Camera, line: Polyline) -> float:
-    """Fraction of the line's length on screen and not hidden behind the mesh (ray cast to each segment)."""
-    from .raycast import cast_rays
-
-    mid = 0.5 * (line.points[1:] + line.points[:-1])
+    """Fraction of the line's length on screen and not hidden behind the mesh (a ray to each segment)."""
     seg = np.linalg.norm(np.diff(line.points, axis=0), axis=1)
     if seg.sum() <= 0:
         return 0.0
-    pixels, depth = camera.project(mid)
-    on_screen = (depth > 0) & (pixels[:, 0] >= 0) & (pixels[:, 0] <= camera.width) \
-        & (pixels[:, 1] >= 0) & (pixels[:, 1] <= camera.height)
-    eye = np.asarray(camera.eye)
-    to = mid - eye
-    dist = np.linalg.norm(to, axis=1)
-    hits = cast_rays(mesh, np.broadcast_to(eye, mid.shape), to / dist[:, None])
-    # A line point lies on the surface, often at a grazing angle (contours):
-    # it is seen if the first hit is not clearly in front of it.
-    tol = 0.01 * mesh.radius
-    seen = on_screen & (~hits.hit | (hits.distance >= dist - tol))
+    seen = visible_points(mesh, camera, 0.5 * (line.points[1:] + line.points[:-1]))
     return float(seg[seen].sum() / seg.sum())
 
 

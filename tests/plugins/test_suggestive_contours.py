@@ -297,8 +297,8 @@ def test_homer_mouth_line_drags_the_mouth_and_nothing_past_the_rings(models):
     np.testing.assert_array_equal(doc.positions, before)
 
 
-MOUTH_CENTER = np.array([0.5, 0.78, 0.6])
-MOUTH_RADIUS = 0.15
+MOUTH_CENTER = np.array([0.5, 0.757, 0.571])  # the lip line, seen in docs/images/contours-homer-front.png
+MOUTH_RADIUS = 0.1
 
 
 # -- bad input ----------------------------------------------------------------------------------------
