@@ -20,6 +20,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    import faulthandler
+    import signal
+
+    if hasattr(signal, "SIGUSR1"):  # `kill -USR1 <pid>` prints every thread's stack (hang reports)
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
     try:
         width, height = (int(v) for v in args.size.lower().split("x"))
     except ValueError:

@@ -30,9 +30,11 @@ SESSION_SUFFIX = ".sdeform"
 MESH_FILTER = ".ply .obj .off .stl .glb .gltf"
 #: Seconds without slider movement after which the next slider change is a new undo step.
 SLIDER_GESTURE_GAP = 0.6
-#: Frames drawn after a change: Filament's Vulkan swapchain holds a few images in flight,
-#: so the last frame of an edit is only presented once a few more have been drawn.
-REDRAW_FRAMES = 6
+#: Seconds the scene keeps being re-rendered after a change, and the idle refresh period.
+#: Filament skips frames while the (software) GPU is behind and keeps images in flight, so
+#: the last frame of an edit is only on screen once some later frames have been drawn.
+REDRAW_AFTER_CHANGE = 1.5
+IDLE_REDRAW_PERIOD = 1.0
 
 _KEY_NAMES = {getattr(gui.KeyName, n): n.lower() for n in dir(gui.KeyName)
               if not n.startswith("_") and isinstance(getattr(gui.KeyName, n), gui.KeyName)}
@@ -96,12 +98,19 @@ class EditorWindow:
         self._menu_state = None
         self._view_size = None
         self._last_status = 0.0
-        self._redraw_frames = 0
+        self._redraw_until = 0.0
+        self._last_redraw = 0.0
         self._stroke_dirty = False
 
         self.widget = gui.SceneWidget()
         self.widget.scene = rendering.Open3DScene(self.window.renderer)
         self.widget.scene.set_background([0.16, 0.17, 0.19, 1.0])
+        # Everything is unlit (the shading is in the vertex colours), so lights, shadows and
+        # post-processing would only cost frame time (a lot of it in a software renderer).
+        self.widget.scene.set_lighting(rendering.Open3DScene.LightingProfile.NO_SHADOWS, (0.0, 0.0, -1.0))
+        self.widget.scene.scene.enable_sun_light(False)
+        self.widget.scene.scene.enable_indirect_light(False)
+        self.widget.scene.view.set_post_processing(False)
         self.widget.set_view_controls(gui.SceneWidget.Controls.ROTATE_CAMERA)
         self.view = SceneView(self.widget.scene)
         self.widget.set_on_mouse(self._on_mouse)
@@ -420,8 +429,10 @@ class EditorWindow:
             del self._frame_times[:-60]
         self._last_tick = now
         ctl = self.controller
-        redraw = self._redraw_frames > 0
-        self._redraw_frames = max(self._redraw_frames - 1, 0)
+        redraw = now < self._redraw_until or now - self._last_redraw > IDLE_REDRAW_PERIOD
+        if redraw:  # re-render the scene too, not only the widgets, so the swapchain flushes
+            self._last_redraw = now
+            self.widget.force_redraw()
         self.view.tick()
         if ctl is not None and self._stroke_dirty:
             self._stroke_dirty = False
@@ -481,7 +492,7 @@ class EditorWindow:
                         selection=None if sel is None else [sel.curve, sel.point],
                         curves={cid: c.control_points for cid, c in ctl.doc.curves.items()},
                         camera=self.camera().to_dict())
-        self._redraw_frames = REDRAW_FRAMES
+        self._redraw_until = time.perf_counter() + REDRAW_AFTER_CHANGE
         self.widget.force_redraw()
         self.window.post_redraw()
 

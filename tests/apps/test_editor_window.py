@@ -67,7 +67,7 @@ class Editor:
     """A running editor process with its trace file."""
 
     def __init__(self, display: str, tmp_path: Path, *args: str):
-        self.env = dict(os.environ, DISPLAY=display)
+        self.env = dict(os.environ, DISPLAY=display, PYTHONFAULTHANDLER="1")
         self.trace = tmp_path / "trace.jsonl"
         self.log = open(tmp_path / "editor.log", "w")
         self.proc = subprocess.Popen([str(EDITOR), *args, "--trace", str(self.trace),
@@ -125,19 +125,24 @@ def _window_origin(editor: Editor) -> np.ndarray:
     return np.array([float(v) for v in position.split(",")])
 
 
-def _drag(editor: Editor, points: np.ndarray, steps_pause: float = 0.03) -> None:
-    """Press at the first screen point, move through the rest, release at the last."""
+def _drag(editor: Editor, points: np.ndarray, pause: float = 0.04) -> None:
+    """Press at the first screen point, move through the rest, release at the last.
+
+    Each phase waits for the editor to report it, so a renderer that is slow
+    to start cannot make the press arrive after the moves.
+    """
     x, y = np.round(points[0]).astype(int)
     editor.xdo("mousemove", x, y)
-    time.sleep(0.3)
+    time.sleep(0.5)
     editor.xdo("mousedown", 1)
-    time.sleep(0.2)
+    editor.wait_for(lambda e: e["event"] == "press", "the button press")
     for p in points[1:]:
         x, y = np.round(p).astype(int)
         editor.xdo("mousemove", x, y)
-        time.sleep(steps_pause)
-    time.sleep(0.3)
+        time.sleep(pause)
+    time.sleep(0.5)
     editor.xdo("mouseup", 1)
+    editor.wait_for(lambda e: e["event"] == "release", "the button release")
 
 
 def _key(editor: Editor, chord: str) -> None:
