@@ -1,0 +1,355 @@
+"""The editor's controller without a window: modes, picking maths, gestures to commands."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sdeform
+from sdeform.shapes import block, cylinder
+from sdeform_apps.editor import interaction as ia
+from sdeform_apps.editor.interaction import Changes, Chord, Controller, Mode, Pointer, Selection
+from sdeform_apps.editor.shading import CarriedNormals, headlight, vertex_face_incidence, vertex_normals
+
+CAM = sdeform.Camera.look_at((0.3, 0.2, 6.0), (0.0, 0.0, 0.0), up=(0, 1, 0), fov_y=45.0, width=800, height=600)
+
+
+def _doc_with_curve(mesh=None, n=4):
+    mesh = mesh if mesh is not None else cylinder(radius=0.5, length=4.0, segments=24, rings=48)
+    doc = sdeform.Document(mesh)
+    points = np.stack([np.linspace(-1.5, 1.5, n), np.zeros(n), np.zeros(n)], 1)
+    (cid,) = doc.add_handle("polyline", points=points)
+    return doc, cid
+
+
+def _px(point, camera=CAM):
+    return camera.project(np.asarray(point, dtype=float)[None])[0][0]
+
+
+def _events(controller, kind_points, camera=CAM, **mods):
+    out = []
+    for kind, (x, y) in kind_points:
+        out.append(controller.pointer(Pointer(kind, float(x), float(y), camera, **mods)))
+    return out
+
+
+# -- camera and picking maths ---------------------------------------------------
+
+
+def _look_at_view(eye, target, up):
+    f = np.subtract(target, eye) / np.linalg.norm(np.subtract(target, eye))
+    r = np.cross(f, up) / np.linalg.norm(np.cross(f, up))
+    u = np.cross(r, f)
+    view = np.eye(4)
+    view[0, :3], view[1, :3], view[2, :3] = r, u, -f
+    view[:3, 3] = -view[:3, :3] @ eye
+    return view
+
+
+def _perspective(fov_y, aspect, near=0.1, far=100.0):
+    t = 1.0 / np.tan(np.radians(fov_y) / 2)
+    p = np.zeros((4, 4))
+    p[0, 0], p[1, 1] = t / aspect, t
+    p[2, 2], p[2, 3], p[3, 2] = (far + near) / (near - far), 2 * far * near / (near - far), -1.0
+    return p
+
+
+def test_camera_from_opengl_matrices_projects_like_the_gl_pipeline():
+    eye, target, up = np.array([2.0, 1.5, 5.0]), np.array([0.2, -0.1, 0.3]), np.array([0.0, 1.0, 0.0])
+    view, proj = _look_at_view(eye, target, up), _perspective(40.0, 800 / 600)
+    cam = ia.camera_from_matrices(view, proj, 800, 600)
+    points = np.random.default_rng(0).normal(scale=0.7, size=(20, 3))
+    clip = (proj @ view @ np.c_[points, np.ones(len(points))].T).T
+    ndc = clip[:, :2] / clip[:, 3:4]
+    gl_px = np.stack([(ndc[:, 0] + 1) * 400, (1 - ndc[:, 1]) * 300], 1)
+    px, depth = cam.project(points)
+    np.testing.assert_allclose(px, gl_px, atol=1e-8)
+    assert np.all(depth > 0)
+    assert cam.fov_y == pytest.approx(40.0)
+
+
+def test_pick_sphere_within_tolerance_and_front_most():
+    centers = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -2.0], [1.0, 0.0, 0.0]])
+    # Sphere 0 hides sphere 1 (same line of sight, farther): the front one wins.
+    p0 = _px(centers[0])
+    r_px = ia.pixel_radius(CAM, centers[:1], 0.05)[0]
+    assert ia.pick_sphere(CAM, centers, 0.05, p0) == 0
+    # A few pixels off the drawn sphere still picks it; far off does not.
+    assert ia.pick_sphere(CAM, centers, 0.05, p0 + [r_px + 4.0, 0.0]) == 0
+    assert ia.pick_sphere(CAM, centers, 0.05, p0 + [r_px + 12.0, 0.0]) is None
+    assert ia.pick_sphere(CAM, centers, 0.05, _px(centers[2]) + [0.0, 2.0]) == 2
+    assert ia.pick_sphere(CAM, np.zeros((0, 3)), 0.05, p0) is None
+
+
+def test_pick_ignores_spheres_behind_the_eye():
+    behind = np.array([[0.3, 0.2, 8.0]])  # past the eye at z=6, looking at -z
+    for pixel in ([400.0, 300.0], [420.0, 310.0]):
+        assert ia.pick_sphere(CAM, behind, 0.5, pixel) is None
+
+
+def test_drag_target_stays_in_the_plane_facing_the_camera_and_under_the_cursor():
+    anchor = np.array([0.4, -0.3, 0.5])
+    pixel = _px(anchor) + [37.0, -21.0]
+    target = ia.drag_target(CAM, anchor, pixel)
+    forward = CAM.basis[2]
+    assert (target - anchor) @ forward == pytest.approx(0.0, abs=1e-12)
+    np.testing.assert_allclose(_px(target), pixel, atol=1e-9)
+    np.testing.assert_allclose(ia.drag_target(CAM, anchor, _px(anchor)), anchor, atol=1e-12)
+
+
+def test_clean_stroke_drops_repeats_only():
+    stroke = ia.clean_stroke([[1, 1], [1, 1], [2, 1], [2, 1], [1, 1]])
+    np.testing.assert_array_equal(stroke, [[1, 1], [2, 1], [1, 1]])
+
+
+# -- keys -----------------------------------------------------------------------
+
+
+def test_key_bindings():
+    assert ia.action_for(Chord("z", ctrl=True)) == "undo"
+    assert ia.action_for(Chord("z", ctrl=True, shift=True)) == "redo"
+    assert ia.action_for(Chord("y", ctrl=True)) == "redo"
+    assert ia.action_for(Chord("s", ctrl=True)) == "save"
+    assert ia.action_for(Chord("3")) == "mode_edit"
+    assert ia.action_for(Chord("3", shift=True)) == "mode_edit"
+    assert ia.action_for(Chord("z")) is None
+    assert ia.shortcut_of("redo") == "Ctrl+Shift+Z"
+    assert ia.window_title("/a/horse.sdeform", True) == "horse.sdeform* - sdeform editor"
+    assert ia.window_title(None, False) == "untitled - sdeform editor"
+
+
+# -- modes and gestures ----------------------------------------------------------
+
+
+def test_camera_mode_and_alt_leave_the_mouse_to_the_camera():
+    doc, cid = _doc_with_curve()
+    ctl = Controller(doc, point_radius=0.05)
+    ctl.set_mode(Mode.CAMERA)
+    consumed, _ = ctl.pointer(Pointer("press", 400, 300, CAM))
+    assert not consumed
+    ctl.set_mode(Mode.EDIT)
+    consumed, _ = ctl.pointer(Pointer("press", 400, 300, CAM, alt=True))
+    assert not consumed and not ctl.dragging
+
+
+def test_edit_click_selects_near_point_and_empty_click_deselects():
+    doc, cid = _doc_with_curve()
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
+    p = _px(doc.curves[cid].control_points[2]) + [3.0, -2.0]
+    _events(ctl, [("press", p), ("release", p)])
+    assert ctl.selection == Selection(cid, 2)
+    assert len(doc.history.commands) == 1  # a click is not an edit
+    _events(ctl, [("press", (20, 20)), ("release", (20, 20))])
+    assert ctl.selection is None
+
+
+def test_one_drag_is_one_undo_step_and_lands_under_the_cursor():
+    doc, cid = _doc_with_curve()
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
+    rest = doc.positions.copy()
+    anchor = doc.curves[cid].control_points[3].copy()
+    start = _px(anchor) + [2.0, 1.0]  # grabbed a little off centre
+    path = [start + [0.0, -8.0 * i] for i in range(1, 8)]
+    _events(ctl, [("press", start)])
+    for p in path:
+        ctl.pointer(Pointer("move", *p, CAM))
+        ctl.flush()  # one display frame per move
+    _events(ctl, [("release", path[-1])])
+    assert len(doc.history.commands) == 2
+    moved = doc.curves[cid].control_points[3]
+    # The grab offset is kept: the point moved by the cursor's motion, not to the cursor.
+    np.testing.assert_allclose(_px(moved), _px(anchor) + (path[-1] - start), atol=1e-6)
+    assert not np.allclose(doc.positions, rest)
+    doc.undo()
+    np.testing.assert_array_equal(doc.positions, rest)
+    # A second drag is a second step.
+    p = _px(doc.curves[cid].control_points[3])
+    _events(ctl, [("press", p), ("move", p + [5, 5]), ("release", p + [10, 10])])
+    assert len(doc.history.commands) == 2 and doc.history.index == 2
+
+
+def test_moves_faster_than_the_display_are_coalesced_into_the_latest():
+    doc, cid = _doc_with_curve()
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
+    start = _px(doc.curves[cid].control_points[1])
+    _events(ctl, [("press", start)])
+    applied = []
+    real_move = doc.move_control_points
+
+    def spy(*args, **kwargs):
+        applied.append(args)
+        return real_move(*args, **kwargs)
+
+    doc.move_control_points = spy
+    for i in range(1, 20):
+        ctl.pointer(Pointer("move", start[0] + i, start[1], CAM))
+    assert applied == []  # nothing is applied until the frame
+    changes = ctl.flush()
+    assert len(applied) == 1 and changes.mesh and changes.dragging
+    np.testing.assert_allclose(_px(doc.curves[cid].control_points[1]), start + [19, 0], atol=1e-6)
+    assert ctl.flush() == Changes()
+
+
+def test_escape_cancels_a_drag_before_anything_is_applied():
+    doc, cid = _doc_with_curve()
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
+    start = _px(doc.curves[cid].control_points[1])
+    _events(ctl, [("press", start), ("move", start + [30, 0])])
+    ctl.perform("cancel")
+    assert not ctl.dragging and ctl.flush() == Changes()
+    assert len(doc.history.commands) == 1
+
+
+def test_sketch_stroke_becomes_a_curve_through_the_handle_source():
+    doc = sdeform.Document(block())
+    if "sketch" not in ia.capabilities(doc):
+        pytest.skip("the sketch handle source is not installed")
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.SKETCH, n_points=5)
+    cam = sdeform.Camera.look_at((0.0, 0.0, 6.0), (0, 0, 0), fov_y=45.0, width=800, height=600)
+    xs = np.linspace(-1.5, 1.5, 30)
+    pixels = cam.project(np.stack([xs, np.zeros_like(xs), np.full_like(xs, 0.5)], 1))[0]
+    _events(ctl, [("press", pixels[0])] + [("move", p) for p in pixels[1:-1]] + [("release", pixels[-1])],
+            camera=cam)
+    assert len(doc.curves) == 1 and ctl.stroke == []
+    curve = next(iter(doc.curves.values()))
+    assert curve.kind == "surface" and curve.n_points == 5
+    assert ctl.selection == Selection(curve.id, None)
+    np.testing.assert_allclose(curve.control_points[:, 2], 0.5, atol=1e-6)
+    np.testing.assert_allclose(curve.control_points[[0, -1], 0], [-1.5, 1.5], atol=0.05)
+
+
+def test_shift_stroke_makes_a_skeleton_curve():
+    doc = sdeform.Document(cylinder(radius=0.5, length=4.0, segments=32, rings=64))
+    if "skeleton" not in ia.capabilities(doc):
+        pytest.skip("the skeleton handle source is not installed")
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.SKETCH)
+    cam = sdeform.Camera.look_at((0.0, 0.0, 6.0), (0, 0, 0), fov_y=45.0, width=800, height=600)
+    xs = np.linspace(-1.5, 1.5, 30)
+    pixels = cam.project(np.stack([xs, np.zeros_like(xs), np.full_like(xs, 0.5)], 1))[0]
+    _events(ctl, [("press", pixels[0])] + [("move", p) for p in pixels[1:]] + [("release", pixels[-1])],
+            camera=cam, shift=True)
+    curve = next(iter(doc.curves.values()))
+    assert curve.kind == "skeleton"
+    # Skeleton control points sit on the tube's axis, inside the surface.
+    assert np.abs(curve.control_points[:, 1:]).max() < 0.1
+
+
+def test_a_stroke_over_nothing_reports_the_error_and_changes_nothing():
+    doc = sdeform.Document(block())
+    if "sketch" not in ia.capabilities(doc):
+        pytest.skip("the sketch handle source is not installed")
+    errors = []
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.SKETCH, on_error=lambda title, exc: errors.append(exc))
+    _events(ctl, [("press", (5, 5)), ("move", (40, 8)), ("release", (90, 10))])
+    assert len(doc.curves) == 0 and len(doc.history.commands) == 0
+    assert len(errors) == 1 and isinstance(errors[0], sdeform.SdeformError)
+    assert ctl.message
+
+
+def test_a_click_in_sketch_mode_is_too_short_for_a_curve():
+    doc = sdeform.Document(block())
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.SKETCH)
+    _events(ctl, [("press", (400, 300)), ("release", (400, 300))])
+    assert len(doc.history.commands) == 0 and "short" in ctl.message
+
+
+def test_twist_slider_gesture_is_one_step_and_needs_a_point():
+    doc, cid = _doc_with_curve()
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
+    assert ctl.set_twist(30.0) == Changes(panel=True)  # nothing selected
+    assert len(doc.history.commands) == 1
+    ctl.select(Selection(cid, 3))
+    for angle in (10.0, 20.0, 45.0):
+        ctl.set_twist(angle)
+    assert len(doc.history.commands) == 2
+    assert doc.curves[cid].twist[3] == pytest.approx(np.radians(45.0))
+    assert ctl.selected_twist_scale()[0] == pytest.approx(45.0)
+    ctl.end_slider()
+    ctl.set_twist(60.0)
+    assert len(doc.history.commands) == 3
+    ctl.spread = 2.0
+    ctl.end_slider()
+    ctl.set_scale(1.5)
+    curve = doc.curves[cid]
+    assert curve.scale[3].tolist() == [1.5, 1.5] and curve.scale_spread[3] == 2.0
+
+
+def test_undo_redo_and_delete_keep_the_selection_valid():
+    doc, cid = _doc_with_curve()
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
+    ctl.select(Selection(cid, 1))
+    changes = ctl.perform("delete_curve")
+    assert changes.mesh and len(doc.curves) == 0 and ctl.selection is None
+    ctl.perform("undo")
+    assert len(doc.curves) == 1
+    ctl.select(Selection(cid, 1))
+    ctl.perform("undo")  # removes the curve itself
+    assert len(doc.curves) == 0 and ctl.selection is None
+    ctl.perform("redo")
+    assert len(doc.curves) == 1
+    assert ctl.perform("undo").panel and "Undo" in ctl.message
+    assert ctl.perform("save") is None  # the window's business
+
+
+def test_mode_switch_cancels_a_gesture_and_changes_the_hint():
+    doc, cid = _doc_with_curve()
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.SKETCH)
+    _events(ctl, [("press", (100, 100)), ("move", (140, 100))])
+    assert ctl.dragging and ctl.stroke
+    ctl.perform("mode_edit")
+    assert ctl.mode is Mode.EDIT and not ctl.dragging and ctl.stroke == []
+    assert ctl.hint().startswith("Edit")
+    assert len(doc.history.commands) == 1
+
+
+def test_link_mode_links_points_of_two_curves():
+    mesh = cylinder(radius=0.5, length=4.0, segments=24, rings=48)
+    doc = sdeform.Document(mesh)
+    if "link" not in ia.capabilities(doc):
+        pytest.skip("Document.link is not available")
+    (a,) = doc.add_handle("polyline", points=[[-1.8, 0, 0], [-1.0, 0, 0], [-0.2, 0, 0]])
+    (b,) = doc.add_handle("polyline", points=[[0.2, 0, 0], [1.0, 0, 0], [1.8, 0, 0]])
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.LINK)
+    pa, pb = _px(doc.curves[a].control_points[2]), _px(doc.curves[b].control_points[0])
+    _events(ctl, [("press", pa), ("release", pa)])
+    assert ctl.link_first == (a, 2) and len(doc.history.commands) == 2
+    _events(ctl, [("press", pb), ("release", pb)])
+    assert ctl.link_first is None
+    assert len(doc.history.commands) == 3
+    assert doc.links  # the link is in the document
+
+
+def test_capabilities_follow_the_installed_library():
+    doc, _ = _doc_with_curve()
+    features = ia.capabilities(doc)
+    assert "polyline" in features
+    assert ("save" in features) == callable(getattr(doc, "save", None))
+
+
+# -- shading ----------------------------------------------------------------------
+
+
+def test_carried_normals_match_exact_normals_after_a_bend():
+    mesh = cylinder(radius=0.5, length=4.0, segments=48, rings=96)
+    doc = sdeform.Document(mesh)
+    (cid,) = doc.add_handle("polyline", points=[[-1.8, 0, 0], [-0.6, 0, 0], [0.6, 0, 0], [1.8, 0, 0]])
+    incidence = vertex_face_incidence(mesh.faces, mesh.n_vertices)
+    rest_normals = vertex_normals(mesh.vertices, mesh.faces, incidence)
+    carried = CarriedNormals(mesh, rest_normals, doc.components.constraints.get)
+    doc.move_control_points(cid, {3: (1.2, 1.2, 0.0)})
+    positions = doc.positions
+    exact = vertex_normals(positions, mesh.faces, incidence)
+    got = carried(doc.curves.values(), positions)
+    side = np.abs(mesh.vertices[:, 0]) < 1.9  # the tube wall, away from the caps' rims
+    cosine = np.einsum("ij,ij->i", got[side], exact[side])
+    assert np.median(cosine) > 0.999 and np.percentile(cosine, 1) > 0.98
+    # Without any edit the carried normals are the rest normals.
+    doc.undo()
+    np.testing.assert_allclose(carried(doc.curves.values(), doc.positions), rest_normals, atol=1e-6)
+
+
+def test_headlight_is_brightest_facing_the_eye_and_two_sided():
+    normals = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+    colours = headlight(normals, (0.0, 0.0, -1.0), np.array([0.5, 0.5, 0.5]))
+    assert colours[0, 0] == pytest.approx(colours[1, 0])
+    assert colours[0, 0] > colours[2, 0] > 0
