@@ -68,14 +68,17 @@ def cmd_info(args) -> int:
         print(f"  {c.id:>4}  {c.kind:<8}  from {c.source or '?':<20}  {c.n_points} control points  "
               f"ROI {c.roi.size:,} vertices  {'posed' if c.is_edited else 'at rest'}  "
               f"blend {c.blend[0]}  constraints {constraints}")
-    print(f"links     {len(state.get('links', ()))}")
+    links = state.get("links", [])
+    print(f"links     {len(links)}")
+    for a_curve, a_index, b_curve, b_index in links:
+        print(f"        curve {a_curve} point {a_index}  <->  curve {b_curve} point {b_index}")
     n, index = len(history["commands"]), history["index"]
     print(f"history   {n:,} steps, at step {index:,} ({n - index:,} to redo)")
     components, problem = _installed()
     print(f"plugins   {len(info.components)} components used" + (f" (plugins failed to load: {problem})" if problem else ""))
     for r in info.components:
         if r["plugin"] is None:
-            status = "not installed when saved"
+            status = "not required"
         elif components is None:
             status = "unknown"
         else:

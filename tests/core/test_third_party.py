@@ -110,6 +110,36 @@ def test_the_plugins_components_work_in_a_document(installed):
     assert doc.positions.tobytes() == mesh.vertices.tobytes()
 
 
+def test_the_plugins_blend_scheme_weights_a_linked_joint(installed):
+    mesh = sdeform.shapes.block()
+    doc = sdeform.Document(mesh)
+    axis, = doc.add_handle("sample-axis", axis="x", start=0.1, end=0.5, n_points=4)
+    tip, = doc.add_handle("polyline", points=[[0.4, 0, 0], [1.0, 0, 0], [1.6, 0, 0]])
+    doc.link((tip, 0), (axis, 3))
+    scheme = doc.components.blend_schemes.get("sample-linear")
+    calls = []
+    original = scheme.precompute
+
+    def counted(context, **params):
+        weights = original(context, **params)
+        calls.append((params, weights))
+        return weights
+
+    scheme.precompute = counted
+    doc.move_control_points(axis, {3: doc.curves[axis].control_points[3] + (0.0, 0.4, 0.0)})
+    gaussian = doc.positions.copy()
+    doc.set_blend(tip, "sample-linear", radius=0.2)
+    doc.set_blend(axis, "sample-linear", radius=0.2)
+    linear = doc.positions.copy()
+    assert calls and all(p == {"radius": 0.2} for p, _ in calls)
+    for _, weights in calls:
+        assert weights.shape == (mesh.n_vertices,) and 0 <= weights.min() and weights.max() <= 1
+    assert not np.array_equal(linear, gaussian)  # the scheme changes the pose
+    doc.undo()
+    doc.undo()
+    assert doc.positions.tobytes() == gaussian.tobytes()
+
+
 def test_a_session_using_the_plugin_records_it_and_reopens_exactly(installed, tmp_path):
     doc = sdeform.Document(sdeform.shapes.block())
     _posed(doc)

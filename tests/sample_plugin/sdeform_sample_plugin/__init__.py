@@ -81,6 +81,7 @@ class OffsetCurve(Command):
     """Translate every control point of a curve by ``offset`` (undo restores the exact old points)."""
 
     name = "sample-offset"
+    version = VERSION
 
     def __init__(self, curve_id: int, old_points, new_points):
         self.curve_id = int(curve_id)
