@@ -5,9 +5,10 @@ For every curve this works out, from the links and the ROI ownership:
 * which vertices its frame at a control point *carries* rigidly: those of
   the child curves attached there and of their descendants;
 * the weight of its rigid end motion on each vertex of its start and end
-  sides: 1 for an unlinked end; the blend scheme's weight for a linked end,
-  normalised where several curves' blend weights sum above 1, and zero on
-  vertices owned by curves unrelated to that link (so other limbs stay put).
+  sides: 1 for an unlinked end; for a linked end, the blend scheme's weight
+  on the part of that side the joint reaches without crossing an unrelated
+  curve's ROI, faded smoothly to zero near such ROIs, and normalised where
+  several curves' blend weights sum above 1 (so other limbs stay put).
 
 All of it depends only on rest data and links, so it is computed when links
 change, never per frame.
@@ -22,6 +23,7 @@ import numpy as np
 from .errors import PluginError
 from .mesh import Mesh
 from .protocols import END, ROI, START, BlendContext
+from .regions import grow_region
 from .skeleton import attachments, linked_ends
 
 
@@ -61,6 +63,24 @@ def frame_index(curve, control_index: int) -> int:
     """The frame nearest a control point's parameter."""
     t = control_index / (curve.n_points - 1)
     return int(round(t * (curve.n_frames - 1)))
+
+
+#: Width, in bounding radii, over which blend weights fade out before an
+#: unrelated curve's ROI, so its border shows no step.
+CLEARANCE = 0.1
+
+
+def clearance(mesh: Mesh, blocked: np.ndarray, where: np.ndarray) -> np.ndarray:
+    """(n,) factor in [0, 1]: 0 on ``blocked`` vertices, rising smoothly to 1 at
+    ``CLEARANCE * R`` from the nearest one (only computed ``where`` needed)."""
+    out = np.ones(mesh.n_vertices)
+    if not blocked.any() or not where.any():
+        return out
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(mesh.vertices[blocked]).query(mesh.vertices[where])
+    out[where] = smoothstep(d / (CLEARANCE * mesh.radius))
+    return out
 
 
 def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lookup) -> dict[int, CurveBlend]:
@@ -113,10 +133,12 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
         side = c.region == (START if end == "start" else END)
         related = {cid} | {o[0] for o in others}
         blocked = (owner >= 0) & ~np.isin(owner, list(related))
-        allowed = side & ~blocked & ~carried_mask[cid]
         roi = c.region == ROI
         adj = mesh.vertex_adjacency
         seeds = side & (np.asarray(adj @ roi.astype(np.int8)).ravel() > 0)
+        # Only what the joint reaches over the surface without crossing an
+        # unrelated curve's ROI: a foot beyond a leg's ROI is the leg's business.
+        allowed = grow_region(mesh, side & ~blocked & ~carried_mask[cid], np.flatnonzero(seeds))
         index = 0 if end == "start" else c.n_points - 1
         linked_points = np.array([curves[o[0]].rest_control_points[o[1]] for o in others if o[0] in curves])
         name, params = c.blend
@@ -128,7 +150,8 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
         w = np.asarray(scheme.precompute(context, **dict(params)), dtype=np.float64)
         if w.shape != (n,) or not np.isfinite(w).all():
             raise PluginError(f"blend scheme {name!r} returned weights of shape {w.shape} or non-finite values")
-        raw[(cid, end)] = np.where(allowed, np.clip(w, 0.0, 1.0), 0.0)
+        w = np.where(allowed, np.clip(w, 0.0, 1.0), 0.0)
+        raw[(cid, end)] = w * clearance(mesh, blocked, w > 0)
     total = np.zeros(n)
     for w in raw.values():
         total += w
