@@ -13,7 +13,8 @@ import sdeform
 from sdeform.commands import decode_curve
 from sdeform.errors import PluginError, SdeformError
 from sdeform.pluginmanager import collect_components
-from sdeform.session import _KINDS, read_session
+from sdeform.replay import KINDS
+from sdeform.session import read_session
 
 #: Formats ``export`` writes (through the ``sdeform_write_mesh`` hook).
 EXPORT_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb")
@@ -82,7 +83,7 @@ def cmd_info(args) -> int:
         elif components is None:
             status = "unknown"
         else:
-            registry = getattr(components, _KINDS[r["kind"]])
+            registry = getattr(components, KINDS[r["kind"]])
             if r["name"] not in registry:
                 status = "missing"
             elif registry.version(r["name"]) != r["version"]:

@@ -15,7 +15,7 @@ import pytest
 
 import sdeform
 import sdeform.shapes
-from sdeform import session
+from sdeform import replay, session
 from sdeform.commands import EditCurve
 from sdeform.errors import SessionError
 from sdeform.history import Command
@@ -122,7 +122,7 @@ def test_reopened_curves_equal_the_saved_ones(saved):
     again = sdeform.open_session(path)
     assert list(again.curves) == list(doc.curves)
     for cid, curve in doc.curves.items():
-        assert session._differs(curve, again.curves[cid]) is None
+        assert replay._differs(curve, again.curves[cid]) is None
     assert again._next_id == doc._next_id
     new = again.add_handle("polyline", points=[[-1.0, 0.2, 0.0], [-0.6, 0.2, 0.0]])
     assert new == [doc._next_id]  # ids are never reused, not even those of undone curves
@@ -630,7 +630,7 @@ def test_loading_code_never_unpickles_or_evaluates():
     """No pickle, marshal or eval reachable from the session loader's modules."""
     banned_modules = {"pickle", "cPickle", "marshal", "shelve", "dill", "cloudpickle", "joblib"}
     banned_calls = {"eval", "exec", "compile", "__import__"}
-    for name in ("session.py", "serial.py", "commands.py", "history.py"):
+    for name in ("session.py", "replay.py", "serial.py", "commands.py", "history.py"):
         tree = ast.parse((REPO / "sdeform" / name).read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.Import):

@@ -1,0 +1,392 @@
+"""Rebuilding a Document from a checked session: decode the commands, check every value, replay.
+
+Used by :mod:`sdeform.session`; see docs/session-format.md ("Opening: what is
+checked"). Nothing here reads files: it takes a :class:`SessionFile` whose
+container, checksum and structure were already checked.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import reprlib
+import warnings
+from typing import TYPE_CHECKING, Any, Iterable, Iterator
+
+import numpy as np
+
+from .commands import CORE_COMMANDS, AddHandle, DeleteCurve, EditCurve, SetLinks, _decode_links, decode_curve
+from .errors import SessionError
+from .history import Command, Macro
+from .pluginmanager import collect_components, get_plugin_manager
+from .skeleton import Curve
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .session import SessionFile
+
+#: Component kinds as sessions name them -> the Components registry attribute.
+KINDS = {"handle source": "handle_sources", "blend scheme": "blend_schemes",
+         "constraint": "constraints", "command": "commands"}
+#: Deepest nesting of data a command may hold when saved, and of macros when read.
+MAX_DEPTH = 48
+_CURVE_FIELDS = [f.name for f in dataclasses.fields(Curve)]
+
+
+class SessionWarning(UserWarning):
+    """A session opened, but with something the user should know (e.g. a plugin version changed)."""
+
+
+def _walk_commands(commands: Iterable[Command]) -> Iterator[Command]:
+    """Every command, macros' children included, in order."""
+    stack = list(reversed(list(commands)))
+    while stack:
+        command = stack.pop()
+        yield command
+        if isinstance(command, Macro):
+            stack.extend(reversed(command.children))
+
+
+def _curves_held(command: Command) -> list[Curve]:
+    if isinstance(command, AddHandle):
+        return list(command.curves)
+    if isinstance(command, DeleteCurve):
+        return [command.curve]
+    return []
+
+
+def used_names(curves: Iterable[Curve], commands: Iterable[Command]) -> set[tuple[str, str]]:
+    """(kind, name) of every component the curves and commands name."""
+    used: set[tuple[str, str]] = set()
+    blends, constraint_sets = [], []
+    curves = list(curves)
+    for command in _walk_commands(commands):
+        if command.name not in CORE_COMMANDS and not isinstance(command, Macro):
+            used.add(("command", command.name))
+        curves.extend(_curves_held(command))
+        if isinstance(command, EditCurve):
+            for side in (command.old, command.new):
+                if "blend" in side:
+                    blends.append(side["blend"])
+                if "constraints" in side:
+                    constraint_sets.append(side["constraints"])
+    for curve in curves:
+        used.add(("handle source", curve.source))
+        blends.append(curve.blend)
+        constraint_sets.append(curve.constraints)
+    used.update(("blend scheme", b[0]) for b in blends)
+    used.update(("constraint", c[0]) for cs in constraint_sets for c in cs)
+    used.discard(("handle source", ""))
+    return used
+
+
+def build_document(session: SessionFile, plugins: Iterable[Any] = (), plugin_manager=None, deform: bool = True):
+    """Check components and commands, then replay the history on a new Document."""
+    from .document import Document
+
+    pm = plugin_manager if plugin_manager is not None else get_plugin_manager(plugins)
+    try:
+        components = collect_components(pm)
+        recorded = _check_installed(session.components, components)
+        n = session.mesh.n_vertices
+        bounds = session.mesh.bounding_sphere
+        state_curves = _decode_state_curves(session.state, n, bounds)
+        state_links = _checked_links(session.state["links"], "state links")
+        commands = [_decode_command(c, components, n, f"history step {i + 1}", 0, bounds)
+                    for i, c in enumerate(session.history["commands"])]
+        for kind, name in sorted(used_names(state_curves, commands)):
+            if (kind, name) not in recorded and name not in getattr(components, KINDS[kind]):
+                raise SessionError(f"the session uses {kind} {name!r}, which no installed plugin provides")
+        doc = Document(session.mesh, plugin_manager=pm, n_frames=session.state["settings"]["n_frames"])
+        _replay(doc, commands, session.history["index"], state_curves, state_links, session.state["next_id"])
+        _check_params(doc, state_curves)
+        if deform:
+            try:
+                positions = doc.positions
+            except Exception as exc:  # a deformer or constraint failure on a checked state
+                raise SessionError(f"the saved pose cannot be deformed: {type(exc).__name__}: {exc}") from None
+            if not np.isfinite(positions).all():
+                raise SessionError("the saved pose deforms to non-finite positions")
+    except SessionError as exc:
+        raise SessionError(f"{session.name}: {exc}") from None
+    return doc
+
+
+def _check_installed(records: list[dict], components) -> set[tuple[str, str]]:
+    """(kind, name) of the records; SessionError listing every recorded component not installed."""
+    missing, seen = [], set()
+    for r in records:
+        seen.add((r["kind"], r["name"]))
+        if r["plugin"] is None:
+            continue
+        registry = getattr(components, KINDS[r["kind"]])
+        if r["name"] not in registry:
+            dist = f", distribution {r['distribution']} {r['distribution_version'] or ''}".rstrip() \
+                if r["distribution"] else ""
+            missing.append(f"{r['kind']} {r['name']!r} (version {r['version']}) from plugin {r['plugin']!r}{dist}")
+        elif r["version"] is not None and registry.version(r["name"]) != r["version"]:
+            warnings.warn(f"{r['kind']} {r['name']!r} was saved with version {r['version']}, installed is "
+                          f"{registry.version(r['name'])} (plugin {registry.owners[r['name']]!r})",
+                          SessionWarning, stacklevel=4)
+    if missing:
+        raise SessionError("the session needs components that no installed plugin provides: "
+                           + "; ".join(missing) + ". Install the plugin(s) to open it")
+    return seen
+
+
+def _decode_state_curves(state: dict, n_vertices: int, bounds) -> list[Curve]:
+    curves = []
+    for i, data in enumerate(state["curves"]):
+        if not isinstance(data, dict):
+            raise SessionError(f"state curve {i + 1} is not a map")
+        try:
+            curve = decode_curve(data, n_vertices)
+        except SessionError:
+            raise
+        except Exception as exc:  # e.g. CurveError, OverflowError on absurd numbers
+            raise SessionError(f"state curve {i + 1} is malformed: {type(exc).__name__}: {exc}") from None
+        _check_curve(curve, f"state curve {curve.id}", bounds)
+        curves.append(curve)
+    ids = [c.id for c in curves]
+    if ids != sorted(set(ids)):
+        raise SessionError(f"state curve ids {ids} are not unique and increasing")
+    return curves
+
+
+def _check_curve(curve: Curve, where: str, bounds) -> None:
+    if not 1 <= curve.id < 2**53:
+        raise SessionError(f"{where}: id {curve.id} is out of range")
+    for key in ("rest_control_points", "control_points", "twist", "twist_spread", "scale", "scale_spread", "roll"):
+        _check_value(key, getattr(curve, key), where, bounds)
+    _check_setting(curve.blend, f"{where} blend")
+    constraints = curve.constraints
+    if not isinstance(constraints, tuple):
+        raise SessionError(f"{where}: constraints must be a list")
+    for entry in constraints:
+        _check_setting(entry, f"{where} constraint")
+
+
+def _check_setting(value, where: str) -> None:
+    """A (name, params) pair as freeze_params makes it."""
+    if not (isinstance(value, tuple) and len(value) == 2 and isinstance(value[0], str)
+            and isinstance(value[1], tuple)
+            and all(isinstance(p, tuple) and len(p) == 2 and isinstance(p[0], str) for p in value[1])):
+        raise SessionError(f"{where} must be (name, ((key, value), ...)), got {reprlib.repr(value)}")
+
+
+def _checked_links(records, where: str) -> frozenset:
+    """Links from [curve, index, curve, index] records, each normalised (smaller joint first, two curves)."""
+    if not isinstance(records, list):
+        raise SessionError(f"{where} must be a list")
+    for item in records:
+        if not (isinstance(item, list) and len(item) == 4 and all(type(x) is int and 0 <= x < 2**53 for x in item)):
+            raise SessionError(f"{where}: {reprlib.repr(item)} is not [curve, index, curve, index]")
+        if not (item[0], item[1]) < (item[2], item[3]) or item[0] == item[2]:
+            raise SessionError(f"{where}: link {item} must join two curves, smaller joint first")
+    links = _decode_links(records)
+    if len(links) != len(records):
+        raise SessionError(f"{where} repeat a link")
+    return links
+
+
+def _lookup(name: str, components) -> type:
+    if name in CORE_COMMANDS:
+        return CORE_COMMANDS[name]
+    if name in components.commands:
+        return components.commands.get(name)
+    raise SessionError(f"unknown command {name!r}: no installed plugin provides it")
+
+
+_ACCEPTS_N_VERTICES: dict[type, bool] = {}
+
+
+def _decode_command(entry, components, n_vertices: int, where: str, depth: int, bounds) -> Command:
+    if not isinstance(entry, dict) or set(entry) != {"name", "data"} or not isinstance(entry["name"], str) \
+            or not isinstance(entry["data"], dict):
+        raise SessionError(f"{where} must be a map of a command name and its data")
+    name, data = entry["name"], entry["data"]
+    if name == Macro.name:
+        if depth >= MAX_DEPTH:
+            raise SessionError(f"{where}: macros nested deeper than {MAX_DEPTH} levels")
+        if set(data) != {"label", "children"} or not isinstance(data["label"], str) \
+                or not isinstance(data["children"], list) or not data["children"]:
+            raise SessionError(f"{where} is a malformed macro (needs a label and at least one child)")
+        children = [_decode_command(c, components, n_vertices, f"{where}, part {j + 1}", depth + 1, bounds)
+                    for j, c in enumerate(data["children"])]
+        return Macro(data["label"], children)
+    cls = _lookup(name, components)
+    accepts = _ACCEPTS_N_VERTICES.get(cls)
+    if accepts is None:
+        try:
+            params = inspect.signature(cls.from_dict).parameters.values()
+            accepts = any(p.name == "n_vertices" or p.kind is p.VAR_KEYWORD for p in params)
+        except (TypeError, ValueError):
+            accepts = False
+        _ACCEPTS_N_VERTICES[cls] = accepts
+    try:
+        command = cls.from_dict(data, n_vertices=n_vertices) if accepts else cls.from_dict(data)
+    except SessionError as exc:
+        raise SessionError(f"{where} ({name}): {exc}") from None
+    except Exception as exc:  # a plugin's from_dict may raise anything on bad data
+        raise SessionError(f"{where} ({name}) has malformed data: {type(exc).__name__}: {exc}") from None
+    if not isinstance(command, Command):
+        raise SessionError(f"{where} ({name}): from_dict returned {type(command).__name__}, not a Command")
+    if isinstance(command, EditCurve):
+        _check_edit(command, where, bounds)
+    if isinstance(command, SetLinks):
+        for side, links in (("old", command.old), ("new", command.new)):
+            _checked_links([[*a, *b] for a, b in sorted(links)], f"{where} {side} links")
+    for curve in _curves_held(command):
+        _check_curve(curve, f"{where} ({name}) curve {curve.id}", bounds)
+    return command
+
+
+#: Ranges of the values a curve may hold in a session: far beyond any pose an artist makes
+#: (a million times the model's size, a millionfold scale), near enough that deforming
+#: stays finite. Points are relative to the mesh's bounding sphere (center, R).
+_RANGES = {"twist": (-1e6, 1e6), "roll": (-1e6, 1e6), "twist_spread": (1e-6, 1e6),
+           "scale": (1e-6, 1e6), "scale_spread": (1e-6, 1e6)}
+_MAX_REACH = 1e6
+
+
+def _check_value(key: str, value, where: str, bounds) -> None:
+    """A curve field's value is a finite float64 array (or number) in its range."""
+    if key == "roll":
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise SessionError(f"{where}: roll must be a number")
+        value = np.float64(value)
+    elif not isinstance(value, np.ndarray) or value.dtype != np.float64:
+        raise SessionError(f"{where}: {key} must be a float64 array")
+    if not np.isfinite(value).all():
+        raise SessionError(f"{where}: {key} must be finite")
+    if key in _RANGES:
+        low, high = _RANGES[key]
+        if value.size and (value.min() < low or value.max() > high):
+            raise SessionError(f"{where}: {key} is outside [{low:g}, {high:g}]")
+    else:  # control points
+        center, radius = bounds
+        if value.size and np.abs(value - center).max() > _MAX_REACH * max(radius, 1e-300):
+            raise SessionError(f"{where}: {key} lie more than {_MAX_REACH:g} mesh radii from the mesh")
+
+
+def _check_edit(command: EditCurve, where: str, bounds) -> None:
+    """The values an EditCurve sets are what the Document's edits could have made."""
+    if not (command.drag is None or isinstance(command.drag, (str, int))):
+        raise SessionError(f"{where}: drag token must be text or an integer")
+    for side in (command.old, command.new):
+        for key, value in side.items():
+            if key == "blend":
+                _check_setting(value, f"{where} blend")
+            elif key == "constraints":
+                if not isinstance(value, tuple):
+                    raise SessionError(f"{where}: constraints must be a list")
+                for entry in value:
+                    _check_setting(entry, f"{where} constraint")
+            else:
+                _check_value(key, value, where, bounds)
+
+
+def _differs(a: Curve, b: Curve) -> str | None:
+    """The first field in which two curves differ, or None."""
+    for name in _CURVE_FIELDS:
+        x, y = getattr(a, name), getattr(b, name)
+        if x is y:
+            continue
+        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            if not (isinstance(x, np.ndarray) and isinstance(y, np.ndarray) and x.shape == y.shape
+                    and np.array_equal(x, y)):
+                return name
+        elif type(x) is not type(y) or x != y:
+            return name
+    return None
+
+
+def _check_before(doc, command: Command, forward: bool, where: str) -> None:
+    """The document is in the state the command expects (core commands; plugins check themselves)."""
+    if isinstance(command, EditCurve):
+        curve = doc._curves.get(command.curve_id)
+        if curve is None:
+            raise SessionError(f"{where} edits curve {command.curve_id}, which does not exist there")
+        expected = command.old if forward else command.new
+        for key, value in expected.items():
+            current = getattr(curve, key)
+            same = np.array_equal(current, value) if isinstance(value, np.ndarray) else current == value
+            if not same:
+                raise SessionError(f"{where} expects curve {command.curve_id} {key} to be what it is not: "
+                                   "the history is inconsistent")
+    elif isinstance(command, (DeleteCurve, AddHandle)) and forward == isinstance(command, DeleteCurve):
+        for curve in _curves_held(command):
+            present = doc._curves.get(curve.id)
+            field = "absent" if present is None else _differs(present, curve)
+            if field:
+                raise SessionError(f"{where} removes curve {curve.id}, which differs there ({field})")
+    elif isinstance(command, SetLinks):
+        if doc._links != (command.old if forward else command.new):
+            raise SessionError(f"{where} expects other links than there are: the history is inconsistent")
+    elif isinstance(command, Macro):
+        return  # children are checked as they run
+
+
+def _run(doc, command: Command, forward: bool, where: str) -> None:
+    if isinstance(command, Macro):
+        for j, child in (enumerate(command.children) if forward else reversed(list(enumerate(command.children)))):
+            _run(doc, child, forward, f"{where}, part {j + 1}")
+        return
+    _check_before(doc, command, forward, where)
+    try:
+        command.apply(doc) if forward else command.revert(doc)
+    except SessionError:
+        raise
+    except Exception as exc:  # SdeformError from the document, anything from a plugin command
+        action = "replay" if forward else "undo"
+        raise SessionError(f"{where} ({command.name}) does not {action}: {type(exc).__name__}: {exc}") from None
+
+
+def _replay(doc, commands: list[Command], index: int, state_curves: list[Curve], state_links: frozenset,
+            next_id: int) -> None:
+    """Apply commands[:index]; check the redo tail replays too, then go back to the index.
+
+    Every core command is checked against the state it meets (an edit's old
+    values are the curve's current ones), so the history also undoes
+    exactly down to the rest mesh.
+    """
+    at_index = doc._snapshot()
+    for i, command in enumerate(commands):
+        if i == index:
+            at_index = doc._snapshot()
+        _run(doc, command, True, f"history step {i + 1}")
+    if index == len(commands):
+        at_index = doc._snapshot()
+    highest = doc._next_id
+    doc._restore(at_index)
+    replayed = list(doc._curves.values())
+    if [c.id for c in replayed] != [c.id for c in state_curves]:
+        raise SessionError(f"replaying the history gives curves {[c.id for c in replayed]}, the saved state "
+                           f"has {[c.id for c in state_curves]}")
+    for mine, saved in zip(replayed, state_curves):
+        field = _differs(mine, saved)
+        if field:
+            raise SessionError(f"replaying the history gives curve {mine.id} a different {field} than saved")
+    if doc._links != state_links:
+        raise SessionError(f"replaying the history gives links {sorted(doc._links)}, the saved state has "
+                           f"{sorted(state_links)}")
+    if next_id < highest:
+        raise SessionError(f"state next_id {next_id} is below ids the history uses (up to {highest - 1})")
+    doc._next_id = next_id
+    doc.history.commands = list(commands)
+    doc.history.index = index
+    doc.history.clean_index = index
+    doc._changed()
+
+
+def _check_params(doc, curves: list[Curve]) -> None:
+    """Installed blend schemes and constraints accept the parameters the curves carry."""
+    for curve in curves:
+        settings = [("blend scheme", doc.components.blend_schemes, curve.blend)]
+        settings += [("constraint", doc.components.constraints, c) for c in curve.constraints]
+        for kind, registry, (name, params) in settings:
+            if name not in registry or not hasattr(registry.get(name), "validate"):
+                continue
+            try:
+                registry.get(name).validate(**dict(params))
+            except Exception as exc:
+                raise SessionError(f"curve {curve.id}: {kind} {name!r} refuses its saved parameters: {exc}") from None
