@@ -329,6 +329,24 @@ def test_an_interrupted_save_leaves_the_old_file_and_the_document(tmp_path, monk
     assert sdeform.open_session(path).history.index == 1
 
 
+def test_an_interrupt_during_save_leaves_no_temporary_file(tmp_path, monkeypatch):
+    path = tmp_path / "pose.sdeform"
+    doc = posed_document()
+    doc.save(path)
+    old = path.read_bytes()
+    doc.undo()
+
+    def interrupted(fd):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "fsync", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        doc.save(path)
+    monkeypatch.undo()
+    assert path.read_bytes() == old and doc.is_dirty
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["pose.sdeform"]
+
+
 def test_an_unserialisable_command_fails_before_touching_the_file(tmp_path):
     class Stray(Command):
         name = "stray"
