@@ -151,7 +151,10 @@ class Deformer:
     def frames(self, curve: Curve, rest: FrameField) -> FrameField:
         """Current frames of ``curve``: transported, rolled, twisted, scaled, constrained."""
         pts = curve.control_points
-        frames = transported_frames(pts, self.tangents(curve, pts), rest)
+        if pts is curve.rest_control_points or np.array_equal(pts, curve.rest_control_points):
+            frames = rest  # exactly: an unedited curve displaces by exactly zero
+        else:
+            frames = transported_frames(pts, self.tangents(curve, pts), rest)
         n = curve.n_points
         angles = curve.roll + interpolate_values(curve.twist, curve.twist_spread, n, frames.t)
         log_scale = np.log(curve.scale)

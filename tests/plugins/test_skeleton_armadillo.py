@@ -64,4 +64,4 @@ def test_raising_an_arm_leaves_the_other_limbs_and_bends_the_shoulder_smoothly(s
         assert np.nanmax(ratio[shoulder]) < 3.0 and np.nanmin(ratio[shoulder]) > 0.2
     finally:
         doc.undo()
-    assert np.array_equal(doc.positions, V) or np.abs(doc.positions - V).max() == 0
+    assert np.array_equal(doc.positions, V)  # undo: back to rest exactly
