@@ -120,11 +120,20 @@ class Polyline:
 
 
 class _Topology:
-    """Per-mesh arrays for the per-view path: corner indices as int32 rows."""
+    """Per-mesh arrays for the per-view path.
+
+    corners : (3, m) int32 face corners as rows (three 1-D gathers per view).
+    frames : (3n, 4) normals, pdir1, pdir2 stacked, with minus their dot
+        products with the vertex positions in the last column: one product
+        with (eye, 1) gives the unnormalised n.v, pdir1.v, pdir2.v of every vertex.
+    """
 
     def __init__(self, mesh):
+        c = curvature(mesh)
         f = mesh.faces
+        self.curvature = c
         self.corners = np.ascontiguousarray(f.T, dtype=np.int32 if mesh.n_vertices < 2 ** 31 else np.int64)
+        self.frames = np.ascontiguousarray(np.concatenate([c.frame_stack, -c.frame_offsets[:, None]], axis=1))
         self.vertices = mesh.vertices
         self.faces = f
         self.n = mesh.n_vertices
@@ -140,31 +149,38 @@ def _topology(mesh) -> _Topology:
     return topo
 
 
-def _view_basics(mesh, eye):
-    """(c, ndotv, u, v, kr): the per-vertex terms every line needs, in as few passes as possible."""
-    c = curvature(mesh)
-    n = mesh.n_vertices
-    raw = c.frame_stack @ eye
-    raw -= c.frame_offsets
-    dist = mesh.vertices @ (-2.0 * eye)
-    dist += c.sq_norms
-    dist += eye @ eye
-    np.maximum(dist, 1e-300, out=dist)
-    np.sqrt(dist, out=dist)
-    np.reciprocal(dist, out=dist)
-    rows = raw.reshape(3, n)
-    rows *= dist
-    ndotv, u, v = rows[0], rows[1], rows[2]
-    kr = c.k1 * u * u
-    kr += c.k2 * v * v
-    return c, ndotv, u, v, kr
+def _raw_terms(topo: _Topology, eye: np.ndarray):
+    """Unnormalised (n.v, pdir1.v, pdir2.v) rows (3, n) and kappa_r |v|^2 sin^2 (n,): signs at every vertex.
+
+    Scaling by 1/|v| changes no sign, so deciding which faces a line
+    crosses needs no square root per vertex: that is done at the crossing
+    faces' corners only (:func:`_unit_terms`).
+    """
+    c = topo.curvature
+    raw = topo.frames @ np.append(eye, 1.0)
+    rows = raw.reshape(3, topo.n)
+    kr = c.k1 * rows[1]
+    kr *= rows[1]
+    t = c.k2 * rows[2]
+    t *= rows[2]
+    kr += t
+    return rows, kr
+
+
+def _unit_terms(topo: _Topology, rows: np.ndarray, eye: np.ndarray, index: np.ndarray):
+    """(ndotv, u, v, kr) at vertices ``index``, with v the unit vector to the eye."""
+    d = topo.vertices[index] - eye
+    inv = 1.0 / np.sqrt(np.maximum(np.einsum("ij,ij->i", d, d), 1e-300))
+    ndotv, u, v = rows[0, index] * inv, rows[1, index] * inv, rows[2, index] * inv
+    c = topo.curvature
+    return ndotv, u, v, c.k1[index] * u * u + c.k2[index] * v * v
 
 
 def _sc_test(c, ndotv, u, v, threshold: float, index=None) -> np.ndarray:
-    """The suggestive-contour test minus ``threshold * ndotv`` (at ``index`` only, if given)."""
+    """The suggestive-contour test minus ``threshold * ndotv`` (``ndotv, u, v`` given at ``index``)."""
     k1, k2, dc = c.k1, c.k2, c.dcurv
     if index is not None:
-        ndotv, u, v, k1, k2, dc = ndotv[index], u[index], v[index], k1[index], k2[index], dc[index]
+        k1, k2, dc = k1[index], k2[index], dc[index]
     u2, v2 = u * u, v * v
     P, Q, S, T = dc[:, 0], dc[:, 1], dc[:, 2], dc[:, 3]
     # sin^3(theta) C(w, w, w) for the unit projected view direction w
@@ -180,8 +196,11 @@ def _sc_test(c, ndotv, u, v, threshold: float, index=None) -> np.ndarray:
 def view_terms(mesh, eye, threshold: float = DEFAULT_THRESHOLD) -> ViewTerms:
     """n.v, kappa_r sin^2(theta) and the suggestive-contour test at every vertex, seen from ``eye``."""
     eye = np.asarray(getattr(eye, "eye", eye), dtype=np.float64).reshape(3)
-    c, ndotv, u, v, kr = _view_basics(mesh, eye)
-    return ViewTerms(ndotv.copy(), kr, _sc_test(c, ndotv, u, v, threshold))
+    topo = _topology(mesh)
+    rows, _ = _raw_terms(topo, eye)
+    everything = np.arange(topo.n)
+    ndotv, u, v, kr = _unit_terms(topo, rows, eye, everything)
+    return ViewTerms(ndotv, kr, _sc_test(topo.curvature, ndotv, u, v, threshold))
 
 
 def _sign_code(ndotv: np.ndarray, kr: np.ndarray) -> np.ndarray:
@@ -204,22 +223,20 @@ def _positive_part(g1: np.ndarray, g2: np.ndarray, strict: bool):
     return lo, hi
 
 
-def _face_segments(topo: _Topology, faces: np.ndarray, val: np.ndarray, tests):
-    """Zero-crossing segments of ``val`` (given at the corners of ``faces``, (k, 3)), clipped to the tests.
+def _face_segments(topo: _Topology, faces: np.ndarray, F: np.ndarray, val: np.ndarray, tests):
+    """Zero-crossing segments of ``val`` (given at the corners F (k, 3) of ``faces``), clipped to the tests.
 
     ``tests`` is a list of ((k, 3) corner values, strict) pairs; a segment
     keeps the part where every test is >= 0 (> 0 if strict). Returns
     (segments (s, 2, 3), faces (s,), edge keys (s, 2)).
     """
-    F = topo.faces[faces]
-    neg, pos = val < 0, val > 0
-    nonneg, nonpos = ~neg, ~pos
-    odd = np.full(len(faces), -1, dtype=np.int64)
-    for j in (2, 1, 0):  # rtsc's order: the first corner whose sign differs from both others
-        j1, j2 = (j + 1) % 3, (j + 2) % 3
-        differs = (neg[:, j] & nonneg[:, j1] & nonneg[:, j2]) | (pos[:, j] & nonpos[:, j1] & nonpos[:, j2])
-        odd[differs] = j
-    keep = np.flatnonzero(odd >= 0)
+    # The odd corner a: the only positive one, or the only non-positive one.
+    pos = (val > 0).view(np.int8)
+    count = pos[:, 0] + pos[:, 1] + pos[:, 2]
+    where_pos = pos[:, 1] + 2 * pos[:, 2]  # the positive corner's index if count == 1
+    odd = np.where(count == 1, where_pos, 3 - where_pos).astype(np.int64)
+    neg = (val < 0).view(np.int8)
+    keep = np.flatnonzero(((count == 1) | (count == 2)) & ((neg[:, 0] | neg[:, 1] | neg[:, 2]) > 0))
     # Flat corner indices of the odd corner a and the two others b, c.
     base = keep * 3
     odd = odd[keep]
@@ -276,34 +293,39 @@ def extract_lines(mesh, camera, threshold: float = DEFAULT_THRESHOLD, contours: 
     """
     eye = np.asarray(getattr(camera, "eye", camera), dtype=np.float64).reshape(3)
     topo = _topology(mesh)
-    c, ndotv, u, v, kr = _view_basics(mesh, eye)
-    code = _sign_code(ndotv, kr)
+    rows, kr_sign = _raw_terms(topo, eye)
+    code = _sign_code(rows[0], kr_sign)
     corners = topo.corners
     acc = code.take(corners[0])
     acc |= code.take(corners[1])
     acc |= code.take(corners[2])
     parts = []
+    F_c = F_s = np.zeros((0, 3), np.int64)
     if contours:
-        faces = np.flatnonzero((acc & 3) == 3)
-        F = topo.faces[faces]
-        krF = kr[F]
-        alive = krF.max(axis=1) >= 0  # kappa_r interpolates the corners: all negative, no visible contour
-        faces, F, krF = faces[alive], F[alive], krF[alive]
-        parts.append((0, _face_segments(topo, faces, ndotv[F], [(krF, False)])))
+        faces_c = np.flatnonzero((acc & 3) == 3)
+        F_c = topo.faces[faces_c]
+        alive = kr_sign[F_c].max(axis=1) >= 0  # kappa_r interpolates the corners: all negative, no visible contour
+        faces_c, F_c = faces_c[alive], F_c[alive]
     if suggestive:
-        # kappa_r changes sign, and some corner faces the viewer
-        faces = np.flatnonzero((acc & 13) == 13)
-        F = topo.faces[faces]
-        # the test at the candidates' vertices only, each vertex once
-        used = np.zeros(topo.n, dtype=bool)
-        used[F.ravel()] = True
-        idx = np.flatnonzero(used)
-        at = np.zeros(topo.n)
-        at[idx] = _sc_test(c, ndotv, u, v, threshold, idx)
-        test = at[F]
-        alive = test.max(axis=1) >= 0  # the test interpolates corners: all negative, no line
-        faces, F, test = faces[alive], F[alive], test[alive]
-        parts.append((1, _face_segments(topo, faces, kr[F], [(test, False), (ndotv[F], True)])))
+        faces_s = np.flatnonzero((acc & 13) == 13)  # kappa_r changes sign, some corner faces the viewer
+        F_s = topo.faces[faces_s]
+    # Unit-vector terms at the crossing faces' vertices only, each vertex once.
+    used = np.zeros(topo.n, dtype=bool)
+    used[F_c.ravel()] = True
+    used[F_s.ravel()] = True
+    idx = np.flatnonzero(used)
+    ndotv_i, u_i, v_i, kr_i = _unit_terms(topo, rows, eye, idx)
+    ndotv, kr = np.empty(topo.n), np.empty(topo.n)
+    ndotv[idx], kr[idx] = ndotv_i, kr_i
+    if contours:
+        parts.append((0, _face_segments(topo, faces_c, F_c, ndotv[F_c], [(kr[F_c], False)])))
+    if suggestive:
+        test = np.empty(topo.n)
+        test[idx] = _sc_test(topo.curvature, ndotv_i, u_i, v_i, threshold, idx)
+        test_F = test[F_s]
+        alive = test_F.max(axis=1) >= 0  # the test interpolates the corners: all negative, no line
+        faces_s, F_s, test_F = faces_s[alive], F_s[alive], test_F[alive]
+        parts.append((1, _face_segments(topo, faces_s, F_s, kr[F_s], [(test_F, False), (ndotv[F_s], True)])))
     if not parts:
         return Lines(np.zeros((0, 2, 3)), np.zeros(0, np.int64), np.zeros(0, dtype="<U10"), np.zeros((0, 2), np.int64))
     segments = np.concatenate([p[1][0] for p in parts])
