@@ -80,6 +80,52 @@ class Document:
         self.positions
         return self.deformer.frame_field(curve)
 
+    def blend_weights(self, curve_id: int) -> np.ndarray:
+        """(n,) float64 share of a curve's motion each vertex takes (thesis figure 5.8).
+
+        1 on the vertices it owns and on the sides of unlinked ends, the blend
+        scheme's weight on the sides of linked ends, the joint share on the
+        children it carries, 0 where it has no effect.
+        """
+        curve = self.curve(curve_id)
+        self.positions
+        setup = self.deformer._setups[curve.id]
+        b = setup.binding
+        moved = np.ones(self.mesh.n_vertices)
+        moved[b.order[b.bounds[b.identity_group]:b.bounds[b.identity_group + 1]]] = 0.0
+        blend = self.deformer._blends.get(curve.id)
+        if blend is not None and blend.weights is not None:
+            moved *= blend.weights
+        if curve.influence is not None:
+            moved *= curve.influence
+        return moved
+
+    def posed_control_points(self, curve_id: int) -> np.ndarray:
+        """(k, 3) where a curve's control points are drawn: its own control points
+        carried, like its vertices, by the joint frames of its ancestors."""
+        from .blending import frame_index
+        from .skeleton import attachments
+
+        curve = self.curve(curve_id)
+        points = np.array(curve.control_points)
+        self.positions
+        parents = {a.child: a for a in attachments(self._curves, self._links)}
+        shift = np.zeros_like(points)
+        seen, cid = {curve.id}, curve.id
+        while cid in parents:
+            a = parents[cid]
+            rest = self.deformer._setups[a.parent].rest
+            cur = self.deformer.frame_field(self._curves[a.parent])
+            k = frame_index(self._curves[a.parent], a.parent_index)
+            A = np.stack([rest.u[k], rest.v[k], rest.w[k]])
+            B = np.stack([cur.u[k], cur.v[k], cur.w[k]])
+            shift += cur.positions[k] + (points - rest.positions[k]) @ A.T @ B - points
+            cid = a.parent
+            if cid in seen:
+                break
+            seen.add(cid)
+        return points + shift
+
     def curve(self, curve_id) -> Curve:
         try:
             return self._curves[int(curve_id)]

@@ -194,3 +194,19 @@ def test_set_blend_is_undoable(tee):
     assert np.array_equal(doc.positions, gauss)
     doc.redo()
     assert np.array_equal(doc.positions, rings)
+
+
+def test_carried_children_are_drawn_where_their_mesh_went(tee):
+    doc, trunk, branch = tee_doc(tee)
+    bend_right_half(doc, trunk)
+    drawn = doc.posed_control_points(branch)
+    # the branch's far control points follow the rigid motion its far vertices made
+    V, P = tee.vertices, doc.positions
+    far = V[:, 1] > 1.2
+    a, b = V[far] - V[far].mean(0), P[far] - P[far].mean(0)
+    U, _, Vt = np.linalg.svd(a.T @ b)
+    R = (U @ Vt).T
+    cps = doc.curves[branch].control_points
+    expected = (cps - V[far].mean(0)) @ R.T + P[far].mean(0)
+    np.testing.assert_allclose(drawn[2:], expected[2:], atol=1e-5)
+    np.testing.assert_array_equal(doc.posed_control_points(trunk), doc.curves[trunk].control_points)
