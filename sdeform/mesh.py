@@ -66,7 +66,8 @@ class Mesh:
                 f"{self.name}: face indices out of range [0, {v.shape[0]}): "
                 f"face {face} is {f[face].tolist()}"
             )
-        used = np.unique(f)
+        used = np.zeros(v.shape[0], dtype=bool)
+        used[f.ravel()] = True  # (np.unique here took a quarter of opening a session)
         extent = np.ptp(v[used], axis=0).max()
         if not extent > 0:
             raise MeshError(f"{self.name}: degenerate mesh (all vertices at one point)")
