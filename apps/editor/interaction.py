@@ -289,6 +289,7 @@ class Controller:
     busy: bool = False
     on_error: Callable[[str, BaseException], None] | None = None
     on_changes: Callable[[Changes], None] | None = None
+    after_add: Callable[[sdeform.Document], None] | None = None  # runs in the job (e.g. bind caches)
     _gesture: Iterator | None = None
     _event: Pointer | None = None
     _pending: _PendingMove | None = None
@@ -442,8 +443,13 @@ class Controller:
         self.busy = True
         self.message = f"Creating {source} curve..."
 
+        after = self.after_add
+
         def job():
-            return doc.add_handle(source, n_frames=n_frames, **params)
+            ids = doc.add_handle(source, n_frames=n_frames, **params)
+            if after is not None:
+                after(doc)
+            return ids
 
         def done(ids, error):
             self.busy = False

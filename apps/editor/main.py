@@ -3,7 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+
+# The per-event products are small ((n, 7) @ (7, 3) per slab): BLAS threads only add
+# synchronisation, which costs the most when the GUI and the renderer compete for cores.
+# Set before numpy is imported (it is not, until main() runs).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 def build_parser() -> argparse.ArgumentParser:

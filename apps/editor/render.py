@@ -126,6 +126,7 @@ class SceneView:
 
     def _push(self, points: bool) -> None:
         colours = headlight(self.normals, self.view_direction, self.albedo)
+        # Copies (Tensor.from_numpy's zero-copy buffers came out as noise on screen).
         cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(self.positions))
         cloud.point.colors = o3d.core.Tensor(colours)
         flags = rendering.Scene.UPDATE_COLORS_FLAG | (rendering.Scene.UPDATE_POINTS_FLAG if points else 0)
@@ -243,6 +244,8 @@ class LiveMesh:
         self.view = view
         self.doc = doc
         self.carried = carried
+        self._albedo_key = None
+        self._albedo = None
 
     def refresh(self, dragging: bool, show_roi: bool = False, selected: int | None = None) -> float:
         """Push the document's positions to the view; return the time taken in ms."""
@@ -253,9 +256,12 @@ class LiveMesh:
         normals = None
         if dragging and self.carried is not None:
             normals = self.carried(curves, positions)
-        albedo = region_albedo(doc.mesh.n_vertices, curves, selected) if show_roi else \
-            np.broadcast_to(BASE_COLOUR, positions.shape).astype(np.float32)
-        self.view.update_mesh(positions, normals, albedo)
+        key = (show_roi, selected, tuple((c.id, id(c.region)) for c in curves) if show_roi else ())
+        if key != self._albedo_key:
+            self._albedo_key = key
+            self._albedo = region_albedo(doc.mesh.n_vertices, curves, selected) if show_roi else \
+                np.broadcast_to(BASE_COLOUR, positions.shape).astype(np.float32)
+        self.view.update_mesh(positions, normals, self._albedo)
         ms = (time.perf_counter() - t0) * 1e3
         self.view.last_update_ms = ms
         return ms

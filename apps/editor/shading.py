@@ -53,7 +53,7 @@ def vertex_face_incidence(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
 
 def normalised(vectors: np.ndarray) -> np.ndarray:
     """Rows scaled to unit length; zero rows stay zero."""
-    length = np.linalg.norm(vectors, axis=1, keepdims=True)
+    length = np.sqrt(np.einsum("ij,ij->i", vectors, vectors))[:, None]
     return np.divide(vectors, length, out=np.zeros_like(vectors), where=length > 0)
 
 
@@ -101,10 +101,15 @@ def headlight(normals: np.ndarray, view_direction, albedo: np.ndarray) -> np.nda
     n = np.asarray(normals, dtype=np.float32)
     d = -np.asarray(view_direction, dtype=np.float32)
     d /= np.linalg.norm(d)
-    lambert = np.abs(n @ d)  # two-sided: scans have open and flipped patches
-    specular = lambert ** 24
-    shade = (0.22 + 0.78 * lambert)[:, None]
-    colours = np.asarray(albedo, dtype=np.float32) * shade + (0.18 * specular)[:, None]
+    # Two-sided (scans have open and flipped patches); no BLAS call for a (n, 3) @ (3,) product.
+    lambert = np.abs(n[:, 0] * d[0] + n[:, 1] * d[1] + n[:, 2] * d[2])
+    p8 = lambert * lambert
+    p8 *= p8
+    p8 *= p8
+    specular = p8 * p8 * p8  # lambert ** 24 without a pow per vertex
+    shade = 0.22 + 0.78 * lambert
+    colours = np.asarray(albedo, dtype=np.float32) * shade[:, None]
+    colours += (0.18 * specular)[:, None]
     return np.clip(colours, 0.0, 1.0, out=colours)
 
 

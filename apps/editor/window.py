@@ -308,7 +308,8 @@ class EditorWindow:
         radius = self.view.radius
         self.controller = Controller(doc, point_radius=0.015 * radius, run_job=self.run_job,
                                      on_changes=self._post_changes,
-                                     on_error=lambda title, exc: self.show_error(title, exc))
+                                     on_error=lambda title, exc: self.show_error(title, exc),
+                                     after_add=self._prepare_carried)
         if old is not None:
             for name in ("mode", "skeleton", "n_points", "n_frames", "spread", "show_roi"):
                 setattr(self.controller, name, getattr(old, name))
@@ -329,12 +330,24 @@ class EditorWindow:
 
         self.run_job(job, done, busy=False)
 
+    def _prepare_carried(self, doc) -> None:
+        """Bind new curves to the normal-offset copy now, off the GUI thread, not on the first drag."""
+        carried = self.live.carried if self.live is not None else None
+        if carried is not None:
+            carried.prepare(doc.curves.values())
+
     def reset_view(self) -> None:
-        """Look at the whole model from the front (+z), a little from the right and above, y up."""
+        """Frame the whole model from its broad side."""
         c, r = self.view.center, self.view.radius
         bbox = self.widget.scene.bounding_box
         self.widget.setup_camera(45.0, bbox, c.astype(np.float32))
-        direction = np.array([0.3, 0.25, 1.0]) / np.linalg.norm([0.3, 0.25, 1.0])
+        # Look across the model's thinnest horizontal extent (a horse from its side, a
+        # block at its long face), y up, a little from the right and above.
+        extent = np.ptp(self.controller.doc.mesh.vertices, axis=0) if self.controller else np.ones(3)
+        side = np.array([0.0, 0.0, 1.0]) if extent[2] <= extent[0] else np.array([1.0, 0.0, 0.0])
+        across = np.array([side[2], 0.0, -side[0]])
+        direction = side + 0.3 * across + np.array([0.0, 0.25, 0.0])
+        direction /= np.linalg.norm(direction)
         self.widget.look_at(c.astype(np.float32), (c + 2.6 * r * direction).astype(np.float32),
                             np.array([0.0, 1.0, 0.0], dtype=np.float32))
         self._trace("camera", **self.camera().to_dict(), frame=self._frame())
@@ -566,7 +579,7 @@ class EditorWindow:
             return
         mesh = ctl.doc.mesh
         frame = float(np.median(self._frame_times)) if self._frame_times else 0.0
-        text = (f"{mesh.name}: {mesh.n_vertices:,} vertices, {mesh.n_faces:,} faces  |  "
+        text = (f"{os.path.basename(mesh.name)}: {mesh.n_vertices:,} vertices, {mesh.n_faces:,} faces  |  "
                 f"update {self.view.last_update_ms:.1f} ms  |  frame {frame:.0f} ms  |  {message or ctl.hint()}")
         self.status.text = text
 
