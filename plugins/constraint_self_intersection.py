@@ -97,15 +97,18 @@ def plane_radii(radii, frames: FrameField) -> np.ndarray:
 
 
 class PlanePairs:
-    """The pairwise geometry of K planes, kept current while planes turn.
+    """The pairwise geometry of K planes, and the turns that move them apart.
 
     For row a, column b (the pair of pi_a and pi_b, a > b is "k against j"):
-    ``C[a, b] = u_a . u_b``, ``H[a, b] = u_a . (p_a - p_b)``, and
+    ``C[a, b] = u_a . u_b``, ``H[a, b] = u_a . (p_a - p_b)`` and
     ``T[a, b] = u_a . (p_b x u_b)``. With s = sqrt(1 - C^2) the sine of
     the planes' angle, their intersection line lies at distance
     |H[a, b]| / s from p_b and |H[b, a]| / s from p_a (the closed form of
     the thesis' p_kc), and the offset between the two feet along the line
-    is |T[a, b] + T[b, a]| / s.
+    is |T[a, b] + T[b, a]| / s. ``C`` and ``H`` hold the planes as given;
+    the ordered pass (:meth:`turn`, :meth:`refresh`) rebuilds the rows and
+    columns it needs from the current ``U``, ``PU = u . p`` and
+    ``CPU = p x u``, which a turn keeps current.
 
     Parameters
     ----------
@@ -127,34 +130,47 @@ class PlanePairs:
         self.PU = np.diagonal(UP).copy()
         self.H = self.PU[:, None] - UP
         self.C = self.U @ self.U.T
-        self.T = None
-        self.lj2 = None
+        self.CPU = None
+        self.LX = None
+        self.rho2_tol = self.rho2 * (1.0 - _MARGIN) ** 2
 
     def _need_limits(self):
-        """Full (K, K) limit matrices, for the ordered pass (the all-pairs test needs none)."""
-        if self.lj2 is not None:
+        """Per-pair limits for the ordered pass, merged so that one row of ``LX``, ``LY``
+        serves both roles of plane k (see :meth:`refresh`); without rest pairs they are
+        just the radii."""
+        if self.LX is not None:
+            return
+        tol = (1.0 - _MARGIN) ** 2
+        if self.rest_pairs is None:
+            self.LX = self.LY = True  # radii only: see _limits_of
             return
         K = len(self.rho)
         self.limit_j = np.repeat(self.rho[None, :], K, axis=0)
         limit_k = np.repeat(self.rho[:, None], K, axis=1)
-        if self.rest_pairs is not None:
-            r, c, dj, dk = self.rest_pairs
-            self.limit_j[r, c] = np.minimum(self.rho[c], dj)
-            limit_k[r, c] = np.minimum(self.rho[r], dk)
-        tol = (1.0 - _MARGIN) ** 2
-        self.lj2 = self.limit_j * self.limit_j * tol
-        self.lk2 = limit_k * limit_k * tol
-        self._before = np.tri(K, K, -1, dtype=bool)  # row k: True at columns j < k
+        r, c, dj, dk = self.rest_pairs
+        self.limit_j[r, c] = np.minimum(self.rho[c], dj)
+        limit_k[r, c] = np.minimum(self.rho[r], dk)
+        lj2 = self.limit_j * self.limit_j * tol
+        lk2 = limit_k * limit_k * tol
+        lower = _lower(K)
+        self.LX = np.where(lower, lj2, lk2.T)
+        self.LY = np.where(lower, lk2, lj2.T)
 
-    def _need_T(self):
-        if self.T is None:
-            self.CPU = _cross(self.P, self.U)  # p_b x u_b
-            self.T = self.U @ self.CPU.T
+    def _limits_of(self, k: int):
+        """Squared limits (with margin) for every pair of plane k: (LX row, LY row)."""
+        if self.rest_pairs is None:
+            return self.rho2_tol, self.rho2_tol[k]
+        return self.LX[k], self.LY[k]
 
-    def _test(self, c, hj, hk, lj2, lk2):
-        """Bool mask of pairs whose lines come within both limits (first two tests)."""
-        s2 = 1.0 - c * c
-        return (s2 > _PARALLEL ** 2) & (hj * hj < lj2 * s2) & (hk * hk < lk2 * s2), s2
+    def limit(self, k: int, j: int) -> float:
+        """How close the line of pair (k, j), j < k, may come to p_j."""
+        if self.rest_pairs is None:
+            return float(self.rho[j])
+        return float(self.limit_j[k, j])
+
+    def _need_cross(self):
+        if self.CPU is None:
+            self.CPU = _cross(self.P, self.U)  # p_b x u_b, kept current by _update
 
     def _chords(self, c2, hj, hk, triple, rj2, rk2):
         """Bool mask of pairs whose discs' chords on the line overlap."""
@@ -181,44 +197,58 @@ class PlanePairs:
         rows, cols = np.nonzero(near)
         if rows.size:
             U, P = self.U, self.P
-            triple = np.einsum("ij,ij->i", _cross(U[cols], U[rows]), P[cols] - P[rows])
+            triple = np.einsum("ij,ij->i", _cross(U[cols], U[rows]), P[cols] - P[rows])  # T + T.T
             c = self.C[rows, cols]
             near[rows, cols] = self._chords(c * c, self.H[rows, cols], self.H[cols, rows], triple,
                                             self.rho2[cols], self.rho2[rows])
         return near
 
-    def refresh(self, k: int, meet: np.ndarray) -> None:
-        """Recompute row k (against j < k) and column k (k' > k against k) of ``meet``.
-
-        One evaluation over all K planes: for b < k the pair is (k, b), for
-        a > k it is (a, k), so the roles of H[k, :] and H[:, k] swap there.
-        """
-        self._need_T()
+    def depths(self, meet: np.ndarray) -> np.ndarray:
+        """(K, K) how deep each meeting pair (k, j) is: (distance of the line from p_j /
+        its limit)^2, smaller is deeper; inf where the discs do not meet."""
         self._need_limits()
-        x, y = self.H[k], self.H[:, k]
-        before = self._before[k]
-        hj = np.where(before, x, y)
-        hk = np.where(before, y, x)
-        lj2 = np.where(before, self.lj2[k], self.lj2[:, k])
-        lk2 = np.where(before, self.lk2[k], self.lk2[:, k])
-        c = self.C[k]
-        near, _ = self._test(c, hj, hk, lj2, lk2)
+        depth = np.full(meet.shape, np.inf)
+        rows, cols = np.nonzero(meet)
+        lx = self.rho2_tol[cols] if self.rest_pairs is None else self.LX[rows, cols]
+        c = self.C[rows, cols]
+        depth[rows, cols] = self.H[rows, cols] ** 2 / (lx * np.maximum(1.0 - c * c, _PARALLEL ** 2))
+        return depth
+
+    def refresh(self, k: int, depth: np.ndarray, dirty: np.ndarray) -> None:
+        """Recompute row k (against j < k) and column k (k' > k against k) of ``depth``,
+        and mark the later planes that now meet plane k in ``dirty``.
+
+        One evaluation over all K planes: for b < k the pair is (k, b) with
+        H[k, b], H[b, k] in the roles of p_j's and p_k's offsets; for a > k it
+        is (a, k) with the roles swapped. Squared, with the radii as limits,
+        both read X = H[k]^2 < rho^2 s^2 and Y = H[:, k]^2 < rho_k^2 s^2.
+        """
+        self._need_limits()
+        lx, ly = self._limits_of(k)
+        U, P, uk, pk = self.U, self.P, self.U[k], self.P[k]
+        c = U @ uk  # row k of C, from the current frames
+        s2 = 1.0 - c * c
+        X = self.PU[k] - P @ uk  # row k of H
+        X *= X
+        Y = self.PU - U @ pk  # column k of H
+        Y *= Y
+        near = (X < lx * s2) & (Y < ly * s2) & (s2 > _PARALLEL ** 2)
         near[k] = False
         i = np.flatnonzero(near)
+        row = np.full(len(c), np.inf)
         if i.size:
-            triple = self.T[k, i] + self.T[i, k]
-            rj2 = np.where(before[i], self.rho2[i], self.rho2[k])
-            rk2 = np.where(before[i], self.rho2[k], self.rho2[i])
-            near[i] = self._chords(c[i] ** 2, hj[i], hk[i], triple, rj2, rk2)
-        meet[k, :k] = near[:k]
-        meet[k + 1:, k] = near[k + 1:]
-
-    def deepest(self, k: int, js: np.ndarray) -> int:
-        """The earlier plane among ``js`` whose line comes closest to p_j, relative to its limit."""
-        self._need_limits()
-        c = self.C[k, js]
-        depth = self.H[k, js] ** 2 / (self.lj2[k, js] * np.maximum(1.0 - c * c, _PARALLEL ** 2))
-        return int(js[np.argmin(depth)])
+            s2i, Xi, Yi = s2[i], X[i], Y[i]
+            triple = self.CPU[i] @ uk + U[i] @ self.CPU[k]  # T[k, i] + T[i, k]
+            half = np.sqrt(np.maximum(self.rho2[i] * s2i - Xi, 0.0)) + np.sqrt(np.maximum(self.rho2[k] * s2i - Yi, 0.0))
+            keep = triple * triple < half * half
+            i, s2i, Xi, Yi = i[keep], s2i[keep], Xi[keep], Yi[keep]
+            early = i < k
+            lxi = lx[i] if np.ndim(lx) else lx
+            lyi = ly[i] if np.ndim(ly) else ly
+            row[i] = np.where(early, Xi / (lxi * s2i), Yi / (lyi * s2i))
+            dirty[i[~early]] = True
+        depth[k, :k] = row[:k]
+        depth[k + 1:, k] = row[k + 1:]
 
     def turn(self, k: int, j: int, V: np.ndarray, W: np.ndarray) -> bool:
         """Turn plane k (and its v, w in ``V``, ``W``) so that it meets pi_j on j's rim.
@@ -232,6 +262,7 @@ class PlanePairs:
         Plain floats: numpy's per-call cost on 3-vectors exceeds the
         arithmetic. Returns False if no turn helps (parallel planes).
         """
+        self._need_cross()
         a0, a1, a2 = self.U[j].tolist()
         b0, b1, b2 = self.U[k].tolist()
         c = a0 * b0 + a1 * b1 + a2 * b2
@@ -240,12 +271,13 @@ class PlanePairs:
             return False
         # axis along l; m_j = (u_k - c u_j)/s in pi_j and m_k = (u_j - c u_k)/s in pi_k, across l
         x0, x1, x2 = (a1 * b2 - a2 * b1) / s, (a2 * b0 - a0 * b2) / s, (a0 * b1 - a1 * b0) / s
-        s_j = float(self.H[k, j]) / s  # l crosses the section at p_j + s_j m_j ...
-        s_k = float(self.H[j, k]) / s  # ... = p_k + s_k m_k
+        (q0, q1, q2), (r0, r1, r2) = self.P[j].tolist(), self.P[k].tolist()
+        pu = self.PU
+        s_j = (float(pu[k]) - (b0 * q0 + b1 * q1 + b2 * q2)) / s  # l crosses the section at p_j + s_j m_j ...
+        s_k = (float(pu[j]) - (a0 * r0 + a1 * r1 + a2 * r2)) / s  # ... = p_k + s_k m_k
         if s_j == 0.0:
             return False
-        self._need_limits()
-        limit = float(self.limit_j[k, j])
+        limit = self.limit(k, j)
         f = (limit / abs(s_j) - 1.0) * s_j
         m0, m1, m2 = (a0 - c * b0) / s, (a1 - c * b1) / s, (a2 - c * b2) / s
         n0, n1, n2 = (b0 - c * a0) / s, (b1 - c * a1) / s, (b2 - c * a2) / s
@@ -267,19 +299,12 @@ class PlanePairs:
         return True
 
     def _update(self, k: int) -> None:
-        """Refresh row and column k of the pair matrices after plane k turned."""
-        U, P, uk, pk = self.U, self.P, self.U[k], self.P[k]
-        ck = U @ uk
-        self.C[k, :] = ck
-        self.C[:, k] = ck
-        self.PU[k] = uk @ pk
-        self.H[k, :] = self.PU[k] - P @ uk
-        self.H[:, k] = self.PU - U @ pk
-        if self.T is not None:
-            (p0, p1, p2), (u0, u1, u2) = pk.tolist(), uk.tolist()
-            self.CPU[k] = (p1 * u2 - p2 * u1, p2 * u0 - p0 * u2, p0 * u1 - p1 * u0)
-            self.T[k, :] = self.CPU @ uk
-            self.T[:, k] = U @ self.CPU[k]
+        """Refresh plane k's cached products after it turned (the ordered pass reads
+        rows and columns from U, PU and CPU directly; C, H and T keep the values
+        from before the pass)."""
+        (p0, p1, p2), (u0, u1, u2) = self.P[k].tolist(), self.U[k].tolist()
+        self.PU[k] = p0 * u0 + p1 * u1 + p2 * u2
+        self.CPU[k] = (p1 * u2 - p2 * u1, p2 * u0 - p0 * u2, p0 * u1 - p1 * u0)
 
 
 def turn_apart(frames: FrameField, rho, rest_pairs=None):
@@ -297,30 +322,30 @@ def turn_apart(frames: FrameField, rho, rest_pairs=None):
     -------
     frames : the turned FrameField (``frames`` itself if no pair met).
     pairs : the PlanePairs, with ``hit`` the conflicts before any turn,
-        ``meet`` those left after, and ``turned`` the number of planes turned.
+        ``depth`` (when any met) how deep the pairs still meet after (inf: not),
+        and ``turned`` the number of planes turned.
     """
     pairs = PlanePairs(frames.positions, frames.u, rho, rest_pairs)
     meet = pairs.all_conflicts()
-    pairs.hit = meet.copy()
-    pairs.meet = meet
+    pairs.hit = meet
     pairs.turned = 0
     dirty = meet.any(axis=1)
     if not dirty.any():
         return frames, pairs
+    depth = pairs.depths(meet)
+    pairs.depth = depth
     V, W = frames.v.copy(), frames.w.copy()
-    for k in range(int(np.argmax(dirty)), len(dirty)):
+    for k in range(max(1, int(np.argmax(dirty))), len(dirty)):
         if not dirty[k]:
             continue
         moved = False
         for _ in range(_MAX_TURNS):
-            js = np.flatnonzero(meet[k, :k])
-            if js.size == 0 or not pairs.turn(k, pairs.deepest(k, js), V, W):
+            j = int(np.argmin(depth[k, :k]))
+            if not depth[k, j] < np.inf or not pairs.turn(k, j, V, W):
                 break
-            pairs.refresh(k, meet)
+            pairs.refresh(k, depth, dirty)
             moved = True
-        if moved:
-            pairs.turned += 1
-            dirty[k + 1:] |= meet[k + 1:, k]
+        pairs.turned += moved
     return FrameField(frames.t, frames.positions, pairs.U, V, W), pairs
 
 
