@@ -27,6 +27,9 @@ from .render import LiveMesh, SceneView
 from .shading import CarriedNormals
 
 SESSION_SUFFIX = ".sdeform"
+#: The one numeric parameter the panel offers per known blend scheme: (name, type, default, label).
+BLEND_PARAMETERS = {"gaussian": ("sigma_scale", float, 1.0, "sigma scale"),
+                    "rings": ("max_rings", int, 8, "max rings")}
 MESH_FILTER = ".ply .obj .off .stl .glb .gltf"
 #: Seconds without slider movement after which the next slider change is a new undo step.
 SLIDER_GESTURE_GAP = 0.6
@@ -110,7 +113,11 @@ class EditorWindow:
         self.widget.scene.set_lighting(rendering.Open3DScene.LightingProfile.NO_SHADOWS, (0.0, 0.0, -1.0))
         self.widget.scene.scene.enable_sun_light(False)
         self.widget.scene.scene.enable_indirect_light(False)
-        self.widget.scene.view.set_post_processing(False)
+        view = self.widget.scene.view
+        view.set_post_processing(False)
+        view.set_shadowing(False, rendering.View.ShadowType.PCF)
+        view.set_ambient_occlusion(False)
+        view.set_antialiasing(False)
         self.widget.set_view_controls(gui.SceneWidget.Controls.ROTATE_CAMERA)
         self.view = SceneView(self.widget.scene)
         self.widget.set_on_mouse(self._on_mouse)
@@ -543,6 +550,7 @@ class EditorWindow:
                 self.merge_button.visible = "merge_curves" in features
                 self.contours_button.visible = "suggestive-contours" in features
                 self._refresh_constraints(features, sel)
+                self._refresh_blend(features, sel)
                 hist = ctl.doc.history
                 self.undo_button.text = f"Undo {hist.undo_label}" if hist.undo_label else "Undo"
                 self.redo_button.text = f"Redo {hist.redo_label}" if hist.redo_label else "Redo"
@@ -558,9 +566,53 @@ class EditorWindow:
         self._set_status(ctl.message if ctl and ctl.message else None)
         self.window.set_needs_layout()
 
+    def _refresh_blend(self, features, sel) -> None:
+        ctl = self.controller
+        if "blend" not in features:
+            return
+        schemes = list(ctl.doc.components.blend_schemes)
+        if self.blend_combo is None:
+            em = self.window.theme.font_size
+            self.blend_box.add_child(gui.Label("Blend at linked ends"))
+            row = gui.Horiz(int(0.3 * em))
+            self.blend_combo = gui.Combobox()
+            for name in schemes:
+                self.blend_combo.add_item(name)
+            self.blend_combo.set_on_selection_changed(lambda text, index: self._on_blend(new_scheme=True))
+            row.add_child(self.blend_combo)
+            self.blend_edit = gui.NumberEdit(gui.NumberEdit.DOUBLE)
+            self.blend_edit.set_limits(0.05, 64.0)
+            self.blend_edit.set_on_value_changed(lambda value: self._on_blend())
+            row.add_child(self.blend_edit)
+            self.blend_box.add_child(row)
+            self.blend_label = gui.Label("")
+            self.blend_box.add_child(self.blend_label)
+        curve = ctl.doc.curves.get(sel.curve) if sel is not None else None
+        self.blend_combo.enabled = curve is not None
+        self.blend_edit.enabled = curve is not None
+        if curve is None:
+            return
+        scheme, params = curve.blend
+        if scheme in schemes:
+            self.blend_combo.selected_index = schemes.index(scheme)
+        spec = BLEND_PARAMETERS.get(scheme)
+        self.blend_edit.visible = spec is not None
+        if spec is not None:
+            self.blend_edit.double_value = float(dict(params).get(spec[0], spec[2]))
+            self.blend_label.text = f"({spec[3]})"
+        else:
+            self.blend_label.text = ""
+
+    def _on_blend(self, new_scheme: bool = False) -> None:
+        if self._updating_panel or self.controller is None or self.blend_combo is None:
+            return
+        scheme = self.blend_combo.selected_text
+        spec = BLEND_PARAMETERS.get(scheme)
+        value = None if spec is None else (spec[2] if new_scheme else spec[1](self.blend_edit.double_value))
+        params = {} if spec is None else {spec[0]: value}
+        self._do(self.controller.set_blend(scheme, **params))
+
     def _refresh_constraints(self, features, sel) -> None:
-        if "constraints" not in features or self.constraint_checks:
-            pass
         if "constraints" in features and not self.constraint_checks:
             for name in self.controller.doc.components.constraints:
                 check = gui.Checkbox(f"Constraint: {name}")
