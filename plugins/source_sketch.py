@@ -368,7 +368,15 @@ def render_segmentation(mesh, curve, camera, path=None, stroke=None, positions=N
     from .render import LineItem, MarkerItem, MeshItem, polyline_segments, render_meshes, save_png
 
     vertices = mesh.vertices if positions is None else np.asarray(positions)
-    items = [MeshItem(vertices, mesh.faces, colors=region_colors(mesh, curve))]
+    colors = region_colors(mesh, curve)
+    faces = mesh.faces
+    if not mesh.referenced.all():
+        # Vertices no face uses get no normal; leave them out of the picture.
+        used = np.flatnonzero(mesh.referenced)
+        remap = np.full(mesh.n_vertices, -1, dtype=np.int64)
+        remap[used] = np.arange(used.size)
+        vertices, colors, faces = vertices[used], colors[used], remap[faces]
+    items = [MeshItem(vertices, faces, colors=colors)]
     if show_curve:
         samples, _ = catmull_rom(curve.control_points, np.linspace(0.0, 1.0, 200))
         radius = 0.006 * mesh.radius

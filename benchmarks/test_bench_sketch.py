@@ -1,0 +1,93 @@
+"""Setup time from a stroke to a bound curve: filter, rays, segmentation, curve and binding.
+
+On the armadillo Loop-subdivided once (172,966 vertices) and twice (691,858),
+seen from the front, with a stroke down one leg (a limb) and a stroke from the
+head down the chest and belly to a foot (the whole body). The timed step is
+``doc.add_handle("sketch", ...)`` followed by ``doc.positions`` (binding is
+lazy), on a fresh Document each round. Per-mesh caches (topology, the
+ray-casting scene) are built before timing, as they are once per mesh in an
+editor session; ``test_first_stroke_on_a_new_mesh`` measures that cost too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sdeform
+from sdeform.curves import resample_polyline
+
+#: Pixel paths on an 800x600 front view framing the armadillo (render.camera_for(v, "front")).
+LIMB = [(488, 335), (490, 400), (492, 470)]
+WHOLE_BODY = [(400, 115), (400, 250), (420, 330), (480, 420), (490, 480)]
+STROKES = {"limb": (LIMB, 150), "whole-body": (WHOLE_BODY, 400)}
+
+_MESHES: dict[int, sdeform.Mesh] = {}
+
+
+def front_camera(mesh) -> sdeform.Camera:
+    from sdeform_builtins.render import camera_for
+
+    return camera_for(mesh.vertices, "front", 800, 600)
+
+
+@pytest.fixture(scope="module")
+def warm_mesh(armadillo_mesh):
+    """The subdivided armadillo with its per-mesh caches built (kept for the module)."""
+    from sdeform_builtins.raycast import scene_for
+
+    def get(level: int) -> sdeform.Mesh:
+        if level not in _MESHES:
+            mesh = armadillo_mesh(level)
+            mesh.vertex_adjacency, mesh.components, mesh.referenced, mesh.radius
+            scene_for(mesh)
+            _MESHES[level] = mesh
+        return _MESHES[level]
+
+    return get
+
+
+def stroke(name: str) -> np.ndarray:
+    path, n = STROKES[name]
+    return resample_polyline(np.asarray(path, dtype=np.float64), n)
+
+
+@pytest.mark.parametrize("source", ["sketch", "skeleton"])
+@pytest.mark.parametrize("name", list(STROKES))
+@pytest.mark.parametrize("level", [pytest.param(1, id="172966"), pytest.param(2, id="691858")])
+def test_stroke_to_bound_curve(benchmark, warm_mesh, level, name, source):
+    mesh = warm_mesh(level)
+    cam = front_camera(mesh)
+    pixels = stroke(name)
+
+    def setup():
+        return (sdeform.Document(mesh),), {}
+
+    def run(doc):
+        ids = doc.add_handle(source, stroke=pixels, camera=cam)
+        doc.positions
+        return ids
+
+    benchmark.pedantic(run, setup=setup, rounds=5, iterations=1, warmup_rounds=1)
+    doc = sdeform.Document(mesh)
+    ids = run(doc)
+    curve = doc.curves[ids[0]]
+    benchmark.extra_info["vertices"] = mesh.n_vertices
+    benchmark.extra_info["roi_vertices"] = int(curve.roi.size)
+
+
+@pytest.mark.parametrize("level", [pytest.param(1, id="172966")])
+def test_first_stroke_on_a_new_mesh(benchmark, armadillo_mesh, level):
+    """The same whole-body stroke on a mesh seen for the first time: topology and ray-casting scene included."""
+    base = armadillo_mesh(level)
+    cam = front_camera(base)
+    pixels = stroke("whole-body")
+
+    def setup():
+        return (sdeform.Document(sdeform.Mesh(base.vertices, base.faces)),), {}
+
+    def run(doc):
+        doc.add_handle("sketch", stroke=pixels, camera=cam)
+        doc.positions
+
+    benchmark.pedantic(run, setup=setup, rounds=3, iterations=1)
