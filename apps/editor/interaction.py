@@ -283,6 +283,7 @@ class Controller:
     show_roi: bool = False
     selection: Selection | None = None
     link_first: tuple[int, int] | None = None
+    last_link: tuple | None = None  # the two (curve, point) ends of the last link made here
     stroke: list = field(default_factory=list)
     message: str = ""
     error: BaseException | None = None
@@ -532,6 +533,7 @@ class Controller:
             self.doc.link(first, hit)
         except sdeform.SdeformError as exc:
             return self._report(exc)
+        self.last_link = (first, hit)
         self.message = f"Linked curve {first[0]} point {first[1]} with curve {hit[0]} point {hit[1]}"
         return self.select(Selection(*hit)) | Changes(mesh=True, curves=True, panel=True)
 
@@ -663,20 +665,22 @@ class Controller:
         return Changes(mesh=True, curves=True, panel=True)
 
     def merge_selected(self) -> Changes:
-        """Merge the curve of the last link click into the selected curve."""
-        sel = self.selection
+        """Merge the two curves of the last link made in Link mode into one."""
         if "merge_curves" not in self.features:
             self.message = "Merging is not available in this version of sdeform"
             return Changes(panel=True)
-        if sel is None or self.link_first is None or self.link_first[0] == sel.curve:
-            self.message = "Merge: in Link mode click a point of each curve, then Merge"
+        link = self.last_link
+        if link is None or link[0][0] not in self.doc.curves or link[1][0] not in self.doc.curves:
+            self.message = "Merge: first link two curves in Link mode (4), then Merge"
             return Changes(panel=True)
         try:
-            self.doc.merge_curves(self.link_first[0], sel.curve)
+            merged = self.doc.merge_curves(link[0][0], link[1][0])
         except sdeform.SdeformError as exc:
             return self._report(exc)
-        self.link_first = None
+        self.last_link = None
+        self.selection = Selection(int(merged), None) if merged is not None else None
         self._validate_selection()
+        self.message = f"Merged curves {link[0][0]} and {link[1][0]}"
         return Changes(mesh=True, curves=True, panel=True)
 
     def toggle_skeleton(self) -> Changes:

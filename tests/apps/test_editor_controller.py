@@ -317,6 +317,14 @@ def test_link_mode_links_points_of_two_curves():
     assert ctl.link_first is None
     assert len(doc.history.commands) == 3
     assert doc.links  # the link is in the document
+    if "merge_curves" in ia.capabilities(doc):
+        changes = ctl.perform("merge_curves")
+        assert changes.mesh and len(doc.curves) == 1
+        merged = next(iter(doc.curves.values()))
+        assert ctl.selection == Selection(merged.id, None)
+        assert merged.n_points >= 5  # both curves' points, the shared end once or twice
+        doc.undo()
+        assert set(doc.curves) == {a, b}
 
 
 def test_capabilities_follow_the_installed_library():
