@@ -336,7 +336,7 @@ class Controller:
             Mode.LINK: ("Link: click a control point, then one on another curve"
                         if self.link_first is None else
                         f"Link: now click the control point to link with curve {self.link_first[0]} "
-                        f"point {self.link_first[1]}"),
+                        f"point {self.link_first[1] + 1}"),
         }[self.mode]
 
     # -- mode and selection ----------------------------------------------------
@@ -534,7 +534,7 @@ class Controller:
         except sdeform.SdeformError as exc:
             return self._report(exc)
         self.last_link = (first, hit)
-        self.message = f"Linked curve {first[0]} point {first[1]} with curve {hit[0]} point {hit[1]}"
+        self.message = f"Linked curve {first[0]} point {first[1] + 1} with curve {hit[0]} point {hit[1] + 1}"
         return self.select(Selection(*hit)) | Changes(mesh=True, curves=True, panel=True)
 
     def cancel(self) -> Changes:
