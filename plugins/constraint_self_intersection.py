@@ -40,8 +40,8 @@ Decisions where the thesis is silent or loose:
 
 Cost: all K x K pairs are tested at once with a few (K, K) matrix products;
 only when some pair meets does the ordered pass over k run, and it visits
-only planes that meet an earlier disc, keeping the pair matrices current
-with one row and column update per turned plane.
+only planes that meet an earlier disc, refreshing just the turned plane's
+row and column of the conflict matrix (a few operations over K each).
 """
 
 from __future__ import annotations

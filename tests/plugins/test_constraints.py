@@ -390,3 +390,17 @@ def test_unknown_constraint_name_is_a_plugin_error_naming_the_installed_ones():
     with pytest.raises(sdeform.PluginError, match="unknown constraint 'rigid'.*rigid-segments"):
         doc.set_constraint(cid, "rigid")
     assert doc.curves[cid].constraints == ()
+
+
+def test_self_intersection_removes_the_inner_fold_of_a_rigid_joint():
+    """Both constraints at once: the curve is reshaped first, then its frames adjusted."""
+    counts = []
+    for names in (["rigid-segments"], ["rigid-segments", "self-intersection"]):
+        doc = sdeform.Document(cylinder(radius=0.25, length=4.0, segments=48, rings=160))
+        cid = doc.add_handle("polyline", points=LIMB_POINTS)[0]
+        for name in names:
+            doc.set_constraint(cid, name)
+        doc.move_control_points(cid, {2: (0.0, 2.0, 0.0)})
+        counts.append(intersecting_triangles(doc.mesh, doc.positions))
+        assert [n for n, _ in doc.curves[cid].constraints] == sorted(names)
+    assert counts[0] > 50 and counts[1] == 0
