@@ -23,22 +23,26 @@ __all__ = ["render_lines", "visible_points", "paint_segments", "LINE_COLORS"]
 LINE_COLORS = {"contour": (0.02, 0.02, 0.02), "suggestive": (0.05, 0.22, 0.75)}
 
 
-def visible_points(mesh, camera, points, tolerance: float | None = None) -> np.ndarray:
+def visible_points(mesh, camera, points, normals=None, tolerance: float | None = None) -> np.ndarray:
     """(p,) bool: the surface points (p, 3) are on screen and nothing of ``mesh`` hides them from the eye.
 
     A line point lies on the surface, at a grazing angle for a contour, so
-    a first hit up to ``tolerance`` (default 1% of the bounding radius)
-    before the point still counts as the point itself.
+    the ray to it would clip the faceted surface next to it: each point is
+    first lifted off the surface along its ``normals`` (p, 3) (e.g. its
+    face normal) by ``tolerance`` (default 0.5% of the bounding radius), and
+    a first hit up to ``tolerance`` before it still counts as the point.
     """
     from .raycast import cast_rays
 
     p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if len(p) == 0:
         return np.zeros(0, dtype=bool)
-    tol = 0.01 * mesh.radius if tolerance is None else float(tolerance)
+    tol = 0.005 * mesh.radius if tolerance is None else float(tolerance)
     pixels, depth = camera.project(p)
     on_screen = (depth > 0) & (pixels[:, 0] >= 0) & (pixels[:, 0] <= camera.width) \
         & (pixels[:, 1] >= 0) & (pixels[:, 1] <= camera.height)
+    if normals is not None:
+        p = p + tol * np.asarray(normals, dtype=np.float64).reshape(-1, 3)
     eye = np.asarray(camera.eye, dtype=np.float64)
     to = p - eye
     dist = np.linalg.norm(to, axis=1)
@@ -68,18 +72,18 @@ def paint_segments(image: np.ndarray, pixels, color, width: float = 2.0) -> np.n
     return image
 
 
-def _as_segments(lines) -> list[tuple[np.ndarray, str]]:
-    """(segments (s, 2, 3), kind) groups from a Lines object or a list of polylines."""
+def _as_segments(lines) -> list[tuple[np.ndarray, np.ndarray | None, str]]:
+    """(segments (s, 2, 3), faces (s,) or None, kind) groups from Lines or a list of polylines."""
     if isinstance(lines, Lines):
-        return [(lines.segments[lines.kind == k], k) for k in np.unique(lines.kind)]
+        return [(lines.segments[lines.kind == k], lines.faces[lines.kind == k], k) for k in np.unique(lines.kind)]
     out = []
     for line in lines:
         if isinstance(line, Polyline):
-            out.append((np.stack([line.points[:-1], line.points[1:]], axis=1), line.kind))
+            out.append((np.stack([line.points[:-1], line.points[1:]], axis=1), line.faces, line.kind))
         else:  # (points, kind) or plain points
             pts, kind = (line if isinstance(line, tuple) else (line, "contour"))
             pts = np.asarray(pts, dtype=np.float64)
-            out.append((np.stack([pts[:-1], pts[1:]], axis=1), kind))
+            out.append((np.stack([pts[:-1], pts[1:]], axis=1), None, kind))
     return out
 
 
@@ -100,13 +104,15 @@ def render_lines(mesh, camera, lines, path=None, positions=None, colors=None, wi
     from .render import MeshItem, render_meshes, save_png
 
     shown = mesh if positions is None else mesh.with_vertices(positions)
-    image = render_meshes([MeshItem(shown.vertices, shown.faces, mesh_colors), *extra_items], camera)
-    for segments, kind in _as_segments(lines):
+    # Hidden-line removal first, the shading after: ray casting between two
+    # offscreen renders in one process has been seen to stall Open3D here.
+    strokes = []
+    for segments, faces, kind in _as_segments(lines):
         if len(segments) == 0:
             continue
         if not hidden:
-            keep = visible_points(shown, camera, segments.mean(axis=1))
-            segments = segments[keep]
+            normals = None if faces is None else shown.face_normals[faces]
+            segments = segments[visible_points(shown, camera, segments.mean(axis=1), normals)]
         if colors is None:
             color = LINE_COLORS.get(str(kind), (0.0, 0.0, 0.0))
         elif isinstance(colors, dict):
@@ -114,7 +120,10 @@ def render_lines(mesh, camera, lines, path=None, positions=None, colors=None, wi
         else:
             color = colors
         pixels, _ = camera.project(segments.reshape(-1, 3))
-        paint_segments(image, pixels.reshape(-1, 2, 2), color, width)
+        strokes.append((pixels.reshape(-1, 2, 2), color))
+    image = render_meshes([MeshItem(shown.vertices, shown.faces, mesh_colors), *extra_items], camera)
+    for pixels, color in strokes:
+        paint_segments(image, pixels, color, width)
     if path is not None:
         save_png(path, image)
     return image

@@ -230,7 +230,7 @@ def test_winding_number():
     assert winding_number(s, (3.0, 0.0, 0.0)) == pytest.approx(0.0, abs=1e-9)
 
 
-def test_bumpy_sphere_lines_become_one_undo_step_of_curves():
+def test_bumpy_sphere_lines_become_one_undo_step_of_curves(tmp_path):
     mesh = bumpy_sphere()
     doc = sdeform.Document(mesh)
     cam = sdeform.Camera.look_at((0.3, 0.4, 4.0), (0, 0, 0))
@@ -252,6 +252,13 @@ def test_bumpy_sphere_lines_become_one_undo_step_of_curves():
     assert not doc.curves
     doc.redo()
     assert sorted(doc.curves) == sorted(ids)
+    # an edit, saved and reopened: the same curves, influence and pose
+    c = doc.curves[ids[0]]
+    doc.move_control_points(ids[0], {2: c.control_points[2] * 1.05})
+    doc.save(tmp_path / "lines.sdeform")
+    again = sdeform.open_session(tmp_path / "lines.sdeform")
+    np.testing.assert_array_equal(again.positions, doc.positions)
+    np.testing.assert_array_equal(again.curves[ids[0]].influence, doc.curves[ids[0]].influence)
     # excluding a line: one curve fewer, and the others grow into its place
     doc2 = sdeform.Document(mesh)
     ids2 = doc2.add_handle("suggestive-contours", camera=cam, min_length=0.2, max_rings=4, exclude=[1])
