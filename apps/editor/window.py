@@ -33,11 +33,14 @@ BLEND_PARAMETERS = {"gaussian": ("sigma_scale", float, 1.0, "sigma scale"),
 MESH_FILTER = ".ply .obj .off .stl .glb .gltf"
 #: Seconds without slider movement after which the next slider change is a new undo step.
 SLIDER_GESTURE_GAP = 0.6
-#: Seconds the scene keeps being re-rendered after a change, and the idle refresh period.
+#: Seconds after a change at which the scene is drawn again, and the idle refresh period.
 #: Filament skips frames while the (software) GPU is behind and keeps images in flight, so
-#: the last frame of an edit is only on screen once some later frames have been drawn.
-REDRAW_AFTER_CHANGE = 1.5
+#: the last frame of an edit is only on screen once some later frames have been drawn;
+#: a few spaced redraws do that without queueing a frame on every tick.
+REDRAW_AFTER_CHANGE = (0.1, 0.3, 0.7, 1.2, 2.0)
 IDLE_REDRAW_PERIOD = 1.0
+#: Ticks during which a long hidden-in-plain-sight text is drawn at start-up (see _warm_up).
+WARM_UP_TICKS = 8
 
 _KEY_NAMES = {getattr(gui.KeyName, n): n.lower() for n in dir(gui.KeyName)
               if not n.startswith("_") and isinstance(getattr(gui.KeyName, n), gui.KeyName)}
@@ -101,7 +104,7 @@ class EditorWindow:
         self._menu_state = None
         self._view_size = None
         self._last_status = 0.0
-        self._redraw_until = 0.0
+        self._redraw_at: list[float] = []
         self._last_redraw = 0.0
         self._stroke_dirty = False
 
@@ -131,6 +134,12 @@ class EditorWindow:
         self.window.set_on_close(self._on_close)
         self.window.set_on_tick_event(self._on_tick)
         self._build_menus(force=True)
+        self._warm_up = WARM_UP_TICKS
+        # Open3D's ImGui bridge reallocates its vertex buffers when the UI grows, waiting for
+        # Filament to go idle; with llvmpipe that wait was seen to hang when it happened in the
+        # middle of editing. Drawing a lot of text for the first few frames sizes those buffers
+        # once, at start-up, while the renderer has nothing else to do.
+        self.info_label.text = "\n".join(["." * 120] * 40)
         if document is not None:
             self.set_document(document)
         else:
@@ -448,8 +457,16 @@ class EditorWindow:
             self._frame_times.append((now - self._last_tick) * 1e3)
             del self._frame_times[:-60]
         self._last_tick = now
+        if self._warm_up:
+            self._warm_up -= 1
+            if not self._warm_up:
+                self.info_label.text = ""
+                self.window.set_needs_layout()
+            return True
         ctl = self.controller
-        redraw = now < self._redraw_until or now - self._last_redraw > IDLE_REDRAW_PERIOD
+        due = [t for t in self._redraw_at if t <= now]
+        self._redraw_at = [t for t in self._redraw_at if t > now]
+        redraw = bool(due) or now - self._last_redraw > IDLE_REDRAW_PERIOD
         if redraw:  # re-render the scene too, not only the widgets, so the swapchain flushes
             self._last_redraw = now
             self.widget.force_redraw()
@@ -512,7 +529,8 @@ class EditorWindow:
                         selection=None if sel is None else [sel.curve, sel.point],
                         curves={cid: c.control_points for cid, c in ctl.doc.curves.items()},
                         camera=self.camera().to_dict())
-        self._redraw_until = time.perf_counter() + REDRAW_AFTER_CHANGE
+        now = time.perf_counter()
+        self._redraw_at = [now + delay for delay in REDRAW_AFTER_CHANGE]
         self.widget.force_redraw()
         self.window.post_redraw()
 
