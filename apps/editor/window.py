@@ -442,14 +442,8 @@ class EditorWindow:
         action = action_for(chord)
         if action is None:
             return False
-        if not chord.ctrl and self._typing():
-            return False
         self._action(action)
         return True
-
-    def _typing(self) -> bool:
-        """Plain keys belong to a focused number field, not to the shortcuts (best effort)."""
-        return False
 
     def _on_tick(self) -> bool:
         now = time.perf_counter()
