@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gc
+import weakref
 
 import numpy as np
 import pytest
@@ -124,11 +125,13 @@ def test_cached_per_mesh_and_released_with_it():
     first = curvature(m)
     assert curvature(m) is first
     other = sdeform.Mesh(m.vertices, m.faces)
-    assert curvature(other) is not first
-    n = len(curv._CACHE)
-    del other
+    second = curvature(other)
+    assert second is not first and other in curv._CACHE
+    released = weakref.ref(second)
+    del other, second
     gc.collect()
-    assert len(curv._CACHE) == n - 1
+    assert released() is None  # the cache does not keep a dropped mesh's curvature alive
+    assert m in curv._CACHE
     assert not first.k1.flags.writeable
 
 
