@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gc
+import weakref
 
 import numpy as np
 import pytest
@@ -128,10 +129,12 @@ def test_ray_cast_scene_is_built_once_per_mesh_and_freed_with_it():
     assert raycast.scene_for(mesh) is first
     other = block((2.0, 1.0, 1.0), (8, 4, 4))
     assert raycast.scene_for(other) is not first
-    n = len(raycast._SCENES)
+    # The cache holds neither the mesh nor, once the mesh is gone, its scene.
+    mesh_ref, scene_ref = weakref.ref(mesh), weakref.ref(first)
     del mesh, first
     gc.collect()
-    assert len(raycast._SCENES) == n - 1
+    assert mesh_ref() is None and scene_ref() is None
+    assert raycast.scene_for(other) is raycast.scene_for(other)
 
 
 def test_ray_cast_hits_at_the_right_distance_and_face():
