@@ -22,6 +22,10 @@ import numpy as np
 
 import sdeform
 
+from .keys import KEYMAP, Chord, action_for, shortcut_of  # noqa: F401  (re-exported)
+from .picking import (PICK_TOLERANCE_PX, camera_from_matrices, clean_stroke, drag_target,  # noqa: F401
+                      pick_sphere, pixel_radius)
+
 
 class Mode(str, Enum):
     """What a left-drag in the view does."""
@@ -32,8 +36,6 @@ class Mode(str, Enum):
     LINK = "link"      # click two control points to link them
 
 
-#: Pixels of slack around a control point's drawn sphere that still pick it.
-PICK_TOLERANCE_PX = 6.0
 #: Fewest stroke samples (after dropping repeats) that make a handle.
 MIN_STROKE_POINTS = 2
 
@@ -61,138 +63,6 @@ class Selection:
 
     curve: int
     point: int | None = None
-
-
-# -- picking and drag maths ----------------------------------------------------
-
-
-def camera_from_matrices(view: np.ndarray, projection: np.ndarray, width: int, height: int) -> sdeform.Camera:
-    """The sdeform Camera matching an OpenGL view (world to eye) and projection matrix.
-
-    The eye looks down its -z axis with +y up (OpenGL), so the camera sits at
-    the view matrix's inverse translation, looks along -z and keeps y up; the
-    vertical field of view comes from ``projection[1, 1] = 1 / tan(fov_y / 2)``.
-    """
-    view = np.asarray(view, dtype=np.float64).reshape(4, 4)
-    projection = np.asarray(projection, dtype=np.float64).reshape(4, 4)
-    model = np.linalg.inv(view)
-    eye = model[:3, 3]
-    forward = -model[:3, 2]
-    up = model[:3, 1]
-    fov_y = float(np.degrees(2.0 * np.arctan(1.0 / projection[1, 1])))
-    return sdeform.Camera.look_at(eye, eye + forward, up, fov_y=fov_y, width=max(int(width), 1),
-                                  height=max(int(height), 1))
-
-
-def pixel_radius(camera: sdeform.Camera, centers: np.ndarray, radius: float) -> np.ndarray:
-    """(n,) on-screen radius in pixels of spheres of world ``radius`` at ``centers``."""
-    _, depth = camera.project(centers)
-    with np.errstate(divide="ignore"):
-        return np.where(depth > 0, camera.focal * radius / np.maximum(depth, 1e-300), 0.0)
-
-
-def pick_sphere(camera: sdeform.Camera, centers, radius: float, pixel,
-                tolerance_px: float = PICK_TOLERANCE_PX) -> int | None:
-    """Index of the front-most sphere the ray through ``pixel`` hits, or None.
-
-    The ray is cast against spheres of world ``radius`` at ``centers`` (k, 3),
-    each grown by ``tolerance_px`` pixels at its depth so a click a few
-    pixels off the drawn sphere still picks it. Spheres behind the eye are
-    never hit.
-    """
-    centers = np.asarray(centers, dtype=np.float64).reshape(-1, 3)
-    if len(centers) == 0:
-        return None
-    origin, direction = camera.rays(np.asarray(pixel, dtype=np.float64).reshape(1, 2))
-    origin, direction = origin[0], direction[0]
-    rel = centers - origin
-    along = rel @ direction  # ray parameter of the closest approach
-    miss = np.linalg.norm(rel - along[:, None] * direction, axis=1)
-    _, depth = camera.project(centers)
-    grown = radius + tolerance_px * np.maximum(depth, 0.0) / camera.focal
-    hit = (along > 0) & (depth > 0) & (miss <= grown)
-    if not hit.any():
-        return None
-    candidates = np.flatnonzero(hit)
-    # Front-most entry point along the ray; a point exactly under the cursor wins ties.
-    entry = along[candidates] - np.sqrt(np.maximum(grown[candidates] ** 2 - miss[candidates] ** 2, 0.0))
-    return int(candidates[np.lexsort((miss[candidates], entry))[0]])
-
-
-def drag_target(camera: sdeform.Camera, anchor, pixel) -> np.ndarray:
-    """(3,) point under ``pixel`` on the plane through ``anchor`` facing the camera."""
-    anchor = np.asarray(anchor, dtype=np.float64).reshape(3)
-    origin, direction = camera.rays(np.asarray(pixel, dtype=np.float64).reshape(1, 2))
-    _, _, forward = camera.basis
-    denom = float(direction[0] @ forward)
-    if abs(denom) < 1e-12:  # cannot happen for a pixel in a perspective view
-        return anchor.copy()
-    s = float((anchor - origin[0]) @ forward) / denom
-    return origin[0] + s * direction[0]
-
-
-def clean_stroke(pixels) -> np.ndarray:
-    """(s, 2) stroke pixels without consecutive repeats (a still mouse sends some)."""
-    p = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
-    if len(p) == 0:
-        return p
-    keep = np.concatenate([[True], np.any(np.diff(p, axis=0) != 0, axis=1)])
-    return p[keep]
-
-
-# -- keys ----------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Chord:
-    """A key with its modifiers, e.g. ``Chord("z", ctrl=True, shift=True)``."""
-
-    key: str
-    ctrl: bool = False
-    shift: bool = False
-    alt: bool = False
-
-    def __str__(self) -> str:
-        mods = [name for name, on in (("Ctrl", self.ctrl), ("Shift", self.shift), ("Alt", self.alt)) if on]
-        return "+".join(mods + [self.key.upper() if len(self.key) == 1 else self.key.capitalize()])
-
-
-#: Key bindings: chord -> action name. The window's menus and docs/editor.md list these.
-KEYMAP: dict[Chord, str] = {
-    Chord("z", ctrl=True): "undo",
-    Chord("z", ctrl=True, shift=True): "redo",
-    Chord("y", ctrl=True): "redo",
-    Chord("o", ctrl=True): "open",
-    Chord("s", ctrl=True): "save",
-    Chord("s", ctrl=True, shift=True): "save_as",
-    Chord("e", ctrl=True): "export",
-    Chord("q", ctrl=True): "quit",
-    Chord("1"): "mode_camera",
-    Chord("2"): "mode_sketch",
-    Chord("3"): "mode_edit",
-    Chord("4"): "mode_link",
-    Chord("k"): "toggle_skeleton",
-    Chord("r"): "toggle_roi",
-    Chord("delete"): "delete_curve",
-    Chord("backspace"): "delete_curve",
-    Chord("escape"): "cancel",
-}
-
-
-def action_for(chord: Chord) -> str | None:
-    """The action bound to ``chord`` (shift is ignored on plain digit and letter keys)."""
-    action = KEYMAP.get(chord)
-    if action is None and chord.shift and not chord.ctrl:
-        action = KEYMAP.get(Chord(chord.key, alt=chord.alt))
-    return action
-
-
-def shortcut_of(action: str) -> str:
-    """The first chord bound to ``action`` as text ("Ctrl+Z"), or ""."""
-    for chord, name in KEYMAP.items():
-        if name == action:
-            return str(chord)
-    return ""
 
 
 # -- what the library offers ---------------------------------------------------

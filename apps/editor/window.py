@@ -11,7 +11,6 @@ with ``gui.Application.instance.post_to_main_thread``.
 from __future__ import annotations
 
 import json
-import os
 import threading
 import time
 
@@ -21,18 +20,12 @@ import open3d.visualization.rendering as rendering
 
 import sdeform
 
-from .interaction import Chord, Changes, Controller, Mode, Pointer, Selection, action_for, camera_from_matrices, \
-    shortcut_of, window_title
+from .interaction import Chord, Changes, Controller, Mode, Pointer, action_for, camera_from_matrices, shortcut_of
+from .files import MESH_FILTER, SESSION_SUFFIX, FilesMixin, OpenDocument, load_document  # noqa: F401
+from .panel import PanelMixin
 from .render import LiveMesh, SceneView
 from .shading import CarriedNormals
 
-SESSION_SUFFIX = ".sdeform"
-#: The one numeric parameter the panel offers per known blend scheme: (name, type, default, label).
-BLEND_PARAMETERS = {"gaussian": ("sigma_scale", float, 1.0, "sigma scale"),
-                    "rings": ("max_rings", int, 8, "max rings")}
-MESH_FILTER = ".ply .obj .off .stl .glb .gltf"
-#: Seconds without slider movement after which the next slider change is a new undo step.
-SLIDER_GESTURE_GAP = 0.6
 #: Seconds after a change at which the scene is drawn again, and the idle refresh period.
 #: Filament skips frames while the (software) GPU is behind and keeps images in flight, so
 #: the last frame of an edit is only on screen once some later frames have been drawn;
@@ -49,27 +42,7 @@ _DIGITS = {"zero": "0", "one": "1", "two": "2", "three": "3", "four": "4", "five
 _MODIFIERS = {"left_control": "ctrl", "right_control": "ctrl", "left_shift": "shift", "right_shift": "shift",
               "alt": "alt", "meta": "ctrl"}
 
-
-class OpenDocument:
-    """The open document with where it lives on disk."""
-
-    def __init__(self, doc: sdeform.Document, source_path: str | None, session_path: str | None):
-        self.doc = doc
-        self.source_path = source_path  # the mesh or session it was opened from
-        self.session_path = session_path  # where Save writes (None: ask)
-
-
-def load_document(path: str) -> OpenDocument:
-    """Open a mesh or a session file as a Document (raises SdeformError)."""
-    if path.endswith(SESSION_SUFFIX):
-        open_session = getattr(sdeform, "open_session", None)
-        if open_session is None:
-            raise sdeform.SessionError(f"{path}: this version of sdeform cannot open sessions")
-        return OpenDocument(open_session(path), path, path)
-    return OpenDocument(sdeform.Document(sdeform.load_mesh(path)), path, None)
-
-
-class EditorWindow:
+class EditorWindow(PanelMixin, FilesMixin):
     """The sdeform editor: a 3D view, a side panel, a status line and menus.
 
     Parameters
@@ -146,88 +119,6 @@ class EditorWindow:
             self._refresh_panel()
 
     # -- layout ------------------------------------------------------------------
-
-    def _build_panel(self) -> None:
-        em = self.window.theme.font_size
-        self.panel_width = int(20 * em)
-        panel = gui.ScrollableVert(int(0.4 * em), gui.Margins(int(0.6 * em), int(0.6 * em), int(0.6 * em), int(0.6 * em)))
-        self.panel = panel
-
-        panel.add_child(gui.Label("Mode"))
-        self.mode_radio = gui.RadioButton(gui.RadioButton.VERT)
-        self.mode_radio.set_on_selection_changed(self._on_mode_radio)
-        panel.add_child(self.mode_radio)
-        self.skeleton_check = gui.Checkbox("Skeleton curve (K, or Shift+drag)")
-        self.skeleton_check.set_on_checked(lambda on: self._do(self._ctl_toggle_skeleton(on)))
-        panel.add_child(self.skeleton_check)
-
-        grid = gui.VGrid(2, int(0.3 * em))
-        self.points_edit = gui.NumberEdit(gui.NumberEdit.INT)
-        self.points_edit.set_limits(2, 32)
-        self.points_edit.set_on_value_changed(self._on_points)
-        grid.add_child(gui.Label("Control points"))
-        grid.add_child(self.points_edit)
-        self.frames_edit = gui.NumberEdit(gui.NumberEdit.INT)
-        self.frames_edit.set_limits(8, 4000)
-        self.frames_edit.set_on_value_changed(self._on_frames)
-        grid.add_child(gui.Label("Frames K"))
-        grid.add_child(self.frames_edit)
-        panel.add_child(grid)
-
-        panel.add_fixed(int(0.5 * em))
-        self.selection_label = gui.Label("No curve selected")
-        panel.add_child(self.selection_label)
-        grid = gui.VGrid(2, int(0.3 * em))
-        self.twist_slider = gui.Slider(gui.Slider.DOUBLE)
-        self.twist_slider.set_limits(-180.0, 180.0)
-        self.twist_slider.set_on_value_changed(self._on_twist)
-        grid.add_child(gui.Label("Twist (deg)"))
-        grid.add_child(self.twist_slider)
-        self.scale_slider = gui.Slider(gui.Slider.DOUBLE)
-        self.scale_slider.set_limits(0.2, 3.0)
-        self.scale_slider.set_on_value_changed(self._on_scale)
-        grid.add_child(gui.Label("Scale"))
-        grid.add_child(self.scale_slider)
-        self.spread_edit = gui.NumberEdit(gui.NumberEdit.DOUBLE)
-        self.spread_edit.set_limits(0.25, 32.0)
-        self.spread_edit.set_on_value_changed(self._on_spread)
-        grid.add_child(gui.Label("Spread (points)"))
-        grid.add_child(self.spread_edit)
-        panel.add_child(grid)
-
-        self.constraints_box = gui.Vert(int(0.2 * em))
-        panel.add_child(self.constraints_box)
-        self.constraint_checks: dict[str, gui.Checkbox] = {}
-        self.blend_box = gui.Vert(int(0.2 * em))
-        panel.add_child(self.blend_box)
-        self.blend_combo = None
-
-        self.roi_check = gui.Checkbox("Show regions of interest (R)")
-        self.roi_check.set_on_checked(lambda on: self._do(self._ctl_toggle_roi(on)))
-        panel.add_child(self.roi_check)
-
-        row = gui.Horiz(int(0.3 * em))
-        self.delete_button = gui.Button("Delete curve")
-        self.delete_button.set_on_clicked(lambda: self._action("delete_curve"))
-        row.add_child(self.delete_button)
-        self.merge_button = gui.Button("Merge")
-        self.merge_button.set_on_clicked(lambda: self._action("merge_curves"))
-        row.add_child(self.merge_button)
-        panel.add_child(row)
-        self.contours_button = gui.Button("Suggestive contours from this view")
-        self.contours_button.set_on_clicked(self._on_contours)
-        panel.add_child(self.contours_button)
-
-        panel.add_fixed(int(0.5 * em))
-        self.undo_button = gui.Button("Undo")
-        self.undo_button.set_on_clicked(lambda: self._action("undo"))
-        panel.add_child(self.undo_button)
-        self.redo_button = gui.Button("Redo")
-        self.redo_button.set_on_clicked(lambda: self._action("redo"))
-        panel.add_child(self.redo_button)
-        self.info_label = gui.Label("")
-        panel.add_child(self.info_label)
-        self.window.add_child(panel)
 
     def _on_layout(self, context) -> None:
         r = self.window.content_rect
@@ -528,181 +419,7 @@ class EditorWindow:
         self.widget.force_redraw()
         self.window.post_redraw()
 
-    def _refresh_panel(self) -> None:
-        ctl = self.controller
-        self._updating_panel = True
-        try:
-            features = ctl.features if ctl else frozenset()
-            modes = [Mode.CAMERA, Mode.SKETCH, Mode.EDIT] + ([Mode.LINK] if "link" in features else [])
-            self._modes = modes
-            self.mode_radio.set_items([f"{m.value.capitalize()} ({shortcut_of('mode_' + m.value)})" for m in modes])
-            if ctl is not None:
-                self.mode_radio.selected_index = modes.index(ctl.mode) if ctl.mode in modes else 0
-                self.skeleton_check.visible = "skeleton" in features
-                self.skeleton_check.checked = ctl.skeleton
-                self.points_edit.int_value = ctl.n_points
-                self.frames_edit.int_value = ctl.n_frames
-                self.spread_edit.double_value = ctl.spread
-                self.roi_check.checked = ctl.show_roi
-                twist, scale = ctl.selected_twist_scale()
-                self.twist_slider.double_value = twist
-                self.scale_slider.double_value = scale
-                sel = ctl.selection
-                if sel is None:
-                    self.selection_label.text = "No curve selected"
-                else:
-                    curve = ctl.doc.curves[sel.curve]
-                    point = "" if sel.point is None else f", point {sel.point + 1} of {curve.n_points}"
-                    self.selection_label.text = (f"Curve {sel.curve} ({curve.kind}){point}\n"
-                                                 f"ROI {curve.roi.size:,} vertices")
-                has_point = sel is not None and sel.point is not None
-                self.twist_slider.enabled = has_point
-                self.scale_slider.enabled = has_point
-                self.delete_button.enabled = sel is not None
-                self.merge_button.visible = "merge_curves" in features
-                self.contours_button.visible = "suggestive-contours" in features
-                self._refresh_constraints(features, sel)
-                self._refresh_blend(features, sel)
-                hist = ctl.doc.history
-                self.undo_button.text = f"Undo {hist.undo_label}" if hist.undo_label else "Undo"
-                self.redo_button.text = f"Redo {hist.redo_label}" if hist.redo_label else "Redo"
-                self.undo_button.enabled = bool(hist.undo_label)
-                self.redo_button.enabled = bool(hist.redo_label)
-                self.window.title = window_title(self.document.session_path or self.document.source_path,
-                                                 ctl.doc.is_dirty)
-            else:
-                self.window.title = window_title(None, False)
-        finally:
-            self._updating_panel = False
-        self._build_menus()
-        self._set_status(ctl.message if ctl and ctl.message else None)
-        self.window.set_needs_layout()
-
-    def _refresh_blend(self, features, sel) -> None:
-        ctl = self.controller
-        if "blend" not in features:
-            return
-        schemes = list(ctl.doc.components.blend_schemes)
-        if self.blend_combo is None:
-            em = self.window.theme.font_size
-            self.blend_box.add_child(gui.Label("Blend at linked ends"))
-            row = gui.Horiz(int(0.3 * em))
-            self.blend_combo = gui.Combobox()
-            for name in schemes:
-                self.blend_combo.add_item(name)
-            self.blend_combo.set_on_selection_changed(lambda text, index: self._on_blend(new_scheme=True))
-            row.add_child(self.blend_combo)
-            self.blend_edit = gui.NumberEdit(gui.NumberEdit.DOUBLE)
-            self.blend_edit.set_limits(0.05, 64.0)
-            self.blend_edit.set_on_value_changed(lambda value: self._on_blend())
-            row.add_child(self.blend_edit)
-            self.blend_box.add_child(row)
-            self.blend_label = gui.Label("")
-            self.blend_box.add_child(self.blend_label)
-        curve = ctl.doc.curves.get(sel.curve) if sel is not None else None
-        self.blend_combo.enabled = curve is not None
-        self.blend_edit.enabled = curve is not None
-        if curve is None:
-            return
-        scheme, params = curve.blend
-        if scheme in schemes:
-            self.blend_combo.selected_index = schemes.index(scheme)
-        spec = BLEND_PARAMETERS.get(scheme)
-        self.blend_edit.visible = spec is not None
-        if spec is not None:
-            self.blend_edit.double_value = float(dict(params).get(spec[0], spec[2]))
-            self.blend_label.text = f"({spec[3]})"
-        else:
-            self.blend_label.text = ""
-
-    def _on_blend(self, new_scheme: bool = False) -> None:
-        if self._updating_panel or self.controller is None or self.blend_combo is None:
-            return
-        scheme = self.blend_combo.selected_text
-        spec = BLEND_PARAMETERS.get(scheme)
-        value = None if spec is None else (spec[2] if new_scheme else spec[1](self.blend_edit.double_value))
-        params = {} if spec is None else {spec[0]: value}
-        self._do(self.controller.set_blend(scheme, **params))
-
-    def _refresh_constraints(self, features, sel) -> None:
-        if "constraints" in features and not self.constraint_checks:
-            for name in self.controller.doc.components.constraints:
-                check = gui.Checkbox(f"Constraint: {name}")
-                check.set_on_checked(lambda on, n=name: self._do(self.controller.set_constraint(n, on)))
-                self.constraints_box.add_child(check)
-                self.constraint_checks[name] = check
-        for name, check in self.constraint_checks.items():
-            check.enabled = sel is not None
-            curve = self.controller.doc.curves.get(sel.curve) if sel is not None else None
-            check.checked = curve is not None and curve.constraint_params(name) is not None
-
-    def _set_status(self, message: str | None) -> None:
-        ctl = self.controller
-        if ctl is None:
-            self.status.text = message or "Open a mesh or a session (Ctrl+O)"
-            return
-        mesh = ctl.doc.mesh
-        frame = float(np.median(self._frame_times)) if self._frame_times else 0.0
-        text = (f"{os.path.basename(mesh.name)}: {mesh.n_vertices:,} vertices, {mesh.n_faces:,} faces  |  "
-                f"update {self.view.last_update_ms:.1f} ms  |  frame {frame:.0f} ms  |  {message or ctl.hint()}")
-        self.status.text = text
-
     # -- panel callbacks ---------------------------------------------------------------
-
-    def _do(self, changes: Changes | None) -> None:
-        if changes is not None:
-            self._apply(changes)
-
-    def _ctl_toggle_skeleton(self, on: bool) -> Changes | None:
-        if self._updating_panel or self.controller is None or self.controller.skeleton == on:
-            return None
-        return self.controller.toggle_skeleton()
-
-    def _ctl_toggle_roi(self, on: bool) -> Changes | None:
-        if self._updating_panel or self.controller is None or self.controller.show_roi == on:
-            return None
-        return self.controller.toggle_roi()
-
-    def _on_mode_radio(self, index: int) -> None:
-        if self._updating_panel or self.controller is None:
-            return
-        self._do(self.controller.set_mode(self._modes[index]))
-
-    def _on_points(self, value) -> None:
-        if self.controller is not None and not self._updating_panel:
-            self.controller.n_points = int(value)
-
-    def _on_frames(self, value) -> None:
-        if self.controller is not None and not self._updating_panel:
-            self.controller.n_frames = int(value)
-
-    def _on_spread(self, value) -> None:
-        if self.controller is not None and not self._updating_panel:
-            self.controller.spread = float(value)
-
-    def _slider_gesture(self) -> None:
-        now = time.perf_counter()
-        if now - self._last_slider > SLIDER_GESTURE_GAP:
-            self.controller.end_slider()
-        self._last_slider = now
-
-    def _on_twist(self, value) -> None:
-        if self.controller is None or self._updating_panel:
-            return
-        self._slider_gesture()
-        self._do(self.controller.set_twist(float(value)))
-
-    def _on_scale(self, value) -> None:
-        if self.controller is None or self._updating_panel:
-            return
-        self._slider_gesture()
-        self._do(self.controller.set_scale(float(value)))
-
-    def _on_contours(self) -> None:
-        ctl = self.controller
-        if ctl is None or "suggestive-contours" not in ctl.features:
-            return
-        ctl.add_handle("suggestive-contours", camera=self.camera())
 
     # -- actions -------------------------------------------------------------------------
 
@@ -739,129 +456,7 @@ class EditorWindow:
 
     # -- files ---------------------------------------------------------------------------
 
-    def _file_dialog(self, mode, title: str, filters, on_done) -> None:
-        dlg = gui.FileDialog(mode, title, self.window.theme)
-        for pattern, text in filters:
-            dlg.add_filter(pattern, text)
-        dlg.set_on_cancel(self.window.close_dialog)
-
-        def done(path):
-            self.window.close_dialog()
-            on_done(path)
-
-        dlg.set_on_done(done)
-        self.window.show_dialog(dlg)
-
-    def open_dialog(self) -> None:
-        def choose():
-            self._file_dialog(gui.FileDialog.OPEN, "Open mesh or session",
-                              [(f"{MESH_FILTER} {SESSION_SUFFIX}", "Meshes and sessions"),
-                               (SESSION_SUFFIX, "Sessions"), (MESH_FILTER, "Meshes"), ("", "All files")],
-                              self.open_path)
-
-        if self.document is not None and self.document.doc.is_dirty:
-            self._ask_unsaved(choose)
-        else:
-            choose()
-
-    def open_path(self, path: str) -> None:
-        """Open a mesh or session; on failure show why and keep the current document."""
-        def done(document, error):
-            if error is not None:
-                self.show_error(f"Could not open {os.path.basename(path)}", error)
-                self._set_status(None)
-                return
-            self.set_document(document)
-
-        self.run_job(lambda: load_document(path), done)
-
-    def save(self, then=None) -> None:
-        ctl = self.controller
-        if ctl is None:
-            return
-        if "save" not in ctl.features:
-            self.show_error("Cannot save", sdeform.SessionError("this version of sdeform cannot save sessions"))
-            return
-        path = self.document.session_path or self.save_as_default
-        if path is None:
-            self.save_as_dialog(then)
-            return
-        self.save_to(path, then)
-
-    def save_to(self, path: str, then=None) -> None:
-        if not path.endswith(SESSION_SUFFIX):
-            path += SESSION_SUFFIX
-        doc = self.document.doc
-
-        def done(_, error):
-            if error is not None:
-                self.show_error(f"Could not save {os.path.basename(path)}", error)
-                return
-            self.document.session_path = path
-            self.controller.message = f"Saved {path}"
-            self._trace("saved", path=path, index=doc.history.index, n_commands=len(doc.history.commands))
-            self._refresh_panel()
-            if then is not None:
-                then()
-
-        self.run_job(lambda: doc.save(path), done)
-
-    def save_as_dialog(self, then=None) -> None:
-        if self.controller is None:
-            return
-        self._file_dialog(gui.FileDialog.SAVE, "Save session", [(SESSION_SUFFIX, "sdeform sessions")],
-                          lambda path: self.save_to(path, then))
-
-    def export_dialog(self) -> None:
-        ctl = self.controller
-        if ctl is None:
-            return
-
-        def export(path):
-            doc = ctl.doc
-
-            def done(_, error):
-                if error is not None:
-                    self.show_error(f"Could not export {os.path.basename(path)}", error)
-                else:
-                    ctl.message = f"Exported the posed mesh to {path}"
-                    self._refresh_panel()
-
-            self.run_job(lambda: doc.export_mesh(path), done)
-
-        self._file_dialog(gui.FileDialog.SAVE, "Export posed mesh",
-                          [(".ply", "PLY"), (".obj", "OBJ"), (".off", "OFF"), (".stl", "STL"), (".glb", "glTF binary")],
-                          export)
-
     # -- dialogs ----------------------------------------------------------------------
-
-    def show_error(self, title: str, error: BaseException) -> None:
-        """Show an error in a dialog; the document stays as it was."""
-        message = str(error) if isinstance(error, sdeform.SdeformError) else f"{type(error).__name__}: {error}"
-        self._trace("error", title=title, message=message)
-        self.window.show_message_box(title, message)
-
-    def _ask_unsaved(self, proceed) -> None:
-        """Save / Discard / Cancel before an action that would lose unsaved changes."""
-        em = self.window.theme.font_size
-        dlg = gui.Dialog("Unsaved changes")
-        layout = gui.Vert(em, gui.Margins(em, em, em, em))
-        name = os.path.basename(self.document.session_path or self.document.source_path or "untitled")
-        layout.add_child(gui.Label(f"{name} has unsaved changes. Save them first?"))
-        row = gui.Horiz(int(0.5 * em))
-        for text, handler in (("Save", lambda: self.save(then=proceed)), ("Discard", proceed), ("Cancel", None)):
-            button = gui.Button(text)
-
-            def clicked(h=handler):
-                self.window.close_dialog()
-                if h is not None:
-                    h()
-
-            button.set_on_clicked(clicked)
-            row.add_child(button)
-        layout.add_child(row)
-        dlg.add_child(layout)
-        self.window.show_dialog(dlg)
 
     # -- tracing -----------------------------------------------------------------------
 
@@ -873,7 +468,6 @@ class EditorWindow:
             data["frame_ms"] = round(float(np.median(self._frame_times)), 2) if self._frame_times else None
         with open(self.trace_path, "a", encoding="utf-8") as fh:
             fh.write(json.dumps(data, default=_jsonable) + "\n")
-
 
 def _jsonable(value):
     if isinstance(value, np.ndarray):
