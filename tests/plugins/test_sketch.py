@@ -461,3 +461,30 @@ def test_region_colours_follow_figure_3_2():
     assert (np.diff(c[order, 0]) <= 1e-12).all() and (np.diff(c[order, 2]) >= -1e-12).all()
     # Along x on this block the slab index grows with x.
     assert np.corrcoef(slab, mesh.vertices[roi, 0])[0, 1] > 0.99
+
+
+def test_segmentation_picture_shows_start_red_roi_green_end_blue(tmp_path):
+    mesh = block()
+    cam = sdeform.Camera.look_at((0.0, 0.0, 6.0), (0.0, 0.0, 0.0), fov_y=45, width=200, height=150)
+    stroke = stroke_between(cam, (-1.0, 0.0, 0.5), (1.0, 0.0, 0.5))
+    doc = sdeform.Document(mesh)
+    cid = doc.add_handle("sketch", stroke=stroke, camera=cam)[0]
+    curve = doc.curves[cid]
+    path = tmp_path / "segmentation.png"
+    image = source_sketch.render_segmentation(mesh, curve, cam, path, stroke=stroke).astype(int)
+    assert path.exists() and image.shape == (150, 200, 3)
+
+    def pixel(x, y=0.4):
+        (px,), _ = cam.project([(x, y, 0.5)])
+        return image[int(px[1]), int(px[0])]
+
+    start, middle, end = pixel(-1.6), pixel(-0.5), pixel(1.6)
+    assert start[0] > start[1] + 60 and start[0] > start[2] + 60
+    # The ROI: green the brightest channel, shading from yellow-green to blue-green along the curve.
+    late = pixel(0.6)
+    assert middle[1] >= middle.max() and middle[1] > middle[2] + 40
+    assert late[1] >= late.max() - 10 and late[2] > late[0] + 40 and middle[0] > late[0] + 40
+    assert end[2] > end[0] + 60 and end[2] > end[1] + 40
+    # The stroke is drawn over the picture, dark.
+    (mid,), _ = cam.project([(0.3, 0.0, 0.5)])
+    assert image[int(mid[1]), int(mid[0])].max() < 60
