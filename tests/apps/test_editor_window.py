@@ -1,7 +1,7 @@
 """End to end: the real editor under Xvfb, driven with xdotool, checked through its saved session.
 
 The test starts its own X server, runs ``sdeform-editor`` on the procedural
-block, sketches a stroke, switches to Edit mode, drags the curve's last
+block written to a .ply file, sketches a stroke, switches to Edit mode, drags the curve's last
 control point, undoes and redoes, saves with Ctrl+S and quits. The editor's
 ``--trace`` file tells the test where the view and the control points are;
 the saved session tells it what the editor really did.
@@ -125,6 +125,13 @@ def _window_origin(editor: Editor) -> np.ndarray:
     return np.array([float(v) for v in position.split(",")])
 
 
+def _title(editor: Editor) -> str:
+    wid = subprocess.run(["xdotool", "search", "--name", "sdeform editor"], env=editor.env, check=True,
+                         capture_output=True, text=True).stdout.split()[0]
+    return subprocess.run(["xdotool", "getwindowname", wid], env=editor.env, check=True,
+                          capture_output=True, text=True).stdout.strip()
+
+
 def _drag(editor: Editor, points: np.ndarray, pause: float = 0.04) -> None:
     """Press at the first screen point, move through the rest, release at the last.
 
@@ -150,8 +157,12 @@ def _key(editor: Editor, chord: str) -> None:
 
 
 def test_sketch_drag_undo_redo_save_quit(display, tmp_path):
+    from sdeform.shapes import block
+
+    mesh_path = tmp_path / "block.ply"
+    sdeform.Document(block()).export_mesh(mesh_path)  # the editor opens it like any mesh file
     session = tmp_path / "pose.sdeform"
-    editor = Editor(display, tmp_path, "--demo-block", "--save-as", str(session))
+    editor = Editor(display, tmp_path, str(mesh_path), "--save-as", str(session))
     try:
         camera_event = editor.wait_for(lambda e: e["event"] == "camera" and e["width"] > 1, "the first layout")
         camera = sdeform.Camera.from_dict({k: camera_event[k] for k in ("eye", "target", "up", "fov_y", "width", "height")})
@@ -173,6 +184,7 @@ def test_sketch_drag_undo_redo_save_quit(display, tmp_path):
         assert np.allclose(points[:, 2], 0.5, atol=1e-6)
         assert np.abs(points[:, 1]).max() < 0.05
         before = editor.screenshot(tmp_path / "after-stroke.png")
+        assert _title(editor) == "block.ply* - sdeform editor"  # unsaved-changes mark
 
         _key(editor, "3")
         editor.wait_for(lambda e: e["event"] == "state" and e["mode"] == "edit", "Edit mode")
@@ -199,6 +211,10 @@ def test_sketch_drag_undo_redo_save_quit(display, tmp_path):
         editor.wait_for(lambda e: e["event"] == "state" and e["index"] == 2, "redo")
         _key(editor, "ctrl+s")
         editor.wait_for(lambda e: e["event"] == "saved", "the save")
+        deadline = time.time() + 20
+        while _title(editor) != "pose.sdeform - sdeform editor" and time.time() < deadline:
+            time.sleep(0.5)
+        assert _title(editor) == "pose.sdeform - sdeform editor"
         _key(editor, "ctrl+q")
         editor.proc.wait(30)
         assert editor.proc.returncode == 0
