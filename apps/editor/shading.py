@@ -53,8 +53,10 @@ def vertex_face_incidence(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
 
 def normalised(vectors: np.ndarray) -> np.ndarray:
     """Rows scaled to unit length; zero rows stay zero."""
-    length = np.sqrt(np.einsum("ij,ij->i", vectors, vectors))[:, None]
-    return np.divide(vectors, length, out=np.zeros_like(vectors), where=length > 0)
+    length = np.sqrt(np.einsum("ij,ij->i", vectors, vectors))
+    # 1 / max(length, tiny) keeps zero rows at zero; much cheaper than a masked divide.
+    inverse = 1.0 / np.maximum(length, np.finfo(vectors.dtype).tiny if vectors.dtype.kind == "f" else 1e-300)
+    return vectors * inverse[:, None]
 
 
 class CarriedNormals:
