@@ -135,6 +135,7 @@ class PanelMixin:
                 self.scale_slider.enabled = has_point
                 self.delete_button.enabled = sel is not None
                 self.merge_button.visible = "merge_curves" in features
+                self.merge_button.enabled = ctl.last_link is not None
                 self.contours_button.visible = "suggestive-contours" in features
                 self._refresh_constraints(features, sel)
                 self._refresh_blend(features, sel)
