@@ -30,7 +30,7 @@ from .shading import CarriedNormals
 #: Filament skips frames while the (software) GPU is behind and keeps images in flight, so
 #: the last frame of an edit is only on screen once some later frames have been drawn;
 #: a few spaced redraws do that without queueing a frame on every tick.
-REDRAW_AFTER_CHANGE = (0.1, 0.3, 0.7, 1.2, 2.0)
+REDRAW_AFTER_CHANGE = (0.1, 0.3, 0.7, 1.2, 2.0, 3.0, 4.5)
 IDLE_REDRAW_PERIOD = 1.0
 #: Ticks during which a long hidden-in-plain-sight text is drawn at start-up (see _warm_up).
 WARM_UP_TICKS = 8

@@ -97,8 +97,12 @@ class Editor:
     def xdo(self, *args) -> None:
         subprocess.run(["xdotool", *map(str, args)], env=self.env, check=True)
 
-    def screenshot(self, path: Path, timeout: float = 30.0) -> np.ndarray:
-        """The screen once it has stopped changing (a software renderer presents late)."""
+    def screenshot(self, path: Path, until=None, timeout: float = 30.0) -> np.ndarray:
+        """The screen once it has stopped changing and ``until(image)`` holds, or at the timeout.
+
+        A software renderer presents late (seconds, on a loaded machine), so the
+        test waits for the screen instead of sleeping a fixed time.
+        """
         import open3d as o3d
 
         previous = None
@@ -106,7 +110,8 @@ class Editor:
         while True:
             subprocess.run(["import", "-window", "root", str(path)], env=self.env, check=True)
             image = np.asarray(o3d.io.read_image(str(path)), dtype=np.int16)[..., :3]
-            if previous is not None and np.array_equal(image, previous) or time.time() > deadline:
+            settled = previous is not None and np.array_equal(image, previous)
+            if settled and (until is None or until(image)) or time.time() > deadline:
                 return image
             previous = image
             time.sleep(1.0)
@@ -196,14 +201,16 @@ def test_sketch_drag_undo_redo_save_quit(display, tmp_path):
         state = editor.wait_for(lambda e: e["event"] == "state" and e["n_commands"] == 2 and e["index"] == 2,
                                 "the drag's undo step")
         assert state["undo"].startswith("Move curve"), state
-        after = editor.screenshot(tmp_path / "after-drag.png")
-
         # The drag changed the mesh's pixels inside the 3D view (not only the panel).
         fx, fy, fw, fh = camera_event["frame"]
         wx, wy = _window_origin(editor)
         view = (slice(int(wy + fy), int(wy + fy + fh)), slice(int(wx + fx), int(wx + fx + fw)))
-        changed = np.abs(after[view] - before[view]).max(axis=2) > 40
-        assert changed.sum() > 2000, f"only {changed.sum()} view pixels changed after the drag"
+
+        def changed_pixels(image):
+            return int((np.abs(image[view] - before[view]).max(axis=2) > 40).sum())
+
+        after = editor.screenshot(tmp_path / "after-drag.png", until=lambda image: changed_pixels(image) > 2000)
+        assert changed_pixels(after) > 2000, f"only {changed_pixels(after)} view pixels changed after the drag"
 
         _key(editor, "ctrl+z")
         editor.wait_for(lambda e: e["event"] == "state" and e["index"] == 1, "undo")
