@@ -78,13 +78,21 @@ def clearance(mesh: Mesh, blocked: np.ndarray, where: np.ndarray) -> np.ndarray:
         return out
     from scipy.spatial import cKDTree
 
-    d, _ = cKDTree(mesh.vertices[blocked]).query(mesh.vertices[where])
-    out[where] = smoothstep(d / (CLEARANCE * mesh.radius))
+    reach = CLEARANCE * mesh.radius
+    # The upper bound lets the tree stop early: most vertices are far from any blocked one.
+    d, _ = cKDTree(mesh.vertices[blocked]).query(mesh.vertices[where], distance_upper_bound=reach)
+    out[where] = smoothstep(np.minimum(d, reach) / reach)
     return out
 
 
-def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lookup) -> dict[int, CurveBlend]:
-    """CurveBlend for every curve id (curves without links get no carried set, weights None)."""
+def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lookup,
+                   cache: dict | None = None) -> dict[int, CurveBlend]:
+    """CurveBlend for every curve id (curves without links get no carried set, weights None).
+
+    ``cache`` (kept by the caller) holds each linked end's weights by what
+    they depend on, so linking one more limb does not recompute the others.
+    """
+    cache = {} if cache is None else cache
     n = mesh.n_vertices
     atts = attachments(curves, links)
     ends = linked_ends(curves, links)
@@ -128,10 +136,19 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
 
     # Blend weights of linked ends, then normalisation across curves.
     raw: dict[tuple[int, str], np.ndarray] = {}
+    owner_bytes = None
     for (cid, end), others in ends.items():
         c = curves[cid]
-        side = c.region == (START if end == "start" else END)
         related = {cid} | {o[0] for o in others}
+        if owner_bytes is None:
+            owner_bytes = hash(owner.tobytes())
+        key = (cid, end, tuple(others), c.blend, id(c.region), id(c.rest_control_points), owner_bytes,
+               tuple(sorted(related)), hash(carried_mask[cid].tobytes()))
+        hit = cache.get(key)
+        if hit is not None and hit[0] is c.region and hit[1] is c.rest_control_points:
+            raw[(cid, end)] = hit[2]
+            continue
+        side = c.region == (START if end == "start" else END)
         blocked = (owner >= 0) & ~np.isin(owner, list(related))
         roi = c.region == ROI
         adj = mesh.vertex_adjacency
@@ -142,16 +159,14 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
         index = 0 if end == "start" else c.n_points - 1
         linked_points = np.array([curves[o[0]].rest_control_points[o[1]] for o in others if o[0] in curves])
         name, params = c.blend
-        try:
-            scheme = scheme_lookup(name)
-        except PluginError:
-            raise
+        scheme = scheme_lookup(name)
         context = BlendContext(mesh, c, end, c.rest_control_points[index], linked_points, allowed, seeds, blocked)
         w = np.asarray(scheme.precompute(context, **dict(params)), dtype=np.float64)
         if w.shape != (n,) or not np.isfinite(w).all():
             raise PluginError(f"blend scheme {name!r} returned weights of shape {w.shape} or non-finite values")
         w = np.where(allowed, np.clip(w, 0.0, 1.0), 0.0)
-        raw[(cid, end)] = w * clearance(mesh, blocked, w > 0)
+        raw[(cid, end)] = w * clearance(mesh, blocked, w > 1e-6)
+        cache[key] = (c.region, c.rest_control_points, raw[(cid, end)])
     total = np.zeros(n)
     for w in raw.values():
         total += w

@@ -41,7 +41,8 @@ class _Pose:
     setup: _Setup
     frames: FrameField
     sorted_displacement: np.ndarray  # (n, 3) float32, group order
-    displacement: np.ndarray | None = None  # (n, 3) float32, vertex order, influence applied
+    displacement: np.ndarray | None = None  # (n, 3) float32, vertex order, influence and weights applied
+    weights: np.ndarray | None = None  # the blend weights ``displacement`` was multiplied by
 
 
 _NO_BLEND = CurveBlend((), None)
@@ -77,6 +78,7 @@ class Deformer:
         self._blend_key = None
         self._blends: dict = {}
         self._seams: dict = {}
+        self._blend_cache: dict = {}
         self.scheme_lookup: Callable | None = None
 
     # -- setup ---------------------------------------------------------------
@@ -114,7 +116,7 @@ class Deformer:
                                            and _same(key[2], self._blend_key[2])):
             if links:
                 self._blends = compute_blends(self.mesh, {c.id: c for c in curves}, links, owner,
-                                              self.scheme_lookup)
+                                              self.scheme_lookup, self._blend_cache)
             else:
                 self._blends = {}
             self._blend_key = key
@@ -189,7 +191,10 @@ class Deformer:
         if cached is not None and cached.curve is curve and cached.setup is setup:
             return cached
         frames = self.frames(curve, setup.rest)
-        out = displace_sorted(setup.binding, group_matrices(frames, setup.binding.carried_frames))
+        if frames is setup.rest:
+            out = None  # unedited: no displacement to compute
+        else:
+            out = displace_sorted(setup.binding, group_matrices(frames, setup.binding.carried_frames))
         pose = _Pose(curve, setup, frames, out)
         self._poses[curve.id] = pose
         return pose
@@ -215,15 +220,17 @@ class Deformer:
             return self._result
         result = rest.copy()
         for c, p, w in zip(curves, poses, weights):  # fixed order: the sum is a function of the state
-            if p.displacement is None:
+            if p.frames is self._setups[c.id].rest:
+                continue  # an unedited curve displaces nothing, exactly
+            if p.displacement is None or p.weights is not w:
                 b = self._setups[c.id].binding
-                p.displacement = np.take(p.sorted_displacement, b.inverse, axis=0)
+                disp = np.take(p.sorted_displacement, b.inverse, axis=0)
                 if c.influence is not None:
-                    p.displacement *= c.influence[:, None].astype(np.float32)
-            if w is not None:
-                result += p.displacement * w[:, None]
-            else:
-                result += p.displacement
+                    disp *= c.influence[:, None].astype(np.float32)
+                if w is not None:
+                    disp *= w[:, None]
+                p.displacement, p.weights = disp, w
+            result += p.displacement
         for seam in seams:
             if seam is not None:
                 idx, disp = seam
@@ -234,7 +241,7 @@ class Deformer:
 
     def seam(self, curve: Curve, blend: CurveBlend, frames: FrameField):
         """(vertices, displacement) of the parent's slab deformation on a child's joint seam."""
-        if blend.seam is None:
+        if blend.seam is None or frames is self._setups[curve.id].rest:
             return None
         cached = self._seams.get(curve.id)
         rest = self._setups[curve.id].rest

@@ -112,6 +112,12 @@ class Mesh:
         return np.stack([key // self.n_vertices, key % self.n_vertices], axis=1)
 
     @cached_property
+    def mean_edge_length(self) -> float:
+        """Mean length of the mesh's edges (the unit of ring distances)."""
+        e = self.edges
+        return float(np.linalg.norm(self._vertices[e[:, 0]] - self._vertices[e[:, 1]], axis=1).mean())
+
+    @cached_property
     def vertex_adjacency(self) -> sp.csr_matrix:
         """(n, n) symmetric CSR matrix, 1 where two vertices share an edge."""
         n = self.n_vertices
