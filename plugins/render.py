@@ -139,12 +139,14 @@ _VIEWS = {
 
 
 def camera_for(vertices, view: str = "front", width: int = 800, height: int = 600, fov_y: float = 30.0,
-               margin: float = 1.08) -> sdeform.Camera:
+               margin: float = 1.08, direction=None, up=None) -> sdeform.Camera:
     """A camera that frames the bounding sphere of ``vertices`` (n, 3) from a named view.
 
     ``view`` is ``"front"`` (looking down -z), ``"side"`` (down -x), ``"top"``
-    (down -y) or ``"iso"`` (from the front, right and above). The sphere,
-    enlarged by ``margin``, fits both the vertical and horizontal field of view.
+    (down -y) or ``"iso"`` (from the front, right and above). ``direction``
+    (from the mesh towards the eye) and ``up``, if given, replace the named
+    view's. The sphere, enlarged by ``margin``, fits both the vertical and
+    horizontal field of view.
     """
     if view not in _VIEWS:
         raise RenderError(f"unknown view {view!r}; choose one of {', '.join(_VIEWS)}")
@@ -157,7 +159,10 @@ def camera_for(vertices, view: str = "front", width: int = 800, height: int = 60
     half_v = np.radians(fov_y) / 2
     half_h = np.arctan(np.tan(half_v) * width / height)
     distance = margin * radius / np.sin(min(half_v, half_h))
-    direction, up = (np.asarray(x) for x in _VIEWS[view])
+    direction = np.asarray(_VIEWS[view][0] if direction is None else direction, dtype=np.float64)
+    up = np.asarray(_VIEWS[view][1] if up is None else up, dtype=np.float64)
+    if direction.shape != (3,) or not np.linalg.norm(direction) > 0:
+        raise RenderError(f"camera direction must be a non-zero 3-vector, got {direction.tolist()}")
     eye = center + distance * direction / np.linalg.norm(direction)
     return sdeform.Camera.look_at(eye, center, up, fov_y=fov_y, width=width, height=height)
 
@@ -210,8 +215,13 @@ class _RendererCache:
             except Exception as exc:  # pragma: no cover - depends on the machine's drivers
                 raise RenderError(f"could not start Open3D's offscreen renderer at {size[0]}x{size[1]}: {exc}") from None
             cls.size = size
-            # Lit colours pass through unchanged only without Filament's tone mapping and bloom.
-            cls.renderer.scene.view.set_post_processing(False)
+            view = cls.renderer.scene.view
+            # Lit colours pass through unchanged only without Filament's tone mapping and bloom; shadow maps,
+            # SSAO and anti-aliasing cost most of a software-rendered frame and make llvmpipe stalls likelier.
+            view.set_post_processing(False)
+            view.set_shadowing(False, rendering.View.ShadowType.PCF)
+            view.set_ambient_occlusion(False)
+            view.set_antialiasing(False)
         return cls.renderer
 
 
@@ -279,6 +289,13 @@ def _scene_radius(items) -> float:
     return float(np.sqrt(((allp - center) ** 2).sum(axis=1).max())) or 1.0
 
 
+def _radius(item, scene_radius: float) -> float:
+    """The tube or sphere radius of a line or marker item (its own, or a share of the scene's size)."""
+    if item.radius is not None:
+        return float(item.radius)
+    return (0.01 if isinstance(item, LineItem) else 0.025) * scene_radius
+
+
 def _geometries(items, scene_radius: float):
     """(name, open3d mesh, colour, is_overlay) for every item."""
     out = []
@@ -293,11 +310,12 @@ def _geometries(items, scene_radius: float):
                 colors = np.clip(_points(item.colors, f"render item {n} colors", (3,)), 0.0, 1.0)
                 if len(colors) != len(v):
                     raise RenderError(f"render item {n} has {len(colors)} colors for {len(v)} vertices")
-            color = (1.0, 1.0, 1.0) if colors is not None else _color(item.color, f"render item {n} color")
+            # Open3D's lit shader doubles vertex colours against the same base colour; a 0.5 base evens that out.
+            color = (0.5, 0.5, 0.5) if colors is not None else _color(item.color, f"render item {n} color")
             out.append((f"mesh{n}", _o3d_mesh(v, f, colors), color, False))
         elif isinstance(item, LineItem):
             seg = _points(item.segments, f"render item {n} segments", (2, 3))
-            radius = item.radius if item.radius is not None else 0.01 * scene_radius
+            radius = _radius(item, scene_radius)
             v, f = tube_mesh(seg, radius)
             # Small balls at the joints close the gaps between the tubes of a polyline.
             jv, jf = marker_mesh(seg.reshape(-1, 3), radius)
@@ -307,7 +325,7 @@ def _geometries(items, scene_radius: float):
                 out.append((f"lines{n}", _o3d_mesh(v, f, None), _color(item.color, "line color"), item.xray))
         elif isinstance(item, MarkerItem):
             p = _points(item.points, f"render item {n} points", (3,))
-            radius = item.radius if item.radius is not None else 0.025 * scene_radius
+            radius = _radius(item, scene_radius)
             if len(p):
                 v, f = marker_mesh(p, radius)
                 out.append((f"points{n}", _o3d_mesh(v, f, None), _color(item.color, "marker color"), item.xray))
@@ -336,7 +354,7 @@ def _draw(renderer, geometries, camera: sdeform.Camera, background) -> np.ndarra
     right, up, forward = camera.basis
     # A key light from above-left of the viewer, so shading follows the view, not the world.
     sun = forward - 0.6 * up + 0.35 * right
-    scene.scene.set_sun_light(list(sun / np.linalg.norm(sun)), [1.0, 1.0, 1.0], 100000)
+    scene.scene.set_sun_light(list(sun / np.linalg.norm(sun)), [1.0, 1.0, 1.0], 90000)
     scene.scene.enable_sun_light(True)
     scene.scene.set_indirect_light_intensity(45000)
     scene.set_background([float(background[0]), float(background[1]), float(background[2]), 1.0])
@@ -366,18 +384,153 @@ def render_meshes(items: Iterable, camera: sdeform.Camera, path=None, width: int
     geometries = _geometries(items, _scene_radius(items))
     renderer = _RendererCache.get(camera.width, camera.height)
     image = _draw(renderer, geometries, camera, background)
-    overlays = [g for g in geometries if g[3]]
-    if overlays and len(overlays) < len(geometries):
-        # Second pass with the overlays alone: where they are hidden in the full picture, blend them in.
-        alone = _draw(renderer, overlays, camera, background)
-        covered = np.any(alone != np.round(background * 255).astype(np.uint8), axis=2)
-        hidden = covered & np.any(np.abs(image.astype(np.int16) - alone) > 24, axis=2)
-        mixed = (1 - xray_opacity) * image[hidden] + xray_opacity * alone[hidden]
-        image[hidden] = np.round(mixed).astype(np.uint8)
-    renderer.scene.clear_geometry()
+    meshes = [it for it in items if isinstance(it, MeshItem)]
+    radius = _scene_radius(items)
+    for item in items:
+        if isinstance(item, (LineItem, MarkerItem)) and item.xray and meshes:
+            _paint_hidden(image, item, _radius(item, radius), meshes, camera, xray_opacity)
     if path is not None:
         save_png(path, image)
     return image
+
+
+def _render_child(folder: str) -> None:
+    """Child process: render the jobs pickled in ``folder``, writing each image (or error) as it finishes."""
+    import pickle
+
+    with open(os.path.join(folder, "jobs.pkl"), "rb") as fh:
+        first, jobs, kwargs = pickle.load(fh)
+    for index, (items, camera) in enumerate(jobs, start=first):
+        try:
+            image = render_meshes(items, camera, **kwargs)
+            np.save(os.path.join(folder, f"tmp{index}.npy"), image)
+            os.replace(os.path.join(folder, f"tmp{index}.npy"), os.path.join(folder, f"image{index}.npy"))
+        except BaseException as exc:  # reported to the parent, which raises it
+            with open(os.path.join(folder, f"error{index}.txt"), "w") as fh:
+                fh.write(f"{type(exc).__name__}: {exc}")
+            break
+    os._exit(0)  # skip Open3D's teardown, which can abort at interpreter exit
+
+
+def render_batch(jobs, timeout: float = 180.0, attempts: int = 3, log=None, **kwargs) -> list[np.ndarray]:
+    """Render several (items, camera) jobs in a child process; the (H, W, 3) uint8 images in order.
+
+    Filament on software Vulkan occasionally stalls forever inside a render
+    on a loaded machine, and a stalled render cannot be interrupted, but a
+    child process can be killed: when one picture takes longer than
+    ``timeout`` seconds, the rest are rendered again in a fresh child, up to
+    ``attempts`` children in all. ``kwargs`` go to :func:`render_meshes`;
+    ``log`` (a callable taking a message) hears about retries.
+    """
+    import pickle
+    import subprocess
+    import sys
+    import tempfile
+    import time
+
+    jobs = [([as_item(it) for it in items], camera) for items, camera in jobs]
+    images: list[np.ndarray | None] = [None] * len(jobs)
+    with tempfile.TemporaryDirectory(prefix="sdeform-render-") as folder:
+        for attempt in range(1, attempts + 1):
+            first = next(i for i, im in enumerate(images) if im is None)
+            with open(os.path.join(folder, "jobs.pkl"), "wb") as fh:
+                pickle.dump((first, jobs[first:], kwargs), fh, protocol=pickle.HIGHEST_PROTOCOL)
+            code = f"from sdeform_builtins.render import _render_child; _render_child({folder!r})"
+            with open(os.path.join(folder, "stderr.txt"), "wb") as err:
+                child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=err)
+            index, deadline = first, time.monotonic() + timeout
+            try:
+                while index < len(jobs):
+                    done = os.path.join(folder, f"image{index}.npy")
+                    if os.path.exists(done):
+                        images[index] = np.load(done)
+                        index, deadline = index + 1, time.monotonic() + timeout
+                        continue
+                    failed = os.path.join(folder, f"error{index}.txt")
+                    if os.path.exists(failed):
+                        with open(failed) as fh:
+                            raise RenderError(f"rendering picture {index + 1} of {len(jobs)} failed: {fh.read()}")
+                    if child.poll() is not None and not os.path.exists(done):
+                        with open(os.path.join(folder, "stderr.txt"), errors="replace") as fh:
+                            tail = fh.read()[-800:]
+                        raise RenderError(f"the rendering process died (exit code {child.returncode}): {tail}")
+                    if time.monotonic() > deadline:
+                        break
+                    time.sleep(0.05)
+            finally:
+                if child.poll() is None:
+                    child.kill()
+                child.wait()
+            if index == len(jobs):
+                return images
+            if log is not None and attempt < attempts:
+                log(f"the renderer stalled on picture {index + 1}; retrying in a fresh process "
+                    f"({attempt}/{attempts - 1})")
+    raise RenderError(f"Open3D's offscreen renderer stalled {attempts} times (over {timeout:g} s for one "
+                      "picture); try again on a less loaded machine")
+
+
+def _footprint(item, radius: float, camera: sdeform.Camera) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels (p, 2) int covered by a line or marker item's tubes or spheres, and their view depths (p,)."""
+    W, H = camera.width, camera.height
+    if isinstance(item, MarkerItem):
+        centers = np.asarray(item.points, np.float64).reshape(-1, 3)
+        starts, ends = centers, centers
+    else:
+        seg = np.asarray(item.segments, np.float64).reshape(-1, 2, 3)
+        starts, ends = seg[:, 0], seg[:, 1]
+    a, da = camera.project(starts)
+    b, db = camera.project(ends)
+    pixels, depths = [], []
+    for i in range(len(a)):  # one small box of pixels per segment or marker
+        if da[i] <= 0 or db[i] <= 0:
+            continue
+        r = camera.focal * radius / min(da[i], db[i])
+        lo = np.floor(np.minimum(a[i], b[i]) - r).astype(int)
+        hi = np.ceil(np.maximum(a[i], b[i]) + r).astype(int)
+        lo, hi = np.maximum(lo, 0), np.minimum(hi, (W - 1, H - 1))
+        if (hi < lo).any():
+            continue
+        xs, ys = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1))
+        px = np.stack([xs.ravel(), ys.ravel()], 1)
+        centre = px + 0.5
+        d = b[i] - a[i]
+        t = np.clip(((centre - a[i]) @ d) / max(d @ d, 1e-12), 0.0, 1.0)
+        inside = np.linalg.norm(centre - (a[i] + t[:, None] * d), axis=1) <= r
+        pixels.append(px[inside])
+        depths.append((da[i] + t[inside] * (db[i] - da[i])) - radius)  # the near side of the tube
+    if not pixels:
+        return np.zeros((0, 2), int), np.zeros(0)
+    return np.concatenate(pixels), np.concatenate(depths)
+
+
+def _paint_hidden(image, item, radius: float, meshes, camera: sdeform.Camera, opacity: float) -> None:
+    """Blend the parts of a line or marker item that meshes hide into ``image``, faded (x-ray view).
+
+    Visibility comes from casting the pixels' rays at the meshes (Open3D's CPU
+    ray caster), not from a second GPU pass: repeated Filament renders in one
+    process are what stalls software Vulkan.
+    """
+    import open3d as o3d
+
+    pixels, depth = _footprint(item, radius, camera)
+    if len(pixels) == 0:
+        return
+    scene = o3d.t.geometry.RaycastingScene()
+    for mesh in meshes:
+        scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
+                            o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)))
+    origins, directions = camera.rays(pixels + 0.5)
+    rays = o3d.core.Tensor(np.concatenate([origins, directions], 1).astype(np.float32))
+    t_hit = scene.cast_rays(rays)["t_hit"].numpy().astype(np.float64)
+    mesh_depth = t_hit * (directions @ camera.basis[2])
+    hidden = mesh_depth < depth
+    px = pixels[hidden]
+    if len(px) == 0:
+        return
+    color = np.round(_color(item.color, "overlay color") * 255)
+    rows, cols = px[:, 1], px[:, 0]
+    image[rows, cols] = np.round((1 - opacity) * image[rows, cols] + opacity * color).astype(np.uint8)
 
 
 # -- images ----------------------------------------------------------------------

@@ -87,6 +87,17 @@ def test_vertex_colors_are_used():
     assert right[0] > right[2] + 40 and right[1] > right[2] + 40  # yellow side
 
 
+def test_vertex_colors_match_a_uniform_color():
+    mesh = block((2.0, 1.0, 1.0), (8, 4, 4))
+    cam = sdeform.Camera.look_at((1, 1, 6), (0, 0, 0), (0, 1, 0), fov_y=35, width=240, height=180)
+    color = (0.62, 0.70, 0.84)
+    uniform = render.render_meshes([MeshItem(mesh.vertices, mesh.faces, color=color)], cam)
+    per_vertex = render.render_meshes([MeshItem(mesh.vertices, mesh.faces, colors=np.tile(color, (mesh.n_vertices, 1)))],
+                                      cam)
+    assert _nonwhite(uniform).sum() > 1000
+    assert np.abs(uniform.astype(int) - per_vertex).max() <= 3
+
+
 def test_xray_curve_inside_a_mesh_is_visible_and_hidden_one_is_not():
     mesh = block((2.0, 1.0, 1.0), (8, 4, 4))
     seg = [[(-0.8, 0.0, 0.0), (0.8, 0.0, 0.0)]]
