@@ -117,7 +117,7 @@ def _visible_fraction(mesh, camera: Camera, line: Polyline) -> float:
     seg = np.linalg.norm(np.diff(line.points, axis=0), axis=1)
     if seg.sum() <= 0:
         return 0.0
-    seen = visible_points(mesh, camera, 0.5 * (line.points[1:] + line.points[:-1]))
+    seen = visible_points(mesh, camera, 0.5 * (line.points[1:] + line.points[:-1]), mesh.face_normals[line.faces])
     return float(seg[seen].sum() / seg.sum())
 
 
