@@ -338,3 +338,29 @@ def test_bad_input_is_refused_and_changes_nothing():
     flat = cosine_sheet(a=0.0, nx=30, ny=30)
     check_refused(sdeform.Document(flat), "no contour or suggestive line",
                   camera=sdeform.Camera.look_at((0.5, 0.2, 20.0), (0, 0, 0)))
+
+
+# -- pictures -------------------------------------------------------------------------------------------
+
+
+def test_line_picture_shades_the_disc_and_inks_the_visible_contour(tmp_path):
+    from sdeform_builtins.line_render import rasterize, render_lines, visible_points
+    from sdeform_builtins.render import read_png
+
+    mesh = icosphere(1.0, 4)
+    cam = sdeform.Camera.look_at((0.0, 0.0, 5.0), (0, 0, 0), fov_y=30, width=200, height=200)
+    image = rasterize([(mesh.vertices, mesh.faces, (0.7, 0.7, 0.7), False)], cam)
+    covered = (image != 255).any(axis=2)
+    rho = cam.focal * np.tan(np.arcsin(1.0 / 5.0))  # the silhouette's radius in pixels
+    assert covered.sum() == pytest.approx(np.pi * rho ** 2, rel=0.03)
+    # the front pole is seen, the back pole is hidden behind the sphere
+    seen = visible_points(mesh, cam, [[0, 0, 1.0], [0, 0, -1.0]], [[0, 0, 1.0], [0, 0, -1.0]])
+    assert seen.tolist() == [True, False]
+    path = tmp_path / "lines.png"
+    render_lines(mesh, cam, extract_lines(mesh, cam), path, colors=(1.0, 0.0, 0.0), width=2)
+    picture = read_png(path)
+    red = (picture[..., 0] > 200) & (picture[..., 1] < 60) & (picture[..., 2] < 60)
+    rows, cols = np.nonzero(red)
+    r = np.hypot(cols + 0.5 - 100, rows + 0.5 - 100)
+    assert red.sum() > 2 * np.pi * rho  # a whole ring ...
+    assert np.abs(r - rho).max() < 3.0  # ... on the silhouette
