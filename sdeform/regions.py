@@ -81,24 +81,27 @@ def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value:
     seed_start = border & (start_value < end_value)
     seed_end = border & ~seed_start
     idx = np.flatnonzero(outside)
-    # One BFS from all seeds at once; each vertex takes its nearest seed's side.
+    # Components of the outside first: most touch one side only and take its
+    # label at once; the flood (one BFS from all seeds, each vertex taking its
+    # nearest seed's side) runs only on components that touch both sides.
     graph = _restricted_graph(mesh, outside)
-    seeds = np.flatnonzero(border)
-    if seeds.size:
-        d, _, source = csgraph.dijkstra(graph, directed=False, indices=seeds, unweighted=True,
-                                        min_only=True, return_predecessors=True)
-    else:
-        d, source = np.full(n, np.inf), np.full(n, -9999)
-    reached = np.isfinite(d[idx])
-    src = source[idx]
-    d_start = np.where(reached & seed_start[np.maximum(src, 0)], 0.0, np.inf)
-    d_end = np.where(reached & ~seed_start[np.maximum(src, 0)], 0.0, np.inf)
-    label = np.where(d_start <= d_end, START, END).astype(np.int8)
-    unreached = ~np.isfinite(d_start) & ~np.isfinite(d_end)
+    _, comp = csgraph.connected_components(graph, directed=False)
+    n_comp = comp.max() + 1
+    has_start = np.bincount(comp[seed_start], minlength=n_comp) > 0
+    has_end = np.bincount(comp[seed_end], minlength=n_comp) > 0
+    label = np.where(has_start[comp[idx]], START, END).astype(np.int8)
+    mixed = (has_start & has_end)[comp] & outside
+    if mixed.any():
+        seeds = np.flatnonzero(border & mixed)
+        _, _, source = csgraph.dijkstra(_restricted_graph(mesh, mixed), directed=False, indices=seeds,
+                                        unweighted=True, min_only=True, return_predecessors=True)
+        m = mixed[idx]
+        label[m] = np.where(seed_start[source[idx[m]]], START, END)
+    unreached = ~(has_start | has_end)[comp[idx]]
     if unreached.any():
-        comp = mesh.components[idx[unreached]]
+        comps = mesh.components[idx[unreached]]
         behind = (start_value - end_value)[idx[unreached]]
-        uniq, inv = np.unique(comp, return_inverse=True)
+        uniq, inv = np.unique(comps, return_inverse=True)
         mean = np.bincount(inv, weights=behind) / np.bincount(inv)
         label[unreached] = np.where(mean[inv] < 0, START, END)
     region[idx] = label
