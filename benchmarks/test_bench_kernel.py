@@ -40,7 +40,7 @@ def test_update(benchmark, armadillo_mesh, level):
 
     def update():
         i = next(step)
-        doc.move_control_points(cid, {2: base + (0.001 * (i % 50), 0.0, 0.0)}, drag="bench")
+        doc.move_control_points(cid, {2: base + (0.001 * (i % 50 + 1), 0.0, 0.0)}, drag="bench")  # never a no-op
         return doc.positions
 
     benchmark.extra_info["vertices"] = mesh.n_vertices

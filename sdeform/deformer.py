@@ -218,7 +218,7 @@ class Deformer:
         key = tuple(poses) + tuple(weights)
         if self._result_key is not None and _same(key, self._result_key):
             return self._result
-        result = rest.copy()
+        result = None  # rest + the first term in one pass, the others added in place
         for c, p, w in zip(curves, poses, weights):  # fixed order: the sum is a function of the state
             if p.frames is self._setups[c.id].rest:
                 continue  # an unedited curve displaces nothing, exactly
@@ -230,7 +230,12 @@ class Deformer:
                 if w is not None:
                     disp *= w[:, None]
                 p.displacement, p.weights = disp, w
-            result += p.displacement
+            if result is None:
+                result = np.add(rest, p.displacement)
+            else:
+                result += p.displacement
+        if result is None:
+            result = rest.copy()
         for seam in seams:
             if seam is not None:
                 idx, disp = seam
