@@ -380,15 +380,35 @@ def render_meshes(items: Iterable, camera: sdeform.Camera, path=None, width: int
     if width is not None or height is not None:
         camera = sdeform.Camera(camera.eye, camera.target, camera.up, camera.fov_y,
                                 int(width or camera.width), int(height or camera.height))
-    background = _color(background, "background")
-    geometries = _geometries(items, _scene_radius(items))
-    renderer = _RendererCache.get(camera.width, camera.height)
-    image = _draw(renderer, geometries, camera, background)
-    meshes = [it for it in items if isinstance(it, MeshItem)]
+    return _render_prepared(_prepare(items, camera), camera, path, background, xray_opacity)
+
+
+def _prepare(items, camera: sdeform.Camera):
+    """Everything a picture needs from Open3D's CPU side: its geometries and the hidden overlay pixels.
+
+    Done before any rendering: Open3D CPU work (building meshes, ray casting)
+    between renders in one process is what most often stalls Filament on
+    software Vulkan, so :func:`render_batch` prepares every picture first.
+    """
     radius = _scene_radius(items)
+    geometries = _geometries(items, radius)
+    meshes = [it for it in items if isinstance(it, MeshItem)]
+    hidden = []
     for item in items:
         if isinstance(item, (LineItem, MarkerItem)) and item.xray and meshes:
-            _paint_hidden(image, item, _radius(item, radius), meshes, camera, xray_opacity)
+            pixels = _hidden_pixels(item, _radius(item, radius), meshes, camera)
+            if len(pixels):
+                hidden.append((pixels, np.round(_color(item.color, "overlay color") * 255)))
+    return geometries, hidden
+
+
+def _render_prepared(prepared, camera: sdeform.Camera, path, background, xray_opacity: float) -> np.ndarray:
+    geometries, hidden = prepared
+    renderer = _RendererCache.get(camera.width, camera.height)
+    image = _draw(renderer, geometries, camera, _color(background, "background"))
+    for pixels, color in hidden:  # the x-ray view: hidden parts of lines and markers, faded
+        rows, cols = pixels[:, 1], pixels[:, 0]
+        image[rows, cols] = np.round((1 - xray_opacity) * image[rows, cols] + xray_opacity * color).astype(np.uint8)
     if path is not None:
         save_png(path, image)
     return image
@@ -400,9 +420,17 @@ def _render_child(folder: str) -> None:
 
     with open(os.path.join(folder, "jobs.pkl"), "rb") as fh:
         first, jobs, kwargs = pickle.load(fh)
-    for index, (items, camera) in enumerate(jobs, start=first):
+    background = kwargs.get("background", (1.0, 1.0, 1.0))
+    opacity = kwargs.get("xray_opacity", 0.55)
+    try:
+        prepared = [_prepare(items, camera) for items, camera in jobs]
+    except BaseException as exc:
+        with open(os.path.join(folder, f"error{first}.txt"), "w") as fh:
+            fh.write(f"{type(exc).__name__}: {exc}")
+        os._exit(0)
+    for index, ((items, camera), ready) in enumerate(zip(jobs, prepared), start=first):
         try:
-            image = render_meshes(items, camera, **kwargs)
+            image = _render_prepared(ready, camera, None, background, opacity)
             np.save(os.path.join(folder, f"tmp{index}.npy"), image)
             os.replace(os.path.join(folder, f"tmp{index}.npy"), os.path.join(folder, f"image{index}.npy"))
         except BaseException as exc:  # reported to the parent, which raises it
@@ -412,15 +440,19 @@ def _render_child(folder: str) -> None:
     os._exit(0)  # skip Open3D's teardown, which can abort at interpreter exit
 
 
-def render_batch(jobs, timeout: float = 180.0, attempts: int = 3, log=None, **kwargs) -> list[np.ndarray]:
-    """Render several (items, camera) jobs in a child process; the (H, W, 3) uint8 images in order.
+def render_batch(jobs, timeout: float = 90.0, attempts: int = 3, per_child: int = 2, log=None,
+                 **kwargs) -> list[np.ndarray]:
+    """Render several (items, camera) jobs in child processes; the (H, W, 3) uint8 images in order.
 
-    Filament on software Vulkan occasionally stalls forever inside a render
-    on a loaded machine, and a stalled render cannot be interrupted, but a
-    child process can be killed: when one picture takes longer than
-    ``timeout`` seconds, the rest are rendered again in a fresh child, up to
-    ``attempts`` children in all. ``kwargs`` go to :func:`render_meshes`;
-    ``log`` (a callable taking a message) hears about retries.
+    Filament on software Vulkan sometimes stalls forever inside a render on a
+    loaded machine (here, most often on the third picture of a process), and a
+    stalled render cannot be interrupted, but a child process can be killed.
+    So each child renders at most ``per_child`` pictures, and when one picture
+    takes longer than ``timeout`` seconds (the first of a child, which starts
+    the renderer) or a third of it (the others), it is rendered again in a
+    fresh child, at most ``attempts`` times. ``kwargs`` (``background``,
+    ``xray_opacity``) go to :func:`render_meshes`; ``log`` (a callable taking
+    a message) hears about retries.
     """
     import pickle
     import subprocess
@@ -428,23 +460,28 @@ def render_batch(jobs, timeout: float = 180.0, attempts: int = 3, log=None, **kw
     import tempfile
     import time
 
+    unknown = set(kwargs) - {"background", "xray_opacity"}
+    if unknown:
+        raise RenderError(f"render_batch got unknown options {sorted(unknown)}")
     jobs = [([as_item(it) for it in items], camera) for items, camera in jobs]
     images: list[np.ndarray | None] = [None] * len(jobs)
+    stalls = 0
     with tempfile.TemporaryDirectory(prefix="sdeform-render-") as folder:
-        for attempt in range(1, attempts + 1):
+        while any(im is None for im in images):
             first = next(i for i, im in enumerate(images) if im is None)
+            last = min(first + max(1, int(per_child)), len(jobs))
             with open(os.path.join(folder, "jobs.pkl"), "wb") as fh:
-                pickle.dump((first, jobs[first:], kwargs), fh, protocol=pickle.HIGHEST_PROTOCOL)
+                pickle.dump((first, jobs[first:last], kwargs), fh, protocol=pickle.HIGHEST_PROTOCOL)
             code = f"from sdeform_builtins.render import _render_child; _render_child({folder!r})"
             with open(os.path.join(folder, "stderr.txt"), "wb") as err:
                 child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=err)
             index, deadline = first, time.monotonic() + timeout
             try:
-                while index < len(jobs):
+                while index < last:
                     done = os.path.join(folder, f"image{index}.npy")
                     if os.path.exists(done):
                         images[index] = np.load(done)
-                        index, deadline = index + 1, time.monotonic() + timeout
+                        index, deadline = index + 1, time.monotonic() + timeout / 3
                         continue
                     failed = os.path.join(folder, f"error{index}.txt")
                     if os.path.exists(failed):
@@ -461,13 +498,15 @@ def render_batch(jobs, timeout: float = 180.0, attempts: int = 3, log=None, **kw
                 if child.poll() is None:
                     child.kill()
                 child.wait()
-            if index == len(jobs):
-                return images
-            if log is not None and attempt < attempts:
-                log(f"the renderer stalled on picture {index + 1}; retrying in a fresh process "
-                    f"({attempt}/{attempts - 1})")
-    raise RenderError(f"Open3D's offscreen renderer stalled {attempts} times (over {timeout:g} s for one "
-                      "picture); try again on a less loaded machine")
+            if index < last:
+                stalls += 1
+                if stalls >= attempts:
+                    raise RenderError(f"Open3D's offscreen renderer stalled {stalls} times; try again on a less "
+                                      "loaded machine")
+                if log is not None:
+                    log(f"the renderer stalled on picture {index + 1}; retrying in a fresh process "
+                        f"({stalls}/{attempts - 1})")
+    return images
 
 
 def _footprint(item, radius: float, camera: sdeform.Camera) -> tuple[np.ndarray, np.ndarray]:
@@ -504,18 +543,18 @@ def _footprint(item, radius: float, camera: sdeform.Camera) -> tuple[np.ndarray,
     return np.concatenate(pixels), np.concatenate(depths)
 
 
-def _paint_hidden(image, item, radius: float, meshes, camera: sdeform.Camera, opacity: float) -> None:
-    """Blend the parts of a line or marker item that meshes hide into ``image``, faded (x-ray view).
+def _hidden_pixels(item, radius: float, meshes, camera: sdeform.Camera) -> np.ndarray:
+    """Pixels (p, 2) of a line or marker item that the meshes hide.
 
     Visibility comes from casting the pixels' rays at the meshes (Open3D's CPU
     ray caster), not from a second GPU pass: repeated Filament renders in one
-    process are what stalls software Vulkan.
+    process stall software Vulkan.
     """
     import open3d as o3d
 
     pixels, depth = _footprint(item, radius, camera)
     if len(pixels) == 0:
-        return
+        return pixels
     scene = o3d.t.geometry.RaycastingScene()
     for mesh in meshes:
         scene.add_triangles(o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
@@ -524,13 +563,7 @@ def _paint_hidden(image, item, radius: float, meshes, camera: sdeform.Camera, op
     rays = o3d.core.Tensor(np.concatenate([origins, directions], 1).astype(np.float32))
     t_hit = scene.cast_rays(rays)["t_hit"].numpy().astype(np.float64)
     mesh_depth = t_hit * (directions @ camera.basis[2])
-    hidden = mesh_depth < depth
-    px = pixels[hidden]
-    if len(px) == 0:
-        return
-    color = np.round(_color(item.color, "overlay color") * 255)
-    rows, cols = px[:, 1], px[:, 0]
-    image[rows, cols] = np.round((1 - opacity) * image[rows, cols] + opacity * color).astype(np.uint8)
+    return pixels[mesh_depth < depth]
 
 
 # -- images ----------------------------------------------------------------------
