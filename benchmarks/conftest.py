@@ -40,6 +40,17 @@ def armadillo(level: int = 0) -> sdeform.Mesh:
     return sdeform.Mesh(v, f, name=f"armadillo x{level}")
 
 
+def axis_points(mesh: sdeform.Mesh, n: int = 5) -> np.ndarray:
+    """n points along the longest bounding-box axis, just past both extremes
+    (a polyline through them binds every vertex)."""
+    v = mesh.vertices
+    lo, hi = v.min(0), v.max(0)
+    ax = int(np.argmax(hi - lo))
+    pts = np.tile((lo + hi) / 2, (n, 1))
+    pts[:, ax] = np.linspace(lo[ax] - 1e-3 * (hi - lo)[ax], hi[ax] + 1e-3 * (hi - lo)[ax], n)
+    return pts
+
+
 @pytest.fixture(scope="session")
 def armadillo_mesh():
     return armadillo

@@ -15,19 +15,10 @@ import numpy as np
 import pytest
 
 import sdeform
+from conftest import axis_points
 from sdeform_builtins.constraint_self_intersection import SelfIntersection
 
 LEVELS = [pytest.param(0, id="43243"), pytest.param(1, id="172966")]
-
-
-def axis_points(mesh: sdeform.Mesh, n: int = 5) -> np.ndarray:
-    """n points along the longest bounding-box axis, just past both extremes."""
-    v = mesh.vertices
-    lo, hi = v.min(0), v.max(0)
-    ax = int(np.argmax(hi - lo))
-    pts = np.tile((lo + hi) / 2, (n, 1))
-    pts[:, ax] = np.linspace(lo[ax] - 1e-3 * (hi - lo)[ax], hi[ax] + 1e-3 * (hi - lo)[ax], n)
-    return pts
 
 
 def poses(pts: np.ndarray, pose: str):

@@ -29,6 +29,7 @@ import numpy as np
 import pytest
 
 import sdeform
+from conftest import axis_points
 
 rendering = pytest.importorskip("open3d.visualization.rendering")
 import open3d as o3d  # noqa: E402
@@ -38,22 +39,12 @@ from sdeform_apps.editor.render import LiveMesh, SceneView  # noqa: E402
 from sdeform_apps.editor.shading import CarriedNormals, headlight, normalised  # noqa: E402
 
 
-def limb_points(mesh: sdeform.Mesh, n: int = 5) -> np.ndarray:
-    """n points along the longest bounding-box axis, just past both extremes (all vertices bound)."""
-    v = mesh.vertices
-    lo, hi = v.min(0), v.max(0)
-    ax = int(np.argmax(hi - lo))
-    pts = np.tile((lo + hi) / 2, (n, 1))
-    pts[:, ax] = np.linspace(lo[ax] - 1e-3 * (hi - lo)[ax], hi[ax] + 1e-3 * (hi - lo)[ax], n)
-    return pts
-
-
 class DragBench:
     """A bound document, an offscreen scene showing it, and a drag in progress."""
 
     def __init__(self, mesh: sdeform.Mesh):
         self.doc = sdeform.Document(mesh)
-        (self.cid,) = self.doc.add_handle("polyline", points=limb_points(mesh))
+        (self.cid,) = self.doc.add_handle("polyline", points=axis_points(mesh))
         self.renderer = rendering.OffscreenRenderer(800, 600)
         self.view = SceneView(self.renderer.scene)
         self.view.set_mesh(mesh, self.doc.positions)
@@ -187,7 +178,7 @@ FRAME_SCRIPT = textwrap.dedent("""
 
     mesh = armadillo(1)
     doc = sdeform.Document(mesh)
-    (cid,) = doc.add_handle("polyline", points=limb_points(mesh))
+    (cid,) = doc.add_handle("polyline", points=axis_points(mesh))
     app = gui.Application.instance
     app.initialize()
     win = EditorWindow(OpenDocument(doc, None, None), size=(1280, 800))
