@@ -172,7 +172,7 @@ FRAME_SCRIPT = textwrap.dedent("""
     import sdeform
     sys.path.insert(0, sys.argv[2])
     from conftest import armadillo
-    from test_bench_editor import limb_points
+    from conftest import axis_points
     from sdeform_apps.editor.interaction import Mode, Pointer
     from sdeform_apps.editor.window import EditorWindow, OpenDocument
 
