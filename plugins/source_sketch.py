@@ -84,8 +84,8 @@ def check_stroke(stroke, source: str = "sketch") -> np.ndarray:
     return px
 
 
-def check_camera(camera, source: str = "sketch") -> Camera:
-    """The camera (a :class:`sdeform.Camera` or its ``to_dict()``)."""
+def check_camera(camera, source: str = "sketch", why: str = "the view the stroke was drawn in") -> Camera:
+    """The camera (a :class:`sdeform.Camera` or its ``to_dict()``); HandleError naming ``source`` otherwise."""
     if isinstance(camera, Camera):
         return camera
     if isinstance(camera, dict):
@@ -94,7 +94,7 @@ def check_camera(camera, source: str = "sketch") -> Camera:
         except (KeyError, TypeError, ValueError, CameraError) as exc:
             raise HandleError(f"{source} camera dict is not a camera: {exc}") from None
     if camera is None:
-        raise HandleError(f"{source} handle needs camera=sdeform.Camera(...), the view the stroke was drawn in")
+        raise HandleError(f"{source} handle needs camera=sdeform.Camera(...), {why}")
     raise HandleError(f"{source} camera must be a sdeform.Camera, got {type(camera).__name__}")
 
 

@@ -26,12 +26,13 @@ from numbers import Integral, Real
 import numpy as np
 
 import sdeform
-from sdeform.camera import Camera, CameraError
+from sdeform.camera import Camera
 from sdeform.curves import resample_polyline
 from sdeform.errors import HandleError
 from sdeform.protocols import FIXED, ROI, HandleSpec
 
 from .line_render import visible_points
+from .source_sketch import check_camera
 from .lines import DEFAULT_THRESHOLD, KINDS, Polyline, chain_lines, extract_lines
 from .rings import ring_distance, ring_weights
 
@@ -50,16 +51,7 @@ VISIBLE_FRACTION = 0.5
 
 
 def _check_camera(camera) -> Camera:
-    if isinstance(camera, Camera):
-        return camera
-    if isinstance(camera, dict):
-        try:
-            return Camera.from_dict(camera)
-        except (KeyError, TypeError, ValueError, CameraError) as exc:
-            raise HandleError(f"{NAME}: camera dict is not a camera: {exc}") from None
-    if camera is None:
-        raise HandleError(f"{NAME} handle needs camera=sdeform.Camera(...): the lines depend on the view")
-    raise HandleError(f"{NAME}: camera must be a sdeform.Camera, got {type(camera).__name__}")
+    return check_camera(camera, NAME, why="the lines depend on the view")
 
 
 def _number(value, name: str, minimum: float, integer: bool = False, strict: bool = False):
