@@ -39,7 +39,6 @@ import numpy as np
 
 import sdeform
 from sdeform.camera import Camera, CameraError
-from sdeform.curves import resample_polyline
 from sdeform.errors import HandleError
 from sdeform.protocols import END, FIXED, ROI, START, HandleSpec
 from sdeform.regions import segment_between_planes

@@ -8,7 +8,7 @@ import numpy as np
 
 from .commands import AddHandle, DeleteCurve, EditCurve, SetLinks, freeze_params, merge_curve_data
 from .deformer import Deformer
-from .errors import CommandError, CurveError, HandleError, MeshError, PluginError, SdeformError
+from .errors import CommandError, HandleError, MeshError, PluginError, SdeformError
 from .frames import DEFAULT_FRAMES
 from .history import Command, CommandStack
 from .mesh import Mesh

@@ -16,7 +16,6 @@ import pytest
 import sdeform
 import sdeform.shapes
 from sdeform import replay, session
-from sdeform.commands import EditCurve
 from sdeform.errors import SessionError
 from sdeform.history import Command
 
