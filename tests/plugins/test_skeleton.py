@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 
 import sdeform
-from sdeform.curves import catmull_rom, resample_polyline
+from sdeform.curves import catmull_rom
 from sdeform.shapes import cylinder
 from sdeform_builtins import raycast
 from sdeform_builtins.source_sketch import select_from_stroke
 from sdeform_builtins.source_skeleton import skeleton_control_points, slab_of, slab_planes
+from test_sketch import hind_leg_view, hind_legs  # the occluded-leg view both sources are tested on
 
 
 def stroke_between(camera, a, b, n=300):
@@ -93,28 +94,10 @@ def test_slabs_are_between_the_halfway_planes():
     assert np.array_equal(slab_of(x, points), expected)
 
 
-def hind_leg_view(mesh):
-    """A camera from the near side with the far hind leg hidden behind the near one; a stroke down the near leg."""
-    v = mesh.vertices
-    low = (v[:, 2] < -0.02) & (v[:, 1] < -0.04)
-    near, far = low & (v[:, 0] > 0.02), low & (v[:, 0] < 0.015)
-
-    def axis(leg):
-        return np.array([v[leg & (np.abs(v[:, 2] - z) < 0.002)].mean(axis=0) for z in np.linspace(-0.028, -0.062, 30)])
-
-    a, b = axis(near), axis(far)
-    direction = (a - b).mean(axis=0)
-    direction[2] = 0
-    direction /= np.linalg.norm(direction)
-    target = 0.5 * (a.mean(axis=0) + b.mean(axis=0))
-    cam = sdeform.Camera.look_at(target + 0.35 * direction, target, up=(0, 0, 1), fov_y=30)
-    stroke, _ = cam.project(a)
-    return cam, resample_polyline(stroke, 120), near, far
-
-
 def test_horse_leg_skeleton_is_inside_the_near_leg(models):
     horse = sdeform.load_mesh(models("horse.ply"))
-    cam, stroke, near, far = hind_leg_view(horse)
+    cam, stroke = hind_leg_view(horse)
+    near, far = hind_legs(horse)
     doc = sdeform.Document(horse)
     sid = doc.add_handle("skeleton", stroke=stroke, camera=cam)[0]
     skel = doc.curves[sid]
