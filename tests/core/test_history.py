@@ -87,7 +87,7 @@ def test_a_drag_of_100_moves_is_one_undo_step():
     doc.undo()
     np.testing.assert_array_equal(doc.curves[cid].control_points[4], (2.0, 0.99, 0.0))
     doc.undo()
-    assert np.array_equal(doc.positions, MESH.vertices) or np.abs(doc.positions - MESH.vertices).max() < 1e-12
+    assert np.array_equal(doc.positions, MESH.vertices)  # back to the unedited curve: exactly rest
     assert doc.history.undo_label.startswith("Add polyline")
 
 

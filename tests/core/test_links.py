@@ -33,6 +33,19 @@ def bend_right_half(doc, trunk, degrees=60):
     doc.move_control_points(trunk, {3: R @ pts[3], 4: R @ pts[4]})
 
 
+def assert_exact_undo(doc, edit):
+    """``edit`` changes the positions; undo and redo return them bit for bit."""
+    before = np.array(doc.positions)
+    edit()
+    after = np.array(doc.positions)
+    assert not np.array_equal(before, after)
+    doc.undo()
+    assert np.array_equal(doc.positions, before)
+    doc.redo()
+    assert np.array_equal(doc.positions, after)
+    return before, after
+
+
 def edge_ratio(mesh, positions):
     f = mesh.faces
     before = np.linalg.norm(mesh.vertices[f[:, [1, 2, 0]]] - mesh.vertices[f], axis=2)
@@ -78,14 +91,7 @@ def test_unlinked_curves_are_independent_rigid_end_curves(tee):
 def test_link_unlink_are_undoable_and_exact(tee):
     doc, trunk, branch = tee_doc(tee, linked=False)
     bend_right_half(doc, trunk)
-    unlinked = np.array(doc.positions)
-    doc.link((branch, 0), (trunk, 2))
-    linked = np.array(doc.positions)
-    assert not np.array_equal(linked, unlinked)
-    doc.undo()
-    assert np.array_equal(doc.positions, unlinked)
-    doc.redo()
-    assert np.array_equal(doc.positions, linked)
+    unlinked, linked = assert_exact_undo(doc, lambda: doc.link((branch, 0), (trunk, 2)))
     doc.unlink((trunk, 2), (branch, 0))
     assert np.array_equal(doc.positions, unlinked)
     doc.undo()
@@ -186,14 +192,7 @@ def test_deleting_a_linked_curve_removes_its_links_in_one_step(tee):
 def test_set_blend_is_undoable(tee):
     doc, trunk, branch = tee_doc(tee)
     doc.move_control_points(branch, {1: (0.3, 1.0, 0), 2: (0.6, 1.6, 0), 3: (0.9, 2.2, 0)})
-    gauss = np.array(doc.positions)
-    doc.set_blend(branch, "rings", max_rings=4)
-    rings = np.array(doc.positions)
-    assert not np.array_equal(gauss, rings)
-    doc.undo()
-    assert np.array_equal(doc.positions, gauss)
-    doc.redo()
-    assert np.array_equal(doc.positions, rings)
+    assert_exact_undo(doc, lambda: doc.set_blend(branch, "rings", max_rings=4))
 
 
 def test_carried_children_are_drawn_where_their_mesh_went(tee):
