@@ -30,7 +30,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .frames import FrameField
 
@@ -71,6 +70,38 @@ class Binding:
         return self.order[self.bounds[group_lo]:self.bounds[group_hi]]
 
 
+def nearest_origin(points: np.ndarray, origins: np.ndarray, chunk: int = 512) -> np.ndarray:
+    """(n,) index of the nearest of a few (K ~ 200) ``origins`` to each point, exactly.
+
+    Brute force as one small matrix product per chunk: with coordinates
+    centred on the origins, ``|x - p|^2 - |x|^2 = |p|^2 - 2 x.p`` is
+    ``[x, 1] @ [-2p, |p|^2]``, so a chunk of 512 points is one (512, 4) x
+    (4, K) product and an argmin over a block that stays in cache. In
+    float64 this picks the same origin as a KD-tree; for K ~ 200 it is 3-4
+    times faster than scipy's cKDTree query, whose per-point cost dominates
+    when every point of a large ROI is queried.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    origins = np.asarray(origins, dtype=np.float64)
+    n = points.shape[0]
+    out = np.empty(n, dtype=np.intp)
+    if n == 0:
+        return out
+    centre = origins.mean(axis=0)
+    q = origins - centre
+    rhs = np.empty((4, q.shape[0]))
+    rhs[:3] = -2.0 * q.T
+    rhs[3] = np.einsum("ij,ij->i", q, q)
+    lhs = np.empty((min(chunk, n), 4))
+    lhs[:, 3] = 1.0
+    for s in range(0, n, chunk):
+        e = min(s + chunk, n)
+        block = lhs[:e - s]
+        np.subtract(points[s:e], centre, out=block[:, :3])
+        out[s:e] = (block @ rhs).argmin(axis=1)
+    return out
+
+
 def assign_slabs(points: np.ndarray, frames: FrameField) -> np.ndarray:
     """(n,) group of each point among 0 (before pi_0) .. K (after pi_{K-1}).
 
@@ -80,9 +111,10 @@ def assign_slabs(points: np.ndarray, frames: FrameField) -> np.ndarray:
     K = frames.n_frames
     if len(points) == 0:
         return np.zeros(0, dtype=np.int64)
-    # One thread: with K ~ 200 the query is short and thread start-up costs more.
-    _, j = cKDTree(frames.positions).query(points)
-    side = np.einsum("ij,ij->i", points - frames.positions[j], frames.u[j])
+    j = nearest_origin(points, frames.positions)
+    # (x - p_j).u_j as x.u_j - p_j.u_j: no (n, 3) difference
+    side = np.einsum("ij,ij->i", points, frames.u[j])
+    side -= np.einsum("ij,ij->i", frames.positions, frames.u)[j]
     slab = np.where(side >= 0, j, j - 1)
     # slab -1 -> group 0 (start); slab K-1 (past the last plane) -> group K (end)
     return np.clip(slab + 1, 0, K).astype(np.int64)
@@ -121,28 +153,33 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
     inverse = np.empty(n, dtype=np.intp)  # np.take converts any other index type per call
     inverse[order] = np.arange(n)
 
+    # Local coordinates of every moved vertex in its group's frame, one small
+    # product per group over its contiguous sorted slice: (alpha, beta, gamma)
+    # along (u, v, w) and, for slabs, the rest width d_rest (equation 5.4),
+    # which is affine in the vertex as well.
+    frame_of = np.concatenate([[0], np.arange(K - 1), [K - 1, -1], carried_frames]).astype(np.int64)
+    T = local_maps(frames)
+    b = bounds.tolist()
     x = vertices[order]
-    feats = np.zeros((n, N_FEATURES), dtype=np.float64)
+    loc = np.zeros((n, 4), dtype=np.float64)
+    for g, k in enumerate(frame_of.tolist()):
+        s, e = b[g], b[g + 1]
+        if e > s and g != K + 1:
+            np.matmul(x[s:e], T[k, :3], out=loc[s:e])
+            loc[s:e] += T[k, 3]
+    feats = np.zeros((n, N_FEATURES), dtype=np.float32)
     # Rigid groups: coordinates in the first / last / carrying frame.
-    for g, k in ((0, 0), (K, K - 1), *((K + 2 + i, k) for i, k in enumerate(carried_frames.tolist()))):
-        s, e = bounds[g], bounds[g + 1]
-        d = x[s:e] - frames.positions[k]
+    for g in (0, K, *range(K + 2, G)):
+        s, e = b[g], b[g + 1]
         feats[s:e, 0] = 1.0
-        feats[s:e, 1] = d @ frames.v[k]
-        feats[s:e, 2] = d @ frames.w[k]
-        feats[s:e, 6] = d @ frames.u[k]
+        feats[s:e, 1] = loc[s:e, 1]
+        feats[s:e, 2] = loc[s:e, 2]
+        feats[s:e, 6] = loc[s:e, 0]
     # Slabs: coordinates in frame k plus the stretch ratio r (equation 5.4).
-    s, e = bounds[1], bounds[K]
-    k = groups[s:e] - 1
-    p, u, v, w = frames.positions, frames.u, frames.v, frames.w
-    d = x[s:e] - p[k]
-    alpha = np.einsum("ij,ij->i", d, u[k])
-    beta = np.einsum("ij,ij->i", d, v[k])
-    gamma = np.einsum("ij,ij->i", d, w[k])
-    A, B, C, D = slab_terms(frames)
-    d_rest = (A[k] - beta * B[k] - gamma * C[k]) / D[k]
-    chord = np.linalg.norm(p[1:] - p[:-1], axis=1)
-    stretch = d_rest > 0.05 * np.maximum(chord[k], 1e-300)
+    s, e = b[1], b[K]
+    alpha, beta, gamma, d_rest = loc[s:e].T
+    chord = np.linalg.norm(frames.positions[1:] - frames.positions[:-1], axis=1)
+    stretch = d_rest > (0.05 * np.maximum(chord, 1e-300))[groups[s:e] - 1]
     r = np.where(stretch, alpha / np.where(stretch, d_rest, 1.0), 0.0)
     feats[s:e, 0] = 1.0
     feats[s:e, 1] = beta
@@ -152,11 +189,30 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
     feats[s:e, 5] = r * gamma
     feats[s:e, 6] = np.where(stretch, 0.0, alpha)
     # The identity group keeps zero features: it never moves.
-    feats = feats.astype(np.float32)
     rest_matrices = group_matrices(frames, carried_frames)
     for arr in (order, inverse, bounds, groups, feats, rest_matrices, carried_frames):
         arr.flags.writeable = False
     return Binding(order, inverse, bounds, groups, feats, rest_matrices, K, carried_frames)
+
+
+def local_maps(frames: FrameField) -> np.ndarray:
+    """(K, 4, 4) affine maps ``[x, 1] @ T[k]`` -> (alpha, beta, gamma, d_rest) in frame k.
+
+    alpha, beta, gamma are the coordinates of x - p_k along u_k, v_k, w_k;
+    d_rest = (A_k - beta B_k - gamma C_k) / D_k is the rest distance from x
+    to plane pi_{k+1} along u_k (equation 5.4), defined for k < K-1 (the
+    last frame's column is zero).
+    """
+    p, u, v, w = frames.positions, frames.u, frames.v, frames.w
+    K = frames.n_frames
+    T = np.zeros((K, 4, 4))
+    for c, axis in enumerate((u, v, w)):
+        T[:, :3, c] = axis
+        T[:, 3, c] = -np.einsum("ij,ij->i", p, axis)
+    A, B, C, D = slab_terms(frames)
+    T[:-1, :3, 3] = -(B[:, None] * v[:-1] + C[:, None] * w[:-1]) / D[:, None]
+    T[:-1, 3, 3] = (A - B * T[:-1, 3, 1] - C * T[:-1, 3, 2]) / D
+    return T
 
 
 def slab_terms(frames: FrameField):

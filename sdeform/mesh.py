@@ -128,6 +128,14 @@ class Mesh:
         return sp.csr_matrix((data, (rows, cols)), shape=(n, n))
 
     @cached_property
+    def adjacency_rows(self) -> np.ndarray:
+        """(nnz,) intp row (vertex) of every stored entry of ``vertex_adjacency``."""
+        indptr = self.vertex_adjacency.indptr
+        rows = np.repeat(np.arange(self.n_vertices, dtype=np.intp), np.diff(indptr))
+        rows.flags.writeable = False
+        return rows
+
+    @cached_property
     def vertex_faces(self) -> sp.csr_matrix:
         """(n, m) CSR incidence matrix, 1 where a vertex is a corner of a face."""
         m = self.n_faces

@@ -15,47 +15,91 @@ def plane_values(points: np.ndarray, origin, normal) -> np.ndarray:
     """(n,) signed distances of points to the plane through ``origin`` with unit ``normal``."""
     normal = np.asarray(normal, dtype=np.float64)
     normal = normal / np.linalg.norm(normal)
-    return (np.asarray(points) - np.asarray(origin, dtype=np.float64)) @ normal
+    # x.n - o.n: one matrix-vector product, no (n, 3) temporary
+    return np.asarray(points, dtype=np.float64) @ normal - float(np.dot(np.asarray(origin, dtype=np.float64), normal))
 
 
 def grow_region(mesh: Mesh, inside: np.ndarray, seeds) -> np.ndarray:
     """(n,) bool: the vertices ``inside`` connected to a seed through inside vertices.
 
-    This is algorithm 2 done at once: the connected components of the vertex
-    graph restricted to inside vertices, keeping those that hold a seed.
-    Growing over topology is what keeps out parts of the mesh that lie
-    between the planes but are not reached from the stroke (the far horse leg).
+    This is algorithm 2 done at once: a breadth-first search over the vertex
+    graph restricted to inside vertices, from the seeds. Growing over
+    topology is what keeps out parts of the mesh that lie between the planes
+    but are not reached from the stroke (the far horse leg).
     """
     inside = np.asarray(inside, dtype=bool)
     seeds = np.asarray(seeds, dtype=np.int64)
     seeds = seeds[inside[seeds]]
-    result = np.zeros(mesh.n_vertices, dtype=bool)
     if seeds.size == 0:
-        return result
-    labels = _component_labels(mesh, inside)
-    hit = np.zeros(labels.max() + 1, dtype=bool)
-    hit[labels[seeds]] = True
-    return hit[labels] & inside
+        return np.zeros(mesh.n_vertices, dtype=bool)
+    return _reach(_restricted_graph(mesh, inside), seeds)
+
+
+#: Breadth-first searches tried before :func:`_reach` labels all components instead.
+_MAX_SEARCHES = 8
+
+
+def _reach(graph: sp.csr_matrix, seeds: np.ndarray) -> np.ndarray:
+    """(n,) bool: vertices connected to any of ``seeds`` in the symmetric ``graph``.
+
+    One breadth-first search per component holding seeds (usually one): its
+    cost is the size of what it reaches, where labelling every component
+    costs the whole graph plus a transpose. Seeds spread over many
+    components fall back to the component labels.
+    """
+    reached = np.zeros(graph.shape[0], dtype=bool)
+    pending = np.asarray(seeds, dtype=np.int64)
+    for _ in range(_MAX_SEARCHES):
+        if pending.size == 0:
+            return reached
+        # directed=True on a symmetric graph reaches the same vertices, without
+        # the transposed copy the undirected search builds
+        reached[csgraph.breadth_first_order(graph, int(pending[0]), directed=True,
+                                            return_predecessors=False)] = True
+        pending = pending[~reached[pending]]
+    if pending.size:
+        _, labels = csgraph.connected_components(graph, directed=False)
+        hit = np.zeros(labels.max() + 1, dtype=bool)
+        hit[labels[pending]] = True
+        reached |= hit[labels]
+    return reached
 
 
 def _restricted_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
     """(n, n) adjacency keeping only edges with both ends in ``mask`` (no re-indexing).
 
-    Filters the cached CSR arrays directly: no COO build, no sort.
+    Filters the cached CSR arrays directly: no COO build, no sort. A small
+    mask only visits its own rows' entries. The data are float64 ones, the
+    type scipy's graph routines work in (any other is converted per call).
     """
     adj = mesh.vertex_adjacency
     n = mesh.n_vertices
-    rows = np.repeat(mask, np.diff(adj.indptr))
-    keep = rows & mask[adj.indices]
-    indptr = np.zeros(n + 1, dtype=adj.indptr.dtype)
-    np.cumsum(np.bincount(np.repeat(np.arange(n), np.diff(adj.indptr))[keep], minlength=n), out=indptr[1:])
-    return sp.csr_matrix((adj.data[keep], adj.indices[keep], indptr), shape=(n, n))
-
-
-def _component_labels(mesh: Mesh, mask: np.ndarray) -> np.ndarray:
-    """(n,) component label of every vertex in the graph restricted to ``mask``."""
-    _, labels = csgraph.connected_components(_restricted_graph(mesh, mask), directed=False)
-    return labels
+    rows = np.flatnonzero(mask)
+    if 4 * rows.size > n:
+        keep = np.take(mask, mesh.adjacency_rows)
+        keep &= np.take(mask, adj.indices)
+        counts = np.zeros(keep.size + 1, dtype=adj.indptr.dtype)
+        np.cumsum(keep, out=counts[1:])
+        indptr = counts[adj.indptr]
+        indices = adj.indices[keep]
+    else:
+        start = adj.indptr[rows]
+        length = adj.indptr[rows + 1] - start
+        # positions of the rows' entries: each row's start plus 0 .. length-1
+        offset = np.zeros(rows.size, dtype=np.intp)
+        np.cumsum(length[:-1], out=offset[1:])
+        pos = np.arange(int(length.sum()), dtype=np.intp)
+        pos += np.repeat(start - offset, length)
+        cols = adj.indices[pos]
+        keep = np.take(mask, cols)
+        indices = cols[keep]
+        kept = np.zeros(pos.size + 1, dtype=np.intp)
+        np.cumsum(keep, out=kept[1:])
+        per_row = kept[offset + length] - kept[offset]
+        indptr = np.zeros(n + 1, dtype=adj.indptr.dtype)
+        indptr[rows + 1] = per_row
+        np.cumsum(indptr, out=indptr)
+    return sp.csr_matrix((np.ones(indices.size), indices, indptr), shape=(n, n))
 
 
 def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value: np.ndarray) -> np.ndarray:
@@ -81,23 +125,22 @@ def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value:
     seed_start = border & (start_value < end_value)
     seed_end = border & ~seed_start
     idx = np.flatnonzero(outside)
-    # Components of the outside first: most touch one side only and take its
-    # label at once; the flood (one BFS from all seeds, each vertex taking its
-    # nearest seed's side) runs only on components that touch both sides.
+    # What each side's seeds reach over the outside: most vertices are reached
+    # from one side only and take its label at once; the flood (one BFS from
+    # all seeds, each vertex taking its nearest seed's side) runs only where
+    # both sides reach.
     graph = _restricted_graph(mesh, outside)
-    _, comp = csgraph.connected_components(graph, directed=False)
-    n_comp = comp.max() + 1
-    has_start = np.bincount(comp[seed_start], minlength=n_comp) > 0
-    has_end = np.bincount(comp[seed_end], minlength=n_comp) > 0
-    label = np.where(has_start[comp[idx]], START, END).astype(np.int8)
-    mixed = (has_start & has_end)[comp] & outside
+    from_start = _reach(graph, np.flatnonzero(seed_start))
+    from_end = _reach(graph, np.flatnonzero(seed_end))
+    label = np.where(from_start[idx], START, END).astype(np.int8)
+    mixed = from_start & from_end
     if mixed.any():
         seeds = np.flatnonzero(border & mixed)
         _, _, source = csgraph.dijkstra(_restricted_graph(mesh, mixed), directed=False, indices=seeds,
                                         unweighted=True, min_only=True, return_predecessors=True)
         m = mixed[idx]
         label[m] = np.where(seed_start[source[idx[m]]], START, END)
-    unreached = ~(has_start | has_end)[comp[idx]]
+    unreached = ~(from_start | from_end)[idx]
     if unreached.any():
         comps = mesh.components[idx[unreached]]
         behind = (start_value - end_value)[idx[unreached]]

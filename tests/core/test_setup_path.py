@@ -1,0 +1,120 @@
+"""The stroke-to-binding setup path against straightforward references.
+
+The fast versions (brute-force nearest origin in chunks, restricted graphs
+built from the CSR arrays, breadth-first reach instead of component labels,
+affine local coordinates) must give exactly what the obvious
+implementations give, on random inputs and on meshes in several pieces.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+from scipy.spatial import cKDTree
+
+import sdeform
+from sdeform import regions
+from sdeform.binding import assign_slabs, bind_vertices, local_maps, nearest_origin, slab_terms
+from sdeform.curves import catmull_rom_tangents
+from sdeform.frames import rest_frames
+from sdeform.shapes import block
+
+
+def pieces(n_pieces: int = 12, seed: int = 0) -> sdeform.Mesh:
+    """Several shuffled, disjoint blocks: a mesh in many components with scattered vertex order."""
+    rng = np.random.default_rng(seed)
+    verts, faces, off = [], [], 0
+    for i in range(n_pieces):
+        b = block(size=(2.0, 1.0, 1.0), divisions=(6, 3, 3))
+        verts.append(b.vertices + [3.0 * i, 0.0, 0.0])
+        faces.append(b.faces + off)
+        off += b.n_vertices
+    v, f = np.concatenate(verts), np.concatenate(faces)
+    perm = rng.permutation(len(v))
+    inv = np.empty_like(perm)
+    inv[perm] = np.arange(len(v))
+    return sdeform.Mesh(v[perm], inv[f])
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_nearest_origin_matches_a_kd_tree(seed):
+    rng = np.random.default_rng(seed)
+    origins = np.cumsum(rng.normal(size=(200, 3)), axis=0) * 3.0 + 1e3  # far from 0: centring matters
+    points = origins.mean(0) + rng.normal(scale=20.0, size=(5000, 3))
+    dist, ref = cKDTree(origins).query(points)
+    got = nearest_origin(points, origins, chunk=97)
+    # identical except at exact ties, where either origin is as near
+    mine = np.linalg.norm(points - origins[got], axis=1)
+    assert np.allclose(mine, dist, rtol=0, atol=1e-9)
+    assert (got == ref).mean() > 0.999
+    assert nearest_origin(points[:0], origins).shape == (0,)
+
+
+def test_assign_slabs_sides_of_the_nearest_plane():
+    pts = np.array([[0.0, 0, 0], [1, 0.2, 0], [2, 0.5, 0], [3, 0.4, 0.1]])
+    frames = rest_frames(pts, catmull_rom_tangents(pts), 50)
+    rng = np.random.default_rng(3)
+    x = rng.uniform([-1, -1, -1], [4, 1.5, 1], size=(3000, 3))
+    j = cKDTree(frames.positions).query(x)[1]
+    side = np.einsum("ij,ij->i", x - frames.positions[j], frames.u[j])
+    ref = np.clip(np.where(side >= 0, j, j - 1) + 1, 0, 50)
+    assert np.array_equal(assign_slabs(x, frames), ref)
+
+
+def test_local_maps_give_frame_coordinates_and_rest_widths():
+    pts = np.array([[0.0, 0, 0], [1, 1, 0], [2, 1, 1], [3, 0, 1]])
+    frames = rest_frames(pts, catmull_rom_tangents(pts), 30)
+    T = local_maps(frames)
+    A, B, C, D = slab_terms(frames)
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=(10, 3))
+    for k in (0, 7, 28):
+        d = x - frames.positions[k]
+        loc = x @ T[k, :3] + T[k, 3]
+        beta, gamma = d @ frames.v[k], d @ frames.w[k]
+        assert np.allclose(loc[:, 0], d @ frames.u[k])
+        assert np.allclose(loc[:, 1], beta)
+        assert np.allclose(loc[:, 2], gamma)
+        assert np.allclose(loc[:, 3], (A[k] - beta * B[k] - gamma * C[k]) / D[k])
+
+
+def test_bound_features_reconstruct_the_rest_positions():
+    mesh = block(divisions=(24, 6, 6))
+    v = mesh.vertices
+    pts = np.stack([np.linspace(-1.6, 1.6, 5), [0, 0.1, 0.2, 0.1, 0], np.zeros(5)], axis=1)
+    frames = rest_frames(pts, catmull_rom_tangents(pts), 40)
+    x = v[:, 0]
+    roi = np.flatnonzero(np.abs(x) < 1.6)
+    start, end = np.flatnonzero(x <= -1.6), np.flatnonzero(x >= 1.6)
+    b = bind_vertices(v, frames, roi, start, end)
+    rebuilt = np.einsum("ij,ijk->ik", b.features.astype(np.float64), b.rest_matrices[b.groups])
+    moved = b.groups != b.identity_group
+    assert np.allclose(rebuilt[moved], v[b.order][moved], atol=1e-5 * mesh.radius)
+
+
+@pytest.mark.parametrize("frac", [0.03, 0.2, 0.6, 0.95])
+def test_restricted_graph_keeps_exactly_the_edges_inside(frac):
+    mesh = pieces()
+    mask = np.random.default_rng(int(frac * 100)).random(mesh.n_vertices) < frac
+    g = regions._restricted_graph(mesh, mask)
+    coo = mesh.vertex_adjacency.tocoo()
+    keep = mask[coo.row] & mask[coo.col]
+    ref = sp.csr_matrix((np.ones(keep.sum()), (coo.row[keep], coo.col[keep])), shape=g.shape)
+    assert g.nnz == ref.nnz
+    assert (g != ref).nnz == 0
+    assert g.dtype == np.float64
+
+
+@pytest.mark.parametrize("n_seeds", [1, 3, 40])
+def test_reach_matches_component_labels(n_seeds):
+    """One search per seeded component, or the component-label fallback past 8 of them."""
+    mesh = pieces(n_pieces=60)
+    inside = np.random.default_rng(n_seeds).random(mesh.n_vertices) < 0.8
+    seeds = np.random.default_rng(7).choice(np.flatnonzero(inside), n_seeds, replace=False)
+    graph = regions._restricted_graph(mesh, inside)
+    _, labels = csgraph.connected_components(graph, directed=False)
+    ref = np.isin(labels, labels[seeds])
+    assert np.array_equal(regions._reach(graph, seeds), ref)
+    assert np.array_equal(regions.grow_region(mesh, inside, seeds), ref & inside)
