@@ -40,6 +40,7 @@ def warm_mesh(armadillo_mesh):
         if level not in _MESHES:
             mesh = armadillo_mesh(level)
             mesh.vertex_adjacency, mesh.components, mesh.referenced, mesh.radius
+            mesh.adjacency_columns, mesh.degrees, mesh.adjacency_ones
             scene_for(mesh)
             _MESHES[level] = mesh
         return _MESHES[level]

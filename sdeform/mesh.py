@@ -128,12 +128,25 @@ class Mesh:
         return sp.csr_matrix((data, (rows, cols)), shape=(n, n))
 
     @cached_property
-    def adjacency_rows(self) -> np.ndarray:
-        """(nnz,) intp row (vertex) of every stored entry of ``vertex_adjacency``."""
-        indptr = self.vertex_adjacency.indptr
-        rows = np.repeat(np.arange(self.n_vertices, dtype=np.intp), np.diff(indptr))
-        rows.flags.writeable = False
-        return rows
+    def adjacency_columns(self) -> np.ndarray:
+        """(nnz,) intp ``vertex_adjacency.indices``: gathers by it skip numpy's per-call index conversion."""
+        cols = self.vertex_adjacency.indices.astype(np.intp)
+        cols.flags.writeable = False
+        return cols
+
+    @cached_property
+    def adjacency_ones(self) -> np.ndarray:
+        """(nnz,) float64 ones, read-only: the data of unweighted subgraphs of ``vertex_adjacency``."""
+        ones = np.ones(self.vertex_adjacency.nnz)
+        ones.flags.writeable = False
+        return ones
+
+    @cached_property
+    def degrees(self) -> np.ndarray:
+        """(n,) intp number of edges at each vertex."""
+        deg = np.diff(self.vertex_adjacency.indptr).astype(np.intp)
+        deg.flags.writeable = False
+        return deg
 
     @cached_property
     def vertex_faces(self) -> sp.csr_matrix:

@@ -69,19 +69,22 @@ def _restricted_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
     """(n, n) adjacency keeping only edges with both ends in ``mask`` (no re-indexing).
 
     Filters the cached CSR arrays directly: no COO build, no sort. A small
-    mask only visits its own rows' entries. The data are float64 ones, the
-    type scipy's graph routines work in (any other is converted per call).
+    mask only visits its own rows' entries. The data are a view of the
+    mesh's cached float64 ones, the type scipy's graph routines work in (any
+    other is converted per call).
     """
     adj = mesh.vertex_adjacency
     n = mesh.n_vertices
     rows = np.flatnonzero(mask)
     if 4 * rows.size > n:
-        keep = np.take(mask, mesh.adjacency_rows)
-        keep &= np.take(mask, adj.indices)
-        counts = np.zeros(keep.size + 1, dtype=adj.indptr.dtype)
-        np.cumsum(keep, out=counts[1:])
-        indptr = counts[adj.indptr]
+        keep = np.repeat(mask, mesh.degrees)
+        keep &= np.take(mask, mesh.adjacency_columns)
         indices = adj.indices[keep]
+        # kept entries per row: its neighbours in the mask, for rows in the mask
+        inner = adj @ mask.astype(np.int32)
+        inner[~mask] = 0
+        indptr = np.zeros(n + 1, dtype=adj.indptr.dtype)
+        np.cumsum(inner, out=indptr[1:])
     else:
         start = adj.indptr[rows]
         length = adj.indptr[rows + 1] - start
@@ -99,7 +102,7 @@ def _restricted_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
         indptr = np.zeros(n + 1, dtype=adj.indptr.dtype)
         indptr[rows + 1] = per_row
         np.cumsum(indptr, out=indptr)
-    return sp.csr_matrix((np.ones(indices.size), indices, indptr), shape=(n, n))
+    return sp.csr_matrix((mesh.adjacency_ones[:indices.size], indices, indptr), shape=(n, n))
 
 
 def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value: np.ndarray) -> np.ndarray:
@@ -119,9 +122,9 @@ def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value:
     outside = ~roi
     if not outside.any():
         return region
-    adj = mesh.vertex_adjacency
-    near_roi = np.asarray(adj @ roi.astype(np.int8)).ravel() > 0
-    border = outside & near_roi
+    graph = _restricted_graph(mesh, outside)
+    # the border: outside vertices that lost an edge to the restriction, i.e. touch the ROI
+    border = outside & (np.diff(graph.indptr) < mesh.degrees)
     seed_start = border & (start_value < end_value)
     seed_end = border & ~seed_start
     idx = np.flatnonzero(outside)
@@ -129,7 +132,6 @@ def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value:
     # from one side only and take its label at once; the flood (one BFS from
     # all seeds, each vertex taking its nearest seed's side) runs only where
     # both sides reach.
-    graph = _restricted_graph(mesh, outside)
     from_start = _reach(graph, np.flatnonzero(seed_start))
     from_end = _reach(graph, np.flatnonzero(seed_end))
     label = np.where(from_start[idx], START, END).astype(np.int8)
