@@ -48,8 +48,8 @@ def drag_update(benchmark, mesh, constraints: dict, pose: str):
     benchmark.extra_info["frames"] = doc.curves[cid].n_frames
     si = doc.components.constraints.get("self-intersection")
     benchmark(update)
-    if "self-intersection" in constraints and si.last_pairs is not None:
-        benchmark.extra_info["planes_turned"] = si.last_pairs.turned
+    if "self-intersection" in constraints and si.last_pass is not None:
+        benchmark.extra_info["planes_turned"] = si.last_pass.turned
     return doc, cid
 
 
@@ -85,4 +85,4 @@ def test_self_intersection_pass_alone(benchmark, armadillo_mesh, pose):
     si.adjust_frames(frames, rest, radii)  # the rest pairs are cached per binding
     benchmark(si.adjust_frames, frames, rest, radii)
     benchmark.extra_info["frames"] = frames.n_frames
-    benchmark.extra_info["planes_turned"] = si.last_pairs.turned
+    benchmark.extra_info["planes_turned"] = si.last_pass.turned

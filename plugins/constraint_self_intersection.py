@@ -62,8 +62,17 @@ MODES = ("rotate", "block")
 _PARALLEL = 1e-9
 #: Relative margin below a limit that counts as a conflict (round-off guard).
 _MARGIN = 1e-9
-#: At most this many successive turns of one plane against its deepest conflict.
-_MAX_TURNS = 8
+#: At most this many linearised solves of the whole chain per pass.
+_MAX_SOLVES = 12
+#: Rounds of the all-pairs check after the solve that may add further earlier planes.
+_MAX_ROUNDS = 4
+#: Turns (radians) at or below this are no turn: the plane keeps its own frame exactly.
+_NO_TURN = 1e-12
+#: Step (radians) of the central difference for d(turn of k)/d(turn of its earlier plane).
+_STEP = 1e-6
+#: A solve whose turns change less than this (radians) has converged.
+_CONVERGED = 1e-13
+
 
 
 _LOWER: dict[int, np.ndarray] = {}
@@ -96,19 +105,94 @@ def plane_radii(radii, frames: FrameField) -> np.ndarray:
     return rho * np.sqrt(np.maximum(sv, sw))
 
 
+def _dot(a, b):
+    return np.einsum("...i,...i->...", a, b)
+
+
+def _cross3(a, b):
+    """Cross product over the last axis of (..., 3) arrays."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
+def rotate(x, axis, angle):
+    """Rodrigues: (..., 3) vectors ``x`` turned by ``angle`` about unit ``axis``."""
+    ca, sa = np.cos(angle)[..., None], np.sin(angle)[..., None]
+    return x * ca + _cross3(axis, x) * sa + axis * (_dot(axis, x)[..., None] * (1.0 - ca))
+
+
+def pair_turns(pk, uk, pj, uj, limit):
+    """Equation 5.8 for many pairs at once: how far plane k must turn against plane j.
+
+    Arrays broadcast over the leading axes: origins ``pk``, ``pj`` and unit
+    normals ``uk``, ``uj`` (..., 3), ``limit`` (...) how close to p_j the
+    planes' intersection line l may come. Plane k turns about the line through
+    p_k parallel to l until l lies ``limit`` from p_j (p_ko in the thesis); the
+    angle is measured about that axis, and of the two turns giving the same
+    plane the smaller is taken.
+
+    Returns ``(angle, axis, ok)``: the signed angle in [-pi/2, pi/2] about the
+    unit ``axis``, which is oriented so that a positive turn moves l away from
+    p_j: positive when l lies inside ``limit`` (the turn that moves it out to
+    the rim), negative when outside (the turn that would bring it in); ``ok``
+    False for (near) parallel planes or l through p_j or p_k, where no turn
+    moves it (angle 0 there).
+    """
+    c = _dot(uj, uk)
+    s = np.sqrt(np.maximum(1.0 - c * c, 0.0))
+    ok = s > _PARALLEL
+    s = np.where(ok, s, 1.0)
+    x = _cross3(uj, uk) / s[..., None]
+    s_j = (_dot(uk, pk) - _dot(uk, pj)) / s  # l crosses the section at p_j + s_j m_j ...
+    s_k = (_dot(uj, pj) - _dot(uj, pk)) / s  # ... = p_k + s_k m_k
+    ok &= (s_j != 0.0) & (s_k != 0.0)
+    f = (limit / np.where(ok, np.abs(s_j), 1.0) - 1.0) * s_j
+    # m_k = (u_j - c u_k)/s and m_j = (u_k - c u_j)/s span the section, with x . (m_k x m_j) = s
+    # and m_k . m_j = -c: the angle from m_k to d_o = p_ko - p_k = s_k m_k + f m_j about x.
+    angle = _wrap(np.arctan2(f * s, s_k - c * f))
+    # Turning plane k by d about x moves l along m_j by d s_k / s: outwards when s_j s_k > 0.
+    sign = np.where((s_j < 0.0) == (s_k < 0.0), 1.0, -1.0)
+    return np.where(ok, angle * sign, 0.0), x * sign[..., None], ok
+
+
+def _wrap(angle):
+    """The smaller of the two turns giving the same plane: angle modulo pi, in [-pi/2, pi/2]."""
+    return angle - np.pi * np.round(angle / np.pi)
+
+
+def _pointer_jump(parent, a, b, c):
+    """Solve x_k = max(c_k, a_k x_parent(k) + b_k) over a forest, all nodes at once.
+
+    Roots have ``parent[k] == k`` and ``a_k == b_k == 0`` (so x_k = max(c_k, 0)... = c_k
+    with c_k >= 0 here). With every a_k >= 0 the maps x -> max(c, a x + b) are closed under
+    composition: max(c1, a1 max(c2, a2 x + b2) + b1) = max(max(c1, a1 c2 + b1),
+    a1 a2 x + a1 b2 + b1). Each step composes every node's map with its parent's and
+    jumps the pointer to the grandparent, so log2(depth) steps reach the roots.
+    """
+    parent, a, b, c = parent.copy(), a.copy(), b.copy(), c.copy()
+    root = parent == np.arange(parent.size)
+    while True:
+        done = root[parent]
+        if done.all():
+            break
+        p = parent
+        c = np.maximum(c, a * c[p] + b)  # uses the parent's (a, b, c) from before this step
+        b = a * b[p] + b
+        a = a * a[p]
+        parent = p[p]
+    return np.maximum(c, a * c[parent] + b)
+
+
+
 class PlanePairs:
-    """The pairwise geometry of K planes, and the turns that move them apart.
+    """The pairwise geometry of K planes and the test of which discs meet.
 
     For row a, column b (the pair of pi_a and pi_b, a > b is "k against j"):
-    ``C[a, b] = u_a . u_b``, ``H[a, b] = u_a . (p_a - p_b)`` and
-    ``T[a, b] = u_a . (p_b x u_b)``. With s = sqrt(1 - C^2) the sine of
-    the planes' angle, their intersection line lies at distance
-    |H[a, b]| / s from p_b and |H[b, a]| / s from p_a (the closed form of
-    the thesis' p_kc), and the offset between the two feet along the line
-    is |T[a, b] + T[b, a]| / s. ``C`` and ``H`` hold the planes as given;
-    the ordered pass (:meth:`turn`, :meth:`refresh`) rebuilds the rows and
-    columns it needs from the current ``U``, ``PU = u . p`` and
-    ``CPU = p x u``, which a turn keeps current.
+    ``C[a, b] = u_a . u_b`` and ``H[a, b] = u_a . (p_a - p_b)``. With
+    s = sqrt(1 - C^2) the sine of the planes' angle, their intersection line
+    lies at distance |H[a, b]| / s from p_b and |H[b, a]| / s from p_a (the
+    closed form of the thesis' p_kc).
 
     Parameters
     ----------
@@ -122,7 +206,7 @@ class PlanePairs:
 
     def __init__(self, positions, normals, rho, rest_pairs=None):
         self.P = np.asarray(positions, dtype=np.float64)
-        self.U = np.array(normals, dtype=np.float64)
+        self.U = np.asarray(normals, dtype=np.float64)
         self.rho = np.asarray(rho, dtype=np.float64)
         self.rho2 = self.rho ** 2
         self.rest_pairs = rest_pairs
@@ -130,56 +214,10 @@ class PlanePairs:
         self.PU = np.diagonal(UP).copy()
         self.H = self.PU[:, None] - UP
         self.C = self.U @ self.U.T
-        self.CPU = None
-        self.LX = None
-        self.rho2_tol = self.rho2 * (1.0 - _MARGIN) ** 2
-
-    def _need_limits(self):
-        """Per-pair limits for the ordered pass, merged so that one row of ``LX``, ``LY``
-        serves both roles of plane k (see :meth:`refresh`); without rest pairs they are
-        just the radii."""
-        if self.LX is not None:
-            return
-        tol = (1.0 - _MARGIN) ** 2
-        if self.rest_pairs is None:
-            self.LX = self.LY = True  # radii only: see _limits_of
-            return
-        K = len(self.rho)
-        self.limit_j = np.repeat(self.rho[None, :], K, axis=0)
-        limit_k = np.repeat(self.rho[:, None], K, axis=1)
-        r, c, dj, dk = self.rest_pairs
-        self.limit_j[r, c] = np.minimum(self.rho[c], dj)
-        limit_k[r, c] = np.minimum(self.rho[r], dk)
-        lj2 = self.limit_j * self.limit_j * tol
-        lk2 = limit_k * limit_k * tol
-        lower = _lower(K)
-        self.LX = np.where(lower, lj2, lk2.T)
-        self.LY = np.where(lower, lk2, lj2.T)
-
-    def _limits_of(self, k: int):
-        """Squared limits (with margin) for every pair of plane k: (LX row, LY row)."""
-        if self.rest_pairs is None:
-            return self.rho2_tol, self.rho2_tol[k]
-        return self.LX[k], self.LY[k]
-
-    def limit(self, k: int, j: int) -> float:
-        """How close the line of pair (k, j), j < k, may come to p_j."""
-        if self.rest_pairs is None:
-            return float(self.rho[j])
-        return float(self.limit_j[k, j])
-
-    def _need_cross(self):
-        if self.CPU is None:
-            self.CPU = _cross(self.P, self.U)  # p_b x u_b, kept current by _update
-
-    def _chords(self, c2, hj, hk, triple, rj2, rk2):
-        """Bool mask of pairs whose discs' chords on the line overlap."""
-        s2 = 1.0 - c2
-        half = np.sqrt(np.maximum(rj2 * s2 - hj * hj, 0.0)) + np.sqrt(np.maximum(rk2 * s2 - hk * hk, 0.0))
-        return triple * triple < half * half
 
     def all_conflicts(self) -> np.ndarray:
-        """(K, K) bool, True at (k, j), j < k, where the discs of planes j and k meet."""
+        """(K, K) bool, True at (k, j), j < k, where the discs of planes j and k meet:
+        both reach the planes' intersection line and their chords on it overlap."""
         K = len(self.rho2)
         tol = (1.0 - _MARGIN) ** 2
         s2 = 1.0 - self.C * self.C
@@ -197,156 +235,166 @@ class PlanePairs:
         rows, cols = np.nonzero(near)
         if rows.size:
             U, P = self.U, self.P
-            triple = np.einsum("ij,ij->i", _cross(U[cols], U[rows]), P[cols] - P[rows])  # T + T.T
+            # Offset between the feet of p_j and p_k on the line: |u_j x u_k . (p_j - p_k)| / s.
+            triple = np.einsum("ij,ij->i", _cross(U[cols], U[rows]), P[cols] - P[rows])
             c = self.C[rows, cols]
-            near[rows, cols] = self._chords(c * c, self.H[rows, cols], self.H[cols, rows], triple,
-                                            self.rho2[cols], self.rho2[rows])
+            s2 = 1.0 - c * c
+            hj, hk = self.H[rows, cols], self.H[cols, rows]
+            half = (np.sqrt(np.maximum(self.rho2[cols] * s2 - hj * hj, 0.0))
+                    + np.sqrt(np.maximum(self.rho2[rows] * s2 - hk * hk, 0.0)))
+            near[rows, cols] = triple * triple < half * half
         return near
 
-    def depths(self, meet: np.ndarray) -> np.ndarray:
-        """(K, K) how deep each meeting pair (k, j) is: (distance of the line from p_j /
-        its limit)^2, smaller is deeper; inf where the discs do not meet."""
-        self._need_limits()
-        depth = np.full(meet.shape, np.inf)
+    def depth(self, meet: np.ndarray) -> np.ndarray:
+        """(K, K) (distance of the line of pair (k, j) from p_j / rho_j)^2 where ``meet``,
+        inf elsewhere: smaller is deeper."""
+        out = np.full(meet.shape, np.inf)
         rows, cols = np.nonzero(meet)
-        lx = self.rho2_tol[cols] if self.rest_pairs is None else self.LX[rows, cols]
         c = self.C[rows, cols]
-        depth[rows, cols] = self.H[rows, cols] ** 2 / (lx * np.maximum(1.0 - c * c, _PARALLEL ** 2))
-        return depth
-
-    def refresh(self, k: int, depth: np.ndarray, dirty: np.ndarray) -> None:
-        """Recompute row k (against j < k) and column k (k' > k against k) of ``depth``,
-        and mark the later planes that now meet plane k in ``dirty``.
-
-        One evaluation over all K planes: for b < k the pair is (k, b) with
-        H[k, b], H[b, k] in the roles of p_j's and p_k's offsets; for a > k it
-        is (a, k) with the roles swapped. Squared, with the radii as limits,
-        both read X = H[k]^2 < rho^2 s^2 and Y = H[:, k]^2 < rho_k^2 s^2.
-        """
-        self._need_limits()
-        lx, ly = self._limits_of(k)
-        U, P, uk, pk = self.U, self.P, self.U[k], self.P[k]
-        c = U @ uk  # row k of C, from the current frames
-        s2 = 1.0 - c * c
-        X = self.PU[k] - P @ uk  # row k of H
-        X *= X
-        Y = self.PU - U @ pk  # column k of H
-        Y *= Y
-        near = (X < lx * s2) & (Y < ly * s2) & (s2 > _PARALLEL ** 2)
-        near[k] = False
-        i = np.flatnonzero(near)
-        row = np.full(len(c), np.inf)
-        if i.size:
-            s2i, Xi, Yi = s2[i], X[i], Y[i]
-            triple = self.CPU[i] @ uk + U[i] @ self.CPU[k]  # T[k, i] + T[i, k]
-            half = np.sqrt(np.maximum(self.rho2[i] * s2i - Xi, 0.0)) + np.sqrt(np.maximum(self.rho2[k] * s2i - Yi, 0.0))
-            keep = triple * triple < half * half
-            i, s2i, Xi, Yi = i[keep], s2i[keep], Xi[keep], Yi[keep]
-            early = i < k
-            lxi = lx[i] if np.ndim(lx) else lx
-            lyi = ly[i] if np.ndim(ly) else ly
-            row[i] = np.where(early, Xi / (lxi * s2i), Yi / (lyi * s2i))
-            dirty[i[~early]] = True
-        depth[k, :k] = row[:k]
-        depth[k + 1:, k] = row[k + 1:]
-
-    def turn(self, k: int, j: int, V: np.ndarray, W: np.ndarray) -> bool:
-        """Turn plane k (and its v, w in ``V``, ``W``) so that it meets pi_j on j's rim.
-
-        Equation 5.8 in the cross-section perpendicular to the planes'
-        intersection line l: p_kc is where l crosses it, p_ko the point of
-        pi_j on the ray from p_j through p_kc at the limit distance (the rim
-        of j's circle); pi_k turns about the line through p_k parallel to l
-        until it passes through p_ko. The angle is measured about that axis,
-        and of the two turns giving the same plane the smaller is taken.
-        Plain floats: numpy's per-call cost on 3-vectors exceeds the
-        arithmetic. Returns False if no turn helps (parallel planes).
-        """
-        self._need_cross()
-        a0, a1, a2 = self.U[j].tolist()
-        b0, b1, b2 = self.U[k].tolist()
-        c = a0 * b0 + a1 * b1 + a2 * b2
-        s = math.sqrt(max(1.0 - c * c, 0.0))
-        if s <= _PARALLEL:
-            return False
-        # axis along l; m_j = (u_k - c u_j)/s in pi_j and m_k = (u_j - c u_k)/s in pi_k, across l
-        x0, x1, x2 = (a1 * b2 - a2 * b1) / s, (a2 * b0 - a0 * b2) / s, (a0 * b1 - a1 * b0) / s
-        (q0, q1, q2), (r0, r1, r2) = self.P[j].tolist(), self.P[k].tolist()
-        pu = self.PU
-        s_j = (float(pu[k]) - (b0 * q0 + b1 * q1 + b2 * q2)) / s  # l crosses the section at p_j + s_j m_j ...
-        s_k = (float(pu[j]) - (a0 * r0 + a1 * r1 + a2 * r2)) / s  # ... = p_k + s_k m_k
-        if s_j == 0.0:
-            return False
-        limit = self.limit(k, j)
-        f = (limit / abs(s_j) - 1.0) * s_j
-        m0, m1, m2 = (a0 - c * b0) / s, (a1 - c * b1) / s, (a2 - c * b2) / s
-        n0, n1, n2 = (b0 - c * a0) / s, (b1 - c * a1) / s, (b2 - c * a2) / s
-        # d_o = p_ko - p_k = s_k m_k + f m_j: turn m_k's direction onto d_o's, about the axis.
-        o0, o1, o2 = s_k * m0 + f * n0, s_k * m1 + f * n1, s_k * m2 + f * n2
-        sin_part = x0 * (m1 * o2 - m2 * o1) + x1 * (m2 * o0 - m0 * o2) + x2 * (m0 * o1 - m1 * o0)
-        angle = math.atan2(sin_part, m0 * o0 + m1 * o1 + m2 * o2)
-        angle -= math.pi * round(angle / math.pi)
-        if angle == 0.0 or not math.isfinite(angle):
-            return False
-        ca, sa = math.cos(angle), math.sin(angle)
-        for X in (self.U, V, W):
-            y0, y1, y2 = X[k].tolist()
-            dot = (x0 * y0 + x1 * y1 + x2 * y2) * (1.0 - ca)
-            X[k] = (y0 * ca + (x1 * y2 - x2 * y1) * sa + x0 * dot,
-                    y1 * ca + (x2 * y0 - x0 * y2) * sa + x1 * dot,
-                    y2 * ca + (x0 * y1 - x1 * y0) * sa + x2 * dot)
-        self._update(k)
-        return True
-
-    def _update(self, k: int) -> None:
-        """Refresh plane k's cached products after it turned (the ordered pass reads
-        rows and columns from U, PU and CPU directly; C, H and T keep the values
-        from before the pass)."""
-        (p0, p1, p2), (u0, u1, u2) = self.P[k].tolist(), self.U[k].tolist()
-        self.PU[k] = p0 * u0 + p1 * u1 + p2 * u2
-        self.CPU[k] = (p1 * u2 - p2 * u1, p2 * u0 - p0 * u2, p0 * u1 - p1 * u0)
+        out[rows, cols] = self.H[rows, cols] ** 2 / (self.rho2[cols] * np.maximum(1.0 - c * c, _PARALLEL ** 2))
+        return out
 
 
-def turn_apart(frames: FrameField, rho, rest_pairs=None):
-    """Frames with later planes turned until they meet no earlier disc, and the pairs.
+class Turned:
+    """What a rotate pass did: ``hit`` the conflicts before it (K, K) bool; ``angle`` (K,)
+    the turn of each plane (0: its own frame); ``parent`` (K,) the earlier plane each
+    turned plane was turned against (-1: none); ``turned`` how many planes turned;
+    ``solves`` and ``rounds`` the linearised solves and all-pairs checks it took;
+    ``left`` (K, K) bool the pairs that still meet after it."""
 
-    Planes are visited in order along the curve; each is tested against
-    every earlier plane, already turned ones included (thesis 5.5). A plane
-    that meets an earlier disc is turned by equation 5.8 against the deepest
-    one, and retested, at most ``_MAX_TURNS`` times. The conflict matrix is
-    computed for all pairs once and then kept current: a turn refreshes
-    only the turned plane's row and column, so planes that meet nothing
-    cost nothing.
+    def __init__(self, hit, K):
+        self.hit = hit
+        self.angle = np.zeros(K)
+        self.parent = np.full(K, -1)
+        self.turned = 0
+        self.solves = 0
+        self.rounds = 0
+        self.left = hit
+
+
+def turn_apart(frames: FrameField, rho, rest_pairs=None, rest_limits=None):
+    """Frames with later planes turned until they meet no earlier disc, and what was done.
+
+    The rule (thesis 5.5, in order along the curve): plane k is compared, in its
+    own orientation, with the already adjusted planes j before it (the ``WINDOW``
+    nearest, its deepest conflict before any turn, and any further plane the final
+    all-pairs test finds it meeting). Against each, equation 5.8 gives the turn
+    g_kj that puts their intersection line on j's rim: positive if the line lies
+    inside j's circle, negative if outside. Plane k turns by max(0, max_j g_kj),
+    about the axis of the maximising pair; with no positive g it keeps its own
+    frame exactly.
+
+    That is a recurrence along the curve, solved for all planes at once: about the
+    current turns, each turn is linearised as ``max(0, a_k * turn(parent) + b_k)``
+    (parent: the maximising j, a_k from a central difference), maps that are closed
+    under composition, so the whole chain is solved by pointer jumping in log2(K)
+    vectorised steps; repeating that (Newton on the recurrence, the parents and axes
+    re-chosen each time) converges to the rule's turns in a few solves. The all-pairs
+    test checks the result; rows that still meet a plane they were not compared with
+    add it and the solve runs again (at most ``_MAX_ROUNDS`` checks).
+
+    ``rest_limits``: optional (K, K) rest distances from p_j of the pairs that meet at
+    rest (inf elsewhere), the dense form of ``rest_pairs`` (built here if not given).
 
     Returns
     -------
     frames : the turned FrameField (``frames`` itself if no pair met).
-    pairs : the PlanePairs, with ``hit`` the conflicts before any turn,
-        ``depth`` (when any met) how deep the pairs still meet after (inf: not),
-        and ``turned`` the number of planes turned.
+    info : a :class:`Turned`.
     """
+    rho = np.asarray(rho, dtype=np.float64)
+    K = len(rho)
     pairs = PlanePairs(frames.positions, frames.u, rho, rest_pairs)
-    meet = pairs.all_conflicts()
-    pairs.hit = meet
-    pairs.turned = 0
-    dirty = meet.any(axis=1)
-    if not dirty.any():
-        return frames, pairs
-    depth = pairs.depths(meet)
-    pairs.depth = depth
-    V, W = frames.v.copy(), frames.w.copy()
-    for k in range(max(1, int(np.argmax(dirty))), len(dirty)):
-        if not dirty[k]:
-            continue
-        moved = False
-        for _ in range(_MAX_TURNS):
-            j = int(np.argmin(depth[k, :k]))
-            if not depth[k, j] < np.inf or not pairs.turn(k, j, V, W):
+    hit = pairs.all_conflicts()
+    info = Turned(hit, K)
+    rows_hit = hit.any(axis=1)
+    if not rows_hit.any():
+        return frames, info
+    if rest_pairs is not None and rest_limits is None:
+        rest_limits = _rest_limits(K, rest_pairs)
+    P, U0 = frames.positions, frames.u
+    rows = np.arange(int(np.argmax(rows_hit)), K)  # planes before the first conflict never change
+    n = rows.size
+    at = np.arange(n)
+    # Compared with the plane just before; for a plane that still meets others after a solve,
+    # the deepest and the earliest of those are added.
+    cand = rows[:, None] - 1
+    pk, uk = P[rows], U0[rows]
+    angle = np.zeros(K)  # turn of each plane about its axis (0: its own frame)
+    axis = np.zeros((K, 3))  # unit axis of each row's pair with its parent (0 before the rows)
+    U = U0
+    zero = np.zeros(K)
+    for info.rounds in range(1, _MAX_ROUNDS + 1):
+        valid = cand >= 0
+        cj = np.where(valid, cand, 0)
+        lim = rho[cj] if rest_limits is None else np.minimum(rho[cj], rest_limits[rows[:, None], cj])
+        for _ in range(_MAX_SOLVES):
+            info.solves += 1
+            # Each row's parent: the compared plane needing the largest turn, now.
+            g, ax, ok = pair_turns(pk[:, None], uk[:, None], P[cj], U[cj], lim)
+            best = np.argmax(np.where(valid & ok, g, -np.inf), axis=1)
+            has = (valid & ok)[at, best]
+            pj, la, gb = cj[at, best], lim[at, best], g[at, best]
+            link = has & (pj >= rows[0])  # the parent may turn itself
+            par = np.arange(K)
+            par[rows] = np.where(link, pj, rows)
+            axis[rows] = np.where(has[:, None], ax[at, best], 0.0)
+            up = U[pj]
+            # d g / d turn(parent): the parent's normal turned a little about its own axis.
+            apx = axis[pj]
+            shifted = np.stack([rotate(up, apx, np.full(n, _STEP)), rotate(up, apx, np.full(n, -_STEP))])
+            gs, _, oks = pair_turns(pk, uk, P[pj], shifted, la)
+            slope = np.where(link & oks[0] & oks[1], (gs[0] - gs[1]) / (2 * _STEP), 0.0)
+            slope = np.maximum(slope, 0.0)
+            a, b, c = zero.copy(), zero.copy(), zero.copy()
+            a[rows] = slope
+            b[rows] = np.where(link, gb - slope * angle[pj], 0.0)
+            c[rows] = np.where(has & ~link, np.maximum(gb, 0.0), 0.0)
+            new = _pointer_jump(par, a, b, c)
+            new[new <= _NO_TURN] = 0.0
+            change = float(np.abs(new - angle).max())
+            angle = new
+            on = np.flatnonzero(angle > 0)
+            U = U0.copy()
+            U[on] = rotate(U0[on], axis[on], angle[on])
+            if change < _CONVERGED:
                 break
-            pairs.refresh(k, depth, dirty)
-            moved = True
-        pairs.turned += moved
-    return FrameField(frames.t, frames.positions, pairs.U, V, W), pairs
+        left = PlanePairs(P, U, rho, rest_pairs).all_conflicts()
+        info.left = left
+        missed = left[rows]
+        missed[at[:, None], np.where(valid, cand, rows[:, None])] = False
+        if not missed.any():
+            break
+        cur = PlanePairs(P, U, rho)
+        cand = np.concatenate([cand, np.stack(_missed(missed, cur.depth(left)[rows]), axis=1)], axis=1)
+    parent = np.where(has, pj, -1)
+    on = np.flatnonzero(angle > 0)
+    if not on.size:
+        return frames, info
+    turn = angle[on]
+    V, W = frames.v.copy(), frames.w.copy()
+    V[on] = rotate(V[on], axis[on], turn)
+    W[on] = rotate(W[on], axis[on], turn)
+    info.angle = angle
+    info.parent = np.full(K, -1)
+    info.parent[on] = parent[on - rows[0]]
+    info.turned = on.size
+    return FrameField(frames.t, frames.positions, U, V, W), info
+
+
+def _missed(meet: np.ndarray, depth: np.ndarray):
+    """Per row of ``meet`` (rows, K): the deepest and the earliest plane it meets (-1: none)."""
+    some = meet.any(axis=1)
+    deepest = np.where(some, np.argmin(np.where(meet, depth, np.inf), axis=1), -1)
+    earliest = np.where(some, np.argmax(meet, axis=1), -1)
+    return deepest, earliest
+
+
+def _rest_limits(K: int, rest_pairs) -> np.ndarray:
+    """(K, K) rest distance of the line from p_j for the pairs (k, j) that meet at rest, inf elsewhere."""
+    r, c, dj, _ = rest_pairs
+    out = np.full((K, K), np.inf)
+    out[r, c] = dj
+    return out
 
 
 class SelfIntersection:
@@ -357,7 +405,7 @@ class SelfIntersection:
 
     def __init__(self):
         self._rest_cache: dict[int, tuple] = {}
-        self.last_pairs: PlanePairs | None = None
+        self.last_pass: Turned | None = None
 
     def validate(self, mode="rotate", **extra) -> dict:
         """The checked parameters: ``mode`` "rotate" (default) or "block"; raises CommandError."""
@@ -376,39 +424,46 @@ class SelfIntersection:
         ``(rows, cols, dist_j, dist_k)`` or None; cached per binding (the rest
         frames and radii objects), so the per-frame path never recomputes it.
         """
+        return self._rest(rest, radii)[0]
+
+    def _rest(self, rest: FrameField, radii):
+        """(rest pairs, their dense (K, K) rest distances from p_j or None), cached per binding."""
         key = id(rest)
         hit = self._rest_cache.get(key)
         if hit is not None and hit[0]() is rest and hit[1]() is radii:
             return hit[2]
         pairs = PlanePairs(rest.positions, rest.u, plane_radii(radii, rest))
         rows, cols = np.nonzero(pairs.all_conflicts())
-        found = None
+        found = limits = None
         if rows.size:
             s = np.sqrt(np.maximum(1.0 - pairs.C[rows, cols] ** 2, _PARALLEL ** 2))
             found = (rows, cols, np.abs(pairs.H[rows, cols]) / s, np.abs(pairs.H[cols, rows]) / s)
+            limits = _rest_limits(rest.n_frames, found)
+            limits.flags.writeable = False
         if len(self._rest_cache) > 16:
             self._rest_cache.clear()
         try:
             refs = (weakref.ref(rest), weakref.ref(radii))
         except TypeError:  # radii as a plain list: cache by the frames alone
             refs = (weakref.ref(rest), lambda: radii)
-        self._rest_cache[key] = (*refs, found)
-        return found
+        self._rest_cache[key] = (*refs, (found, limits))
+        return found, limits
 
     def adjust_frames(self, frames: FrameField, rest_frames: FrameField, radii, mode: str = "rotate", **_):
         """The frames with conflicting planes turned apart, or ``frames`` itself if none meet.
 
         Raises ConstraintViolation in ``mode="block"`` when any two planes meet.
+        ``last_pass`` keeps what the latest rotate pass did (a :class:`Turned`).
         """
         rho = plane_radii(radii, frames)
-        rest_pairs = self.rest_pairs(rest_frames, radii)
+        rest_pairs, rest_limits = self._rest(rest_frames, radii)
         if mode == "block":
             pairs = PlanePairs(frames.positions, frames.u, rho, rest_pairs)
             hit = pairs.all_conflicts()
             if hit.any():
                 raise sdeform.ConstraintViolation(_reason(frames, rho, pairs, hit))
             return frames
-        turned, self.last_pairs = turn_apart(frames, rho, rest_pairs)
+        turned, self.last_pass = turn_apart(frames, rho, rest_pairs, rest_limits)
         return turned
 
 
