@@ -49,8 +49,8 @@ class DragBench:
         self.view = SceneView(self.renderer.scene)
         self.view.set_mesh(mesh, self.doc.positions)
         rest_normals = self.view.exact_normals(mesh.vertices)
-        self.carried = CarriedNormals(mesh, rest_normals, self.doc.components.constraints.get)
-        self.carried.prepare(self.doc.curves.values())
+        self.carried = CarriedNormals(self.doc, rest_normals)
+        self.carried.prepare()
         self.live = LiveMesh(self.view, self.doc, self.carried)
         c, r = self.view.center, self.view.radius
         self.camera = sdeform.Camera.look_at(c + np.array([0.0, 0.0, 2.6 * r]), c, fov_y=45.0, width=800, height=600)

@@ -264,3 +264,55 @@ def displace_sorted(binding: Binding, matrices: np.ndarray, out: np.ndarray | No
             else:
                 out[s:e] = 0.0
     return out
+
+
+def direction_features(binding: Binding, frames: FrameField, directions: np.ndarray) -> np.ndarray:
+    """(n, 7) float32 sorted features of the derivative along each vertex's rest direction.
+
+    Within its group a vertex's position is ``f(x) @ M``, so the deformation
+    maps a rest direction d at x to ``J d = (df/dx . d) @ M``, and
+    ``(df/dx . d) @ M_rest = d``. These are those derivatives: for rigid
+    groups ``(0, d.v, d.w, 0, 0, 0, d.u)`` in the group's frame; for a slab
+    vertex that stretches, the derivative of ``r = alpha / d_rest`` and its
+    products too. ``displace_sorted`` applied to them gives ``J d - d``,
+    carried through the frames like the positions (DESIGN 6: shading normals
+    without recomputing them from the triangles).
+
+    ``frames`` are the rest frames the binding was built with; ``directions``
+    (n, 3) are in vertex order.
+    """
+    K = binding.n_frames
+    n = binding.order.shape[0]
+    b = binding.bounds.tolist()
+    d = np.asarray(directions, dtype=np.float64)[binding.order]
+    T = local_maps(frames)
+    frame_of = np.concatenate([[0], np.arange(K - 1), [K - 1, -1], binding.carried_frames]).astype(np.int64)
+    dloc = np.zeros((n, 4), dtype=np.float64)  # (d alpha, d beta, d gamma, d d_rest)
+    for g, k in enumerate(frame_of.tolist()):
+        s, e = b[g], b[g + 1]
+        if e > s and g != K + 1:
+            np.matmul(d[s:e], T[k, :3], out=dloc[s:e])
+    out = np.zeros((n, N_FEATURES), dtype=np.float32)
+    out[:, 1] = dloc[:, 1]
+    out[:, 2] = dloc[:, 2]
+    out[:, 6] = dloc[:, 0]
+    out[b[K + 1]:b[K + 2]] = 0.0  # the identity group never moves
+    s, e = b[1], b[K]
+    f = binding.features[s:e].astype(np.float64)
+    k = binding.groups[s:e] - 1
+    beta, gamma, r, alpha_fixed = f[:, 1], f[:, 2], f[:, 3], f[:, 6]
+    A, B, C, D = slab_terms(frames)
+    d_rest = (A[k] - beta * B[k] - gamma * C[k]) / D[k]
+    # Which slot holds alpha: r (stretching) or alpha_fixed. Features alone
+    # tell, except where alpha is 0 in both; there bind_vertices' rule decides.
+    chord = np.linalg.norm(frames.positions[1:] - frames.positions[:-1], axis=1)
+    stretch = np.where((r != 0) | (alpha_fixed != 0), alpha_fixed == 0,
+                       d_rest > (0.05 * np.maximum(chord, 1e-300))[k])
+    da, db, dg = dloc[s:e, 0], dloc[s:e, 1], dloc[s:e, 2]
+    dr = np.where(stretch, (da - r * dloc[s:e, 3]) / np.where(stretch, d_rest, 1.0), 0.0)
+    out[s:e, 3] = dr
+    out[s:e, 4] = dr * beta + r * db
+    out[s:e, 5] = dr * gamma + r * dg
+    out[s:e, 6] = np.where(stretch, 0.0, da)
+    out.flags.writeable = False
+    return out

@@ -12,13 +12,13 @@ deterministic function of the state (undo is bit-exact).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
 
 from .blending import CurveBlend, compute_blends
-from .binding import Binding, bind_vertices, displace_sorted, group_matrices
+from .binding import Binding, bind_vertices, direction_features, displace_sorted, group_matrices
 from .curves import catmull_rom_tangents
 from .frames import FrameField, interpolate_values, rest_frames, transported_frames, twist_and_scale
 from .mesh import Mesh
@@ -33,6 +33,7 @@ class _Setup:
     rest: FrameField
     binding: Binding
     radii: np.ndarray | None = None  # circles of influence, computed on first use
+    directions: tuple | None = None  # (rest directions, their derivative features), on first use
 
 
 @dataclass(eq=False)
@@ -43,6 +44,7 @@ class _Pose:
     sorted_displacement: np.ndarray  # (n, 3) float32, group order
     displacement: np.ndarray | None = None  # (n, 3) float32, vertex order, influence and weights applied
     weights: np.ndarray | None = None  # the blend weights ``displacement`` was multiplied by
+    carried: tuple | None = None  # (rest directions, weights, (n, 3) float32 J d - d), see Deformer.directions
 
 
 _NO_BLEND = CurveBlend((), None)
@@ -243,6 +245,59 @@ class Deformer:
         result.flags.writeable = False
         self._result_key, self._result = key, result
         return result
+
+    def directions(self, curves: list[Curve], rest_directions: np.ndarray, links=frozenset()) -> np.ndarray:
+        """(n, 3) float32 rest directions carried through the current deformation.
+
+        Each vertex's ``d`` becomes ``J d``, the derivative of its deformed
+        position along d (blend weights held fixed), summed over curves like
+        the displacements and through the same per-group products: what
+        shading normals need during a drag without recomputing them from the
+        triangles. Not renormalised. Curves without an edit leave d exactly;
+        pass the same ``rest_directions`` array each time (its derivative
+        features are cached per binding, the result per pose).
+        """
+        self.positions(curves, links)
+        out = np.array(rest_directions, dtype=np.float32)
+        blends = self._blends if links else {}
+        for c in sorted(curves, key=lambda c: c.id):
+            setup, pose = self._setups[c.id], self._poses[c.id]
+            if pose.frames is setup.rest:
+                continue
+            w = pose.weights
+            if pose.carried is None or pose.carried[0] is not rest_directions or pose.carried[1] is not w:
+                b = setup.binding
+                moved = replace(b, features=self._direction_features(setup, rest_directions))
+                disp = np.take(displace_sorted(moved, group_matrices(pose.frames, b.carried_frames)),
+                               b.inverse, axis=0)
+                if c.influence is not None:
+                    disp *= c.influence[:, None].astype(np.float32)
+                if w is not None:
+                    disp *= w[:, None]
+                pose.carried = (rest_directions, w, disp)
+            out += pose.carried[2]
+            blend = blends.get(c.id)
+            cached = self._seams.get(c.id)
+            if blend is not None and blend.seam is not None and cached is not None:
+                _, rest, binding, _, _ = cached
+                feats = direction_features(binding, rest, np.asarray(rest_directions)[blend.seam])
+                seam = np.take(displace_sorted(replace(binding, features=feats), group_matrices(pose.frames)),
+                               binding.inverse, axis=0)
+                out[blend.seam] += seam * blend.seam_share[:, None].astype(np.float32)
+        return out
+
+    def prepare_directions(self, curves: list[Curve], rest_directions: np.ndarray, links=frozenset()) -> None:
+        """Bind the curves and build their derivative features now (once per binding), so
+        the first :meth:`directions` of a drag costs no more than the next ones."""
+        self.positions(curves, links)
+        for c in curves:
+            self._direction_features(self._setups[c.id], rest_directions)
+
+    @staticmethod
+    def _direction_features(setup: _Setup, rest_directions: np.ndarray) -> np.ndarray:
+        if setup.directions is None or setup.directions[0] is not rest_directions:
+            setup.directions = (rest_directions, direction_features(setup.binding, setup.rest, rest_directions))
+        return setup.directions[1]
 
     def seam(self, curve: Curve, blend: CurveBlend, frames: FrameField):
         """(vertices, displacement) of the parent's slab deformation on a child's joint seam."""

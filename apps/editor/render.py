@@ -255,7 +255,7 @@ class LiveMesh:
         curves = list(doc.curves.values())
         normals = None
         if dragging and self.carried is not None:
-            normals = self.carried(curves, positions)
+            normals = self.carried()
         key = (show_roi, selected, tuple((c.id, id(c.region)) for c in curves) if show_roi else ())
         if key != self._albedo_key:
             self._albedo_key = key

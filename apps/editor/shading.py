@@ -7,13 +7,12 @@ CPU: an unlit mesh whose vertex colours are a headlight term of its normals,
 recomputed when the mesh moves or the camera turns.
 
 During a drag the normals are not recomputed from the triangles: they are
-carried through the curves' frames like the positions are. The library's
-deformation is a function of curve state that any mesh with the same vertex
-labels can follow, so a copy of the rest mesh pushed out a small distance
-``h`` along its rest normals, deformed by a second Deformer fed the very same
-Curve objects, gives ``n' ~ (deform(x + h n) - deform(x)) / h``. That costs one
-more deformation (the same vectorised kernel) instead of a face-normal scatter.
-No Open3D import here.
+carried through the curves' frames like the positions are. Each rest normal
+n becomes ``J n``, the derivative of the deformation along n, computed by the
+Document's deformer from per-vertex derivative features and the same group
+matrices as the positions (one more product per group, no second mesh and no
+second frame field). That costs less than the positions, against 5-7 ms for
+Open3D's vertex normals at 173k vertices. No Open3D import here.
 """
 
 from __future__ import annotations
@@ -22,7 +21,6 @@ import numpy as np
 import scipy.sparse as sp
 
 import sdeform
-from sdeform.deformer import Deformer
 
 #: Base colour of the model and the tints of region-of-interest colouring (linear RGB).
 BASE_COLOUR = np.array([0.78, 0.74, 0.68], dtype=np.float32)
@@ -60,37 +58,35 @@ def normalised(vectors: np.ndarray) -> np.ndarray:
 
 
 class CarriedNormals:
-    """Deformed shading normals from the curves' frames, at the cost of one deformation.
+    """Deformed shading normals carried through the curves' frames.
+
+    The Document's deformer maps each rest normal n to ``J n``, the
+    derivative of the deformation along n, with the same per-group products
+    as the positions (:meth:`sdeform.deformer.Deformer.directions`): no face
+    normals, no second mesh. The result is not renormalised (the headlight
+    divides by the length).
 
     Parameters
     ----------
-    mesh : the Document's rest mesh.
+    doc : the Document shown.
     rest_normals : (n, 3) unit rest normals.
-    constraint_lookup : the Document's constraint lookup (``doc.components.constraints.get``),
-        so constrained curves bend the offset copy exactly like the mesh.
-    offset : distance ``h`` along the normals, as a fraction of the bounding radius.
     """
 
-    def __init__(self, mesh: sdeform.Mesh, rest_normals: np.ndarray, constraint_lookup=None,
-                 offset: float = 1e-3):
-        v = mesh.vertices
-        radius = float(np.linalg.norm(v - v.mean(axis=0), axis=1).max())
-        self.h = offset * radius
-        self.rest_normals = np.asarray(rest_normals, dtype=np.float64)
-        shifted = sdeform.Mesh(v + self.h * self.rest_normals, mesh.faces, name=f"{mesh.name} (normal offset)")
-        self._deformer = Deformer(shifted, constraint_lookup)
+    def __init__(self, doc: sdeform.Document, rest_normals: np.ndarray):
+        self.doc = doc
+        self.rest_normals = np.asarray(rest_normals, dtype=np.float32)
 
-    def prepare(self, curves) -> None:
-        """Bind new curves now (slow, once per curve) so a later drag is fast."""
-        self._deformer.positions(list(curves))
+    def prepare(self) -> None:
+        """Build the derivative features of every curve now (a pass per new curve), not on a drag."""
+        doc = self.doc
+        doc.deformer.prepare_directions(list(doc.curves.values()), self.rest_normals, doc.links)
 
-    def __call__(self, curves, positions: np.ndarray) -> np.ndarray:
-        """(n, 3) float64 unit normals of the mesh deformed to ``positions`` by ``curves``."""
-        curves = list(curves)
-        if not curves:
+    def __call__(self) -> np.ndarray:
+        """(n, 3) float32 normals of the mesh as the Document deforms it now (not unit length)."""
+        doc = self.doc
+        if not doc.curves:
             return self.rest_normals
-        shifted = self._deformer.positions(curves)
-        return normalised(shifted - positions)
+        return doc.deformer.directions(list(doc.curves.values()), self.rest_normals, doc.links)
 
 
 def headlight(normals: np.ndarray, view_direction, albedo: np.ndarray) -> np.ndarray:
@@ -104,7 +100,12 @@ def headlight(normals: np.ndarray, view_direction, albedo: np.ndarray) -> np.nda
     d = -np.asarray(view_direction, dtype=np.float32)
     d /= np.linalg.norm(d)
     # Two-sided (scans have open and flipped patches); no BLAS call for a (n, 3) @ (3,) product.
+    # Normals need not be unit: the cosine divides by their length (zero ones shade as ambient).
     lambert = np.abs(n[:, 0] * d[0] + n[:, 1] * d[1] + n[:, 2] * d[2])
+    length2 = np.einsum("ij,ij->i", n, n)
+    np.maximum(length2, np.float32(1e-30), out=length2)
+    lambert /= np.sqrt(length2, out=length2)
+    np.minimum(lambert, np.float32(1.0), out=lambert)
     p8 = lambert * lambert
     p8 *= p8
     p8 *= p8

@@ -205,7 +205,7 @@ class EditorWindow(PanelMixin, FilesMixin):
     # -- document ----------------------------------------------------------------
 
     def set_document(self, document: OpenDocument) -> None:
-        """Show ``document`` (its mesh is uploaded once; curves are bound off the GUI thread)."""
+        """Show ``document``: its mesh is uploaded once, its normals prepared for drags."""
         doc = document.doc
         self.document = document
         old = self.controller
@@ -220,28 +220,21 @@ class EditorWindow(PanelMixin, FilesMixin):
         if old is not None:
             for name in ("mode", "skeleton", "n_points", "n_frames", "spread", "show_roi"):
                 setattr(self.controller, name, getattr(old, name))
-        self.live = LiveMesh(self.view, doc, None)
+        # Carried normals share the Document's deformer, so they are prepared
+        # here on the GUI thread (the curves were just bound by doc.positions
+        # above; this adds one pass per curve), never in a job racing a drag.
+        carried = CarriedNormals(doc, rest_normals)
+        carried.prepare()
+        self.live = LiveMesh(self.view, doc, carried)
         if self._view_size is not None:
             self.reset_view()
         self._apply(Changes(mesh=True, curves=True, panel=True))
-        carried_for = doc
-
-        def job():
-            carried = CarriedNormals(doc.mesh, rest_normals, doc.components.constraints.get)
-            carried.prepare(doc.curves.values())
-            return carried
-
-        def done(carried, error):
-            if error is None and self.document is not None and self.document.doc is carried_for:
-                self.live.carried = carried
-
-        self.run_job(job, done, busy=False)
 
     def _prepare_carried(self, doc) -> None:
-        """Bind new curves to the normal-offset copy now, off the GUI thread, not on the first drag."""
+        """Build new curves' normal features now, off the GUI thread, not on the first drag."""
         carried = self.live.carried if self.live is not None else None
-        if carried is not None:
-            carried.prepare(doc.curves.values())
+        if carried is not None and carried.doc is doc:
+            carried.prepare()
 
     def reset_view(self) -> None:
         """Frame the whole model from its broad side."""

@@ -9,7 +9,7 @@ import sdeform
 from sdeform.shapes import block, cylinder
 from sdeform_apps.editor import interaction as ia
 from sdeform_apps.editor.interaction import Changes, Chord, Controller, Mode, Pointer, Selection
-from sdeform_apps.editor.shading import CarriedNormals, headlight, vertex_face_incidence, vertex_normals
+from sdeform_apps.editor.shading import CarriedNormals, headlight, normalised, vertex_face_incidence, vertex_normals
 
 CAM = sdeform.Camera.look_at((0.3, 0.2, 6.0), (0.0, 0.0, 0.0), up=(0, 1, 0), fov_y=45.0, width=800, height=600)
 
@@ -343,17 +343,18 @@ def test_carried_normals_match_exact_normals_after_a_bend():
     (cid,) = doc.add_handle("polyline", points=[[-1.8, 0, 0], [-0.6, 0, 0], [0.6, 0, 0], [1.8, 0, 0]])
     incidence = vertex_face_incidence(mesh.faces, mesh.n_vertices)
     rest_normals = vertex_normals(mesh.vertices, mesh.faces, incidence)
-    carried = CarriedNormals(mesh, rest_normals, doc.components.constraints.get)
+    carried = CarriedNormals(doc, rest_normals)
+    carried.prepare()
     doc.move_control_points(cid, {3: (1.2, 1.2, 0.0)})
     positions = doc.positions
     exact = vertex_normals(positions, mesh.faces, incidence)
-    got = carried(doc.curves.values(), positions)
+    got = normalised(carried())
     side = np.abs(mesh.vertices[:, 0]) < 1.9  # the tube wall, away from the caps' rims
     cosine = np.einsum("ij,ij->i", got[side], exact[side])
     assert np.median(cosine) > 0.999 and np.percentile(cosine, 1) > 0.98
     # Without any edit the carried normals are the rest normals.
     doc.undo()
-    np.testing.assert_allclose(carried(doc.curves.values(), doc.positions), rest_normals, atol=1e-6)
+    np.testing.assert_allclose(carried(), rest_normals, atol=1e-6)
 
 
 def test_headlight_is_brightest_facing_the_eye_and_two_sided():
