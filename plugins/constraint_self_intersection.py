@@ -70,8 +70,10 @@ _MAX_ROUNDS = 4
 _NO_TURN = 1e-12
 #: Step (radians) of the central difference for d(turn of k)/d(turn of its earlier plane).
 _STEP = 1e-6
-#: A solve whose turns change less than this (radians) has converged.
-_CONVERGED = 1e-13
+_COS, _SIN = math.cos(_STEP), math.sin(_STEP)
+#: A solve whose turns change less than this (radians) has converged: Newton on the recurrence
+#: converges quadratically, so the turns are then accurate far below it.
+_CONVERGED = 1e-9
 
 
 
@@ -86,6 +88,11 @@ def _lower(K: int) -> np.ndarray:
         mask.flags.writeable = False
         _LOWER[K] = mask
     return mask
+
+
+def _nonzero(mask: np.ndarray):
+    """(rows, cols) of a 2-D bool array (np.nonzero on 2-D is ten times slower)."""
+    return np.divmod(np.flatnonzero(mask), mask.shape[1])
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -161,28 +168,32 @@ def _wrap(angle):
     return angle - np.pi * np.round(angle / np.pi)
 
 
-def _pointer_jump(parent, a, b, c):
-    """Solve x_k = max(c_k, a_k x_parent(k) + b_k) over a forest, all nodes at once.
+#: Stands for an unbounded clip limit (finite, so that 0 * limit stays 0).
+_BIG = 1e30
 
-    Roots have ``parent[k] == k`` and ``a_k == b_k == 0`` (so x_k = max(c_k, 0)... = c_k
-    with c_k >= 0 here). With every a_k >= 0 the maps x -> max(c, a x + b) are closed under
-    composition: max(c1, a1 max(c2, a2 x + b2) + b1) = max(max(c1, a1 c2 + b1),
-    a1 a2 x + a1 b2 + b1). Each step composes every node's map with its parent's and
-    jumps the pointer to the grandparent, so log2(depth) steps reach the roots.
+
+def _pointer_jump(parent, a, b, lo, hi):
+    """Solve x_k = clip(a_k x_parent(k) + b_k, lo_k, hi_k) over a forest, all nodes at once.
+
+    Roots have ``parent[k] == k`` and ``a_k == 0`` (x_k = clip(b_k, lo_k, hi_k)). Clipped
+    affine maps are closed under composition, whatever the sign of a: a1 clip(y, L2, H2) + b1
+    = clip(a1 y + b1, m, M) with m, M the smaller and larger of a1 L2 + b1, a1 H2 + b1, and
+    clip(clip(z, m, M), L1, H1) = clip(z, clip(m, L1, H1), clip(M, L1, H1)). Each step
+    composes every node's map with its parent's and jumps the pointer to the grandparent, so
+    ceil(log2(depth)) steps reach the roots.
     """
-    parent, a, b, c = parent.copy(), a.copy(), b.copy(), c.copy()
-    root = parent == np.arange(parent.size)
+    a = np.where(parent == np.arange(parent.size), 0.0, a)
     while True:
-        done = root[parent]
-        if done.all():
-            break
         p = parent
-        c = np.maximum(c, a * c[p] + b)  # uses the parent's (a, b, c) from before this step
-        b = a * b[p] + b
-        a = a * a[p]
-        parent = p[p]
-    return np.maximum(c, a * c[parent] + b)
-
+        pp = p[p]
+        if (pp == p).all():
+            break
+        e1, e2 = a * lo[p] + b, a * hi[p] + b
+        lo, hi = np.minimum(np.maximum(np.minimum(e1, e2), lo), hi), np.minimum(np.maximum(np.maximum(e1, e2), lo), hi)
+        a, b = a * a[p], a * b[p] + b
+        parent = pp
+    x = np.minimum(np.maximum(b, lo), hi)  # the roots' values; every node now points at its root
+    return np.minimum(np.maximum(a * x[parent] + b, lo), hi)
 
 
 class PlanePairs:
@@ -218,41 +229,91 @@ class PlanePairs:
     def all_conflicts(self) -> np.ndarray:
         """(K, K) bool, True at (k, j), j < k, where the discs of planes j and k meet:
         both reach the planes' intersection line and their chords on it overlap."""
-        K = len(self.rho2)
-        tol = (1.0 - _MARGIN) ** 2
-        s2 = 1.0 - self.C * self.C
-        H2 = self.H * self.H
-        r2 = self.rho2 * tol
-        near = (H2 < r2[None, :] * s2) & (H2.T < r2[:, None] * s2)
-        near &= s2 > _PARALLEL ** 2
-        near &= _lower(K)
-        if self.rest_pairs is not None:
-            r, c, dj, dk = self.rest_pairs
-            lj2 = np.minimum(self.rho[c], dj) ** 2 * tol
-            lk2 = np.minimum(self.rho[r], dk) ** 2 * tol
-            s2rc = s2[r, c]
-            near[r, c] = (s2rc > _PARALLEL ** 2) & (H2[r, c] < lj2 * s2rc) & (H2[c, r] < lk2 * s2rc)
-        rows, cols = np.nonzero(near)
-        if rows.size:
-            U, P = self.U, self.P
-            # Offset between the feet of p_j and p_k on the line: |u_j x u_k . (p_j - p_k)| / s.
-            triple = np.einsum("ij,ij->i", _cross(U[cols], U[rows]), P[cols] - P[rows])
-            c = self.C[rows, cols]
-            s2 = 1.0 - c * c
-            hj, hk = self.H[rows, cols], self.H[cols, rows]
-            half = (np.sqrt(np.maximum(self.rho2[cols] * s2 - hj * hj, 0.0))
-                    + np.sqrt(np.maximum(self.rho2[rows] * s2 - hk * hk, 0.0)))
-            near[rows, cols] = triple * triple < half * half
-        return near
+        return _meets(self.P, self.U, self.rho, self.rest_pairs, 0)
 
     def depth(self, meet: np.ndarray) -> np.ndarray:
         """(K, K) (distance of the line of pair (k, j) from p_j / rho_j)^2 where ``meet``,
         inf elsewhere: smaller is deeper."""
         out = np.full(meet.shape, np.inf)
-        rows, cols = np.nonzero(meet)
+        rows, cols = _nonzero(meet)
         c = self.C[rows, cols]
         out[rows, cols] = self.H[rows, cols] ** 2 / (self.rho2[cols] * np.maximum(1.0 - c * c, _PARALLEL ** 2))
         return out
+
+
+def _meets(P, U, rho, rest_pairs, first: int) -> np.ndarray:
+    """(K - first, K) bool: rows k >= ``first`` of :meth:`PlanePairs.all_conflicts`.
+
+    A float32 pass over the whole block keeps the pairs whose line may come within both
+    radii (with a margin covering float32 round-off, so no meeting pair is lost); the exact
+    test, in float64, runs on those pairs only. Half the memory traffic of a float64 pass,
+    which matters as much as the arithmetic: this runs between the per-vertex passes."""
+    K = len(rho)
+    U32, P32 = U.astype(np.float32), P.astype(np.float32)
+    Ur, Pr = U32[first:], P32[first:]
+    PU = np.einsum("ij,ij->i", U32, P32)
+    C = Ur @ U32.T
+    H = PU[first:, None] - Ur @ P32.T  # u_k . (p_k - p_j)
+    HT = PU[None, :] - Pr @ U32.T  # u_j . (p_j - p_k)
+    scale = float(np.abs(P).max()) + 1.0
+    eps = 1e-5 * scale  # bounds the float32 error of H, and 1e-5 that of 1 - C^2
+    rmax = float(rho.max())
+    pad = np.float32(2.0 * rmax * eps + eps * eps + 1e-5 * rmax * rmax)
+    s2 = np.float32(1.0) - C * C
+    r2 = (rho * rho).astype(np.float32)
+    H *= H
+    HT *= HT
+    keep = (H < r2[None, :] * s2 + pad) & (HT < r2[first:, None] * s2 + pad)
+    flat = np.flatnonzero(keep)
+    r, j = np.divmod(flat, K)
+    k = r + first
+    low = j < k
+    flat, j, k = flat[low], j[low], k[low]
+    out = np.zeros((K - first, K), dtype=bool)
+    if not flat.size:
+        return out
+    uj, uk, pj, pk = U[j], U[k], P[j], P[k]
+    c = np.einsum("ij,ij->i", uj, uk)
+    s2 = 1.0 - c * c
+    d = pk - pj
+    hj = np.einsum("ij,ij->i", uk, d)  # H[k, j]
+    hk = -np.einsum("ij,ij->i", uj, d)  # H[j, k]
+    rho2 = rho * rho
+    lj2, lk2 = rho2[j], rho2[k]
+    if rest_pairs is not None:
+        dj, dk = _rest_dense(K, rest_pairs)
+        lj2 = np.minimum(lj2, dj[k, j] ** 2)
+        lk2 = np.minimum(lk2, dk[k, j] ** 2)
+    tol = (1.0 - _MARGIN) ** 2
+    ok = (s2 > _PARALLEL ** 2) & (hj * hj < lj2 * tol * s2) & (hk * hk < lk2 * tol * s2)
+    # Offset between the feet of p_j and p_k on the line: |u_j x u_k . (p_j - p_k)| / s;
+    # the chords (of the full circles) overlap if it is below the sum of half-chords.
+    triple = np.einsum("ij,ij->i", _cross(uj, uk), d)
+    half = (np.sqrt(np.maximum(rho2[j] * s2 - hj * hj, 0.0))
+            + np.sqrt(np.maximum(rho2[k] * s2 - hk * hk, 0.0)))
+    ok &= triple * triple < half * half
+    out.ravel()[flat[ok]] = True
+    return out
+
+
+_DENSE: dict[int, tuple] = {}
+
+
+def _rest_dense(K: int, rest_pairs):
+    """(K, K) rest distances (from p_j, from p_k) of the pairs that meet at rest, inf
+    elsewhere; cached for the latest few ``rest_pairs``."""
+    key = id(rest_pairs)
+    hit = _DENSE.get(key)
+    if hit is not None and hit[0] is rest_pairs:
+        return hit[1]
+    r, c, dj, dk = rest_pairs
+    out = np.full((2, K, K), np.inf)
+    out[0, r, c] = dj
+    out[1, r, c] = dk
+    if len(_DENSE) > 8:
+        _DENSE.clear()
+    _DENSE[key] = (rest_pairs, out)
+    return out
 
 
 class Turned:
@@ -272,7 +333,7 @@ class Turned:
         self.left = hit
 
 
-def turn_apart(frames: FrameField, rho, rest_pairs=None, rest_limits=None):
+def turn_apart(frames: FrameField, rho, rest_pairs=None):
     """Frames with later planes turned until they meet no earlier disc, and what was done.
 
     The rule (thesis 5.5, in order along the curve): plane k is compared, in its
@@ -293,9 +354,6 @@ def turn_apart(frames: FrameField, rho, rest_pairs=None, rest_limits=None):
     test checks the result; rows that still meet a plane they were not compared with
     add it and the solve runs again (at most ``_MAX_ROUNDS`` checks).
 
-    ``rest_limits``: optional (K, K) rest distances from p_j of the pairs that meet at
-    rest (inf elsewhere), the dense form of ``rest_pairs`` (built here if not given).
-
     Returns
     -------
     frames : the turned FrameField (``frames`` itself if no pair met).
@@ -309,76 +367,108 @@ def turn_apart(frames: FrameField, rho, rest_pairs=None, rest_limits=None):
     rows_hit = hit.any(axis=1)
     if not rows_hit.any():
         return frames, info
-    if rest_pairs is not None and rest_limits is None:
-        rest_limits = _rest_limits(K, rest_pairs)
+    rest_limits = None if rest_pairs is None else _rest_dense(K, rest_pairs)[0]
     P, U0 = frames.positions, frames.u
-    rows = np.arange(int(np.argmax(rows_hit)), K)  # planes before the first conflict never change
+    first = int(np.argmax(rows_hit))  # planes before the first conflict never change
+    rows = np.arange(first, K)
     n = rows.size
     at = np.arange(n)
-    # Compared with the plane just before; for a plane that still meets others after a solve,
-    # the deepest and the earliest of those are added.
-    cand = rows[:, None] - 1
     pk, uk = P[rows], U0[rows]
-    angle = np.zeros(K)  # turn of each plane about its axis (0: its own frame)
-    axis = np.zeros((K, 3))  # unit axis of each row's pair with its parent (0 before the rows)
-    U = U0
-    zero = np.zeros(K)
+    # Compared with the plane just before; a plane that still meets others after a solve
+    # adds the deepest and the earliest of those.
+    cand = rows[:, None] - 1
+    angle = np.zeros(n)  # signed turn of each row about its axis (0: its own frame)
+    _, axis, ok0 = pair_turns(pk, uk, P[rows - 1], U0[rows - 1], rho[rows - 1])
+    axis[~ok0] = 0.0  # unit axis of each row's turn, of a fixed orientation
+    U = U0.copy()
     for info.rounds in range(1, _MAX_ROUNDS + 1):
         valid = cand >= 0
         cj = np.where(valid, cand, 0)
         lim = rho[cj] if rest_limits is None else np.minimum(rho[cj], rest_limits[rows[:, None], cj])
+        inside = cj >= first
+        cl = np.where(inside, cj - first, 0)  # the candidate's row, where it has one
+        D = pk[:, None] - P[cj]
+        N1 = _dot(uk[:, None], D)  # u_k . (p_k - p_j): the line's offset from p_j is N1 / s
         for _ in range(_MAX_SOLVES):
             info.solves += 1
-            # Each row's parent: the compared plane needing the largest turn, now.
-            g, ax, ok = pair_turns(pk[:, None], uk[:, None], P[cj], U[cj], lim)
-            best = np.argmax(np.where(valid & ok, g, -np.inf), axis=1)
-            has = (valid & ok)[at, best]
-            pj, la, gb = cj[at, best], lim[at, best], g[at, best]
-            link = has & (pj >= rows[0])  # the parent may turn itself
-            par = np.arange(K)
-            par[rows] = np.where(link, pj, rows)
-            axis[rows] = np.where(has[:, None], ax[at, best], 0.0)
-            up = U[pj]
-            # d g / d turn(parent): the parent's normal turned a little about its own axis.
-            apx = axis[pj]
-            shifted = np.stack([rotate(up, apx, np.full(n, _STEP)), rotate(up, apx, np.full(n, -_STEP))])
-            gs, _, oks = pair_turns(pk, uk, P[pj], shifted, la)
-            slope = np.where(link & oks[0] & oks[1], (gs[0] - gs[1]) / (2 * _STEP), 0.0)
-            slope = np.maximum(slope, 0.0)
-            a, b, c = zero.copy(), zero.copy(), zero.copy()
-            a[rows] = slope
-            b[rows] = np.where(link, gb - slope * angle[pj], 0.0)
-            c[rows] = np.where(has & ~link, np.maximum(gb, 0.0), 0.0)
-            new = _pointer_jump(par, a, b, c)
-            new[new <= _NO_TURN] = 0.0
+            # Every candidate's normal now, and turned by +-_STEP about its own axis (for the
+            # slope of the turn it asks for), evaluated together.
+            uj = U[cj]
+            w = _cross3(np.where(inside[..., None], axis[cl], 0.0), uj)
+            g, dg, ok, x = _asked(uj, w, uk[:, None], D, N1, lim)
+            ok &= valid
+            if g.shape[1] == 1:
+                best = np.zeros(n, dtype=np.intp)
+            else:
+                best = np.argmax(np.where(ok, g, -np.inf), axis=1)
+            has, gb, pj, link = ok[at, best], g[at, best], cl[at, best], inside[at, best]
+            link &= has
+            xb = x[at, best]
+            # The pair's axis (oriented so that a positive g moves the line out) may flip as the
+            # parent turns: keep each row's orientation, the turn's sign carries the side.
+            side = np.where(_dot(xb, axis) < 0.0, -1.0, 1.0)
+            axis = np.where(has[:, None], xb * side[:, None], axis)
+            slope = np.where(link, dg[at, best], 0.0)
+            link &= slope != 0.0
+            new = _pointer_jump(np.where(link, pj, at), side * slope,
+                                np.where(has, side * (gb - slope * angle[pj]), 0.0),
+                                np.where(has & (side < 0), -_BIG, 0.0), np.where(has & (side > 0), _BIG, 0.0))
+            new[np.abs(new) <= _NO_TURN] = 0.0
             change = float(np.abs(new - angle).max())
             angle = new
-            on = np.flatnonzero(angle > 0)
-            U = U0.copy()
-            U[on] = rotate(U0[on], axis[on], angle[on])
+            U[rows] = rotate(uk, axis, angle)
             if change < _CONVERGED:
                 break
-        left = PlanePairs(P, U, rho, rest_pairs).all_conflicts()
-        info.left = left
-        missed = left[rows]
-        missed[at[:, None], np.where(valid, cand, rows[:, None])] = False
-        if not missed.any():
+        left = _meets(P, U, rho, rest_pairs, first)
+        if not left.any():
             break
-        cur = PlanePairs(P, U, rho)
-        cand = np.concatenate([cand, np.stack(_missed(missed, cur.depth(left)[rows]), axis=1)], axis=1)
-    parent = np.where(has, pj, -1)
-    on = np.flatnonzero(angle > 0)
+        missed = left.copy()
+        missed[at[:, None], np.where(valid, cand, rows[:, None])] = False
+        if missed.any():  # a plane it was not compared with: add the deepest and the earliest
+            full = np.zeros((K, K), dtype=bool)
+            full[first:] = missed
+            depth = PlanePairs(P, U, rho).depth(full)[first:]
+            cand = np.concatenate([cand, np.stack(_missed(missed, depth), axis=1)], axis=1)
+    info.left = np.zeros((K, K), dtype=bool)
+    info.left[first:] = left
+    on = np.flatnonzero(angle)
     if not on.size:
         return frames, info
-    turn = angle[on]
     V, W = frames.v.copy(), frames.w.copy()
-    V[on] = rotate(V[on], axis[on], turn)
-    W[on] = rotate(W[on], axis[on], turn)
-    info.angle = angle
-    info.parent = np.full(K, -1)
-    info.parent[on] = parent[on - rows[0]]
+    V[rows[on]] = rotate(V[rows[on]], axis[on], angle[on])
+    W[rows[on]] = rotate(W[rows[on]], axis[on], angle[on])
+    U = U0.copy()
+    U[rows[on]] = rotate(uk[on], axis[on], angle[on])
+    info.angle[rows] = angle
+    info.parent[rows[on]] = np.where(has, cj[at, best], -1)[on]
     info.turned = on.size
     return FrameField(frames.t, frames.positions, U, V, W), info
+
+
+def _asked(uj, w, uk, D, N1, limit):
+    """:func:`pair_turns` for plane k in its own orientation (``uk``, with ``D = p_k - p_j``
+    and ``N1 = u_k . D`` precomputed) against planes of normals ``uj``, and its derivative
+    when ``uj`` turns at the rate ``w`` (``axis x uj``): (angle, d angle, ok, axis)."""
+    both = np.stack([uj, w])
+    c, dc = _dot(both, uk)
+    M, dM = -_dot(both, D)  # s * s_k and its rate
+    s = np.sqrt(np.maximum(1.0 - c * c, 0.0))
+    ok = (s > _PARALLEL) & (N1 != 0.0) & (M != 0.0)
+    s = np.where(ok, s, 1.0)
+    ds = -c * dc / s
+    # With f s = limit s sign(N1) - N1 (f as in pair_turns) the angle is
+    # atan2(f s, s_k - c f) = atan2(F s, M - c F), F = f s.
+    ls = limit * np.sign(N1)
+    F = ls * s - N1
+    dF = ls * ds
+    Y, X = F * s, M - c * F
+    dY, dX = dF * s + F * ds, dM - dc * F - c * dF
+    sign = np.where((N1 < 0.0) == (M < 0.0), 1.0, -1.0)
+    r2 = np.where(ok, X * X + Y * Y, 1.0)
+    angle = np.where(ok, _wrap(np.arctan2(Y, X)) * sign, 0.0)
+    slope = np.where(ok, (X * dY - Y * dX) / r2 * sign, 0.0)
+    x = _cross3(uj, uk) * (sign / s)[..., None]
+    return angle, slope, ok, x
 
 
 def _missed(meet: np.ndarray, depth: np.ndarray):
@@ -387,14 +477,6 @@ def _missed(meet: np.ndarray, depth: np.ndarray):
     deepest = np.where(some, np.argmin(np.where(meet, depth, np.inf), axis=1), -1)
     earliest = np.where(some, np.argmax(meet, axis=1), -1)
     return deepest, earliest
-
-
-def _rest_limits(K: int, rest_pairs) -> np.ndarray:
-    """(K, K) rest distance of the line from p_j for the pairs (k, j) that meet at rest, inf elsewhere."""
-    r, c, dj, _ = rest_pairs
-    out = np.full((K, K), np.inf)
-    out[r, c] = dj
-    return out
 
 
 class SelfIntersection:
@@ -424,30 +506,24 @@ class SelfIntersection:
         ``(rows, cols, dist_j, dist_k)`` or None; cached per binding (the rest
         frames and radii objects), so the per-frame path never recomputes it.
         """
-        return self._rest(rest, radii)[0]
-
-    def _rest(self, rest: FrameField, radii):
-        """(rest pairs, their dense (K, K) rest distances from p_j or None), cached per binding."""
         key = id(rest)
         hit = self._rest_cache.get(key)
         if hit is not None and hit[0]() is rest and hit[1]() is radii:
             return hit[2]
         pairs = PlanePairs(rest.positions, rest.u, plane_radii(radii, rest))
-        rows, cols = np.nonzero(pairs.all_conflicts())
-        found = limits = None
+        rows, cols = _nonzero(pairs.all_conflicts())
+        found = None
         if rows.size:
             s = np.sqrt(np.maximum(1.0 - pairs.C[rows, cols] ** 2, _PARALLEL ** 2))
             found = (rows, cols, np.abs(pairs.H[rows, cols]) / s, np.abs(pairs.H[cols, rows]) / s)
-            limits = _rest_limits(rest.n_frames, found)
-            limits.flags.writeable = False
         if len(self._rest_cache) > 16:
             self._rest_cache.clear()
         try:
             refs = (weakref.ref(rest), weakref.ref(radii))
         except TypeError:  # radii as a plain list: cache by the frames alone
             refs = (weakref.ref(rest), lambda: radii)
-        self._rest_cache[key] = (*refs, (found, limits))
-        return found, limits
+        self._rest_cache[key] = (*refs, found)
+        return found
 
     def adjust_frames(self, frames: FrameField, rest_frames: FrameField, radii, mode: str = "rotate", **_):
         """The frames with conflicting planes turned apart, or ``frames`` itself if none meet.
@@ -456,20 +532,20 @@ class SelfIntersection:
         ``last_pass`` keeps what the latest rotate pass did (a :class:`Turned`).
         """
         rho = plane_radii(radii, frames)
-        rest_pairs, rest_limits = self._rest(rest_frames, radii)
+        rest_pairs = self.rest_pairs(rest_frames, radii)
         if mode == "block":
             pairs = PlanePairs(frames.positions, frames.u, rho, rest_pairs)
             hit = pairs.all_conflicts()
             if hit.any():
                 raise sdeform.ConstraintViolation(_reason(frames, rho, pairs, hit))
             return frames
-        turned, self.last_pass = turn_apart(frames, rho, rest_pairs, rest_limits)
+        turned, self.last_pass = turn_apart(frames, rho, rest_pairs)
         return turned
 
 
 def _reason(frames: FrameField, rho: np.ndarray, pairs: PlanePairs, hit: np.ndarray) -> str:
     """The message of a refused edit: which planes meet, where, and what to do."""
-    rows, cols = np.nonzero(hit)
+    rows, cols = _nonzero(hit)
     s = np.sqrt(np.maximum(1.0 - pairs.C[rows, cols] ** 2, _PARALLEL ** 2))
     dist = np.abs(pairs.H[rows, cols]) / s
     i = int(np.argmin(dist / np.maximum(rho[cols], 1e-300)))
