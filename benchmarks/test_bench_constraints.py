@@ -7,9 +7,17 @@ Poses: ``bent`` folds the top of the curve sideways, so that many of the
 200 planes' circles of influence (radius up to half the body's height) meet
 and the rotate pass turns them; ``shifted`` translates the curve, so the
 planes stay parallel and only the all-pairs test runs.
+
+``test_overhead_interleaved`` times the unconstrained and the constrained
+update alternately, frame by frame, in one loop, so that both see the same
+machine load (on a shared machine the separate rows drift by more than the
+difference between the two mesh sizes); its ``extra_info`` holds the median
+CPU time of each and their difference, the constraint's per-frame overhead.
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 import pytest
@@ -48,8 +56,8 @@ def drag_update(benchmark, mesh, constraints: dict, pose: str):
     benchmark.extra_info["frames"] = doc.curves[cid].n_frames
     si = doc.components.constraints.get("self-intersection")
     benchmark(update)
-    if "self-intersection" in constraints and si.last_pass is not None:
-        benchmark.extra_info["planes_turned"] = si.last_pass.turned
+    if "self-intersection" in constraints and si.last_pairs is not None:
+        benchmark.extra_info["planes_turned"] = si.last_pairs.turned
     return doc, cid
 
 
@@ -85,4 +93,41 @@ def test_self_intersection_pass_alone(benchmark, armadillo_mesh, pose):
     si.adjust_frames(frames, rest, radii)  # the rest pairs are cached per binding
     benchmark(si.adjust_frames, frames, rest, radii)
     benchmark.extra_info["frames"] = frames.n_frames
-    benchmark.extra_info["planes_turned"] = si.last_pass.turned
+    benchmark.extra_info["planes_turned"] = si.last_pairs.turned
+
+
+def prepared(mesh, constraints: dict, pose: str):
+    """A document with one curve along the mesh, the constraints on, warmed on both edits."""
+    doc = sdeform.Document(mesh)
+    pts = axis_points(mesh)
+    cid = doc.add_handle("polyline", points=pts)[0]
+    for name, params in constraints.items():
+        doc.set_constraint(cid, name, **params)
+    edits = poses(pts, pose)
+    for edit in edits:
+        doc.move_control_points(cid, edit, drag="bench")
+        doc.positions
+    return doc, cid, edits
+
+
+@pytest.mark.parametrize("level", LEVELS)
+@pytest.mark.parametrize("pose", ["bent", "shifted"])
+def test_overhead_interleaved(benchmark, armadillo_mesh, level, pose):
+    """One unconstrained and one self-intersection update per round, each timed on its own."""
+    mesh = armadillo_mesh(level)
+    docs = [prepared(mesh, {}, pose), prepared(mesh, {"self-intersection": {"mode": "rotate"}}, pose)]
+    times: list[list[float]] = [[], []]
+    step = iter(range(10**9))
+
+    def both():
+        i = next(step)
+        for d, (doc, cid, edits) in enumerate(docs):
+            t = time.process_time()
+            doc.move_control_points(cid, edits[i % 2], drag="bench")
+            doc.positions
+            times[d].append(time.process_time() - t)
+
+    benchmark.pedantic(both, rounds=300, warmup_rounds=20)
+    free, constrained = (float(np.median(t[20:])) * 1e3 for t in times)
+    benchmark.extra_info.update(vertices=mesh.n_vertices, unconstrained_ms=round(free, 3),
+                                constrained_ms=round(constrained, 3), overhead_ms=round(constrained - free, 3))

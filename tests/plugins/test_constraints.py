@@ -8,7 +8,7 @@ import pytest
 import sdeform
 from sdeform.frames import FrameField
 from sdeform.shapes import block, cylinder
-from sdeform_builtins.constraint_self_intersection import PlanePairs, SelfIntersection, plane_radii
+from sdeform_builtins.constraint_self_intersection import PlanePairs, SelfIntersection, _nonzero, plane_radii
 
 LIMB_POINTS = [[-2.0, 0, 0], [0.0, 0, 0], [2.0, 0, 0]]
 SEGMENT = 2.0
@@ -264,6 +264,18 @@ def test_pair_test_matches_the_analytic_intersection_line():
     assert abs(abs(pairs.H[0, 1]) / s - dist_k) < 1e-12  # from p_k
     for r, meets in ((0.2, False), (y * 1.01, False), (dist_k * 1.01, True)):
         assert PlanePairs(f.positions, f.u, np.array([r, r])).all_conflicts()[1, 0] == meets
+
+
+def test_nonzero_of_a_mask_matches_numpy_on_random_masks():
+    """The fast (rows, cols) of the pair masks: same pairs, same row-major order as np.nonzero."""
+    rng = np.random.default_rng(5)
+    for shape, density in (((200, 200), 0.02), ((37, 200), 0.5), ((1, 9), 1.0), ((5, 5), 0.0)):
+        mask = rng.random(shape) < density
+        for m in (mask, mask.T, mask[:, ::2]):  # also non-contiguous views
+            rows, cols = _nonzero(m)
+            ref_rows, ref_cols = np.nonzero(m)
+            assert np.array_equal(rows, ref_rows) and np.array_equal(cols, ref_cols)
+            assert np.all(m[rows, cols]) and rows.size == int(m.sum())
 
 
 def test_discs_whose_chords_do_not_overlap_do_not_meet():
