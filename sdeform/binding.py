@@ -27,7 +27,6 @@ past the planes' intersection) keep their alpha instead of a ratio.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,21 +70,6 @@ class Binding:
         return self.order[self.bounds[group_lo]:self.bounds[group_hi]]
 
 
-#: Points per worker below which :func:`nearest_origin` stays on the calling thread.
-_PARALLEL_MIN = 20_000
-_POOL = None
-
-
-def _pool():
-    """A small thread pool shared by the setup path (numpy releases the GIL in its kernels)."""
-    global _POOL
-    if _POOL is None:
-        from concurrent.futures import ThreadPoolExecutor
-
-        _POOL = ThreadPoolExecutor(max_workers=min(os.cpu_count() or 1, 4), thread_name_prefix="sdeform")
-    return _POOL
-
-
 def nearest_origin(points: np.ndarray, origins: np.ndarray, chunk: int = 512) -> np.ndarray:
     """(n,) index of the nearest of a few (K ~ 200) ``origins`` to each point, exactly.
 
@@ -95,8 +79,7 @@ def nearest_origin(points: np.ndarray, origins: np.ndarray, chunk: int = 512) ->
     (4, K) product and an argmin over a block that stays in cache. In
     float64 this picks the same origin as a KD-tree; for K ~ 200 it is 3-4
     times faster than scipy's cKDTree query, whose per-point cost dominates
-    when every point of a large ROI is queried. Large inputs are split over
-    the CPU's cores (each chunk's result does not depend on the split).
+    when every point of a large ROI is queried.
     """
     points = np.asarray(points, dtype=np.float64)
     origins = np.asarray(origins, dtype=np.float64)
@@ -109,23 +92,13 @@ def nearest_origin(points: np.ndarray, origins: np.ndarray, chunk: int = 512) ->
     rhs = np.empty((4, q.shape[0]))
     rhs[:3] = -2.0 * q.T
     rhs[3] = np.einsum("ij,ij->i", q, q)
-
-    def run(lo: int, hi: int) -> None:
-        lhs = np.empty((min(chunk, hi - lo), 4))
-        lhs[:, 3] = 1.0
-        for s in range(lo, hi, chunk):
-            e = min(s + chunk, hi)
-            block = lhs[:e - s]
-            np.subtract(points[s:e], centre, out=block[:, :3])
-            out[s:e] = (block @ rhs).argmin(axis=1)
-
-    workers = min(os.cpu_count() or 1, 4, n // _PARALLEL_MIN)
-    if workers <= 1:
-        run(0, n)
-    else:
-        cuts = np.linspace(0, n, workers + 1).astype(int) // chunk * chunk
-        cuts[-1] = n
-        list(_pool().map(run, cuts[:-1].tolist(), cuts[1:].tolist()))
+    lhs = np.empty((min(chunk, n), 4))
+    lhs[:, 3] = 1.0
+    for s in range(0, n, chunk):
+        e = min(s + chunk, n)
+        block = lhs[:e - s]
+        np.subtract(points[s:e], centre, out=block[:, :3])
+        out[s:e] = (block @ rhs).argmin(axis=1)
     return out
 
 
