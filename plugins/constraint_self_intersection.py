@@ -177,6 +177,11 @@ class PlanePairs:
     def _need_cross(self):
         if self.CPU is None:
             self.CPU = _cross(self.P, self.U)  # p_b x u_b, kept current by _update
+            # (u, p, p x u) of every plane as rows, kept current by _update
+            self.M3 = np.stack([self.U, self.P, self.CPU], axis=1)
+            self.M9 = self.M3.reshape(-1, 3)  # a view: (3K, 3)
+            # plain-float copies for the per-turn scalar arithmetic
+            self.Ul, self.Pl, self.PUl = self.U.tolist(), self.P.tolist(), self.PU.tolist()
 
     def _chords(self, c2, hj, hk, triple, rj2, rk2):
         """Bool mask of pairs whose discs' chords on the line overlap."""
@@ -228,33 +233,48 @@ class PlanePairs:
         H[k, b], H[b, k] in the roles of p_j's and p_k's offsets; for a > k it
         is (a, k) with the roles swapped. Squared, with the radii as limits,
         both read X = H[k]^2 < rho^2 s^2 and Y = H[:, k]^2 < rho_k^2 s^2.
+        The products it needs of every plane (u.u_k, p.u_k, u.p_k and the
+        triple product) come from one (3K, 3) x (3, 3) product of the planes'
+        (u, p, p x u) rows with plane k's; the rest is a fixed sequence of array
+        operations over K, with no index gathers (the per-call cost of numpy,
+        not the arithmetic, is what this pass spends).
         """
         self._need_limits()
         lx, ly = self._limits_of(k)
-        U, P, uk, pk = self.U, self.P, self.U[k], self.P[k]
-        c = U @ uk  # row k of C, from the current frames
+        # G[i, a, b]: row a of plane i's (u, p, p x u) dotted with row b of plane k's
+        G = (self.M9 @ self.M3[k].T).reshape(-1, 3, 3)
+        c, pu_k, u_pk = G[:, 0, 0], G[:, 1, 0], G[:, 0, 1]  # rows of C, P.u_k, U.p_k
+        triple = G[:, 0, 2] + G[:, 2, 0]  # T[k, i] + T[i, k]
         s2 = 1.0 - c * c
-        X = self.PU[k] - P @ uk  # row k of H
+        X = self.PU[k] - pu_k  # row k of H
         X *= X
-        Y = self.PU - U @ pk  # column k of H
+        Y = self.PU - u_pk  # column k of H
         Y *= Y
-        near = (X < lx * s2) & (Y < ly * s2) & (s2 > _PARALLEL ** 2)
+        lim_x = lx * s2
+        lim_y = ly * s2
+        near = X < lim_x
+        near &= Y < lim_y
+        near &= s2 > _PARALLEL ** 2
         near[k] = False
-        i = np.flatnonzero(near)
-        row = np.full(len(c), np.inf)
-        if i.size:
-            s2i, Xi, Yi = s2[i], X[i], Y[i]
-            triple = self.CPU[i] @ uk + U[i] @ self.CPU[k]  # T[k, i] + T[i, k]
-            half = np.sqrt(np.maximum(self.rho2[i] * s2i - Xi, 0.0)) + np.sqrt(np.maximum(self.rho2[k] * s2i - Yi, 0.0))
-            keep = triple * triple < half * half
-            i, s2i, Xi, Yi = i[keep], s2i[keep], Xi[keep], Yi[keep]
-            early = i < k
-            lxi = lx[i] if np.ndim(lx) else lx
-            lyi = ly[i] if np.ndim(ly) else ly
-            row[i] = np.where(early, Xi / (lxi * s2i), Yi / (lyi * s2i))
-            dirty[i[~early]] = True
-        depth[k, :k] = row[:k]
-        depth[k + 1:, k] = row[k + 1:]
+        # chords on the line overlap: |triple| < half-chord_j + half-chord_k (squared)
+        hj = self.rho2 * s2
+        hj -= X
+        np.maximum(hj, 0.0, out=hj)
+        np.sqrt(hj, out=hj)
+        hk = self.rho2[k] * s2
+        hk -= Y
+        np.maximum(hk, 0.0, out=hk)
+        np.sqrt(hk, out=hk)
+        hj += hk
+        hj *= hj
+        triple *= triple
+        near &= triple < hj
+        # depth: against earlier planes the line's distance from p_j, against later ones from p_k
+        np.divide(X, lim_x, out=X, where=near)
+        np.divide(Y, lim_y, out=Y, where=near)
+        depth[k, :k] = np.where(near[:k], X[:k], np.inf)
+        depth[k + 1:, k] = np.where(near[k + 1:], Y[k + 1:], np.inf)
+        dirty[k + 1:] |= near[k + 1:]
 
     def turn(self, k: int, j: int, V: np.ndarray, W: np.ndarray) -> bool:
         """Turn plane k (and its v, w in ``V``, ``W``) so that it meets pi_j on j's rim.
@@ -269,18 +289,18 @@ class PlanePairs:
         arithmetic. Returns False if no turn helps (parallel planes).
         """
         self._need_cross()
-        a0, a1, a2 = self.U[j].tolist()
-        b0, b1, b2 = self.U[k].tolist()
+        a0, a1, a2 = self.Ul[j]
+        b0, b1, b2 = self.Ul[k]
         c = a0 * b0 + a1 * b1 + a2 * b2
         s = math.sqrt(max(1.0 - c * c, 0.0))
         if s <= _PARALLEL:
             return False
         # axis along l; m_j = (u_k - c u_j)/s in pi_j and m_k = (u_j - c u_k)/s in pi_k, across l
         x0, x1, x2 = (a1 * b2 - a2 * b1) / s, (a2 * b0 - a0 * b2) / s, (a0 * b1 - a1 * b0) / s
-        (q0, q1, q2), (r0, r1, r2) = self.P[j].tolist(), self.P[k].tolist()
-        pu = self.PU
-        s_j = (float(pu[k]) - (b0 * q0 + b1 * q1 + b2 * q2)) / s  # l crosses the section at p_j + s_j m_j ...
-        s_k = (float(pu[j]) - (a0 * r0 + a1 * r1 + a2 * r2)) / s  # ... = p_k + s_k m_k
+        (q0, q1, q2), (r0, r1, r2) = self.Pl[j], self.Pl[k]
+        pu = self.PUl
+        s_j = (pu[k] - (b0 * q0 + b1 * q1 + b2 * q2)) / s  # l crosses the section at p_j + s_j m_j ...
+        s_k = (pu[j] - (a0 * r0 + a1 * r1 + a2 * r2)) / s  # ... = p_k + s_k m_k
         if s_j == 0.0:
             return False
         limit = self.limit(k, j)
@@ -295,12 +315,15 @@ class PlanePairs:
         if angle == 0.0 or not math.isfinite(angle):
             return False
         ca, sa = math.cos(angle), math.sin(angle)
-        for X in (self.U, V, W):
-            y0, y1, y2 = X[k].tolist()
+        for i, X in enumerate((self.U, V, W)):
+            y0, y1, y2 = self.Ul[k] if i == 0 else X[k].tolist()
             dot = (x0 * y0 + x1 * y1 + x2 * y2) * (1.0 - ca)
-            X[k] = (y0 * ca + (x1 * y2 - x2 * y1) * sa + x0 * dot,
-                    y1 * ca + (x2 * y0 - x0 * y2) * sa + x1 * dot,
-                    y2 * ca + (x0 * y1 - x1 * y0) * sa + x2 * dot)
+            turned = (y0 * ca + (x1 * y2 - x2 * y1) * sa + x0 * dot,
+                      y1 * ca + (x2 * y0 - x0 * y2) * sa + x1 * dot,
+                      y2 * ca + (x0 * y1 - x1 * y0) * sa + x2 * dot)
+            X[k] = turned
+            if i == 0:
+                self.Ul[k] = turned
         self._update(k)
         return True
 
@@ -308,9 +331,11 @@ class PlanePairs:
         """Refresh plane k's cached products after it turned (the ordered pass reads
         rows and columns from U, PU and CPU directly; C, H and T keep the values
         from before the pass)."""
-        (p0, p1, p2), (u0, u1, u2) = self.P[k].tolist(), self.U[k].tolist()
-        self.PU[k] = p0 * u0 + p1 * u1 + p2 * u2
-        self.CPU[k] = (p1 * u2 - p2 * u1, p2 * u0 - p0 * u2, p0 * u1 - p1 * u0)
+        (p0, p1, p2), (u0, u1, u2) = self.Pl[k], self.Ul[k]
+        self.PU[k] = self.PUl[k] = p0 * u0 + p1 * u1 + p2 * u2
+        cpu = (p1 * u2 - p2 * u1, p2 * u0 - p0 * u2, p0 * u1 - p1 * u0)
+        self.CPU[k] = cpu
+        self.M3[k] = ((u0, u1, u2), (p0, p1, p2), cpu)
 
 
 def turn_apart(frames: FrameField, rho, rest_pairs=None):
