@@ -72,8 +72,9 @@ def slab_of(points: np.ndarray, control_points: np.ndarray) -> np.ndarray:
     behind an earlier one still gets one slab, between the two.
     """
     origins, normals = slab_planes(control_points)
-    ahead = np.einsum("ajc,jc->aj", points[:, None, :] - origins[None], normals) >= 0
-    return ahead.sum(axis=1)
+    # signed distances x.n_j - o_j.n_j: one (a, 3) x (3, k-1) product, no (a, k-1, 3) temporary
+    ahead = points @ normals.T >= np.einsum("jc,jc->j", origins, normals)
+    return np.count_nonzero(ahead, axis=1)
 
 
 def skeleton_control_points(mesh, roi: np.ndarray, surface_points: np.ndarray) -> np.ndarray:
