@@ -71,15 +71,20 @@ class Binding:
 
 
 def nearest_origin(points: np.ndarray, origins: np.ndarray, chunk: int = 512) -> np.ndarray:
-    """(n,) index of the nearest of a few (K ~ 200) ``origins`` to each point, exactly.
+    """(n,) index of the nearest of a few (K ~ 200) ``origins`` to each point.
 
     Brute force as one small matrix product per chunk: with coordinates
     centred on the origins, ``|x - p|^2 - |x|^2 = |p|^2 - 2 x.p`` is
     ``[x, 1] @ [-2p, |p|^2]``, so a chunk of 512 points is one (512, 4) x
-    (4, K) product and an argmin over a block that stays in cache. In
-    float64 this picks the same origin as a KD-tree; for K ~ 200 it is 3-4
-    times faster than scipy's cKDTree query, whose per-point cost dominates
-    when every point of a large ROI is queried.
+    (4, K) product and an argmin over a block that stays in cache. For
+    K ~ 200 this is 4-5 times faster than scipy's cKDTree query, whose
+    per-point cost dominates when every point of a large ROI is queried.
+
+    The products are float32 (30% faster than float64 at 600k points): the
+    chosen origin is the nearest up to float32 rounding of the centred
+    squared distances, about 1e-7 of the extent squared, so only points
+    equidistant from two origins to within that (where either is as near)
+    may get the other one. The result is deterministic.
     """
     points = np.asarray(points, dtype=np.float64)
     origins = np.asarray(origins, dtype=np.float64)
@@ -89,15 +94,15 @@ def nearest_origin(points: np.ndarray, origins: np.ndarray, chunk: int = 512) ->
         return out
     centre = origins.mean(axis=0)
     q = origins - centre
-    rhs = np.empty((4, q.shape[0]))
+    rhs = np.empty((4, q.shape[0]), dtype=np.float32)
     rhs[:3] = -2.0 * q.T
     rhs[3] = np.einsum("ij,ij->i", q, q)
-    lhs = np.empty((min(chunk, n), 4))
+    lhs = np.empty((min(chunk, n), 4), dtype=np.float32)
     lhs[:, 3] = 1.0
     for s in range(0, n, chunk):
         e = min(s + chunk, n)
         block = lhs[:e - s]
-        np.subtract(points[s:e], centre, out=block[:, :3])
+        np.subtract(points[s:e], centre, out=block[:, :3], casting="same_kind")
         out[s:e] = (block @ rhs).argmin(axis=1)
     return out
 

@@ -45,9 +45,10 @@ def test_nearest_origin_matches_a_kd_tree(seed):
     points = origins.mean(0) + rng.normal(scale=20.0, size=(5000, 3))
     dist, ref = cKDTree(origins).query(points)
     got = nearest_origin(points, origins, chunk=97)
-    # identical except at exact ties, where either origin is as near
+    # the nearest up to float32 rounding of squared distances in the points' extent
+    extent = np.ptp(np.concatenate([points, origins]), axis=0).max()
     mine = np.linalg.norm(points - origins[got], axis=1)
-    assert np.allclose(mine, dist, rtol=0, atol=1e-9)
+    assert np.all(mine ** 2 - dist ** 2 <= 1e-6 * extent ** 2)
     assert (got == ref).mean() > 0.999
     assert nearest_origin(points[:0], origins).shape == (0,)
 
