@@ -11,6 +11,8 @@ editor session; ``test_first_stroke_on_a_new_mesh`` measures that cost too.
 
 from __future__ import annotations
 
+import gc
+
 import numpy as np
 import pytest
 
@@ -62,6 +64,10 @@ def test_stroke_to_bound_curve(benchmark, warm_mesh, level, name, source):
     pixels = stroke(name)
 
     def setup():
+        # The previous round's Document (a few arrays the mesh's size, held in
+        # reference cycles with its command stack) is collected here, not
+        # inside the next timed stroke.
+        gc.collect()
         return (sdeform.Document(mesh),), {}
 
     def run(doc):
@@ -69,7 +75,7 @@ def test_stroke_to_bound_curve(benchmark, warm_mesh, level, name, source):
         doc.positions
         return ids
 
-    benchmark.pedantic(run, setup=setup, rounds=5, iterations=1, warmup_rounds=1)
+    benchmark.pedantic(run, setup=setup, rounds=15, iterations=1, warmup_rounds=2)
     doc = sdeform.Document(mesh)
     ids = run(doc)
     curve = doc.curves[ids[0]]
@@ -85,6 +91,7 @@ def test_first_stroke_on_a_new_mesh(benchmark, armadillo_mesh, level):
     pixels = stroke("whole-body")
 
     def setup():
+        gc.collect()
         return (sdeform.Document(sdeform.Mesh(base.vertices, base.faces)),), {}
 
     def run(doc):

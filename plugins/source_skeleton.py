@@ -73,8 +73,12 @@ def slab_of(points: np.ndarray, control_points: np.ndarray) -> np.ndarray:
     """
     origins, normals = slab_planes(control_points)
     # signed distances x.n_j - o_j.n_j: one (a, 3) x (3, k-1) product, no (a, k-1, 3) temporary
-    ahead = points @ normals.T >= np.einsum("jc,jc->j", origins, normals)
-    return np.count_nonzero(ahead, axis=1)
+    dist = points @ normals.T
+    offset = np.einsum("jc,jc->j", origins, normals)
+    slab = np.zeros(len(points), dtype=np.int64)
+    for j in range(dist.shape[1]):  # a few planes: one comparison each beats a row-wise count
+        slab += dist[:, j] >= offset[j]
+    return slab
 
 
 def skeleton_control_points(mesh, roi: np.ndarray, surface_points: np.ndarray) -> np.ndarray:

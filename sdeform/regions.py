@@ -40,7 +40,7 @@ _MAX_SEARCHES = 8
 
 
 def _reach(graph: sp.csr_matrix, seeds: np.ndarray) -> np.ndarray:
-    """(n,) bool: vertices connected to any of ``seeds`` in the symmetric ``graph``.
+    """(n,) bool: vertices connected to any of ``seeds`` in a :func:`_restricted_graph`.
 
     One breadth-first search per component holding seeds (usually one): its
     cost is the size of what it reaches, where labelling every component
@@ -58,7 +58,8 @@ def _reach(graph: sp.csr_matrix, seeds: np.ndarray) -> np.ndarray:
                                             return_predecessors=False)] = True
         pending = pending[~reached[pending]]
     if pending.size:
-        _, labels = csgraph.connected_components(graph, directed=False)
+        # strong components: a row outside the searched set (edges out, none in) stays alone
+        _, labels = csgraph.connected_components(graph, directed=True, connection="strong")
         hit = np.zeros(labels.max() + 1, dtype=bool)
         hit[labels[pending]] = True
         reached |= hit[labels]
@@ -66,25 +67,26 @@ def _reach(graph: sp.csr_matrix, seeds: np.ndarray) -> np.ndarray:
 
 
 def _restricted_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
-    """(n, n) adjacency keeping only edges with both ends in ``mask`` (no re-indexing).
+    """(n, n) adjacency with only the edges that end in ``mask`` (no re-indexing).
 
-    Filters the cached CSR arrays directly: no COO build, no sort. A small
-    mask only visits its own rows' entries. The data are a view of the
-    mesh's cached float64 ones, the type scipy's graph routines work in (any
-    other is converted per call).
+    Rows of mask vertices hold exactly their edges to other mask vertices.
+    Rows outside the mask may keep their edges into it (a large mask skips
+    the row filter): nothing reaches those rows from the mask, so searches
+    from mask vertices along out-edges (``directed=True``) see exactly the
+    graph restricted to the mask. Built from the cached CSR arrays, no COO
+    build and no sort; a small mask only visits its own rows' entries. The
+    data are a view of the mesh's cached float64 ones, the type scipy's
+    graph routines work in (any other is converted per call).
     """
     adj = mesh.vertex_adjacency
     n = mesh.n_vertices
     rows = np.flatnonzero(mask)
     if 4 * rows.size > n:
-        keep = np.repeat(mask, mesh.degrees)
-        keep &= np.take(mask, mesh.adjacency_columns)
+        keep = np.take(mask, mesh.adjacency_columns)
         indices = adj.indices[keep]
-        # kept entries per row: its neighbours in the mask, for rows in the mask
-        inner = adj @ mask.astype(np.int32)
-        inner[~mask] = 0
+        # kept entries per row: its neighbours in the mask
         indptr = np.zeros(n + 1, dtype=adj.indptr.dtype)
-        np.cumsum(inner, out=indptr[1:])
+        np.cumsum(adj @ mask.astype(np.int32), out=indptr[1:])
     else:
         start = adj.indptr[rows]
         length = adj.indptr[rows + 1] - start
@@ -138,7 +140,7 @@ def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value:
     mixed = from_start & from_end
     if mixed.any():
         seeds = np.flatnonzero(border & mixed)
-        _, _, source = csgraph.dijkstra(_restricted_graph(mesh, mixed), directed=False, indices=seeds,
+        _, _, source = csgraph.dijkstra(_restricted_graph(mesh, mixed), directed=True, indices=seeds,
                                         unweighted=True, min_only=True, return_predecessors=True)
         m = mixed[idx]
         label[m] = np.where(seed_start[source[idx[m]]], START, END)

@@ -97,14 +97,16 @@ def test_bound_features_reconstruct_the_rest_positions():
 
 @pytest.mark.parametrize("frac", [0.03, 0.2, 0.6, 0.95])
 def test_restricted_graph_keeps_exactly_the_edges_inside(frac):
+    """Rows of mask vertices: exactly their edges inside; every edge ends in the mask."""
     mesh = pieces()
     mask = np.random.default_rng(int(frac * 100)).random(mesh.n_vertices) < frac
     g = regions._restricted_graph(mesh, mask)
     coo = mesh.vertex_adjacency.tocoo()
     keep = mask[coo.row] & mask[coo.col]
     ref = sp.csr_matrix((np.ones(keep.sum()), (coo.row[keep], coo.col[keep])), shape=g.shape)
-    assert g.nnz == ref.nnz
-    assert (g != ref).nnz == 0
+    inside = sp.diags(mask.astype(float)) @ g  # the mask's rows
+    assert (inside != ref).nnz == 0
+    assert mask[g.indices].all()
     assert g.dtype == np.float64
 
 
@@ -115,7 +117,60 @@ def test_reach_matches_component_labels(n_seeds):
     inside = np.random.default_rng(n_seeds).random(mesh.n_vertices) < 0.8
     seeds = np.random.default_rng(7).choice(np.flatnonzero(inside), n_seeds, replace=False)
     graph = regions._restricted_graph(mesh, inside)
-    _, labels = csgraph.connected_components(graph, directed=False)
+    coo = mesh.vertex_adjacency.tocoo()
+    keep = inside[coo.row] & inside[coo.col]
+    exact = sp.csr_matrix((np.ones(keep.sum()), (coo.row[keep], coo.col[keep])), shape=graph.shape)
+    _, labels = csgraph.connected_components(exact, directed=False)
     ref = np.isin(labels, labels[seeds])
     assert np.array_equal(regions._reach(graph, seeds), ref)
     assert np.array_equal(regions.grow_region(mesh, inside, seeds), ref & inside)
+
+
+def label_sides_reference(mesh, roi, start_value, end_value):
+    """Algorithm 3 the plain way: the exact outside graph, one multi-source flood from all border seeds."""
+    from sdeform.protocols import END, ROI, START
+
+    outside = ~roi
+    coo = mesh.vertex_adjacency.tocoo()
+    keep = outside[coo.row] & outside[coo.col]
+    graph = sp.csr_matrix((np.ones(keep.sum()), (coo.row[keep], coo.col[keep])), shape=(mesh.n_vertices,) * 2)
+    near_roi = np.zeros(mesh.n_vertices, dtype=bool)
+    near_roi[coo.row[roi[coo.col]]] = True
+    border = outside & near_roi
+    seed_start = border & (start_value < end_value)
+    _, _, source = csgraph.dijkstra(graph, directed=False, indices=np.flatnonzero(border), unweighted=True,
+                                    min_only=True, return_predecessors=True)
+    region = np.full(mesh.n_vertices, END, dtype=np.int8)
+    region[roi] = ROI
+    reached = outside & (source >= 0)
+    region[reached] = np.where(seed_start[source[reached]], START, END)
+    for comp in np.unique(mesh.components[outside & ~reached]):
+        sel = outside & ~reached & (mesh.components == comp)
+        region[sel] = START if (start_value - end_value)[sel].mean() < 0 else END
+    return region
+
+
+@pytest.mark.parametrize("cut", ["half a band", "both arms", "base"])
+def test_label_sides_matches_one_flood_from_every_border_seed(cut):
+    """Bands across a U; half a band leaves the outside reached from both sides (the flood decides)."""
+    from sdeform.shapes import u_shape
+
+    mesh = u_shape()
+    v = mesh.vertices
+    if cut == "half a band":  # the front of one arm: the outside goes round it, reached from both sides
+        roi = (v[:, 0] < 0) & (v[:, 1] > 1.5) & (v[:, 1] < 2.0) & (v[:, 2] > 0)
+        s0, s1 = v[:, 1] - 1.5, 2.0 - v[:, 1]
+    elif cut == "both arms":
+        roi = (v[:, 1] > 1.5) & (v[:, 1] < 2.0)
+        s0, s1 = v[:, 1] - 1.5, 2.0 - v[:, 1]
+    else:
+        roi = np.abs(v[:, 0]) < 0.1
+        s0, s1 = v[:, 0] + 0.1, 0.1 - v[:, 0]
+    got = regions.label_sides(mesh, roi, s0, s1)
+    assert np.array_equal(got, label_sides_reference(mesh, roi, s0, s1))
+    if cut == "half a band":
+        from sdeform.protocols import END, START
+
+        back = (v[:, 0] < 0) & (np.abs(v[:, 1] - 1.75) < 0.2) & (v[:, 2] < -0.1)
+        assert set(np.unique(got[back]).tolist()) == {START, END}  # split where the two floods meet
+    assert len(np.unique(got)) == 3
