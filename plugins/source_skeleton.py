@@ -23,6 +23,7 @@ import threading
 import weakref
 
 import numpy as np
+import scipy.sparse as sp
 
 import sdeform
 from sdeform.curves import catmull_rom
@@ -97,7 +98,8 @@ def skeleton_control_points(mesh, roi: np.ndarray, surface_points: np.ndarray) -
     if not (w > 0).any():
         w = np.ones(len(roi))
     weight = np.bincount(slab, weights=w, minlength=k)
-    sums = np.stack([np.bincount(slab, weights=w * x[:, i], minlength=k) for i in range(3)], axis=1)
+    # the weighted sums per slab as one sparse (k, a) x (a, 3) product: column i holds w_i at row slab_i
+    sums = sp.csc_matrix((w, slab, np.arange(len(slab) + 1)), shape=(k, len(slab))) @ x
     full = weight > 0
     return sums[full] / weight[full, None]
 
