@@ -99,11 +99,12 @@ def nearest_origin(points: np.ndarray, origins: np.ndarray, chunk: int = 512) ->
     rhs[3] = np.einsum("ij,ij->i", q, q)
     lhs = np.empty((min(chunk, n), 4), dtype=np.float32)
     lhs[:, 3] = 1.0
+    dist = np.empty((lhs.shape[0], q.shape[0]), dtype=np.float32)  # reused: no allocation per chunk
     for s in range(0, n, chunk):
         e = min(s + chunk, n)
         block = lhs[:e - s]
         np.subtract(points[s:e], centre, out=block[:, :3], casting="same_kind")
-        out[s:e] = (block @ rhs).argmin(axis=1)
+        np.argmin(np.matmul(block, rhs, out=dist[:e - s]), axis=1, out=out[s:e])
     return out
 
 
@@ -186,13 +187,9 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
     chord = np.linalg.norm(frames.positions[1:] - frames.positions[:-1], axis=1)
     stretch = d_rest > (0.05 * np.maximum(chord, 1e-300))[groups[s:e] - 1]
     r = np.where(stretch, alpha / np.where(stretch, d_rest, 1.0), 0.0)
-    feats[s:e, 0] = 1.0
-    feats[s:e, 1] = beta
-    feats[s:e, 2] = gamma
-    feats[s:e, 3] = r
-    feats[s:e, 4] = r * beta
-    feats[s:e, 5] = r * gamma
-    feats[s:e, 6] = np.where(stretch, 0.0, alpha)
+    # one interleaving pass into the (m, 7) float32 rows, not seven strided column writes
+    np.stack([np.broadcast_to(1.0, r.shape), beta, gamma, r, r * beta, r * gamma, np.where(stretch, 0.0, alpha)],
+             axis=1, out=feats[s:e], casting="same_kind")
     # The identity group keeps zero features: it never moves.
     rest_matrices = group_matrices(frames, carried_frames)
     for arr in (order, inverse, bounds, groups, feats, rest_matrices, carried_frames):
