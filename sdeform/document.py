@@ -80,6 +80,21 @@ class Document:
         self.positions
         return self.deformer.frame_field(curve)
 
+    def carried_directions(self, rest_directions: np.ndarray) -> np.ndarray:
+        """(n, 3) float32 per-vertex rest directions carried through the current pose.
+
+        Each direction d at a vertex becomes J d, the derivative of the
+        vertex's deformed position along d (blend weights held fixed): shading
+        normals for a live view without recomputing them from the triangles
+        (not renormalised). Pass the same array on every call: its per-binding
+        features are cached (see :meth:`Deformer.directions`).
+        """
+        return self.deformer.directions(list(self._curves.values()), rest_directions, self._links)
+
+    def prepare_directions(self, rest_directions: np.ndarray) -> None:
+        """Bind every curve and build its direction features for ``rest_directions`` now."""
+        self.deformer.prepare_directions(list(self._curves.values()), rest_directions, self._links)
+
     def blend_weights(self, curve_id: int) -> np.ndarray:
         """(n,) float64 share of a curve's motion each vertex takes (thesis figure 5.8).
 

@@ -60,10 +60,9 @@ def normalised(vectors: np.ndarray) -> np.ndarray:
 class CarriedNormals:
     """Deformed shading normals carried through the curves' frames.
 
-    The Document's deformer maps each rest normal n to ``J n``, the
-    derivative of the deformation along n, with the same per-group products
-    as the positions (:meth:`sdeform.deformer.Deformer.directions`): no face
-    normals, no second mesh. The result is not renormalised (the headlight
+    The Document maps each rest normal n to ``J n``, the derivative of the
+    deformation along n, with the same per-group products as the positions
+    (``Document.carried_directions``): no face normals, no second mesh. The result is not renormalised (the headlight
     divides by the length).
 
     Parameters
@@ -78,15 +77,13 @@ class CarriedNormals:
 
     def prepare(self) -> None:
         """Build the derivative features of every curve now (a pass per new curve), not on a drag."""
-        doc = self.doc
-        doc.deformer.prepare_directions(list(doc.curves.values()), self.rest_normals, doc.links)
+        self.doc.prepare_directions(self.rest_normals)
 
     def __call__(self) -> np.ndarray:
         """(n, 3) float32 normals of the mesh as the Document deforms it now (not unit length)."""
-        doc = self.doc
-        if not doc.curves:
+        if not self.doc.curves:
             return self.rest_normals
-        return doc.deformer.directions(list(doc.curves.values()), self.rest_normals, doc.links)
+        return self.doc.carried_directions(self.rest_normals)
 
 
 def headlight(normals: np.ndarray, view_direction, albedo: np.ndarray) -> np.ndarray:

@@ -28,7 +28,7 @@ def random_directions(n, seed=0):
 
 
 def carried(doc, d):
-    return doc.deformer.directions(list(doc.curves.values()), d, doc.links if hasattr(doc, "links") else frozenset())
+    return doc.carried_directions(d)
 
 
 def new_doc(mesh, points=AXIS):
@@ -110,7 +110,7 @@ def test_linked_curves_carry_directions_like_positions():
     shifted = sdeform.Document(sdeform.Mesh(mesh.vertices + h * d, mesh.faces))
     shifted.deformer.scheme_lookup = doc.deformer.scheme_lookup
     fd = (shifted.deformer.positions(list(doc.curves.values()), doc.links) - doc.positions) / h
-    got = doc.deformer.directions(list(doc.curves.values()), d, doc.links)
+    got = doc.carried_directions(d)
     close = np.linalg.norm(got - fd, axis=1) < 1e-2 * np.abs(fd).max()
     # away from group boundaries of either binding (a step there, not a derivative) they agree
     assert close.mean() > 0.97
