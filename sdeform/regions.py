@@ -32,7 +32,9 @@ def grow_region(mesh: Mesh, inside: np.ndarray, seeds) -> np.ndarray:
     seeds = seeds[inside[seeds]]
     if seeds.size == 0:
         return np.zeros(mesh.n_vertices, dtype=bool)
-    return _reach(_restricted_graph(mesh, inside), seeds)
+    # the search only expands inside vertices; the outside neighbours it
+    # touches on the way are dropped by the mask
+    return _reach(_outgoing_graph(mesh, inside), seeds) & inside
 
 
 #: Breadth-first searches tried before :func:`_reach` labels all components instead.
@@ -40,7 +42,11 @@ _MAX_SEARCHES = 8
 
 
 def _reach(graph: sp.csr_matrix, seeds: np.ndarray) -> np.ndarray:
-    """(n,) bool: vertices connected to any of ``seeds`` in a :func:`_restricted_graph`.
+    """(n,) bool: vertices reached from any of ``seeds`` along out-edges of ``graph``.
+
+    ``graph`` is a :func:`_restricted_graph` or an :func:`_outgoing_graph`:
+    symmetric among the vertices the search may expand, so reaching is being
+    connected.
 
     One breadth-first search per component holding seeds (usually one): its
     cost is the size of what it reaches, where labelling every component
@@ -103,6 +109,34 @@ def _restricted_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
         per_row = kept[offset + length] - kept[offset]
         indptr = np.zeros(n + 1, dtype=adj.indptr.dtype)
         indptr[rows + 1] = per_row
+        np.cumsum(indptr, out=indptr)
+    return sp.csr_matrix((mesh.adjacency_ones[:indices.size], indices, indptr), shape=(n, n))
+
+
+def _outgoing_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
+    """(n, n) adjacency keeping every edge of the mask's vertices and none of the others'.
+
+    A directed search from mask vertices expands only mask vertices: it
+    reaches the mask's component(s) plus the outside vertices next to them,
+    which the caller masks out. Cheaper than :func:`_restricted_graph` (a row
+    filter only, whole rows at a time); the data are the cached ones.
+    """
+    adj = mesh.vertex_adjacency
+    n = mesh.n_vertices
+    rows = np.flatnonzero(mask)
+    indptr = np.zeros(n + 1, dtype=adj.indptr.dtype)
+    if 4 * rows.size > n:
+        indices = adj.indices[np.repeat(mask, mesh.degrees)]
+        np.cumsum(np.where(mask, mesh.degrees, 0), out=indptr[1:])
+    else:
+        start = adj.indptr[rows]
+        length = adj.indptr[rows + 1] - start
+        offset = np.zeros(rows.size, dtype=np.intp)
+        np.cumsum(length[:-1], out=offset[1:])
+        pos = np.arange(int(length.sum()), dtype=np.intp)
+        pos += np.repeat(start - offset, length)
+        indices = adj.indices[pos]
+        indptr[rows + 1] = length
         np.cumsum(indptr, out=indptr)
     return sp.csr_matrix((mesh.adjacency_ones[:indices.size], indices, indptr), shape=(n, n))
 

@@ -174,3 +174,14 @@ def test_label_sides_matches_one_flood_from_every_border_seed(cut):
         back = (v[:, 0] < 0) & (np.abs(v[:, 1] - 1.75) < 0.2) & (v[:, 2] < -0.1)
         assert set(np.unique(got[back]).tolist()) == {START, END}  # split where the two floods meet
     assert len(np.unique(got)) == 3
+
+
+@pytest.mark.parametrize("frac", [0.03, 0.6])
+def test_outgoing_graph_keeps_whole_rows_of_the_mask(frac):
+    mesh = pieces()
+    mask = np.random.default_rng(int(frac * 100) + 1).random(mesh.n_vertices) < frac
+    g = regions._outgoing_graph(mesh, mask)
+    adj = mesh.vertex_adjacency
+    ref = sp.diags(mask.astype(float)) @ adj.astype(float)  # the mask's rows, all their edges
+    assert (g != ref).nnz == 0
+    assert g.dtype == np.float64
