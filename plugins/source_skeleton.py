@@ -73,13 +73,10 @@ def slab_of(points: np.ndarray, control_points: np.ndarray) -> np.ndarray:
     behind an earlier one still gets one slab, between the two.
     """
     origins, normals = slab_planes(control_points)
-    # signed distances x.n_j - o_j.n_j: one (a, 3) x (3, k-1) product, no (a, k-1, 3) temporary
-    dist = points @ normals.T
-    offset = np.einsum("jc,jc->j", origins, normals)
-    slab = np.zeros(len(points), dtype=np.int64)
-    for j in range(dist.shape[1]):  # a few planes: one comparison each beats a row-wise count
-        slab += dist[:, j] >= offset[j]
-    return slab
+    # signed distances x.n_j - o_j.n_j as (k-1, a): one product, no (a, k-1, 3)
+    # temporary, and the count runs down contiguous rows
+    ahead = normals @ np.asarray(points, dtype=np.float64).T >= np.einsum("jc,jc->j", origins, normals)[:, None]
+    return np.count_nonzero(ahead, axis=0)
 
 
 def skeleton_control_points(mesh, roi: np.ndarray, surface_points: np.ndarray) -> np.ndarray:
