@@ -114,16 +114,17 @@ def assign_slabs(points: np.ndarray, frames: FrameField) -> np.ndarray:
     The nearest frame origin p_j decides between the slabs on either side of
     pi_j by the sign of the point's distance to pi_j.
     """
-    K = frames.n_frames
     if len(points) == 0:
         return np.zeros(0, dtype=np.int64)
     j = nearest_origin(points, frames.positions)
     # (x - p_j).u_j as x.u_j - p_j.u_j: no (n, 3) difference
     side = np.einsum("ij,ij->i", points, frames.u[j])
     side -= np.einsum("ij,ij->i", frames.positions, frames.u)[j]
-    slab = np.where(side >= 0, j, j - 1)
-    # slab -1 -> group 0 (start); slab K-1 (past the last plane) -> group K (end)
-    return np.clip(slab + 1, 0, K).astype(np.int64)
+    # slab j (group j+1) in front of pi_j, slab j-1 behind it: group 0 is the
+    # start side (behind pi_0), group K the end side (in front of pi_{K-1})
+    group = j + 1
+    group -= side < 0
+    return group
 
 
 def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, carried=()) -> Binding:
