@@ -37,15 +37,7 @@ def poses(pts: np.ndarray, pose: str):
 
 
 def drag_update(benchmark, mesh, constraints: dict, pose: str):
-    doc = sdeform.Document(mesh)
-    pts = axis_points(mesh)
-    cid = doc.add_handle("polyline", points=pts)[0]
-    for name, params in constraints.items():
-        doc.set_constraint(cid, name, **params)
-    edits = poses(pts, pose)
-    for edit in edits:  # warm the binding and caches
-        doc.move_control_points(cid, edit, drag="bench")
-        doc.positions
+    doc, cid, edits = prepared(mesh, constraints, pose)
     step = iter(range(10**9))
 
     def update():

@@ -72,6 +72,18 @@ def _reach(graph: sp.csr_matrix, seeds: np.ndarray) -> np.ndarray:
     return reached
 
 
+def _row_entries(adj: sp.csr_matrix, rows: np.ndarray):
+    """Positions in ``adj.indices`` of the given rows' entries, row after row, with each
+    row's offset into that list and its length."""
+    start = adj.indptr[rows]
+    length = adj.indptr[rows + 1] - start
+    offset = np.zeros(rows.size, dtype=np.intp)
+    np.cumsum(length[:-1], out=offset[1:])
+    pos = np.arange(int(length.sum()), dtype=np.intp)  # each row's start plus 0 .. length-1
+    pos += np.repeat(start - offset, length)
+    return pos, offset, length
+
+
 def _restricted_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
     """(n, n) adjacency with only the edges that end in ``mask`` (no re-indexing).
 
@@ -94,13 +106,7 @@ def _restricted_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
         indptr = np.zeros(n + 1, dtype=adj.indptr.dtype)
         np.cumsum(adj @ mask.astype(np.int32), out=indptr[1:])
     else:
-        start = adj.indptr[rows]
-        length = adj.indptr[rows + 1] - start
-        # positions of the rows' entries: each row's start plus 0 .. length-1
-        offset = np.zeros(rows.size, dtype=np.intp)
-        np.cumsum(length[:-1], out=offset[1:])
-        pos = np.arange(int(length.sum()), dtype=np.intp)
-        pos += np.repeat(start - offset, length)
+        pos, offset, length = _row_entries(adj, rows)
         cols = adj.indices[pos]
         keep = np.take(mask, cols)
         indices = cols[keep]
@@ -129,12 +135,7 @@ def _outgoing_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
         indices = adj.indices[np.repeat(mask, mesh.degrees)]
         np.cumsum(np.where(mask, mesh.degrees, 0), out=indptr[1:])
     else:
-        start = adj.indptr[rows]
-        length = adj.indptr[rows + 1] - start
-        offset = np.zeros(rows.size, dtype=np.intp)
-        np.cumsum(length[:-1], out=offset[1:])
-        pos = np.arange(int(length.sum()), dtype=np.intp)
-        pos += np.repeat(start - offset, length)
+        pos, _, length = _row_entries(adj, rows)
         indices = adj.indices[pos]
         indptr[rows + 1] = length
         np.cumsum(indptr, out=indptr)
