@@ -138,6 +138,7 @@ class PlanePairs:
         self.C = self.U @ self.U.T
         self.CPU = None
         self.LX = None
+        self._buffers = None
         self.rho2_tol = self.rho2 * (1.0 - _MARGIN) ** 2
 
     def _need_limits(self):
@@ -241,39 +242,39 @@ class PlanePairs:
         """
         self._need_limits()
         lx, ly = self._limits_of(k)
+        K = len(self.rho2)
+        if self._buffers is None:  # (2, K) rows: [row k against j < k; column k against later planes]
+            self._buffers = tuple(np.empty((2, K)) for _ in range(3)) + (np.empty((2, K)),)
+            self._buffers[3][0] = self.rho2
+        XY, L, H, R2 = self._buffers
         # G[i, a, b]: row a of plane i's (u, p, p x u) dotted with row b of plane k's
         G = (self.M9 @ self.M3[k].T).reshape(-1, 3, 3)
-        c, pu_k, u_pk = G[:, 0, 0], G[:, 1, 0], G[:, 0, 1]  # rows of C, P.u_k, U.p_k
-        triple = G[:, 0, 2] + G[:, 2, 0]  # T[k, i] + T[i, k]
+        c = G[:, 0, 0]  # row k of C
         s2 = 1.0 - c * c
-        X = self.PU[k] - pu_k  # row k of H
-        X *= X
-        Y = self.PU - u_pk  # column k of H
-        Y *= Y
-        lim_x = lx * s2
-        lim_y = ly * s2
-        near = X < lim_x
-        near &= Y < lim_y
+        np.subtract(self.PU[k], G[:, 1, 0], out=XY[0])  # row k of H
+        np.subtract(self.PU, G[:, 0, 1], out=XY[1])  # column k of H
+        XY *= XY
+        np.multiply(lx, s2, out=L[0])
+        np.multiply(ly, s2, out=L[1])
+        below = XY < L
+        near = below[0] & below[1]
         near &= s2 > _PARALLEL ** 2
         near[k] = False
         # chords on the line overlap: |triple| < half-chord_j + half-chord_k (squared)
-        hj = self.rho2 * s2
-        hj -= X
-        np.maximum(hj, 0.0, out=hj)
-        np.sqrt(hj, out=hj)
-        hk = self.rho2[k] * s2
-        hk -= Y
-        np.maximum(hk, 0.0, out=hk)
-        np.sqrt(hk, out=hk)
-        hj += hk
-        hj *= hj
+        R2[1] = self.rho2[k]
+        np.multiply(R2, s2, out=H)
+        H -= XY
+        np.maximum(H, 0.0, out=H)
+        np.sqrt(H, out=H)
+        half = H[0] + H[1]
+        half *= half
+        triple = G[:, 0, 2] + G[:, 2, 0]  # T[k, i] + T[i, k]
         triple *= triple
-        near &= triple < hj
+        near &= triple < half
         # depth: against earlier planes the line's distance from p_j, against later ones from p_k
-        np.divide(X, lim_x, out=X, where=near)
-        np.divide(Y, lim_y, out=Y, where=near)
-        depth[k, :k] = np.where(near[:k], X[:k], np.inf)
-        depth[k + 1:, k] = np.where(near[k + 1:], Y[k + 1:], np.inf)
+        np.divide(XY, L, out=XY, where=near)
+        depth[k, :k] = np.where(near[:k], XY[0, :k], np.inf)
+        depth[k + 1:, k] = np.where(near[k + 1:], XY[1, k + 1:], np.inf)
         dirty[k + 1:] |= near[k + 1:]
 
     def turn(self, k: int, j: int, V: np.ndarray, W: np.ndarray) -> bool:
