@@ -80,6 +80,7 @@ class Deformer:
         self._blend_key = None
         self._blends: dict = {}
         self._seams: dict = {}
+        self._seam_directions: dict = {}
         self._blend_cache: dict = {}
         self.scheme_lookup: Callable | None = None
 
@@ -280,9 +281,12 @@ class Deformer:
             cached = self._seams.get(c.id)
             if blend is not None and blend.seam is not None and cached is not None:
                 _, rest, binding, _, _ = cached
-                feats = direction_features(binding, rest, np.asarray(rest_directions)[blend.seam])
-                seam = np.take(displace_sorted(replace(binding, features=feats), group_matrices(pose.frames)),
-                               binding.inverse, axis=0)
+                key = self._seam_directions.get(c.id)
+                if key is None or key[0] is not binding or key[1] is not rest_directions:
+                    feats = direction_features(binding, rest, np.asarray(rest_directions)[blend.seam])
+                    key = (binding, rest_directions, replace(binding, features=feats))
+                    self._seam_directions[c.id] = key  # setup: once per seam binding
+                seam = np.take(displace_sorted(key[2], group_matrices(pose.frames)), binding.inverse, axis=0)
                 out[blend.seam] += seam * blend.seam_share[:, None].astype(np.float32)
         return out
 

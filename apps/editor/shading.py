@@ -62,8 +62,8 @@ class CarriedNormals:
 
     The Document maps each rest normal n to ``J n``, the derivative of the
     deformation along n, with the same per-group products as the positions
-    (``Document.carried_directions``): no face normals, no second mesh. The result is not renormalised (the headlight
-    divides by the length).
+    (``Document.carried_directions``): no face normals, no second mesh. The
+    result is not renormalised (the headlight divides by the length).
 
     Parameters
     ----------
