@@ -164,16 +164,8 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
     # product per group over its contiguous sorted slice: (alpha, beta, gamma)
     # along (u, v, w) and, for slabs, the rest width d_rest (equation 5.4),
     # which is affine in the vertex as well.
-    frame_of = np.concatenate([[0], np.arange(K - 1), [K - 1, -1], carried_frames]).astype(np.int64)
-    T = local_maps(frames)
     b = bounds.tolist()
-    x = vertices[order]
-    loc = np.zeros((n, 4), dtype=np.float64)
-    for g, k in enumerate(frame_of.tolist()):
-        s, e = b[g], b[g + 1]
-        if e > s and g != K + 1:
-            np.matmul(x[s:e], T[k, :3], out=loc[s:e])
-            loc[s:e] += T[k, 3]
+    loc = _local_coordinates(vertices[order], local_maps(frames), b, carried_frames, affine=True)
     feats = np.zeros((n, N_FEATURES), dtype=np.float32)
     # Rigid groups: coordinates in the first / last / carrying frame.
     for g in (0, K, *range(K + 2, G)):
@@ -196,6 +188,22 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
     for arr in (order, inverse, bounds, groups, feats, rest_matrices, carried_frames):
         arr.flags.writeable = False
     return Binding(order, inverse, bounds, groups, feats, rest_matrices, K, carried_frames)
+
+
+def _local_coordinates(x: np.ndarray, T: np.ndarray, bounds: list, carried_frames, affine: bool) -> np.ndarray:
+    """(n, 4) ``x @ T[k]`` (plus the offset row if ``affine``) for sorted rows ``x``, with k
+    each group's frame: one small product per group over its contiguous slice; the
+    identity group stays zero."""
+    K = T.shape[0]
+    frame_of = [0, *range(K - 1), K - 1, -1, *np.asarray(carried_frames).tolist()]
+    out = np.zeros((x.shape[0], 4), dtype=np.float64)
+    for g, k in enumerate(frame_of):
+        s, e = bounds[g], bounds[g + 1]
+        if e > s and g != K + 1:
+            np.matmul(x[s:e], T[k, :3], out=out[s:e])
+            if affine:
+                out[s:e] += T[k, 3]
+    return out
 
 
 def local_maps(frames: FrameField) -> np.ndarray:
@@ -288,13 +296,8 @@ def direction_features(binding: Binding, frames: FrameField, directions: np.ndar
     n = binding.order.shape[0]
     b = binding.bounds.tolist()
     d = np.asarray(directions, dtype=np.float64)[binding.order]
-    T = local_maps(frames)
-    frame_of = np.concatenate([[0], np.arange(K - 1), [K - 1, -1], binding.carried_frames]).astype(np.int64)
-    dloc = np.zeros((n, 4), dtype=np.float64)  # (d alpha, d beta, d gamma, d d_rest)
-    for g, k in enumerate(frame_of.tolist()):
-        s, e = b[g], b[g + 1]
-        if e > s and g != K + 1:
-            np.matmul(d[s:e], T[k, :3], out=dloc[s:e])
+    # (d alpha, d beta, d gamma, d d_rest): the linear part of the same maps
+    dloc = _local_coordinates(d, local_maps(frames), b, binding.carried_frames, affine=False)
     out = np.zeros((n, N_FEATURES), dtype=np.float32)
     out[:, 1] = dloc[:, 1]
     out[:, 2] = dloc[:, 2]
