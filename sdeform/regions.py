@@ -58,13 +58,14 @@ def _reach(graph: sp.csr_matrix, seeds: np.ndarray) -> np.ndarray:
     for _ in range(_MAX_SEARCHES):
         if pending.size == 0:
             return reached
-        # directed=True on a symmetric graph reaches the same vertices, without
-        # the transposed copy the undirected search builds
+        # directed=True: along out-edges, without the transposed copy the
+        # undirected search builds
         reached[csgraph.breadth_first_order(graph, int(pending[0]), directed=True,
                                             return_predecessors=False)] = True
         pending = pending[~reached[pending]]
     if pending.size:
-        # strong components: a row outside the searched set (edges out, none in) stays alone
+        # strong components: a vertex outside the searched set has edges one way only
+        # (out of it in a restricted graph, into it in an outgoing one), so it stays alone
         _, labels = csgraph.connected_components(graph, directed=True, connection="strong")
         hit = np.zeros(labels.max() + 1, dtype=bool)
         hit[labels[pending]] = True
