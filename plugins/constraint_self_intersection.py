@@ -175,6 +175,16 @@ class PlanePairs:
             return float(self.rho[j])
         return float(self.limit_j[k, j])
 
+    def pair_limits(self):
+        """(K, K) arrays for the compiled pass: row k of ``LX``, ``LY`` as :meth:`_limits_of`
+        gives them, and ``limit_j[k, j]`` as :meth:`limit`."""
+        self._need_limits()
+        if self.rest_pairs is not None:
+            return self.LX, self.LY, self.limit_j
+        K = len(self.rho)
+        return (np.tile(self.rho2_tol, (K, 1)), np.repeat(self.rho2_tol[:, None], K, axis=1),
+                np.tile(self.rho, (K, 1)))
+
     def _need_cross(self):
         if self.CPU is None:
             self.CPU = _cross(self.P, self.U)  # p_b x u_b, kept current by _update
@@ -339,7 +349,21 @@ class PlanePairs:
         self.M3[k] = ((u0, u1, u2), (p0, p1, p2), cpu)
 
 
-def turn_apart(frames: FrameField, rho, rest_pairs=None):
+_COMPILED = []
+
+
+def _compiled_pass():
+    """The numba ordered pass, or None without numba (imported on first use)."""
+    if not _COMPILED:
+        try:
+            from ._self_intersection_jit import ordered_pass
+        except ImportError:
+            ordered_pass = None
+        _COMPILED.append(ordered_pass)
+    return _COMPILED[0]
+
+
+def turn_apart(frames: FrameField, rho, rest_pairs=None, compiled: bool | None = None):
     """Frames with later planes turned until they meet no earlier disc, and the pairs.
 
     Planes are visited in order along the curve; each is tested against
@@ -349,6 +373,10 @@ def turn_apart(frames: FrameField, rho, rest_pairs=None):
     computed for all pairs once and then kept current: a turn refreshes
     only the turned plane's row and column, so planes that meet nothing
     cost nothing.
+
+    The ordered pass runs compiled (:mod:`._self_intersection_jit`, numba)
+    when numba is installed, else in numpy; ``compiled`` forces one (the
+    numpy pass is the reference the tests compare the compiled one with).
 
     Returns
     -------
@@ -367,6 +395,14 @@ def turn_apart(frames: FrameField, rho, rest_pairs=None):
     depth = pairs.depths(meet)
     pairs.depth = depth
     V, W = frames.v.copy(), frames.w.copy()
+    if compiled is None:
+        compiled = _compiled_pass() is not None
+    if compiled:
+        pairs._need_cross()
+        LX, LY, limit_j = pairs.pair_limits()
+        pairs.turned = int(_compiled_pass()(pairs.P, pairs.U, V, W, pairs.PU, pairs.CPU, pairs.rho2, LX, LY,
+                                            limit_j, depth, dirty, _MAX_TURNS, _PARALLEL))
+        return FrameField(frames.t, frames.positions, pairs.U, V, W), pairs
     for k in range(max(1, int(np.argmax(dirty))), len(dirty)):
         if not dirty[k]:
             continue

@@ -416,3 +416,73 @@ def test_self_intersection_removes_the_inner_fold_of_a_rigid_joint():
         counts.append(intersecting_triangles(doc.mesh, doc.positions))
         assert [n for n, _ in doc.curves[cid].constraints] == sorted(names)
     assert counts[0] > 50 and counts[1] == 0
+
+
+def _bent_frames(seed: int, K: int = 200):
+    """Rest and bent frames of a random sharply bent curve, the bound radii and the rest pairs."""
+    from sdeform.curves import catmull_rom_tangents
+    from sdeform.frames import rest_frames, transported_frames
+
+    rng = np.random.default_rng(seed)
+    rest_pts = np.stack([np.linspace(0, 4, 6), np.zeros(6), np.zeros(6)], axis=1) + rng.normal(scale=0.05, size=(6, 3))
+    rest = rest_frames(rest_pts, catmull_rom_tangents(rest_pts), K)
+    pts = rest_pts.copy()
+    angle = rng.uniform(1.2, 2.6)  # fold the last half back over the first
+    c, s = np.cos(angle), np.sin(angle)
+    pivot = pts[3]
+    for i in (4, 5):
+        d = pts[i] - pivot
+        pts[i] = pivot + (c * d[0] - s * d[1], s * d[0] + c * d[1], d[2] + rng.normal(scale=0.1))
+    frames = transported_frames(pts, catmull_rom_tangents(pts), rest)
+    radii = rng.uniform(0.3, 0.9, size=K)
+    return rest, frames, radii
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_rotate_pass_is_the_numpy_pass(seed):
+    """The numba ordered pass turns the same planes by the same angles as the numpy one."""
+    from sdeform_builtins.constraint_self_intersection import turn_apart
+
+    rest, frames, radii = _bent_frames(seed)
+    si = SelfIntersection()
+    rho = plane_radii(radii, frames)
+    for rest_pairs in (None, si.rest_pairs(rest, radii)):
+        fast, fast_pairs = turn_apart(frames, rho, rest_pairs, compiled=True)
+        ref, ref_pairs = turn_apart(frames, rho, rest_pairs, compiled=False)
+        assert ref_pairs.turned > 5  # a real fold: many planes turn
+        assert fast_pairs.turned == ref_pairs.turned
+        for a in ("u", "v", "w"):
+            np.testing.assert_allclose(getattr(fast, a), getattr(ref, a), rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(np.isfinite(fast_pairs.depth), np.isfinite(ref_pairs.depth))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_refresh_is_the_numpy_refresh_on_random_planes(seed):
+    """Random planes: every branch of the pair test (parallel, too far, chords apart) is taken."""
+    from sdeform_builtins._self_intersection_jit import _refresh
+    from sdeform_builtins.constraint_self_intersection import _PARALLEL
+
+    rng = np.random.default_rng(seed)
+    K = 120
+    P = rng.uniform(-1, 1, size=(K, 3))
+    U = rng.normal(size=(K, 3))
+    U[::7] = U[0]  # some exactly parallel planes
+    U /= np.linalg.norm(U, axis=1, keepdims=True)
+    rho = rng.uniform(0.05, 1.5, size=K)
+    rest_pairs = None
+    if seed % 2:  # with rest limits on some pairs
+        r, c = np.nonzero(np.tri(K, K, -1, dtype=bool) & (rng.random((K, K)) < 0.05))
+        rest_pairs = (r, c, rng.uniform(0.01, 1.0, r.size), rng.uniform(0.01, 1.0, r.size))
+    pairs = PlanePairs(P, U, rho, rest_pairs)
+    pairs._need_cross()
+    LX, LY, _ = pairs.pair_limits()
+    outcomes = set()
+    for k in rng.choice(K, 12, replace=False).tolist():
+        d_ref, d_jit = np.full((K, K), 7.0), np.full((K, K), 7.0)
+        dirty_ref, dirty_jit = np.zeros(K, dtype=bool), np.zeros(K, dtype=bool)
+        pairs.refresh(k, d_ref, dirty_ref)
+        _refresh(k, pairs.P, pairs.U, pairs.PU, pairs.CPU, pairs.rho2, LX, LY, d_jit, dirty_jit, _PARALLEL ** 2)
+        np.testing.assert_allclose(d_jit, d_ref, rtol=1e-12, atol=0)
+        np.testing.assert_array_equal(dirty_jit, dirty_ref)
+        outcomes |= set(np.isfinite(d_ref[k, :k]).tolist())
+    assert outcomes == {True, False}  # some pairs meet, some do not
