@@ -125,3 +125,16 @@ def ordered_pass(P, U, V, W, PU, CPU, rho2, LX, LY, limit_j, depth, dirty, max_t
         if moved:
             turned += 1
     return turned
+
+
+def warm_up() -> None:
+    """Compile (or load from the disk cache) the pass now, on two planes that meet, so that
+    the first edit with the constraint on does not wait for it."""
+    P = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    U = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    V, W = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]), np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
+    PU = np.einsum("ij,ij->i", P, U)
+    CPU = np.cross(P, U)
+    ones = np.ones((2, 2))
+    depth = np.array([[np.inf, np.inf], [0.5, np.inf]])
+    ordered_pass(P, U, V, W, PU, CPU, np.ones(2), ones, ones, ones, depth, np.array([False, True]), 8, 1e-9)

@@ -24,6 +24,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _warm_up_in_background() -> None:
+    """Compile the self-intersection pass (numba, cached on disk after the first time) on a
+    worker thread while the window opens, not on the first edit that needs it."""
+    import threading
+
+    def warm():
+        try:
+            from sdeform_builtins._self_intersection_jit import warm_up
+        except ImportError:  # numba missing: the constraint runs its numpy pass
+            return
+        warm_up()
+
+    threading.Thread(target=warm, name="sdeform-jit-warm-up", daemon=True).start()
+
+
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     import faulthandler
@@ -52,6 +67,7 @@ def main(argv=None) -> int:
     except sdeform.SdeformError as exc:
         print(f"sdeform-editor: error: {exc}", file=sys.stderr)
         return 1
+    _warm_up_in_background()
     app = gui.Application.instance
     app.initialize()
     EditorWindow(document, save_as=args.save_as, size=(width, height), trace=args.trace)
