@@ -127,9 +127,10 @@ def ordered_pass(P, U, V, W, PU, CPU, rho2, LX, LY, limit_j, depth, dirty, max_t
     return turned
 
 
-def warm_up() -> None:
-    """Compile (or load from the disk cache) the pass now, on two planes that meet, so that
-    the first edit with the constraint on does not wait for it."""
+def warm_up() -> int:
+    """Compile (or load from the disk cache) the pass now, on two perpendicular planes 0.1
+    apart whose unit circles meet, so that the first edit with the constraint on does not
+    wait for it. Returns the planes turned (1)."""
     P = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
     U = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     V, W = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]), np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
@@ -137,4 +138,4 @@ def warm_up() -> None:
     CPU = np.cross(P, U)
     ones = np.ones((2, 2))
     depth = np.array([[np.inf, np.inf], [0.5, np.inf]])
-    ordered_pass(P, U, V, W, PU, CPU, np.ones(2), ones, ones, ones, depth, np.array([False, True]), 8, 1e-9)
+    return ordered_pass(P, U, V, W, PU, CPU, np.ones(2), ones, ones, ones, depth, np.array([False, True]), 8, 1e-9)

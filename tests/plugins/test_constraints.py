@@ -486,3 +486,9 @@ def test_compiled_refresh_is_the_numpy_refresh_on_random_planes(seed):
         np.testing.assert_array_equal(dirty_jit, dirty_ref)
         outcomes |= set(np.isfinite(d_ref[k, :k]).tolist())
     assert outcomes == {True, False}  # some pairs meet, some do not
+
+
+def test_warm_up_compiles_a_pass_that_turns():
+    from sdeform_builtins._self_intersection_jit import warm_up
+
+    assert warm_up() == 1
