@@ -128,10 +128,10 @@ def ordered_pass(P, U, V, W, PU, CPU, rho2, LX, LY, limit_j, depth, dirty, max_t
 
 
 def warm_up() -> int:
-    """Compile (or load from the disk cache) the pass now, on two perpendicular planes 0.1
-    apart whose unit circles meet, so that the first edit with the constraint on does not
+    """Compile (or load from the disk cache) the pass now, on two perpendicular planes
+    close together whose unit circles meet, so that the first edit with the constraint on does not
     wait for it. Returns the planes turned (1)."""
-    P = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    P = np.array([[0.0, 0.0, 0.0], [0.1, 0.05, 0.0]])
     U = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
     V, W = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]), np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
     PU = np.einsum("ij,ij->i", P, U)
