@@ -46,6 +46,7 @@ row and column of the conflict matrix (a few operations over K each).
 
 from __future__ import annotations
 
+import functools
 import math
 import weakref
 
@@ -137,6 +138,7 @@ class PlanePairs:
         self.H = self.PU[:, None] - UP
         self.C = self.U @ self.U.T
         self.CPU = None
+        self.M3 = None
         self.LX = None
         self._buffers = None
         self.rho2_tol = self.rho2 * (1.0 - _MARGIN) ** 2
@@ -187,8 +189,13 @@ class PlanePairs:
 
     def _need_cross(self):
         if self.CPU is None:
-            self.CPU = _cross(self.P, self.U)  # p_b x u_b, kept current by _update
-            # (u, p, p x u) of every plane as rows, kept current by _update
+            self.CPU = _cross(self.P, self.U)  # p_b x u_b, kept current by a turn
+
+    def _need_mirrors(self):
+        """What the numpy pass (:meth:`refresh`, :meth:`turn`) reads, kept current by _update."""
+        self._need_cross()
+        if self.M3 is None:
+            # (u, p, p x u) of every plane as rows
             self.M3 = np.stack([self.U, self.P, self.CPU], axis=1)
             self.M9 = self.M3.reshape(-1, 3)  # a view: (3K, 3)
             # plain-float copies for the per-turn scalar arithmetic
@@ -251,10 +258,11 @@ class PlanePairs:
         not the arithmetic, is what this pass spends).
         """
         self._need_limits()
+        self._need_mirrors()
         lx, ly = self._limits_of(k)
         K = len(self.rho2)
         if self._buffers is None:  # (2, K) rows: [row k against j < k; column k against later planes]
-            self._buffers = tuple(np.empty((2, K)) for _ in range(3)) + (np.empty((2, K)),)
+            self._buffers = tuple(np.empty((2, K)) for _ in range(4))
             self._buffers[3][0] = self.rho2
         XY, L, H, R2 = self._buffers
         # G[i, a, b]: row a of plane i's (u, p, p x u) dotted with row b of plane k's
@@ -299,7 +307,7 @@ class PlanePairs:
         Plain floats: numpy's per-call cost on 3-vectors exceeds the
         arithmetic. Returns False if no turn helps (parallel planes).
         """
-        self._need_cross()
+        self._need_mirrors()
         a0, a1, a2 = self.Ul[j]
         b0, b1, b2 = self.Ul[k]
         c = a0 * b0 + a1 * b1 + a2 * b2
@@ -349,18 +357,14 @@ class PlanePairs:
         self.M3[k] = ((u0, u1, u2), (p0, p1, p2), cpu)
 
 
-_COMPILED = []
-
-
+@functools.cache
 def _compiled_pass():
     """The numba ordered pass, or None without numba (imported on first use)."""
-    if not _COMPILED:
-        try:
-            from ._self_intersection_jit import ordered_pass
-        except ImportError:
-            ordered_pass = None
-        _COMPILED.append(ordered_pass)
-    return _COMPILED[0]
+    try:
+        from ._self_intersection_jit import ordered_pass
+    except ImportError:
+        return None
+    return ordered_pass
 
 
 def turn_apart(frames: FrameField, rho, rest_pairs=None, compiled: bool | None = None):
