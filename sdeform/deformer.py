@@ -58,6 +58,17 @@ def _same(a: tuple, b: tuple) -> bool:
     )
 
 
+def _weighted(sorted_displacement: np.ndarray, binding: Binding, curve: Curve, weights) -> np.ndarray:
+    """(n, 3) float32 a curve's sorted displacement in vertex order, times its influence
+    and blend weights."""
+    disp = np.take(sorted_displacement, binding.inverse, axis=0)
+    if curve.influence is not None:
+        disp *= curve.influence[:, None].astype(np.float32)
+    if weights is not None:
+        disp *= weights[:, None]
+    return disp
+
+
 class Deformer:
     """Deforms one rest mesh by a set of curves.
 
@@ -226,13 +237,8 @@ class Deformer:
             if p.frames is self._setups[c.id].rest:
                 continue  # an unedited curve displaces nothing, exactly
             if p.displacement is None or p.weights is not w:
-                b = self._setups[c.id].binding
-                disp = np.take(p.sorted_displacement, b.inverse, axis=0)
-                if c.influence is not None:
-                    disp *= c.influence[:, None].astype(np.float32)
-                if w is not None:
-                    disp *= w[:, None]
-                p.displacement, p.weights = disp, w
+                p.displacement = _weighted(p.sorted_displacement, self._setups[c.id].binding, c, w)
+                p.weights = w
             if result is None:
                 result = np.add(rest, p.displacement)
             else:
@@ -269,13 +275,8 @@ class Deformer:
             if pose.carried is None or pose.carried[0] is not rest_directions or pose.carried[1] is not w:
                 b = setup.binding
                 moved = replace(b, features=self._direction_features(setup, rest_directions))
-                disp = np.take(displace_sorted(moved, group_matrices(pose.frames, b.carried_frames)),
-                               b.inverse, axis=0)
-                if c.influence is not None:
-                    disp *= c.influence[:, None].astype(np.float32)
-                if w is not None:
-                    disp *= w[:, None]
-                pose.carried = (rest_directions, w, disp)
+                sorted_d = displace_sorted(moved, group_matrices(pose.frames, b.carried_frames))
+                pose.carried = (rest_directions, w, _weighted(sorted_d, b, c, w))
             out += pose.carried[2]
             blend = blends.get(c.id)
             cached = self._seams.get(c.id)

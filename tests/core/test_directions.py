@@ -27,10 +27,6 @@ def random_directions(n, seed=0):
     return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
-def carried(doc, d):
-    return doc.carried_directions(d)
-
-
 def new_doc(mesh, points=AXIS):
     doc = sdeform.Document(mesh)
     cid = doc.add_handle("polyline", points=points)[0]
@@ -40,7 +36,7 @@ def new_doc(mesh, points=AXIS):
 def test_unedited_curve_leaves_every_direction_exactly(block_mesh):
     doc, cid = new_doc(block_mesh)
     d = random_directions(block_mesh.n_vertices)
-    assert np.array_equal(carried(doc, d), d.astype(np.float32))
+    assert np.array_equal(doc.carried_directions(d), d.astype(np.float32))
 
 
 def test_rigid_motion_rotates_every_direction(block_mesh):
@@ -48,7 +44,7 @@ def test_rigid_motion_rotates_every_direction(block_mesh):
     R = Rotation.from_rotvec([0.3, -1.1, 0.7]).as_matrix()
     doc.transform_curve(cid, R, (0.5, -0.2, 1.0))
     d = random_directions(block_mesh.n_vertices, 1)
-    np.testing.assert_allclose(carried(doc, d), d @ R.T, atol=2e-5)
+    np.testing.assert_allclose(doc.carried_directions(d), d @ R.T, atol=2e-5)
 
 
 def test_twist_turns_section_directions_by_the_local_angle(block_mesh):
@@ -58,7 +54,7 @@ def test_twist_turns_section_directions_by_the_local_angle(block_mesh):
     v = block_mesh.vertices
     d = np.zeros_like(v)
     d[:, 1] = 1.0  # along y in every cross-section
-    out = carried(doc, d)
+    out = doc.carried_directions(d)
     end = v[:, 0] > 2.0 - 1e-9  # the end cap: rigid with the last frame
     angle = np.arctan2(out[end, 2], out[end, 1])
     np.testing.assert_allclose(angle, theta, atol=1e-5)
@@ -76,7 +72,7 @@ def test_directions_match_finite_differences_of_the_deformation(block_mesh, edit
     h = 1e-4
     shifted = Deformer(sdeform.Mesh(block_mesh.vertices + h * d, block_mesh.faces))
     fd = (shifted.positions(list(doc.curves.values())) - doc.positions) / h
-    got = carried(doc, d)
+    got = doc.carried_directions(d)
     # The shifted copy is bound on its own: where it falls in another group
     # (another slab, or across the end planes) its difference is a step, not
     # a derivative. Compare the others.
