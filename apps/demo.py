@@ -181,7 +181,7 @@ def run_demo(mesh_path=None, out_dir="sdeform-demo", twist_degrees: float = 90.0
 def render_states(mesh, region, poses: dict, curves: dict, axes: Axes, path, panel_size=(640, 480),
                   log=None) -> np.ndarray:
     """Render the poses side by side, each with its curve and control points, into a PNG; the image."""
-    from sdeform_builtins import render
+    from sdeform_apps.pictures import render
 
     width, height = (int(x) for x in panel_size)
     colors = np.where((region == sdeform.ROI)[:, None], [ROI_COLOR], [RIGID_COLOR])

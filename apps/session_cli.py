@@ -115,7 +115,7 @@ def cmd_render(args) -> int:
     if args.width < 16 or args.height < 16:
         raise SdeformError(f"picture size {args.width}x{args.height} is too small (at least 16x16)")
     doc = sdeform.open_session(args.session)
-    from sdeform_builtins.render import LineItem, MarkerItem, MeshItem, camera_for, polyline_segments, render_meshes
+    from sdeform_apps.pictures.render import LineItem, MarkerItem, MeshItem, camera_for, polyline_segments, render_meshes
 
     positions = doc.positions
     items = [MeshItem(positions, doc.mesh.faces)]

@@ -24,7 +24,7 @@ import pytest
 
 import sdeform
 from conftest import axis_points
-from sdeform_builtins.constraint_self_intersection import SelfIntersection
+from sdeform_builtins.constraints.self_intersection import SelfIntersection
 
 LEVELS = [pytest.param(0, id="43243"), pytest.param(1, id="172966")]
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import sdeform
-from sdeform_builtins.curvature import compute_curvature, curvature
-from sdeform_builtins.lines import chain_lines, extract_lines
+from sdeform.curvature import compute_curvature, curvature
+from sdeform.lines import chain_lines, extract_lines
 
 from conftest import armadillo
 

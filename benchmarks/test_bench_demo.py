@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from sdeform_apps import demo
-from sdeform_builtins import render
+from sdeform_apps.pictures import render
 
 
 def test_bench_demo_pose_export(benchmark, tmp_path):

@@ -28,7 +28,7 @@ _MESHES: dict[int, sdeform.Mesh] = {}
 
 
 def front_camera(mesh) -> sdeform.Camera:
-    from sdeform_builtins.render import camera_for
+    from sdeform_apps.pictures.render import camera_for
 
     return camera_for(mesh.vertices, "front", 800, 600)
 
@@ -36,7 +36,7 @@ def front_camera(mesh) -> sdeform.Camera:
 @pytest.fixture(scope="module")
 def warm_mesh(armadillo_mesh):
     """The subdivided armadillo with its per-mesh caches built (kept for the module)."""
-    from sdeform_builtins.raycast import scene_for
+    from sdeform_builtins._open3d_raycast import scene_for
 
     def get(level: int) -> sdeform.Mesh:
         if level not in _MESHES:

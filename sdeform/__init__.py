@@ -19,7 +19,7 @@ from .history import Command, CommandStack
 from .io import load_mesh
 from .mesh import Mesh
 from .pluginmanager import get_plugin_manager, hookimpl
-from .protocols import END, ROI, START, HandleSpec
+from .protocols import END, ROI, START, HandleSpec, Parameter, check_parameters
 from .session import open_session
 from .skeleton import Curve
 
@@ -28,6 +28,6 @@ __version__ = "0.1.0"
 __all__ = [
     "Camera", "CameraError", "Command", "CommandError", "CommandStack", "ConstraintViolation", "Curve",
     "CurveError", "Document", "END", "FrameField", "HandleError", "HandleSpec", "Mesh", "MeshError",
-    "PluginError", "ROI", "START", "SdeformError", "SessionError", "catmull_rom", "catmull_rom_tangents",
+    "Parameter", "PluginError", "ROI", "START", "SdeformError", "SessionError", "catmull_rom", "catmull_rom_tangents", "check_parameters",
     "get_plugin_manager", "hermite_curve", "hookimpl", "load_mesh", "open_session",
 ]

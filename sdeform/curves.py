@@ -82,11 +82,16 @@ def catmull_rom(points, t) -> tuple[np.ndarray, np.ndarray]:
     return hermite_curve(p, catmull_rom_tangents(p), t)
 
 
+def arc_length(points) -> np.ndarray:
+    """(m,) cumulative length along a polyline (m, d) (thesis algorithm 4, unnormalised)."""
+    p = np.asarray(points, dtype=np.float64)
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
+
+
 def resample_polyline(points, n: int) -> np.ndarray:
     """(n, d) points at equal arc length along the polyline ``points`` (k, d), ends kept."""
     p = np.asarray(points, dtype=np.float64)
-    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    cum = arc_length(p)
     if cum[-1] == 0:
         return np.repeat(p[:1], n, axis=0)
     targets = np.linspace(0.0, cum[-1], n)

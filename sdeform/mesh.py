@@ -151,10 +151,7 @@ class Mesh:
     @cached_property
     def vertex_faces(self) -> sp.csr_matrix:
         """(n, m) CSR incidence matrix, 1 where a vertex is a corner of a face."""
-        m = self.n_faces
-        rows = self._faces.ravel()
-        cols = np.repeat(np.arange(m), 3)
-        return sp.csr_matrix((np.ones(3 * m, dtype=np.int8), (rows, cols)), shape=(self.n_vertices, m))
+        return vertex_face_incidence(self._faces, self.n_vertices)
 
     @cached_property
     def face_adjacency(self) -> sp.csr_matrix:
@@ -225,7 +222,7 @@ class Mesh:
     @cached_property
     def vertex_normals(self) -> np.ndarray:
         """(n, 3) area-weighted unit vertex normals at rest."""
-        return vertex_normals(self._vertices, self._faces)
+        return vertex_normals(self._vertices, self._faces, self.vertex_faces)
 
     def with_vertices(self, vertices) -> "Mesh":
         """A mesh with these positions and the same faces."""
@@ -255,12 +252,31 @@ def face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.divide(n, length, out=np.zeros_like(n), where=length > 0)
 
 
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(n, 3) area-weighted unit vertex normals (zero for isolated vertices)."""
-    a = vertices[faces[:, 0]]
-    fn = np.cross(vertices[faces[:, 1]] - a, vertices[faces[:, 2]] - a)
-    out = np.zeros_like(vertices)
-    for corner in range(3):
-        np.add.at(out, faces[:, corner], fn)
-    length = np.linalg.norm(out, axis=1, keepdims=True)
-    return np.divide(out, length, out=np.zeros_like(out), where=length > 0)
+def vertex_face_incidence(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
+    """(n, m) CSR matrix with a 1 where vertex i is a corner of face j (int8)."""
+    f = np.asarray(faces)
+    m = len(f)
+    return sp.csr_matrix((np.ones(3 * m, dtype=np.int8), (f.ravel(), np.repeat(np.arange(m), 3))),
+                         shape=(n_vertices, m))
+
+
+def normalised(vectors: np.ndarray) -> np.ndarray:
+    """Rows scaled to unit length; zero rows stay zero."""
+    length = np.sqrt(np.einsum("ij,ij->i", vectors, vectors))
+    # 1 / max(length, tiny) keeps zero rows at zero; much cheaper than a masked divide.
+    inverse = 1.0 / np.maximum(length, np.finfo(vectors.dtype).tiny if vectors.dtype.kind == "f" else 1e-300)
+    return vectors * inverse[:, None]
+
+
+def vertex_normals(vertices: np.ndarray, faces: np.ndarray, incidence: sp.csr_matrix | None = None) -> np.ndarray:
+    """(n, 3) float64 area-weighted unit vertex normals; zero for vertices no face uses.
+
+    ``incidence`` is the (n, m) matrix of :func:`vertex_face_incidence`
+    (``Mesh.vertex_faces``); pass it to reuse it across calls.
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces)
+    if incidence is None:
+        incidence = vertex_face_incidence(f, len(v))
+    a = v[f[:, 0]]
+    return normalised(incidence @ np.cross(v[f[:, 1]] - a, v[f[:, 2]] - a))

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from numbers import Integral, Real
+from typing import Any, Mapping, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
-from .errors import HandleError
+from .errors import CommandError, HandleError
 
 #: Region labels of a handle: which side of the curve's ROI a vertex is on,
 #: or FIXED for vertices the curve never moves (e.g. beyond a ring limit).
@@ -112,6 +114,8 @@ class BlendScheme(Protocol):
 
     name: str
     version: str
+    #: The settings ``validate`` takes, with defaults and ranges (see :class:`Parameter`).
+    parameters: Sequence["Parameter"]
 
     def validate(self, **params: Any) -> dict:
         """Return the checked parameters (defaults filled in); raise CommandError."""
@@ -126,6 +130,8 @@ class Constraint(Protocol):
 
     name: str
     version: str
+    #: The settings ``validate`` takes, with defaults and ranges (see :class:`Parameter`).
+    parameters: Sequence["Parameter"]
 
     def validate(self, **params: Any) -> dict:
         """Return the checked parameters (defaults filled in); raise CommandError."""
@@ -135,3 +141,87 @@ class Constraint(Protocol):
 
     def adjust_frames(self, frames, rest_frames, radii: np.ndarray, **params: Any):
         """Return the frames to deform with; raise ConstraintViolation to refuse."""
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One setting of a component, declared so that apps list and edit it without copying it.
+
+    ``kind`` is ``float``, ``int``, ``bool`` or ``str``. Numbers lie in
+    [``minimum``, ``maximum``] (either bound may be None); with
+    ``above_minimum`` the minimum itself is excluded. ``choices`` lists the
+    allowed values of a ``str`` setting. A ``default`` of None means the
+    component derives the value from others (``help`` says how).
+    """
+
+    name: str
+    kind: type
+    default: Any
+    help: str = ""
+    minimum: float | None = None
+    maximum: float | None = None
+    above_minimum: bool = False
+    choices: tuple = ()
+
+    def describe(self) -> str:
+        """The allowed values in words: "a number in (0, 1]", "'rotate' or 'block'", ..."""
+        if self.choices:
+            return " or ".join(repr(c) for c in self.choices)
+        if self.kind is bool:
+            return "true or false"
+        if self.kind is str:
+            return "text"
+        what = "an integer" if self.kind is int else "a number"
+        low, high = self.minimum, self.maximum
+        if low is not None and (low == 0 and self.above_minimum or self.kind is int and low == 1 and not self.above_minimum):
+            what, low = f"a positive {what.split()[1]}", None
+        if low is not None:
+            what += f" {'above' if self.above_minimum else 'at least'} {low:g}"
+        if high is not None:
+            what += f"{' and' if low is not None else ''} no larger than {high:g}"
+        return what
+
+    def check(self, value: Any, owner: str) -> Any:
+        """``value`` converted to ``kind``; CommandError naming ``owner`` and the setting if it is not allowed."""
+        refuse = CommandError(f"{owner}: {self.name} must be {self.describe()}, got {value!r}")
+        if self.kind is bool:
+            if not isinstance(value, (bool, np.bool_)):
+                raise refuse
+            return bool(value)
+        if self.kind is str:
+            if not isinstance(value, str) or (self.choices and value not in self.choices):
+                raise refuse
+            return value
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real):
+            raise refuse
+        if self.kind is int:
+            if not isinstance(value, Integral):
+                raise refuse
+            number = int(value)
+        else:
+            number = float(value)
+            if not math.isfinite(number):
+                raise refuse
+        low, high = self.minimum, self.maximum
+        if low is not None and (number < low or (self.above_minimum and number == low)):
+            raise refuse
+        if high is not None and number > high:
+            raise refuse
+        return number
+
+
+def check_parameters(owner: str, schema: Sequence[Parameter], params: Mapping[str, Any]) -> dict:
+    """The settings ``params`` checked against ``schema``, defaults filled in; CommandError naming ``owner``.
+
+    A value of None keeps a setting whose default is None (derived by the component).
+    """
+    known = {p.name: p for p in schema}
+    extra = sorted(set(params) - set(known))
+    if extra:
+        takes = ", ".join(known) or "no parameters"
+        raise CommandError(f"{owner}: unknown parameters {extra}; it takes {takes}")
+    out = {}
+    for name, parameter in known.items():
+        value = params.get(name, parameter.default)
+        out[name] = None if value is None and parameter.default is None else parameter.check(value, owner)
+    return out

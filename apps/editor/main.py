@@ -31,7 +31,7 @@ def _warm_up_in_background() -> None:
 
     def warm():
         try:
-            from sdeform_builtins._self_intersection_jit import warm_up
+            from sdeform_builtins.constraints._self_intersection_jit import warm_up
         except ImportError:  # numba missing: the constraint runs its numpy pass
             return
         warm_up()

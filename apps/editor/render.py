@@ -20,8 +20,9 @@ import open3d as o3d
 import open3d.visualization.rendering as rendering
 
 import sdeform
+from sdeform.mesh import normalised
 
-from .shading import BASE_COLOUR, CarriedNormals, headlight, normalised, region_albedo
+from .shading import BASE_COLOUR, CarriedNormals, headlight, region_albedo
 
 MESH = "model"
 STROKE = "stroke"

@@ -18,7 +18,6 @@ Open3D's vertex normals at 173k vertices. No Open3D import here.
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
 
 import sdeform
 
@@ -26,35 +25,6 @@ import sdeform
 BASE_COLOUR = np.array([0.78, 0.74, 0.68], dtype=np.float32)
 ROI_COLOURS = np.array([[0.95, 0.55, 0.25], [0.35, 0.65, 0.95], [0.45, 0.85, 0.45], [0.85, 0.45, 0.85],
                         [0.95, 0.85, 0.35], [0.40, 0.85, 0.85]], dtype=np.float32)
-
-
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray, incidence: sp.csr_matrix | None = None) -> np.ndarray:
-    """(n, 3) float64 unit area-weighted vertex normals; zero for unreferenced vertices.
-
-    ``incidence`` is the (n, m) vertex-face matrix from :func:`vertex_face_incidence`
-    (built once per mesh; pass it to avoid rebuilding it).
-    """
-    v = np.asarray(vertices, dtype=np.float64)
-    f = np.asarray(faces)
-    if incidence is None:
-        incidence = vertex_face_incidence(f, len(v))
-    face_normals = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    return normalised(incidence @ face_normals)
-
-
-def vertex_face_incidence(faces: np.ndarray, n_vertices: int) -> sp.csr_matrix:
-    """(n, m) sparse matrix with a 1 where vertex i is a corner of face j."""
-    f = np.asarray(faces)
-    m = len(f)
-    return sp.csr_matrix((np.ones(3 * m), (f.ravel(), np.repeat(np.arange(m), 3))), shape=(n_vertices, m))
-
-
-def normalised(vectors: np.ndarray) -> np.ndarray:
-    """Rows scaled to unit length; zero rows stay zero."""
-    length = np.sqrt(np.einsum("ij,ij->i", vectors, vectors))
-    # 1 / max(length, tiny) keeps zero rows at zero; much cheaper than a masked divide.
-    inverse = 1.0 / np.maximum(length, np.finfo(vectors.dtype).tiny if vectors.dtype.kind == "f" else 1e-300)
-    return vectors * inverse[:, None]
 
 
 class CarriedNormals:

@@ -11,7 +11,7 @@ import pytest
 import sdeform
 from sdeform.shapes import block, cylinder
 from sdeform_apps import demo
-from sdeform_builtins.render import read_png
+from sdeform_apps.pictures.render import read_png
 
 STATE_FILES = ["rest.ply", "twisted.ply", "bent.ply", "twisted_bent.ply"]
 
@@ -133,7 +133,7 @@ def test_demo_reports_a_missing_mesh(tmp_path):
 def test_plugins_lists_polyline_with_plugin_and_version():
     import re
 
-    from sdeform_builtins import source_polyline
+    from sdeform_builtins.sources import polyline as source_polyline
 
     log = _run("plugins", timeout=300)
     rows = [re.match(r"^handle source\s+(\S+)\s+(\S+)\s+(\S+)\s*$", line) for line in log.splitlines()]

@@ -9,7 +9,8 @@ import sdeform
 from sdeform.shapes import block, cylinder
 from sdeform_apps.editor import interaction as ia
 from sdeform_apps.editor.interaction import Changes, Chord, Controller, Mode, Pointer, Selection
-from sdeform_apps.editor.shading import CarriedNormals, headlight, normalised, vertex_face_incidence, vertex_normals
+from sdeform.mesh import normalised, vertex_face_incidence, vertex_normals
+from sdeform_apps.editor.shading import CarriedNormals, headlight
 
 CAM = sdeform.Camera.look_at((0.3, 0.2, 6.0), (0.0, 0.0, 0.0), up=(0, 1, 0), fov_y=45.0, width=800, height=600)
 

@@ -87,7 +87,7 @@ def test_export_refuses_an_unknown_format(session_file, tmp_path, capsys):
 @pytest.mark.parametrize("view", ["front", "iso"])
 def test_render_writes_a_picture_of_the_pose(session_file, tmp_path, view):
     pytest.importorskip("open3d")
-    render = pytest.importorskip("sdeform_builtins.render")
+    render = pytest.importorskip("sdeform_apps.pictures.render")
     out = tmp_path / f"pose-{view}.png"
     assert run(["render", session_file[0], out, "--view", view, "--width", "320", "--height", "240"]) == 0
     image = render.read_png(out)

@@ -8,7 +8,7 @@ import pytest
 import sdeform
 from sdeform.frames import FrameField
 from sdeform.shapes import block, cylinder
-from sdeform_builtins.constraint_self_intersection import PlanePairs, SelfIntersection, _nonzero, plane_radii
+from sdeform_builtins.constraints.self_intersection import PlanePairs, SelfIntersection, _nonzero, plane_radii
 
 LIMB_POINTS = [[-2.0, 0, 0], [0.0, 0, 0], [2.0, 0, 0]]
 SEGMENT = 2.0
@@ -380,10 +380,10 @@ def test_constraints_survive_a_session_round_trip(tmp_path):
 
 
 @pytest.mark.parametrize("name, params, message", [
-    ("rigid-segments", {"tangent_scale": -0.1}, "tangent_scale must be in"),
-    ("rigid-segments", {"tangent_scale": 0.0}, "tangent_scale must be in"),
-    ("rigid-segments", {"tangent_scale": float("nan")}, "tangent_scale must be in"),
-    ("rigid-segments", {"tangent_scale": "small"}, "must be a number"),
+    ("rigid-segments", {"tangent_scale": -0.1}, "tangent_scale must be a positive number no larger than 1"),
+    ("rigid-segments", {"tangent_scale": 0.0}, "tangent_scale must be a positive number no larger than 1"),
+    ("rigid-segments", {"tangent_scale": float("nan")}, "tangent_scale must be a positive number no larger than 1"),
+    ("rigid-segments", {"tangent_scale": "small"}, "must be a positive number"),
     ("rigid-segments", {"scale": 0.1}, "unknown parameters"),
     ("self-intersection", {"mode": "push"}, "mode must be 'rotate'"),
     ("self-intersection", {"radius": 2}, "unknown parameters"),
@@ -441,7 +441,7 @@ def _bent_frames(seed: int, K: int = 200):
 @pytest.mark.parametrize("seed", range(6))
 def test_compiled_rotate_pass_is_the_numpy_pass(seed):
     """The numba ordered pass turns the same planes by the same angles as the numpy one."""
-    from sdeform_builtins.constraint_self_intersection import turn_apart
+    from sdeform_builtins.constraints.self_intersection import turn_apart
 
     rest, frames, radii = _bent_frames(seed)
     si = SelfIntersection()
@@ -459,8 +459,8 @@ def test_compiled_rotate_pass_is_the_numpy_pass(seed):
 @pytest.mark.parametrize("seed", range(4))
 def test_compiled_refresh_is_the_numpy_refresh_on_random_planes(seed):
     """Random planes: every branch of the pair test (parallel, too far, chords apart) is taken."""
-    from sdeform_builtins._self_intersection_jit import _refresh
-    from sdeform_builtins.constraint_self_intersection import _PARALLEL
+    from sdeform_builtins.constraints._self_intersection_jit import _refresh
+    from sdeform_builtins.constraints.self_intersection import _PARALLEL
 
     rng = np.random.default_rng(seed)
     K = 120
@@ -489,6 +489,6 @@ def test_compiled_refresh_is_the_numpy_refresh_on_random_planes(seed):
 
 
 def test_warm_up_compiles_a_pass_that_turns():
-    from sdeform_builtins._self_intersection_jit import warm_up
+    from sdeform_builtins.constraints._self_intersection_jit import warm_up
 
     assert warm_up() == 1

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import sdeform
-from sdeform_builtins import curvature as curv
-from sdeform_builtins.curvature import compute_curvature, corner_areas, curvature
+from sdeform import curvature as curv
+from sdeform.curvature import compute_curvature, corner_areas, curvature
 
 
 def sphere(radius=2.0, resolution=40):

@@ -14,7 +14,7 @@ import pytest
 import sdeform
 import sdeform.shapes
 from sdeform import Document, Mesh, MeshError
-from sdeform_builtins import io_mesh
+from sdeform_builtins.formats import mesh_files as io_mesh
 
 FORMATS = [".obj", ".off", ".ply", ".stl", ".glb", ".gltf"]
 EXACT = {".obj", ".off", ".ply"}  # text with shortest round-trip floats, or float64 PLY

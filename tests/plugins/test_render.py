@@ -11,8 +11,8 @@ import pytest
 
 import sdeform
 from sdeform.shapes import block
-from sdeform_builtins import render
-from sdeform_builtins.render import LineItem, MarkerItem, MeshItem, RenderError
+from sdeform_apps.pictures import render
+from sdeform_apps.pictures.render import LineItem, MarkerItem, MeshItem, RenderError
 
 WHITE = np.array([255, 255, 255], np.uint8)
 
@@ -225,6 +225,6 @@ def test_tube_and_marker_geometry():
 
 
 def test_import_does_not_load_open3d():
-    code = "import sys, sdeform_builtins.render; print('open3d' in sys.modules)"
+    code = "import sys, sdeform_apps.pictures.render; print('open3d' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -8,9 +8,9 @@ import pytest
 import sdeform
 from sdeform.curves import catmull_rom
 from sdeform.shapes import cylinder
-from sdeform_builtins import raycast
-from sdeform_builtins.source_sketch import select_from_stroke
-from sdeform_builtins.source_skeleton import skeleton_control_points, slab_of, slab_planes
+from sdeform_builtins import _open3d_raycast as raycast
+from sdeform_builtins.sources.stroke import select_from_stroke
+from sdeform_builtins.sources.skeleton import skeleton_control_points, slab_of, slab_planes
 from test_sketch import hind_leg_view, hind_legs  # the occluded-leg view both sources are tested on
 
 

@@ -13,8 +13,11 @@ from scipy.spatial import cKDTree
 import sdeform
 from sdeform.curves import catmull_rom, resample_polyline
 from sdeform.shapes import block, cylinder
-from sdeform_builtins import raycast, source_sketch
-from sdeform_builtins.source_sketch import filter_stroke, region_colors, select_from_stroke
+from sdeform_builtins import _open3d_raycast as raycast
+from sdeform_builtins.sources import stroke as source_stroke
+from sdeform_apps.pictures import figures
+from sdeform_apps.pictures.figures import region_colors
+from sdeform_builtins.sources.stroke import filter_stroke, select_from_stroke
 
 # -- helpers ----------------------------------------------------------------------------
 
@@ -413,8 +416,8 @@ def test_redo_and_sessions_never_segment_again(tmp_path, monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("segmentation ran again")
 
-    monkeypatch.setattr(source_sketch, "segment_between_planes", refuse)
-    monkeypatch.setattr(source_sketch, "cast_pixels", refuse)
+    monkeypatch.setattr(source_stroke, "segment_between_planes", refuse)
+    monkeypatch.setattr(source_stroke, "cast_pixels", refuse)
     doc.undo()
     doc.undo()
     assert len(doc.curves) == 0
@@ -450,13 +453,13 @@ def test_region_colours_follow_figure_3_2():
     curve = doc.curves[cid]
     colors = region_colors(mesh, curve)
     assert colors.shape == (mesh.n_vertices, 3) and (colors >= 0).all() and (colors <= 1).all()
-    assert np.all(colors[curve.region == sdeform.START] == source_sketch.START_COLOR)
-    assert np.all(colors[curve.region == sdeform.END] == source_sketch.END_COLOR)
+    assert np.all(colors[curve.region == sdeform.START] == figures.START_COLOR)
+    assert np.all(colors[curve.region == sdeform.END] == figures.END_COLOR)
     roi = curve.roi
     # Green dominates inside the ROI; red fades and blue grows from the start to the end (by slab).
     c = colors[roi]
     assert (c[:, 1] >= c[:, 0]).all() and (c[:, 1] >= c[:, 2]).all()
-    slab = source_sketch.slab_index(mesh, curve)[roi]
+    slab = figures.slab_index(mesh, curve)[roi]
     order = np.argsort(slab)
     assert (np.diff(c[order, 0]) <= 1e-12).all() and (np.diff(c[order, 2]) >= -1e-12).all()
     # Along x on this block the slab index grows with x.
@@ -471,7 +474,7 @@ def test_segmentation_picture_shows_start_red_roi_green_end_blue(tmp_path):
     cid = doc.add_handle("sketch", stroke=stroke, camera=cam)[0]
     curve = doc.curves[cid]
     path = tmp_path / "segmentation.png"
-    image = source_sketch.render_segmentation(mesh, curve, cam, path, stroke=stroke).astype(int)
+    image = figures.render_segmentation(mesh, curve, cam, path, stroke=stroke).astype(int)
     assert path.exists() and image.shape == (150, 200, 3)
 
     def pixel(x, y=0.4):

@@ -7,9 +7,9 @@ import pytest
 
 import sdeform
 from sdeform.protocols import FIXED, ROI
-from sdeform_builtins.lines import Lines, chain_lines, chain_segments, extract_lines, view_terms
-from sdeform_builtins.rings import ring_distance, ring_weights
-from sdeform_builtins.source_suggestive_contours import suggestive_lines, winding_number
+from sdeform.lines import Lines, chain_lines, chain_segments, extract_lines, view_terms
+from sdeform.rings import ring_distance, ring_weights
+from sdeform_builtins.sources.suggestive_contours import suggestive_lines, winding_number
 
 
 def icosphere(radius=1.0, subdivisions=5, center=(0.0, 0.0, 0.0)):
@@ -344,8 +344,9 @@ def test_bad_input_is_refused_and_changes_nothing():
 
 
 def test_line_picture_shades_the_disc_and_inks_the_visible_contour(tmp_path):
-    from sdeform_builtins.line_render import rasterize, render_lines, visible_points
-    from sdeform_builtins.render import read_png
+    from sdeform_apps.pictures.rasterize import rasterize, render_lines
+    from sdeform_builtins._open3d_raycast import visible_points
+    from sdeform_apps.pictures.render import read_png
 
     mesh = icosphere(1.0, 4)
     cam = sdeform.Camera.look_at((0.0, 0.0, 5.0), (0, 0, 0), fov_y=30, width=200, height=200)

@@ -16,11 +16,10 @@ reshaped curve and toggling the constraint rebuilds it.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 import sdeform
+from sdeform.protocols import Parameter, check_parameters
 
 VERSION = "1.0"
 
@@ -33,22 +32,14 @@ class RigidSegments:
 
     name = "rigid-segments"
     version = VERSION
+    parameters = (Parameter("tangent_scale", float, DEFAULT_TANGENT_SCALE, minimum=0.0, maximum=1.0,
+                            above_minimum=True,
+                            help="factor on the Catmull-Rom tangents: 1 is the plain curve, smaller gives "
+                                 "straighter bones and sharper joints"),)
 
-    def validate(self, tangent_scale=DEFAULT_TANGENT_SCALE, **extra) -> dict:
+    def validate(self, **params) -> dict:
         """The checked parameters: ``tangent_scale`` in (0, 1]; raises CommandError."""
-        if extra:
-            raise sdeform.CommandError(
-                f"rigid-segments: unknown parameters {sorted(extra)}; it takes only tangent_scale")
-        try:
-            scale = float(tangent_scale)
-        except (TypeError, ValueError):
-            raise sdeform.CommandError(
-                f"rigid-segments: tangent_scale must be a number, got {tangent_scale!r}") from None
-        if not math.isfinite(scale) or not 0.0 < scale <= 1.0:
-            raise sdeform.CommandError(
-                f"rigid-segments: tangent_scale must be in (0, 1] (1 is the plain Catmull-Rom curve, "
-                f"smaller gives straighter bones and sharper joints), got {tangent_scale!r}")
-        return {"tangent_scale": scale}
+        return check_parameters(f"constraint {self.name!r}", self.parameters, params)
 
     def tangents(self, control_points: np.ndarray, tangents: np.ndarray,
                  tangent_scale: float = DEFAULT_TANGENT_SCALE, **_) -> np.ndarray:

@@ -14,23 +14,18 @@ from __future__ import annotations
 import numpy as np
 
 import sdeform
-from sdeform.errors import CommandError
+from sdeform.protocols import Parameter, check_parameters
 
 
 class GaussianBlend:
     name = "gaussian"
     version = "1.0"
 
-    def validate(self, sigma_scale: float = 1.0, **extra) -> dict:
-        if extra:
-            raise CommandError(f"blend scheme 'gaussian': unknown parameters {sorted(extra)}")
-        try:
-            s = float(sigma_scale)
-        except (TypeError, ValueError):
-            raise CommandError(f"gaussian sigma_scale must be a number, got {sigma_scale!r}") from None
-        if not (np.isfinite(s) and s > 0):
-            raise CommandError(f"gaussian sigma_scale must be positive, got {sigma_scale!r}")
-        return {"sigma_scale": s}
+    parameters = (Parameter("sigma_scale", float, 1.0, minimum=0.0, maximum=1e6, above_minimum=True,
+                            help="factor on the Gaussian's width (the thesis' sigma)"),)
+
+    def validate(self, **params) -> dict:
+        return check_parameters(f"blend scheme {self.name!r}", self.parameters, params)
 
     def sigma(self, context, sigma_scale: float = 1.0) -> float:
         """The Gaussian's width for this link, in mesh units."""

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Curvature", "curvature", "compute_curvature", "vertex_normals", "corner_areas"]
+__all__ = ["Curvature", "curvature", "compute_curvature", "max_vertex_normals", "corner_areas"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -214,8 +214,12 @@ def _corner_areas(e, l2, area, valid):
     return [np.where(valid, o, 0.0) for o in out]
 
 
-def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """(n, 3) unit vertex normals, face normals weighted per corner as in Max (1999)."""
+def max_vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(n, 3) unit vertex normals, face normals weighted per corner as in Max (1999).
+
+    The curvature fit uses these (Rusinkiewicz 2004); shading and pictures use the
+    area-weighted :func:`sdeform.mesh.vertex_normals`.
+    """
     normals, _, _ = _normals_and_areas(_rows(np.asarray(vertices, dtype=np.float64)),
                                        np.asarray(faces, dtype=np.int64), keep=False)
     return _stack(normals)

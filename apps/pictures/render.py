@@ -2,7 +2,7 @@
 
 A helper module for apps and plugins (not a plugin itself)::
 
-    from sdeform_builtins.render import MeshItem, camera_for, render_meshes, save_png
+    from sdeform_apps.pictures.render import MeshItem, camera_for, render_meshes, save_png
     cam = camera_for(doc.positions, "iso", 800, 600)
     image = render_meshes([MeshItem(doc.positions, doc.mesh.faces)], cam, path="pose.png")
 
@@ -472,7 +472,7 @@ def render_batch(jobs, timeout: float = 90.0, attempts: int = 3, per_child: int 
             last = min(first + max(1, int(per_child)), len(jobs))
             with open(os.path.join(folder, "jobs.pkl"), "wb") as fh:
                 pickle.dump((first, jobs[first:last], kwargs), fh, protocol=pickle.HIGHEST_PROTOCOL)
-            code = f"from sdeform_builtins.render import _render_child; _render_child({folder!r})"
+            code = f"from sdeform_apps.pictures.render import _render_child; _render_child({folder!r})"
             with open(os.path.join(folder, "stderr.txt"), "wb") as err:
                 child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=err)
             index, deadline = first, time.monotonic() + timeout

@@ -10,7 +10,7 @@ segment is drawn where nothing of the mesh lies between it and the eye.
 Drawing lines in 2D keeps thousands of segments cheap and gives them a
 constant width in pixels.
 
-    from sdeform_builtins.line_render import render_lines
+    from sdeform_apps.pictures.rasterize import render_lines
     render_lines(mesh, camera, extract_lines(mesh, camera), "lines.png")
 """
 
@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .lines import Lines, Polyline
+from sdeform.lines import Lines, Polyline
+from sdeform_builtins._open3d_raycast import visible_points  # TODO(pictures): z-buffer visibility
 
 __all__ = ["render_lines", "rasterize", "visible_points", "paint_segments", "LINE_COLORS"]
 
@@ -29,31 +30,6 @@ MESH_COLOR = (0.74, 0.76, 0.82)
 LINE_COLORS = {"contour": (0.02, 0.02, 0.02), "suggestive": (0.05, 0.22, 0.75)}
 
 
-def visible_points(mesh, camera, points, normals=None, tolerance: float | None = None) -> np.ndarray:
-    """(p,) bool: the surface points (p, 3) are on screen and nothing of ``mesh`` hides them from the eye.
-
-    A line point lies on the surface, at a grazing angle for a contour, so
-    the ray to it would clip the faceted surface next to it: each point is
-    first lifted off the surface along its ``normals`` (p, 3) (e.g. its
-    face normal) by ``tolerance`` (default 0.5% of the bounding radius), and
-    a first hit up to ``tolerance`` before it still counts as the point.
-    """
-    from .raycast import cast_rays
-
-    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    if len(p) == 0:
-        return np.zeros(0, dtype=bool)
-    tol = 0.005 * mesh.radius if tolerance is None else float(tolerance)
-    pixels, depth = camera.project(p)
-    on_screen = (depth > 0) & (pixels[:, 0] >= 0) & (pixels[:, 0] <= camera.width) \
-        & (pixels[:, 1] >= 0) & (pixels[:, 1] <= camera.height)
-    if normals is not None:
-        p = p + tol * np.asarray(normals, dtype=np.float64).reshape(-1, 3)
-    eye = np.asarray(camera.eye, dtype=np.float64)
-    to = p - eye
-    dist = np.linalg.norm(to, axis=1)
-    hits = cast_rays(mesh, np.broadcast_to(eye, p.shape), to / np.maximum(dist, 1e-300)[:, None])
-    return on_screen & (~hits.hit | (hits.distance >= dist - tol))
 
 
 def paint_segments(image: np.ndarray, pixels, color, width: float = 2.0) -> np.ndarray:

@@ -8,18 +8,31 @@ stop at a barrier (another line's triangles): barrier vertices are never
 entered, so growth does not pass through them. The ring index is a rough
 geodesic distance in units of the local edge length.
 
-The falloff is the ``rings`` blend scheme's (:func:`.blend_rings.ring_falloff`),
-so a line's region and a rings-blended link fade the same way.
+The ``rings`` blend scheme and the suggestive-contour source both use
+:func:`ring_falloff`, so a line's region and a rings-blended link fade the
+same way.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from sdeform.regions import vertex_rings
 
-from .blend_rings import ring_falloff
+from .regions import vertex_rings
 
-__all__ = ["ring_distance", "ring_weights"]
+__all__ = ["default_sigma", "ring_distance", "ring_falloff", "ring_weights"]
+
+
+def default_sigma(max_rings: int) -> float:
+    """The falloff's width when none is given: (K + 1) / 2 rings for K = ``max_rings``."""
+    return 0.5 * (int(max_rings) + 1)
+
+
+def ring_falloff(rings: np.ndarray, max_rings: int, sigma: float) -> np.ndarray:
+    """(n,) weights: 1 on ring 0, a Gaussian in the ring index, 0 from ring max_rings+1 on and at -1."""
+    g_end = np.exp(-((max_rings + 1) ** 2) / (2.0 * sigma * sigma))
+    k = rings.astype(np.float64)
+    w = (np.exp(-(k * k) / (2.0 * sigma * sigma)) - g_end) / (1.0 - g_end)
+    return np.where(rings >= 0, np.clip(w, 0.0, 1.0), 0.0)
 
 
 def ring_distance(mesh, seed_faces, max_rings: int, barrier_faces=None) -> np.ndarray:
@@ -51,7 +64,7 @@ def ring_weights(dist: np.ndarray, max_rings: int, sigma: float | None = None) -
     stop; ``sigma`` defaults to (K + 1) / 2 rings. Vertices at -1 get 0.
     """
     K = int(max_rings)
-    s = float(sigma) if sigma is not None else 0.5 * (K + 1)
+    s = float(sigma) if sigma is not None else default_sigma(K)
     if not s > 0:
         raise ValueError(f"sigma must be positive, got {sigma}")
     return ring_falloff(np.asarray(dist, dtype=np.int64), K, s)

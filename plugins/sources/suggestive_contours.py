@@ -31,10 +31,11 @@ from sdeform.curves import resample_polyline
 from sdeform.errors import HandleError
 from sdeform.protocols import FIXED, ROI, HandleSpec
 
-from .line_render import visible_points
-from .source_sketch import check_camera
-from .lines import DEFAULT_THRESHOLD, KINDS, Polyline, chain_lines, extract_lines
-from .rings import ring_distance, ring_weights
+from sdeform.lines import DEFAULT_THRESHOLD, KINDS, Polyline, chain_lines, extract_lines
+from sdeform.rings import ring_distance, ring_weights
+
+from .._open3d_raycast import visible_points
+from .stroke import check_camera
 
 VERSION = "1.0"
 NAME = "suggestive-contours"

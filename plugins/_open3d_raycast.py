@@ -112,3 +112,27 @@ def distance_to_surface(mesh, points) -> np.ndarray:
     q = np.asarray(points, dtype=np.float64).reshape(-1, 3) - s.center
     d = s.scene.compute_distance(s._o3d.core.Tensor(q.astype(np.float32)))
     return d.numpy().astype(np.float64)
+
+def visible_points(mesh, camera, points, normals=None, tolerance: float | None = None) -> np.ndarray:
+    """(p,) bool: the surface points (p, 3) are on screen and nothing of ``mesh`` hides them from the eye.
+
+    A line point lies on the surface, at a grazing angle for a contour, so
+    the ray to it would clip the faceted surface next to it: each point is
+    first lifted off the surface along its ``normals`` (p, 3) (e.g. its
+    face normal) by ``tolerance`` (default 0.5% of the bounding radius), and
+    a first hit up to ``tolerance`` before it still counts as the point.
+    """
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(p) == 0:
+        return np.zeros(0, dtype=bool)
+    tol = 0.005 * mesh.radius if tolerance is None else float(tolerance)
+    pixels, depth = camera.project(p)
+    on_screen = (depth > 0) & (pixels[:, 0] >= 0) & (pixels[:, 0] <= camera.width) \
+        & (pixels[:, 1] >= 0) & (pixels[:, 1] <= camera.height)
+    if normals is not None:
+        p = p + tol * np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+    eye = np.asarray(camera.eye, dtype=np.float64)
+    to = p - eye
+    dist = np.linalg.norm(to, axis=1)
+    hits = cast_rays(mesh, np.broadcast_to(eye, p.shape), to / np.maximum(dist, 1e-300)[:, None])
+    return on_screen & (~hits.hit | (hits.distance >= dist - tol))

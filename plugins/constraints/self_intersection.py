@@ -54,6 +54,7 @@ import numpy as np
 
 import sdeform
 from sdeform.frames import FrameField
+from sdeform.protocols import Parameter, check_parameters
 
 VERSION = "1.0"
 
@@ -426,21 +427,16 @@ class SelfIntersection:
 
     name = "self-intersection"
     version = VERSION
+    parameters = (Parameter("mode", str, "rotate", choices=MODES,
+                            help="'rotate' turns frame planes apart, 'block' refuses the edit"),)
 
     def __init__(self):
         self._rest_cache: dict[int, tuple] = {}
         self.last_pairs: PlanePairs | None = None
 
-    def validate(self, mode="rotate", **extra) -> dict:
+    def validate(self, **params) -> dict:
         """The checked parameters: ``mode`` "rotate" (default) or "block"; raises CommandError."""
-        if extra:
-            raise sdeform.CommandError(
-                f"self-intersection: unknown parameters {sorted(extra)}; it takes only mode")
-        if mode not in MODES:
-            raise sdeform.CommandError(
-                f"self-intersection: mode must be 'rotate' (turn frames apart) or 'block' "
-                f"(refuse the edit), got {mode!r}")
-        return {"mode": mode}
+        return check_parameters(f"constraint {self.name!r}", self.parameters, params)
 
     def rest_pairs(self, rest: FrameField, radii):
         """Pairs (k, j) that already meet on the rest curve, with their rest distances.

@@ -30,7 +30,7 @@ from sdeform.curves import catmull_rom
 from sdeform.errors import HandleError
 from sdeform.protocols import HandleSpec
 
-from .source_sketch import DEFAULT_DELTA, DEFAULT_POINTS, select_from_stroke
+from .stroke import DEFAULT_DELTA, DEFAULT_POINTS, select_from_stroke
 
 VERSION = "1.0"
 

@@ -1,0 +1,1 @@
+"""Constraints: rigid segments and self-intersection avoidance."""

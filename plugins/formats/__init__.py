@@ -1,0 +1,1 @@
+"""Mesh file formats: readers and writers."""
