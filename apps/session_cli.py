@@ -12,7 +12,7 @@ import os
 import sdeform
 from sdeform.commands import decode_curve
 from sdeform.errors import PluginError, SdeformError
-from sdeform.pluginmanager import collect_components
+from sdeform.pluginmanager import components_of
 from sdeform.replay import KINDS
 from sdeform.session import read_session
 
@@ -50,7 +50,7 @@ def _size(n_bytes: int) -> str:
 def _installed():
     """The installed components, or None (and the reason) if the plugins fail to load."""
     try:
-        return collect_components(sdeform.get_plugin_manager()), ""
+        return components_of(sdeform.default_plugin_manager()), ""
     except PluginError as exc:
         return None, str(exc)
 

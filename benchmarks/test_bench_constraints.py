@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 import sdeform
-from conftest import axis_points
+from sdeform_test_support import axis_points
 from sdeform_builtins.constraints.self_intersection import SelfIntersection
 
 LEVELS = [pytest.param(0, id="43243"), pytest.param(1, id="172966")]

@@ -13,7 +13,7 @@ import sdeform
 from sdeform.curvature import compute_curvature, curvature
 from sdeform.lines import chain_lines, extract_lines
 
-from conftest import armadillo
+from sdeform_test_support import armadillo
 
 
 def front_camera(mesh):

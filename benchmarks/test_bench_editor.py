@@ -6,7 +6,7 @@ for the path the editor uses and the alternatives it was chosen against:
 
 * ``carried``: in-place positions + colours, normals carried through the frames (the editor's drag path);
 * ``exact``: in-place positions + colours, normals recomputed from the triangles (Open3D);
-* ``readd``: the whole mesh removed and added again (what DESIGN 6 warns about);
+* ``readd``: the whole mesh removed and added again (what docs/editor.md warns about);
 * ``proxy``: a 20k-vertex decimated copy bound to the same curves, re-added per event
   (the Document still deforms the full mesh on every command, so this adds work).
 
@@ -29,7 +29,7 @@ import numpy as np
 import pytest
 
 import sdeform
-from conftest import axis_points
+from sdeform_test_support import axis_points
 
 rendering = pytest.importorskip("open3d.visualization.rendering")
 import open3d as o3d  # noqa: E402
@@ -171,8 +171,8 @@ FRAME_SCRIPT = textwrap.dedent("""
     import open3d.visualization.gui as gui
     import sdeform
     sys.path.insert(0, sys.argv[2])
-    from conftest import armadillo
-    from conftest import axis_points
+    from sdeform_test_support import armadillo
+    from sdeform_test_support import axis_points
     from sdeform_apps.editor.interaction import Mode, Pointer
     from sdeform_apps.editor.window import EditorWindow, OpenDocument
 

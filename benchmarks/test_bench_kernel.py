@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import sdeform
-from conftest import axis_points
+from sdeform_test_support import axis_points
 
 
 def bound_document(mesh):

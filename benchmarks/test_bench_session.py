@@ -8,40 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import armadillo
+from sdeform_test_support import armadillo, drag_history
 
 import sdeform
 from sdeform import session
 
 N_STEPS = 10_000
-
-
-def _drag_history(doc, n_steps: int, seed: int = 0) -> None:
-    """As tests/core/test_session.py: drags of 1-40 events with one token alternate with bursts of
-    separate moves; pushed through the Document's API, without deforming after each push."""
-    rng = np.random.default_rng(seed)
-    real_run = doc._run
-
-    def run_without_deforming(command, direction):
-        command.revert(doc) if direction == "undo" else command.apply(doc)
-        doc._changed()
-
-    doc._run = run_without_deforming
-    try:
-        ids, step, drag = list(doc.curves), 0, 0
-        while step < n_steps:
-            cid = ids[drag % len(ids)]
-            curve = doc.curves[cid]
-            length = int(rng.integers(1, 41))
-            token = f"drag-{drag}" if drag % 2 == 0 else None
-            i = int(rng.integers(0, curve.n_points))
-            start = curve.control_points[i].copy()
-            for k in range(min(length, n_steps - step)):
-                doc.move_control_points(cid, {i: start + rng.normal(scale=0.01, size=3) * (k + 1)}, drag=token)
-                step += 1
-            drag += 1
-    finally:
-        doc._run = real_run
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +24,7 @@ def armadillo_doc():
     for offset in ([0.3, 0.2, 0.0], [-0.3, 0.2, 0.0], [0.0, -0.5, 0.0]):
         o = np.array(offset) * radius
         doc.add_handle("polyline", points=[center + o, center + 1.5 * o, center + 2 * o])
-    _drag_history(doc, N_STEPS)
+    drag_history(doc, N_STEPS)
     doc.positions
     return doc
 

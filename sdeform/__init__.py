@@ -1,6 +1,6 @@
 """sdeform: pose raw 3D scans by sketching, linking and dragging curves.
 
-The public API (DESIGN 4.1)::
+The public API (docs/user-guide.md)::
 
     mesh = sdeform.load_mesh("horse.ply")
     doc = sdeform.Document(mesh)
@@ -18,16 +18,17 @@ from .frames import FrameField
 from .history import Command, CommandStack
 from .io import load_mesh
 from .mesh import Mesh
-from .pluginmanager import get_plugin_manager, hookimpl
+from .pluginmanager import default_plugin_manager, get_plugin_manager, hookimpl
 from .protocols import END, ROI, START, HandleSpec, Parameter, check_parameters
 from .session import open_session
 from .skeleton import Curve
-
-__version__ = "0.1.0"
+from .state import DocumentState
+from .version import __version__
 
 __all__ = [
     "Camera", "CameraError", "Command", "CommandError", "CommandStack", "ConstraintViolation", "Curve",
-    "CurveError", "Document", "END", "FrameField", "HandleError", "HandleSpec", "Mesh", "MeshError",
-    "Parameter", "PluginError", "ROI", "START", "SdeformError", "SessionError", "catmull_rom", "catmull_rom_tangents", "check_parameters",
-    "get_plugin_manager", "hermite_curve", "hookimpl", "load_mesh", "open_session",
+    "CurveError", "Document", "DocumentState", "END", "FrameField", "HandleError", "HandleSpec", "Mesh",
+    "MeshError", "Parameter", "PluginError", "ROI", "START", "SdeformError", "SessionError", "catmull_rom",
+    "catmull_rom_tangents", "check_parameters", "default_plugin_manager", "get_plugin_manager", "hermite_curve",
+    "hookimpl", "load_mesh", "open_session",
 ]

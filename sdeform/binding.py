@@ -1,4 +1,4 @@
-"""Binding vertices to a frame field and reconstructing them (thesis 5.2, DESIGN 2.3).
+"""Binding vertices to a frame field and reconstructing them (thesis 5.2, docs/math.md, Binding and reconstruction).
 
 Every vertex bound to a curve falls in one *group* with its own 7x3 matrix
 built from the deformed frames, and carries 7 features
@@ -227,7 +227,7 @@ def local_maps(frames: FrameField) -> np.ndarray:
 
 
 def slab_terms(frames: FrameField):
-    """Per-slab A, B, C, D (K-1,) of DESIGN 2.3, with D kept away from zero."""
+    """Per-slab A, B, C, D (K-1,) of docs/math.md (Binding and reconstruction), with D kept away from zero."""
     p, u, v, w = frames.positions, frames.u, frames.v, frames.w
     un = u[1:]
     A = np.einsum("ij,ij->i", p[1:] - p[:-1], un)
@@ -286,7 +286,7 @@ def direction_features(binding: Binding, frames: FrameField, directions: np.ndar
     groups ``(0, d.v, d.w, 0, 0, 0, d.u)`` in the group's frame; for a slab
     vertex that stretches, the derivative of ``r = alpha / d_rest`` and its
     products too. ``displace_sorted`` applied to them gives ``J d - d``,
-    carried through the frames like the positions (DESIGN 6: shading normals
+    carried through the frames like the positions (docs/editor.md: shading normals
     without recomputing them from the triangles).
 
     ``frames`` are the rest frames the binding was built with; ``directions``

@@ -1,4 +1,4 @@
-"""How linked curves share the mesh: carried children and blended ends (DESIGN 2.5).
+"""How linked curves share the mesh: carried children and blended ends (docs/math.md, Composition and skeletons; docs/skeletons.md).
 
 For every curve this works out, from the links and the ROI ownership:
 

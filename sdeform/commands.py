@@ -6,7 +6,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import CommandError
+from .errors import CommandError, SessionError
 from .history import Command
 from .serial import decode_array, encode_array
 from .skeleton import Curve
@@ -71,8 +71,6 @@ def encode_curve(curve: Curve) -> dict:
 
 def decode_curve(data: dict, n_vertices: int) -> Curve:
     """The Curve in ``data``; raises SessionError/CommandError on any fault."""
-    from .errors import SessionError
-
     try:
         k = None
         arrays = {}
@@ -131,13 +129,11 @@ class AddHandle(Command):
         n = len(self.curves)
         self.label = f"Add {source} handle" + (f" ({n} curves)" if n > 1 else "")
 
-    def apply(self, doc):
-        for curve in self.curves:
-            doc._insert_curve(curve)
+    def apply(self, state):
+        return state.with_curves(self.curves)
 
-    def revert(self, doc):
-        for curve in reversed(self.curves):
-            doc._remove_curve(curve.id)
+    def revert(self, state):
+        return state.without_curves(c.id for c in self.curves)
 
     def is_noop(self) -> bool:
         return not self.curves
@@ -159,11 +155,11 @@ class DeleteCurve(Command):
         self.curve = curve
         self.label = f"Delete curve {curve.id}"
 
-    def apply(self, doc):
-        doc._remove_curve(self.curve.id)
+    def apply(self, state):
+        return state.without_curves([self.curve.id])
 
-    def revert(self, doc):
-        doc._insert_curve(self.curve)
+    def revert(self, state):
+        return state.with_curves([self.curve])
 
     def to_dict(self):
         return {"curve": encode_curve(self.curve)}
@@ -191,11 +187,11 @@ class EditCurve(Command):
         self.label = label
         self.drag = drag
 
-    def apply(self, doc):
-        doc._replace_curve(self.curve_id, self.new)
+    def apply(self, state):
+        return state.with_curve_fields(self.curve_id, **self.new)
 
-    def revert(self, doc):
-        doc._replace_curve(self.curve_id, self.old)
+    def revert(self, state):
+        return state.with_curve_fields(self.curve_id, **self.old)
 
     def merge_key(self):
         if self.drag is None:
@@ -226,13 +222,13 @@ class EditCurve(Command):
 
 
 
-def _encode_links(links) -> list:
+def encode_links(links) -> list:
+    """Links as sorted [curve, index, curve, index] records (how sessions store them)."""
     return [[int(a[0]), int(a[1]), int(b[0]), int(b[1])] for a, b in sorted(links)]
 
 
-def _decode_links(data) -> frozenset:
-    from .errors import SessionError
-
+def decode_links(data) -> frozenset:
+    """The links in [curve, index, curve, index] records; SessionError on a malformed record."""
     out = set()
     for item in data:
         if not (isinstance(item, (list, tuple)) and len(item) == 4 and all(isinstance(x, int) for x in item)):
@@ -251,21 +247,21 @@ class SetLinks(Command):
         self.new = frozenset(new)
         self.label = label
 
-    def apply(self, doc):
-        doc._set_links(self.new)
+    def apply(self, state):
+        return state.with_links(self.new)
 
-    def revert(self, doc):
-        doc._set_links(self.old)
+    def revert(self, state):
+        return state.with_links(self.old)
 
     def is_noop(self) -> bool:
         return self.old == self.new
 
     def to_dict(self):
-        return {"old": _encode_links(self.old), "new": _encode_links(self.new), "label": self.label}
+        return {"old": encode_links(self.old), "new": encode_links(self.new), "label": self.label}
 
     @classmethod
     def from_dict(cls, data, n_vertices: int = 0):
-        return cls(_decode_links(data["old"]), _decode_links(data["new"]), str(data["label"]))
+        return cls(decode_links(data["old"]), decode_links(data["new"]), str(data["label"]))
 
 
 def _reversed(curve: Curve) -> dict:

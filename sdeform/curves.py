@@ -4,7 +4,7 @@ A uniform Catmull-Rom curve is the cubic Hermite curve whose tangent at each
 control point is half the chord between its neighbours (ends duplicated), so
 both share one evaluator. Global ``t`` in [0, 1] spans all n points:
 segment ``s = min(floor((n-1) t), n-2)``, local ``t' = (n-1) t - s``
-(DESIGN 2.1: the thesis' A.10 indexes one segment too far, missing t=1).
+(docs/math.md, Curves: the thesis' A.10 indexes one segment too far, missing t=1).
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ curve's rest shape, region, ownership, frame count or shape constraints
 change; the per-frame path (current frames, group matrices, one product per
 group, one gather) is redone only for curves whose edits changed.
 
-Composition (DESIGN 2.5): positions = rest + the sum over curves of each
+Composition (docs/math.md, Composition and skeletons): positions = rest + the sum over curves of each
 curve's displacement, summed in curve-id order so the result is a
 deterministic function of the state (undo is bit-exact).
 """
@@ -325,3 +325,15 @@ class Deformer:
     def frame_field(self, curve: Curve) -> FrameField:
         """The current frame field of a curve already posed by :meth:`positions`."""
         return self._poses[curve.id].frames
+
+    def rest_frame_field(self, curve_id: int) -> FrameField:
+        """The rest frame field of a curve already bound by :meth:`positions`."""
+        return self._setups[curve_id].rest
+
+    def binding(self, curve_id: int) -> Binding:
+        """The binding of a curve already bound by :meth:`positions`."""
+        return self._setups[curve_id].binding
+
+    def blend(self, curve_id: int) -> CurveBlend | None:
+        """What the links give a curve (carried sets, end weights), or None if it has no links."""
+        return self._blends.get(curve_id)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+import time
 from typing import Any, Iterable, Mapping
 
 import numpy as np
@@ -9,11 +11,17 @@ import numpy as np
 from .commands import AddHandle, DeleteCurve, EditCurve, SetLinks, freeze_params, merge_curve_data
 from .deformer import Deformer
 from .errors import CommandError, HandleError, MeshError, PluginError, SdeformError
-from .frames import DEFAULT_FRAMES
+from .blending import frame_index
+from .frames import DEFAULT_FRAMES, rotate_onto, sample_curve
 from .history import Command, CommandStack
+from .io import write_mesh
 from .mesh import Mesh
-from .pluginmanager import call_observers, collect_components, get_plugin_manager
-from .skeleton import Curve, normalise_link
+from .pluginmanager import call_observers, components_of, default_plugin_manager, get_plugin_manager
+from .session_writer import save_session
+from .skeleton import Curve, attachments, normalise_link
+from .state import DocumentState
+
+log = logging.getLogger(__name__)
 
 
 def _as_point(value, what: str) -> np.ndarray:
@@ -36,8 +44,10 @@ class Document:
     Parameters
     ----------
     mesh : the rest mesh.
-    plugins : extra plugin objects to register besides the entry points.
-    plugin_manager : a ready manager to use instead of building one.
+    plugins : extra plugin objects to register besides the entry points
+        (the Document then has a plugin manager of its own).
+    plugin_manager : a ready manager to use instead (default: the process's
+        manager of the installed plugins, :func:`sdeform.default_plugin_manager`).
     n_frames : frames per new curve (K).
     """
 
@@ -46,33 +56,55 @@ class Document:
         if not isinstance(mesh, Mesh):
             raise MeshError(f"Document needs a sdeform.Mesh, got {type(mesh).__name__}")
         self.mesh = mesh
-        self.plugin_manager = plugin_manager if plugin_manager is not None else get_plugin_manager(plugins)
-        self.components = collect_components(self.plugin_manager)
+        plugins = list(plugins)
+        if plugin_manager is None:
+            plugin_manager = get_plugin_manager(plugins) if plugins else default_plugin_manager()
+        self.plugin_manager = plugin_manager
+        self.components = components_of(self.plugin_manager)
         self.n_frames = int(n_frames)
-        self._curves: dict[int, Curve] = {}
-        self._links: frozenset = frozenset()
-        self._next_id = 1
+        self._state = DocumentState(mesh.n_vertices)
         self.version = 0
-        self.history = CommandStack(self)
+        self.history = CommandStack(self._run)
         self.deformer = Deformer(mesh, self.components.constraints.get)
         self.deformer.scheme_lookup = self.components.blend_schemes.get
 
     # -- state ---------------------------------------------------------------
 
     @property
+    def state(self) -> DocumentState:
+        """The current state (curves, links, next id): an immutable value, safe to keep."""
+        return self._state
+
+    def restore(self, state: DocumentState) -> None:
+        """Make ``state`` the current state without recording a command.
+
+        For tools that rebuild a document (reopening a session replays its
+        history into a state, then restores it). Not undoable: the history
+        is left as it is, so pair it with ``history.reset``. Positions are
+        computed on their next use.
+        """
+        if not isinstance(state, DocumentState):
+            raise CommandError(f"restore needs a DocumentState, got {type(state).__name__}")
+        if state.n_vertices != self.mesh.n_vertices:
+            raise CommandError(f"the state is for a mesh of {state.n_vertices} vertices, "
+                               f"this document's has {self.mesh.n_vertices}")
+        self._state = state
+        self.version += 1
+
+    @property
     def curves(self) -> Mapping[int, Curve]:
-        """Curves by id, in creation order (a read-only view)."""
-        return dict(self._curves)
+        """Curves by id, in id order (a read-only view)."""
+        return self._state.curves
 
     @property
     def positions(self) -> np.ndarray:
         """(n, 3) float64 deformed vertex positions (read-only)."""
-        return self.deformer.positions(list(self._curves.values()), self._links)
+        return self.deformer.positions(list(self._state.curves.values()), self._state.links)
 
     @property
     def links(self) -> frozenset:
         """Links as pairs ((curve id, index), (curve id, index)), smaller first."""
-        return self._links
+        return self._state.links
 
     def frame_field(self, curve_id: int):
         """The current FrameField of a curve."""
@@ -89,11 +121,11 @@ class Document:
         (not renormalised). Pass the same array on every call: its per-binding
         features are cached (see :meth:`Deformer.directions`).
         """
-        return self.deformer.directions(list(self._curves.values()), rest_directions, self._links)
+        return self.deformer.directions(list(self._state.curves.values()), rest_directions, self._state.links)
 
     def prepare_directions(self, rest_directions: np.ndarray) -> None:
         """Bind every curve and build its direction features for ``rest_directions`` now."""
-        self.deformer.prepare_directions(list(self._curves.values()), rest_directions, self._links)
+        self.deformer.prepare_directions(list(self._state.curves.values()), rest_directions, self._state.links)
 
     def blend_weights(self, curve_id: int) -> np.ndarray:
         """(n,) float64 share of a curve's motion each vertex takes (thesis figure 5.8).
@@ -104,11 +136,10 @@ class Document:
         """
         curve = self.curve(curve_id)
         self.positions
-        setup = self.deformer._setups[curve.id]
-        b = setup.binding
+        b = self.deformer.binding(curve.id)
         moved = np.ones(self.mesh.n_vertices)
         moved[b.order[b.bounds[b.identity_group]:b.bounds[b.identity_group + 1]]] = 0.0
-        blend = self.deformer._blends.get(curve.id)
+        blend = self.deformer.blend(curve.id)
         if blend is not None and blend.weights is not None:
             moved *= blend.weights
         if curve.influence is not None:
@@ -118,20 +149,18 @@ class Document:
     def posed_control_points(self, curve_id: int) -> np.ndarray:
         """(k, 3) where a curve's control points are drawn: its own control points
         carried, like its vertices, by the joint frames of its ancestors."""
-        from .blending import frame_index
-        from .skeleton import attachments
-
         curve = self.curve(curve_id)
         points = np.array(curve.control_points)
         self.positions
-        parents = {a.child: a for a in attachments(self._curves, self._links)}
+        curves = self._state.curves
+        parents = {a.child: a for a in attachments(curves, self._state.links)}
         shift = np.zeros_like(points)
         seen, cid = {curve.id}, curve.id
         while cid in parents:
             a = parents[cid]
-            rest = self.deformer._setups[a.parent].rest
-            cur = self.deformer.frame_field(self._curves[a.parent])
-            k = frame_index(self._curves[a.parent], a.parent_index)
+            rest = self.deformer.rest_frame_field(a.parent)
+            cur = self.deformer.frame_field(curves[a.parent])
+            k = frame_index(curves[a.parent], a.parent_index)
             A = np.stack([rest.u[k], rest.v[k], rest.w[k]])
             B = np.stack([cur.u[k], cur.v[k], cur.w[k]])
             shift += cur.positions[k] + (points - rest.positions[k]) @ A.T @ B - points
@@ -142,11 +171,8 @@ class Document:
         return points + shift
 
     def curve(self, curve_id) -> Curve:
-        try:
-            return self._curves[int(curve_id)]
-        except (KeyError, TypeError, ValueError):
-            known = ", ".join(map(str, self._curves)) or "none"
-            raise CommandError(f"no curve with id {curve_id!r} (curves: {known})") from None
+        """The curve with this id; CommandError listing the ids there are."""
+        return self._state.curve(curve_id)
 
     @property
     def can_undo(self) -> bool:
@@ -161,56 +187,28 @@ class Document:
         """True if the document changed since it was last saved or opened."""
         return not self.history.is_clean
 
-    # -- mutation, only through commands -------------------------------------
-
-    def _insert_curve(self, curve: Curve) -> None:
-        if curve.id in self._curves:
-            raise CommandError(f"curve id {curve.id} already exists")
-        if curve.region.shape != (self.mesh.n_vertices,):
-            raise CommandError(f"curve {curve.id} region does not match the mesh")
-        self._curves[curve.id] = curve
-        self._curves = dict(sorted(self._curves.items()))
-        self._next_id = max(self._next_id, curve.id + 1)
-
-    def _remove_curve(self, curve_id: int) -> None:
-        self.curve(curve_id)
-        if any(curve_id in (a[0], b[0]) for a, b in self._links):
-            raise CommandError(f"curve {curve_id} still has links; unlink it first")
-        del self._curves[curve_id]
-
-    def _set_links(self, links) -> None:
-        for a, b in links:
-            for cid, index in (a, b):
-                curve = self.curve(cid)
-                if not 0 <= index < curve.n_points:
-                    raise CommandError(f"link to control point {index} of curve {cid}, which has {curve.n_points}")
-        self._links = frozenset(links)
-
-    def _replace_curve(self, curve_id: int, fields: dict) -> None:
-        self._curves[curve_id] = self.curve(curve_id).replace(**fields)
-
-    def _snapshot(self):
-        return dict(self._curves), self._next_id, self._links
-
-    def _restore(self, snapshot) -> None:
-        self._curves, self._next_id, self._links = dict(snapshot[0]), snapshot[1], snapshot[2]
-
-    def _changed(self) -> None:
-        self.version += 1
+    # -- every change goes through a command ----------------------------------
 
     def _run(self, command: Command, direction: str) -> None:
-        """Apply or revert ``command``, then deform; on any error restore the state."""
-        snapshot = self._snapshot()
+        """Apply or revert ``command``, then deform; on any error the state is as it was.
+
+        The history's runner. Commands map a state to a new one, so a
+        command that raises changes nothing; a deformation that raises (a
+        constraint's veto) puts the previous state back.
+        """
+        before = self._state
+        after = command.revert(before) if direction == "undo" else command.apply(before)
+        if not isinstance(after, DocumentState):
+            raise CommandError(f"command {getattr(command, 'name', type(command).__name__)!r} returned "
+                               f"{type(after).__name__} from {'revert' if direction == 'undo' else 'apply'}, "
+                               "not the new DocumentState")
+        self._state = after
         try:
-            if direction == "undo":
-                command.revert(self)
-            else:
-                command.apply(self)
             self.positions  # constraints may veto here; bindings are built here
         except BaseException:
-            self._restore(snapshot)
+            self._state = before
             raise
-        self._changed()
+        self.version += 1
         call_observers(self.plugin_manager, document=self, command=command, direction=direction)
 
     def push(self, command: Command) -> bool:
@@ -239,6 +237,7 @@ class Document:
             handle_source = self.components.handle_sources.get(source)
         except PluginError as exc:
             raise HandleError(str(exc)) from None
+        started = time.perf_counter()
         try:
             specs = handle_source.create(self.mesh, **params)
         except SdeformError:
@@ -254,20 +253,23 @@ class Document:
         for i, spec in enumerate(specs):
             spec = spec.validate(self.mesh.n_vertices, source)
             blend = spec.params.pop("blend", ("gaussian", ()))
-            curves.append(Curve.new(self._next_id + i, spec.control_points, spec.region, kind=spec.kind,
+            curves.append(Curve.new(self._state.next_id + i, spec.control_points, spec.region, kind=spec.kind,
                                     n_frames=K, source=source, blend=blend, influence=spec.influence))
         self.push(AddHandle(source, curves))
+        log.debug("%s handle: curves %s bound in %.1f ms", source, [c.id for c in curves],
+                  1e3 * (time.perf_counter() - started))
         return [c.id for c in curves]
 
     def delete_curve(self, curve_id: int) -> None:
         """Remove a curve and its links (one undoable step)."""
         curve = self.curve(curve_id)
-        mine = {l for l in self._links if curve.id in (l[0][0], l[1][0])}
+        links = self._state.links
+        mine = self._state.links_of(curve.id)
         if not mine:
             self.push(DeleteCurve(curve))
             return
         with self.macro(f"Delete curve {curve.id}"):
-            self.push(SetLinks(self._links, self._links - mine, f"Unlink curve {curve.id}"))
+            self.push(SetLinks(links, links - mine, f"Unlink curve {curve.id}"))
             self.push(DeleteCurve(curve))
 
     def _joint(self, joint, what: str) -> tuple[int, int]:
@@ -289,29 +291,32 @@ class Document:
         if a[0] == b[0]:
             raise CommandError(f"cannot link curve {a[0]} to itself")
         pair = normalise_link(a, b)
-        return self.push(SetLinks(self._links, self._links | {pair}, f"Link {a} to {b}"))
+        links = self._state.links
+        return self.push(SetLinks(links, links | {pair}, f"Link {a} to {b}"))
 
     def unlink(self, a, b) -> bool:
         """Remove the link between control points ``a`` and ``b`` (undoable)."""
         pair = normalise_link(self._joint(a, "first joint"), self._joint(b, "second joint"))
-        if pair not in self._links:
+        links = self._state.links
+        if pair not in links:
             raise CommandError(f"control points {pair[0]} and {pair[1]} are not linked")
-        return self.push(SetLinks(self._links, self._links - {pair}, f"Unlink {pair[0]} from {pair[1]}"))
+        return self.push(SetLinks(links, links - {pair}, f"Unlink {pair[0]} from {pair[1]}"))
 
     def merge_curves(self, a: int, b: int) -> int:
         """Join two curves that share an end into one; return the new curve's id (undoable)."""
         ca, cb = self.curve(a), self.curve(b)
         if ca.id == cb.id:
             raise CommandError(f"cannot merge curve {ca.id} with itself")
-        merged, remap = merge_curve_data(ca, cb, self._links, self._next_id, self.mesh.radius)
+        links = self._state.links
+        merged, remap = merge_curve_data(ca, cb, links, self._state.next_id, self.mesh.radius)
         new_links = set()
-        for l in self._links:
+        for l in links:
             ends = [remap.get(j, j) for j in l]
             if ends[0][0] == ends[1][0]:
                 continue  # the link between the two merged curves disappears
             new_links.add(normalise_link(*ends))
         with self.macro(f"Merge curves {ca.id} and {cb.id}"):
-            self.push(SetLinks(self._links, frozenset(), "Unlink for merge"))
+            self.push(SetLinks(links, frozenset(), "Unlink for merge"))
             self.push(DeleteCurve(cb))
             self.push(DeleteCurve(ca))
             self.push(AddHandle("merge", [merged]))
@@ -348,7 +353,7 @@ class Document:
         """Move a whole handle rigidly: the mesh it binds moves by exactly this motion.
 
         ``rotation`` is a 3x3 rotation matrix. The curve's roll is updated so
-        that the frames rotate with the curve (DESIGN 2.2).
+        that the frames rotate with the curve (docs/math.md, frames).
         """
         curve = self.curve(curve_id)
         R = np.asarray(rotation, dtype=np.float64)
@@ -415,16 +420,12 @@ class Document:
     def save(self, path) -> None:
         """Save the session (rest mesh, curves, full undo history) to ``path`` atomically; marks it clean.
 
-        See :func:`sdeform.session.save_session`; reopen with :func:`sdeform.open_session`.
+        See :func:`sdeform.session_writer.save_session`; reopen with :func:`sdeform.open_session`.
         """
-        from .session import save_session
-
         save_session(self, path)
 
     def export_mesh(self, path) -> None:
         """Write the posed mesh to ``path`` (format from the suffix)."""
-        from .io import write_mesh
-
         write_mesh(self.plugin_manager, path, self.positions, self.mesh.faces)
 
 
@@ -434,9 +435,7 @@ def _roll_correction(doc: Document, curve: Curve, R: np.ndarray, new_points: np.
     The transported first frame only follows the first tangent, so a
     rotation with a component about it would be lost; this angle restores it.
     """
-    from .frames import rotate_onto, sample_curve
-
-    rest = doc.deformer.setup(curve, doc.deformer.owners(list(doc._curves.values()))).rest
+    rest = doc.deformer.setup(curve, doc.deformer.owners(list(doc.curves.values()))).rest
     u_now = sample_curve(curve.control_points, doc.deformer.tangents(curve, curve.control_points), 2)[2][0]
     u_new = sample_curve(new_points, doc.deformer.tangents(curve, new_points), 2)[2][0]
     target = R @ rotate_onto(rest.u[0], u_now, rest.v[0])

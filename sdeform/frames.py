@@ -1,4 +1,4 @@
-"""Frame fields along curves (thesis section 5.1, DESIGN 2.2).
+"""Frame fields along curves (thesis section 5.1, docs/math.md, Frames).
 
 A frame field is K samples of a curve, each with an orthonormal frame
 (u tangent, v, w = u x v). The rest curve gets a first frame from the world
@@ -77,7 +77,7 @@ def sample_curve(control_points, tangents, n_frames: int = DEFAULT_FRAMES):
 
 
 def first_frame_v(u0) -> np.ndarray:
-    """The v axis of the first rest frame for unit tangent ``u0`` (DESIGN 2.2).
+    """The v axis of the first rest frame for unit tangent ``u0`` (docs/math.md, Frames).
 
     ``u0`` is projected on the world plane (XZ or XY) where its projection is
     longer, and that projection turned by 90 degrees inside the plane; the

@@ -3,33 +3,44 @@
 Follows Qt's QUndoStack: ``push`` applies; a new command merges only into
 the top one, never across the clean (saved) index; a command that changes
 nothing is dropped, and one that becomes a no-op after merging is removed
-(Qt's "obsolete"); macros undo their children in reverse order. A command
-that raises leaves the document exactly as it was.
+(Qt's "obsolete"); macros undo their children in reverse order.
+
+Like Qt's stack, this one knows no document: it is given a ``run``
+callable that applies (``"do"``, ``"redo"``) or reverts (``"undo"``) one
+command, and raises if it cannot, in which case nothing is recorded. A
+command is a pair of functions from one :class:`~sdeform.state.DocumentState`
+to the next, so it holds everything it needs and changes nothing itself.
 """
 
 from __future__ import annotations
 
 from contextlib import contextmanager
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, Callable, ClassVar
 
-if TYPE_CHECKING:  # pragma: no cover
-    from .document import Document
+from .errors import CommandError
+from .state import DocumentState
+
+#: ``run(command, direction)`` applies (direction "do" or "redo") or reverts ("undo") a command.
+Runner = Callable[["Command", str], None]
 
 
 class Command:
     """One undoable change. Subclasses are small: old and new values, no mesh copies.
 
-    Class attribute ``name`` is the registered name sessions use to find the
-    class again; ``to_dict`` / ``from_dict`` (de)serialise the instance.
+    ``apply`` and ``revert`` take the document's state and return the new
+    one (a :class:`~sdeform.state.DocumentState`, built with its ``with_*``
+    methods); they never change what they are given. Class attribute
+    ``name`` is the registered name sessions use to find the class again;
+    ``to_dict`` / ``from_dict`` (de)serialise the instance.
     """
 
     name: ClassVar[str] = ""
     label: str = ""
 
-    def apply(self, doc: "Document") -> None:
+    def apply(self, state: DocumentState) -> DocumentState:
         raise NotImplementedError
 
-    def revert(self, doc: "Document") -> None:
+    def revert(self, state: DocumentState) -> DocumentState:
         raise NotImplementedError
 
     def merge_key(self) -> Any:
@@ -61,13 +72,15 @@ class Macro(Command):
         self.label = label
         self.children = list(children or [])
 
-    def apply(self, doc):
+    def apply(self, state):
         for child in self.children:
-            child.apply(doc)
+            state = child.apply(state)
+        return state
 
-    def revert(self, doc):
+    def revert(self, state):
         for child in reversed(self.children):
-            child.revert(doc)
+            state = child.revert(state)
+        return state
 
     def is_noop(self) -> bool:
         return all(c.is_noop() for c in self.children)
@@ -82,14 +95,26 @@ class Macro(Command):
 
 
 class CommandStack:
-    """The document's history: commands, the current index and the clean index."""
+    """A history: commands, the current index and the clean index.
 
-    def __init__(self, doc: "Document"):
-        self._doc = doc
+    Parameters
+    ----------
+    run : ``run(command, direction)`` applies (``"do"``, ``"redo"``) or
+        reverts (``"undo"``) a command on whatever the history edits; if it
+        raises, the history records nothing.
+    """
+
+    def __init__(self, run: Runner):
+        self._run = run
         self.commands: list[Command] = []
         self.index = 0  # commands[:index] are applied
         self.clean_index: int | None = 0
         self._macro: list[Macro] = []
+
+    @property
+    def in_macro(self) -> bool:
+        """True inside a ``with stack.macro(...)`` block (nothing can be undone or saved then)."""
+        return bool(self._macro)
 
     # -- state --------------------------------------------------------------
 
@@ -122,7 +147,7 @@ class CommandStack:
         """Apply ``command`` and record it; return False if it changed nothing."""
         if command.is_noop():
             return False
-        self._doc._run(command, "do")
+        self._run(command, "do")
         if self._macro:
             self._macro[-1].children.append(command)
             return True
@@ -147,7 +172,7 @@ class CommandStack:
         if not self.can_undo:
             return None
         command = self.commands[self.index - 1]
-        self._doc._run(command, "undo")
+        self._run(command, "undo")
         self.index -= 1
         return command
 
@@ -155,7 +180,7 @@ class CommandStack:
         if not self.can_redo:
             return None
         command = self.commands[self.index]
-        self._doc._run(command, "redo")
+        self._run(command, "redo")
         self.index += 1
         return command
 
@@ -163,8 +188,9 @@ class CommandStack:
     def macro(self, label: str):
         """Group the commands pushed inside the block into one undo step.
 
-        If the block raises, the children already applied are reverted and
-        the error propagates: the document is as before the block.
+        If the block raises, the children already applied are reverted
+        (``run`` undoes them as one macro, so observers see each edit undone)
+        and the error propagates: the document is as before the block.
         """
         macro = Macro(label)
         self._macro.append(macro)
@@ -172,9 +198,8 @@ class CommandStack:
             yield macro
         except BaseException:
             self._macro.pop()
-            for child in reversed(macro.children):
-                child.revert(self._doc)
-            self._doc._changed()
+            if macro.children:
+                self._run(macro, "undo")
             raise
         self._macro.pop()
         if macro.children:
@@ -187,3 +212,12 @@ class CommandStack:
         self.commands.clear()
         self.index = 0
         self.clean_index = 0
+
+    def reset(self, commands: list[Command], index: int, clean_index: int | None) -> None:
+        """Take over a history whose first ``index`` commands are already applied (a reopened session)."""
+        if self._macro:
+            raise CommandError("cannot replace the history inside a grouped edit (macro)")
+        commands = list(commands)
+        if not 0 <= index <= len(commands) or not (clean_index is None or 0 <= clean_index <= len(commands)):
+            raise CommandError(f"history index {index} or clean index {clean_index} is outside 0..{len(commands)}")
+        self.commands, self.index, self.clean_index = commands, int(index), clean_index

@@ -6,7 +6,7 @@ import os
 
 from .errors import MeshError
 from .mesh import Mesh
-from .pluginmanager import get_plugin_manager
+from .pluginmanager import default_plugin_manager
 
 
 def load_mesh(path, plugin_manager=None) -> Mesh:
@@ -20,7 +20,7 @@ def load_mesh(path, plugin_manager=None) -> Mesh:
         raise MeshError(f"{path}: no such file")
     if os.path.isdir(path):
         raise MeshError(f"{path}: is a folder, not a mesh file")
-    pm = plugin_manager or get_plugin_manager()
+    pm = plugin_manager or default_plugin_manager()
     mesh = pm.hook.sdeform_read_mesh(path=path)
     if mesh is None:
         raise MeshError(f"{path}: unknown mesh format {os.path.splitext(path)[1] or '(no suffix)'!r}")
@@ -30,6 +30,6 @@ def load_mesh(path, plugin_manager=None) -> Mesh:
 def write_mesh(plugin_manager, path, vertices, faces) -> None:
     """Write a triangle mesh through the ``sdeform_write_mesh`` hook."""
     path = os.fspath(path)
-    pm = plugin_manager or get_plugin_manager()
+    pm = plugin_manager or default_plugin_manager()
     if not pm.hook.sdeform_write_mesh(path=path, vertices=vertices, faces=faces):
         raise MeshError(f"{path}: no plugin writes {os.path.splitext(path)[1] or '(no suffix)'!r} files")

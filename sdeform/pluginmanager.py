@@ -1,7 +1,16 @@
-"""The plugin manager: built-in and third-party plugins, loaded the same way."""
+"""The plugin manager: built-in and third-party plugins, loaded the same way.
+
+One manager per process holds the installed plugins
+(:func:`default_plugin_manager`); a manager with extra plugins is an
+explicit context of its own (:func:`get_plugin_manager`). Hooks are called
+through pluggy; when an implementation raises, the error names its plugin.
+"""
 
 from __future__ import annotations
 
+import logging
+import threading
+import weakref
 from dataclasses import dataclass, field
 from importlib import metadata
 from typing import Any, Iterable
@@ -16,13 +25,17 @@ ENTRY_POINT_GROUP = "sdeform"
 
 hookimpl = pluggy.HookimplMarker("sdeform")
 
+log = logging.getLogger(__name__)
+
 
 def get_plugin_manager(plugins: Iterable[Any] = (), entry_points: bool = True) -> pluggy.PluginManager:
-    """Return a fresh plugin manager with the entry-point plugins and ``plugins``.
+    """Return a new plugin manager with the entry-point plugins and ``plugins``.
 
-    Each call builds a new manager (no global state), so every Document and
-    test has its own. A plugin that fails to import, or implements a hook
-    that does not exist, raises :class:`PluginError` naming it.
+    Each call builds a new manager: an explicit context, e.g. a test that
+    registers its own plugins. Everything else shares
+    :func:`default_plugin_manager`. A plugin that fails to import, or
+    implements a hook that does not exist, raises :class:`PluginError`
+    naming it.
     """
     pm = pluggy.PluginManager("sdeform")
     pm.add_hookspecs(hookspecs)
@@ -41,7 +54,30 @@ def get_plugin_manager(plugins: Iterable[Any] = (), entry_points: bool = True) -
         pm.check_pending()
     except pluggy.PluginValidationError as exc:
         raise PluginError(f"plugin {exc.plugin!r}: {exc}") from exc
+    log.debug("plugin manager with %d plugins: %s", len(pm.get_plugins()),
+              ", ".join(sorted(n for n, _ in pm.list_name_plugin())))
     return pm
+
+
+_DEFAULT_LOCK = threading.Lock()
+_DEFAULT: dict[tuple, pluggy.PluginManager] = {}
+
+
+def default_plugin_manager() -> pluggy.PluginManager:
+    """The process's plugin manager of the installed (entry-point) plugins.
+
+    Built on first use and shared by every Document, ``load_mesh`` and app
+    after that. A plugin installed or removed while the process runs (a
+    new entry point in the ``sdeform`` group) gives a new manager on the next
+    call; looking the entry points up costs a few milliseconds.
+    """
+    installed = tuple((ep.name, ep.value) for ep in _entry_points())
+    with _DEFAULT_LOCK:
+        pm = _DEFAULT.get(installed)
+        if pm is None:
+            _DEFAULT.clear()
+            pm = _DEFAULT[installed] = get_plugin_manager()
+        return pm
 
 
 def _entry_points():
@@ -107,6 +143,11 @@ class Components:
     constraints: Registry
     commands: Registry
 
+    def parameters(self, kind: str, name: str) -> tuple:
+        """The settings (``sdeform.Parameter``) a component declares; () if it declares none."""
+        registry = {r.kind: r for r in (self.handle_sources, self.blend_schemes, self.constraints, self.commands)}
+        return tuple(getattr(registry[kind].get(name), "parameters", ()) or ())
+
     def describe(self) -> list[tuple[str, str, str, str]]:
         """Rows (kind, name, plugin, version) of every component, sorted."""
         rows = []
@@ -116,34 +157,61 @@ class Components:
         return rows
 
 
+_COMPONENT_HOOKS = (("sdeform_handle_sources", "handle_sources"), ("sdeform_blend_schemes", "blend_schemes"),
+                    ("sdeform_constraints", "constraints"), ("sdeform_commands", "commands"))
+
+
 def collect_components(pm: pluggy.PluginManager) -> Components:
-    """Call every component hook of every plugin, naming the plugin on failure."""
+    """Call every component hook through pluggy, plugin by plugin, naming the plugin on failure."""
     comps = Components(
         Registry("handle source"), Registry("blend scheme"), Registry("constraint"), Registry("command")
     )
-    for hook_name, registry in (
-        ("sdeform_handle_sources", comps.handle_sources),
-        ("sdeform_blend_schemes", comps.blend_schemes),
-        ("sdeform_constraints", comps.constraints),
-        ("sdeform_commands", comps.commands),
-    ):
-        hook = getattr(pm.hook, hook_name)
-        for impl in reversed(hook.get_hookimpls()):  # registration order
+    plugins = pm.get_plugins()
+    for hook_name, kind in _COMPONENT_HOOKS:
+        registry = getattr(comps, kind)
+        for impl in reversed(getattr(pm.hook, hook_name).get_hookimpls()):  # registration order
+            # A caller that sees only this plugin's implementation: pluggy runs it (and any
+            # hook wrappers), and the components it returns are known to come from it.
+            only = pm.subset_hook_caller(hook_name, remove_plugins=[p for p in plugins if p is not impl.plugin])
             try:
-                result = impl.function()
+                results = only()
             except Exception as exc:
                 raise PluginError(f"plugin {impl.plugin_name!r} failed in {hook_name}: {type(exc).__name__}: {exc}") from exc
-            for component in result or ():
-                registry.add(component, impl.plugin_name)
+            for result in results:
+                for component in result or ():
+                    registry.add(component, impl.plugin_name)
+    return comps
+
+
+_COMPONENTS: "weakref.WeakKeyDictionary[pluggy.PluginManager, Components]" = weakref.WeakKeyDictionary()
+
+
+def components_of(pm: pluggy.PluginManager) -> Components:
+    """The components of a manager's plugins, collected once per manager."""
+    comps = _COMPONENTS.get(pm)
+    if comps is None:
+        comps = _COMPONENTS[pm] = collect_components(pm)
     return comps
 
 
 def call_observers(pm: pluggy.PluginManager, **kwargs) -> None:
-    """Run ``sdeform_command_applied``; an observer that raises is reported by name."""
-    for impl in reversed(pm.hook.sdeform_command_applied.get_hookimpls()):
-        try:
-            impl.function(**{k: kwargs[k] for k in impl.argnames})
-        except Exception as exc:
-            raise PluginError(
-                f"plugin {impl.plugin_name!r} failed in sdeform_command_applied: {type(exc).__name__}: {exc}"
-            ) from exc
+    """Run ``sdeform_command_applied`` through pluggy; an observer that raises is reported by name."""
+    hook = pm.hook.sdeform_command_applied
+    try:
+        hook(**kwargs)
+    except Exception as exc:
+        raise PluginError(f"plugin {_culprit(hook, exc)!r} failed in sdeform_command_applied: "
+                          f"{type(exc).__name__}: {exc}") from exc
+
+
+def _culprit(hook, exc: BaseException) -> str:
+    """The name of the plugin whose implementation of ``hook`` raised ``exc`` (from its traceback)."""
+    codes = {impl.function.__code__: impl.plugin_name for impl in hook.get_hookimpls()
+             if hasattr(impl.function, "__code__")}
+    tb = exc.__traceback__
+    while tb is not None:
+        name = codes.get(tb.tb_frame.f_code)
+        if name is not None:
+            return name
+        tb = tb.tb_next
+    return "unknown"

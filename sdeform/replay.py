@@ -2,33 +2,38 @@
 
 Used by :mod:`sdeform.session`; see docs/session-format.md ("Opening: what is
 checked"). Nothing here reads files: it takes a :class:`SessionFile` whose
-container, checksum and structure were already checked.
+container, checksum and structure were already checked. The history is
+replayed on document states (commands are functions from state to state),
+so no Document exists until the replay has proved consistent; the Document
+is then built with the final state and the history.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import inspect
+import logging
+import time
 import reprlib
 import warnings
-from typing import TYPE_CHECKING, Any, Iterable, Iterator
+from typing import TYPE_CHECKING, Any, Iterable
 
 import numpy as np
 
-from .commands import CORE_COMMANDS, AddHandle, DeleteCurve, EditCurve, SetLinks, _decode_links, decode_curve
+from .commands import CORE_COMMANDS, AddHandle, DeleteCurve, EditCurve, SetLinks, decode_curve, decode_links
+from .document import Document
 from .errors import SessionError
 from .history import Command, Macro
-from .pluginmanager import collect_components, get_plugin_manager
+from .pluginmanager import components_of, default_plugin_manager, get_plugin_manager
+from .session_writer import KINDS, MAX_DEPTH, curves_held, used_names
 from .skeleton import Curve
+from .state import DocumentState
+
+log = logging.getLogger(__name__)
 
 if TYPE_CHECKING:  # pragma: no cover
     from .session import SessionFile
 
-#: Component kinds as sessions name them -> the Components registry attribute.
-KINDS = {"handle source": "handle_sources", "blend scheme": "blend_schemes",
-         "constraint": "constraints", "command": "commands"}
-#: Deepest nesting of data a command may hold when saved, and of macros when read.
-MAX_DEPTH = 48
 _CURVE_FIELDS = [f.name for f in dataclasses.fields(Curve)]
 
 
@@ -36,56 +41,15 @@ class SessionWarning(UserWarning):
     """A session opened, but with something the user should know (e.g. a plugin version changed)."""
 
 
-def _walk_commands(commands: Iterable[Command]) -> Iterator[Command]:
-    """Every command, macros' children included, in order."""
-    stack = list(reversed(list(commands)))
-    while stack:
-        command = stack.pop()
-        yield command
-        if isinstance(command, Macro):
-            stack.extend(reversed(command.children))
-
-
-def _curves_held(command: Command) -> list[Curve]:
-    if isinstance(command, AddHandle):
-        return list(command.curves)
-    if isinstance(command, DeleteCurve):
-        return [command.curve]
-    return []
-
-
-def used_names(curves: Iterable[Curve], commands: Iterable[Command]) -> set[tuple[str, str]]:
-    """(kind, name) of every component the curves and commands name."""
-    used: set[tuple[str, str]] = set()
-    blends, constraint_sets = [], []
-    curves = list(curves)
-    for command in _walk_commands(commands):
-        if command.name not in CORE_COMMANDS and not isinstance(command, Macro):
-            used.add(("command", command.name))
-        curves.extend(_curves_held(command))
-        if isinstance(command, EditCurve):
-            for side in (command.old, command.new):
-                if "blend" in side:
-                    blends.append(side["blend"])
-                if "constraints" in side:
-                    constraint_sets.append(side["constraints"])
-    for curve in curves:
-        used.add(("handle source", curve.source))
-        blends.append(curve.blend)
-        constraint_sets.append(curve.constraints)
-    used.update(("blend scheme", b[0]) for b in blends)
-    used.update(("constraint", c[0]) for cs in constraint_sets for c in cs)
-    used.discard(("handle source", ""))
-    return used
-
-
 def build_document(session: SessionFile, plugins: Iterable[Any] = (), plugin_manager=None, deform: bool = True):
-    """Check components and commands, then replay the history on a new Document."""
-    from .document import Document
-
-    pm = plugin_manager if plugin_manager is not None else get_plugin_manager(plugins)
+    """Check components and commands, replay the history, and build the Document it leads to."""
+    plugins = list(plugins)
+    if plugin_manager is None:
+        plugin_manager = get_plugin_manager(plugins) if plugins else default_plugin_manager()
+    pm = plugin_manager
+    started = time.perf_counter()
     try:
-        components = collect_components(pm)
+        components = components_of(pm)
         recorded = _check_installed(session.components, components)
         n = session.mesh.n_vertices
         bounds = session.mesh.bounding_sphere
@@ -96,9 +60,12 @@ def build_document(session: SessionFile, plugins: Iterable[Any] = (), plugin_man
         for kind, name in sorted(used_names(state_curves, commands)):
             if (kind, name) not in recorded and name not in getattr(components, KINDS[kind]):
                 raise SessionError(f"the session uses {kind} {name!r}, which no installed plugin provides")
+        index = session.history["index"]
+        state = _replay(n, commands, index, state_curves, state_links, session.state["next_id"])
+        _check_params(components, state_curves)
         doc = Document(session.mesh, plugin_manager=pm, n_frames=session.state["settings"]["n_frames"])
-        _replay(doc, commands, session.history["index"], state_curves, state_links, session.state["next_id"])
-        _check_params(doc, state_curves)
+        doc.restore(state)
+        doc.history.reset(commands, index, clean_index=index)
         if deform:
             try:
                 positions = doc.positions
@@ -108,6 +75,8 @@ def build_document(session: SessionFile, plugins: Iterable[Any] = (), plugin_man
                 raise SessionError("the saved pose deforms to non-finite positions")
     except SessionError as exc:
         raise SessionError(f"{session.name}: {exc}") from None
+    log.debug("opened %s: %d curves, %d history steps replayed, %.1f ms", session.name, len(doc.curves),
+              len(commands), 1e3 * (time.perf_counter() - started))
     return doc
 
 
@@ -182,7 +151,7 @@ def _checked_links(records, where: str) -> frozenset:
             raise SessionError(f"{where}: {reprlib.repr(item)} is not [curve, index, curve, index]")
         if not (item[0], item[1]) < (item[2], item[3]) or item[0] == item[2]:
             raise SessionError(f"{where}: link {item} must join two curves, smaller joint first")
-    links = _decode_links(records)
+    links = decode_links(records)
     if len(links) != len(records):
         raise SessionError(f"{where} repeat a link")
     return links
@@ -235,7 +204,7 @@ def _decode_command(entry, components, n_vertices: int, where: str, depth: int, 
     if isinstance(command, SetLinks):
         for side, links in (("old", command.old), ("new", command.new)):
             _checked_links([[*a, *b] for a, b in sorted(links)], f"{where} {side} links")
-    for curve in _curves_held(command):
+    for curve in curves_held(command):
         _check_curve(curve, f"{where} ({name}) curve {curve.id}", bounds)
     return command
 
@@ -300,10 +269,11 @@ def _differs(a: Curve, b: Curve) -> str | None:
     return None
 
 
-def _check_before(doc, command: Command, forward: bool, where: str) -> None:
-    """The document is in the state the command expects (core commands; plugins check themselves)."""
+def _check_before(state: DocumentState, command: Command, forward: bool, where: str) -> None:
+    """The state is the one the command expects (core commands; plugins check themselves)."""
+    curves = state.curves
     if isinstance(command, EditCurve):
-        curve = doc._curves.get(command.curve_id)
+        curve = curves.get(command.curve_id)
         if curve is None:
             raise SessionError(f"{where} edits curve {command.curve_id}, which does not exist there")
         expected = command.old if forward else command.new
@@ -314,51 +284,54 @@ def _check_before(doc, command: Command, forward: bool, where: str) -> None:
                 raise SessionError(f"{where} expects curve {command.curve_id} {key} to be what it is not: "
                                    "the history is inconsistent")
     elif isinstance(command, (DeleteCurve, AddHandle)) and forward == isinstance(command, DeleteCurve):
-        for curve in _curves_held(command):
-            present = doc._curves.get(curve.id)
+        for curve in curves_held(command):
+            present = curves.get(curve.id)
             field = "absent" if present is None else _differs(present, curve)
             if field:
                 raise SessionError(f"{where} removes curve {curve.id}, which differs there ({field})")
     elif isinstance(command, SetLinks):
-        if doc._links != (command.old if forward else command.new):
+        if state.links != (command.old if forward else command.new):
             raise SessionError(f"{where} expects other links than there are: the history is inconsistent")
-    elif isinstance(command, Macro):
-        return  # children are checked as they run
 
 
-def _run(doc, command: Command, forward: bool, where: str) -> None:
+def _run(state: DocumentState, command: Command, forward: bool, where: str) -> DocumentState:
+    """The state after applying (``forward``) or reverting ``command``, each step checked."""
     if isinstance(command, Macro):
-        for j, child in (enumerate(command.children) if forward else reversed(list(enumerate(command.children)))):
-            _run(doc, child, forward, f"{where}, part {j + 1}")
-        return
-    _check_before(doc, command, forward, where)
+        children = list(enumerate(command.children))
+        for j, child in (children if forward else reversed(children)):
+            state = _run(state, child, forward, f"{where}, part {j + 1}")
+        return state
+    _check_before(state, command, forward, where)
     try:
-        command.apply(doc) if forward else command.revert(doc)
+        after = command.apply(state) if forward else command.revert(state)
     except SessionError:
         raise
-    except Exception as exc:  # SdeformError from the document, anything from a plugin command
+    except Exception as exc:  # SdeformError from the state, anything from a plugin command
         action = "replay" if forward else "undo"
         raise SessionError(f"{where} ({command.name}) does not {action}: {type(exc).__name__}: {exc}") from None
+    if not isinstance(after, DocumentState):
+        raise SessionError(f"{where} ({command.name}) returned {type(after).__name__}, not a DocumentState")
+    return after
 
 
-def _replay(doc, commands: list[Command], index: int, state_curves: list[Curve], state_links: frozenset,
-            next_id: int) -> None:
-    """Apply commands[:index]; check the redo tail replays too, then go back to the index.
+def _replay(n_vertices: int, commands: list[Command], index: int, state_curves: list[Curve],
+            state_links: frozenset, next_id: int) -> DocumentState:
+    """The state after commands[:index], checked against the saved one; the redo tail must replay too.
 
     Every core command is checked against the state it meets (an edit's old
     values are the curve's current ones), so the history also undoes
     exactly down to the rest mesh.
     """
-    at_index = doc._snapshot()
+    state = DocumentState(n_vertices)
+    at_index = state
     for i, command in enumerate(commands):
         if i == index:
-            at_index = doc._snapshot()
-        _run(doc, command, True, f"history step {i + 1}")
+            at_index = state
+        state = _run(state, command, True, f"history step {i + 1}")
     if index == len(commands):
-        at_index = doc._snapshot()
-    highest = doc._next_id
-    doc._restore(at_index)
-    replayed = list(doc._curves.values())
+        at_index = state
+    highest = state.next_id
+    replayed = list(at_index.curves.values())
     if [c.id for c in replayed] != [c.id for c in state_curves]:
         raise SessionError(f"replaying the history gives curves {[c.id for c in replayed]}, the saved state "
                            f"has {[c.id for c in state_curves]}")
@@ -366,23 +339,19 @@ def _replay(doc, commands: list[Command], index: int, state_curves: list[Curve],
         field = _differs(mine, saved)
         if field:
             raise SessionError(f"replaying the history gives curve {mine.id} a different {field} than saved")
-    if doc._links != state_links:
-        raise SessionError(f"replaying the history gives links {sorted(doc._links)}, the saved state has "
+    if at_index.links != state_links:
+        raise SessionError(f"replaying the history gives links {sorted(at_index.links)}, the saved state has "
                            f"{sorted(state_links)}")
     if next_id < highest:
         raise SessionError(f"state next_id {next_id} is below ids the history uses (up to {highest - 1})")
-    doc._next_id = next_id
-    doc.history.commands = list(commands)
-    doc.history.index = index
-    doc.history.clean_index = index
-    doc._changed()
+    return at_index.with_next_id(next_id)
 
 
-def _check_params(doc, curves: list[Curve]) -> None:
+def _check_params(components, curves: list[Curve]) -> None:
     """Installed blend schemes and constraints accept the parameters the curves carry."""
     for curve in curves:
-        settings = [("blend scheme", doc.components.blend_schemes, curve.blend)]
-        settings += [("constraint", doc.components.constraints, c) for c in curve.constraints]
+        settings = [("blend scheme", components.blend_schemes, curve.blend)]
+        settings += [("constraint", components.constraints, c) for c in curve.constraints]
         for kind, registry, (name, params) in settings:
             if name not in registry or not hasattr(registry.get(name), "validate"):
                 continue

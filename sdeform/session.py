@@ -1,17 +1,10 @@
-"""Session files: a Document with its full undo history, saved atomically and reopened exactly.
+"""Opening session files: check every byte and value, then rebuild the Document with its history.
 
-A session is one msgpack map (DESIGN 5, field by field in docs/session-format.md)::
-
-    {"magic": "sdeform-session", "format_version": 1, "sha256": <32 bytes>, "payload": <bytes>}
-
-``payload`` is two msgpack objects back to back: a table of byte blobs
-(array data, each stored once however often it is referenced) and the map of
-writer, plugin components, rest mesh, document state and history. The SHA-256
-covers every byte of it, so any flipped or missing byte is caught before
-anything is decoded.
-Reopening (``sdeform.replay``) builds a Document from the rest mesh and
-replays the history through the same command classes, checking that the
-replay reproduces the saved state; nothing in a file can run code (no pickle,
+The file format and the writer are in :mod:`sdeform.session_writer` (and
+docs/session-format.md). Reopening checks the container, checksum and
+structure here, then (:mod:`sdeform.replay`) decodes the commands, replays
+the history on document states, checks that the replay reproduces the saved
+state, and builds the Document; nothing in a file can run code (no pickle,
 no eval, no msgpack extension types) and every size is checked before it is
 allocated.
 """
@@ -21,217 +14,25 @@ from __future__ import annotations
 import hashlib
 import os
 import reprlib
-import secrets
-import stat
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable
+from typing import Any, Iterable
 
 import msgpack
 
-from .commands import CORE_COMMANDS, _encode_links, encode_curve
 from .errors import MeshError, SessionError
-from .history import Command, Macro
 from .mesh import Mesh
-from .replay import KINDS, MAX_DEPTH, SessionWarning, build_document, used_names
-from .serial import decode_array, encode_array
+from .replay import SessionWarning, build_document
+from .serial import decode_array
+from .session_writer import (FORMAT_VERSION, KINDS, MAGIC, MAX_EXPANSION, MIGRATIONS, dumps_session,
+                             save_session)
 
 __all__ = ["FORMAT_VERSION", "MIGRATIONS", "SessionFile", "SessionWarning", "dumps_session", "loads_session",
            "open_session", "parse_session", "read_session", "save_session"]
-
-MAGIC = "sdeform-session"
-#: The format version this module writes. Older versions are read through MIGRATIONS.
-FORMAT_VERSION = 1
-#: MIGRATIONS[v] turns the payload map of format version v into one of version v + 1.
-MIGRATIONS: dict[int, Callable[[dict], dict]] = {}
-
-#: Arrays of at least this many bytes are stored once in the blob table and referenced.
-BLOB_MIN_BYTES = 128
-#: Arrays may reference blobs up to this many times the payload size in total.
-MAX_EXPANSION = 8
 
 _CONTAINER_KEYS = ("magic", "format_version", "sha256", "payload")
 _PAYLOAD_KEYS = {"writer", "components", "mesh", "state", "history"}
 _STATE_KEYS = {"next_id", "settings", "curves", "links"}
 _COMPONENT_KEYS = {"kind", "name", "plugin", "version", "distribution", "distribution_version"}
-
-
-# --------------------------------------------------------------------------- saving
-
-
-def save_session(doc, path, mark_clean: bool = True) -> None:
-    """Write ``doc`` to ``path`` atomically; on success mark it clean (saved).
-
-    The bytes go to a temporary file in the same folder, are flushed and
-    fsynced, then renamed over ``path``. On any failure the temporary file
-    is removed, the old file is left byte-identical and the document,
-    including its clean index, is unchanged. ``mark_clean=False`` writes
-    without touching the dirty flag (an autosave).
-    """
-    data = dumps_session(doc, mark_clean=mark_clean)
-    target = os.path.realpath(os.fspath(path))  # write beside a symlink's target, keep the link
-    folder, base = os.path.split(target)
-    if os.path.isdir(target):
-        raise SessionError(f"{path}: is a folder, not a session file")
-    tmp = os.path.join(folder, f".{base}.{secrets.token_hex(6)}.tmp")
-    try:
-        mode = stat.S_IMODE(os.stat(target).st_mode)
-    except OSError:
-        mode = None
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies
-    except OSError as exc:
-        raise SessionError(f"{path}: cannot write a session in {folder}: {exc.strerror or exc}") from None
-    try:
-        with open(fd, "wb", closefd=True) as f:
-            if mode is not None:
-                os.chmod(tmp, mode)
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, target)
-    except BaseException as exc:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        if isinstance(exc, OSError):
-            raise SessionError(f"{path}: saving failed, the previous file is untouched: {exc}") from exc
-        raise
-    _fsync_folder(folder)
-    if mark_clean:
-        doc.history.set_clean()
-
-
-def _fsync_folder(folder: str) -> None:
-    """Make the rename itself durable where the platform allows it."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
-
-
-def dumps_session(doc, mark_clean: bool = True) -> bytes:
-    """The session file bytes of ``doc`` (deterministic: same document, same bytes).
-
-    The file's clean index is the current index if the bytes are a save
-    (``mark_clean``), else the document's own clean index (an autosave).
-    """
-    from . import __version__
-
-    history = doc.history
-    if history._macro:
-        raise SessionError("cannot save in the middle of a grouped edit (macro); finish it first")
-    commands = [_encode_command(doc, c, f"history step {i + 1}") for i, c in enumerate(history.commands)]
-    payload = {
-        "writer": {"name": "sdeform", "version": __version__},
-        "components": _component_records(doc),
-        "mesh": _encode_mesh(doc.mesh),
-        "state": encode_state(doc),
-        "history": {"commands": commands, "index": history.index,
-                    "clean_index": history.index if mark_clean else history.clean_index},
-    }
-    blobs: list[bytes] = []
-    payload = _extract_blobs(payload, blobs, {}, 0)
-    try:
-        packed = msgpack.packb(blobs, use_bin_type=True) + msgpack.packb(payload, use_bin_type=True)
-    except (TypeError, ValueError, OverflowError) as exc:
-        raise SessionError(f"cannot save: the document holds a value msgpack cannot store ({exc}); "
-                           "plugin commands must return plain data from to_dict") from None
-    header = {"magic": MAGIC, "format_version": FORMAT_VERSION, "sha256": hashlib.sha256(packed).digest(),
-              "payload": packed}
-    return msgpack.packb(header, use_bin_type=True)
-
-
-def encode_state(doc) -> dict:
-    """The document state map. A new kind of state (links, ...) is a new key and a new format version."""
-    return {"next_id": int(doc._next_id), "settings": {"n_frames": int(doc.n_frames)},
-            "curves": [encode_curve(c) for c in doc._curves.values()], "links": _encode_links(doc._links)}
-
-
-def _encode_mesh(mesh: Mesh) -> dict:
-    faces = mesh.faces
-    small = mesh.n_vertices < 2**31
-    return {"name": mesh.name, "vertices": encode_array(mesh.vertices.astype("<f8")),
-            "faces": encode_array(faces.astype("<i4" if small else "<i8"))}
-
-
-def _encode_command(doc, command: Command, where: str) -> dict:
-    if isinstance(command, Macro):
-        return {"name": Macro.name, "data": {"label": str(command.label), "children": [
-            _encode_command(doc, c, f"{where}, part {j + 1}") for j, c in enumerate(command.children)]}}
-    name = getattr(command, "name", "")
-    if name not in CORE_COMMANDS and name not in doc.components.commands:
-        raise SessionError(f"cannot save: {where} is a {type(command).__name__} named {name!r}, which no plugin "
-                           "registers through sdeform_commands, so the session could not be reopened")
-    data = command.to_dict()
-    if not isinstance(data, dict):
-        raise SessionError(f"cannot save: {where} ({name}) to_dict returned {type(data).__name__}, not a dict")
-    return {"name": name, "data": data}
-
-
-_ARRAY_KEYS = {"dtype", "shape", "data"}
-
-
-def _extract_blobs(node, blobs: list, index: dict, depth: int):
-    """A copy of ``node`` with every large encoded array's bytes moved to ``blobs`` (shared once)."""
-    if depth > MAX_DEPTH:
-        raise SessionError(f"cannot save: data nested deeper than {MAX_DEPTH} levels")
-    kind = type(node)
-    if kind is dict:
-        data = node.get("data")
-        if type(data) is bytes and len(data) >= BLOB_MIN_BYTES and node.keys() == _ARRAY_KEYS:
-            i = index.get(data)
-            if i is None:
-                i = index[data] = len(blobs)
-                blobs.append(data)
-            return {"dtype": node["dtype"], "shape": node["shape"], "blob": i}
-        return {k: v if type(v) in _SCALARS else _extract_blobs(v, blobs, index, depth + 1)
-                for k, v in node.items()}
-    if kind is list or kind is tuple:
-        return [v if type(v) in _SCALARS else _extract_blobs(v, blobs, index, depth + 1) for v in node]
-    return node
-
-
-_SCALARS = {str, int, float, bool, type(None), bytes}
-
-
-def _component_records(doc) -> list[dict]:
-    """One record per component the document uses, with the plugin that provides it.
-
-    A name no installed plugin provides (a curve's default blend scheme when
-    that plugin is absent) is recorded with plugin ``None``: the writer did
-    not have it either, so a reader need not.
-    """
-    distributions = _distributions(doc.plugin_manager)
-    records = []
-    for kind, name in sorted(used_names(doc._curves.values(), doc.history.commands)):
-        registry = getattr(doc.components, KINDS[kind])
-        plugin = registry.owners.get(name)
-        dist = distributions.get(plugin, (None, None))
-        records.append({"kind": kind, "name": name, "plugin": plugin,
-                        "version": registry.version(name) if plugin else None,
-                        "distribution": dist[0], "distribution_version": dist[1]})
-    return records
-
-
-def _distributions(pm) -> dict[str, tuple[str, str]]:
-    """Plugin name -> (distribution name, version) for plugins registered through entry points."""
-    from importlib import metadata
-
-    from .pluginmanager import ENTRY_POINT_GROUP
-
-    out = {}
-    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
-        dist = getattr(ep, "dist", None)
-        if dist is not None and pm.get_plugin(ep.name) is not None:
-            out.setdefault(ep.name, (str(dist.metadata["Name"]), str(dist.version)))
-    return out
 
 
 # --------------------------------------------------------------------------- reading the container

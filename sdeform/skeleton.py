@@ -142,7 +142,7 @@ class Attachment:
 
     When the parent moves, the child's vertices (and its descendants') are
     carried by the parent's frame at that control point; the child's own
-    edits add on top (DESIGN 2.5, docs/skeletons.md).
+    edits add on top (docs/skeletons.md).
     """
 
     child: int

@@ -3,7 +3,7 @@
 weight = exp(-d^2 / (2 sigma^2)), d the distance to the linked end point p.
 The thesis sets sigma = sqrt(dist(p, a)), a the mean of the points linked to
 p; that depends on the mesh's unit, so it is taken in units of the bounding
-radius R: sigma = R * sqrt(dist(p, a) / R) (DESIGN 2.5), times the user's
+radius R: sigma = R * sqrt(dist(p, a) / R) (docs/skeletons.md, Blend schemes), times the user's
 ``sigma_scale``. When the linked points sit on p itself (a joint made by
 linking coincident points), dist(p, a) is the distance from p to the next
 control point along the curve instead: the bone's own length sets the width.

@@ -1,4 +1,4 @@
-"""Blend scheme ``rings``: a Gaussian of the ring-geodesic distance (thesis 6.4.1, DESIGN 2.5).
+"""Blend scheme ``rings``: a Gaussian of the ring-geodesic distance (thesis 6.4.1, docs/skeletons.md).
 
 Breadth-first rings grow from the curve's ROI border into the linked end's
 side, through vertices that may take weight only: they stop at

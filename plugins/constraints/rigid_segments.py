@@ -1,6 +1,6 @@
 """Constraint ``rigid-segments``: straight bones that bend only at the control points.
 
-Thesis chapter 7 (figure 7.4), DESIGN 2.1: every segment between two
+Thesis chapter 7 (figure 7.4), docs/constraints.md: every segment between two
 neighbouring control points is a cubic Hermite curve whose tangent at each
 control point is that point's Catmull-Rom tangent scaled down by
 ``tangent_scale`` (default 0.1). The tangent stays shared by the two segments

@@ -1,6 +1,6 @@
 """Constraint ``self-intersection``: keep sharp bends from folding the mesh through itself.
 
-Thesis 5.5, DESIGN 2.6. Each frame plane pi_k (through p_k, normal u_k)
+Thesis 5.5, docs/constraints.md. Each frame plane pi_k (through p_k, normal u_k)
 carries a circle of influence of radius r_k, the extent of the vertices it
 moves. When the curve bends so sharply that two planes meet inside both
 circles, the slabs between them overlap and the mesh folds through itself.
@@ -13,7 +13,7 @@ instead, with the reason.
 Turning frame k turns its whole (u, v, w): the cross-section bound to plane
 k stays rigid on the tilted plane, slab k's vertices are pushed along the
 tilted u_k towards pi_{k+1}, and slab k-1 stretches up to the tilted pi_k
-(DESIGN 2.3's group matrices use u_k both as the plane normal and as the
+(the group matrices of docs/math.md, Binding and reconstruction, use u_k both as the plane normal and as the
 stretch direction), so the slabs still tile the bend without gaps. Frames
 with no conflict are returned untouched, so a curve that straightens again
 gets exactly its own frames back.

@@ -29,14 +29,13 @@ import base64
 import json
 import os
 import re
-import secrets
-import stat
 from itertools import chain
 
 import numpy as np
 
 import sdeform
 from sdeform import Mesh, MeshError
+from sdeform.fileio import write_atomically
 
 _COMMENT = re.compile(r"#[^\n]*")
 # Statement bodies after "v" and "f" at a line start; an inline "#" ends them.
@@ -322,7 +321,7 @@ def sdeform_write_mesh(path, vertices, faces):
     if writer is None:
         return None
     vertices, faces = _checked_arrays(path, vertices, faces)
-    _write_atomically(path, lambda tmp: writer(tmp, vertices, faces))
+    write_atomically(path, lambda tmp: writer(tmp, vertices, faces), MeshError)
     return True
 
 
@@ -340,32 +339,10 @@ def _checked_arrays(path, vertices, faces) -> tuple[np.ndarray, np.ndarray]:
     return v, f.astype(np.int64)
 
 
-def _write_atomically(path: str, write) -> None:
-    """Run ``write(tmp)`` on a fresh file beside ``path``, then move it over ``path``."""
-    folder, base = os.path.split(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        raise MeshError(f"{path}: cannot write, folder {folder} does not exist")
-    suffix = os.path.splitext(base)[1]
-    tmp = os.path.join(folder, f".{base}.{secrets.token_hex(4)}.tmp{suffix}")
-    try:
-        open(tmp, "xb").close()  # reserve the name; permissions follow the umask
-        if os.path.isfile(path):
-            os.chmod(tmp, stat.S_IMODE(os.stat(path).st_mode))
-        write(tmp)
-        os.replace(tmp, path)
-    except OSError as exc:
-        raise MeshError(f"{path}: could not be written ({exc.strerror or exc})") from None
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-
-
 def _write_bytes(tmp: str, chunks) -> None:
     with open(tmp, "wb") as stream:
         for chunk in chunks:
             stream.write(chunk)
-        stream.flush()
-        os.fsync(stream.fileno())
 
 
 def write_obj(tmp: str, vertices: np.ndarray, faces: np.ndarray) -> None:

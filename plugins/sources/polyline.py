@@ -1,4 +1,4 @@
-"""Handle source ``polyline``: a curve through 3D points, for scripts (DESIGN 2.4).
+"""Handle source ``polyline``: a curve through 3D points, for scripts (docs/sketching.md, For scripts and plugins).
 
 The points become the control points. The cutting planes pass through the
 first and last points with the curve's end tangents as normals (facing the
@@ -13,7 +13,7 @@ import numpy as np
 import sdeform
 from sdeform.curves import catmull_rom, resample_polyline
 from sdeform.errors import CurveError, HandleError
-from sdeform.protocols import HandleSpec
+from sdeform.protocols import HandleSpec, Parameter
 from sdeform.regions import segment_between_planes
 
 VERSION = "1.0"
@@ -24,6 +24,10 @@ class PolylineSource:
 
     name = "polyline"
     version = VERSION
+    #: The scalar settings (besides the points).
+    parameters = (Parameter("n_points", int, None, minimum=2,
+                            help="control points, resampled at equal arc length (default: the points given)"),
+                  Parameter("kind", str, "surface", choices=("surface", "skeleton"), help="the curve's kind"))
 
     def create(self, mesh, points=None, n_points: int | None = None, kind: str = "surface", **extra):
         if extra:

@@ -30,7 +30,7 @@ from sdeform.curves import catmull_rom
 from sdeform.errors import HandleError
 from sdeform.protocols import HandleSpec
 
-from .stroke import DEFAULT_DELTA, DEFAULT_POINTS, select_from_stroke
+from .stroke import StrokeSource
 
 VERSION = "1.0"
 
@@ -101,18 +101,13 @@ def skeleton_control_points(mesh, roi: np.ndarray, surface_points: np.ndarray) -
     return sums[full] / weight[full, None]
 
 
-class SkeletonSource:
+class SkeletonSource(StrokeSource):
     """A skeleton curve inside the part of the mesh under a stroke (thesis 4.2)."""
 
     name = "skeleton"
     version = VERSION
 
-    def create(self, mesh, stroke=None, camera=None, n_points: int = DEFAULT_POINTS,
-               delta: float = DEFAULT_DELTA, **extra):
-        if extra:
-            raise HandleError(f"skeleton handle: unknown parameters {sorted(extra)} "
-                              "(it takes stroke, camera, n_points, delta)")
-        sel = select_from_stroke(mesh, stroke, camera, n_points, delta, source="skeleton")
+    def handles(self, mesh, sel, n_points):
         points = skeleton_control_points(mesh, sel.roi, sel.control_points)
         if len(points) < 2 or (np.linalg.norm(np.diff(points, axis=0), axis=1) == 0).any():
             raise HandleError(f"skeleton stroke selects too little of the mesh for a curve inside it "

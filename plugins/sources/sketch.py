@@ -9,25 +9,18 @@ stroke; the control points are samples of the stroke cast onto the mesh
 from __future__ import annotations
 
 import sdeform
-from sdeform.errors import HandleError
 from sdeform.protocols import HandleSpec
 
-from .stroke import DEFAULT_DELTA, DEFAULT_POINTS, VERSION, select_from_stroke
+from .stroke import StrokeSource
 
 
-class SketchSource:
-    """A surface curve from a stroke over the mesh (DESIGN 2.4)."""
+class SketchSource(StrokeSource):
+    """A surface curve from a stroke over the mesh (docs/sketching.md)."""
 
     name = "sketch"
-    version = VERSION
 
-    def create(self, mesh, stroke=None, camera=None, n_points: int = DEFAULT_POINTS,
-               delta: float = DEFAULT_DELTA, **extra):
-        if extra:
-            raise HandleError(f"sketch handle: unknown parameters {sorted(extra)} "
-                              "(it takes stroke, camera, n_points, delta)")
-        sel = select_from_stroke(mesh, stroke, camera, n_points, delta, source="sketch")
-        return [HandleSpec(sel.control_points, sel.region, "surface")]
+    def handles(self, mesh, selection, n_points):
+        return [HandleSpec(selection.control_points, selection.region, "surface")]
 
 
 @sdeform.hookimpl

@@ -1,6 +1,6 @@
 """From a stroke drawn over the rendered mesh to a curve's control points and region (sketch and skeleton sources).
 
-From pixels to a bound curve (thesis 3.1 and 4.1, DESIGN 2.4):
+From pixels to a bound curve (thesis 3.1 and 4.1, docs/sketching.md):
 
 1. The stroke is filtered (algorithm 1): a point is kept once the running
    mean of the points since the last kept one is ``delta`` pixels away.
@@ -39,7 +39,7 @@ import numpy as np
 from sdeform.camera import Camera, CameraError
 from sdeform.curves import arc_length
 from sdeform.errors import HandleError
-from sdeform.protocols import END, FIXED, ROI, START, HandleSpec
+from sdeform.protocols import END, FIXED, ROI, START, HandleSpec, Parameter
 from sdeform.regions import segment_between_planes
 
 from .._open3d_raycast import cast_pixels, in_view
@@ -262,3 +262,28 @@ def select_from_stroke(mesh, stroke, camera, n_points: int = DEFAULT_POINTS, del
         raise HandleError(f"{source} stroke gives coincident control points: draw a longer stroke or "
                           f"use fewer than n_points={n_points}")
     return StrokeSelection(filtered, (i0, n0, i1, n1), region, points, bridged, seeds)
+
+
+class StrokeSource:
+    """What the sources that take a stroke share: their parameters and the selection under the stroke.
+
+    A subclass names itself and turns the selection into handles (``handles``).
+    """
+
+    name = ""
+    version = VERSION
+    #: The scalar settings (besides the stroke and the camera).
+    parameters = (Parameter("n_points", int, DEFAULT_POINTS, minimum=2, help="control points of the curve"),
+                  Parameter("delta", float, DEFAULT_DELTA, minimum=0.0,
+                            help="the stroke filter's minimum segment, pixels (0 keeps every point)"))
+
+    def create(self, mesh, stroke=None, camera=None, n_points: int = DEFAULT_POINTS,
+               delta: float = DEFAULT_DELTA, **extra) -> list[HandleSpec]:
+        if extra:
+            raise HandleError(f"{self.name} handle: unknown parameters {sorted(extra)} "
+                              "(it takes stroke, camera, n_points, delta)")
+        selection = select_from_stroke(mesh, stroke, camera, n_points, delta, source=self.name)
+        return self.handles(mesh, selection, n_points)
+
+    def handles(self, mesh, selection: StrokeSelection, n_points: int) -> list[HandleSpec]:
+        raise NotImplementedError

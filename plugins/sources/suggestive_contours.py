@@ -29,7 +29,7 @@ import sdeform
 from sdeform.camera import Camera
 from sdeform.curves import resample_polyline
 from sdeform.errors import HandleError
-from sdeform.protocols import FIXED, ROI, HandleSpec
+from sdeform.protocols import FIXED, ROI, HandleSpec, Parameter
 
 from sdeform.lines import DEFAULT_THRESHOLD, KINDS, Polyline, chain_lines, extract_lines
 from sdeform.rings import ring_distance, ring_weights
@@ -161,6 +161,18 @@ class SuggestiveContourSource:
 
     name = NAME
     version = VERSION
+    #: The scalar settings (besides the camera, the lines to exclude and the kinds of line).
+    parameters = (
+        Parameter("min_length", float, None, minimum=0.0,
+                  help=f"shortest line kept, in mesh units (default {DEFAULT_MIN_LENGTH:g} bounding radii)"),
+        Parameter("max_rings", int, DEFAULT_RINGS, minimum=0, help="rings of triangles each line's region reaches"),
+        Parameter("threshold", float, DEFAULT_THRESHOLD, minimum=0.0,
+                  help="suggestive-contour threshold, scaled by the feature size (docs/suggestive-contours.md)"),
+        Parameter("n_points", int, DEFAULT_POINTS, minimum=2, help="control points of each curve"),
+        Parameter("sigma", float, None, minimum=0.0, above_minimum=True,
+                  help="width of the falloff in rings (default (max_rings + 1) / 2)"),
+        Parameter("visible_only", bool, True, help="keep only the lines seen from the camera"),
+    )
 
     def create(self, mesh, camera=None, min_length: float | None = None, max_rings: int = DEFAULT_RINGS,
                threshold: float = DEFAULT_THRESHOLD, n_points: int = DEFAULT_POINTS, exclude=(),

@@ -78,7 +78,7 @@ def test_transform_curve_moves_the_mesh_rigidly_for_any_rotation(block_mesh):
 
 
 def test_points_alone_cannot_roll_about_the_first_tangent(block_mesh):
-    # DESIGN 2.2: the transported first frame ignores a roll about u0, so moving
+    # docs/math.md, Frames: the transported first frame ignores a roll about u0, so moving
     # the points of a bent curve about its first tangent twists the mesh;
     # transform_curve adds the roll and the motion is rigid again.
     pts = np.array([[-2.0, 0, 0], [-1, 0.3, 0.1], [0, -0.2, 0], [1, 0.1, -0.2], [2, 0, 0]])

@@ -77,7 +77,7 @@ def test_directions_match_finite_differences_of_the_deformation(block_mesh, edit
     # (another slab, or across the end planes) its difference is a step, not
     # a derivative. Compare the others.
     def groups(deformer):
-        b = deformer._setups[cid].binding
+        b = deformer.binding(cid)
         g = np.empty(block_mesh.n_vertices, dtype=np.int64)
         g[b.order] = b.groups
         return g

@@ -176,8 +176,8 @@ def test_a_command_that_raises_while_applying_restores_the_state():
         name = "exploding"
         label = "Explode"
 
-        def apply(self, d):
-            d._replace_curve(cid, {"twist": np.ones(5)})
+        def apply(self, state):
+            state.with_curve_fields(cid, twist=np.ones(5))
             raise RuntimeError("boom")
 
     with pytest.raises(RuntimeError):

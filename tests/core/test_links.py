@@ -57,7 +57,7 @@ def test_bending_the_trunk_carries_the_linked_branch(tee):
     doc, trunk, branch = tee_doc(tee)
     bend_right_half(doc, trunk)
     V, P = tee.vertices, doc.positions
-    rest, cur = doc.deformer._setups[trunk].rest, doc.frame_field(trunk)
+    rest, cur = doc.deformer.rest_frame_field(trunk), doc.frame_field(trunk)
     k = frame_index(doc.curves[trunk], 2)
     A = np.stack([rest.u[k], rest.v[k], rest.w[k]])
     B = np.stack([cur.u[k], cur.v[k], cur.w[k]])

@@ -18,6 +18,7 @@ import sdeform.shapes
 from sdeform import replay, session
 from sdeform.errors import SessionError
 from sdeform.history import Command
+from sdeform_test_support import armadillo, drag_history
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -122,9 +123,9 @@ def test_reopened_curves_equal_the_saved_ones(saved):
     assert list(again.curves) == list(doc.curves)
     for cid, curve in doc.curves.items():
         assert replay._differs(curve, again.curves[cid]) is None
-    assert again._next_id == doc._next_id
+    assert again.state.next_id == doc.state.next_id
     new = again.add_handle("polyline", points=[[-1.0, 0.2, 0.0], [-0.6, 0.2, 0.0]])
-    assert new == [doc._next_id]  # ids are never reused, not even those of undone curves
+    assert new == [doc.state.next_id]  # ids are never reused, not even those of undone curves
 
 
 def test_saving_a_reopened_session_gives_the_same_bytes(saved, tmp_path):
@@ -351,11 +352,11 @@ def test_an_unserialisable_command_fails_before_touching_the_file(tmp_path):
         name = "stray"
         label = "Stray"
 
-        def apply(self, doc):
-            pass
+        def apply(self, state):
+            return state
 
-        def revert(self, doc):
-            pass
+        def revert(self, state):
+            return state
 
     path = tmp_path / "pose.sdeform"
     doc = sdeform.Document(sdeform.shapes.block())
@@ -647,7 +648,7 @@ def test_loading_code_never_unpickles_or_evaluates():
     """No pickle, marshal or eval reachable from the session loader's modules."""
     banned_modules = {"pickle", "cPickle", "marshal", "shelve", "dill", "cloudpickle", "joblib"}
     banned_calls = {"eval", "exec", "compile", "__import__"}
-    for name in ("session.py", "replay.py", "serial.py", "commands.py", "history.py"):
+    for name in ("session.py", "session_writer.py", "replay.py", "serial.py", "commands.py", "history.py", "state.py"):
         tree = ast.parse((REPO / "sdeform" / name).read_text())
         for node in ast.walk(tree):
             if isinstance(node, ast.Import):
@@ -664,53 +665,9 @@ def test_loading_code_never_unpickles_or_evaluates():
 # --------------------------------------------------------------------------- size
 
 
-def _subdivided_armadillo(models):
-    o3d = pytest.importorskip("open3d")
-    mesh = sdeform.load_mesh(models("armadillo.obj"))
-    tri = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(np.array(mesh.vertices)),
-                                    o3d.utility.Vector3iVector(np.array(mesh.faces, dtype=np.int32)))
-    tri = tri.subdivide_loop(number_of_iterations=1)
-    return sdeform.Mesh(np.asarray(tri.vertices), np.asarray(tri.triangles), name="armadillo-loop1")
-
-
-def drag_history(doc, n_steps: int, seed: int = 0) -> None:
-    """Push ``n_steps`` control point moves: drags of 1 to 40 mouse events (same token: merged)
-    mixed with single unmerged moves, on every curve in turn, through the Document's own API.
-
-    The deformation after each push is skipped (it is the deformer's cost, not the history's):
-    ``_run`` applies and records exactly as usual, only without computing positions.
-    """
-    rng = np.random.default_rng(seed)
-    real_run = doc._run
-
-    def run_without_deforming(command, direction):
-        command.revert(doc) if direction == "undo" else command.apply(doc)
-        doc._changed()
-
-    doc._run = run_without_deforming
-    try:
-        ids = list(doc.curves)
-        step = drag = 0
-        while step < n_steps:
-            cid = ids[drag % len(ids)]
-            curve = doc.curves[cid]
-            length = int(rng.integers(1, 41))
-            token = f"drag-{drag}" if drag % 2 == 0 else None  # odd: a burst of separate moves
-            i = int(rng.integers(0, curve.n_points))
-            start = curve.control_points[i].copy()
-            for k in range(min(length, n_steps - step)):
-                doc.move_control_points(cid, {i: start + rng.normal(scale=0.01, size=3) * (k + 1)}, drag=token)
-                step += 1
-            drag += 1
-    finally:
-        doc._run = real_run
-
-
 @pytest.fixture(scope="module")
 def armadillo_session(tmp_path_factory):
-    from conftest import model_path  # the ``models`` fixture's lookup, at module scope
-
-    mesh = _subdivided_armadillo(model_path)
+    mesh = armadillo(1)
     assert mesh.n_vertices == 172966
     doc = sdeform.Document(mesh)
     center, radius = mesh.bounding_sphere

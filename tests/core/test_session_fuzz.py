@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 import sdeform
 import sdeform.shapes
-from sdeform import session
+from sdeform import session, session_writer
 from sdeform.errors import SessionError
 
 FUZZ = settings(max_examples=200, deadline=None, derandomize=True,
@@ -119,7 +119,7 @@ def _paths(node, prefix=()):
 
 def _repack(payload) -> bytes:
     blobs: list = []
-    tree = session._extract_blobs(payload, blobs, {}, 0)
+    tree = session_writer._extract_blobs(payload, blobs, {}, 0)
     packed = msgpack.packb(blobs, use_bin_type=True) + msgpack.packb(tree, use_bin_type=True)
     outer = dict(OUTER, sha256=hashlib.sha256(packed).digest(), payload=packed)
     return msgpack.packb(outer, use_bin_type=True)

@@ -62,6 +62,7 @@ def _sample_entry_points():
 def _posed(doc):
     cid, = doc.add_handle("sample-axis", axis="x", start=0.3, end=0.7, n_points=4)
     doc.set_blend(cid, "sample-linear", radius=0.3)
+    doc.set_constraint(cid, "sample-leash", reach=2.0)
     from sdeform_sample_plugin import offset_curve
 
     offset_curve(doc, cid, (0.0, 0.2, -0.1))
@@ -78,13 +79,42 @@ def test_the_installed_plugin_is_discovered_through_its_entry_point(installed):
     eps = _sample_entry_points()
     assert len(eps) == 1 and eps[0].value == "sdeform_sample_plugin"
     assert eps[0].dist.metadata["Name"] == "sdeform-sample-plugin" and eps[0].dist.version == "0.3.0"
-    pm = sdeform.get_plugin_manager()
+    pm = sdeform.default_plugin_manager()
     assert pm.get_plugin("sample") is not None
     rows = {(kind, name): (plugin, version) for kind, name, plugin, version in
-            sdeform.pluginmanager.collect_components(pm).describe()}
+            sdeform.Document(sdeform.shapes.block()).components.describe()}
     assert rows[("handle source", "sample-axis")] == ("sample", "1.2")
     assert rows[("blend scheme", "sample-linear")] == ("sample", "1.2")
+    assert rows[("constraint", "sample-leash")] == ("sample", "1.2")
     assert rows[("command", "sample-offset")] == ("sample", "1.2")
+
+
+def test_the_plugin_uses_only_public_names():
+    """Nothing the sample plugin touches of sdeform starts with an underscore."""
+    import ast
+
+    tree = ast.parse((SAMPLE / "sdeform_sample_plugin" / "__init__.py").read_text())
+    private = [ast.unparse(n) for n in ast.walk(tree) if isinstance(n, ast.Attribute) and n.attr.startswith("_")
+               and not n.attr.startswith("__")]
+    private += [a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) for a in n.names
+                if a.name.startswith("_")]
+    assert not private, private
+
+
+def test_the_plugins_constraint_refuses_an_edit_and_leaves_the_document(installed):
+    mesh = sdeform.shapes.block()
+    doc = sdeform.Document(mesh)
+    cid, = doc.add_handle("sample-axis", axis="x", start=0.25, end=0.75, n_points=4)
+    doc.set_constraint(cid, "sample-leash", reach=0.5)
+    assert doc.curves[cid].constraints == (("sample-leash", (("reach", 0.5),)),)
+    points = doc.curves[cid].control_points
+    assert doc.move_control_points(cid, {3: points[3] + (0.0, 0.3, 0.0)})  # within reach
+    before, steps = doc.positions.copy(), len(doc.history.commands)
+    with pytest.raises(sdeform.ConstraintViolation, match="sample-leash"):
+        doc.move_control_points(cid, {3: points[3] + (0.0, 5.0, 0.0)})  # 5 units: far beyond half a length
+    assert doc.positions.tobytes() == before.tobytes() and len(doc.history.commands) == steps
+    with pytest.raises(CommandError, match="reach must be a positive number"):
+        doc.set_constraint(cid, "sample-leash", reach=0)
 
 
 def test_the_plugins_components_work_in_a_document(installed):
@@ -145,13 +175,18 @@ def test_a_session_using_the_plugin_records_it_and_reopens_exactly(installed, tm
     _posed(doc)
     doc.save(tmp_path / "sample.sdeform")
     records = {(r["kind"], r["name"]): r for r in session.read_session(tmp_path / "sample.sdeform").components}
-    for key in [("handle source", "sample-axis"), ("blend scheme", "sample-linear"), ("command", "sample-offset")]:
+    for key in [("handle source", "sample-axis"), ("blend scheme", "sample-linear"), ("constraint", "sample-leash"),
+                ("command", "sample-offset")]:
         assert records[key]["plugin"] == "sample" and records[key]["version"] == "1.2"
         assert records[key]["distribution"] == "sdeform-sample-plugin"
         assert records[key]["distribution_version"] == "0.3.0"
     again = sdeform.open_session(tmp_path / "sample.sdeform")
     assert again.positions.tobytes() == doc.positions.tobytes()
-    assert [c.name for c in again.history.commands] == ["add-handle", "edit-curve", "sample-offset", "edit-curve"]
+    assert [c.name for c in again.history.commands] == ["add-handle", "edit-curve", "edit-curve", "sample-offset",
+                                                         "edit-curve"]
+    assert again.curves[1].constraints == (("sample-leash", (("reach", 2.0),)),)
+    with pytest.raises(sdeform.ConstraintViolation):  # the reopened constraint still holds
+        again.move_control_points(1, {3: again.curves[1].control_points[3] + (0.0, 50.0, 0.0)})
     while again.can_undo:
         again.undo()
     assert again.positions.tobytes() == again.mesh.vertices.tobytes()
@@ -173,7 +208,7 @@ def test_uninstalled_the_session_fails_naming_the_plugin(sample_site, tmp_path, 
         sdeform.open_session(tmp_path / "sample.sdeform")
     message = str(info.value)
     assert "plugin 'sample'" in message and "sdeform-sample-plugin 0.3.0" in message
-    for name in ("sample-axis", "sample-linear", "sample-offset"):
+    for name in ("sample-axis", "sample-linear", "sample-leash", "sample-offset"):
         assert f"'{name}'" in message
     assert "sample.sdeform" in message
 

@@ -1,4 +1,4 @@
-"""Constraints rigid-segments (thesis ch. 7, DESIGN 2.1) and self-intersection (thesis 5.5, DESIGN 2.6)."""
+"""Constraints rigid-segments (thesis ch. 7, docs/constraints.md) and self-intersection (thesis 5.5, docs/constraints.md)."""
 
 from __future__ import annotations
 
@@ -230,8 +230,8 @@ def test_curved_rest_curve_is_never_counted_as_folded():
     cid = doc.add_handle("polyline", points=pts)[0]
     doc.set_constraint(cid, "self-intersection", mode="block")  # refused if the rest counted
     si = doc.components.constraints.get("self-intersection")
-    setup = doc.deformer._setups[cid]
-    assert si.rest_pairs(setup.rest, doc.deformer.radii(doc.curves[cid])) is not None
+    rest = doc.deformer.rest_frame_field(cid)
+    assert si.rest_pairs(rest, doc.deformer.radii(doc.curves[cid])) is not None
     assert np.array_equal(doc.positions, free.positions)
     # A small translation of the whole curve changes no pair either.
     moved = np.asarray(pts) + [0.0, 0.1, 0.0]
@@ -306,7 +306,7 @@ def test_adjust_frames_is_invariant_under_rigid_motions():
     doc, cid = sheet_doc()
     doc.move_control_points(cid, SHARP)
     f = doc.frame_field(cid)
-    rest = doc.deformer._setups[cid].rest
+    rest = doc.deformer.rest_frame_field(cid)
     radii = doc.deformer.radii(doc.curves[cid])
     q, _ = np.linalg.qr(np.random.default_rng(3).standard_normal((3, 3)))
     R = q * np.sign(np.linalg.det(q))

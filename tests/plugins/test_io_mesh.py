@@ -178,6 +178,18 @@ def test_successful_write_replaces_the_old_file_and_keeps_its_mode(tmp_path):
     assert os.listdir(tmp_path) == ["mesh.ply"]
 
 
+def test_export_through_a_symlink_replaces_its_target_and_keeps_the_link(tmp_path):
+    block = sdeform.shapes.block(divisions=(4, 2, 2))
+    real = tmp_path / "real.obj"
+    io_mesh.sdeform_write_mesh(path=str(real), vertices=block.vertices, faces=block.faces)
+    link = tmp_path / "link.obj"
+    link.symlink_to(real)
+    moved = block.vertices + 1.0
+    io_mesh.sdeform_write_mesh(path=str(link), vertices=moved, faces=block.faces)
+    assert link.is_symlink() and np.array_equal(sdeform.load_mesh(real).vertices, moved)
+    assert sorted(os.listdir(tmp_path)) == ["link.obj", "real.obj"]
+
+
 def test_writing_into_a_missing_folder_names_the_path(tmp_path):
     block = sdeform.shapes.block(divisions=(4, 2, 2))
     target = tmp_path / "nowhere" / "mesh.obj"

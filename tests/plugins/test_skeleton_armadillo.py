@@ -19,7 +19,7 @@ def stroke(*corners, n=20):
 
 @pytest.fixture(scope="module")
 def skeleton(request):
-    from conftest import model_path
+    from sdeform_test_support import model_path
 
     mesh = sdeform.load_mesh(model_path("armadillo.obj"))
     from sdeform_apps.pictures.render import camera_for

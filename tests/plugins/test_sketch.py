@@ -36,7 +36,7 @@ def connected_pieces(mesh, vertices) -> int:
 
 @pytest.fixture(scope="module")
 def horse():
-    from conftest import model_path
+    from sdeform_test_support import model_path
 
     return sdeform.load_mesh(model_path("horse.ply"))
 
@@ -293,7 +293,7 @@ def test_stroke_over_two_pieces_binds_both_and_bending_keeps_them_aligned(horse)
 
 
 def test_stroke_grows_a_piece_hit_only_between_its_ends(horse):
-    """Three pieces in a row: the middle one is hit by neither end of the stroke (DESIGN 2.4 step 5)."""
+    """Three pieces in a row: the middle one is hit by neither end of the stroke (docs/sketching.md, Meshes in several pieces)."""
     mesh, _ = cut_rings(horse, [-0.04, 0.0])
     assert len(np.unique(mesh.components[mesh.referenced])) == 3
     cam = side_camera()

@@ -1,9 +1,11 @@
-"""A sample third-party sdeform plugin: one handle source, one blend scheme, one command.
+"""A sample third-party sdeform plugin: a handle source, a blend scheme, a constraint and a command.
 
 Registered through the entry point ``sample = "sdeform_sample_plugin"`` in the
 group ``sdeform`` (see this folder's pyproject.toml). It only uses sdeform's
-public API: ``sdeform.hookimpl``, ``sdeform.HandleSpec``, ``sdeform.Command``,
-the region labels and ``sdeform.serial`` for arrays in sessions.
+public API: ``sdeform.hookimpl``, ``sdeform.HandleSpec``, ``sdeform.Command``
+(whose ``apply`` / ``revert`` map a ``sdeform.DocumentState`` to the next),
+``sdeform.Parameter`` for its blend's settings, the region labels and
+``sdeform.serial`` for arrays in sessions.
 """
 
 from __future__ import annotations
@@ -11,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 
 import sdeform
-from sdeform import END, ROI, START, Command, CommandError, HandleError, HandleSpec, SessionError
+from sdeform import (END, ROI, START, Command, ConstraintViolation, HandleError, HandleSpec, Parameter, SessionError,
+                     check_parameters)
 from sdeform.serial import decode_array, encode_array
 
 VERSION = "1.2"
@@ -62,19 +65,42 @@ class LinearBlend:
 
     name = "sample-linear"
     version = VERSION
+    parameters = (Parameter("radius", float, 0.25, minimum=0.0, above_minimum=True,
+                            help="reach of the blend, in bounding radii"),)
 
-    def validate(self, radius: float = 0.25, **extra) -> dict:
-        if extra:
-            raise CommandError(f"sample-linear: unknown parameters {sorted(extra)}")
-        radius = float(radius)
-        if not (np.isfinite(radius) and radius > 0):
-            raise CommandError(f"sample-linear: radius must be a positive number, got {radius}")
-        return {"radius": radius}
+    def validate(self, **params) -> dict:
+        return check_parameters(f"blend scheme {self.name!r}", self.parameters, params)
 
     def precompute(self, context, radius: float = 0.25) -> np.ndarray:
         reach = radius * context.mesh.radius
         d = np.linalg.norm(context.mesh.vertices - context.joint, axis=1)
         return np.where(context.allowed, np.clip(1.0 - d / reach, 0.0, 1.0), 0.0)
+
+
+class Leash:
+    """``doc.set_constraint(curve, "sample-leash", reach=0.5)``: refuse an edit that pulls the curve too far.
+
+    An edit is refused (``ConstraintViolation``, the document stays as it was)
+    when any frame of the curve would move further from its rest place than
+    ``reach`` times the curve's rest length. The frames are left as they are.
+    """
+
+    name = "sample-leash"
+    version = VERSION
+    parameters = (Parameter("reach", float, 1.0, minimum=0.0, above_minimum=True,
+                            help="how far frames may move, in rest curve lengths"),)
+
+    def validate(self, **params) -> dict:
+        return check_parameters(f"constraint {self.name!r}", self.parameters, params)
+
+    def adjust_frames(self, frames, rest_frames, radii, reach: float = 1.0):
+        rest = np.asarray(rest_frames.positions)
+        length = np.linalg.norm(np.diff(rest, axis=0), axis=1).sum()
+        moved = np.linalg.norm(np.asarray(frames.positions) - rest, axis=1).max()
+        if moved > reach * length:
+            raise ConstraintViolation(f"sample-leash: the curve would move {moved:.3g}, more than {reach:g} times "
+                                      f"its rest length ({length:.3g})")
+        return frames
 
 
 class OffsetCurve(Command):
@@ -89,11 +115,11 @@ class OffsetCurve(Command):
         self.new_points = np.array(new_points, dtype=np.float64)
         self.label = f"Offset curve {self.curve_id}"
 
-    def apply(self, doc):
-        doc._replace_curve(self.curve_id, {"control_points": self.new_points})
+    def apply(self, state):
+        return state.with_curve_fields(self.curve_id, control_points=self.new_points)
 
-    def revert(self, doc):
-        doc._replace_curve(self.curve_id, {"control_points": self.old_points})
+    def revert(self, state):
+        return state.with_curve_fields(self.curve_id, control_points=self.old_points)
 
     def is_noop(self) -> bool:
         return np.array_equal(self.old_points, self.new_points)
@@ -127,6 +153,11 @@ def sdeform_handle_sources():
 @sdeform.hookimpl
 def sdeform_blend_schemes():
     return [LinearBlend()]
+
+
+@sdeform.hookimpl
+def sdeform_constraints():
+    return [Leash()]
 
 
 @sdeform.hookimpl

@@ -1,0 +1,235 @@
+"""Writing session files: a Document with its full undo history, as bytes and atomically on disk.
+
+A session is one msgpack map (field by field in docs/session-format.md)::
+
+    {"magic": "sdeform-session", "format_version": 1, "sha256": <32 bytes>, "payload": <bytes>}
+
+``payload`` is two msgpack objects back to back: a table of byte blobs
+(array data, each stored once however often it is referenced) and the map of
+writer, plugin components, rest mesh, document state and history. The SHA-256
+covers every byte of it, so any flipped or missing byte is caught before
+anything is decoded. Writing needs only the Document's public state, so this
+module sits below the Document (``Document.save`` uses it); reading
+(:mod:`sdeform.session`) builds Documents and sits above it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import time
+from importlib import metadata
+from typing import Callable, Iterable, Iterator
+
+import msgpack
+
+from .commands import CORE_COMMANDS, AddHandle, DeleteCurve, EditCurve, encode_curve, encode_links
+from .errors import SessionError
+from .fileio import write_bytes_atomically
+from .history import Command, Macro
+from .mesh import Mesh
+from .pluginmanager import ENTRY_POINT_GROUP
+from .serial import encode_array
+from .skeleton import Curve
+from .version import __version__
+
+log = logging.getLogger(__name__)
+
+__all__ = ["BLOB_MIN_BYTES", "FORMAT_VERSION", "KINDS", "MAGIC", "MAX_DEPTH", "MAX_EXPANSION", "MIGRATIONS",
+           "commands_in", "curves_held", "dumps_session", "encode_state", "save_session", "used_names"]
+
+MAGIC = "sdeform-session"
+#: The format version this module writes. Older versions are read through MIGRATIONS.
+FORMAT_VERSION = 1
+#: MIGRATIONS[v] turns the payload map of format version v into one of version v + 1.
+MIGRATIONS: dict[int, Callable[[dict], dict]] = {}
+
+#: Arrays of at least this many bytes are stored once in the blob table and referenced.
+BLOB_MIN_BYTES = 128
+#: Arrays may reference blobs up to this many times the payload size in total.
+MAX_EXPANSION = 8
+#: Component kinds as sessions name them -> the Components registry attribute.
+KINDS = {"handle source": "handle_sources", "blend scheme": "blend_schemes",
+         "constraint": "constraints", "command": "commands"}
+#: Deepest nesting of data a command may hold when saved, and of macros when read.
+MAX_DEPTH = 48
+
+
+def commands_in(commands: Iterable[Command]) -> Iterator[Command]:
+    """Every command, macros' children included, in order."""
+    stack = list(reversed(list(commands)))
+    while stack:
+        command = stack.pop()
+        yield command
+        if isinstance(command, Macro):
+            stack.extend(reversed(command.children))
+
+
+def curves_held(command: Command) -> list[Curve]:
+    if isinstance(command, AddHandle):
+        return list(command.curves)
+    if isinstance(command, DeleteCurve):
+        return [command.curve]
+    return []
+
+
+def used_names(curves: Iterable[Curve], commands: Iterable[Command]) -> set[tuple[str, str]]:
+    """(kind, name) of every component the curves and commands name."""
+    used: set[tuple[str, str]] = set()
+    blends, constraint_sets = [], []
+    curves = list(curves)
+    for command in commands_in(commands):
+        if command.name not in CORE_COMMANDS and not isinstance(command, Macro):
+            used.add(("command", command.name))
+        curves.extend(curves_held(command))
+        if isinstance(command, EditCurve):
+            for side in (command.old, command.new):
+                if "blend" in side:
+                    blends.append(side["blend"])
+                if "constraints" in side:
+                    constraint_sets.append(side["constraints"])
+    for curve in curves:
+        used.add(("handle source", curve.source))
+        blends.append(curve.blend)
+        constraint_sets.append(curve.constraints)
+    used.update(("blend scheme", b[0]) for b in blends)
+    used.update(("constraint", c[0]) for cs in constraint_sets for c in cs)
+    used.discard(("handle source", ""))
+    return used
+
+
+# --------------------------------------------------------------------------- saving
+
+
+def save_session(doc, path, mark_clean: bool = True) -> None:
+    """Write ``doc`` to ``path`` atomically; on success mark it clean (saved).
+
+    The bytes go to a temporary file in the same folder, are flushed and
+    fsynced, then renamed over ``path`` (a symlink's target is replaced, the
+    link kept). On any failure the temporary file is removed, the old file
+    is left byte-identical and the document, including its clean index, is
+    unchanged. ``mark_clean=False`` writes without touching the dirty flag
+    (an autosave).
+    """
+    started = time.perf_counter()
+    data = dumps_session(doc, mark_clean=mark_clean)
+    write_bytes_atomically(path, data, SessionError)
+    log.debug("saved %s: %d bytes, %d history steps, %.1f ms", path, len(data), len(doc.history.commands),
+              1e3 * (time.perf_counter() - started))
+    if mark_clean:
+        doc.history.set_clean()
+
+
+def dumps_session(doc, mark_clean: bool = True) -> bytes:
+    """The session file bytes of ``doc`` (deterministic: same document, same bytes).
+
+    The file's clean index is the current index if the bytes are a save
+    (``mark_clean``), else the document's own clean index (an autosave).
+    """
+    history = doc.history
+    if history.in_macro:
+        raise SessionError("cannot save in the middle of a grouped edit (macro); finish it first")
+    commands = [_encode_command(doc, c, f"history step {i + 1}") for i, c in enumerate(history.commands)]
+    payload = {
+        "writer": {"name": "sdeform", "version": __version__},
+        "components": _component_records(doc),
+        "mesh": _encode_mesh(doc.mesh),
+        "state": encode_state(doc),
+        "history": {"commands": commands, "index": history.index,
+                    "clean_index": history.index if mark_clean else history.clean_index},
+    }
+    blobs: list[bytes] = []
+    payload = _extract_blobs(payload, blobs, {}, 0)
+    try:
+        packed = msgpack.packb(blobs, use_bin_type=True) + msgpack.packb(payload, use_bin_type=True)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise SessionError(f"cannot save: the document holds a value msgpack cannot store ({exc}); "
+                           "plugin commands must return plain data from to_dict") from None
+    header = {"magic": MAGIC, "format_version": FORMAT_VERSION, "sha256": hashlib.sha256(packed).digest(),
+              "payload": packed}
+    return msgpack.packb(header, use_bin_type=True)
+
+
+def encode_state(doc) -> dict:
+    """The document state map. A new kind of state (links, ...) is a new key and a new format version."""
+    state = doc.state
+    return {"next_id": int(state.next_id), "settings": {"n_frames": int(doc.n_frames)},
+            "curves": [encode_curve(c) for c in state.curves.values()], "links": encode_links(state.links)}
+
+
+def _encode_mesh(mesh: Mesh) -> dict:
+    faces = mesh.faces
+    small = mesh.n_vertices < 2**31
+    return {"name": mesh.name, "vertices": encode_array(mesh.vertices.astype("<f8")),
+            "faces": encode_array(faces.astype("<i4" if small else "<i8"))}
+
+
+def _encode_command(doc, command: Command, where: str) -> dict:
+    if isinstance(command, Macro):
+        return {"name": Macro.name, "data": {"label": str(command.label), "children": [
+            _encode_command(doc, c, f"{where}, part {j + 1}") for j, c in enumerate(command.children)]}}
+    name = getattr(command, "name", "")
+    if name not in CORE_COMMANDS and name not in doc.components.commands:
+        raise SessionError(f"cannot save: {where} is a {type(command).__name__} named {name!r}, which no plugin "
+                           "registers through sdeform_commands, so the session could not be reopened")
+    data = command.to_dict()
+    if not isinstance(data, dict):
+        raise SessionError(f"cannot save: {where} ({name}) to_dict returned {type(data).__name__}, not a dict")
+    return {"name": name, "data": data}
+
+
+_ARRAY_KEYS = {"dtype", "shape", "data"}
+
+
+def _extract_blobs(node, blobs: list, index: dict, depth: int):
+    """A copy of ``node`` with every large encoded array's bytes moved to ``blobs`` (shared once)."""
+    if depth > MAX_DEPTH:
+        raise SessionError(f"cannot save: data nested deeper than {MAX_DEPTH} levels")
+    kind = type(node)
+    if kind is dict:
+        data = node.get("data")
+        if type(data) is bytes and len(data) >= BLOB_MIN_BYTES and node.keys() == _ARRAY_KEYS:
+            i = index.get(data)
+            if i is None:
+                i = index[data] = len(blobs)
+                blobs.append(data)
+            return {"dtype": node["dtype"], "shape": node["shape"], "blob": i}
+        return {k: v if type(v) in _SCALARS else _extract_blobs(v, blobs, index, depth + 1)
+                for k, v in node.items()}
+    if kind is list or kind is tuple:
+        return [v if type(v) in _SCALARS else _extract_blobs(v, blobs, index, depth + 1) for v in node]
+    return node
+
+
+_SCALARS = {str, int, float, bool, type(None), bytes}
+
+
+def _component_records(doc) -> list[dict]:
+    """One record per component the document uses, with the plugin that provides it.
+
+    A name no installed plugin provides (a curve's default blend scheme when
+    that plugin is absent) is recorded with plugin ``None``: the writer did
+    not have it either, so a reader need not.
+    """
+    distributions = _distributions(doc.plugin_manager)
+    records = []
+    for kind, name in sorted(used_names(doc.curves.values(), doc.history.commands)):
+        registry = getattr(doc.components, KINDS[kind])
+        plugin = registry.owners.get(name)
+        dist = distributions.get(plugin, (None, None))
+        records.append({"kind": kind, "name": name, "plugin": plugin,
+                        "version": registry.version(name) if plugin else None,
+                        "distribution": dist[0], "distribution_version": dist[1]})
+    return records
+
+
+def _distributions(pm) -> dict[str, tuple[str, str]]:
+    """Plugin name -> (distribution name, version) for plugins registered through entry points."""
+    out = {}
+    for ep in metadata.entry_points(group=ENTRY_POINT_GROUP):
+        dist = getattr(ep, "dist", None)
+        if dist is not None and pm.get_plugin(ep.name) is not None:
+            out.setdefault(ep.name, (str(dist.metadata["Name"]), str(dist.version)))
+    return out
+
+
