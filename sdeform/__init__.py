@@ -1,6 +1,6 @@
 """sdeform: pose raw 3D scans by sketching, linking and dragging curves.
 
-The public API (docs/user-guide.md)::
+The public API (docs/user-guide.md, Python API quick start)::
 
     mesh = sdeform.load_mesh("horse.ply")
     doc = sdeform.Document(mesh)
