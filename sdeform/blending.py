@@ -5,10 +5,18 @@ For every curve this works out, from the links and the ROI ownership:
 * which vertices its frame at a control point *carries* rigidly: those of
   the child curves attached there and of their descendants;
 * the weight of its rigid end motion on each vertex of its start and end
-  sides: 1 for an unlinked end; for a linked end, the blend scheme's weight
-  on the part of that side the joint reaches without crossing an unrelated
-  curve's ROI, faded smoothly to zero near such ROIs, and normalised where
-  several curves' blend weights sum above 1 (so other limbs stay put).
+  sides: 1 for an unlinked end, and for an end where the curve is the
+  parent (its own frames carry the joint); for the end by which a child
+  hangs from its parent, the blend scheme's weight on the part of that side
+  the joint reaches without crossing an unrelated curve's ROI, within the
+  joint zone (:class:`JointZone`: one cross-section radius of the child
+  deep on either side of its end's plane), faded smoothly to zero at the
+  zone's rim and near unrelated ROIs, and normalised where several curves'
+  blend weights sum above 1 (so other limbs stay put). The child's own ROI
+  within the zone takes the rest of the same transition, so the skin passes
+  from the parent's motion to the child's over two radii. A child's displacement is turned
+  into its parent's frame (see the deformer), so this weight blends the
+  child's end frame against what its parent does there, never against rest.
 
 All of it depends only on rest data and links, so it is computed when links
 change, never per frame.
@@ -57,6 +65,63 @@ def joint_share(child, child_end: str, vertices: np.ndarray) -> np.ndarray:
     if length == 0:
         return np.ones(len(vertices))
     return smoothstep(((vertices - p) @ axis) / (length * length))
+
+
+#: How deep, in the child's tube radii, the joint zone reaches on each side of the plane.
+JOINT_WIDTH = 1.0
+
+
+@dataclass(frozen=True)
+class JointZone:
+    """Where a child blends with its parent: around the plane of its end, one tube radius deep each way.
+
+    ``point`` is the child's end control point at rest, ``axis`` the unit
+    direction of its first bone (into the child), ``radius`` the child's
+    typical cross-section radius there (the median distance of its ROI
+    vertices from that bone's axis, over the half of the bone next to the
+    end) and ``outer`` its largest (95th percentile).
+    """
+
+    point: np.ndarray
+    axis: np.ndarray
+    radius: float
+    outer: float
+
+    def depth(self, vertices: np.ndarray) -> np.ndarray:
+        """(m,) signed distance past the end's plane, positive into the child."""
+        return (vertices - self.point) @ self.axis
+
+    def transition(self, vertices: np.ndarray) -> np.ndarray:
+        """(m,) the child's share: 0 one radius into the parent, 1/2 on the plane, 1 one radius into the child."""
+        half = JOINT_WIDTH * self.radius
+        return smoothstep((self.depth(vertices) + half) / (2.0 * half))
+
+    def reach(self, vertices: np.ndarray) -> np.ndarray:
+        """(m,) 1 within the child's outer radius of its axis, fading to 0 one radius further out."""
+        rel = vertices - self.point
+        radial = np.linalg.norm(rel - np.outer(rel @ self.axis, self.axis), axis=1)
+        return smoothstep(1.0 - (radial - self.outer) / (JOINT_WIDTH * self.radius))
+
+
+def joint_zone(mesh: Mesh, curve, end: str) -> JointZone | None:
+    """The zone where ``curve``, hanging by ``end`` from its parent, blends with it; None if degenerate."""
+    cps = curve.rest_control_points
+    p, q = (cps[0], cps[1]) if end == "start" else (cps[-1], cps[-2])
+    axis = q - p
+    length = float(np.linalg.norm(axis))
+    roi = mesh.vertices[curve.region == ROI] - p
+    if length == 0 or len(roi) == 0:
+        return None
+    axis = axis / length
+    along = roi @ axis
+    near = (along >= 0) & (along <= 0.5 * length)
+    if not near.any():
+        near = np.ones(len(roi), dtype=bool)
+    radial = np.linalg.norm(roi[near] - along[near, None] * axis, axis=1)
+    radius = float(np.median(radial))
+    if not radius > 0:
+        return None
+    return JointZone(p, axis, radius, float(np.percentile(radial, 95)))
 
 
 def frame_index(curve, control_index: int) -> int:
@@ -137,7 +202,10 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
     # Blend weights of linked ends, then normalisation across curves.
     raw: dict[tuple[int, str], np.ndarray] = {}
     owner_bytes = None
+    hanging = {(a.child, a.child_end) for a in atts}
     for (cid, end), others in ends.items():
+        if (cid, end) not in hanging:
+            continue  # the parent's end at a joint, or a link that closes a cycle: its frames carry its side
         c = curves[cid]
         related = {cid} | {o[0] for o in others}
         if owner_bytes is None:
@@ -165,6 +233,12 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
         if w.shape != (n,) or not np.isfinite(w).all():
             raise PluginError(f"blend scheme {name!r} returned weights of shape {w.shape} or non-finite values")
         w = np.where(allowed, np.clip(w, 0.0, 1.0), 0.0)
+        zone = joint_zone(mesh, c, end)
+        if zone is None:
+            w[:] = 0.0
+        else:
+            near = np.flatnonzero(w > 0)
+            w[near] *= zone.transition(mesh.vertices[near]) * zone.reach(mesh.vertices[near])
         raw[(cid, end)] = w * clearance(mesh, blocked, w > 1e-6)
         cache[key] = (c.region, c.rest_control_points, raw[(cid, end)])
     total = np.zeros(n)
@@ -177,6 +251,11 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
         if s_end is None and e_end is None and not carried_mask[cid].any():
             continue
         weights = np.ones(n)
+        for end, w_end in (("start", s_end), ("end", e_end)):
+            zone = joint_zone(mesh, c, end) if w_end is not None else None
+            if zone is not None:  # its own part near the joint shares the parent's motion too
+                mine = np.flatnonzero((c.region == ROI) & (owner == cid))
+                weights[mine] = np.minimum(weights[mine], zone.transition(mesh.vertices[mine]))
         if s_end is not None:
             side = c.region == START
             weights[side] = (s_end * scale)[side]

@@ -7,7 +7,12 @@ group, one gather) is redone only for curves whose edits changed.
 
 Composition (docs/math.md, Composition and skeletons): positions = rest + the sum over curves of each
 curve's displacement, summed in curve-id order so the result is a
-deterministic function of the state (undo is bit-exact).
+deterministic function of the state (undo is bit-exact). A child curve (one
+linked by an end to a control point of a parent) keeps its control points in
+the space its parent's frame at the joint carries: its whole displacement
+is turned by the linear part of that frame's motion (composed up the chain
+of ancestors), so the parent's motion and the child's own edit compose
+exactly, in either order, like bones.
 """
 
 from __future__ import annotations
@@ -17,12 +22,12 @@ from typing import Callable
 
 import numpy as np
 
-from .blending import CurveBlend, compute_blends
+from .blending import CurveBlend, compute_blends, frame_index
 from .binding import Binding, bind_vertices, direction_features, displace_sorted, group_matrices
 from .curves import catmull_rom_tangents
 from .frames import FrameField, interpolate_values, rest_frames, transported_frames, twist_and_scale
 from .mesh import Mesh
-from .skeleton import Curve
+from .skeleton import Curve, attachments
 
 
 @dataclass(eq=False)
@@ -93,6 +98,7 @@ class Deformer:
         self._seams: dict = {}
         self._seam_directions: dict = {}
         self._blend_cache: dict = {}
+        self._world: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.scheme_lookup: Callable | None = None
 
     # -- setup ---------------------------------------------------------------
@@ -229,26 +235,29 @@ class Deformer:
         poses = [self.pose(c, self.setup(c, owner, blends.get(c.id, none).carried)) for c in curves]
         weights = [blends.get(c.id, none).weights for c in curves]
         seams = [self.seam(c, blends.get(c.id, none), poses[i].frames) for i, c in enumerate(curves)]
-        key = tuple(poses) + tuple(weights)
+        self._world = self._world_maps(curves, links, {c.id: p for c, p in zip(curves, poses)})
+        turns = [self._world.get(c.id, (None,))[0] for c in curves]
+        key = tuple(poses) + tuple(weights) + tuple(None if L is None else L.tobytes() for L in turns)
         if self._result_key is not None and _same(key, self._result_key):
             return self._result
         result = None  # rest + the first term in one pass, the others added in place
-        for c, p, w in zip(curves, poses, weights):  # fixed order: the sum is a function of the state
+        for c, p, w, L in zip(curves, poses, weights, turns):  # fixed order: the sum is a function of the state
             if p.frames is self._setups[c.id].rest:
                 continue  # an unedited curve displaces nothing, exactly
             if p.displacement is None or p.weights is not w:
                 p.displacement = _weighted(p.sorted_displacement, self._setups[c.id].binding, c, w)
                 p.weights = w
+            disp = p.displacement if L is None else p.displacement @ L.T.astype(np.float32)
             if result is None:
-                result = np.add(rest, p.displacement)
+                result = np.add(rest, disp)
             else:
-                result += p.displacement
+                result += disp
         if result is None:
             result = rest.copy()
-        for seam in seams:
+        for seam, L in zip(seams, turns):
             if seam is not None:
                 idx, disp = seam
-                result[idx] += disp
+                result[idx] += disp if L is None else disp @ L.T
         result.flags.writeable = False
         self._result_key, self._result = key, result
         return result
@@ -277,7 +286,8 @@ class Deformer:
                 moved = replace(b, features=self._direction_features(setup, rest_directions))
                 sorted_d = displace_sorted(moved, group_matrices(pose.frames, b.carried_frames))
                 pose.carried = (rest_directions, w, _weighted(sorted_d, b, c, w))
-            out += pose.carried[2]
+            L = self._world.get(c.id, (None,))[0]
+            out += pose.carried[2] if L is None else pose.carried[2] @ L.T.astype(np.float32)
             blend = blends.get(c.id)
             cached = self._seams.get(c.id)
             if blend is not None and blend.seam is not None and cached is not None:
@@ -288,7 +298,8 @@ class Deformer:
                     key = (binding, rest_directions, replace(binding, features=feats))
                     self._seam_directions[c.id] = key  # setup: once per seam binding
                 seam = np.take(displace_sorted(key[2], group_matrices(pose.frames)), binding.inverse, axis=0)
-                out[blend.seam] += seam * blend.seam_share[:, None].astype(np.float32)
+                seam = seam * blend.seam_share[:, None].astype(np.float32)
+                out[blend.seam] += seam if L is None else seam @ L.T.astype(np.float32)
         return out
 
     def prepare_directions(self, curves: list[Curve], rest_directions: np.ndarray, links=frozenset()) -> None:
@@ -337,3 +348,48 @@ class Deformer:
     def blend(self, curve_id: int) -> CurveBlend | None:
         """What the links give a curve (carried sets, end weights), or None if it has no links."""
         return self._blends.get(curve_id)
+
+    def _world_maps(self, curves: list[Curve], links, poses: dict) -> dict[int, tuple[np.ndarray, np.ndarray]]:
+        """(L, t) of every child curve: the affine map ``y -> L y + t`` from its own space to the world.
+
+        A child's space is the one its parent's frame at the joint carries:
+        the map of that frame from rest to now, composed with the parent's own
+        map. Curves without a parent are in the world already (no entry).
+        """
+        if not links:
+            return {}
+        by_id = {c.id: c for c in curves}
+        parent = {a.child: a for a in attachments(by_id, links)}
+        world: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+        def resolve(cid: int, depth: int = 0):
+            if cid not in parent or depth > len(by_id):
+                return None
+            if cid in world:
+                return world[cid]
+            a = parent[cid]
+            rest, now = self._setups[a.parent].rest, poses[a.parent].frames
+            k = frame_index(by_id[a.parent], a.parent_index)
+            before = np.stack([rest.u[k], rest.v[k], rest.w[k]], axis=1)
+            after = np.stack([now.u[k], now.v[k], now.w[k]], axis=1)
+            L = after @ before.T
+            t = now.positions[k] - L @ rest.positions[k]
+            up = resolve(a.parent, depth + 1)
+            if up is not None:
+                L, t = up[0] @ L, up[0] @ t + up[1]
+            world[cid] = (L, t)
+            return world[cid]
+
+        for cid in parent:
+            resolve(cid)
+        return world
+
+    def world_map(self, curve_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """(L (3, 3), t (3,)) taking a curve's own space (its control points, frames) to the world.
+
+        The identity for a curve without a parent; for a child, the motion of
+        its parent's frame at the joint, composed up the chain. Valid after
+        :meth:`positions`.
+        """
+        found = self._world.get(curve_id)
+        return (np.eye(3), np.zeros(3)) if found is None else (found[0].copy(), found[1].copy())

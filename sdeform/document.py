@@ -11,14 +11,14 @@ import numpy as np
 from .commands import AddHandle, DeleteCurve, EditCurve, SetLinks, freeze_params, merge_curve_data
 from .deformer import Deformer
 from .errors import CommandError, HandleError, MeshError, PluginError, SdeformError
+from .frames import DEFAULT_FRAMES, FrameField, rotate_onto, sample_curve
 from .blending import frame_index
-from .frames import DEFAULT_FRAMES, rotate_onto, sample_curve
 from .history import Command, CommandStack
 from .io import write_mesh
 from .mesh import Mesh
 from .pluginmanager import call_observers, components_of, default_plugin_manager, get_plugin_manager
 from .session_writer import save_session
-from .skeleton import Curve, attachments, normalise_link
+from .skeleton import Curve, normalise_link
 from .state import DocumentState
 
 log = logging.getLogger(__name__)
@@ -107,10 +107,32 @@ class Document:
         return self._state.links
 
     def frame_field(self, curve_id: int):
-        """The current FrameField of a curve."""
+        """The current FrameField of a curve, where it is posed (a child's carried by its parents).
+
+        For a child curve the positions and axes are mapped by
+        :meth:`world_map`; its own frames, in its own space, are what the
+        deformer and constraints work with.
+        """
         curve = self.curve(curve_id)
         self.positions
-        return self.deformer.frame_field(curve)
+        own = self.deformer.frame_field(curve)
+        L, t = self.deformer.world_map(curve.id)
+        if np.array_equal(L, np.eye(3)) and not t.any():
+            return own
+        return FrameField(own.t, own.positions @ L.T + t, own.u @ L.T, own.v @ L.T, own.w @ L.T)
+
+    def world_map(self, curve_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """(L (3, 3), t (3,)): where a curve's own space is in the world, ``world = L @ own + t``.
+
+        A curve's control points are stored in its own space: the world for a
+        curve without a parent, and for a child the space its parent's frame
+        at the joint carries (composed up the chain of parents), so a child
+        keeps its pose relative to its parent like a bone. The identity for
+        a curve with no parent.
+        """
+        curve = self.curve(curve_id)
+        self.positions
+        return self.deformer.world_map(curve.id)
 
     def carried_directions(self, rest_directions: np.ndarray) -> np.ndarray:
         """(n, 3) float32 per-vertex rest directions carried through the current pose.
@@ -147,28 +169,17 @@ class Document:
         return moved
 
     def posed_control_points(self, curve_id: int) -> np.ndarray:
-        """(k, 3) where a curve's control points are drawn: its own control points
-        carried, like its vertices, by the joint frames of its ancestors."""
-        curve = self.curve(curve_id)
-        points = np.array(curve.control_points)
-        self.positions
-        curves = self._state.curves
-        parents = {a.child: a for a in attachments(curves, self._state.links)}
-        shift = np.zeros_like(points)
-        seen, cid = {curve.id}, curve.id
-        while cid in parents:
-            a = parents[cid]
-            rest = self.deformer.rest_frame_field(a.parent)
-            cur = self.deformer.frame_field(curves[a.parent])
-            k = frame_index(curves[a.parent], a.parent_index)
-            A = np.stack([rest.u[k], rest.v[k], rest.w[k]])
-            B = np.stack([cur.u[k], cur.v[k], cur.w[k]])
-            shift += cur.positions[k] + (points - rest.positions[k]) @ A.T @ B - points
-            cid = a.parent
-            if cid in seen:
-                break
-            seen.add(cid)
-        return points + shift
+        """(k, 3) where a curve's control points are in the posed figure: drawn, picked and
+        dragged there. A child's own control points carried by its parents (:meth:`world_map`)."""
+        L, t = self.world_map(curve_id)
+        return self.curve(curve_id).control_points @ L.T + t
+
+    def _own_points(self, curve: Curve, posed_points: np.ndarray) -> np.ndarray:
+        """Posed (world) points in the curve's own space (the inverse of :meth:`world_map`)."""
+        L, t = self.world_map(curve.id)
+        if np.array_equal(L, np.eye(3)) and not t.any():
+            return posed_points
+        return np.linalg.solve(L, (posed_points - t).T).T
 
     def curve(self, curve_id) -> Curve:
         """The curve with this id; CommandError listing the ids there are."""
@@ -337,34 +348,73 @@ class Document:
             raise CommandError(f"curve {curve.id} has control points 0..{curve.n_points - 1}, not {index!r}")
         return i
 
-    def move_control_points(self, curve_id: int, moves: Mapping[int, Any], drag: Any = None) -> bool:
+    def move_control_points(self, curve_id: int, moves: Mapping[int, Any], drag: Any = None,
+                            posed: bool = True) -> bool:
         """Move control points: ``moves`` maps index -> new (x, y, z).
 
+        Positions are where the points are to be seen in the posed figure
+        (``posed=True``, the default: a dragged point lands exactly under its
+        target, whatever carries the curve), or in the curve's own space
+        (``posed=False``: the values stored, as :attr:`Curve.control_points`
+        holds them). The two differ only for a child curve (:meth:`world_map`).
         Calls with the same non-None ``drag`` token on the same curve merge
         into one undo step (one mouse drag).
         """
         curve = self.curve(curve_id)
         points = np.array(curve.control_points)
-        for index, value in dict(moves).items():
-            points[self._index(curve, index)] = _as_point(value, f"new position of control point {index}")
+        targets = {self._index(curve, index): _as_point(value, f"new position of control point {index}")
+                   for index, value in dict(moves).items()}
+        if targets:
+            indices = list(targets)
+            given = np.array([targets[i] for i in indices])
+            points[indices] = self._own_points(curve, given) if posed else given
         return self._edit(curve.id, f"Move curve {curve.id}", drag, control_points=points)
 
     def transform_curve(self, curve_id: int, rotation, translation=(0.0, 0.0, 0.0), drag: Any = None) -> bool:
         """Move a whole handle rigidly: the mesh it binds moves by exactly this motion.
 
-        ``rotation`` is a 3x3 rotation matrix. The curve's roll is updated so
-        that the frames rotate with the curve (docs/math.md, frames).
+        ``rotation`` is a 3x3 rotation matrix and ``translation`` a vector,
+        the motion ``x -> rotation @ x + translation`` of the posed figure.
+        The curve's roll is updated so that the frames rotate with the curve
+        (docs/math.md, Frames).
         """
         curve = self.curve(curve_id)
-        R = np.asarray(rotation, dtype=np.float64)
-        if R.shape != (3, 3) or not np.isfinite(R).all():
-            raise CommandError(f"rotation must be a finite 3x3 matrix, got shape {R.shape}")
-        if not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) <= 0:
-            raise CommandError("rotation must be a proper rotation matrix (orthonormal, det +1)")
-        t = _as_point(translation, "translation")
-        points = curve.control_points @ R.T + t
-        roll = curve.roll + _roll_correction(self, curve, R, points)
+        R, t = _rotation(rotation), _as_point(translation, "translation")
+        L, shift = self.world_map(curve.id)
+        # The same motion in the curve's own space: L^-1 (R (L y + shift) + t - shift).
+        R_own = np.linalg.solve(L, R @ L)
+        t_own = np.linalg.solve(L, R @ shift + t - shift)
+        if not np.allclose(R_own @ R_own.T, np.eye(3), atol=1e-9):
+            raise CommandError(f"curve {curve.id} is carried by a scaled parent frame: a rigid motion in the "
+                               "world is not rigid in its own space; move its control points instead")
+        points = curve.control_points @ R_own.T + t_own
+        roll = curve.roll + _roll_correction(self, curve, R_own, points)
         return self._edit(curve.id, f"Transform curve {curve.id}", drag, control_points=points, roll=roll)
+
+    def rotate_joint(self, curve_id: int, index: int, rotation, drag: Any = None) -> bool:
+        """Turn a curve about one of its control points, as a bone turns about its joint (undoable).
+
+        The control points after ``index`` turn rigidly by ``rotation`` (3x3,
+        in the posed figure) about the posed point ``index``, so every bone
+        length is kept; the curves linked beyond them, and the part of the
+        mesh they carry, turn with them. At ``index`` 0 the whole curve turns
+        (its frames too, see :meth:`transform_curve`). The rotation is applied
+        to the current pose: a drag passes each event's increment with one
+        ``drag`` token, and the steps merge into one undo step.
+        """
+        curve = self.curve(curve_id)
+        i = self._index(curve, index)
+        R = _rotation(rotation)
+        posed = self.posed_control_points(curve.id)
+        pivot = posed[i]
+        if i == 0:
+            return self.transform_curve(curve.id, R, pivot - R @ pivot, drag=drag)
+        turned = posed.copy()
+        turned[i + 1:] = (posed[i + 1:] - pivot) @ R.T + pivot
+        points = np.array(curve.control_points)
+        points[i + 1:] = self._own_points(curve, turned[i + 1:])
+        twist = _twist_to_follow(self, curve, i, points, R)
+        return self._edit(curve.id, f"Turn curve {curve.id} at point {i}", drag, control_points=points, twist=twist)
 
     def set_twist(self, curve_id: int, index: int, angle: float, spread: float = 1, drag: Any = None) -> bool:
         """Twist the frames at a control point by ``angle`` radians, spread over neighbours."""
@@ -429,13 +479,45 @@ class Document:
         write_mesh(self.plugin_manager, path, self.positions, self.mesh.faces)
 
 
+def _rotation(rotation) -> np.ndarray:
+    """``rotation`` as a checked (3, 3) proper rotation matrix."""
+    R = np.asarray(rotation, dtype=np.float64)
+    if R.shape != (3, 3) or not np.isfinite(R).all():
+        raise CommandError(f"rotation must be a finite 3x3 matrix, got shape {R.shape}")
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) <= 0:
+        raise CommandError("rotation must be a proper rotation matrix (orthonormal, det +1)")
+    return R
+
+
+def _twist_to_follow(doc: Document, curve: Curve, index: int, new_points: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """The twist that makes the frames at the control points after ``index`` turn by R, roll included.
+
+    Frames are carried along the curve from its first one (rotation-minimising),
+    so turning part of the curve turns their tangents but not, in general,
+    their roll about them; twisting each control point after the joint by
+    the missing angle makes what hangs there turn rigidly with the bone.
+    """
+    L, _ = doc.world_map(curve.id)
+    R_own = np.linalg.solve(L, R @ L)
+    now = doc.deformer.frame_field(curve)
+    moved = doc.deformer.frames(curve.replace(control_points=new_points), doc.deformer.rest_frame_field(curve.id))
+    twist = np.array(curve.twist)
+    for j in range(index + 1, curve.n_points):
+        k = frame_index(curve, j)
+        target = R_own @ now.v[k]
+        u, v = moved.u[k], moved.v[k]
+        twist[j] += float(np.arctan2(np.dot(np.cross(v, target), u), np.dot(v, target)))
+    return twist
+
+
 def _roll_correction(doc: Document, curve: Curve, R: np.ndarray, new_points: np.ndarray) -> float:
     """The roll change that makes the new first frame R times the current one.
 
     The transported first frame only follows the first tangent, so a
     rotation with a component about it would be lost; this angle restores it.
     """
-    rest = doc.deformer.setup(curve, doc.deformer.owners(list(doc.curves.values()))).rest
+    doc.positions  # binds the curve
+    rest = doc.deformer.rest_frame_field(curve.id)
     u_now = sample_curve(curve.control_points, doc.deformer.tangents(curve, curve.control_points), 2)[2][0]
     u_new = sample_curve(new_points, doc.deformer.tangents(curve, new_points), 2)[2][0]
     target = R @ rotate_onto(rest.u[0], u_now, rest.v[0])

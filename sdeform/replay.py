@@ -25,7 +25,7 @@ from .document import Document
 from .errors import SessionError
 from .history import Command, Macro
 from .pluginmanager import components_of, default_plugin_manager, get_plugin_manager
-from .session_writer import KINDS, MAX_DEPTH, curves_held, used_names
+from .session_writer import KINDS, MAX_DEPTH, commands_in, curves_held, used_names
 from .skeleton import Curve
 from .state import DocumentState
 
@@ -62,6 +62,11 @@ def build_document(session: SessionFile, plugins: Iterable[Any] = (), plugin_man
                 raise SessionError(f"the session uses {kind} {name!r}, which no installed plugin provides")
         index = session.history["index"]
         state = _replay(n, commands, index, state_curves, state_links, session.state["next_id"])
+        if session.format_version < 2 and (state_links or any(isinstance(c, SetLinks) for c in commands_in(commands))):
+            warnings.warn(f"{session.name} was saved with session format version {session.format_version}, before "
+                          "linked curves composed like bones: its linked pose now follows the new composition "
+                          "(docs/skeletons.md) and may differ from what was saved; saving writes version 2",
+                          SessionWarning, stacklevel=3)
         _check_params(components, state_curves)
         doc = Document(session.mesh, plugin_manager=pm, n_frames=session.state["settings"]["n_frames"])
         doc.restore(state)

@@ -40,9 +40,20 @@ __all__ = ["BLOB_MIN_BYTES", "FORMAT_VERSION", "KINDS", "MAGIC", "MAX_DEPTH", "M
 
 MAGIC = "sdeform-session"
 #: The format version this module writes. Older versions are read through MIGRATIONS.
-FORMAT_VERSION = 1
+#: Version 2: a child curve's control points and edits are in its own space, the one its
+#: parent's joint frame carries (docs/skeletons.md); the fields are those of version 1.
+FORMAT_VERSION = 2
+
+
+def _from_version_1(payload: dict) -> dict:
+    """Version 1 to 2: the same fields. A child's control points were already stored relative to its
+    parent at rest; version 2 turns the child's own edits with its parent, so a version-1 file with
+    links opens with the composed pose (the reader warns)."""
+    return payload
+
+
 #: MIGRATIONS[v] turns the payload map of format version v into one of version v + 1.
-MIGRATIONS: dict[int, Callable[[dict], dict]] = {}
+MIGRATIONS: dict[int, Callable[[dict], dict]] = {1: _from_version_1}
 
 #: Arrays of at least this many bytes are stored once in the blob table and referenced.
 BLOB_MIN_BYTES = 128

@@ -133,6 +133,16 @@ def t_shape(spacing: float = 0.05, name: str = "T") -> Mesh:
     return voxel_surface(occ, spacing, origin=(-2.0, -0.3, -0.3), name=name)
 
 
+def l_shape(spacing: float = 0.05, name: str = "L") -> Mesh:
+    """A trunk along x from -2 to 0.3 (0.6 x 0.6 section, axis y = z = 0) and a
+    0.6 x 0.6 branch fused on top of its right end (axis x = z = 0), reaching y = 2.3."""
+    n = lambda length: int(round(length / spacing))  # noqa: E731
+    occ = np.zeros((n(2.3), n(2.6), n(0.6)), dtype=bool)
+    occ[:, : n(0.6), :] = True
+    occ[n(1.7):, :, :] = True
+    return voxel_surface(occ, spacing, origin=(-2.0, -0.3, -0.3), name=name)
+
+
 def u_shape(spacing: float = 0.05, gap: float = 0.1, name: str = "U") -> Mesh:
     """Two parallel arms along y (0.4 x 0.4, 3 long) a ``gap`` apart, joined at
     the bottom by a base along x: close in space, far along the surface."""

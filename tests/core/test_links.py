@@ -111,6 +111,8 @@ def u_doc(scheme):
 
 @pytest.mark.parametrize("scheme, moves", [("gaussian", True), ("rings", False)])
 def test_ring_geodesic_blend_does_not_leak_across_a_gap(scheme, moves):
+    """Within the joint zone the Euclidean gaussian reaches the other arm, close in space; the
+    ring-geodesic blend, far along the surface, does not."""
     mesh, doc, upper = u_doc(scheme)
     V = mesh.vertices
     pts = doc.curves[upper].control_points

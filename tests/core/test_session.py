@@ -414,14 +414,35 @@ def test_an_older_version_opens_through_its_migration(saved, monkeypatch):
         calls.append(sorted(payload))
         return payload
 
-    monkeypatch.setattr(session, "FORMAT_VERSION", 2)
-    monkeypatch.setattr(session, "MIGRATIONS", {1: one_to_two})
+    current = session.FORMAT_VERSION
+    monkeypatch.setattr(session, "FORMAT_VERSION", current + 1)
+    monkeypatch.setattr(session, "MIGRATIONS", {**session.MIGRATIONS, current: one_to_two})
     again = session.loads_session(data)
     assert calls == [sorted(session._PAYLOAD_KEYS)]
     assert again.positions.tobytes() == positions.tobytes()
     monkeypatch.setattr(session, "MIGRATIONS", {})
-    with pytest.raises(SessionError, match="no migration from session format version 1 to 2"):
+    with pytest.raises(SessionError, match=f"no migration from session format version {current} to {current + 1}"):
         session.loads_session(data)
+
+
+def test_a_version_1_file_opens_and_warns_only_when_it_links_curves(saved, tmp_path):
+    """Version 2 changed what a linked child's edits mean (they turn with the parent); the fields
+    are the same, so a version-1 file opens through the migration, with a warning if it links."""
+    outer, _ = containers(saved[2])
+    old = resign(dict(outer, format_version=1), outer["payload"])
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        again = session.loads_session(old)  # no links: no warning
+    assert again.positions.tobytes() == saved[3].tobytes()
+    linked = skeleton_document()
+    outer, _ = containers(session.dumps_session(linked))
+    with pytest.warns(session.SessionWarning, match="format version 1.*composition"):
+        again = session.loads_session(resign(dict(outer, format_version=1), outer["payload"]))
+    assert again.positions.tobytes() == linked.positions.tobytes()
+    again.save(tmp_path / "new.sdeform")
+    assert session.read_session(tmp_path / "new.sdeform").format_version == session.FORMAT_VERSION == 2
 
 
 @pytest.mark.parametrize("version", [0, -1, "1", 1.0, True, None])

@@ -156,7 +156,9 @@ def test_the_plugins_blend_scheme_weights_a_linked_joint(installed):
         return weights
 
     scheme.precompute = counted
-    doc.move_control_points(axis, {3: doc.curves[axis].control_points[3] + (0.0, 0.4, 0.0)})
+    # The child turns about its joint: its blend (against what the parent does there) shapes the joint.
+    t = np.radians(40)
+    doc.rotate_joint(tip, 0, [[np.cos(t), -np.sin(t), 0], [np.sin(t), np.cos(t), 0], [0, 0, 1]])
     gaussian = doc.positions.copy()
     doc.set_blend(tip, "sample-linear", radius=0.2)
     doc.set_blend(axis, "sample-linear", radius=0.2)

@@ -1,0 +1,167 @@
+"""Posing a figure: children compose with their parents like bones, joints turn, points land where dragged."""
+
+import numpy as np
+import pytest
+
+import sdeform
+from sdeform.blending import joint_zone
+from sdeform.shapes import l_shape, t_shape
+
+TRUNKS = {"T": ([[-2, 0, 0], [-1, 0, 0], [0, 0, 0], [1, 0, 0], [2, 0, 0]], 2),
+          "L": ([[-2, 0, 0], [-1.5, 0, 0], [-1, 0, 0], [-0.5, 0, 0], [0, 0, 0]], 4)}
+BRANCH = [[0, 0.35, 0], [0, 1.0, 0], [0, 1.65, 0], [0, 2.3, 0]]
+MESHES = {"T": t_shape(), "L": l_shape()}
+
+
+def rot(deg, axis=2):
+    t = np.radians(deg)
+    c, s = np.cos(t), np.sin(t)
+    i, j = [k for k in range(3) if k != axis]
+    R = np.eye(3)
+    R[i, i], R[i, j], R[j, i], R[j, j] = c, -s, s, c
+    return R
+
+
+def figure(shape):
+    mesh = MESHES[shape]
+    points, joint = TRUNKS[shape]
+    doc = sdeform.Document(mesh)
+    trunk = doc.add_handle("polyline", points=points)[0]
+    branch = doc.add_handle("polyline", points=BRANCH)[0]
+    doc.link((branch, 0), (trunk, joint))
+    return mesh, doc, trunk, branch
+
+
+@pytest.mark.parametrize("shape", ["T", "L"])
+@pytest.mark.parametrize("parent_first", [True, False])
+def test_two_bones_compose_in_either_order(shape, parent_first):
+    """Parent turned 90 degrees about its first point, child 60 degrees about its joint: the
+    analytic two-bone pose beyond the joint zone, in either order, and the child's points on it."""
+    mesh, doc, trunk, branch = figure(shape)
+    edits = [lambda: doc.rotate_joint(trunk, 0, rot(90)), lambda: doc.rotate_joint(branch, 0, rot(60))]
+    for edit in (edits if parent_first else edits[::-1]):
+        edit()
+    V, P = mesh.vertices, doc.positions
+    a, b0 = np.array(TRUNKS[shape][0][0], float), np.array(BRANCH[0], float)
+    joint = rot(90) @ (b0 - a) + a  # where the child's joint is once the parent turned
+    trunk_pose = (V - a) @ rot(90).T + a
+    branch_pose = (V - b0) @ rot(150).T + joint
+    expected = np.where((V[:, 1] > 0.3 + 1e-9)[:, None], branch_pose, trunk_pose)
+    zone = joint_zone(mesh, doc.curves[branch], "start")
+    beyond = np.linalg.norm(V - b0, axis=1) > zone.outer + 2 * zone.radius
+    assert beyond.sum() > 0.4 * len(V)  # the voxel meshes are densest at the joint
+    assert np.linalg.norm(P[beyond] - expected[beyond], axis=1).max() < 1e-4 * mesh.radius
+    posed = doc.posed_control_points(branch)
+    np.testing.assert_allclose(posed, (np.array(BRANCH) - b0) @ rot(150).T + joint, atol=1e-9 * mesh.radius)
+    # the skin through the joint neither tears nor balloons
+    f = mesh.faces
+    ratio = np.linalg.norm(P[f[:, [1, 2, 0]]] - P[f], axis=2) / np.linalg.norm(V[f[:, [1, 2, 0]]] - V[f], axis=2)
+    assert ratio.max() < 3.0
+
+
+def test_parent_and_child_edits_commute_exactly_in_the_childs_own_space():
+    """An arbitrary 3D turn of the parent and an edit of the child given in the child's own space:
+    the same state, and the same positions bit for bit, in either order."""
+    mesh, first, trunk, branch = figure("T")
+    _, second, _, _ = figure("T")
+    own = np.array(BRANCH) + [[0, 0, 0], [0.2, 0, 0.1], [0.5, -0.1, 0.2], [0.8, -0.2, 0.4]]
+    turn = rot(35, axis=0) @ rot(70)
+    first.rotate_joint(trunk, 1, turn)
+    first.move_control_points(branch, dict(enumerate(own)), posed=False)
+    second.move_control_points(branch, dict(enumerate(own)), posed=False)
+    second.rotate_joint(trunk, 1, turn)
+    assert first.positions.tobytes() == second.positions.tobytes()
+    np.testing.assert_array_equal(first.curves[branch].control_points, own)
+
+
+def test_a_dragged_point_of_a_carried_child_lands_exactly_under_its_target():
+    mesh, doc, trunk, branch = figure("T")
+    doc.rotate_joint(trunk, 0, rot(40, axis=0) @ rot(-30))
+    target = doc.posed_control_points(branch)[3] + [0.3, -0.2, 0.5]
+    for step in np.linspace(0.2, 1.0, 5):  # one drag: several events, one token
+        start = doc.posed_control_points(branch)[3]
+        doc.move_control_points(branch, {3: start + step * (target - start)}, drag="d1")
+    np.testing.assert_allclose(doc.posed_control_points(branch)[3], target, atol=1e-12 * mesh.radius)
+    assert doc.history.undo_label == f"Move curve {branch}"
+    before = doc.positions.copy()
+    doc.undo()
+    doc.redo()
+    assert doc.positions.tobytes() == before.tobytes()
+
+
+@pytest.mark.parametrize("index", [0, 1, 2])
+def test_rotate_joint_keeps_every_bone_length_and_turns_what_hangs_beyond(index):
+    mesh, doc, trunk, branch = figure("T")
+    doc.rotate_joint(trunk, 0, rot(25, axis=1))  # a posed parent first
+    before = doc.posed_control_points(branch)
+    hanging = doc.posed_control_points(branch)  # the branch hangs from trunk point 2
+    pivot = doc.posed_control_points(trunk)[index]
+    R = rot(50, axis=0) @ rot(30)
+    doc.rotate_joint(trunk, index, R)
+    after = doc.posed_control_points(trunk)
+    bones = lambda p: np.linalg.norm(np.diff(p, axis=0), axis=1)  # noqa: E731
+    rest, start = np.array(TRUNKS["T"][0], float), np.array(TRUNKS["T"][0][0], float)
+    trunk_before = (rest - start) @ rot(25, axis=1).T + start
+    np.testing.assert_allclose(bones(after), bones(trunk_before), rtol=1e-6)
+    np.testing.assert_allclose(after[:index + 1], trunk_before[:index + 1], atol=1e-12)
+    moved = doc.posed_control_points(branch)
+    if index < 2:  # the branch hangs beyond the turned point: it turns with it, rigidly
+        np.testing.assert_allclose(moved, (hanging - pivot) @ R.T + pivot, atol=1e-9)
+    else:  # at index 2 the joint itself turns the frame the branch hangs from
+        np.testing.assert_allclose(bones(moved), bones(before), rtol=1e-9)
+
+
+def test_rotate_joint_keeps_bones_straight_with_rigid_segments():
+    mesh = t_shape()
+    doc = sdeform.Document(mesh)
+    trunk = doc.add_handle("polyline", points=TRUNKS["T"][0])[0]
+    doc.set_constraint(trunk, "rigid-segments", enabled=True)
+    doc.rotate_joint(trunk, 2, rot(70))
+    doc.rotate_joint(trunk, 3, rot(-40))
+    cps = doc.posed_control_points(trunk)
+    field = doc.frame_field(trunk)
+    per_bone = len(field.t) // (len(cps) - 1)
+    for j in range(len(cps) - 1):
+        a, b = cps[j], cps[j + 1]
+        chord = (b - a) / np.linalg.norm(b - a)
+        inner = field.positions[j * per_bone + per_bone // 4:(j + 1) * per_bone - per_bone // 4]
+        off = np.linalg.norm(np.cross(inner - a, chord), axis=1)
+        assert off.max() < 0.01 * np.linalg.norm(b - a), j  # straight to 1% of the bone
+
+
+def test_rotate_joint_as_a_drag_is_one_undo_step_and_undoes_exactly():
+    mesh, doc, trunk, branch = figure("L")
+    rest = doc.positions.copy()
+    for _ in range(6):
+        doc.rotate_joint(branch, 1, rot(10), drag="turn")
+    assert len(doc.history.commands) == 3 + 1  # two handles and the link, then one turn
+    turned = doc.positions.copy()
+    assert np.abs(turned - rest).max() > 0.2
+    doc.undo()
+    assert doc.positions.tobytes() == rest.tobytes()
+    doc.redo()
+    assert doc.positions.tobytes() == turned.tobytes()
+
+
+def test_a_turned_figure_reopens_identically(tmp_path):
+    mesh, doc, trunk, branch = figure("T")
+    doc.rotate_joint(trunk, 0, rot(90))
+    doc.rotate_joint(branch, 1, rot(-45), drag="x")
+    doc.move_control_points(branch, {3: doc.posed_control_points(branch)[3] + [0.1, 0.1, 0.2]})
+    doc.save(tmp_path / "pose.sdeform")
+    again = sdeform.open_session(tmp_path / "pose.sdeform")
+    assert again.positions.tobytes() == doc.positions.tobytes()
+    np.testing.assert_array_equal(again.posed_control_points(branch), doc.posed_control_points(branch))
+    while again.can_undo:
+        again.undo()
+    assert again.positions.tobytes() == mesh.vertices.tobytes()
+
+
+def test_bad_joint_rotations_are_refused_and_change_nothing():
+    mesh, doc, trunk, branch = figure("T")
+    before, steps = doc.positions.copy(), len(doc.history.commands)
+    for index, R, message in [(9, np.eye(3), "control points 0..4"), (1, np.eye(3) * 2, "proper rotation"),
+                              (1, np.diag([1, 1, -1.0]), "proper rotation"), (1, np.ones(4), "3x3")]:
+        with pytest.raises(sdeform.CommandError, match=message):
+            doc.rotate_joint(trunk, index, R)
+    assert doc.positions.tobytes() == before.tobytes() and len(doc.history.commands) == steps
