@@ -174,7 +174,8 @@ FRAME_SCRIPT = textwrap.dedent("""
     from conftest import armadillo
     from conftest import axis_points
     from sdeform_apps.editor.interaction import Mode, Pointer
-    from sdeform_apps.editor.window import EditorWindow, OpenDocument
+    from sdeform_apps.editor.state import OpenDocument
+    from sdeform_apps.editor.window import EditorWindow
 
     mesh = armadillo(1)
     doc = sdeform.Document(mesh)
@@ -184,27 +185,26 @@ FRAME_SCRIPT = textwrap.dedent("""
     win = EditorWindow(OpenDocument(doc, None, None), size=(1280, 800))
     for _ in range(200):
         app.run_one_tick()
-        if win.live.carried is not None and win._view_size is not None:
+        if win.ready:
             break
-    ctl = win.controller
+    ctl = win.state.controller
     ctl.set_mode(Mode.EDIT)
-    cam = win.camera()
+    cam = win.viewport.camera()
     start = cam.project(doc.curves[cid].control_points[3][None])[0][0]
     ctl.pointer(Pointer("press", *start, cam))
     assert ctl.dragging
     idle, drag, updates = [], [], []
     for i in range(30):
-        t = time.perf_counter(); win.widget.force_redraw(); app.run_one_tick(); idle.append((time.perf_counter() - t) * 1e3)
+        t = time.perf_counter(); win.viewport.redraw(); app.run_one_tick(); idle.append((time.perf_counter() - t) * 1e3)
     for i in range(int(sys.argv[1])):
         t = time.perf_counter()
         ctl.pointer(Pointer("move", start[0], start[1] - 1 - i, cam))
         app.run_one_tick()
         drag.append((time.perf_counter() - t) * 1e3)
-        updates.append(win.view.last_update_ms)
+        updates.append(win.viewport.view.last_update_ms)
     ctl.pointer(Pointer("release", start[0], start[1] - 1 - i, cam))
     print("RESULT " + json.dumps({"idle_ms": idle, "drag_frame_ms": drag, "update_ms": updates}))
-    win._closing = True
-    win.window.close()
+    win.close_now()
     app.run_one_tick()
 """)
 

@@ -471,13 +471,14 @@ class Controller:
         curve = self.doc.curves[sel.curve]
         return float(np.degrees(curve.twist[sel.point])), float(curve.scale[sel.point].mean())
 
-    def set_constraint(self, name: str, enabled: bool) -> Changes:
+    def set_constraint(self, name: str, enabled: bool, **params) -> Changes:
+        """Switch a constraint on the selected curve on (with ``params``, else its defaults) or off."""
         sel = self.selection
         if sel is None:
             self.message = "Select a curve first"
             return Changes(panel=True)
         try:
-            changed = self.doc.set_constraint(sel.curve, name, enabled=enabled)
+            changed = self.doc.set_constraint(sel.curve, name, enabled=enabled, **params)
         except sdeform.SdeformError as exc:
             return self._report(exc)
         return Changes(mesh=changed, curves=changed, panel=True)

@@ -56,7 +56,8 @@ def main(argv=None) -> int:
     from sdeform.shapes import block
     import open3d.visualization.gui as gui
 
-    from .window import EditorWindow, OpenDocument, load_document
+    from .state import OpenDocument, load_document
+    from .window import EditorWindow
 
     document = None
     try:

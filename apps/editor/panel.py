@@ -1,49 +1,75 @@
-"""The editor's side panel and status line: widgets, their refresh, and their callbacks."""
+"""The editor's side panel: its widgets, their refresh from the editor state, and their callbacks.
+
+The panel edits only through the controller it finds in the shared
+:class:`~.state.EditorState`, and hands what changed to the ``apply``
+callable it was built with (the window redraws). Blend and constraint
+settings get widgets from the components' declared parameters
+(:mod:`parameters`), never from defaults copied here.
+"""
 
 from __future__ import annotations
 
-import os
 import time
+from typing import Callable
 
-import numpy as np
 import open3d.visualization.gui as gui
 
-from .interaction import Changes, Mode, shortcut_of, window_title
+import sdeform
 
-#: The one numeric parameter the panel offers per known blend scheme: (name, type, default, label).
-BLEND_PARAMETERS = {"gaussian": ("sigma_scale", float, 1.0, "sigma scale"),
-                    "rings": ("max_rings", int, 8, "max rings")}
+from .interaction import Changes, Mode, shortcut_of
+from .parameter_widgets import ParameterGroup
+from .parameters import parameter_fields, shown_values
+from .state import EditorState
 
 #: Seconds without slider movement after which the next slider change is a new undo step.
 SLIDER_GESTURE_GAP = 0.6
 
+Apply = Callable[[Changes | None], None]
 
-class PanelMixin:
-    """Side panel of :class:`~.window.EditorWindow` (needs its window, controller, document)."""
 
-    def _build_panel(self) -> None:
-        em = self.window.theme.font_size
-        self.panel_width = int(20 * em)
-        panel = gui.ScrollableVert(int(0.4 * em), gui.Margins(int(0.6 * em), int(0.6 * em), int(0.6 * em), int(0.6 * em)))
-        self.panel = panel
+class Panel:
+    """The side panel: mode, new-curve settings, the selection's twist, scale, constraints and blend.
+
+    Parameters
+    ----------
+    em : the theme's font size (spacing and width).
+    state : the editor state it shows and edits through.
+    apply : ``apply(changes)`` redraws what an edit changed (None: nothing).
+    perform : ``perform(action)`` runs a named action (undo, delete_curve, ...) as a key would.
+    camera : returns the view's current camera (for the contours button).
+    """
+
+    def __init__(self, em: float, state: EditorState, apply: Apply, perform: Callable[[str], None],
+                 camera: Callable[[], sdeform.Camera]):
+        self.state = state
+        self.apply = apply
+        self.perform = perform
+        self.camera = camera
+        self.width = int(20 * em)
+        self._updating = False
+        self._modes: list[Mode] = []
+        self._last_slider = 0.0
+        margin = int(0.6 * em)
+        panel = gui.ScrollableVert(int(0.4 * em), gui.Margins(margin, margin, margin, margin))
+        self.widget = panel
 
         panel.add_child(gui.Label("Mode"))
         self.mode_radio = gui.RadioButton(gui.RadioButton.VERT)
         self.mode_radio.set_on_selection_changed(self._on_mode_radio)
         panel.add_child(self.mode_radio)
         self.skeleton_check = gui.Checkbox("Skeleton curve (K, or Shift+drag)")
-        self.skeleton_check.set_on_checked(lambda on: self._do(self._ctl_toggle_skeleton(on)))
+        self.skeleton_check.set_on_checked(self._on_skeleton)
         panel.add_child(self.skeleton_check)
 
         grid = gui.VGrid(2, int(0.3 * em))
         self.points_edit = gui.NumberEdit(gui.NumberEdit.INT)
         self.points_edit.set_limits(2, 32)
-        self.points_edit.set_on_value_changed(self._on_points)
+        self.points_edit.set_on_value_changed(lambda value: self._set_tool("n_points", int(value)))
         grid.add_child(gui.Label("Control points"))
         grid.add_child(self.points_edit)
         self.frames_edit = gui.NumberEdit(gui.NumberEdit.INT)
         self.frames_edit.set_limits(8, 4000)
-        self.frames_edit.set_on_value_changed(self._on_frames)
+        self.frames_edit.set_on_value_changed(lambda value: self._set_tool("n_frames", int(value)))
         grid.add_child(gui.Label("Frames K"))
         grid.add_child(self.frames_edit)
         panel.add_child(grid)
@@ -54,38 +80,36 @@ class PanelMixin:
         grid = gui.VGrid(2, int(0.3 * em))
         self.twist_slider = gui.Slider(gui.Slider.DOUBLE)
         self.twist_slider.set_limits(-180.0, 180.0)
-        self.twist_slider.set_on_value_changed(self._on_twist)
+        self.twist_slider.set_on_value_changed(lambda value: self._on_slider("set_twist", value))
         grid.add_child(gui.Label("Twist (deg)"))
         grid.add_child(self.twist_slider)
         self.scale_slider = gui.Slider(gui.Slider.DOUBLE)
         self.scale_slider.set_limits(0.2, 3.0)
-        self.scale_slider.set_on_value_changed(self._on_scale)
+        self.scale_slider.set_on_value_changed(lambda value: self._on_slider("set_scale", value))
         grid.add_child(gui.Label("Scale"))
         grid.add_child(self.scale_slider)
         self.spread_edit = gui.NumberEdit(gui.NumberEdit.DOUBLE)
         self.spread_edit.set_limits(0.25, 32.0)
-        self.spread_edit.set_on_value_changed(self._on_spread)
+        self.spread_edit.set_on_value_changed(lambda value: self._set_tool("spread", float(value)))
         grid.add_child(gui.Label("Spread (points)"))
         grid.add_child(self.spread_edit)
         panel.add_child(grid)
 
-        self.constraints_box = gui.Vert(int(0.2 * em))
-        panel.add_child(self.constraints_box)
-        self.constraint_checks: dict[str, gui.Checkbox] = {}
-        self.blend_box = gui.Vert(int(0.2 * em))
-        panel.add_child(self.blend_box)
-        self.blend_combo = None
+        self.constraints = ConstraintControls(em, state, apply)
+        panel.add_child(self.constraints.widget)
+        self.blend = BlendControls(em, state, apply)
+        panel.add_child(self.blend.widget)
 
         self.roi_check = gui.Checkbox("Show regions of interest (R)")
-        self.roi_check.set_on_checked(lambda on: self._do(self._ctl_toggle_roi(on)))
+        self.roi_check.set_on_checked(self._on_roi)
         panel.add_child(self.roi_check)
 
         row = gui.Horiz(int(0.3 * em))
         self.delete_button = gui.Button("Delete curve")
-        self.delete_button.set_on_clicked(lambda: self._action("delete_curve"))
+        self.delete_button.set_on_clicked(lambda: self.perform("delete_curve"))
         row.add_child(self.delete_button)
         self.merge_button = gui.Button("Merge")
-        self.merge_button.set_on_clicked(lambda: self._action("merge_curves"))
+        self.merge_button.set_on_clicked(lambda: self.perform("merge_curves"))
         row.add_child(self.merge_button)
         panel.add_child(row)
         self.contours_button = gui.Button("Suggestive contours from this view")
@@ -94,186 +118,255 @@ class PanelMixin:
 
         panel.add_fixed(int(0.5 * em))
         self.undo_button = gui.Button("Undo")
-        self.undo_button.set_on_clicked(lambda: self._action("undo"))
+        self.undo_button.set_on_clicked(lambda: self.perform("undo"))
         panel.add_child(self.undo_button)
         self.redo_button = gui.Button("Redo")
-        self.redo_button.set_on_clicked(lambda: self._action("redo"))
+        self.redo_button.set_on_clicked(lambda: self.perform("redo"))
         panel.add_child(self.redo_button)
         self.info_label = gui.Label("")
         panel.add_child(self.info_label)
-        self.window.add_child(panel)
 
-    def _refresh_panel(self) -> None:
-        ctl = self.controller
-        self._updating_panel = True
+    def show_info(self, text: str) -> None:
+        """Put ``text`` in the line at the bottom of the panel."""
+        self.info_label.text = text
+
+    def refresh(self) -> None:
+        """Show the state: the mode, the tool settings, the selection and the undo labels."""
+        ctl = self.state.controller
+        self._updating = True
         try:
             features = ctl.features if ctl else frozenset()
             modes = [Mode.CAMERA, Mode.SKETCH, Mode.EDIT] + ([Mode.LINK] if "link" in features else [])
             self._modes = modes
             self.mode_radio.set_items([f"{m.value.capitalize()} ({shortcut_of('mode_' + m.value)})" for m in modes])
-            if ctl is not None:
-                self.mode_radio.selected_index = modes.index(ctl.mode) if ctl.mode in modes else 0
-                self.skeleton_check.visible = "skeleton" in features
-                self.skeleton_check.checked = ctl.skeleton
-                self.points_edit.int_value = ctl.n_points
-                self.frames_edit.int_value = ctl.n_frames
-                self.spread_edit.double_value = ctl.spread
-                self.roi_check.checked = ctl.show_roi
-                twist, scale = ctl.selected_twist_scale()
-                self.twist_slider.double_value = twist
-                self.scale_slider.double_value = scale
-                sel = ctl.selection
-                if sel is None:
-                    self.selection_label.text = "No curve selected"
-                else:
-                    curve = ctl.doc.curves[sel.curve]
-                    point = "" if sel.point is None else f", point {sel.point + 1} of {curve.n_points}"
-                    self.selection_label.text = (f"Curve {sel.curve} ({curve.kind}){point}\n"
-                                                 f"ROI {curve.roi.size:,} vertices")
-                has_point = sel is not None and sel.point is not None
-                self.twist_slider.enabled = has_point
-                self.scale_slider.enabled = has_point
-                self.delete_button.enabled = sel is not None
-                self.merge_button.visible = "merge_curves" in features
-                self.merge_button.enabled = ctl.last_link is not None
-                self.contours_button.visible = "suggestive-contours" in features
-                self._refresh_constraints(features, sel)
-                self._refresh_blend(features, sel)
-                hist = ctl.doc.history
-                self.undo_button.text = f"Undo {hist.undo_label}" if hist.undo_label else "Undo"
-                self.redo_button.text = f"Redo {hist.redo_label}" if hist.redo_label else "Redo"
-                self.undo_button.enabled = bool(hist.undo_label)
-                self.redo_button.enabled = bool(hist.redo_label)
-                self.window.title = window_title(self.document.session_path or self.document.source_path,
-                                                 ctl.doc.is_dirty)
+            if ctl is None:
+                return
+            self.mode_radio.selected_index = modes.index(ctl.mode) if ctl.mode in modes else 0
+            self.skeleton_check.visible = "skeleton" in features
+            self.skeleton_check.checked = ctl.skeleton
+            self.points_edit.int_value = ctl.n_points
+            self.frames_edit.int_value = ctl.n_frames
+            self.spread_edit.double_value = ctl.spread
+            self.roi_check.checked = ctl.show_roi
+            twist, scale = ctl.selected_twist_scale()
+            self.twist_slider.double_value = twist
+            self.scale_slider.double_value = scale
+            sel = ctl.selection
+            if sel is None:
+                self.selection_label.text = "No curve selected"
             else:
-                self.window.title = window_title(None, False)
+                curve = ctl.doc.curves[sel.curve]
+                point = "" if sel.point is None else f", point {sel.point + 1} of {curve.n_points}"
+                self.selection_label.text = (f"Curve {sel.curve} ({curve.kind}){point}\n"
+                                             f"ROI {curve.roi.size:,} vertices")
+            has_point = sel is not None and sel.point is not None
+            self.twist_slider.enabled = has_point
+            self.scale_slider.enabled = has_point
+            self.delete_button.enabled = sel is not None
+            self.merge_button.visible = "merge_curves" in features
+            self.merge_button.enabled = ctl.last_link is not None
+            self.contours_button.visible = "suggestive-contours" in features
+            self.constraints.refresh()
+            self.blend.refresh()
+            hist = ctl.doc.history
+            self.undo_button.text = f"Undo {hist.undo_label}" if hist.undo_label else "Undo"
+            self.redo_button.text = f"Redo {hist.redo_label}" if hist.redo_label else "Redo"
+            self.undo_button.enabled = bool(hist.undo_label)
+            self.redo_button.enabled = bool(hist.redo_label)
         finally:
-            self._updating_panel = False
-        self._build_menus()
-        self._set_status(ctl.message if ctl and ctl.message else None)
-        self.window.set_needs_layout()
+            self._updating = False
 
-    def _refresh_blend(self, features, sel) -> None:
-        ctl = self.controller
-        if "blend" not in features:
-            return
-        schemes = list(ctl.doc.components.blend_schemes)
-        if self.blend_combo is None:
-            em = self.window.theme.font_size
-            self.blend_box.add_child(gui.Label("Blend at linked ends"))
-            row = gui.Horiz(int(0.3 * em))
-            self.blend_combo = gui.Combobox()
-            for name in schemes:
-                self.blend_combo.add_item(name)
-            self.blend_combo.set_on_selection_changed(lambda text, index: self._on_blend(new_scheme=True))
-            row.add_child(self.blend_combo)
-            self.blend_edit = gui.NumberEdit(gui.NumberEdit.DOUBLE)
-            self.blend_edit.set_limits(0.05, 64.0)
-            self.blend_edit.set_on_value_changed(lambda value: self._on_blend())
-            row.add_child(self.blend_edit)
-            self.blend_box.add_child(row)
-            self.blend_label = gui.Label("")
-            self.blend_box.add_child(self.blend_label)
-        curve = ctl.doc.curves.get(sel.curve) if sel is not None else None
-        self.blend_combo.enabled = curve is not None
-        self.blend_edit.enabled = curve is not None
-        if curve is None:
-            return
-        scheme, params = curve.blend
-        if scheme in schemes:
-            self.blend_combo.selected_index = schemes.index(scheme)
-        spec = BLEND_PARAMETERS.get(scheme)
-        self.blend_edit.visible = spec is not None
-        if spec is not None:
-            self.blend_edit.double_value = float(dict(params).get(spec[0], spec[2]))
-            self.blend_label.text = f"({spec[3]})"
-        else:
-            self.blend_label.text = ""
+    # -- callbacks -------------------------------------------------------------
 
-    def _on_blend(self, new_scheme: bool = False) -> None:
-        if self._updating_panel or self.controller is None or self.blend_combo is None:
-            return
-        scheme = self.blend_combo.selected_text
-        spec = BLEND_PARAMETERS.get(scheme)
-        value = None if spec is None else (spec[2] if new_scheme else spec[1](self.blend_edit.double_value))
-        params = {} if spec is None else {spec[0]: value}
-        self._do(self.controller.set_blend(scheme, **params))
-
-    def _refresh_constraints(self, features, sel) -> None:
-        if "constraints" in features and not self.constraint_checks:
-            for name in self.controller.doc.components.constraints:
-                check = gui.Checkbox(f"Constraint: {name}")
-                check.set_on_checked(lambda on, n=name: self._do(self.controller.set_constraint(n, on)))
-                self.constraints_box.add_child(check)
-                self.constraint_checks[name] = check
-        for name, check in self.constraint_checks.items():
-            check.enabled = sel is not None
-            curve = self.controller.doc.curves.get(sel.curve) if sel is not None else None
-            check.checked = curve is not None and curve.constraint_params(name) is not None
-
-    def _set_status(self, message: str | None) -> None:
-        ctl = self.controller
-        if ctl is None:
-            self.status.text = message or "Open a mesh or a session (Ctrl+O)"
-            return
-        mesh = ctl.doc.mesh
-        frame = float(np.median(self._frame_times)) if self._frame_times else 0.0
-        text = (f"{os.path.basename(mesh.name)}: {mesh.n_vertices:,} vertices, {mesh.n_faces:,} faces  |  "
-                f"update {self.view.last_update_ms:.1f} ms  |  frame {frame:.0f} ms  |  {message or ctl.hint()}")
-        self.status.text = text
-
-    def _do(self, changes: Changes | None) -> None:
-        if changes is not None:
-            self._apply(changes)
-
-    def _ctl_toggle_skeleton(self, on: bool) -> Changes | None:
-        if self._updating_panel or self.controller is None or self.controller.skeleton == on:
-            return None
-        return self.controller.toggle_skeleton()
-
-    def _ctl_toggle_roi(self, on: bool) -> Changes | None:
-        if self._updating_panel or self.controller is None or self.controller.show_roi == on:
-            return None
-        return self.controller.toggle_roi()
+    def _controller(self):
+        """The controller a user's widget change goes to; None while the panel itself sets values."""
+        return None if self._updating else self.state.controller
 
     def _on_mode_radio(self, index: int) -> None:
-        if self._updating_panel or self.controller is None:
+        ctl = self._controller()
+        if ctl is not None:
+            self.apply(ctl.set_mode(self._modes[index]))
+
+    def _on_skeleton(self, on: bool) -> None:
+        ctl = self._controller()
+        if ctl is not None and ctl.skeleton != on:
+            self.apply(ctl.toggle_skeleton())
+
+    def _on_roi(self, on: bool) -> None:
+        ctl = self._controller()
+        if ctl is not None and ctl.show_roi != on:
+            self.apply(ctl.toggle_roi())
+
+    def _set_tool(self, name: str, value) -> None:
+        """A new-curve setting (control points, frames, spread): no command, the controller keeps it."""
+        ctl = self._controller()
+        if ctl is not None:
+            setattr(ctl, name, value)
+
+    def _on_slider(self, method: str, value) -> None:
+        ctl = self._controller()
+        if ctl is None:
             return
-        self._do(self.controller.set_mode(self._modes[index]))
-
-    def _on_points(self, value) -> None:
-        if self.controller is not None and not self._updating_panel:
-            self.controller.n_points = int(value)
-
-    def _on_frames(self, value) -> None:
-        if self.controller is not None and not self._updating_panel:
-            self.controller.n_frames = int(value)
-
-    def _on_spread(self, value) -> None:
-        if self.controller is not None and not self._updating_panel:
-            self.controller.spread = float(value)
-
-    def _slider_gesture(self) -> None:
+        # Open3D sliders report no release: a pause ends one slider gesture (one undo step).
         now = time.perf_counter()
         if now - self._last_slider > SLIDER_GESTURE_GAP:
-            self.controller.end_slider()
+            ctl.end_slider()
         self._last_slider = now
-
-    def _on_twist(self, value) -> None:
-        if self.controller is None or self._updating_panel:
-            return
-        self._slider_gesture()
-        self._do(self.controller.set_twist(float(value)))
-
-    def _on_scale(self, value) -> None:
-        if self.controller is None or self._updating_panel:
-            return
-        self._slider_gesture()
-        self._do(self.controller.set_scale(float(value)))
+        self.apply(getattr(ctl, method)(float(value)))
 
     def _on_contours(self) -> None:
-        ctl = self.controller
-        if ctl is None or "suggestive-contours" not in ctl.features:
+        ctl = self._controller()
+        if ctl is not None and "suggestive-contours" in ctl.features:
+            ctl.add_handle("suggestive-contours", camera=self.camera())
+
+
+class BlendControls:
+    """The blend scheme at the selected curve's linked ends and that scheme's settings.
+
+    Each installed scheme gets its own :class:`~.parameter_widgets.ParameterGroup`
+    from its declared parameters; only the selected curve's scheme's group is shown.
+    """
+
+    def __init__(self, em: float, state: EditorState, apply: Apply):
+        self.state = state
+        self.apply = apply
+        self.em = em
+        self.widget = gui.Vert(int(0.2 * em))
+        self._combo: gui.Combobox | None = None
+        self._schemes: list[str] = []
+        self._groups: dict[str, ParameterGroup] = {}
+        self._problems: dict[str, str] = {}
+        self._note: gui.Label | None = None
+        self._updating = False
+
+    def _build(self, registry) -> None:
+        """Widgets for the installed schemes not seen yet (once per install, in practice)."""
+        if self._combo is None:
+            self.widget.add_child(gui.Label("Blend at linked ends"))
+            self._combo = gui.Combobox()
+            self._combo.set_on_selection_changed(lambda text, index: self._on_scheme(text))
+            self.widget.add_child(self._combo)
+            self._note = gui.Label("")
+            self.widget.add_child(self._note)
+        schemes = list(registry)
+        if schemes != self._schemes:
+            self._combo.clear_items()
+            for name in schemes:
+                self._combo.add_item(name)
+            self._schemes = schemes
+        for name in schemes:
+            if name in self._groups or name in self._problems:
+                continue
+            try:
+                fields = parameter_fields(registry.get(name), f"blend scheme {name!r}")
+            except sdeform.PluginError as exc:  # a broken third-party schema: no widgets, say why
+                self._problems[name] = str(exc)
+                continue
+            group = ParameterGroup(fields, self.em, lambda settings, n=name: self._on_settings(n, settings))
+            self._groups[name] = group
+            self.widget.add_child(group.widget)
+
+    def refresh(self) -> None:
+        ctl = self.state.controller
+        if ctl is None or "blend" not in ctl.features:
             return
-        ctl.add_handle("suggestive-contours", camera=self.camera())
+        registry = ctl.doc.components.blend_schemes
+        self._updating = True
+        try:
+            self._build(registry)
+            sel = ctl.selection
+            curve = ctl.doc.curves.get(sel.curve) if sel is not None else None
+            self._combo.enabled = curve is not None
+            if curve is not None:
+                scheme, params = curve.blend
+                if scheme in self._schemes:
+                    self._combo.selected_index = self._schemes.index(scheme)
+            else:
+                scheme, params = self._combo.selected_text, None
+            for name, group in self._groups.items():
+                group.widget.visible = name == scheme and not group.empty
+                if name == scheme and not group.empty:
+                    group.show(shown_values(registry.get(name), group.fields, dict(params or ())),
+                               enabled=curve is not None)
+            self._note.text = self._problems.get(scheme, "")
+            self._note.visible = bool(self._note.text)
+        finally:
+            self._updating = False
+
+    def _on_scheme(self, scheme: str) -> None:
+        ctl = self.state.controller
+        if self._updating or ctl is None:
+            return
+        self.apply(ctl.set_blend(scheme))  # the scheme's own defaults
+
+    def _on_settings(self, scheme: str, settings: dict) -> None:
+        ctl = self.state.controller
+        if self._updating or ctl is None:
+            return
+        self.apply(ctl.set_blend(scheme, **settings))
+
+
+class ConstraintControls:
+    """A check box per installed constraint and, while it is on for the selected curve, its settings."""
+
+    def __init__(self, em: float, state: EditorState, apply: Apply):
+        self.state = state
+        self.apply = apply
+        self.em = em
+        self.widget = gui.Vert(int(0.2 * em))
+        self._checks: dict[str, gui.Checkbox] = {}
+        self._groups: dict[str, ParameterGroup] = {}
+        self._updating = False
+
+    def _build(self, registry) -> None:
+        for name in registry:
+            if name in self._checks:
+                continue
+            check = gui.Checkbox(f"Constraint: {name}")
+            check.set_on_checked(lambda on, n=name: self._on_checked(n, on))
+            self.widget.add_child(check)
+            self._checks[name] = check
+            try:
+                fields = parameter_fields(registry.get(name), f"constraint {name!r}")
+            except sdeform.PluginError as exc:
+                check.tooltip = str(exc)
+                continue
+            if fields:
+                group = ParameterGroup(fields, self.em, lambda settings, n=name: self._on_settings(n, settings))
+                self._groups[name] = group
+                self.widget.add_child(group.widget)
+
+    def refresh(self) -> None:
+        ctl = self.state.controller
+        if ctl is None:
+            return
+        registry = ctl.doc.components.constraints
+        self._updating = True
+        try:
+            if "constraints" in ctl.features:
+                self._build(registry)
+            sel = ctl.selection
+            curve = ctl.doc.curves.get(sel.curve) if sel is not None else None
+            for name, check in self._checks.items():
+                params = curve.constraint_params(name) if curve is not None else None
+                check.enabled = sel is not None
+                check.checked = params is not None
+                group = self._groups.get(name)
+                if group is not None:
+                    group.widget.visible = params is not None
+                    if params is not None:
+                        group.show(shown_values(registry.get(name), group.fields, params), enabled=True)
+        finally:
+            self._updating = False
+
+    def _on_checked(self, name: str, on: bool) -> None:
+        ctl = self.state.controller
+        if self._updating or ctl is None:
+            return
+        self.apply(ctl.set_constraint(name, on))  # switched on with the constraint's own defaults
+
+    def _on_settings(self, name: str, settings: dict) -> None:
+        ctl = self.state.controller
+        if self._updating or ctl is None:
+            return
+        self.apply(ctl.set_constraint(name, True, **settings))

@@ -1,0 +1,59 @@
+"""The status line under the view (mesh size, update and frame times, the mode's hint) and the frame clock."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import open3d.visualization.gui as gui
+
+from .render import SceneView
+from .state import EditorState
+
+
+class FrameClock:
+    """Intervals between GUI ticks, the last 60 kept (the status line and the trace show their median)."""
+
+    def __init__(self):
+        self._times: list[float] = []
+        self._last: float | None = None
+
+    def tick(self, now: float) -> None:
+        """Record a tick at ``now`` (seconds, ``time.perf_counter``)."""
+        if self._last is not None:
+            self._times.append((now - self._last) * 1e3)
+            del self._times[:-60]
+        self._last = now
+
+    def median_ms(self) -> float | None:
+        """Median tick interval in ms (None before the second tick)."""
+        return float(np.median(self._times)) if self._times else None
+
+
+class StatusLine:
+    """One line of text: what is open and how fast it updates, then a message or the mode's hint.
+
+    Parameters
+    ----------
+    state : the editor state (document and controller).
+    view : the scene view (time of the last mesh update).
+    clock : the GUI's frame clock.
+    """
+
+    def __init__(self, state: EditorState, view: SceneView, clock: FrameClock):
+        self.state = state
+        self.view = view
+        self.clock = clock
+        self.widget = gui.Label("")
+
+    def show(self, message: str | None = None) -> None:
+        """Show ``message`` after the mesh and timings (None: the current mode's hint)."""
+        ctl = self.state.controller
+        if ctl is None:
+            self.widget.text = message or "Open a mesh or a session (Ctrl+O)"
+            return
+        mesh = ctl.doc.mesh
+        frame = self.clock.median_ms() or 0.0
+        self.widget.text = (f"{os.path.basename(mesh.name)}: {mesh.n_vertices:,} vertices, {mesh.n_faces:,} faces  |  "
+                            f"update {self.view.last_update_ms:.1f} ms  |  frame {frame:.0f} ms  |  "
+                            f"{message or ctl.hint()}")
