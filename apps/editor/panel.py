@@ -287,7 +287,7 @@ class BlendControls:
                 group.widget.visible = name == scheme and not group.empty
                 if name == scheme and not group.empty:
                     group.show(shown_values(registry.get(name), group.fields, dict(params or ())),
-                               enabled=curve is not None)
+                               enabled=curve is not None, key=None if curve is None else curve.id)
             self._note.text = self._problems.get(scheme, "")
             self._note.visible = bool(self._note.text)
         finally:
@@ -297,6 +297,9 @@ class BlendControls:
         ctl = self.state.controller
         if self._updating or ctl is None:
             return
+        group = self._groups.get(scheme)
+        if group is not None and ctl.selection is not None:
+            group.forget(ctl.selection.curve)
         self.apply(ctl.set_blend(scheme))  # the scheme's own defaults
 
     def _on_settings(self, scheme: str, settings: dict) -> None:
@@ -355,7 +358,8 @@ class ConstraintControls:
                 if group is not None:
                     group.widget.visible = params is not None
                     if params is not None:
-                        group.show(shown_values(registry.get(name), group.fields, params), enabled=True)
+                        group.show(shown_values(registry.get(name), group.fields, params), enabled=True,
+                                   key=curve.id)
         finally:
             self._updating = False
 

@@ -18,6 +18,10 @@ class ParameterGroup:
     box beside its number. Every change calls ``on_edit(settings)`` with all
     the group's settings, ready for ``set_blend`` / ``set_constraint``.
 
+    A derived value the user set by hand may equal what the component would
+    derive, and then the stored settings cannot tell the two apart; so the
+    group remembers, per curve, which *auto* boxes the user unticked.
+
     Parameters
     ----------
     fields : what to edit (:func:`~.parameters.parameter_fields`).
@@ -31,6 +35,8 @@ class ParameterGroup:
         self.widget = gui.VGrid(2, int(0.3 * em))
         self._inputs: dict[str, Any] = {}
         self._auto: dict[str, gui.Checkbox] = {}
+        self._manual: dict[object, set[str]] = {}  # shown key (curve id) -> derived settings set by hand
+        self._key = None
         self._updating = False
         for field in fields:
             label = gui.Label(field.label)
@@ -67,23 +73,26 @@ class ParameterGroup:
         row.add_child(control)
         auto = gui.Checkbox("auto")
         auto.tooltip = "let the component derive it: " + field.tooltip
-        auto.set_on_checked(lambda on: self._changed())
+        auto.set_on_checked(lambda on, n=field.name: self._auto_checked(n, on))
         self._auto[field.name] = auto
         row.add_child(auto)
         return row
 
-    def show(self, shown: dict[str, ShownValue], enabled: bool) -> None:
-        """Show these values; the widgets take input only when ``enabled``."""
+    def show(self, shown: dict[str, ShownValue], enabled: bool, key=None) -> None:
+        """Show these values (of the curve ``key``); the widgets take input only when ``enabled``."""
+        self._key = key
+        manual = self._manual.get(key, set())
         self._updating = True
         try:
             for field in self.fields:
                 control = self._inputs[field.name]
                 value = shown.get(field.name, ShownValue(field.default))
                 auto = self._auto.get(field.name)
+                is_auto = auto is not None and value.auto and field.name not in manual
                 if auto is not None:
-                    auto.checked = value.auto
+                    auto.checked = is_auto
                     auto.enabled = enabled
-                control.enabled = enabled and not (auto is not None and value.auto)
+                control.enabled = enabled and not is_auto
                 if value.value is not None:
                     _set_value(control, field, value.value)
         finally:
@@ -94,6 +103,20 @@ class ParameterGroup:
         values = {field.name: _get_value(self._inputs[field.name], field) for field in self.fields}
         auto = {name for name, box in self._auto.items() if box.checked}
         return edited_parameters(self.fields, values, auto)
+
+    def forget(self, key) -> None:
+        """Drop what the user set by hand for the curve ``key`` (its settings start over from defaults)."""
+        self._manual.pop(key, None)
+
+    def _auto_checked(self, name: str, on: bool) -> None:
+        if self._updating:
+            return
+        manual = self._manual.setdefault(self._key, set())
+        if on:
+            manual.discard(name)
+        else:
+            manual.add(name)
+        self._changed()
 
     def _changed(self) -> None:
         if self._updating:
