@@ -174,10 +174,10 @@ class Controller:
         return capabilities(self.doc)
 
     def control_points(self) -> tuple[np.ndarray, list[tuple[int, int]]]:
-        """All control points (k, 3) and their (curve id, index) labels, in curve order."""
+        """All control points (k, 3) where they are posed, and their (curve id, index) labels, in curve order."""
         points, labels = [], []
         for cid, curve in self.doc.curves.items():
-            points.append(curve.control_points)
+            points.append(self.doc.posed_control_points(cid))
             labels.extend((cid, i) for i in range(curve.n_points))
         if not points:
             return np.zeros((0, 3)), []
@@ -346,7 +346,7 @@ class Controller:
             return Changes()
         curve_id, index = hit
         changes = self.select(Selection(curve_id, index))
-        anchor = np.array(self.doc.curves[curve_id].control_points[index])
+        anchor = np.array(self.doc.posed_control_points(curve_id)[index])
         # Keep the grab offset: the point does not jump to the cursor on the first move.
         anchor_pixel = event.camera.project(anchor[None])[0][0]
         offset = anchor_pixel - event.pixel

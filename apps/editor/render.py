@@ -176,7 +176,7 @@ class SceneView:
                 colours[link_first[1]] = LINK_COLOUR
             spheres = o3d.geometry.TriangleMesh()
             spheres.vertices = o3d.utility.Vector3dVector(
-                (ball_v[None] + curve.control_points[:, None]).reshape(-1, 3))
+                (ball_v[None] + doc.posed_control_points(cid)[:, None]).reshape(-1, 3))
             spheres.triangles = o3d.utility.Vector3iVector(
                 (ball_f[None] + len(ball_v) * np.arange(k)[:, None, None]).reshape(-1, 3))
             shade = headlight(np.tile(ball_n, (k, 1)), forward, np.repeat(colours, len(ball_v), axis=0))

@@ -169,6 +169,26 @@ def test_one_drag_is_one_undo_step_and_lands_under_the_cursor():
     assert len(doc.history.commands) == 2 and doc.history.index == 2
 
 
+def test_a_carried_childs_point_is_picked_where_it_is_posed_and_lands_under_the_cursor():
+    from sdeform.shapes import t_shape
+
+    mesh = t_shape()
+    doc = sdeform.Document(mesh)
+    trunk = doc.add_handle("polyline", points=[[-2, 0, 0], [-1, 0, 0], [0, 0, 0], [1, 0, 0], [2, 0, 0]])[0]
+    branch = doc.add_handle("polyline", points=[[0, 0.35, 0], [0, 1.0, 0], [0, 1.65, 0], [0, 2.3, 0]])[0]
+    doc.link((branch, 0), (trunk, 2))
+    t = np.radians(35)
+    doc.rotate_joint(trunk, 0, [[np.cos(t), -np.sin(t), 0], [np.sin(t), np.cos(t), 0], [0, 0, 1]])
+    cam = sdeform.Camera.look_at((0.0, 0.5, 9.0), (0.0, 0.5, 0.0), fov_y=45.0, width=800, height=600)
+    posed = doc.posed_control_points(branch)[3]
+    assert np.linalg.norm(posed - doc.curves[branch].control_points[3]) > 0.5  # carried away from rest
+    ctl = Controller(doc, point_radius=0.08, mode=Mode.EDIT)
+    start = _px(posed, cam)
+    _events(ctl, [("press", start), ("move", start + [20, -10]), ("release", start + [40, -20])], camera=cam)
+    assert ctl.selection == Selection(branch, 3)
+    np.testing.assert_allclose(_px(doc.posed_control_points(branch)[3], cam), start + [40, -20], atol=1e-6)
+
+
 def test_moves_faster_than_the_display_are_coalesced_into_the_latest():
     doc, cid = _doc_with_curve()
     ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
