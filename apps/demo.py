@@ -171,38 +171,34 @@ def run_demo(mesh_path=None, out_dir="sdeform-demo", twist_degrees: float = 90.0
     if render:
         say("rendering...")
         paths["png"] = os.path.join(out, "demo.png")
-        render_states(mesh, doc.curves[curve_id].region, poses, curves, axes, paths["png"], panel_size, log=say)
+        render_states(mesh, doc.curves[curve_id].region, poses, curves, axes, paths["png"], panel_size)
         say(f"wrote {paths['png']}")
     say("done")
     paths["document"] = doc
     return paths
 
 
-def render_states(mesh, region, poses: dict, curves: dict, axes: Axes, path, panel_size=(640, 480),
-                  log=None) -> np.ndarray:
+def render_states(mesh, region, poses: dict, curves: dict, axes: Axes, path, panel_size=(640, 480)) -> np.ndarray:
     """Render the poses side by side, each with its curve and control points, into a PNG; the image."""
-    from sdeform_apps.pictures import render
+    from sdeform_apps import pictures
 
     width, height = (int(x) for x in panel_size)
     colors = np.where((region == sdeform.ROI)[:, None], [ROI_COLOR], [RIGID_COLOR])
     # One camera for all four panels, so sizes compare: it frames every pose at once.
     every = np.concatenate(list(poses.values()) + list(curves.values()))
     a1, a2, a3 = axes.axes
-    camera = render.camera_for(every, width=width, height=height, direction=0.45 * a1 + 0.4 * a2 + a3, up=a2,
-                               margin=1.02)
-    jobs = []
+    camera = pictures.camera_for(every, width=width, height=height, direction=0.45 * a1 + 0.4 * a2 + a3, up=a2,
+                                 margin=1.02)
+    images = []
     for state, _ in STATES:
         items = [
-            render.MeshItem(poses[state], mesh.faces, colors=colors),
-            render.LineItem(render.polyline_segments(curve_polyline(curves[state]))),
-            render.MarkerItem(curves[state]),
+            pictures.MeshItem(poses[state], mesh.faces, colors=colors),
+            pictures.LineItem(pictures.polyline_segments(curve_polyline(curves[state]))),
+            pictures.MarkerItem(curves[state]),
         ]
-        jobs.append((items, camera))
-    # In a child process that can be restarted: software Vulkan sometimes stalls on a loaded machine.
-    images = render.render_batch(jobs, log=log)
-    labels = [label for _, label in STATES]
-    picture = render.side_by_side(images, labels=labels)
-    render.save_png(path, picture)
+        images.append(pictures.render_meshes(items, camera))
+    picture = pictures.side_by_side(images, labels=[label for _, label in STATES])
+    pictures.save_png(path, picture)
     return picture
 
 

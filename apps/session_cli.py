@@ -109,22 +109,22 @@ def cmd_export(args) -> int:
 
 
 def cmd_render(args) -> int:
-    """Render the session's posed mesh (and its curves) offscreen to a PNG."""
+    """Render the session's posed mesh (and its curves) offscreen to a PNG, on the CPU (docs/pictures.md)."""
     if os.path.splitext(args.out)[1].lower() != ".png":
         raise SdeformError(f"{args.out}: render writes PNG pictures (OUT.png)")
     if args.width < 16 or args.height < 16:
         raise SdeformError(f"picture size {args.width}x{args.height} is too small (at least 16x16)")
     doc = sdeform.open_session(args.session)
-    from sdeform_apps.pictures.render import LineItem, MarkerItem, MeshItem, camera_for, polyline_segments, render_meshes
+    from sdeform_apps import pictures
 
     positions = doc.positions
-    items = [MeshItem(positions, doc.mesh.faces)]
+    items = [pictures.MeshItem(positions, doc.mesh.faces)]
     if not args.no_curves:
         for cid in doc.curves:
             field = doc.frame_field(cid)
-            items.append(LineItem(polyline_segments(field.positions)))
-            items.append(MarkerItem(doc.curves[cid].control_points))
-    camera = camera_for(positions, view=args.view, width=args.width, height=args.height)
-    render_meshes(items, camera, path=args.out)
+            items.append(pictures.LineItem(pictures.polyline_segments(field.positions)))
+            items.append(pictures.MarkerItem(doc.curves[cid].control_points))
+    camera = pictures.camera_for(positions, view=args.view, width=args.width, height=args.height)
+    pictures.render_meshes(items, camera, path=args.out)
     print(f"wrote {args.out} ({args.width}x{args.height}, {args.view} view)")
     return 0

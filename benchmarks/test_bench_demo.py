@@ -2,16 +2,15 @@
 
 * ``pose_export``: bind the handle, make the four poses and write the four PLY files and the
   session (``run_demo(render=False)``);
-* ``render_four``: the four 640x480 pictures through ``render_batch`` (child processes,
-  Open3D start included), as the demo renders them.
+* ``render_four``: the four 640x480 pictures through ``pictures.render_meshes`` (the CPU
+  rasterizer, in this process), as the demo renders them.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from sdeform_apps import demo
-from sdeform_apps.pictures import render
+from sdeform_apps import demo, pictures
 
 
 def test_bench_demo_pose_export(benchmark, tmp_path):
@@ -24,9 +23,10 @@ def test_bench_demo_render_four(benchmark, tmp_path):
     paths = demo.run_demo(out_dir=tmp_path, render=False, log=lambda m: None)
     doc = paths["document"]
     mesh = doc.mesh
-    items = [render.MeshItem(doc.positions, mesh.faces),
-             render.LineItem(render.polyline_segments(demo.curve_polyline(doc.curves[1].control_points))),
-             render.MarkerItem(doc.curves[1].control_points)]
-    camera = render.camera_for(doc.positions, "iso", 640, 480)
-    images = benchmark.pedantic(lambda: render.render_batch([(items, camera)] * 4), rounds=3, iterations=1)
+    items = [pictures.MeshItem(doc.positions, mesh.faces),
+             pictures.LineItem(pictures.polyline_segments(demo.curve_polyline(doc.curves[1].control_points))),
+             pictures.MarkerItem(doc.curves[1].control_points)]
+    camera = pictures.camera_for(doc.positions, "iso", 640, 480)
+    images = benchmark.pedantic(lambda: [pictures.render_meshes(items, camera) for _ in range(4)], rounds=3,
+                                iterations=1)
     assert len(images) == 4 and all(np.any(im < 235) for im in images)

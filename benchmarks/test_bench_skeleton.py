@@ -26,7 +26,7 @@ def stroke(corners, n=20):
 
 
 def skeleton_document(mesh, scheme="gaussian", link=True):
-    from sdeform_apps.pictures.render import camera_for
+    from sdeform_apps.pictures import camera_for
 
     cam = camera_for(mesh.vertices, "front", 500, 500)
     doc = sdeform.Document(mesh)

@@ -28,7 +28,7 @@ _MESHES: dict[int, sdeform.Mesh] = {}
 
 
 def front_camera(mesh) -> sdeform.Camera:
-    from sdeform_apps.pictures.render import camera_for
+    from sdeform_apps.pictures import camera_for
 
     return camera_for(mesh.vertices, "front", 800, 600)
 

@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from sdeform.curves import arc_length
+from sdeform.curves import catmull_rom
 from sdeform.protocols import END, FIXED, ROI, START
+
+from .ink import paint_polyline
+from .items import LineItem, MarkerItem, MeshItem, polyline_segments
+from .png import save_png
+from .render import render_meshes
 
 #: Colours of figure 3.2: the start side red, the end side blue, vertices no curve moves grey.
 START_COLOR = (0.85, 0.15, 0.12)
@@ -50,20 +55,7 @@ def region_colors(mesh, curve, bands: int = 10) -> np.ndarray:
 
 def draw_stroke(image: np.ndarray, stroke, color=(0.1, 0.1, 0.1), width: float = 3.0) -> np.ndarray:
     """Paint a pixel polyline (s, 2) into ``image`` (H, W, 3) uint8 in place, ``width`` pixels wide."""
-    p = np.asarray(stroke, dtype=np.float64).reshape(-1, 2)
-    if len(p) == 0:
-        return image
-    along = arc_length(p)
-    t = np.linspace(0.0, along[-1], max(int(along[-1] * 2), 1) + 1)
-    q = np.stack([np.interp(t, along, p[:, i]) for i in range(2)], axis=1)
-    r = int(np.ceil(width / 2))
-    oy, ox = np.mgrid[-r:r + 1, -r:r + 1]
-    disc = (ox ** 2 + oy ** 2) <= (width / 2) ** 2
-    cols = (np.floor(q[:, 0])[:, None] + ox[disc][None]).astype(np.int64).ravel()
-    rows = (np.floor(q[:, 1])[:, None] + oy[disc][None]).astype(np.int64).ravel()
-    ok = (rows >= 0) & (rows < image.shape[0]) & (cols >= 0) & (cols < image.shape[1])
-    image[rows[ok], cols[ok]] = np.round(np.clip(color, 0, 1) * 255).astype(np.uint8)
-    return image
+    return paint_polyline(image, stroke, color, width)
 
 
 def render_segmentation(mesh, curve, camera, path=None, stroke=None, positions=None,
@@ -74,22 +66,10 @@ def render_segmentation(mesh, curve, camera, path=None, stroke=None, positions=N
     :func:`region_colors`; the curve (its current control points) is drawn
     in orange with its control points as red balls, visible through the
     mesh; ``stroke`` pixels, if given, are drawn over the picture. Written
-    to ``path`` as PNG if given. Needs Open3D's offscreen renderer.
+    to ``path`` as PNG if given.
     """
-    from sdeform.curves import catmull_rom
-
-    from .render import LineItem, MarkerItem, MeshItem, polyline_segments, render_meshes, save_png
-
     vertices = mesh.vertices if positions is None else np.asarray(positions)
-    colors = region_colors(mesh, curve)
-    faces = mesh.faces
-    if not mesh.referenced.all():
-        # Vertices no face uses get no normal; leave them out of the picture.
-        used = np.flatnonzero(mesh.referenced)
-        remap = np.full(mesh.n_vertices, -1, dtype=np.int64)
-        remap[used] = np.arange(used.size)
-        vertices, colors, faces = vertices[used], colors[used], remap[faces]
-    items = [MeshItem(vertices, faces, colors=colors)]
+    items = [MeshItem(vertices, mesh.faces, colors=region_colors(mesh, curve))]
     if show_curve:
         samples, _ = catmull_rom(curve.control_points, np.linspace(0.0, 1.0, 200))
         radius = 0.006 * mesh.radius

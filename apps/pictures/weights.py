@@ -1,9 +1,11 @@
 """Pictures of blend weights: a curve's share of motion on the mesh, blue (1) to red (0),
-as the thesis' figure 5.8 (right). Not a plugin entry point: a helper for docs and the editor."""
+as the thesis' figure 5.8 (right)."""
 
 from __future__ import annotations
 
 import numpy as np
+
+from .render import render_meshes
 
 
 def weight_colors(weights) -> np.ndarray:
@@ -15,8 +17,6 @@ def weight_colors(weights) -> np.ndarray:
 
 def render_blend_weights(doc, curve_id: int, camera, path=None, positions=None) -> np.ndarray:
     """Render ``doc``'s mesh coloured by one curve's blend weights, with the curves drawn."""
-    from .render import render_meshes
-
     verts = doc.positions if positions is None else positions
     items = [{"vertices": verts, "faces": doc.mesh.faces, "colors": weight_colors(doc.blend_weights(curve_id))}]
     for c in doc.curves.values():

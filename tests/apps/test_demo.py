@@ -11,7 +11,7 @@ import pytest
 import sdeform
 from sdeform.shapes import block, cylinder
 from sdeform_apps import demo
-from sdeform_apps.pictures.render import read_png
+from sdeform_apps.pictures import read_png
 
 STATE_FILES = ["rest.ply", "twisted.ply", "bent.ply", "twisted_bent.ply"]
 

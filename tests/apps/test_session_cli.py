@@ -86,11 +86,12 @@ def test_export_refuses_an_unknown_format(session_file, tmp_path, capsys):
 
 @pytest.mark.parametrize("view", ["front", "iso"])
 def test_render_writes_a_picture_of_the_pose(session_file, tmp_path, view):
-    pytest.importorskip("open3d")
-    render = pytest.importorskip("sdeform_apps.pictures.render")
+    pytest.importorskip("open3d")  # read_png reads through Open3D
+    from sdeform_apps.pictures import read_png
+
     out = tmp_path / f"pose-{view}.png"
     assert run(["render", session_file[0], out, "--view", view, "--width", "320", "--height", "240"]) == 0
-    image = render.read_png(out)
+    image = read_png(out)
     assert image.shape == (240, 320, 3)
     background = np.all(image >= 250, axis=2)
     assert 0.05 < 1 - background.mean() < 0.95  # a mesh, not a blank (or full) picture

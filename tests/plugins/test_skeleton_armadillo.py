@@ -22,7 +22,7 @@ def skeleton(request):
     from conftest import model_path
 
     mesh = sdeform.load_mesh(model_path("armadillo.obj"))
-    from sdeform_apps.pictures.render import camera_for
+    from sdeform_apps.pictures import camera_for
 
     cam = camera_for(mesh.vertices, "front", 500, 500)  # the armadillo faces +z
     strokes = {  # drawn over the 500 x 500 front view

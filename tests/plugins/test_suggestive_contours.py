@@ -344,13 +344,14 @@ def test_bad_input_is_refused_and_changes_nothing():
 
 
 def test_line_picture_shades_the_disc_and_inks_the_visible_contour(tmp_path):
-    from sdeform_apps.pictures.rasterize import rasterize, render_lines
+    from sdeform_apps.pictures import read_png
+    from sdeform_apps.pictures.ink import render_lines
+    from sdeform_apps.pictures.rasterize import rasterize
     from sdeform_builtins._open3d_raycast import visible_points
-    from sdeform_apps.pictures.render import read_png
 
     mesh = icosphere(1.0, 4)
     cam = sdeform.Camera.look_at((0.0, 0.0, 5.0), (0, 0, 0), fov_y=30, width=200, height=200)
-    image = rasterize([(mesh.vertices, mesh.faces, (0.7, 0.7, 0.7), False)], cam)
+    image = rasterize([(mesh.vertices, mesh.faces, (0.7, 0.7, 0.7))], cam).image()
     covered = (image != 255).any(axis=2)
     rho = cam.focal * np.tan(np.arcsin(1.0 / 5.0))  # the silhouette's radius in pixels
     assert covered.sum() == pytest.approx(np.pi * rho ** 2, rel=0.03)

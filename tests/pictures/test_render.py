@@ -1,4 +1,4 @@
-"""The offscreen renderer: camera agreement with Camera.project, items, PNG files, layout."""
+"""The rendering API: camera agreement with Camera.project, items, the x-ray overlay, PNG files, layout."""
 
 from __future__ import annotations
 
@@ -11,8 +11,10 @@ import pytest
 
 import sdeform
 from sdeform.shapes import block
-from sdeform_apps.pictures import render
-from sdeform_apps.pictures.render import LineItem, MarkerItem, MeshItem, RenderError
+from sdeform_apps import pictures as render
+from sdeform_apps.pictures import LineItem, MarkerItem, MeshItem, RenderError
+from sdeform_apps.pictures.items import marker_mesh, tube_mesh
+from sdeform_apps.pictures.layout import text_mask
 
 WHITE = np.array([255, 255, 255], np.uint8)
 
@@ -131,17 +133,6 @@ def test_camera_for_frames_the_whole_mesh():
         render.camera_for(mesh.vertices, "below")
 
 
-def test_camera_matrices_reproduce_project():
-    cam = sdeform.Camera.look_at((1.0, 2.0, 3.0), (-0.5, 0.1, 0.2), (0, 1, 0), fov_y=50, width=640, height=360)
-    points = np.random.default_rng(0).normal(size=(20, 3))
-    K, E = render.camera_matrices(cam)
-    cam_space = points @ E[:3, :3].T + E[:3, 3]
-    pix = cam_space @ K.T
-    expected, depth = cam.project(points)
-    assert np.allclose(pix[:, :2] / pix[:, 2:], expected)
-    assert np.allclose(cam_space[:, 2], depth)
-
-
 def _read_png_raw(path):
     """Decode an 8-bit RGB PNG written by save_png, independently of Open3D."""
     data = open(path, "rb").read()
@@ -195,7 +186,7 @@ def test_side_by_side_places_images_and_labels():
     assert (labelled[:, 20:] == 200).all()  # no label, no change
     ink = np.any(labelled[:, :20] != 200, axis=2)
     assert 10 < ink.sum() < 0.5 * ink.size
-    assert np.array_equal(render.text_mask("I", 1)[:, 2], np.ones(7, bool))
+    assert np.array_equal(text_mask("I", 1)[:, 2], np.ones(7, bool))
     with pytest.raises(RenderError, match="labels"):
         render.side_by_side([a, b], labels=["one"])
 
@@ -213,11 +204,11 @@ def test_bad_items_are_refused():
 
 
 def test_tube_and_marker_geometry():
-    v, f = render.tube_mesh([[(0, 0, 0), (0, 0, 2)]], radius=0.1, sides=8)
+    v, f = tube_mesh([[(0, 0, 0), (0, 0, 2)]], radius=0.1, sides=8)
     assert v.shape == (16, 3) and f.shape == (16, 3)
     assert np.allclose(np.linalg.norm(v[:, :2], axis=1), 0.1)
     assert set(np.round(v[:, 2], 9)) == {0.0, 2.0}
-    mv, mf = render.marker_mesh([(1, 2, 3), (-1, 0, 0)], radius=0.5)
+    mv, mf = marker_mesh([(1, 2, 3), (-1, 0, 0)], radius=0.5)
     half = len(mv) // 2
     assert np.allclose(np.linalg.norm(mv[:half] - (1, 2, 3), axis=1), 0.5)
     assert np.allclose(np.linalg.norm(mv[half:] - (-1, 0, 0), axis=1), 0.5)
@@ -225,6 +216,6 @@ def test_tube_and_marker_geometry():
 
 
 def test_import_does_not_load_open3d():
-    code = "import sys, sdeform_apps.pictures.render; print('open3d' in sys.modules)"
+    code = "import sys, sdeform_apps.pictures; print('open3d' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
