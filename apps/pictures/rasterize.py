@@ -7,9 +7,9 @@ while this draws a posed scan in a fraction of a second (docs/pictures.md).
 Pixel (i, j), column i and row j, spans [i, i + 1) x [j, j + 1) of
 ``Camera.project``'s coordinates and is sampled at its centre, so a point
 that ``camera.project`` puts at (x, y) lands in column ``floor(x)``, row
-``floor(y)``. Every face is expanded to the pixel centres of its bounding
-box at once (no loop over faces), in passes of at most
-:data:`FRAGMENTS_PER_PASS` candidate pixels to bound the memory.
+``floor(y)``. Every face is expanded to the pixel centres it covers at once
+(no loop over faces), in passes of at most :data:`FRAGMENTS_PER_PASS`
+pixels to bound the memory.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np
 import sdeform
 from sdeform.mesh import vertex_normals
 
-#: Candidate pixels (face x pixel of its bounding box) handled at once: about 150 MB of temporaries.
+#: Covered pixels (face x pixel) handled at once: about 150 MB of temporaries.
 FRAGMENTS_PER_PASS = 1 << 21
 
 #: Shading: ambient share, and the key light's direction from the viewer in (right, up, towards the eye).
@@ -112,44 +112,58 @@ def rasterize(meshes, camera: sdeform.Camera) -> Raster:
 
 
 def _scan(f, px, z, W, H, k, depth, owner, face, bary) -> None:
-    """Z-buffer the faces ``f`` of mesh ``k`` into the per-pixel buffers, in place."""
+    """Z-buffer the faces ``f`` of mesh ``k`` into the per-pixel buffers, in place.
+
+    Each face is cut into the rows of pixel centres it spans, each row into
+    the run of centres inside the face, so only covered pixels are visited.
+    """
     near = 1e-9 * max(1.0, float(np.abs(z[np.isfinite(z)]).max(initial=0.0)))
-    ids = np.flatnonzero((z[f] > near).all(axis=1) & np.isfinite(px[f]).all(axis=(1, 2)))
-    x, y = px[f[ids], 0], px[f[ids], 1]  # (m, 3) each
-    # The pixels whose centres (i + 0.5, j + 0.5) can lie inside each face.
-    x0 = np.clip(np.ceil(x.min(axis=1) - 0.5), 0, W).astype(np.int64)
-    x1 = np.clip(np.floor(x.max(axis=1) - 0.5), -1, W - 1).astype(np.int64)
-    y0 = np.clip(np.ceil(y.min(axis=1) - 0.5), 0, H).astype(np.int64)
+    in_front = (z > near) & np.isfinite(px).all(axis=1)
+    ids = np.flatnonzero(in_front[f].all(axis=1))
+    corners = f[ids]
+    x, y = px[corners, 0], px[corners, 1]  # (m, 3) each
+    y0 = np.clip(np.ceil(y.min(axis=1) - 0.5), 0, H).astype(np.int64)  # the rows whose centres it can cover
     y1 = np.clip(np.floor(y.max(axis=1) - 0.5), -1, H - 1).astype(np.int64)
-    nx, ny = x1 - x0 + 1, y1 - y0 + 1
     area2 = (x[:, 1] - x[:, 0]) * (y[:, 2] - y[:, 0]) - (x[:, 2] - x[:, 0]) * (y[:, 1] - y[:, 0])
-    keep = (nx > 0) & (ny > 0) & (np.abs(area2) > 1e-12)
-    ids, x, y, x0, y0, nx, ny, area2 = ids[keep], x[keep], y[keep], x0[keep], y0[keep], nx[keep], ny[keep], area2[keep]
-    if len(ids) == 0:
+    keep = np.flatnonzero((y1 >= y0) & (x.max(axis=1) >= 0.5) & (x.min(axis=1) <= W - 0.5) & (np.abs(area2) > 1e-12))
+    if len(keep) == 0:
         return
-    # Per face: b1 = (cx - xa) e1 - (cy - ya) f1, b2 = (cy - ya) g2 - (cx - xa) h2, 1/depth = iz + b1 d1 + b2 d2.
+    ids, corners, x, y, y0, y1, area2 = ids[keep], corners[keep], x[keep], y[keep], y0[keep], y1[keep], area2[keep]
+    # Barycentrics at u = cx - xa, v = cy - ya: b1 = e1 u - f1 v, b2 = g2 v - h2 u, b0 = 1 - b1 - b2;
+    # 1 / depth = iz + b1 d1 + b2 d2 (depth is affine in 1 / z on screen).
     e1, f1 = (y[:, 2] - y[:, 0]) / area2, (x[:, 2] - x[:, 0]) / area2
     g2, h2 = (x[:, 1] - x[:, 0]) / area2, (y[:, 1] - y[:, 0]) / area2
-    inv = 1.0 / z[f[ids]]
+    inv = 1.0 / z[corners]
     iz, d1, d2 = inv[:, 0], inv[:, 1] - inv[:, 0], inv[:, 2] - inv[:, 0]
-    count = nx * ny
-    total = np.cumsum(count)
+    # One entry per (face, row): b_i = slope_i u + offset_i along the row; the run is where all three are >= 0.
+    rows = y1 - y0 + 1
+    rid = np.repeat(np.arange(len(ids)), rows)
+    iy = y0[rid] + np.arange(rid.size) - np.repeat(np.cumsum(rows) - rows, rows)
+    v = iy + (0.5 - y[rid, 0])
+    slope = np.stack([h2 - e1, e1, -h2], axis=1)[rid]
+    offset = np.stack([1.0 + (f1[rid] - g2[rid]) * v, -f1[rid] * v, g2[rid] * v], axis=1) + 1e-9
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = -offset / slope
+    rising, falling = slope > 0, slope < 0
+    lo = np.where(rising, bound, -np.inf).max(axis=1)
+    hi = np.where(falling, bound, np.inf).min(axis=1)
+    hi[((~rising & ~falling) & (offset < 0)).any(axis=1)] = -np.inf  # a side the row never enters
+    x0 = np.clip(np.ceil(np.maximum(lo + x[rid, 0], -1.0) - 0.5), 0, W).astype(np.int64)
+    x1 = np.clip(np.floor(np.minimum(hi + x[rid, 0], W + 1.0) - 0.5), -1, W - 1).astype(np.int64)
+    run = np.maximum(x1 - x0 + 1, 0)
+    total = np.cumsum(run)
     start = 0
-    while start < len(ids):  # passes over the faces, each of at most FRAGMENTS_PER_PASS candidates
+    while start < len(run):  # passes over the rows, each of at most FRAGMENTS_PER_PASS pixels
         base = total[start - 1] if start else 0
         stop = max(int(np.searchsorted(total, base + FRAGMENTS_PER_PASS, side="right")), start + 1)
-        c = count[start:stop]
-        fid = np.repeat(np.arange(start, stop), c)
-        local = np.arange(fid.size) - np.repeat(total[start:stop] - c - base, c)
-        ix = x0[fid] + local % nx[fid]
-        iy = y0[fid] + local // nx[fid]
-        cx = ix + (0.5 - x[fid, 0])
-        cy = iy + (0.5 - y[fid, 0])
-        b1 = cx * e1[fid] - cy * f1[fid]
-        b2 = cy * g2[fid] - cx * h2[fid]
-        inside = (b1 >= -1e-9) & (b2 >= -1e-9) & (b1 + b2 <= 1.0 + 1e-9)
-        fid, b1, b2 = fid[inside], b1[inside], b2[inside]
-        pix = iy[inside] * W + ix[inside]
+        c = run[start:stop]
+        row = np.repeat(np.arange(start, stop), c)
+        ix = x0[row] + np.arange(row.size) - np.repeat(total[start:stop] - c - base, c)
+        fid = rid[row]
+        u = ix + (0.5 - x[fid, 0])
+        b1 = e1[fid] * u - f1[fid] * v[row]
+        b2 = g2[fid] * v[row] - h2[fid] * u
+        pix = iy[row] * W + ix
         zz = 1.0 / (iz[fid] + b1 * d1[fid] + b2 * d2[fid])
         np.minimum.at(depth, pix, zz)
         win = zz <= depth[pix]  # the nearest fragment of its pixel so far (ties: any of them)

@@ -116,6 +116,42 @@ def test_xray_curve_inside_a_mesh_is_visible_and_hidden_one_is_not():
     assert np.abs(hidden.astype(int) - plain).max() <= 2
 
 
+def test_hidden_parts_blend_the_item_colour_at_the_xray_opacity_and_only_for_xray_items():
+    mesh = block((2.0, 1.0, 1.0), (8, 4, 4))
+    cam = sdeform.Camera.look_at((0, 0, 6), (0, 0, 0), (0, 1, 0), fov_y=35, width=240, height=180)
+    inside_x = LineItem([[(-0.8, 0.3, 0.0), (0.8, 0.3, 0.0)]], color=(1.0, 0.0, 0.0), radius=0.05)
+    inside_plain = MarkerItem([(0.0, -0.3, 0.0)], color=(0.0, 1.0, 0.0), radius=0.1, xray=False)
+    outside = MarkerItem([(1.5, 0.0, 0.9)], color=(0.0, 0.0, 1.0), radius=0.1, xray=False)
+    items = [MeshItem(mesh.vertices, mesh.faces), inside_x, inside_plain, outside]
+    plain = render.render_meshes(items[:1], cam).astype(float)
+    opacity = 0.4
+    image = render.render_meshes(items, cam, xray_opacity=opacity).astype(float)
+    (line_px,), _ = cam.project([(0.0, 0.3, 0.0)])
+    (ball_px,), _ = cam.project([(0.0, -0.3, 0.0)])
+    (out_px,), _ = cam.project([(1.5, 0.0, 0.9)])
+    at = lambda im, p: im[int(p[1]), int(p[0])]  # noqa: E731
+    assert at(image, line_px) == pytest.approx((1 - opacity) * at(plain, line_px) + opacity * np.array([255, 0, 0]),
+                                               abs=1.0)
+    assert np.array_equal(at(image, ball_px), at(plain, ball_px))  # not x-ray: hidden, so not drawn
+    blue = at(image, out_px)
+    assert blue[2] > 60 and blue[0] < 5 and blue[1] < 5  # in front of nothing: shaded, not faded
+    with pytest.raises(RenderError, match="xray_opacity"):
+        render.render_meshes(items, cam, xray_opacity=1.5)
+
+
+def test_a_line_in_front_of_the_mesh_is_shaded_not_faded():
+    mesh = block((2.0, 1.0, 1.0), (8, 4, 4))
+    cam = sdeform.Camera.look_at((0, 0, 6), (0, 0, 0), (0, 1, 0), fov_y=35, width=240, height=180)
+    front = LineItem([[(-0.8, 0.0, 0.7), (0.8, 0.0, 0.7)]], color=(1.0, 0.0, 0.0), radius=0.05)
+    picture = render.render_picture([MeshItem(mesh.vertices, mesh.faces), front], cam)
+    (px,), _ = cam.project([(0.0, 0.0, 0.75)])
+    pixel = picture.image[int(px[1]), int(px[0])].astype(int)
+    assert pixel[0] > 80 and pixel[1] == 0 and pixel[2] == 0  # pure shaded red: nothing of the clay mixed in
+    # The picture's z-buffer is the mesh's alone: the line's own depth does not hide the mesh behind it.
+    assert picture.meshes.depth[int(px[1]), int(px[0])] == pytest.approx(6.0 - 0.5, rel=1e-9)
+    assert picture.visible([(0.0, 0.0, 0.5), (0.0, 0.0, -0.5)], 1e-3).tolist() == [True, False]
+
+
 def test_camera_for_frames_the_whole_mesh():
     mesh = block((4.0, 1.0, 1.0), (8, 2, 2))
     for view in ("front", "side", "top", "iso"):
@@ -219,3 +255,28 @@ def test_import_does_not_load_open3d():
     code = "import sys, sdeform_apps.pictures; print('open3d' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_pictures_are_drawn_without_open3d(tmp_path):
+    """No picture outside the editor touches Open3D's renderer: meshes, curves, ink lines and figures."""
+    code = f"""
+import sys
+import numpy as np
+import sdeform
+from sdeform.shapes import block
+from sdeform_apps import pictures
+from sdeform_apps.pictures import figures, ink, weights
+mesh = block((2.0, 1.0, 1.0), (8, 4, 4))
+doc = sdeform.Document(mesh)
+cid = doc.add_handle("polyline", points=[(-0.8, 0, 0), (0, 0, 0), (0.8, 0, 0)])[0]
+cam = pictures.camera_for(mesh.vertices, "iso", 120, 90)
+pictures.render_meshes([pictures.MeshItem(mesh.vertices, mesh.faces), pictures.MarkerItem([(0, 0, 0)])], cam,
+                       path={str(tmp_path / "a.png")!r})
+ink.render_lines(mesh, cam, [np.array([(-1.0, 0.5, 0.5), (1.0, 0.5, 0.5)])])
+figures.render_segmentation(mesh, doc.curves[cid], cam)
+weights.render_blend_weights(doc, cid, cam)
+print('open3d' in sys.modules)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "False"
+    assert (tmp_path / "a.png").exists()
