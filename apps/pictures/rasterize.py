@@ -177,20 +177,21 @@ def _scan(f, px, z, W, H, k, depth, owner, face, bary) -> None:
 def _shade(v, f, colors, z, faces_seen, bary, camera) -> np.ndarray:
     """(p, 3) lit colours of the pixels that see faces ``faces_seen`` (p,) of one mesh at screen barycentrics."""
     corner = f[faces_seen]  # (p, 3)
-    b = np.column_stack([1.0 - bary.sum(axis=1), bary])
-    w = b / z[corner]  # perspective-correct weights: screen barycentrics over depth, normalised
+    w = np.column_stack([1.0 - bary.sum(axis=1), bary])
+    w /= z[corner]  # perspective-correct weights: screen barycentrics over depth, normalised
     w /= w.sum(axis=1, keepdims=True)
-    normals = vertex_normals(v, f)
-    n = np.einsum("pk,pkc->pc", w, normals[corner])
+    w = w[:, None, :]
+
+    def interpolate(values):  # (n, 3) per vertex -> (p, 3) at the pixels
+        return np.matmul(w, values[corner])[:, 0]
+
+    n = interpolate(vertex_normals(v, f))
     n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    point = np.einsum("pk,pkc->pc", w, v[corner])
-    n *= np.where(np.einsum("pc,pc->p", n, np.asarray(camera.eye) - point) < 0, -1.0, 1.0)[:, None]
+    to_eye = np.asarray(camera.eye) - interpolate(v)
+    n *= np.where(np.einsum("pc,pc->p", n, to_eye) < 0, -1.0, 1.0)[:, None]
     right, up, forward = camera.basis
     light = KEY_LIGHT[0] * right + KEY_LIGHT[1] * up - KEY_LIGHT[2] * forward
     lambert = np.clip(n @ (light / np.linalg.norm(light)), 0.0, 1.0)
     col = np.asarray(colors, dtype=np.float64)
-    if col.ndim == 1:
-        base = np.broadcast_to(col, (len(corner), 3))
-    else:
-        base = np.einsum("pk,pkc->pc", w, col[corner])
+    base = col if col.ndim == 1 else interpolate(col)
     return np.clip(base * (AMBIENT + (1.0 - AMBIENT) * lambert[:, None]), 0.0, 1.0)

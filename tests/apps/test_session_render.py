@@ -58,8 +58,8 @@ def drawn_geometry(doc):
     centre = 0.5 * (everything.min(axis=0) + everything.max(axis=0))
     radius = np.linalg.norm(everything - centre, axis=1).max()
     t = np.linspace(0.0, 1.0, 8, endpoint=False)[:, None, None]
-    tubes = [(p[:-1][None] + t * (p[1:] - p[:-1])[None]).reshape(-1, 3) for p in polylines]
-    points = [(np.concatenate(tubes + [polylines[-1][-1:]]) if tubes else np.zeros((0, 3)), 0.01 * radius),
+    tubes = [np.concatenate([(p[:-1][None] + t * (p[1:] - p[:-1])[None]).reshape(-1, 3), p[-1:]]) for p in polylines]
+    points = [(np.concatenate(tubes) if tubes else np.zeros((0, 3)), 0.01 * radius),
               (np.concatenate(controls) if controls else np.zeros((0, 3)), 0.025 * radius)]
     return positions, points
 
@@ -89,7 +89,8 @@ def check_picture(image, doc, view: str = "front"):
     drawn_lo, drawn_hi = np.array([cols.min(), rows.min()]), np.array([cols.max() + 1, rows.max() + 1])
     assert np.abs(drawn_lo - lo).max() <= SLACK_PX and np.abs(drawn_hi - hi).max() <= SLACK_PX, \
         (drawn_lo, drawn_hi, lo, hi)
-    # Background where nothing projects: a drawn pixel lies within a face's reach of a vertex or on a curve's tube or ball.
+    # Background where nothing projects: every drawn pixel is within a face's reach of a vertex,
+    # or on a curve's tube or ball.
     centres = np.stack([cols + 0.5, rows + 0.5], axis=1)
     near = cKDTree(mesh_px).query(centres)[0] <= edge_px + 1.0
     for px, r in balls:
