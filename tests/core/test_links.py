@@ -57,7 +57,7 @@ def test_bending_the_trunk_carries_the_linked_branch(tee):
     doc, trunk, branch = tee_doc(tee)
     bend_right_half(doc, trunk)
     V, P = tee.vertices, doc.positions
-    rest, cur = doc.deformer._setups[trunk].rest, doc.frame_field(trunk)
+    rest, cur = doc.deformer.rest_frame_field(trunk), doc.frame_field(trunk)
     k = frame_index(doc.curves[trunk], 2)
     A = np.stack([rest.u[k], rest.v[k], rest.w[k]])
     B = np.stack([cur.u[k], cur.v[k], cur.w[k]])
@@ -111,6 +111,8 @@ def u_doc(scheme):
 
 @pytest.mark.parametrize("scheme, moves", [("gaussian", True), ("rings", False)])
 def test_ring_geodesic_blend_does_not_leak_across_a_gap(scheme, moves):
+    """Within the joint zone the Euclidean gaussian reaches the other arm, close in space; the
+    ring-geodesic blend, far along the surface, does not."""
     mesh, doc, upper = u_doc(scheme)
     V = mesh.vertices
     pts = doc.curves[upper].control_points
