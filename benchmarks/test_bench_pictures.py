@@ -10,7 +10,7 @@ import sdeform
 from sdeform.curves import catmull_rom
 from sdeform_apps import pictures
 
-from conftest import armadillo, axis_points, models_dir
+from sdeform_test_support import armadillo, axis_points, model_path
 
 MODELS = ["armadillo.obj", "beast.obj", "cheburashka.obj", "cow.obj", "elephant.obj", "fertility.off", "homer.obj",
           "horse.ply", "spot.obj", "stanford-bunny.obj"]
@@ -36,10 +36,7 @@ def _bench(benchmark, mesh):
 
 @pytest.mark.parametrize("name", MODELS)
 def test_bench_picture_of_a_shared_model(benchmark, name):
-    path = models_dir() / name
-    if not path.exists():
-        pytest.skip(f"{name} not found in {models_dir()} (set SDEFORM_MODELS)")
-    _bench(benchmark, sdeform.load_mesh(path))
+    _bench(benchmark, sdeform.load_mesh(model_path(name)))
 
 
 def test_bench_picture_of_the_armadillo_173k(benchmark):
