@@ -1,4 +1,4 @@
-"""The offscreen renderer: camera agreement with Camera.project, items, PNG files, layout."""
+"""The rendering API: camera agreement with Camera.project, items, the x-ray overlay, PNG files, layout."""
 
 from __future__ import annotations
 
@@ -11,8 +11,10 @@ import pytest
 
 import sdeform
 from sdeform.shapes import block
-from sdeform_apps.pictures import render
-from sdeform_apps.pictures.render import LineItem, MarkerItem, MeshItem, RenderError
+from sdeform_apps import pictures as render
+from sdeform_apps.pictures import LineItem, MarkerItem, MeshItem, RenderError
+from sdeform_apps.pictures.items import marker_mesh, tube_mesh
+from sdeform_apps.pictures.layout import text_mask
 
 WHITE = np.array([255, 255, 255], np.uint8)
 
@@ -114,6 +116,42 @@ def test_xray_curve_inside_a_mesh_is_visible_and_hidden_one_is_not():
     assert np.abs(hidden.astype(int) - plain).max() <= 2
 
 
+def test_hidden_parts_blend_the_item_colour_at_the_xray_opacity_and_only_for_xray_items():
+    mesh = block((2.0, 1.0, 1.0), (8, 4, 4))
+    cam = sdeform.Camera.look_at((0, 0, 6), (0, 0, 0), (0, 1, 0), fov_y=35, width=240, height=180)
+    inside_x = LineItem([[(-0.8, 0.3, 0.0), (0.8, 0.3, 0.0)]], color=(1.0, 0.0, 0.0), radius=0.05)
+    inside_plain = MarkerItem([(0.0, -0.3, 0.0)], color=(0.0, 1.0, 0.0), radius=0.1, xray=False)
+    outside = MarkerItem([(1.5, 0.0, 0.9)], color=(0.0, 0.0, 1.0), radius=0.1, xray=False)
+    items = [MeshItem(mesh.vertices, mesh.faces), inside_x, inside_plain, outside]
+    plain = render.render_meshes(items[:1], cam).astype(float)
+    opacity = 0.4
+    image = render.render_meshes(items, cam, xray_opacity=opacity).astype(float)
+    (line_px,), _ = cam.project([(0.0, 0.3, 0.0)])
+    (ball_px,), _ = cam.project([(0.0, -0.3, 0.0)])
+    (out_px,), _ = cam.project([(1.5, 0.0, 0.9)])
+    at = lambda im, p: im[int(p[1]), int(p[0])]  # noqa: E731
+    assert at(image, line_px) == pytest.approx((1 - opacity) * at(plain, line_px) + opacity * np.array([255, 0, 0]),
+                                               abs=1.0)
+    assert np.array_equal(at(image, ball_px), at(plain, ball_px))  # not x-ray: hidden, so not drawn
+    blue = at(image, out_px)
+    assert blue[2] > 60 and blue[0] < 5 and blue[1] < 5  # in front of nothing: shaded, not faded
+    with pytest.raises(RenderError, match="xray_opacity"):
+        render.render_meshes(items, cam, xray_opacity=1.5)
+
+
+def test_a_line_in_front_of_the_mesh_is_shaded_not_faded():
+    mesh = block((2.0, 1.0, 1.0), (8, 4, 4))
+    cam = sdeform.Camera.look_at((0, 0, 6), (0, 0, 0), (0, 1, 0), fov_y=35, width=240, height=180)
+    front = LineItem([[(-0.8, 0.0, 0.7), (0.8, 0.0, 0.7)]], color=(1.0, 0.0, 0.0), radius=0.05)
+    picture = render.render_picture([MeshItem(mesh.vertices, mesh.faces), front], cam)
+    (px,), _ = cam.project([(0.0, 0.0, 0.75)])
+    pixel = picture.image[int(px[1]), int(px[0])].astype(int)
+    assert pixel[0] > 80 and pixel[1] == 0 and pixel[2] == 0  # pure shaded red: nothing of the clay mixed in
+    # The picture's z-buffer is the mesh's alone: the line's own depth does not hide the mesh behind it.
+    assert picture.meshes.depth[int(px[1]), int(px[0])] == pytest.approx(6.0 - 0.5, rel=1e-9)
+    assert picture.visible([(0.0, 0.0, 0.5), (0.0, 0.0, -0.5)], 1e-3).tolist() == [True, False]
+
+
 def test_camera_for_frames_the_whole_mesh():
     mesh = block((4.0, 1.0, 1.0), (8, 2, 2))
     for view in ("front", "side", "top", "iso"):
@@ -129,17 +167,6 @@ def test_camera_for_frames_the_whole_mesh():
     assert np.allclose(front.basis[2], (0, 0, -1))
     with pytest.raises(RenderError, match="unknown view"):
         render.camera_for(mesh.vertices, "below")
-
-
-def test_camera_matrices_reproduce_project():
-    cam = sdeform.Camera.look_at((1.0, 2.0, 3.0), (-0.5, 0.1, 0.2), (0, 1, 0), fov_y=50, width=640, height=360)
-    points = np.random.default_rng(0).normal(size=(20, 3))
-    K, E = render.camera_matrices(cam)
-    cam_space = points @ E[:3, :3].T + E[:3, 3]
-    pix = cam_space @ K.T
-    expected, depth = cam.project(points)
-    assert np.allclose(pix[:, :2] / pix[:, 2:], expected)
-    assert np.allclose(cam_space[:, 2], depth)
 
 
 def _read_png_raw(path):
@@ -195,7 +222,7 @@ def test_side_by_side_places_images_and_labels():
     assert (labelled[:, 20:] == 200).all()  # no label, no change
     ink = np.any(labelled[:, :20] != 200, axis=2)
     assert 10 < ink.sum() < 0.5 * ink.size
-    assert np.array_equal(render.text_mask("I", 1)[:, 2], np.ones(7, bool))
+    assert np.array_equal(text_mask("I", 1)[:, 2], np.ones(7, bool))
     with pytest.raises(RenderError, match="labels"):
         render.side_by_side([a, b], labels=["one"])
 
@@ -213,11 +240,11 @@ def test_bad_items_are_refused():
 
 
 def test_tube_and_marker_geometry():
-    v, f = render.tube_mesh([[(0, 0, 0), (0, 0, 2)]], radius=0.1, sides=8)
+    v, f = tube_mesh([[(0, 0, 0), (0, 0, 2)]], radius=0.1, sides=8)
     assert v.shape == (16, 3) and f.shape == (16, 3)
     assert np.allclose(np.linalg.norm(v[:, :2], axis=1), 0.1)
     assert set(np.round(v[:, 2], 9)) == {0.0, 2.0}
-    mv, mf = render.marker_mesh([(1, 2, 3), (-1, 0, 0)], radius=0.5)
+    mv, mf = marker_mesh([(1, 2, 3), (-1, 0, 0)], radius=0.5)
     half = len(mv) // 2
     assert np.allclose(np.linalg.norm(mv[:half] - (1, 2, 3), axis=1), 0.5)
     assert np.allclose(np.linalg.norm(mv[half:] - (-1, 0, 0), axis=1), 0.5)
@@ -225,6 +252,31 @@ def test_tube_and_marker_geometry():
 
 
 def test_import_does_not_load_open3d():
-    code = "import sys, sdeform_apps.pictures.render; print('open3d' in sys.modules)"
+    code = "import sys, sdeform_apps.pictures; print('open3d' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_pictures_are_drawn_without_open3d(tmp_path):
+    """No picture outside the editor touches Open3D's renderer: meshes, curves, ink lines and figures."""
+    code = f"""
+import sys
+import numpy as np
+import sdeform
+from sdeform.shapes import block
+from sdeform_apps import pictures
+from sdeform_apps.pictures import figures, ink, weights
+mesh = block((2.0, 1.0, 1.0), (8, 4, 4))
+doc = sdeform.Document(mesh)
+cid = doc.add_handle("polyline", points=[(-0.8, 0, 0), (0, 0, 0), (0.8, 0, 0)])[0]
+cam = pictures.camera_for(mesh.vertices, "iso", 120, 90)
+pictures.render_meshes([pictures.MeshItem(mesh.vertices, mesh.faces), pictures.MarkerItem([(0, 0, 0)])], cam,
+                       path={str(tmp_path / "a.png")!r})
+ink.render_lines(mesh, cam, [np.array([(-1.0, 0.5, 0.5), (1.0, 0.5, 0.5)])])
+figures.render_segmentation(mesh, doc.curves[cid], cam)
+weights.render_blend_weights(doc, cid, cam)
+print('open3d' in sys.modules)
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "False"
+    assert (tmp_path / "a.png").exists()
