@@ -189,6 +189,19 @@ def test_no_module_imports_another_modules_private_names():
     assert not offending, offending
 
 
+def test_private_modules_are_imported_only_inside_their_package():
+    """``sdeform_builtins._open3d_raycast`` and the like serve their own package, nobody else."""
+    offending = []
+    for name, path in ALL.items():
+        for module, names, line in _imports(name, path):
+            for target in [module] + [f"{module}.{n}" for n in names]:
+                parts = target.split(".")
+                if any(p.startswith("_") and not p.startswith("__") for p in parts[1:]) \
+                        and target in ALL and parts[0] != name.split(".")[0]:
+                    offending.append(f"{path.relative_to(REPO)}:{line} imports {target}")
+    assert not offending, offending
+
+
 def test_importing_the_core_loads_neither_open3d_nor_the_apps():
     code = ("import sys, sdeform, sdeform.session, sdeform.replay, sdeform.curvature, sdeform.lines; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('open3d', 'sdeform_apps', 'sdeform_builtins')))")

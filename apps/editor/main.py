@@ -25,16 +25,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _warm_up_in_background() -> None:
-    """Compile the self-intersection pass (numba, cached on disk after the first time) on a
-    worker thread while the window opens, not on the first edit that needs it."""
+    """Let every component that compiles something (the self-intersection pass: numba, cached on
+    disk after the first time) do it on a worker thread while the window opens, not on the first
+    edit that needs it."""
     import threading
 
+    import sdeform  # not at the top: numpy must see OPENBLAS_NUM_THREADS first
+    from sdeform.pluginmanager import components_of
+
     def warm():
-        try:
-            from sdeform_builtins.constraints._self_intersection_jit import warm_up
-        except ImportError:  # numba missing: the constraint runs its numpy pass
-            return
-        warm_up()
+        components = components_of(sdeform.default_plugin_manager())
+        for registry in (components.handle_sources, components.blend_schemes, components.constraints):
+            for name in registry:
+                warm_up = getattr(registry.get(name), "warm_up", None)
+                if callable(warm_up):
+                    warm_up()
 
     threading.Thread(target=warm, name="sdeform-jit-warm-up", daemon=True).start()
 

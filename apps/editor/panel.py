@@ -62,37 +62,22 @@ class Panel:
         panel.add_child(self.skeleton_check)
 
         grid = gui.VGrid(2, int(0.3 * em))
-        self.points_edit = gui.NumberEdit(gui.NumberEdit.INT)
-        self.points_edit.set_limits(2, 32)
-        self.points_edit.set_on_value_changed(lambda value: self._set_tool("n_points", int(value)))
-        grid.add_child(gui.Label("Control points"))
-        grid.add_child(self.points_edit)
-        self.frames_edit = gui.NumberEdit(gui.NumberEdit.INT)
-        self.frames_edit.set_limits(8, 4000)
-        self.frames_edit.set_on_value_changed(lambda value: self._set_tool("n_frames", int(value)))
-        grid.add_child(gui.Label("Frames K"))
-        grid.add_child(self.frames_edit)
+        self.points_edit = _row(grid, "Control points", gui.NumberEdit(gui.NumberEdit.INT), (2, 32),
+                                lambda value: self._set_tool("n_points", int(value)))
+        self.frames_edit = _row(grid, "Frames K", gui.NumberEdit(gui.NumberEdit.INT), (8, 4000),
+                                lambda value: self._set_tool("n_frames", int(value)))
         panel.add_child(grid)
 
         panel.add_fixed(int(0.5 * em))
         self.selection_label = gui.Label("No curve selected")
         panel.add_child(self.selection_label)
         grid = gui.VGrid(2, int(0.3 * em))
-        self.twist_slider = gui.Slider(gui.Slider.DOUBLE)
-        self.twist_slider.set_limits(-180.0, 180.0)
-        self.twist_slider.set_on_value_changed(lambda value: self._on_slider("set_twist", value))
-        grid.add_child(gui.Label("Twist (deg)"))
-        grid.add_child(self.twist_slider)
-        self.scale_slider = gui.Slider(gui.Slider.DOUBLE)
-        self.scale_slider.set_limits(0.2, 3.0)
-        self.scale_slider.set_on_value_changed(lambda value: self._on_slider("set_scale", value))
-        grid.add_child(gui.Label("Scale"))
-        grid.add_child(self.scale_slider)
-        self.spread_edit = gui.NumberEdit(gui.NumberEdit.DOUBLE)
-        self.spread_edit.set_limits(0.25, 32.0)
-        self.spread_edit.set_on_value_changed(lambda value: self._set_tool("spread", float(value)))
-        grid.add_child(gui.Label("Spread (points)"))
-        grid.add_child(self.spread_edit)
+        self.twist_slider = _row(grid, "Twist (deg)", gui.Slider(gui.Slider.DOUBLE), (-180.0, 180.0),
+                                 lambda value: self._on_slider("set_twist", value))
+        self.scale_slider = _row(grid, "Scale", gui.Slider(gui.Slider.DOUBLE), (0.2, 3.0),
+                                 lambda value: self._on_slider("set_scale", value))
+        self.spread_edit = _row(grid, "Spread (points)", gui.NumberEdit(gui.NumberEdit.DOUBLE), (0.25, 32.0),
+                                lambda value: self._set_tool("spread", float(value)))
         panel.add_child(grid)
 
         self.constraints = ConstraintControls(em, state, apply)
@@ -105,24 +90,14 @@ class Panel:
         panel.add_child(self.roi_check)
 
         row = gui.Horiz(int(0.3 * em))
-        self.delete_button = gui.Button("Delete curve")
-        self.delete_button.set_on_clicked(lambda: self.perform("delete_curve"))
-        row.add_child(self.delete_button)
-        self.merge_button = gui.Button("Merge")
-        self.merge_button.set_on_clicked(lambda: self.perform("merge_curves"))
-        row.add_child(self.merge_button)
+        self.delete_button = _button(row, "Delete curve", lambda: self.perform("delete_curve"))
+        self.merge_button = _button(row, "Merge", lambda: self.perform("merge_curves"))
         panel.add_child(row)
-        self.contours_button = gui.Button("Suggestive contours from this view")
-        self.contours_button.set_on_clicked(self._on_contours)
-        panel.add_child(self.contours_button)
+        self.contours_button = _button(panel, "Suggestive contours from this view", self._on_contours)
 
         panel.add_fixed(int(0.5 * em))
-        self.undo_button = gui.Button("Undo")
-        self.undo_button.set_on_clicked(lambda: self.perform("undo"))
-        panel.add_child(self.undo_button)
-        self.redo_button = gui.Button("Redo")
-        self.redo_button.set_on_clicked(lambda: self.perform("redo"))
-        panel.add_child(self.redo_button)
+        self.undo_button = _button(panel, "Undo", lambda: self.perform("undo"))
+        self.redo_button = _button(panel, "Redo", lambda: self.perform("redo"))
         self.info_label = gui.Label("")
         panel.add_child(self.info_label)
 
@@ -374,3 +349,20 @@ class ConstraintControls:
         if self._updating or ctl is None:
             return
         self.apply(ctl.set_constraint(name, True, **settings))
+
+
+def _row(grid, label: str, widget, limits, on_change):
+    """A labelled number edit or slider with its limits and callback, added to a two-column grid."""
+    widget.set_limits(*limits)
+    widget.set_on_value_changed(on_change)
+    grid.add_child(gui.Label(label))
+    grid.add_child(widget)
+    return widget
+
+
+def _button(parent, text: str, on_click):
+    """A button with its callback, added to ``parent``."""
+    button = gui.Button(text)
+    button.set_on_clicked(on_click)
+    parent.add_child(button)
+    return button

@@ -434,6 +434,15 @@ class SelfIntersection:
         self._rest_cache: dict[int, tuple] = {}
         self.last_pairs: PlanePairs | None = None
 
+    def warm_up(self) -> int:
+        """Compile the numba pass now (or load it from the disk cache), so the first edit with the
+        constraint on does not wait for it; the planes the test case turned (0 without numba)."""
+        try:
+            from ._self_intersection_jit import warm_up
+        except ImportError:  # numba missing: the constraint runs its numpy pass
+            return 0
+        return warm_up()
+
     def validate(self, **params) -> dict:
         """The checked parameters: ``mode`` "rotate" (default) or "block"; raises CommandError."""
         return check_parameters(f"constraint {self.name!r}", self.parameters, params)

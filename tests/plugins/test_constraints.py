@@ -492,3 +492,5 @@ def test_warm_up_compiles_a_pass_that_turns():
     from sdeform_builtins.constraints._self_intersection_jit import warm_up
 
     assert warm_up() == 1
+    # the component offers it publicly, for apps to call off their GUI thread
+    assert sdeform.Document(block()).components.constraints.get("self-intersection").warm_up() == 1
