@@ -259,12 +259,20 @@ def group_matrices(frames: FrameField, carried_frames=()) -> np.ndarray:
 
 
 
-def displace_sorted(binding: Binding, matrices: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """(n, 3) float32 displacements in sorted (group) order: one product per moved group."""
+def displace_sorted(binding: Binding, matrices: np.ndarray, out: np.ndarray | None = None,
+                    turn: np.ndarray | None = None) -> np.ndarray:
+    """(n, 3) float32 displacements in sorted (group) order: one product per moved group.
+
+    ``turn`` (3, 3), if given, is applied to every displacement (``d -> turn @ d``),
+    folded into the small group matrices rather than applied per vertex.
+    """
     feats = binding.features
     if out is None:
         out = np.empty((feats.shape[0], 3), dtype=np.float32)
-    delta = (matrices - binding.rest_matrices).astype(np.float32)
+    delta = matrices - binding.rest_matrices
+    if turn is not None:
+        delta = delta @ np.asarray(turn).T
+    delta = delta.astype(np.float32)
     moved = np.any(delta != 0, axis=(1, 2)).tolist()
     b = binding.bounds.tolist()
     for g in range(len(b) - 1):

@@ -46,7 +46,8 @@ class _Pose:
     curve: Curve
     setup: _Setup
     frames: FrameField
-    sorted_displacement: np.ndarray  # (n, 3) float32, group order
+    sorted_displacement: np.ndarray | None  # (n, 3) float32, group order, turned into the world
+    turn: bytes | None = None  # the turn (world map's L) ``sorted_displacement`` was made with
     displacement: np.ndarray | None = None  # (n, 3) float32, vertex order, influence and weights applied
     weights: np.ndarray | None = None  # the blend weights ``displacement`` was multiplied by
     carried: tuple | None = None  # (rest directions, weights, (n, 3) float32 J d - d), see Deformer.directions
@@ -206,18 +207,25 @@ class Deformer:
         return radii
 
     def pose(self, curve: Curve, setup: _Setup) -> _Pose:
-        """Current frames and sorted deformed positions of ``curve`` (cached)."""
+        """Current frames of ``curve`` (cached); its displacement comes with :meth:`displaced`."""
         cached = self._poses.get(curve.id)
         if cached is not None and cached.curve is curve and cached.setup is setup:
             return cached
-        frames = self.frames(curve, setup.rest)
-        if frames is setup.rest:
-            out = None  # unedited: no displacement to compute
-        else:
-            out = displace_sorted(setup.binding, group_matrices(frames, setup.binding.carried_frames))
-        pose = _Pose(curve, setup, frames, out)
+        pose = _Pose(curve, setup, self.frames(curve, setup.rest), None)
         self._poses[curve.id] = pose
         return pose
+
+    @staticmethod
+    def displaced(pose: _Pose, turn: np.ndarray | None) -> np.ndarray:
+        """(n, 3) float32 sorted displacement of an edited curve, turned by ``turn`` (the world
+        map's L) into the world: folded into the group matrices, so turning costs nothing per vertex."""
+        key = None if turn is None else turn.tobytes()
+        if pose.sorted_displacement is None or pose.turn != key:
+            binding = pose.setup.binding
+            pose.sorted_displacement = displace_sorted(binding, group_matrices(pose.frames, binding.carried_frames),
+                                                       turn=turn)
+            pose.turn, pose.displacement = key, None
+        return pose.sorted_displacement
 
     def positions(self, curves: list[Curve], links=frozenset()) -> np.ndarray:
         """(n, 3) deformed positions for these curves and links (a cached, read-only array)."""
@@ -244,10 +252,11 @@ class Deformer:
         for c, p, w, L in zip(curves, poses, weights, turns):  # fixed order: the sum is a function of the state
             if p.frames is self._setups[c.id].rest:
                 continue  # an unedited curve displaces nothing, exactly
+            sorted_displacement = self.displaced(p, L)
             if p.displacement is None or p.weights is not w:
-                p.displacement = _weighted(p.sorted_displacement, self._setups[c.id].binding, c, w)
+                p.displacement = _weighted(sorted_displacement, self._setups[c.id].binding, c, w)
                 p.weights = w
-            disp = p.displacement if L is None else p.displacement @ L.T.astype(np.float32)
+            disp = p.displacement
             if result is None:
                 result = np.add(rest, disp)
             else:
@@ -281,13 +290,14 @@ class Deformer:
             if pose.frames is setup.rest:
                 continue
             w = pose.weights
-            if pose.carried is None or pose.carried[0] is not rest_directions or pose.carried[1] is not w:
+            L = self._world.get(c.id, (None,))[0]
+            if pose.carried is None or pose.carried[0] is not rest_directions or pose.carried[1] is not w \
+                    or pose.carried[3] != pose.turn:
                 b = setup.binding
                 moved = replace(b, features=self._direction_features(setup, rest_directions))
-                sorted_d = displace_sorted(moved, group_matrices(pose.frames, b.carried_frames))
-                pose.carried = (rest_directions, w, _weighted(sorted_d, b, c, w))
-            L = self._world.get(c.id, (None,))[0]
-            out += pose.carried[2] if L is None else pose.carried[2] @ L.T.astype(np.float32)
+                sorted_d = displace_sorted(moved, group_matrices(pose.frames, b.carried_frames), turn=L)
+                pose.carried = (rest_directions, w, _weighted(sorted_d, b, c, w), pose.turn)
+            out += pose.carried[2]
             blend = blends.get(c.id)
             cached = self._seams.get(c.id)
             if blend is not None and blend.seam is not None and cached is not None:
