@@ -57,7 +57,10 @@ def smoothstep(x: np.ndarray) -> np.ndarray:
 
 
 def joint_share(child, child_end: str, vertices: np.ndarray) -> np.ndarray:
-    """(m,) s in [0, 1]: 0 at the child's plane at the joint, 1 one bone segment along it."""
+    """(m,) s in [0, 1]: 0 at the child's plane at the joint, 1 one bone segment along it
+    (1 everywhere for a child hanging by a middle point: no end leaves the parent there)."""
+    if child_end not in ("start", "end"):
+        return np.ones(len(vertices))
     cps = child.rest_control_points
     p, q = (cps[0], cps[1]) if child_end == "start" else (cps[-1], cps[-2])
     axis = q - p

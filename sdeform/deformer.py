@@ -369,7 +369,9 @@ class Deformer:
         if not links:
             return {}
         by_id = {c.id: c for c in curves}
-        parent = {a.child: a for a in attachments(by_id, links)}
+        parent: dict = {}
+        for a in attachments(by_id, links):
+            parent.setdefault(a.child, a)  # a curve linked to two parents hangs from the first, as it is carried
         world: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
         def resolve(cid: int, depth: int = 0):

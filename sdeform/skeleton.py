@@ -146,7 +146,7 @@ class Attachment:
     """
 
     child: int
-    child_end: str  # "start" or "end"
+    child_end: str  # "start" or "end", or "middle" for a link between two middle points
     parent: int
     parent_index: int
 
@@ -164,10 +164,11 @@ def attachments(curves: dict, links) -> list[Attachment]:
     """The parent/child relations the links define.
 
     A link from an end control point of one curve to a control point of
-    another makes the first the child. When both are ends, the curve created
-    later (larger id) is the child. A link between two middle points joins
-    nothing. A curve has at most one parent per end; cycles are cut at the
-    link that would close them (links are taken in sorted order).
+    another makes the first the child. When both are ends, or both are
+    middle points, the curve created later (larger id) is the child; one
+    hanging by a middle point is carried there, with no end to blend. A
+    curve has at most one parent per end (and one by its middle); cycles are
+    cut at the link that would close them (links are taken in sorted order).
     """
     result: list[Attachment] = []
     parent_of: dict[int, int] = {}
@@ -191,7 +192,7 @@ def attachments(curves: dict, links) -> list[Attachment]:
         elif eb:
             child, cend, parent, pidx = cb, eb, ca, ia
         else:
-            continue
+            child, cend, parent, pidx = (cb, "middle", ca, ia) if cb > ca else (ca, "middle", cb, ib)
         if (child, cend) in taken or child in ancestors(parent):
             continue
         taken.add((child, cend))

@@ -165,3 +165,27 @@ def test_bad_joint_rotations_are_refused_and_change_nothing():
         with pytest.raises(sdeform.CommandError, match=message):
             doc.rotate_joint(trunk, index, R)
     assert doc.positions.tobytes() == before.tobytes() and len(doc.history.commands) == steps
+
+
+def test_a_link_between_middle_points_carries_the_later_curve():
+    """Thesis 5.4 links control points anywhere: linking two middle points makes the later curve
+    hang from the earlier there, carried by its frame (both of the child's far sides with it)."""
+    mesh = t_shape()
+    doc = sdeform.Document(mesh)
+    trunk = doc.add_handle("polyline", points=TRUNKS["T"][0])[0]
+    branch = doc.add_handle("polyline", points=[[0, 0.35, 0], [0, 0.8, 0], [0, 1.65, 0], [0, 2.3, 0]])[0]
+    doc.link((branch, 1), (trunk, 2))
+    from sdeform.skeleton import attachments
+
+    (a,) = attachments(doc.curves, doc.links)
+    assert (a.child, a.child_end, a.parent, a.parent_index) == (branch, "middle", trunk, 2)
+    doc.rotate_joint(trunk, 0, rot(90))
+    V, P = mesh.vertices, doc.positions
+    start = np.array(TRUNKS["T"][0][0], float)
+    expected = (V - start) @ rot(90).T + start  # the whole figure turned rigidly
+    far = V[:, 1] > 1.0  # along the branch
+    assert np.linalg.norm(P[far] - expected[far], axis=1).max() < 1e-4 * mesh.radius
+    np.testing.assert_allclose(doc.posed_control_points(branch),
+                               (doc.curves[branch].control_points - start) @ rot(90).T + start, atol=1e-9)
+    doc.unlink((branch, 1), (trunk, 2))  # unlinked, the branch stays behind
+    assert np.linalg.norm(doc.positions[far] - V[far], axis=1).max() < 1e-9
