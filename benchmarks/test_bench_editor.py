@@ -36,7 +36,8 @@ import open3d as o3d  # noqa: E402
 
 from sdeform_apps.editor.interaction import Controller, Mode, Pointer  # noqa: E402
 from sdeform_apps.editor.render import LiveMesh, SceneView  # noqa: E402
-from sdeform_apps.editor.shading import CarriedNormals, headlight, normalised  # noqa: E402
+from sdeform_apps.editor.shading import CarriedNormals, headlight  # noqa: E402
+from sdeform.mesh import normalised  # noqa: E402
 
 
 class DragBench:
