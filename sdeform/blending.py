@@ -206,6 +206,7 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
     raw: dict[tuple[int, str], np.ndarray] = {}
     owner_bytes = None
     hanging = {(a.child, a.child_end) for a in atts}
+    zones = {(cid, end): joint_zone(mesh, curves[cid], end) for cid, end in hanging if end in ("start", "end")}
     for (cid, end), others in ends.items():
         if (cid, end) not in hanging:
             continue  # the parent's end at a joint, or a link that closes a cycle: its frames carry its side
@@ -236,7 +237,7 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
         if w.shape != (n,) or not np.isfinite(w).all():
             raise PluginError(f"blend scheme {name!r} returned weights of shape {w.shape} or non-finite values")
         w = np.where(allowed, np.clip(w, 0.0, 1.0), 0.0)
-        zone = joint_zone(mesh, c, end)
+        zone = zones.get((cid, end))
         if zone is None:
             w[:] = 0.0
         else:
@@ -255,7 +256,7 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
             continue
         weights = np.ones(n)
         for end, w_end in (("start", s_end), ("end", e_end)):
-            zone = joint_zone(mesh, c, end) if w_end is not None else None
+            zone = zones.get((cid, end)) if w_end is not None else None
             if zone is not None:  # its own part near the joint shares the parent's motion too
                 mine = np.flatnonzero((c.region == ROI) & (owner == cid))
                 weights[mine] = np.minimum(weights[mine], zone.transition(mesh.vertices[mine]))
