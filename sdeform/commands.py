@@ -66,7 +66,34 @@ def encode_curve(curve: Curve) -> dict:
         "end": encode_array(np.flatnonzero(curve.region == 2).astype("<i8")),
         "fixed": encode_array(np.flatnonzero(curve.region == 3).astype("<i8")),
         "influence": None if curve.influence is None else encode_array(curve.influence),
+        "posed_at": _encode_sparse(curve.posed_at), "held": _encode_sparse(curve.held),
     }
+
+
+def _encode_sparse(value) -> dict | None:
+    if value is None:
+        return None
+    indices, values = value
+    return {"indices": encode_array(indices.astype("<i8")), "values": encode_array(values.astype("<f8"))}
+
+
+def _decode_sparse(data, what: str, n_vertices: int) -> tuple | None:
+    """``(indices, (a, 3) values)`` from a session, or None; SessionError on any fault."""
+    if data is None:
+        return None
+    if not isinstance(data, dict) or set(data) != {"indices", "values"}:
+        raise SessionError(f"curve {what} is not an encoded (indices, values) pair")
+    indices = decode_array(data["indices"], f"curve {what} indices", dtype="<i8", ndim=1, max_items=n_vertices)
+    values = decode_array(data["values"], f"curve {what} values", dtype="<f8", ndim=2, max_items=3 * n_vertices)
+    if values.shape != (indices.shape[0], 3):
+        raise SessionError(f"curve {what}: {indices.shape[0]} indices for values of shape {values.shape}")
+    if indices.size and (indices.min() < 0 or indices.max() >= n_vertices):
+        raise SessionError(f"curve {what} indices out of range [0, {n_vertices})")
+    if np.unique(indices).size != indices.size:
+        raise SessionError(f"curve {what} indices repeat")
+    if not np.isfinite(values).all():
+        raise SessionError(f"curve {what} holds non-finite values")
+    return indices, values
 
 
 def decode_curve(data: dict, n_vertices: int) -> Curve:
@@ -110,8 +137,10 @@ def decode_curve(data: dict, n_vertices: int) -> Curve:
             influence = decode_array(influence, "curve influence", dtype="<f8", ndim=1, max_items=n_vertices)
             if influence.shape != (n_vertices,) or not np.isfinite(influence).all():
                 raise SessionError("curve influence does not match the mesh or is not finite")
+        posed_at = _decode_sparse(data.get("posed_at"), "pose", n_vertices)
+        held = _decode_sparse(data.get("held"), "held offsets", n_vertices)
         return Curve(id=int(data["id"]), kind=kind, region=region, roll=roll, n_frames=n_frames,
-                     influence=influence,
+                     influence=influence, posed_at=posed_at, held=held,
                      source=str(data["source"]), blend=decode_value(data["blend"]),
                      constraints=decode_value(data["constraints"]), **arrays)
     except (KeyError, TypeError, ValueError) as exc:
@@ -315,7 +344,8 @@ def merge_curve_data(a: Curve, b: Curve, links, new_id: int, radius: float):
         ib = b.influence if b.influence is not None else (b.region != 3).astype(float)
         influence = np.maximum(ia, ib)
     merged = Curve(id=new_id, kind=a.kind, region=region, roll=a.roll, n_frames=max(a.n_frames, b.n_frames),
-                   blend=a.blend, constraints=a.constraints, source="merge", influence=influence, **cat)
+                   blend=a.blend, constraints=a.constraints, source="merge", influence=influence,
+                   posed_at=_same_pose(a, b), held=_summed(a.held, b.held, region.shape[0]), **cat)
     remap = {}
     for i in range(a.n_points):
         remap[(a.id, i)] = (new_id, a.n_points - 1 - i if shared[0] == "start" else i)
@@ -323,6 +353,28 @@ def merge_curve_data(a: Curve, b: Curve, links, new_id: int, radius: float):
         k = b.n_points - 1 - j if shared[1] == "end" else j
         remap[(b.id, j)] = (new_id, a.n_points - skip + k if k >= skip else a.n_points - 1)
     return merged, remap
+
+
+def _same_pose(a: Curve, b: Curve):
+    """The pose both curves were bound on; CommandError if they were made on different poses."""
+    pa, pb = a.posed_at, b.posed_at
+    if pa is None and pb is None:
+        return None
+    if pa is None or pb is None or not (np.array_equal(pa[0], pb[0]) and np.array_equal(pa[1], pb[1])):
+        raise CommandError(f"curves {a.id} and {b.id} were made on different poses of the figure: their "
+                           "rest shapes do not meet, so they cannot be merged")
+    return pa
+
+
+def _summed(x, y, n_vertices: int):
+    """Two sparse (indices, offsets) pairs added (None for none)."""
+    if x is None or y is None:
+        return x if y is None else y
+    dense = np.zeros((n_vertices, 3))
+    np.add.at(dense, x[0], x[1])
+    np.add.at(dense, y[0], y[1])
+    indices = np.union1d(x[0], y[0])
+    return indices, dense[indices]
 
 
 #: The commands the core itself defines, by name.

@@ -37,6 +37,7 @@ class _Setup:
     owned: np.ndarray
     rest: FrameField
     binding: Binding
+    vertices: np.ndarray | None = None  # the positions it was bound to (the rest mesh's, or a pose's)
     radii: np.ndarray | None = None  # circles of influence, computed on first use
     directions: tuple | None = None  # (rest directions, their derivative features), on first use
 
@@ -148,6 +149,7 @@ class Deformer:
         shaping = tuple((n, p) for n, p in curve.constraints
                         if getattr(self._lookup(n) if self._lookup else None, "tangents", None) is not None)
         refs = (curve.rest_control_points, curve.region, curve.n_frames, shaping,
+                None if curve.posed_at is None else curve.posed_at[1],
                 tuple(k for k, _ in carried), *(idx for _, idx in carried))
         # FIXED (3) vertices fall in the identity group: neither ROI nor a side.
         cached = self._setups.get(curve.id)
@@ -162,12 +164,28 @@ class Deformer:
             owned = (curve.region == 1) & (owner == curve.id)
         rest_pts = curve.rest_control_points
         rest = rest_frames(rest_pts, self.tangents(curve, rest_pts), curve.n_frames)
-        binding = bind_vertices(self.mesh.vertices, rest, np.flatnonzero(owned),
-                                curve.start_side, curve.end_side, carried)
-        setup = _Setup(refs, self._owner_key, owned, rest, binding)
+        vertices = self.bind_positions(curve, carried)
+        binding = bind_vertices(vertices, rest, np.flatnonzero(owned), curve.start_side, curve.end_side, carried)
+        setup = _Setup(refs, self._owner_key, owned, rest, binding, vertices=vertices)
         self._setups[curve.id] = setup
         self._poses.pop(curve.id, None)
         return setup
+
+    def bind_positions(self, curve: Curve, carried: tuple = ()) -> np.ndarray:
+        """(n, 3) the positions ``curve`` is bound to: the rest mesh's, or for a curve made on a
+        posed figure the pose it was made on (``curve.posed_at``). The vertices its frames carry
+        for its children are bound at rest either way: a child's displacement is turned by the
+        carrying frame and added to rest (``world = L (rest + own) + t``), so they must be too."""
+        rest = self.mesh.vertices
+        if curve.posed_at is None:
+            return rest
+        indices, positions = curve.posed_at
+        vertices = rest.copy()
+        vertices[indices] = positions
+        for _, idx in carried:
+            vertices[idx] = rest[idx]
+        vertices.flags.writeable = False
+        return vertices
 
     # -- per frame -----------------------------------------------------------
 
@@ -245,7 +263,8 @@ class Deformer:
         seams = [self.seam(c, blends.get(c.id, none), poses[i].frames) for i, c in enumerate(curves)]
         self._world = self._world_maps(curves, links, {c.id: p for c, p in zip(curves, poses)})
         turns = [self._world.get(c.id, (None,))[0] for c in curves]
-        key = tuple(poses) + tuple(weights) + tuple(None if L is None else L.tobytes() for L in turns)
+        key = tuple(poses) + tuple(weights) + tuple(None if L is None else L.tobytes() for L in turns) \
+            + tuple(None if c.held is None else c.held[1] for c in curves)
         if self._result_key is not None and _same(key, self._result_key):
             return self._result
         result = None  # rest + the first term in one pass, the others added in place
@@ -262,11 +281,19 @@ class Deformer:
             else:
                 result += disp
         if result is None:
+            if not any(s is not None for s in seams) and all(c.held is None for c in curves):
+                result = rest
+                self._result_key, self._result = key, result
+                return result
             result = rest.copy()
         for seam, L in zip(seams, turns):
             if seam is not None:
                 idx, disp = seam
                 result[idx] += disp if L is None else disp @ L.T
+        for c, L in zip(curves, turns):  # what curves made on a posed figure keep of that pose
+            if c.held is not None:
+                idx, offsets = c.held
+                result[idx] += offsets if L is None else offsets @ L.T
         result.flags.writeable = False
         self._result_key, self._result = key, result
         return result
@@ -333,7 +360,8 @@ class Deformer:
         rest = self._setups[curve.id].rest
         if cached is None or cached[0] is not blend or cached[1] is not rest:
             empty = np.zeros(0, dtype=np.int64)
-            binding = bind_vertices(self.mesh.vertices[blend.seam], rest, np.arange(blend.seam.size), empty, empty)
+            binding = bind_vertices(self._setups[curve.id].vertices[blend.seam], rest, np.arange(blend.seam.size),
+                                    empty, empty)
             cached = (blend, rest, binding, None, None)
         blend_, rest_, binding, last_frames, last = cached
         if last_frames is not frames:

@@ -249,8 +249,10 @@ class Document:
         except PluginError as exc:
             raise HandleError(str(exc)) from None
         started = time.perf_counter()
+        before = self.positions
+        posed = self._posed_mesh(before)
         try:
-            specs = handle_source.create(self.mesh, **params)
+            specs = handle_source.create(posed, **params)
         except SdeformError:
             raise
         except TypeError as exc:
@@ -260,16 +262,44 @@ class Document:
         K = int(n_frames or self.n_frames)
         if K < 2:
             raise HandleError(f"a curve needs at least 2 frames, got {K}")
+        posed_at = None
+        if posed is not self.mesh:
+            moved = np.flatnonzero((before != self.mesh.vertices).any(axis=1))
+            posed_at = (moved, before[moved])
         curves = []
         for i, spec in enumerate(specs):
             spec = spec.validate(self.mesh.n_vertices, source)
             blend = spec.params.pop("blend", ("gaussian", ()))
             curves.append(Curve.new(self._state.next_id + i, spec.control_points, spec.region, kind=spec.kind,
-                                    n_frames=K, source=source, blend=blend, influence=spec.influence))
+                                    n_frames=K, source=source, blend=blend, influence=spec.influence,
+                                    posed_at=posed_at))
+        if posed_at is not None:
+            curves[-1] = curves[-1].replace(held=self._held(curves, before))
         self.push(AddHandle(source, curves))
         log.debug("%s handle: curves %s bound in %.1f ms", source, [c.id for c in curves],
                   1e3 * (time.perf_counter() - started))
         return [c.id for c in curves]
+
+    def _posed_mesh(self, positions: np.ndarray) -> Mesh:
+        """The mesh as posed now, for handle sources to cast strokes on and segment (the rest mesh if
+        nothing moves; cached while the pose stands, so its ray-casting scene is built once)."""
+        if positions is self.mesh.vertices or np.array_equal(positions, self.mesh.vertices):
+            return self.mesh
+        cached = getattr(self, "_posed", None)
+        if cached is None or cached[0] is not positions:
+            cached = (positions, self.mesh.with_vertices(positions))
+            self._posed = cached
+        return cached[1]
+
+    def _held(self, curves: list[Curve], before: np.ndarray) -> tuple:
+        """What new curves made on a posed figure must add so that no vertex moves: ``before`` minus
+        the positions with them added unedited (the vertices they take over lose their old owner's
+        displacement), as ``(indices, offsets)`` where that is not zero."""
+        state = self._state.with_curves(curves)
+        after = self.deformer.positions(list(state.curves.values()), state.links)
+        offsets = before - after
+        moved = np.flatnonzero(offsets.any(axis=1))
+        return moved, offsets[moved]
 
     def delete_curve(self, curve_id: int) -> None:
         """Remove a curve and its links (one undoable step)."""

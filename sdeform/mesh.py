@@ -224,9 +224,18 @@ class Mesh:
         """(n, 3) area-weighted unit vertex normals at rest."""
         return vertex_normals(self._vertices, self._faces, self.vertex_faces)
 
+    #: Cached properties that depend only on the faces: a mesh with new positions shares them.
+    _TOPOLOGY = ("edges", "vertex_adjacency", "adjacency_columns", "adjacency_ones", "degrees", "vertex_faces",
+                 "face_adjacency", "components", "n_components", "referenced", "referenced_indices")
+
     def with_vertices(self, vertices) -> "Mesh":
-        """A mesh with these positions and the same faces."""
-        return Mesh(vertices, self._faces, name=self.name)
+        """A mesh with these positions and the same faces (sharing the topology already derived)."""
+        mesh = Mesh(vertices, self._faces, name=self.name)
+        if mesh.n_vertices == self.n_vertices:
+            for name in self._TOPOLOGY:
+                if name in self.__dict__:
+                    mesh.__dict__[name] = self.__dict__[name]
+        return mesh
 
 
 def unique_ints(values) -> np.ndarray:

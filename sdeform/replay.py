@@ -265,7 +265,11 @@ def _differs(a: Curve, b: Curve) -> str | None:
         x, y = getattr(a, name), getattr(b, name)
         if x is y:
             continue
-        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+        if name in ("posed_at", "held"):
+            if (x is None) != (y is None) or (x is not None and not all(
+                    p.shape == q.shape and np.array_equal(p, q) for p, q in zip(x, y))):
+                return name
+        elif isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
             if not (isinstance(x, np.ndarray) and isinstance(y, np.ndarray) and x.shape == y.shape
                     and np.array_equal(x, y)):
                 return name

@@ -42,7 +42,9 @@ MAGIC = "sdeform-session"
 #: The format version this module writes. Older versions are read through MIGRATIONS.
 #: Version 2: a child curve's control points and edits are in its own space, the one its
 #: parent's joint frame carries (docs/skeletons.md); the fields are those of version 1.
-FORMAT_VERSION = 2
+#: Version 3: a curve made on a posed figure records the pose it was bound on (``posed_at``) and
+#: the offsets that keep what it took over in place (``held``); both None otherwise.
+FORMAT_VERSION = 3
 
 
 def _from_version_1(payload: dict) -> dict:
@@ -52,8 +54,14 @@ def _from_version_1(payload: dict) -> dict:
     return payload
 
 
+def _from_version_2(payload: dict) -> dict:
+    """Version 2 to 3: every curve was bound to the rest mesh; the reader takes the new fields'
+    absence as None, so the payload is unchanged."""
+    return payload
+
+
 #: MIGRATIONS[v] turns the payload map of format version v into one of version v + 1.
-MIGRATIONS: dict[int, Callable[[dict], dict]] = {1: _from_version_1}
+MIGRATIONS: dict[int, Callable[[dict], dict]] = {1: _from_version_1, 2: _from_version_2}
 
 #: Arrays of at least this many bytes are stored once in the blob table and referenced.
 BLOB_MIN_BYTES = 128

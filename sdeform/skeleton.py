@@ -17,6 +17,26 @@ def _frozen(a, dtype) -> np.ndarray:
     return arr
 
 
+def _sparse(value, n_vertices: int, what: str) -> tuple:
+    """``(indices, values)`` as frozen (a,) int64 and (a, 3) float64 arrays, checked."""
+    try:
+        indices, values = value
+    except (TypeError, ValueError):
+        raise CurveError(f"{what} must be (indices, (a, 3) values)") from None
+    if isinstance(indices, np.ndarray) and not indices.flags.writeable and indices.dtype == np.int64 \
+            and isinstance(values, np.ndarray) and not values.flags.writeable and values.dtype == np.float64 \
+            and values.shape == (indices.shape[0], 3):
+        return value if isinstance(value, tuple) else (indices, values)
+    indices, values = _frozen(indices, np.int64).reshape(-1), _frozen(values, np.float64)
+    if values.shape != (indices.shape[0], 3):
+        raise CurveError(f"{what}: {indices.shape[0]} indices for values of shape {values.shape}")
+    if indices.size and (indices.min() < 0 or indices.max() >= n_vertices):
+        raise CurveError(f"{what}: indices outside [0, {n_vertices})")
+    if not np.isfinite(values).all():
+        raise CurveError(f"{what}: values are not finite")
+    return indices, values
+
+
 @dataclass(frozen=True, eq=False)
 class Curve:
     """One handle: a curve, its edits, and the part of the mesh it binds.
@@ -41,6 +61,12 @@ class Curve:
     constraints : tuple of (name, params) pairs, sorted by name.
     source : name of the handle source that made it.
     influence : (n,) float64 factor on the displacement of each vertex, or None (all 1).
+    posed_at : None for a curve bound to the rest mesh; for one made on a posed figure,
+        ``(indices (a,) int64, positions (a, 3) float64)``: where the vertices that were not at
+        rest were when it was made. Its rest control points, region and binding are in that pose.
+    held : None, or ``(indices (b,) int64, offsets (b, 3) float64)``: the displacement, in the
+        curve's own space, that keeps the vertices it took over where they were when it was made
+        (docs/skeletons.md, A new curve on a posed figure).
     """
 
     id: int
@@ -58,6 +84,8 @@ class Curve:
     constraints: tuple = ()
     source: str = ""
     influence: np.ndarray | None = None
+    posed_at: tuple | None = None
+    held: tuple | None = None
 
     def __post_init__(self):
         k = np.asarray(self.rest_control_points).shape[0]
@@ -69,6 +97,10 @@ class Curve:
                 object.__setattr__(self, name, _frozen(value, dtype))
         if self.influence is not None and not (isinstance(self.influence, np.ndarray) and not self.influence.flags.writeable):
             object.__setattr__(self, "influence", _frozen(self.influence, np.float64))
+        for name in ("posed_at", "held"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, _sparse(value, self.region.shape[0], f"curve {self.id} {name}"))
         if self.control_points.shape != (k, 3) or self.scale.shape != (k, 2) or self.twist.shape != (k,):
             raise CurveError(f"curve {self.id}: control point arrays disagree in length")
         object.__setattr__(self, "roll", float(self.roll))

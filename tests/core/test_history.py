@@ -45,7 +45,13 @@ def run(doc, cid, action):
         from scipy.spatial.transform import Rotation
         doc.transform_curve(curves[-1], Rotation.from_rotvec(action[1]).as_matrix(), action[2])
     elif kind == "add":
-        doc.add_handle("polyline", points=[[action[1], 0, 0], [action[2], 0.1, 0], [action[2] + 0.4, 0, 0]])
+        # Cast on the posed mesh: once the block has moved away the polyline may bind nothing, and
+        # the refused command must leave the document as it was.
+        index, positions = doc.history.index, np.array(doc.positions)
+        try:
+            doc.add_handle("polyline", points=[[action[1], 0, 0], [action[2], 0.1, 0], [action[2] + 0.4, 0, 0]])
+        except sdeform.HandleError:
+            assert doc.history.index == index and np.array_equal(doc.positions, positions)
     elif kind == "delete" and len(curves) > 1:
         doc.delete_curve(curves[-1])
     elif kind == "undo" and doc.history.index > 1:  # never undo the fixture's handle

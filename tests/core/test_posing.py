@@ -191,3 +191,78 @@ def test_a_link_between_middle_points_carries_the_later_curve():
                                (doc.curves[branch].control_points - start) @ rot(90).T + start, atol=1e-9)
     doc.unlink((branch, 1), (trunk, 2))  # unlinked, the branch stays behind
     assert np.linalg.norm(doc.positions[far] - V[far], axis=1).max() < 1e-9
+
+
+def posed_figure():
+    """The T with its branch bent at the elbow and the trunk's right half turned: a posed figure."""
+    mesh, doc, trunk, branch = figure("T")
+    doc.rotate_joint(branch, 1, rot(-50))
+    doc.rotate_joint(trunk, 3, rot(30))
+    return mesh, doc, trunk, branch
+
+
+def test_a_curve_made_on_a_posed_figure_moves_nothing_until_it_is_edited():
+    """A polyline along the bent branch, given where the branch is posed: it takes the forearm over
+    from the branch, and no vertex moves (1e-9 R); its creation undoes and redoes exactly."""
+    mesh, doc, trunk, branch = posed_figure()
+    before = doc.positions.copy()
+    elbow, hand = doc.posed_control_points(branch)[1:3]
+    forearm, = doc.add_handle("polyline", points=[elbow + 0.1 * (hand - elbow), hand])
+    curve = doc.curves[forearm]
+    owner = doc.deformer.owners(list(doc.curves.values()))
+    taken = owner == forearm
+    assert taken.sum() > 500 and (np.abs(before - mesh.vertices)[taken].max() > 0.3)  # a posed part
+    assert curve.posed_at is not None and curve.held is not None
+    assert np.abs(doc.positions - before).max() < 1e-9 * mesh.radius
+    made = doc.positions.copy()
+    doc.undo()
+    assert doc.positions.tobytes() == before.tobytes()
+    doc.redo()
+    assert doc.positions.tobytes() == made.tobytes()
+
+
+def test_a_curve_made_on_a_posed_figure_binds_to_the_pose_and_edits_only_its_region():
+    """Twisting its middle point (spread 1: its end frames stay) moves only the vertices it owns,
+    and turns them about its posed axis: the bound pose, not the rest mesh, is what it deforms."""
+    mesh, doc, trunk, branch = posed_figure()
+    elbow, hand = doc.posed_control_points(branch)[1:3]
+    forearm, = doc.add_handle("polyline", points=[elbow + 0.1 * (hand - elbow), 0.5 * (elbow + hand), hand],
+                              )
+    made = doc.positions.copy()
+    doc.set_twist(forearm, 1, 0.8, spread=1)
+    moved = np.abs(doc.positions - made).max(axis=1) > 0
+    owner = doc.deformer.owners(list(doc.curves.values()))
+    assert moved.sum() > 100 and (owner[moved] == forearm).all()
+    # a twist keeps every vertex's distance to the posed axis
+    a, b = elbow + 0.1 * (hand - elbow), hand
+    u = (b - a) / np.linalg.norm(b - a)
+    radial = lambda p: np.linalg.norm(np.cross(p - a, u), axis=1)  # noqa: E731
+    middle = moved & (np.abs((made - a) @ u - 0.5 * np.linalg.norm(b - a)) < 0.05)
+    assert middle.sum() > 20
+    np.testing.assert_allclose(radial(doc.positions[middle]), radial(made[middle]), atol=0.02)
+
+
+def test_a_curve_made_on_a_posed_figure_reopens_identically(tmp_path):
+    mesh, doc, trunk, branch = posed_figure()
+    elbow, hand = doc.posed_control_points(branch)[1:3]
+    forearm, = doc.add_handle("polyline", points=[elbow + 0.1 * (hand - elbow), hand])
+    doc.rotate_joint(forearm, 0, rot(20))
+    doc.save(tmp_path / "posed.sdeform")
+    again = sdeform.open_session(tmp_path / "posed.sdeform")
+    assert again.positions.tobytes() == doc.positions.tobytes()
+    for c in (doc.curves[forearm], again.curves[forearm]):
+        assert c.posed_at is not None and c.held is not None
+    np.testing.assert_array_equal(again.curves[forearm].held[1], doc.curves[forearm].held[1])
+    while again.can_undo:
+        again.undo()
+    assert again.positions.tobytes() == mesh.vertices.tobytes()
+
+
+def test_deleting_a_curve_made_on_a_posed_figure_gives_its_part_back():
+    mesh, doc, trunk, branch = posed_figure()
+    before = doc.positions.copy()
+    elbow, hand = doc.posed_control_points(branch)[1:3]
+    forearm, = doc.add_handle("polyline", points=[elbow + 0.1 * (hand - elbow), hand])
+    doc.rotate_joint(forearm, 0, rot(20))
+    doc.delete_curve(forearm)
+    assert doc.positions.tobytes() == before.tobytes()

@@ -33,6 +33,7 @@ def posed_document(mesh=None) -> sdeform.Document:
     a, = doc.add_handle("polyline", points=[[-1.8, 0, 0], [-1.3, 0, 0], [-0.8, 0, 0]])
     b, = doc.add_handle("polyline", points=[[-0.4, 0, 0], [0.1, 0, 0], [0.6, 0, 0]])
     c, = doc.add_handle("polyline", points=[[1.0, 0, 0], [1.4, 0, 0], [1.8, 0, 0]])
+    d, = doc.add_handle("polyline", points=[[0.7, 0.0, 0.0], [0.95, 0.0, 0.0]])  # made at rest: polylines bind the posed mesh
     for i in range(1, 6):  # one drag: five events, one undo step
         doc.move_control_points(a, {2: (-0.8, 0.04 * i, 0.01 * i)}, drag="drag-1")
     doc.move_control_points(a, {1: (-1.3, 0.05, 0.0)})
@@ -44,7 +45,6 @@ def posed_document(mesh=None) -> sdeform.Document:
     with doc.macro("Pose tip"):
         doc.set_twist(c, 0, -0.2)
         doc.move_control_points(c, {2: (1.7, 0.5, 0.1)})
-    d, = doc.add_handle("polyline", points=[[0.7, 0.0, 0.0], [0.95, 0.0, 0.0]])
     doc.set_twist(d, 1, 0.4)
     doc.delete_curve(d)  # stays deleted: the history holds the edited curve
     doc.delete_curve(b)
@@ -199,8 +199,9 @@ def skeleton_document():
     rotation = np.array([[np.cos(angle), -np.sin(angle), 0], [np.sin(angle), np.cos(angle), 0], [0, 0, 1]])
     doc.move_control_points(trunk, {3: rotation @ points[3], 4: rotation @ points[4]}, drag="bend")
     doc.set_twist(branch, 3, 0.5)
-    tip, = doc.add_handle("polyline", points=[[0, 2.3, 0], [0, 2.4, 0]])
-    doc.link((tip, 0), (branch, 3))
+    end = doc.posed_control_points(branch)[2:]  # a polyline is given where the posed figure is
+    tip, = doc.add_handle("polyline", points=[end[1] - 0.15 * (end[1] - end[0]), end[1]])
+    doc.link((tip, 1), (branch, 3))
     doc.delete_curve(tip)  # a macro: unlink, then delete
     return doc
 
@@ -442,7 +443,7 @@ def test_a_version_1_file_opens_and_warns_only_when_it_links_curves(saved, tmp_p
         again = session.loads_session(resign(dict(outer, format_version=1), outer["payload"]))
     assert again.positions.tobytes() == linked.positions.tobytes()
     again.save(tmp_path / "new.sdeform")
-    assert session.read_session(tmp_path / "new.sdeform").format_version == session.FORMAT_VERSION == 2
+    assert session.read_session(tmp_path / "new.sdeform").format_version == session.FORMAT_VERSION == 3
 
 
 @pytest.mark.parametrize("version", [0, -1, "1", 1.0, True, None])
