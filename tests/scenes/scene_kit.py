@@ -2,7 +2,7 @@
 
 A scene is built the way a user builds one: strokes (pixel polylines over a
 camera's view) made into `sketch` and `skeleton` curves, every curve made
-before any is posed (a curve made over a posed part still binds at rest),
+before any is posed (as a user links a figure before posing it),
 links from each limb's first point to a point of the body, constraints, then
 `rotate_joint` turns. The measures compare the posed mesh with the rest mesh.
 """
