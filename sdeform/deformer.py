@@ -410,10 +410,13 @@ class Deformer:
             a = parent[cid]
             rest, now = self._setups[a.parent].rest, poses[a.parent].frames
             k = frame_index(by_id[a.parent], a.parent_index)
-            before = np.stack([rest.u[k], rest.v[k], rest.w[k]], axis=1)
-            after = np.stack([now.u[k], now.v[k], now.w[k]], axis=1)
-            L = after @ before.T
-            t = now.positions[k] - L @ rest.positions[k]
+            if now is rest:  # an unedited parent carries exactly nothing
+                L, t = np.eye(3), np.zeros(3)
+            else:
+                before = np.stack([rest.u[k], rest.v[k], rest.w[k]], axis=1)
+                after = np.stack([now.u[k], now.v[k], now.w[k]], axis=1)
+                L = after @ before.T
+                t = now.positions[k] - L @ rest.positions[k]
             up = resolve(a.parent, depth + 1)
             if up is not None:
                 L, t = up[0] @ L, up[0] @ t + up[1]

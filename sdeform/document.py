@@ -18,7 +18,7 @@ from .io import write_mesh
 from .mesh import Mesh
 from .pluginmanager import call_observers, components_of, default_plugin_manager, get_plugin_manager
 from .session_writer import save_session
-from .skeleton import Curve, normalise_link
+from .skeleton import Curve, attachments, normalise_link
 from .state import DocumentState
 
 log = logging.getLogger(__name__)
@@ -333,7 +333,7 @@ class Document:
             raise CommandError(f"cannot link curve {a[0]} to itself")
         pair = normalise_link(a, b)
         links = self._state.links
-        return self.push(SetLinks(links, links | {pair}, f"Link {a} to {b}"))
+        return self._relink(links | {pair}, f"Link {a} to {b}")
 
     def unlink(self, a, b) -> bool:
         """Remove the link between control points ``a`` and ``b`` (undoable)."""
@@ -341,7 +341,46 @@ class Document:
         links = self._state.links
         if pair not in links:
             raise CommandError(f"control points {pair[0]} and {pair[1]} are not linked")
-        return self.push(SetLinks(links, links - {pair}, f"Unlink {pair[0]} from {pair[1]}"))
+        return self._relink(links - {pair}, f"Unlink {pair[0]} from {pair[1]}")
+
+    def _relink(self, new_links: frozenset, label: str) -> bool:
+        """Set the links, keeping every curve where it is posed (Blender's "keep offset").
+
+        A curve whose parent changes gets a new own space (:meth:`world_map`); its control points
+        are re-expressed in it, with the roll that keeps its frames, so its points and what it
+        binds stay where they are seen. One undo step.
+        """
+        links = self._state.links
+        if new_links == links:
+            return False
+        curves = list(self._state.curves.values())
+        self.positions
+        before = {c.id: self.deformer.world_map(c.id) for c in curves}
+        old_parents = {a.child: a for a in attachments(self._state.curves, links)}
+        new_parents = {a.child: a for a in attachments(self._state.curves, new_links)}
+        changed = [cid for cid in sorted(set(old_parents) | set(new_parents))
+                   if old_parents.get(cid) != new_parents.get(cid)]
+        self.deformer.positions(curves, new_links)
+        after = {cid: self.deformer.world_map(cid) for cid in changed}
+        moves = []
+        for cid in changed:
+            (Lb, tb), (La, ta) = before[cid], after[cid]
+            if np.abs(Lb - La).max() <= 1e-12 and np.abs(tb - ta).max() <= 1e-12 * self.mesh.radius:
+                continue  # the same space to rounding: nothing to keep
+            # own_new = La^-1 (Lb own_old + tb - ta): the same world points in the new own space
+            R_own = np.linalg.solve(La, Lb)
+            t_own = np.linalg.solve(La, tb - ta)
+            moves.append((cid, R_own, t_own))
+        if not moves:
+            return self.push(SetLinks(links, new_links, label))
+        with self.macro(label):
+            self.push(SetLinks(links, new_links, label))
+            for cid, R_own, t_own in moves:
+                curve = self.curve(cid)
+                points = curve.control_points @ R_own.T + t_own
+                roll = curve.roll + _roll_correction(self, curve, R_own, points)
+                self._edit(cid, f"Keep curve {cid} in place", control_points=points, roll=roll)
+        return True
 
     def merge_curves(self, a: int, b: int) -> int:
         """Join two curves that share an end into one; return the new curve's id (undoable)."""

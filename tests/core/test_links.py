@@ -92,8 +92,8 @@ def test_link_unlink_are_undoable_and_exact(tee):
     doc, trunk, branch = tee_doc(tee, linked=False)
     bend_right_half(doc, trunk)
     unlinked, linked = assert_exact_undo(doc, lambda: doc.link((branch, 0), (trunk, 2)))
-    doc.unlink((trunk, 2), (branch, 0))
-    assert np.array_equal(doc.positions, unlinked)
+    doc.unlink((trunk, 2), (branch, 0))  # keeps the branch where it is: back where it was, to rounding
+    np.testing.assert_allclose(doc.positions, unlinked, atol=1e-9)
     doc.undo()
     assert np.array_equal(doc.positions, linked)
 

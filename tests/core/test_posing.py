@@ -189,8 +189,13 @@ def test_a_link_between_middle_points_carries_the_later_curve():
     assert np.linalg.norm(P[far] - expected[far], axis=1).max() < 1e-4 * mesh.radius
     np.testing.assert_allclose(doc.posed_control_points(branch),
                                (doc.curves[branch].control_points - start) @ rot(90).T + start, atol=1e-9)
-    doc.unlink((branch, 1), (trunk, 2))  # unlinked, the branch stays behind
-    assert np.linalg.norm(doc.positions[far] - V[far], axis=1).max() < 1e-9
+    turned, turned_points = doc.positions.copy(), doc.posed_control_points(branch)
+    doc.unlink((branch, 1), (trunk, 2))  # unlinked, the branch stays where it is seen ...
+    # (to the float32 kernel's rounding of a 90-degree turn: its edit is now that turn, not the carry)
+    assert np.linalg.norm(doc.positions[far] - turned[far], axis=1).max() < 1e-6 * mesh.radius
+    np.testing.assert_allclose(doc.posed_control_points(branch), turned_points, atol=1e-12)
+    doc.rotate_joint(trunk, 0, rot(-90))  # ... and is no longer carried
+    assert np.linalg.norm(doc.positions[far] - turned[far], axis=1).max() < 1e-6 * mesh.radius
 
 
 def posed_figure():
@@ -266,3 +271,31 @@ def test_deleting_a_curve_made_on_a_posed_figure_gives_its_part_back():
     doc.rotate_joint(forearm, 0, rot(20))
     doc.delete_curve(forearm)
     assert doc.positions.tobytes() == before.tobytes()
+
+
+def test_linking_to_a_posed_parent_keeps_the_child_where_it_is_then_carries_it():
+    """Blender's "keep offset": linking re-expresses the child in its parent's carried space, so
+    its points (and the part it owns) stay where they are seen; turning the parent then carries it."""
+    mesh = t_shape()
+    doc = sdeform.Document(mesh)
+    trunk = doc.add_handle("polyline", points=TRUNKS["T"][0])[0]
+    branch = doc.add_handle("polyline", points=BRANCH)[0]
+    doc.rotate_joint(branch, 1, rot(-40))  # the branch bent, then the trunk turned: both posed apart
+    doc.rotate_joint(trunk, 1, rot(20, axis=0))
+    seen, points = doc.positions.copy(), doc.posed_control_points(branch)
+    steps = len(doc.history.commands)
+    doc.link((branch, 0), (trunk, 2))
+    assert len(doc.history.commands) == steps + 1  # one undo step
+    np.testing.assert_allclose(doc.posed_control_points(branch), points, atol=1e-12)
+    owner = doc.deformer.owners(list(doc.curves.values()))
+    far = (owner == branch) & (mesh.vertices[:, 1] > 1.2)  # the branch's own part, beyond the joint zone
+    assert far.sum() > 300
+    assert np.linalg.norm(doc.positions[far] - seen[far], axis=1).max() < 1e-6 * mesh.radius
+    L0, t0 = doc.world_map(branch)
+    doc.rotate_joint(trunk, 2, rot(30, axis=0))  # turning the joint's frame carries the branch rigidly
+    L1, t1 = doc.world_map(branch)
+    M = L1 @ np.linalg.inv(L0)
+    np.testing.assert_allclose(doc.posed_control_points(branch), points @ M.T + (t1 - M @ t0), atol=1e-9)
+    doc.undo()
+    doc.undo()
+    assert doc.positions.tobytes() == seen.tobytes()
