@@ -6,6 +6,14 @@ the mesh object): a new mesh, e.g. a deformed copy, gets a new scene, and a
 dropped mesh frees its scene. The scene holds the vertices in float32
 relative to the mesh's bounding centre, so precision does not depend on
 where the mesh sits in the world; hit points are returned in float64.
+
+Building a scene costs far more than a stroke's few hundred rays (280 ms
+for the armadillo at 345,928 faces), and a stroke on a posed figure meets a
+mesh seen once. So :func:`cast_pixels` casts through the screen grid of
+:mod:`._screen_raycast` (the same hits, no scene) when the mesh has no
+scene yet and the rays are few (``SCREEN_GRID_FACES_PER_RAY`` faces or more
+a ray); a mesh whose scene is built keeps using it (docs/sketching.md,
+"Ray casting").
 """
 
 from __future__ import annotations
@@ -16,8 +24,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._screen_raycast import first_hits_from_eye
+
 _SCENES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 _LOCK = threading.Lock()
+
+#: Camera rays go through the screen grid on a mesh without a scene while there are at least this
+#: many faces per ray: the grid costs about 0.1 us a face and 7 us a ray, the scene's build about
+#: 0.8 us a face (docs/benchmarks.md, "Ray casting without a scene").
+SCREEN_GRID_FACES_PER_RAY = 8
 
 
 @dataclass(frozen=True)
@@ -37,6 +52,10 @@ class RayHits:
     distance: np.ndarray
     triangle: np.ndarray
     points: np.ndarray
+
+    def __getitem__(self, index) -> "RayHits":
+        """The hits of the rays ``index`` (a slice, indices or a mask) selects."""
+        return RayHits(self.hit[index], self.distance[index], self.triangle[index], self.points[index])
 
 
 class _Scene:
@@ -59,6 +78,12 @@ def scene_for(mesh) -> _Scene:
             scene = _Scene(mesh)
             _SCENES[mesh] = scene
         return scene
+
+
+def has_scene(mesh) -> bool:
+    """True if ``mesh``'s ray-casting scene is built (casting against it then costs no build)."""
+    with _LOCK:
+        return mesh in _SCENES
 
 
 def cast_rays(mesh, origins, directions) -> RayHits:
@@ -92,7 +117,10 @@ def cast_pixels(mesh, camera, pixels) -> RayHits:
     """First hits of the camera rays through ``pixels`` (n, 2); pixels outside the image miss.
 
     What the user cannot see cannot be picked: a pixel outside the
-    camera's image never hits, even if its ray would meet the mesh.
+    camera's image never hits, even if its ray would meet the mesh. The
+    rays go through the screen grid if the mesh has no scene yet and they
+    are few, through the scene otherwise: the hits agree to float32
+    precision (at an edge shared by two faces, either face may be named).
     """
     px = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
     visible = in_view(camera, px)
@@ -100,10 +128,24 @@ def cast_pixels(mesh, camera, pixels) -> RayHits:
     hits = RayHits(np.zeros(n, bool), np.full(n, np.inf), np.full(n, -1, np.int64), np.full((n, 3), np.nan))
     if visible.any():
         origins, directions = camera.rays(px[visible])
-        sub = cast_rays(mesh, origins, directions)
+        if has_scene(mesh) or visible.sum() * SCREEN_GRID_FACES_PER_RAY > mesh.n_faces:
+            sub = cast_rays(mesh, origins, directions)
+        else:
+            sub = cast_through_screen_grid(mesh, camera, directions, px[visible])
         for name in ("hit", "distance", "triangle", "points"):
             getattr(hits, name)[visible] = getattr(sub, name)
     return hits
+
+
+def cast_through_screen_grid(mesh, camera, directions, pixels) -> RayHits:
+    """First hits of the rays from ``camera.eye`` along ``directions`` (n, 3, unit) through ``pixels`` (n, 2),
+    found without a scene (:mod:`._screen_raycast`)."""
+    distance, triangle = first_hits_from_eye(mesh.vertices, mesh.faces, camera, directions, pixels)
+    hit = triangle >= 0
+    eye = np.asarray(camera.eye, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        points = np.where(hit[:, None], eye + distance[:, None] * directions, np.nan)
+    return RayHits(hit, distance, triangle, points)
 
 
 def distance_to_surface(mesh, points) -> np.ndarray:

@@ -5,8 +5,9 @@ From pixels to a bound curve (thesis 3.1 and 4.1, docs/sketching.md):
 1. The stroke is filtered (algorithm 1): a point is kept once the running
    mean of the points since the last kept one is ``delta`` pixels away.
 2. Rays through the first and last filtered points give the hits i_0, i_1
-   (Open3D ``RaycastingScene``, cached per mesh in :mod:`.raycast`). A stroke
-   whose ends miss the mesh is refused.
+   (:func:`.._open3d_raycast.cast_pixels`: a screen grid on a mesh seen for
+   the first time, e.g. a posed one, else Open3D's scene cached per mesh). A
+   stroke whose ends miss the mesh is refused.
 3. Cutting planes through i_0 and i_1, normals the first and (reversed) last
    stroke segments unprojected at the depth of their hit, so both face the ROI.
 4. The ROI is grown over the mesh topology, between both planes, from the
@@ -226,7 +227,12 @@ def select_from_stroke(mesh, stroke, camera, n_points: int = DEFAULT_POINTS, del
     n_seed = int(np.clip(np.ceil(total / SEED_SPACING) + 1, 2, MAX_SEED_RAYS))
     seed_at = np.linspace(0.0, total, n_seed)
     seed_px = np.stack([np.interp(seed_at, along, filtered[:, i]) for i in range(2)], axis=1)
-    hits = cast_pixels(mesh, camera, seed_px)
+    # Control points at equal arc length (algorithms 4, 5); the ends are i_0, i_1. Their rays are
+    # cast with the seeds' in one call: on a mesh seen once, each call projects the whole mesh.
+    cp_at = np.linspace(0.0, total, n_points)
+    cp_px = np.stack([np.interp(cp_at, along, filtered[:, i]) for i in range(2)], axis=1)
+    all_hits = cast_pixels(mesh, camera, np.concatenate([seed_px, cp_px[1:-1]]))
+    hits, cp_hits = all_hits[:n_seed], all_hits[n_seed:]
     for end, name in ((0, "starts"), (-1, "ends")):
         if not hits.hit[end]:
             where = "outside the image" if not in_view(camera, seed_px[end:][:1])[0] else "off the mesh"
@@ -246,10 +252,6 @@ def select_from_stroke(mesh, stroke, camera, n_points: int = DEFAULT_POINTS, del
                           f"{_describe(filtered[0])} to {_describe(filtered[-1])}): draw along the part to bind, "
                           "from one end of it to the other")
 
-    # Control points at equal arc length (algorithms 4, 5); the ends are i_0, i_1.
-    cp_at = np.linspace(0.0, total, n_points)
-    cp_px = np.stack([np.interp(cp_at, along, filtered[:, i]) for i in range(2)], axis=1)
-    cp_hits = cast_pixels(mesh, camera, cp_px[1:-1])
     points = np.empty((n_points, 3))
     points[0], points[-1] = i0, i1
     points[1:-1] = cp_hits.points
