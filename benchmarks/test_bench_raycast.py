@@ -1,9 +1,11 @@
 """A stroke's rays on a freshly posed mesh: the screen grid against Open3D's scene (build and first cast).
 
-On the armadillo Loop-subdivided once (172,966 vertices, 345,928 faces),
-posed by a smooth bend (each round a new Mesh object, as
-``Document.add_handle`` passes the sources for every pose), seen from the
-front, 300 pixels along the whole-body stroke of test_bench_sketch.py:
+On the armadillo Loop-subdivided once (172,966 vertices, 345,928 faces) and
+on horse.ply (48,485 vertices, 96,966 faces), posed by a smooth bend (each
+round a new Mesh object, as ``Document.add_handle`` passes the sources for
+every pose), seen from the front, 300 pixels along a stroke (the whole-body
+stroke of test_bench_sketch.py on the armadillo; across the middle of the
+horse's view on the horse):
 
 * ``screen-grid``: ``cast_pixels`` on the new mesh (no scene: the grid);
 * ``open3d-build-and-cast``: the same rays through Open3D's scene, whose
@@ -42,13 +44,20 @@ def bent(vertices: np.ndarray, angle: float) -> np.ndarray:
 
 
 @pytest.mark.parametrize("method", ["screen-grid", "open3d-build-and-cast", "open3d-warm"])
-def test_stroke_rays_on_a_freshly_posed_mesh(benchmark, armadillo_mesh, method):
+@pytest.mark.parametrize("name", ["armadillo-172966", "horse-48485"])
+def test_stroke_rays_on_a_freshly_posed_mesh(benchmark, armadillo_mesh, models, name, method):
     from sdeform_apps.pictures import camera_for
     from sdeform_builtins import _open3d_raycast as raycast
 
-    rest = armadillo_mesh(1)
+    rest = armadillo_mesh(1) if name.startswith("armadillo") else sdeform.load_mesh(models("horse.ply"))
     cam = camera_for(rest.vertices, "front", 800, 600)
-    pixels = resample_polyline(np.asarray(WHOLE_BODY, dtype=np.float64), N_RAYS)
+    if name.startswith("armadillo"):
+        path = np.asarray(WHOLE_BODY, dtype=np.float64)
+    else:
+        seen = cam.project(rest.vertices)[0]
+        low, high = seen.min(axis=0), seen.max(axis=0)
+        path = low + np.array([[0.1, 0.45], [0.5, 0.55], [0.9, 0.4]]) * (high - low)
+    pixels = resample_polyline(path, N_RAYS)
     origins, directions = cam.rays(pixels)
     rounds = iter(range(10 ** 6))
 

@@ -2,7 +2,7 @@
 
 A stroke on a freshly posed figure casts a few hundred rays against a mesh
 seen once; Open3D's scene would first build its BVH, O(m log m) with a large
-constant (280 ms at 345,920 faces), for rays that touch a few hundred faces.
+constant (280 ms at 345,928 faces), for rays that touch a few hundred faces.
 Here every ray starts at the camera's eye, so the faces can be culled on
 screen instead, in a few O(m) numpy passes (docs/sketching.md, "Ray casting"):
 
