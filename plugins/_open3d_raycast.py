@@ -128,19 +128,24 @@ def cast_pixels(mesh, camera, pixels) -> RayHits:
     hits = RayHits(np.zeros(n, bool), np.full(n, np.inf), np.full(n, -1, np.int64), np.full((n, 3), np.nan))
     if visible.any():
         origins, directions = camera.rays(px[visible])
-        if has_scene(mesh) or visible.sum() * SCREEN_GRID_FACES_PER_RAY > mesh.n_faces:
-            sub = cast_rays(mesh, origins, directions)
-        else:
+        sub = None
+        if not has_scene(mesh) and visible.sum() * SCREEN_GRID_FACES_PER_RAY <= mesh.n_faces:
             sub = cast_through_screen_grid(mesh, camera, directions, px[visible])
+        if sub is None:
+            sub = cast_rays(mesh, origins, directions)
         for name in ("hit", "distance", "triangle", "points"):
             getattr(hits, name)[visible] = getattr(sub, name)
     return hits
 
 
-def cast_through_screen_grid(mesh, camera, directions, pixels) -> RayHits:
+def cast_through_screen_grid(mesh, camera, directions, pixels) -> RayHits | None:
     """First hits of the rays from ``camera.eye`` along ``directions`` (n, 3, unit) through ``pixels`` (n, 2),
-    found without a scene (:mod:`._screen_raycast`)."""
-    distance, triangle = first_hits_from_eye(mesh.vertices, mesh.faces, camera, directions, pixels)
+    found without a scene (:mod:`._screen_raycast`); None where the grid would take too many candidate
+    pairs (``MAX_PAIRS`` there: the camera inside a dense mesh with thousands of rays)."""
+    found = first_hits_from_eye(mesh.vertices, mesh.faces, camera, directions, pixels)
+    if found is None:
+        return None
+    distance, triangle = found
     hit = triangle >= 0
     eye = np.asarray(camera.eye, dtype=np.float64)
     with np.errstate(invalid="ignore"):

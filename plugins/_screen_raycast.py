@@ -41,10 +41,14 @@ CELL_SAMPLE = 4096
 MAX_SIDE, MAX_CELLS = 16384, 1 << 22
 #: Faces are first culled on a grid of this many by this many cells (a power of two).
 COARSE = 8
+#: Beyond this many candidate (ray, face) pairs the grid gives up (a BVH pays off there, and the
+#: exact test's arrays would take hundreds of MB): a camera inside a dense mesh, thousands of rays.
+MAX_PAIRS = 1 << 20
 
 
-def first_hits_from_eye(vertices, faces, camera, directions, pixels) -> tuple[np.ndarray, np.ndarray]:
-    """Distance (r,) float64 (inf for a miss) and face (r,) int64 (-1) of the first hit of each camera ray.
+def first_hits_from_eye(vertices, faces, camera, directions, pixels) -> tuple[np.ndarray, np.ndarray] | None:
+    """Distance (r,) float64 (inf for a miss) and face (r,) int64 (-1) of the first hit of each camera ray,
+    or None if that takes more than ``MAX_PAIRS`` candidate pairs.
 
     Parameters
     ----------
@@ -67,7 +71,10 @@ def first_hits_from_eye(vertices, faces, camera, directions, pixels) -> tuple[np
     eye = np.asarray(camera.eye, dtype=np.float64)
     # Vertices relative to the eye, one row per coordinate (3, n): rows are what both steps read.
     relative = np.subtract(np.asarray(vertices, dtype=np.float64).T, eye[:, None], order="C")
-    ray, face = candidate_pairs(relative, np.asarray(faces), camera, pixels)
+    pairs = candidate_pairs(relative, np.asarray(faces), camera, pixels)
+    if pairs is None:
+        return None
+    ray, face = pairs
     if len(ray) == 0:
         return distance, triangle
     t = moller_trumbore(relative, np.take(faces, face, axis=0), np.take(directions, ray, axis=0))
@@ -80,8 +87,9 @@ def first_hits_from_eye(vertices, faces, camera, directions, pixels) -> tuple[np
     return distance, triangle
 
 
-def candidate_pairs(relative, faces, camera, pixels) -> tuple[np.ndarray, np.ndarray]:
-    """(ray, face) int64 index pairs (p,) whose face could meet the ray through the pixel.
+def candidate_pairs(relative, faces, camera, pixels) -> tuple[np.ndarray, np.ndarray] | None:
+    """(ray, face) int64 index pairs (p,) whose face could meet the ray through the pixel
+    (None if there would be more than ``MAX_PAIRS``).
 
     ``relative`` (3, n) are the vertices minus the eye, by rows; ``pixels``
     (r, 2) are finite. Every pair that meets is among them (steps 1 to 3 of
@@ -151,6 +159,8 @@ def candidate_pairs(relative, faces, camera, pixels) -> tuple[np.ndarray, np.nda
     dense = np.concatenate([crossing, kept_faces[large]])
     small = ~large
     kept_faces, n_cells, cx0, cy0, width_cells = (a[small] for a in (kept_faces, n_cells, cx0, cy0, width_cells))
+    if len(dense) * r + n_cells.sum() > MAX_PAIRS:  # the expansion below, before the pairs
+        return None
 
     # Expand each face to its cells: the k-th cell of a face is (cx0 + k % w, cy0 + k // w).
     entry_face = np.repeat(np.arange(len(kept_faces)), n_cells)
@@ -161,6 +171,8 @@ def candidate_pairs(relative, faces, camera, pixels) -> tuple[np.ndarray, np.nda
     # Join with the rays that marked each cell.
     first = np.searchsorted(mark_cell, entry_cell, side="left")
     count = np.searchsorted(mark_cell, entry_cell, side="right") - first
+    if len(dense) * r + count.sum() > MAX_PAIRS:
+        return None
     pair_entry = np.repeat(np.arange(len(entry_cell)), count)
     offset = np.arange(len(pair_entry)) - np.repeat(np.cumsum(count) - count, count)
     pair_ray = mark_ray[first[pair_entry] + offset]

@@ -226,6 +226,22 @@ def test_cast_pixels_uses_a_built_scene_and_the_scene_for_many_rays(monkeypatch)
     assert raycast.has_scene(small)
 
 
+def test_too_many_candidate_pairs_go_through_the_scene(monkeypatch):
+    """A camera inside a dense mesh with many rays would pair every ray with every face crossing the
+    eye's plane: past MAX_PAIRS the grid gives up and cast_pixels builds the scene instead."""
+    mesh = shapes.block()
+    cam = sdeform.Camera.look_at((0.1, 0.05, 0.0), (1.0, 0.2, 0.3), fov_y=60, width=300, height=200)  # inside
+    pixels = random_pixels(np.random.default_rng(4), cam, 200)
+    grid = grid_hits(mesh, cam, pixels)
+    monkeypatch.setattr(screen, "MAX_PAIRS", 100)
+    assert grid_hits(mesh, cam, pixels) is None
+    hits = raycast.cast_pixels(mesh, cam, pixels)
+    assert raycast.has_scene(mesh)
+    visible = raycast.in_view(cam, pixels)
+    assert_same_hits(mesh, hits[visible], grid[visible])
+    assert hits[visible].hit.all() and not hits.hit[~visible].any()
+
+
 def test_a_stroke_on_a_new_mesh_selects_what_it_selects_with_the_scene():
     """select_from_stroke casts its seeds and control points in one call, through the grid, to the same result."""
     from sdeform_builtins.sources.stroke import select_from_stroke
