@@ -81,7 +81,7 @@ def scene_for(mesh) -> _Scene:
 
 
 def has_scene(mesh) -> bool:
-    """True if ``mesh``'s ray-casting scene is built (casting against it then costs no build)."""
+    """True if ``mesh`` has a ray-casting scene (made by :func:`scene_for`; Open3D builds its BVH on the first cast)."""
     with _LOCK:
         return mesh in _SCENES
 
