@@ -229,12 +229,23 @@ class Mesh:
                  "face_adjacency", "components", "n_components", "referenced", "referenced_indices")
 
     def with_vertices(self, vertices) -> "Mesh":
-        """A mesh with these positions and the same faces (sharing the topology already derived)."""
-        mesh = Mesh(vertices, self._faces, name=self.name)
-        if mesh.n_vertices == self.n_vertices:
-            for name in self._TOPOLOGY:
-                if name in self.__dict__:
-                    mesh.__dict__[name] = self.__dict__[name]
+        """A mesh with these positions and the same faces (sharing the topology already derived).
+
+        With as many vertices as this mesh, only the new positions are checked (the faces were);
+        otherwise it is a new mesh, checked in full.
+        """
+        v = np.asarray(vertices)
+        if v.shape != self._vertices.shape:
+            return Mesh(vertices, self._faces, name=self.name)
+        v = np.array(v, dtype=np.float64, copy=True)
+        if not np.isfinite(v).all():
+            return Mesh(v, self._faces, name=self.name)  # refused, with the message naming the vertex
+        v.flags.writeable = False
+        mesh = Mesh.__new__(Mesh)
+        mesh.name, mesh._vertices, mesh._faces = self.name, v, self._faces
+        for name in self._TOPOLOGY:
+            if name in self.__dict__:
+                mesh.__dict__[name] = self.__dict__[name]
         return mesh
 
 
