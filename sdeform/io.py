@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 
 from .errors import MeshError
+from .fileio import checked_regular_file
 from .mesh import Mesh
 from .pluginmanager import default_plugin_manager
 
@@ -12,14 +13,13 @@ from .pluginmanager import default_plugin_manager
 def load_mesh(path, plugin_manager=None) -> Mesh:
     """Read a mesh file (.ply .obj .off .stl .glb .gltf with the built-in reader).
 
-    Raises :class:`MeshError` for a missing file, an unknown format or a
-    broken file, naming the path.
+    Raises :class:`MeshError` for a missing file, one that is not a regular
+    file (a folder, device, pipe or socket) or is larger than
+    ``sdeform.fileio.MAX_FILE_BYTES``, an unknown format or a broken file,
+    naming the path.
     """
-    path = os.fspath(path)
-    if not os.path.exists(path):
-        raise MeshError(f"{path}: no such file")
-    if os.path.isdir(path):
-        raise MeshError(f"{path}: is a folder, not a mesh file")
+    checked_regular_file(path, MeshError, what="mesh file")  # a device or pipe never ends or blocks
+    path = os.fsdecode(os.fspath(path))
     pm = plugin_manager or default_plugin_manager()
     mesh = pm.hook.sdeform_read_mesh(path=path)
     if mesh is None:

@@ -20,6 +20,7 @@ from typing import Any, Iterable
 import msgpack
 
 from .errors import MeshError, SessionError
+from .fileio import MAX_FILE_BYTES, read_regular_file
 from .mesh import Mesh
 from .replay import SessionWarning, build_document
 from .serial import decode_array
@@ -58,16 +59,13 @@ class SessionFile:
 
 
 def read_session(path) -> SessionFile:
-    """Read and check a session file without building a Document (for ``sdeform info``)."""
-    path = os.fspath(path)
-    try:
-        with open(path, "rb") as f:
-            data = f.read()
-    except IsADirectoryError:
-        raise SessionError(f"{path}: is a folder, not a session file") from None
-    except OSError as exc:
-        raise SessionError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    return parse_session(data, path)
+    """Read and check a session file without building a Document (for ``sdeform info``).
+
+    Only a regular file of at most ``sdeform.fileio.MAX_FILE_BYTES`` is read
+    (a device, pipe or socket would never end or would block).
+    """
+    data = read_regular_file(path, SessionError, MAX_FILE_BYTES, what="session file")
+    return parse_session(data, os.fsdecode(os.fspath(path)))
 
 
 def parse_session(data: bytes, name: str = "<session>") -> SessionFile:

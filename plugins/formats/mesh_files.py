@@ -10,15 +10,21 @@ suffix   read                                   write
          texture coordinates and normals
          ignored, so vertices = ``v`` lines
 .off     own parser, polygons fan-triangulated  own writer, exact
-.ply     Open3D (keeps the file's vertices)     Open3D, binary float64, exact
-.stl     Open3D, then exactly coincident        own binary writer, float32
-         corners welded (STL has no sharing)
-.glb     Open3D (ASSIMP), then exactly          own writer: one mesh, float32 positions,
-.gltf    coincident positions welded            uint32 indices (.gltf: buffer embedded)
+.ply     own reader (``ply.py``: ASCII and      Open3D, binary float64, exact
+         binary, keeps the file's vertices,
+         polygons fan-triangulated)
+.stl     own reader (``stl.py``), then exactly  own binary writer, float32
+         coincident corners welded
+.glb     Open3D (ASSIMP) after our structural   own writer: one mesh, float32 positions,
+.gltf    checks, then coincident positions      uint32 indices (.gltf: buffer embedded)
+         welded
 ======== ====================================== ==========================================
 
-Open3D is imported only inside the functions that need it, so ``import
-sdeform`` and reading ``.obj``/``.off`` never load it. Every write goes to a
+Every reader reads only a regular file of at most ``sdeform.fileio.MAX_FILE_BYTES``
+and checks declared counts against the bytes present before allocating
+(docs/reliability.md, "Files"). Open3D is imported only inside the functions
+that need it, so ``import sdeform`` and reading ``.obj``/``.off``/``.ply``/``.stl``
+never load it. Every write goes to a
 temporary file in the destination folder and is moved into place with
 ``os.replace``, so a failed export never leaves half a file where an old one was.
 """
@@ -35,7 +41,10 @@ import numpy as np
 
 import sdeform
 from sdeform import Mesh, MeshError
-from sdeform.fileio import write_atomically
+from sdeform.fileio import checked_regular_file, read_regular_file, write_atomically
+
+from .ply import read_ply
+from .stl import read_stl
 
 _COMMENT = re.compile(r"#[^\n]*")
 # Statement bodies after "v" and "f" at a line start; an inline "#" ends them.
@@ -64,9 +73,12 @@ def sdeform_read_mesh(path):
     return Mesh(vertices, faces, name=path)
 
 
+def _read_bytes(path: str) -> bytes:
+    return read_regular_file(path, MeshError, what="mesh file")
+
+
 def _read_text(path: str) -> str:
-    with open(path, "rb") as stream:
-        return stream.read().decode("utf-8", errors="replace")
+    return _read_bytes(path).decode("utf-8", errors="replace")
 
 
 def read_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
@@ -77,8 +89,7 @@ def read_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
     their first corner; negative indices count back from the last ``v`` line
     before the face. Raises :class:`MeshError` naming the path and line.
     """
-    with open(path, "rb") as stream:
-        data = stream.read()
+    data = _read_bytes(path)
     if _INDENT.search(data):  # rare; removing it keeps the common case's patterns simple
         data = _INDENT.sub(b"", data)
     newlines = np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == ord("\n"))
@@ -128,6 +139,8 @@ def read_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
         )
     try:
         raw = np.array(text.split(), dtype=np.int64)
+    except OverflowError:  # an index past 2**63 is out of range whatever the vertex count
+        raw = np.array([_clamped_int(t) for t in text.split()], dtype=np.int64)
     except ValueError:
         k = next(k for k, row in enumerate(text.split(b"\n")) if not _all_ints(row.split()))
         n = int(f_lines[k])
@@ -231,10 +244,10 @@ def read_off(path: str) -> tuple[np.ndarray, np.ndarray]:
     face_rows = lines[at + n_vertices : at + n_vertices + n_faces]
     try:
         tokens = [line.split() for _, line in face_rows]
-        counts = np.array([int(row[0]) for row in tokens], dtype=np.int64)
+        counts = np.array([_clamped_int(row[0]) for row in tokens], dtype=np.int64)
         polygons = [row[1 : 1 + int(n)] for row, n in zip(tokens, counts)]
         sizes = np.fromiter(map(len, polygons), dtype=np.int64, count=len(polygons))
-        corners = np.array(list(chain.from_iterable(polygons)), dtype=np.int64)
+        corners = np.array([_clamped_int(t) for t in chain.from_iterable(polygons)], dtype=np.int64)
     except ValueError:
         k = next(k for k, (_, line) in enumerate(face_rows) if not _all_ints(line.split()))
         raise MeshError(f"{path}: line {face_rows[k][0] + 1}: a face must be integers: {face_rows[k][1].strip()!r}") from None
@@ -253,6 +266,14 @@ def read_off(path: str) -> tuple[np.ndarray, np.ndarray]:
     return vertices, fan_triangulate(corners, counts)
 
 
+def _clamped_int(token) -> int:
+    """``int(token)`` held within int64, so a huge index is reported as out of range rather than overflowing."""
+    return max(min(int(token), _INT64_MAX), -_INT64_MAX)
+
+
+_INT64_MAX = 2**63 - 1
+
+
 def _all_floats(tokens) -> bool:
     try:
         [float(t) for t in tokens]
@@ -269,9 +290,81 @@ def _all_ints(tokens) -> bool:
     return bool(tokens)
 
 
+def _read_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
+    polygons = read_ply(_read_bytes(path), path)
+    return polygons.vertices, fan_triangulate(polygons.corners, polygons.counts)
+
+
+def _read_stl(path: str) -> tuple[np.ndarray, np.ndarray]:
+    corners = read_stl(_read_bytes(path), path)
+    return weld_coincident(corners.reshape(-1, 3), np.arange(corners.shape[0] * 3).reshape(-1, 3))
+
+
+def _read_gltf(path: str) -> tuple[np.ndarray, np.ndarray]:
+    check_gltf(_read_bytes(path), path)
+    return _read_open3d(path, weld=True)
+
+
+def check_gltf(data: bytes, path: str) -> None:
+    """Refuse a .glb/.gltf file whose container is inconsistent, before ASSIMP reads it.
+
+    A GLB's declared length must be the file's and its chunks must fit in it;
+    the JSON must parse, and each buffer's ``byteLength`` must fit in what an
+    embedded buffer holds. (ASSIMP's own checks of accessors remain.)
+    """
+    if data[:4] == b"glTF":
+        if len(data) < 20:
+            raise MeshError(f"{path}: truncated GLB ({len(data)} bytes)")
+        version, length = int.from_bytes(data[4:8], "little"), int.from_bytes(data[8:12], "little")
+        if version != 2:
+            raise MeshError(f"{path}: GLB version {version}; sdeform reads glTF 2.0")
+        if length != len(data):
+            raise MeshError(f"{path}: the GLB header declares {length:,} bytes but the file has {len(data):,} "
+                            "(truncated or damaged)")
+        at, chunks = 12, []
+        while at < len(data):
+            if at + 8 > len(data):
+                raise MeshError(f"{path}: truncated GLB chunk header at byte {at:,}")
+            size = int.from_bytes(data[at:at + 4], "little")
+            if at + 8 + size > len(data):
+                raise MeshError(f"{path}: a GLB chunk declares {size:,} bytes but only {len(data) - at - 8:,} are left")
+            chunks.append((data[at + 4:at + 8], data[at + 8:at + 8 + size]))
+            at += 8 + size
+        if not chunks or chunks[0][0] != b"JSON":
+            raise MeshError(f"{path}: a GLB file must start with its JSON chunk")
+        text, binary = chunks[0][1], [c for kind, c in chunks[1:] if kind == b"BIN\0"]
+    else:
+        text, binary = data, []
+    try:
+        gltf = json.loads(text.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError):
+        raise MeshError(f"{path}: not a glTF file (its JSON does not parse)") from None
+    if not isinstance(gltf, dict):
+        raise MeshError(f"{path}: not a glTF file (its JSON is not an object)")
+    buffers = gltf.get("buffers", [])
+    if not isinstance(buffers, list):
+        raise MeshError(f"{path}: glTF 'buffers' must be a list")
+    for k, buffer in enumerate(buffers):
+        length = buffer.get("byteLength") if isinstance(buffer, dict) else None
+        if type(length) is not int or length < 0:
+            raise MeshError(f"{path}: glTF buffer {k} has no valid byteLength")
+        uri = buffer.get("uri")
+        if uri is None:
+            have = len(binary[0]) if binary and k == 0 else 0
+        elif isinstance(uri, str) and uri.startswith("data:"):
+            have = len(uri) * 3 // 4
+        else:
+            raise MeshError(f"{path}: glTF buffer {k} refers to another file ({str(uri)[:60]!r}); "
+                            "sdeform reads self-contained .glb/.gltf files only")
+        if length > have:
+            raise MeshError(f"{path}: glTF buffer {k} declares {length:,} bytes but holds {have:,} (truncated)")
+
+
 def _read_open3d(path: str, weld: bool) -> tuple[np.ndarray, np.ndarray]:
     """Positions and triangles through Open3D; ``weld`` merges exactly coincident positions."""
     import open3d as o3d
+
+    checked_regular_file(path, MeshError, what="mesh file")
 
     with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
         mesh = o3d.io.read_triangle_mesh(path, enable_post_processing=False, print_progress=False)
@@ -303,10 +396,10 @@ def weld_coincident(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray
 _READERS = {
     ".obj": read_obj,
     ".off": read_off,
-    ".ply": lambda path: _read_open3d(path, weld=False),
-    ".stl": lambda path: _read_open3d(path, weld=True),
-    ".glb": lambda path: _read_open3d(path, weld=True),
-    ".gltf": lambda path: _read_open3d(path, weld=True),
+    ".ply": _read_ply,
+    ".stl": _read_stl,
+    ".glb": _read_gltf,
+    ".gltf": _read_gltf,
 }
 
 

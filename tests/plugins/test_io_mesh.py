@@ -338,8 +338,8 @@ def test_broken_obj_raises_mesh_error_naming_file_and_problem(tmp_path, text, me
         ("short.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n", "truncated"),
         ("range.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 3\n", r"line 6: face index 3 is out of range"),
         ("two.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n", r"line 6: a face needs"),
-        ("empty.ply", "", "not a readable PLY"),
-        ("garbage.ply", "this is not a ply file\n", "not a readable PLY"),
+        ("empty.ply", "", "not a PLY file"),
+        ("garbage.ply", "this is not a ply file\n", "not a PLY file"),
         (
             "range.ply",
             "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
@@ -352,8 +352,8 @@ def test_broken_obj_raises_mesh_error_naming_file_and_problem(tmp_path, text, me
             "end_header\n0 0 0\n1 0 0\n0 1 0\n",
             "no faces",
         ),
-        ("empty.stl", "", "not a readable STL"),
-        ("empty.glb", "", "not a readable GLB"),
+        ("empty.stl", "", "not an STL file"),
+        ("empty.glb", "", "not a glTF file"),
     ],
 )
 def test_broken_files_of_other_formats_name_the_file(tmp_path, name, content, message):
