@@ -1,14 +1,28 @@
-"""The ``sdeform`` command line: demo, plugins, and verbs from app modules and plugins."""
+"""The ``sdeform`` command line: demo, plugins, and verbs from app modules and plugins.
+
+It never prints a traceback: an error is one line on stderr and a non-zero
+exit status (1 for an error, 2 for a usage error, 130 for an interrupt); an
+installed plugin that fails to load is one line of warning and is left out
+(``--version`` and every verb still work); ``-v`` adds the traceback of an
+unexpected error. Text from files is printed through
+:func:`sdeform_apps.terminal.printable`.
+"""
 
 from __future__ import annotations
 
 import argparse
 import importlib
 import logging
+import os
 import sys
+import traceback
 
 import sdeform
-from sdeform.pluginmanager import components_of
+from sdeform.pluginmanager import components_of, skip_broken_plugins
+
+from .terminal import one_line, printable
+
+log = logging.getLogger("sdeform_apps.cli")
 
 #: App modules that add verbs; each has ``add_subcommands(subparsers)``.
 APP_MODULES = ["sdeform_apps.demo", "sdeform_apps.session_cli"]
@@ -23,13 +37,13 @@ def cmd_plugins(args) -> int:
     width = max([len(r[1]) for r in rows] + [4])
     print(f"{'kind':<14} {'name':<{width}} {'plugin':<30} version")
     for kind, name, plugin, version in rows:
-        print(f"{kind:<14} {name:<{width}} {plugin:<30} {version}")
+        print(f"{kind:<14} {printable(name):<{width}} {printable(plugin):<30} {printable(version)}")
         for parameter in components.parameters(kind, name):
             default = "derived" if parameter.default is None else repr(parameter.default)
-            print(f"{'':<14}   {parameter.name} = {default}: {parameter.describe()}"
-                  + (f"; {parameter.help}" if parameter.help else ""))
+            print(printable(f"{'':<14}   {parameter.name} = {default}: {parameter.describe()}"
+                            + (f"; {parameter.help}" if parameter.help else ""), limit=400))
     for plugin in readers:
-        print(f"{'mesh reader':<14} {'-':<{width}} {plugin:<30} -")
+        print(f"{'mesh reader':<14} {'-':<{width}} {printable(plugin):<30} -")
     return 0
 
 
@@ -38,12 +52,19 @@ def configure_logging(verbose: bool = False, quiet: bool = False) -> None:
     ``verbose``, errors only with ``quiet``."""
     level = logging.DEBUG if verbose else logging.ERROR if quiet else logging.WARNING
     handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter("sdeform: %(levelname)s: %(name)s: %(message)s"))
+    handler.setFormatter(_OneLineFormatter("sdeform: %(levelname)s: %(name)s: %(message)s"))
     for name in ("sdeform", "sdeform_builtins", "sdeform_apps"):
         logger = logging.getLogger(name)
         logger.handlers[:] = [handler]
         logger.setLevel(level)
         logger.propagate = False
+
+
+class _OneLineFormatter(logging.Formatter):
+    """Log records as single safe lines (a plugin's message may hold newlines or escape sequences)."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        return one_line(super().format(record))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,22 +78,65 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_plugins)
     for name in APP_MODULES:
         importlib.import_module(name).add_subcommands(sub)
-    sdeform.default_plugin_manager().hook.sdeform_cli_subcommands(subparsers=sub)
+    try:
+        pm = sdeform.default_plugin_manager()
+    except sdeform.SdeformError as exc:  # a plugin broken beyond leaving it out
+        log.warning("plugins not loaded, their verbs are missing: %s", exc)
+        return parser
+    for impl in pm.hook.sdeform_cli_subcommands.get_hookimpls():
+        try:
+            impl.function(subparsers=sub)
+        except Exception as exc:  # one plugin's verbs missing, not the whole command line
+            log.warning("plugin %r failed to add its verbs: %s: %s", impl.plugin_name, type(exc).__name__, exc)
     return parser
 
 
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    configure_logging(verbose=args.verbose, quiet=args.quiet)
-    if not getattr(args, "func", None):
-        parser.print_help()
-        return 2
+    """Run the command line; return the exit status. Never raises, never prints a traceback."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    # Diagnostics while the parser is built (a broken plugin) follow -q/-v already.
+    configure_logging(verbose="-v" in argv or "--verbose" in argv, quiet="-q" in argv or "--quiet" in argv)
+    skip_broken_plugins()
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        configure_logging(verbose=args.verbose, quiet=args.quiet)
+        if not getattr(args, "func", None):
+            parser.print_help()
+            return 2
         return int(args.func(args) or 0)
+    except SystemExit as exc:  # argparse: --help, --version, a usage error
+        return exc.code if isinstance(exc.code, int) else 0 if exc.code is None else 2
     except sdeform.SdeformError as exc:
-        print(f"sdeform: error: {exc}", file=sys.stderr)
+        return _fail(f"sdeform: error: {one_line(exc)}")
+    except KeyboardInterrupt:
+        return _fail("sdeform: interrupted", 130)
+    except BrokenPipeError:  # the reader of our output went away (| head): not an error worth a message
+        _silence_stdout()
         return 1
+    except MemoryError:
+        return _fail("sdeform: error: out of memory")
+    except Exception as exc:  # a bug: one line, the traceback only with -v
+        if "-v" in argv or "--verbose" in argv:
+            traceback.print_exc()
+        return _fail(f"sdeform: internal error: {type(exc).__name__}: {one_line(exc)} "
+                     "(please report it; -v shows where)")
+
+
+def _fail(message: str, status: int = 1) -> int:
+    try:
+        print(message, file=sys.stderr)
+    except (OSError, ValueError):
+        pass
+    return status
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that flushing it at exit does not fail again."""
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):
+        pass
 
 
 if __name__ == "__main__":  # pragma: no cover

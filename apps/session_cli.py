@@ -10,11 +10,13 @@ from __future__ import annotations
 import os
 
 import sdeform
-from sdeform.commands import decode_curve
-from sdeform.errors import PluginError, SdeformError
+from sdeform.commands import decode_curve, decode_links
+from sdeform.errors import PluginError, SdeformError, SessionError
 from sdeform.pluginmanager import components_of
 from sdeform.replay import KINDS
 from sdeform.session import read_session
+
+from .terminal import printable
 
 #: Formats ``export`` writes (through the ``sdeform_write_mesh`` hook).
 EXPORT_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb")
@@ -56,27 +58,44 @@ def _installed():
 
 
 def cmd_info(args) -> int:
-    """Print what a session holds, and whether its plugins are installed."""
+    """Print what a session holds, and whether its plugins are installed.
+
+    Every text from the file (names, sources, plugins, versions) is printed
+    through :func:`printable`, so escape sequences in it never reach the
+    terminal. The file is checked before anything is printed.
+    """
     info = read_session(args.session)
     mesh, state, history = info.mesh, info.state, info.history
-    print(f"session   {args.session} ({_size(info.n_bytes)}, format version {info.format_version}, "
-          f"written by {info.writer['name']} {info.writer['version']})")
-    print(f"mesh      {mesh.name}: {mesh.n_vertices:,} vertices, {mesh.n_faces:,} faces")
-    curves = [decode_curve(c, mesh.n_vertices) for c in state["curves"]]
+    curves = []
+    for k, record in enumerate(state["curves"]):
+        try:
+            curves.append(decode_curve(record, mesh.n_vertices))
+        except SdeformError as exc:
+            raise SessionError(f"{info.name}: curve record {k}: {exc}") from None
+        except (TypeError, ValueError, KeyError, IndexError, AttributeError) as exc:
+            raise SessionError(f"{info.name}: curve record {k} is malformed ({type(exc).__name__}: {exc})") from None
+    links = state["links"]
+    try:
+        decode_links(links)
+    except SessionError as exc:
+        raise SessionError(f"{info.name}: state links: {exc}") from None
+    print(f"session   {printable(args.session)} ({_size(info.n_bytes)}, format version {info.format_version}, "
+          f"written by {printable(info.writer['name'])} {printable(info.writer['version'])})")
+    print(f"mesh      {printable(mesh.name)}: {mesh.n_vertices:,} vertices, {mesh.n_faces:,} faces")
     print(f"curves    {len(curves)}")
     for c in curves:
-        constraints = ", ".join(name for name, _ in c.constraints) or "none"
-        print(f"  {c.id:>4}  {c.kind:<8}  from {c.source or '?':<20}  {c.n_points} control points  "
+        constraints = ", ".join(printable(name) for name, _ in c.constraints) or "none"
+        print(f"  {c.id:>4}  {printable(c.kind):<8}  from {printable(c.source or '?'):<20}  {c.n_points} control points  "
               f"ROI {c.roi.size:,} vertices  {'posed' if c.is_edited else 'at rest'}  "
-              f"blend {c.blend[0]}  constraints {constraints}")
-    links = state.get("links", [])
+              f"blend {printable(c.blend[0])}  constraints {constraints}")
     print(f"links     {len(links)}")
     for a_curve, a_index, b_curve, b_index in links:
         print(f"        curve {a_curve} point {a_index}  <->  curve {b_curve} point {b_index}")
     n, index = len(history["commands"]), history["index"]
     print(f"history   {n:,} steps, at step {index:,} ({n - index:,} to redo)")
     components, problem = _installed()
-    print(f"plugins   {len(info.components)} components used" + (f" (plugins failed to load: {problem})" if problem else ""))
+    print(f"plugins   {len(info.components)} components used"
+          + (f" (plugins failed to load: {printable(problem, limit=400)})" if problem else ""))
     for r in info.components:
         if r["plugin"] is None:
             status = "not required"
@@ -90,10 +109,10 @@ def cmd_info(args) -> int:
                 status = f"installed, version {registry.version(r['name'])}"
             else:
                 status = "installed"
-        source = f"plugin {r['plugin']} {r['version']}" if r["plugin"] else "no plugin"
+        source = f"plugin {printable(r['plugin'])} {printable(r['version'])}" if r["plugin"] else "no plugin"
         if r["distribution"]:
-            source += f" ({r['distribution']} {r['distribution_version']})"
-        print(f"  {r['kind']:<13}  {r['name']:<22}  {source:<48}  {status}")
+            source += f" ({printable(r['distribution'])} {printable(r['distribution_version'])})"
+        print(f"  {printable(r['kind']):<13}  {printable(r['name']):<22}  {source:<48}  {printable(status)}")
     return 0
 
 
@@ -104,7 +123,7 @@ def cmd_export(args) -> int:
         raise sdeform.MeshError(f"{args.out}: export writes {', '.join(EXPORT_SUFFIXES)}, not {suffix or 'no suffix'!r}")
     doc = sdeform.open_session(args.session)
     doc.export_mesh(args.out)
-    print(f"wrote {args.out} ({doc.mesh.n_vertices:,} vertices, {doc.mesh.n_faces:,} faces)")
+    print(f"wrote {printable(args.out)} ({doc.mesh.n_vertices:,} vertices, {doc.mesh.n_faces:,} faces)")
     return 0
 
 
@@ -126,5 +145,5 @@ def cmd_render(args) -> int:
             items.append(pictures.MarkerItem(doc.curves[cid].control_points))
     camera = pictures.camera_for(positions, view=args.view, width=args.width, height=args.height)
     pictures.render_meshes(items, camera, path=args.out)
-    print(f"wrote {args.out} ({args.width}x{args.height}, {args.view} view)")
+    print(f"wrote {printable(args.out)} ({args.width}x{args.height}, {args.view} view)")
     return 0

@@ -28,14 +28,16 @@ hookimpl = pluggy.HookimplMarker("sdeform")
 log = logging.getLogger(__name__)
 
 
-def get_plugin_manager(plugins: Iterable[Any] = (), entry_points: bool = True) -> pluggy.PluginManager:
+def get_plugin_manager(plugins: Iterable[Any] = (), entry_points: bool = True,
+                       skip_broken: bool = False) -> pluggy.PluginManager:
     """Return a new plugin manager with the entry-point plugins and ``plugins``.
 
     Each call builds a new manager: an explicit context, e.g. a test that
     registers its own plugins. Everything else shares
-    :func:`default_plugin_manager`. A plugin that fails to import, or
-    implements a hook that does not exist, raises :class:`PluginError`
-    naming it.
+    :func:`default_plugin_manager`. An entry-point plugin that fails to
+    import, or implements a hook that does not exist, raises
+    :class:`PluginError` naming it; with ``skip_broken`` it is left out
+    instead, with a one-line warning on the ``sdeform.pluginmanager`` logger.
     """
     pm = pluggy.PluginManager("sdeform")
     pm.add_hookspecs(hookspecs)
@@ -45,15 +47,29 @@ def get_plugin_manager(plugins: Iterable[Any] = (), entry_points: bool = True) -
                 continue
             try:
                 plugin = ep.load()
+                _register(pm, plugin, ep.name)
             except Exception as exc:  # any import failure is the plugin's
-                raise PluginError(f"plugin {ep.name!r} ({ep.value}) failed to load: {type(exc).__name__}: {exc}") from exc
-            _register(pm, plugin, ep.name)
+                if isinstance(exc, PluginError):
+                    message = str(exc)
+                else:
+                    message = f"plugin {ep.name!r} ({ep.value}) failed to load: {type(exc).__name__}: {exc}"
+                if not skip_broken:
+                    raise PluginError(message) from exc
+                log.warning("%s; skipped", " ".join(message.split()))
+                pm.set_blocked(ep.name)
     for plugin in plugins:
         _register(pm, plugin, getattr(plugin, "__name__", None) or type(plugin).__name__)
-    try:
-        pm.check_pending()
-    except pluggy.PluginValidationError as exc:
-        raise PluginError(f"plugin {exc.plugin!r}: {exc}") from exc
+    while True:
+        try:
+            pm.check_pending()
+            break
+        except pluggy.PluginValidationError as exc:
+            name = pm.get_name(exc.plugin) if skip_broken else None
+            if name is None or name not in {ep.name for ep in _entry_points()}:
+                raise PluginError(f"plugin {exc.plugin!r}: {exc}") from exc
+            log.warning("plugin %r: %s; skipped", name, " ".join(str(exc).split()))
+            pm.unregister(exc.plugin)
+            pm.set_blocked(name)
     log.debug("plugin manager with %d plugins: %s", len(pm.get_plugins()),
               ", ".join(sorted(n for n, _ in pm.list_name_plugin())))
     return pm
@@ -61,6 +77,17 @@ def get_plugin_manager(plugins: Iterable[Any] = (), entry_points: bool = True) -
 
 _DEFAULT_LOCK = threading.Lock()
 _DEFAULT: dict[tuple, pluggy.PluginManager] = {}
+_SKIP_BROKEN = [False]
+
+
+def skip_broken_plugins(enabled: bool = True) -> None:
+    """Make :func:`default_plugin_manager` leave out (with a warning) installed plugins that fail to load.
+
+    For applications, such as the ``sdeform`` command line, that should keep
+    working when one third-party plugin is broken; the library's default is
+    to raise :class:`PluginError`.
+    """
+    _SKIP_BROKEN[0] = bool(enabled)
 
 
 def default_plugin_manager() -> pluggy.PluginManager:
@@ -71,12 +98,12 @@ def default_plugin_manager() -> pluggy.PluginManager:
     new entry point in the ``sdeform`` group) gives a new manager on the next
     call; looking the entry points up costs a few milliseconds.
     """
-    installed = tuple((ep.name, ep.value) for ep in _entry_points())
+    installed = (tuple((ep.name, ep.value) for ep in _entry_points()), _SKIP_BROKEN[0])
     with _DEFAULT_LOCK:
         pm = _DEFAULT.get(installed)
         if pm is None:
             _DEFAULT.clear()
-            pm = _DEFAULT[installed] = get_plugin_manager()
+            pm = _DEFAULT[installed] = get_plugin_manager(skip_broken=_SKIP_BROKEN[0])
         return pm
 
 

@@ -190,7 +190,7 @@ def _record_dtype(properties: list, order: str, lengths=None) -> np.dtype:
 
 def _too_short(path: str, element: Element, size: int, need: int, have: int) -> MeshError:
     return MeshError(f"{path}: truncated: the header declares {element.count:,} {element.name} records of at least "
-                     f"{size} bytes ({need:,} bytes) but only {have:,} bytes are left")
+                     f"{size} bytes each ({need:,} bytes) but only {have:,} bytes are left")
 
 
 def _fixed_records(data: bytes, offset: int, element: Element, order: str, path: str):
@@ -206,7 +206,10 @@ def _fixed_records(data: bytes, offset: int, element: Element, order: str, path:
 def _list_records(data: bytes, offset: int, element: Element, order: str, path: str, wanted):
     """Records with lists: all lists as long as the first record's (one vectorised read), else one by one."""
     props = element.properties
-    minimum = sum(np.dtype(p.count or p.dtype).itemsize for p in props)
+    # The smallest a record can be: its scalars, its lists' counts, and 3 corners in a face's list.
+    minimum = sum(np.dtype(p.count or p.dtype).itemsize for p in props) + sum(
+        3 * np.dtype(p.dtype).itemsize for p in props
+        if p.count is not None and element.name == "face" and p.name in _FACE_LISTS)
     if element.count * minimum > len(data) - offset:
         raise _too_short(path, element, minimum, element.count * minimum, len(data) - offset)
     lengths, at = {}, offset
