@@ -59,13 +59,15 @@ def _kind(mode: int) -> str:
     return next((name for test, name in _KINDS if test(mode)), "not a regular file")
 
 
-def checked_regular_file(path, error: type[SdeformError] = SdeformError, limit: int = MAX_FILE_BYTES,
+def checked_regular_file(path, error: type[SdeformError] = SdeformError, limit: int | None = None,
                          what: str = "file") -> int:
     """Return the size of the regular file at ``path``; ``error`` naming it if it is missing, not a
     regular file (a folder, device, pipe or socket: those never end or block), or larger than ``limit``.
 
-    For readers that must be given a path (Open3D's); :func:`read_regular_file` also reads.
+    ``limit`` defaults to :data:`MAX_FILE_BYTES`. For readers that must be
+    given a path (Open3D's); :func:`read_regular_file` also reads.
     """
+    limit = MAX_FILE_BYTES if limit is None else limit
     shown = _path_text(path, error)
     try:
         info = os.stat(shown)
@@ -84,7 +86,7 @@ def _check_regular(shown: str, info: os.stat_result, error, limit: int, what: st
         raise error(f"{shown}: the file has {info.st_size:,} bytes, more than the {limit:,} a {what} may have")
 
 
-def read_regular_file(path, error: type[SdeformError] = SdeformError, limit: int = MAX_FILE_BYTES,
+def read_regular_file(path, error: type[SdeformError] = SdeformError, limit: int | None = None,
                       what: str = "file") -> bytes:
     """Return the bytes of the regular file at ``path``, refused as in :func:`checked_regular_file`.
 
@@ -93,6 +95,7 @@ def read_regular_file(path, error: type[SdeformError] = SdeformError, limit: int
     descriptor, so what is read is the file that was checked; a file that
     grows while it is read is refused rather than read in part.
     """
+    limit = MAX_FILE_BYTES if limit is None else limit
     size = checked_regular_file(path, error, limit, what)
     shown = _path_text(path, error)
     flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0)

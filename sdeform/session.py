@@ -20,7 +20,7 @@ from typing import Any, Iterable
 import msgpack
 
 from .errors import MeshError, SessionError
-from .fileio import MAX_FILE_BYTES, read_regular_file
+from .fileio import read_regular_file
 from .mesh import Mesh
 from .replay import SessionWarning, build_document
 from .serial import decode_array
@@ -64,7 +64,7 @@ def read_session(path) -> SessionFile:
     Only a regular file of at most ``sdeform.fileio.MAX_FILE_BYTES`` is read
     (a device, pipe or socket would never end or would block).
     """
-    data = read_regular_file(path, SessionError, MAX_FILE_BYTES, what="session file")
+    data = read_regular_file(path, SessionError, what="session file")
     return parse_session(data, os.fsdecode(os.fspath(path)))
 
 

@@ -26,6 +26,7 @@ MAX_HEADER_BYTES = 1 << 16
 _TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
           "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
           "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+_STRUCT = {"i1": "b", "u1": "B", "i2": "h", "u2": "H", "i4": "i", "u4": "I"}  # list counts, for the record walk
 _FORMATS = {"ascii": None, "binary_little_endian": "<", "binary_big_endian": ">"}
 _FACE_LISTS = ("vertex_indices", "vertex_index")
 
@@ -256,7 +257,7 @@ def _varying_records(data: bytes, offset: int, element: Element, order: str, pat
         if p.count is None:
             steps.append((np.dtype(p.dtype).itemsize, None, 0))
         else:
-            steps.append((0, struct.Struct(order + p.count), np.dtype(p.dtype).itemsize))
+            steps.append((0, struct.Struct(order + _STRUCT[p.count]), np.dtype(p.dtype).itemsize))
     keep = [k for k, p in enumerate(props) if p.name in wanted]
     starts = {k: np.empty(element.count, dtype=np.int64) for k in keep}
     counts = {k: np.empty(element.count, dtype=np.int64) for k in keep}
@@ -307,10 +308,10 @@ def _read_ascii(data: bytes, offset: int, elements: list, order, path: str, want
             raise MeshError(f"{path}: truncated: the header declares {element.count:,} {element.name} records "
                             f"but the file has only {len(body):,} bytes after its header")
         rows = body.split(b"\n", element.count)
-        if len(rows) <= element.count and not (len(rows) == element.count and rows[-1].strip()):
+        if len(rows) <= element.count:  # every record ends its line: a file cut inside its last line is refused
             raise MeshError(f"{path}: truncated: the header declares {element.count:,} {element.name} records "
-                            f"but {max(len(rows) - 1, 0):,} lines follow")
-        body = rows[element.count] if len(rows) > element.count else b""
+                            f"but {max(len(rows) - 1, 0):,} complete lines follow")
+        body = rows[element.count]
         found[element.name] = _ascii_records(rows[:element.count], element, path, line, wanted.get(element.name, ()))
         line += element.count
     if body.strip():
