@@ -15,8 +15,9 @@ from typing import Callable
 
 from .errors import SdeformError
 
-__all__ = ["MAX_FILE_BYTES", "STALE_SECONDS", "checked_regular_file", "read_regular_file", "remove_stale_temporaries",
-           "temporary_name", "write_atomically", "write_bytes_atomically"]
+__all__ = ["ABANDONED_SECONDS", "LEGACY_STALE_SECONDS", "MAX_FILE_BYTES", "STALE_SECONDS", "checked_regular_file",
+           "file_path", "read_regular_file", "remove_stale_temporaries", "temporary_name", "write_atomically",
+           "write_bytes_atomically"]
 
 #: The largest mesh or session file read (2 GiB); a larger one is refused before it is read.
 MAX_FILE_BYTES = 1 << 31
@@ -42,8 +43,8 @@ _KINDS = ((stat.S_ISDIR, "a folder"), (stat.S_ISCHR, "a character device"), (sta
 # --------------------------------------------------------------------------- reading
 
 
-def _path_text(path, error: type[SdeformError]) -> str:
-    """``path`` as a str (or bytes) path, or ``error`` if it is not a path (None, a number, a NUL byte)."""
+def file_path(path, error: type[SdeformError] = SdeformError) -> str:
+    """``path`` as a str, or ``error`` if it is not a file path (None, a number, empty, a NUL byte)."""
     try:
         shown = os.fspath(path)
     except TypeError:
@@ -68,7 +69,7 @@ def checked_regular_file(path, error: type[SdeformError] = SdeformError, limit: 
     given a path (Open3D's); :func:`read_regular_file` also reads.
     """
     limit = MAX_FILE_BYTES if limit is None else limit
-    shown = _path_text(path, error)
+    shown = file_path(path, error)
     try:
         info = os.stat(shown)
     except FileNotFoundError:
@@ -97,7 +98,7 @@ def read_regular_file(path, error: type[SdeformError] = SdeformError, limit: int
     """
     limit = MAX_FILE_BYTES if limit is None else limit
     size = checked_regular_file(path, error, limit, what)
-    shown = _path_text(path, error)
+    shown = file_path(path, error)
     flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_BINARY", 0)
     try:
         fd = os.open(shown, flags)
@@ -135,11 +136,13 @@ def write_atomically(path, write: Callable[[str], None], error: type[SdeformErro
     removed and the old file is left byte-identical; an ``OSError`` becomes
     ``error`` naming ``path``, anything else propagates as it is.
     """
-    shown = _path_text(path, error)
+    shown = file_path(path, error)
     target = os.path.realpath(shown)
     folder, base = os.path.split(target)
     if not base:
         raise error(f"{shown}: is a folder, not a file")
+    if len(os.fsencode(base)) > _NAME_MAX:
+        raise error(f"{shown}: the file name has {len(os.fsencode(base))} bytes; file systems allow {_NAME_MAX}")
     try:
         info = os.stat(target)
     except FileNotFoundError:
@@ -150,8 +153,6 @@ def write_atomically(path, write: Callable[[str], None], error: type[SdeformErro
         raise error(f"{shown}: is {_kind(info.st_mode)}, not a regular file; refusing to replace it")
     if not os.path.isdir(folder):
         raise error(f"{shown}: cannot write, folder {folder} does not exist")
-    if len(os.fsencode(base)) > _NAME_MAX:
-        raise error(f"{shown}: the file name has {len(os.fsencode(base))} bytes; file systems allow {_NAME_MAX}")
     remove_stale_temporaries(folder)
     tmp = os.path.join(folder, temporary_name(base))
     mode = stat.S_IMODE(info.st_mode) if info is not None else None

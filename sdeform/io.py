@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 
 from .errors import MeshError
-from .fileio import checked_regular_file
+from .fileio import checked_regular_file, file_path
 from .mesh import Mesh
 from .pluginmanager import default_plugin_manager
 
@@ -29,7 +29,7 @@ def load_mesh(path, plugin_manager=None) -> Mesh:
 
 def write_mesh(plugin_manager, path, vertices, faces) -> None:
     """Write a triangle mesh through the ``sdeform_write_mesh`` hook."""
-    path = os.fspath(path)
+    path = file_path(path, MeshError)
     pm = plugin_manager or default_plugin_manager()
     if not pm.hook.sdeform_write_mesh(path=path, vertices=vertices, faces=faces):
         raise MeshError(f"{path}: no plugin writes {os.path.splitext(path)[1] or '(no suffix)'!r} files")
