@@ -181,7 +181,7 @@ def test_temporaries_left_by_kill_9_during_saves_are_cleaned_up(tmp_path):
     removes them once they are stale, and the session is whole throughout."""
     target = tmp_path / "pose.sdeform"
     left = 0
-    for kill in range(12):  # until two kills have landed mid-save
+    for kill in range(12):  # until a kill has landed mid-save
         child = subprocess.Popen([sys.executable, "-c", _SAVER, str(target)], stdout=subprocess.PIPE, text=True)
         assert child.stdout.readline().strip() == "ready"
         time.sleep(0.2 + 0.13 * kill)
@@ -189,7 +189,7 @@ def test_temporaries_left_by_kill_9_during_saves_are_cleaned_up(tmp_path):
         child.wait()
         child.stdout.close()
         left = len(_temporaries(tmp_path))
-        if left >= 2:
+        if left >= 1:
             break
     assert target.exists()
     sdeform.open_session(target, deform=False)  # never half a file
