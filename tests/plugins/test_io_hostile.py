@@ -67,6 +67,11 @@ def malformed_family() -> dict[str, bytes]:
         "list count past the end": binary_ply(TETRA_V, TETRA_F)[:-13] + b"\xff" + b"\0" * 12,
         "big-endian index past the count": binary_ply(TETRA_V, TETRA_F[:3] + [[1, 2, 7]], order=">"),
         "mixed polygons with an index past": binary_ply(TETRA_V, [[0, 1, 2, 3], [0, 1, 9]]),
+        "mixed polygons truncated": binary_ply(TETRA_V, [[0, 1, 2, 3], [0, 1, 3]] * 50)[:-7],
+        "negative count in a later face": binary_ply(TETRA_V, [[0, 1, 2, 3], [0, 1, 3]], count="char")[:-13]
+                                          + b"\xfd" + np.array([0, 1, 3], "<i4").tobytes(),
+        "short-count lists walking past the end": binary_ply(TETRA_V, [[0, 1, 2, 3], [0, 1, 3]], count="ushort")[:-14]
+                                                  + np.array([60000], "<u2").tobytes() + b"\0" * 12,
         "non-finite vertex": binary_ply([[np.nan, 0, 0]] + TETRA_V[1:], TETRA_F),
         "no faces": binary_ply(TETRA_V, [], n_faces=0),
         "no vertices": binary_ply([], TETRA_F, n_vertices=0),
