@@ -96,7 +96,14 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     # Diagnostics while the parser is built (a broken plugin) follow -q/-v already.
     configure_logging(verbose="-v" in argv or "--verbose" in argv, quiet="-q" in argv or "--quiet" in argv)
-    skip_broken_plugins()
+    previous = skip_broken_plugins(True)
+    try:
+        return _run(argv)
+    finally:
+        skip_broken_plugins(previous)  # main() called in a process that is not the CLI leaves it as it was
+
+
+def _run(argv: list) -> int:
     try:
         parser = build_parser()
         args = parser.parse_args(argv)

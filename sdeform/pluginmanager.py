@@ -80,14 +80,16 @@ _DEFAULT: dict[tuple, pluggy.PluginManager] = {}
 _SKIP_BROKEN = [False]
 
 
-def skip_broken_plugins(enabled: bool = True) -> None:
-    """Make :func:`default_plugin_manager` leave out (with a warning) installed plugins that fail to load.
+def skip_broken_plugins(enabled: bool = True) -> bool:
+    """Make :func:`default_plugin_manager` leave out (with a warning) installed plugins that fail to load;
+    return the previous setting.
 
     For applications, such as the ``sdeform`` command line, that should keep
     working when one third-party plugin is broken; the library's default is
     to raise :class:`PluginError`.
     """
-    _SKIP_BROKEN[0] = bool(enabled)
+    previous, _SKIP_BROKEN[0] = _SKIP_BROKEN[0], bool(enabled)
+    return previous
 
 
 def default_plugin_manager() -> pluggy.PluginManager:

@@ -153,7 +153,7 @@ def read_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
         c = int(np.flatnonzero(bad)[0])
         n = int(f_lines[np.searchsorted(np.cumsum(counts), c, side="right")])
         raise MeshError(
-            f"{path}: line {n}: face index {int(raw[c])} is out of range "
+            f"{path}: line {n}: face index {text.split()[c].decode()[:40]} is out of range "
             f"(the file has {len(vertices)} vertices, numbered from 1): {line_text(n)!r}"
         )
     return vertices, fan_triangulate(index, counts)
@@ -260,7 +260,7 @@ def read_off(path: str) -> tuple[np.ndarray, np.ndarray]:
         k = int(np.repeat(np.arange(counts.size), counts)[out[0]])
         line_no, text = face_rows[k]
         raise MeshError(
-            f"{path}: line {line_no + 1}: face index {int(corners[out[0]])} is out of range "
+            f"{path}: line {line_no + 1}: face index {list(chain.from_iterable(polygons))[out[0]][:40]} is out of range "
             f"[0, {n_vertices}): {text.strip()!r}"
         )
     return vertices, fan_triangulate(corners, counts)

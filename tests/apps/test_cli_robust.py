@@ -219,3 +219,10 @@ def test_the_library_still_refuses_a_broken_plugin(broken_plugins_env):
                          timeout=120)
     assert run.stdout.startswith("PluginError plugin 'broken_import'"), (run.stdout, run.stderr)
 
+
+
+def test_main_leaves_the_library_s_plugin_policy_as_it_was(capsys):
+    from sdeform import pluginmanager
+
+    assert cli.main(["--version"]) == 0
+    assert pluginmanager.skip_broken_plugins(False) is False  # main() restored the strict default

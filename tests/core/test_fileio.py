@@ -164,15 +164,13 @@ def test_a_folder_or_link_named_like_a_temporary_is_never_removed(tmp_path, doc)
 
 
 _SAVER = textwrap.dedent("""
-    import sys
-    import numpy as np
+    import os, sys, time
     import sdeform, sdeform.shapes
-    doc = sdeform.Document(sdeform.shapes.block(divisions=(48, 16, 16)), n_frames=16)
-    a, = doc.add_handle("polyline", points=[[-1.5, 0, 0], [0, 0, 0], [1.5, 0, 0]])
+    doc = sdeform.Document(sdeform.shapes.block(divisions=(8, 2, 2)), n_frames=16)
+    doc.add_handle("polyline", points=[[-1.5, 0, 0], [0, 0, 0], [1.5, 0, 0]])
     doc.save(sys.argv[1])
-    print("ready", flush=True)
-    while True:
-        doc.save(sys.argv[1])
+    os.fsync = lambda fd: time.sleep(60)  # a slow disk: the kill lands while the temporary file exists
+    doc.save(sys.argv[1])
 """)
 
 
@@ -180,22 +178,20 @@ def test_temporaries_left_by_kill_9_during_saves_are_cleaned_up(tmp_path):
     """kill -9 in the middle of saves leaves temporary files (50 kills left 6, 41 MB); the next save
     removes them once they are stale, and the session is whole throughout."""
     target = tmp_path / "pose.sdeform"
-    left = 0
-    for kill in range(12):  # until a kill has landed mid-save
-        child = subprocess.Popen([sys.executable, "-c", _SAVER, str(target)], stdout=subprocess.PIPE, text=True)
-        assert child.stdout.readline().strip() == "ready"
-        time.sleep(0.2 + 0.13 * kill)
+    for kill in range(3):
+        child = subprocess.Popen([sys.executable, "-c", _SAVER, str(target)])
+        deadline = time.monotonic() + 120
+        while len(_temporaries(tmp_path)) <= kill and time.monotonic() < deadline and child.poll() is None:
+            time.sleep(0.02)
         child.send_signal(signal.SIGKILL)
         child.wait()
-        child.stdout.close()
-        left = len(_temporaries(tmp_path))
-        if left >= 1:
-            break
-    assert target.exists()
+    left = _temporaries(tmp_path)
+    assert len(left) == 3, left  # one per killed writer, each naming its (now dead) process
     sdeform.open_session(target, deform=False)  # never half a file
+    small_document().save(target)
+    assert len(_temporaries(tmp_path)) == 3  # changed less than a minute ago: a writer elsewhere may own them
     old = time.time() - 2 * fileio.STALE_SECONDS
-    for name in _temporaries(tmp_path):
+    for name in left:
         os.utime(tmp_path / name, (old, old))  # as if a minute had passed
     small_document().save(target)
-    assert left > 0, "no kill landed mid-save: the test shows nothing"
-    assert _temporaries(tmp_path) == [], f"{left} temporaries were left"
+    assert _temporaries(tmp_path) == []
