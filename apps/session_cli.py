@@ -79,7 +79,7 @@ def cmd_info(args) -> int:
         decode_links(links)
     except SessionError as exc:
         raise SessionError(f"{info.name}: state links: {exc}") from None
-    print(f"session   {printable(args.session)} ({_size(info.n_bytes)}, format version {info.format_version}, "
+    print(f"session   {printable(args.session, limit=4096)} ({_size(info.n_bytes)}, format version {info.format_version}, "
           f"written by {printable(info.writer['name'])} {printable(info.writer['version'])})")
     print(f"mesh      {printable(mesh.name)}: {mesh.n_vertices:,} vertices, {mesh.n_faces:,} faces")
     print(f"curves    {len(curves)}")
@@ -123,7 +123,7 @@ def cmd_export(args) -> int:
         raise sdeform.MeshError(f"{args.out}: export writes {', '.join(EXPORT_SUFFIXES)}, not {suffix or 'no suffix'!r}")
     doc = sdeform.open_session(args.session)
     doc.export_mesh(args.out)
-    print(f"wrote {printable(args.out)} ({doc.mesh.n_vertices:,} vertices, {doc.mesh.n_faces:,} faces)")
+    print(f"wrote {printable(args.out, limit=4096)} ({doc.mesh.n_vertices:,} vertices, {doc.mesh.n_faces:,} faces)")
     return 0
 
 
@@ -145,5 +145,5 @@ def cmd_render(args) -> int:
             items.append(pictures.MarkerItem(doc.curves[cid].control_points))
     camera = pictures.camera_for(positions, view=args.view, width=args.width, height=args.height)
     pictures.render_meshes(items, camera, path=args.out)
-    print(f"wrote {printable(args.out)} ({args.width}x{args.height}, {args.view} view)")
+    print(f"wrote {printable(args.out, limit=4096)} ({args.width}x{args.height}, {args.view} view)")
     return 0

@@ -8,6 +8,8 @@ import zlib
 
 import numpy as np
 
+from sdeform.fileio import write_bytes_atomically
+
 from .items import RenderError
 
 
@@ -34,10 +36,10 @@ def save_png(path, image) -> None:
     folder = os.path.dirname(os.path.abspath(path))
     try:
         os.makedirs(folder, exist_ok=True)
-        with open(path, "wb") as fh:
-            fh.write(png)
     except OSError as exc:
         raise RenderError(f"{path}: cannot write the image ({exc.strerror or exc})") from None
+    # Atomically, and only onto a regular file: a pipe at ``path`` would block, a device be written into.
+    write_bytes_atomically(path, png, RenderError)
 
 
 def read_png(path) -> np.ndarray:

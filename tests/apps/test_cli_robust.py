@@ -226,3 +226,13 @@ def test_main_leaves_the_library_s_plugin_policy_as_it_was(capsys):
 
     assert cli.main(["--version"]) == 0
     assert pluginmanager.skip_broken_plugins(False) is False  # main() restored the strict default
+
+
+def test_render_onto_a_fifo_is_refused_not_blocking(tmp_path, session_bytes, capsys):
+    path, picture = tmp_path / "pose.sdeform", tmp_path / "pose.png"
+    path.write_bytes(session_bytes)
+    os.mkfifo(picture)  # writing the PNG with open() blocked here until a reader came
+    status = cli.main(["render", str(path), str(picture), "--width", "32", "--height", "32"])
+    err = capsys.readouterr().err
+    _assert_one_line_error(status, err)
+    assert "is a pipe (FIFO), not a regular file" in err
