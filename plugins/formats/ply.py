@@ -223,6 +223,8 @@ def _list_records(data: bytes, offset: int, element: Element, order: str, path: 
         n = _count_at(data, at, p, order, path, element, 0)
         lengths[k] = n
         at += np.dtype(p.count).itemsize + n * np.dtype(p.dtype).itemsize
+    if at > len(data):  # the first record alone does not fit: the walk names where the file ends
+        return _varying_records(data, offset, element, order, path, wanted)
     dtype = _record_dtype(props, order, lengths)
     need = element.count * dtype.itemsize
     if need <= len(data) - offset:
@@ -412,28 +414,28 @@ def _ascii_records(rows: list, element: Element, path: str, line: int, wanted) -
 
 def _ascii_table(table: np.ndarray, element: Element, path: str, line: int, wanted) -> dict:
     """Columns of records that all have the same number of tokens."""
+    mismatch = MeshError(f"{path}: the {element.name} records have {table.shape[1]} numbers each, "
+                         "which does not match the header's properties")
     out, column = {}, 0
-    props = element.properties
-    for p in props:
+    for p in element.properties:
+        if column >= table.shape[1]:
+            raise mismatch
         if p.count is None:
-            if column >= table.shape[1]:
-                break
             if p.name in wanted:
                 out[p.name] = table[:, column]
             column += 1
-        else:
-            n = table[:, column]
-            if column >= table.shape[1] or not (n == n[0]).all() or n[0] < 0 or n[0] != int(n[0]):
-                break
-            width = int(n[0])
-            if p.name in wanted:
-                items = table[:, column + 1:column + 1 + width]
-                out[p.name] = (_integral(items.reshape(-1), path, element, p.name),
-                               np.full(len(table), items.shape[1], dtype=np.int64))
-            column += 1 + width
+            continue
+        n = table[:, column]
+        if not (n == n[0]).all() or n[0] != int(n[0]) or not 0 <= n[0] <= table.shape[1] - column - 1:
+            raise mismatch
+        width = int(n[0])
+        if p.name in wanted:
+            items = table[:, column + 1:column + 1 + width]
+            out[p.name] = (_integral(items.reshape(-1), path, element, p.name),
+                           np.full(len(table), width, dtype=np.int64))
+        column += 1 + width
     if column != table.shape[1]:
-        raise MeshError(f"{path}: the {element.name} records have {table.shape[1]} numbers each, "
-                        "which does not match the header's properties")
+        raise mismatch
     return out
 
 

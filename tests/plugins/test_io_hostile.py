@@ -67,6 +67,15 @@ def malformed_family() -> dict[str, bytes]:
         "list count past the end": binary_ply(TETRA_V, TETRA_F)[:-13] + b"\xff" + b"\0" * 12,
         "big-endian index past the count": binary_ply(TETRA_V, TETRA_F[:3] + [[1, 2, 7]], order=">"),
         "mixed polygons with an index past": binary_ply(TETRA_V, [[0, 1, 2, 3], [0, 1, 9]]),
+        "first face's list past the end": binary_ply(TETRA_V, TETRA_F, count="uint")[:-len(TETRA_F) * 16]
+                                           + np.array([2**32 - 1], "<u4").tobytes() + b"\0" * 12,
+        "ASCII list count past its line": b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n"
+                                          b"property float y\nproperty float z\nelement face 1\n"
+                                          b"property list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n"
+                                          b"0 1 0\n1e30 0 1 2\n",
+        "ASCII property missing": b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                                  b"property float z\nelement face 1\nproperty list uchar int vertex_indices\n"
+                                  b"property uchar flags\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n",
         "mixed polygons truncated": binary_ply(TETRA_V, [[0, 1, 2, 3], [0, 1, 3]] * 50)[:-7],
         "negative count in a later face": binary_ply(TETRA_V, [[0, 1, 2, 3], [0, 1, 3]], count="char")[:-13]
                                           + b"\xfd" + np.array([0, 1, 3], "<i4").tobytes(),
@@ -373,3 +382,47 @@ def test_inconsistent_glb_files_are_refused_before_assimp_reads_them(tmp_path, d
     path.write_bytes(bytes(data))
     with pytest.raises(MeshError, match=str(path)):
         sdeform.load_mesh(path)
+
+
+def _ascii_ply(vertices, polygons) -> bytes:
+    return ("ply\nformat ascii 1.0\nelement vertex %d\nproperty float x\nproperty float y\nproperty float z\n"
+            "element face %d\nproperty list uchar int vertex_indices\nend_header\n" % (len(vertices), len(polygons))
+            + "".join(" ".join(map(str, v)) + "\n" for v in vertices)
+            + "".join(f"{len(p)} " + " ".join(map(str, p)) + "\n" for p in polygons)).encode()
+
+
+@pytest.mark.parametrize("kind", ["binary", "binary polygons", "ascii"])
+def test_random_damage_to_a_ply_is_a_mesh_error_or_a_valid_mesh(tmp_path, kind):
+    """Seeded byte flips, insertions, deletions and cuts: nothing escapes but MeshError."""
+    if kind == "binary":
+        good = binary_ply(TETRA_V, TETRA_F)
+    elif kind == "binary polygons":
+        good = binary_ply(TETRA_V + [[1, 1, 1]], [[0, 1, 2, 3], [1, 2, 4], [0, 1, 4, 3, 2]], count="ushort")
+    else:
+        good = _ascii_ply(TETRA_V, [[0, 1, 2, 3], [1, 2, 3]])
+    rng = np.random.default_rng(14)
+    path = tmp_path / "damaged.ply"
+    outcomes = {"MeshError": 0, "loaded": 0}
+    for _ in range(400):
+        data = bytearray(good)
+        for _ in range(int(rng.integers(1, 4))):
+            at = int(rng.integers(0, max(len(data), 1)))
+            action = rng.integers(0, 4)
+            if action == 0:
+                data[at] = int(rng.integers(0, 256))
+            elif action == 1:
+                data.insert(at, int(rng.choice([ord("0"), ord(" "), ord("\n"), 0xFF, 3])))
+            elif action == 2:
+                del data[at:at + 1]
+            else:
+                del data[at + 1:]
+        path.write_bytes(bytes(data))
+        try:
+            mesh = sdeform.load_mesh(path)
+        except MeshError as exc:
+            assert str(exc).startswith(str(path)), exc
+            outcomes["MeshError"] += 1
+        else:
+            assert mesh.faces.max() < mesh.n_vertices
+            outcomes["loaded"] += 1
+    assert outcomes["MeshError"] > 100, outcomes
