@@ -138,9 +138,10 @@ def read_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
             f"{path}: line {n}: a face needs at least 3 corners, got {int(counts[short[0]])}: {line_text(n)!r}"
         )
     try:
-        raw = np.array(text.split(), dtype=np.int64)
-    except OverflowError:  # an index past 2**63 is out of range whatever the vertex count
-        raw = np.array([_clamped_int(t) for t in text.split()], dtype=np.int64)
+        try:
+            raw = np.array(text.split(), dtype=np.int64)
+        except OverflowError:  # an index past 2**63 is out of range whatever the vertex count
+            raw = np.array([_clamped_int(t) for t in text.split()], dtype=np.int64)
     except ValueError:
         k = next(k for k, row in enumerate(text.split(b"\n")) if not _all_ints(row.split()))
         n = int(f_lines[k])

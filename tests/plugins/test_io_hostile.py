@@ -183,6 +183,7 @@ def test_a_lying_count_is_refused_before_allocating(tmp_path):
     (".obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9223372036854775808\n"),
     (".obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 -9223372036854775809\n"),
     (".obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3 " + "9" * 400 + "\n"),
+    (".obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 99999999999999999999 2 3f\n"),  # found by fuzzing: ValueError
     (".off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 9223372036854775808\n"),
     (".off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n9223372036854775808 0 1 2\n"),
     (".off", "OFF\n9223372036854775808 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"),
