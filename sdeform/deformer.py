@@ -27,6 +27,7 @@ from .binding import Binding, bind_vertices, direction_features, displace_sorted
 from .curves import catmull_rom_tangents
 from .frames import FrameField, interpolate_values, rest_frames, transported_frames, twist_and_scale
 from .mesh import Mesh
+from .posesum import PoseSum, Term, matrix_change, restrict
 from .skeleton import Curve, attachments
 
 
@@ -39,6 +40,7 @@ class _Setup:
     binding: Binding
     radii: np.ndarray | None = None  # circles of influence, computed on first use
     directions: tuple | None = None  # (rest directions, their derivative features), on first use
+    support: tuple | None = None  # (weights, influence, posesum.Support) the last term used
 
 
 @dataclass(eq=False)
@@ -46,11 +48,10 @@ class _Pose:
     curve: Curve
     setup: _Setup
     frames: FrameField
-    sorted_displacement: np.ndarray | None  # (n, 3) float32, group order, turned into the world
-    turn: bytes | None = None  # the turn (world map's L) ``sorted_displacement`` was made with
-    displacement: np.ndarray | None = None  # (n, 3) float32, vertex order, influence and weights applied
-    weights: np.ndarray | None = None  # the blend weights ``displacement`` was multiplied by
+    turn: bytes | None = None  # the turn (world map's L) ``delta`` was made with
+    weights: np.ndarray | None = None  # the blend weights of the curve's last term
     carried: tuple | None = None  # (rest directions, weights, (n, 3) float32 J d - d), see Deformer.directions
+    delta: np.ndarray | None = None  # (G, 7, 3) float32 group matrix changes, turned by ``turn``
 
 
 _NO_BLEND = CurveBlend((), None)
@@ -101,6 +102,8 @@ class Deformer:
         self._blend_cache: dict = {}
         self._world: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.scheme_lookup: Callable | None = None
+        self._sum: PoseSum | None = None
+        self._world_key = None
 
     # -- setup ---------------------------------------------------------------
 
@@ -207,25 +210,13 @@ class Deformer:
         return radii
 
     def pose(self, curve: Curve, setup: _Setup) -> _Pose:
-        """Current frames of ``curve`` (cached); its displacement comes with :meth:`displaced`."""
+        """Current frames of ``curve`` (cached); its term of the sum comes with :meth:`positions`."""
         cached = self._poses.get(curve.id)
         if cached is not None and cached.curve is curve and cached.setup is setup:
             return cached
-        pose = _Pose(curve, setup, self.frames(curve, setup.rest), None)
+        pose = _Pose(curve, setup, self.frames(curve, setup.rest))
         self._poses[curve.id] = pose
         return pose
-
-    @staticmethod
-    def displaced(pose: _Pose, turn: np.ndarray | None) -> np.ndarray:
-        """(n, 3) float32 sorted displacement of an edited curve, turned by ``turn`` (the world
-        map's L) into the world: folded into the group matrices, so turning costs nothing per vertex."""
-        key = None if turn is None else turn.tobytes()
-        if pose.sorted_displacement is None or pose.turn != key:
-            binding = pose.setup.binding
-            pose.sorted_displacement = displace_sorted(binding, group_matrices(pose.frames, binding.carried_frames),
-                                                       turn=turn)
-            pose.turn, pose.displacement = key, None
-        return pose.sorted_displacement
 
     def positions(self, curves: list[Curve], links=frozenset()) -> np.ndarray:
         """(n, 3) deformed positions for these curves and links (a cached, read-only array)."""
@@ -243,33 +234,42 @@ class Deformer:
         poses = [self.pose(c, self.setup(c, owner, blends.get(c.id, none).carried)) for c in curves]
         weights = [blends.get(c.id, none).weights for c in curves]
         seams = [self.seam(c, blends.get(c.id, none), poses[i].frames) for i, c in enumerate(curves)]
-        self._world = self._world_maps(curves, links, {c.id: p for c, p in zip(curves, poses)})
+        world_key = (links, tuple(poses))
+        if self._world_key is None or not (world_key[0] == self._world_key[0]
+                                           and _same(world_key[1], self._world_key[1])):
+            self._world = self._world_maps(curves, links, {c.id: p for c, p in zip(curves, poses)})
+            self._world_key = world_key
         turns = [self._world.get(c.id, (None,))[0] for c in curves]
         key = tuple(poses) + tuple(weights) + tuple(None if L is None else L.tobytes() for L in turns)
         if self._result_key is not None and _same(key, self._result_key):
             return self._result
-        result = None  # rest + the first term in one pass, the others added in place
-        for c, p, w, L in zip(curves, poses, weights, turns):  # fixed order: the sum is a function of the state
+        terms = []
+        for c, p, w, L in zip(curves, poses, weights, turns):  # id order: the sum is a function of the state
             if p.frames is self._setups[c.id].rest:
                 continue  # an unedited curve displaces nothing, exactly
-            sorted_displacement = self.displaced(p, L)
-            if p.displacement is None or p.weights is not w:
-                p.displacement = _weighted(sorted_displacement, self._setups[c.id].binding, c, w)
-                p.weights = w
-            disp = p.displacement
-            if result is None:
-                result = np.add(rest, disp)
-            else:
-                result += disp
-        if result is None:
-            result = rest.copy()
-        for seam, L in zip(seams, turns):
-            if seam is not None:
-                idx, disp = seam
-                result[idx] += disp if L is None else disp @ L.T
-        result.flags.writeable = False
+            terms.append(self._term(c, p, w, L))
+        seams = [(seam[0], seam[1] if L is None else seam[1] @ L.T)
+                 for seam, L in zip(seams, turns) if seam is not None]
+        if self._sum is None:
+            self._sum = PoseSum(rest)
+        result = self._sum.positions(terms, seams)
         self._result_key, self._result = key, result
         return result
+
+    def _term(self, curve: Curve, pose: _Pose, weights, turn) -> Term:
+        """The curve's term of the sum: its support (cached on its binding, weights and influence) and
+        its matrix changes (cached on its pose and turn)."""
+        setup = self._setups[curve.id]
+        support = setup.support
+        if support is None or support[0] is not weights or support[1] is not curve.influence:
+            setup.support = support = (weights, curve.influence, restrict(setup.binding, weights, curve.influence))
+        key = None if turn is None else turn.tobytes()
+        if pose.delta is None or pose.turn != key:
+            matrices = group_matrices(pose.frames, setup.binding.carried_frames)
+            pose.delta = matrix_change(setup.binding, matrices, turn)
+            pose.turn = key
+        pose.weights = weights
+        return Term(curve.id, support[2], pose.delta)
 
     def directions(self, curves: list[Curve], rest_directions: np.ndarray, links=frozenset()) -> np.ndarray:
         """(n, 3) float32 rest directions carried through the current deformation.

@@ -1,0 +1,253 @@
+"""The per-frame sum of the curves' displacements, over only the vertices each curve moves.
+
+Positions are ``rest + d_1 + d_2 + ...`` over the edited curves in id order
+(docs/math.md, Composition and skeletons), each term added in float64 to the
+running sum, so the result is a function of the state alone and undo is
+bit-exact. A curve contributes only where its blend weights and influence do
+not vanish (a linked child's vanish outside its limb) and its group moves at
+all: its *support* (:class:`Support`, built once per binding and weights,
+its rows in vertex order). Each frame a term is one small (G, 7, 3) matrix
+change per group, and one pass over the support adds ``f @ D[g]`` times the
+weights into the sum (compiled, ``sdeform._posesum_jit``; the numpy
+:func:`add_term_numpy` is the reference and the fallback, to the bit).
+
+Adding a zero changes nothing except ``-0.0 + 0.0``; the sum therefore starts
+from ``rest + 0.0`` (no negative zeros), so a vertex skipped by a term and a
+vertex the term adds zero to have the same bits, and :class:`PoseSum` may,
+when only some terms changed, recompute only the vertices they can move (the
+union of their supports, and every seam) and keep the rest of the previous
+result: the same additions, in the same order, as a full pass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .binding import Binding, displace_sorted
+
+#: A partial update recomputes at most this fraction of the vertices; beyond it one full pass is cheaper.
+PARTIAL_LIMIT = 0.5
+
+
+@dataclass(eq=False)
+class Support:
+    """The rows of a binding a curve moves (weights, influence and group not zero), in vertex order.
+
+    Attributes
+    ----------
+    vertices : (m,) int64 vertex indices, ascending.
+    features : (m, 7) float32 their binding features.
+    groups : (m,) int64 their groups.
+    scale : (m,) float32 influence, or None.
+    weights : (m,) float32 blend weights, or None.
+    rows : (m,) int64 ``arange(m)``.
+    slots : (n,) int64 position of each vertex in ``vertices``, -1 outside (built on first use).
+    """
+
+    vertices: np.ndarray
+    features: np.ndarray
+    groups: np.ndarray
+    scale: np.ndarray | None
+    weights: np.ndarray | None
+    rows: np.ndarray
+    slots: np.ndarray | None = None
+
+    def slot_map(self, n: int) -> np.ndarray:
+        if self.slots is None:
+            slots = np.full(n, -1, dtype=np.int64)
+            slots[self.vertices] = self.rows
+            self.slots = slots
+        return self.slots
+
+
+def restrict(binding: Binding, weights: np.ndarray | None, influence: np.ndarray | None) -> Support:
+    """The :class:`Support` of a curve bound by ``binding`` with these blend ``weights`` and
+    ``influence`` ((n,) each, or None)."""
+    groups = binding.groups[binding.inverse]  # vertex order
+    keep = groups != binding.identity_group
+    if weights is not None:
+        keep &= weights != 0
+    if influence is not None:
+        keep &= influence != 0
+    vertices = np.flatnonzero(keep)
+    at = binding.inverse[vertices]
+    scale = None if influence is None else influence[vertices].astype(np.float32)
+    return Support(vertices, np.ascontiguousarray(binding.features[at]), groups[vertices], scale,
+                   None if weights is None else np.ascontiguousarray(weights[vertices], dtype=np.float32),
+                   np.arange(vertices.size))
+
+
+def matrix_change(binding: Binding, matrices: np.ndarray, turn: np.ndarray | None) -> np.ndarray:
+    """(G, 7, 3) float32 change of every group's matrix from rest, turned by ``turn`` (the world map's
+    L, folded into the small matrices: it costs nothing per vertex), as ``displace_sorted`` forms it."""
+    delta = matrices - binding.rest_matrices
+    if turn is not None:
+        delta = delta @ np.asarray(turn).T
+    return np.ascontiguousarray(delta, dtype=np.float32)
+
+
+def add_term_numpy(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, support: Support,
+                   delta: np.ndarray) -> None:
+    """``out[targets] += the displacement of the support's ``rows```` in numpy: the reference of the
+    compiled kernel, operation for operation."""
+    f = support.features[rows]
+    D = delta[support.groups[rows]]
+    d = f[:, 0, None] * D[:, 0]
+    for j in range(1, 7):
+        d = d + f[:, j, None] * D[:, j]
+    if support.scale is not None:
+        d *= support.scale[rows, None]
+    if support.weights is not None:
+        d *= support.weights[rows, None]
+    out[targets] += d
+
+
+_KERNEL = []
+
+
+def _kernel():
+    """The compiled kernel, or None without numba (imported on first use)."""
+    if not _KERNEL:
+        try:
+            from ._posesum_jit import add_term
+        except ImportError:  # numba missing: the numpy pass gives the same bits, slower
+            add_term = None
+        _KERNEL.append(add_term)
+    return _KERNEL[0]
+
+
+def add_term(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, support: Support, delta: np.ndarray,
+             compiled: bool | None = None) -> None:
+    """``out[targets[i]] += displacement of support row rows[i]`` (out (p, 3) float64): compiled when
+    numba is there (``compiled`` forces one or the other)."""
+    kernel = _kernel() if compiled is not False else None
+    if kernel is None:
+        if compiled:
+            raise ImportError("the compiled pose sum needs numba")
+        add_term_numpy(out, targets, rows, support, delta)
+        return
+    empty = np.zeros(0, dtype=np.float32)
+    kernel(out, targets, rows, support.features, support.groups, delta,
+           empty if support.scale is None else support.scale,
+           empty if support.weights is None else support.weights,
+           support.scale is not None, support.weights is not None)
+
+
+@dataclass(frozen=True, eq=False)
+class Term:
+    """One curve's term of the sum: its support and its (G, 7, 3) float32 matrix changes."""
+
+    curve_id: int
+    support: Support
+    delta: np.ndarray
+
+
+class PoseSum:
+    """``rest + 0.0 + the terms in order + the seams``: the deformed positions, recomputed only where
+    the terms that changed since the last call can move vertices."""
+
+    def __init__(self, rest: np.ndarray, compiled: bool | None = None):
+        self.rest = rest
+        self.start = rest + 0.0  # no negative zeros: see the module docstring
+        self.start.flags.writeable = False
+        self.compiled = compiled
+        self._terms: tuple = ()
+        self._seams: tuple = ()
+        self._result: np.ndarray | None = None
+        self._dirty_sets: dict = {}
+        self._plans: dict = {}
+        self._flats: dict = {}
+
+    def positions(self, terms: list[Term], seams: list) -> np.ndarray:
+        """(n, 3) float64 read-only positions for ``terms`` (in order) and ``seams`` ((vertices (s,),
+        displacement (s, 3) float64) each, added last, in order)."""
+        changed = self._changed(terms)
+        vertices = None if changed is None else self._dirty(changed, seams)
+        if vertices is None:
+            result = self._full(terms)
+        else:
+            result = self._result.copy()
+            result.reshape(-1)[self._flat(vertices)] = self._partial(terms, vertices).reshape(-1)
+        flat = result.reshape(-1)
+        for idx, disp in seams:
+            flat[self._flat(idx)] += disp.reshape(-1)
+        result.flags.writeable = False
+        self._terms, self._seams, self._result = tuple(terms), tuple(seams), result
+        return result
+
+    def _changed(self, terms: list[Term]) -> list[Term] | None:
+        """The terms that differ from the last call's (same curves, same supports), or None if a full
+        pass is needed."""
+        old = self._terms
+        if self._result is None or len(old) != len(terms):
+            return None
+        changed = []
+        for a, b in zip(old, terms):
+            if a.curve_id != b.curve_id or a.support is not b.support:
+                return None
+            if a.delta is not b.delta:
+                changed.append(b)
+        return changed
+
+    def _dirty(self, changed: list[Term], seams: list) -> np.ndarray | None:
+        """Sorted vertices to recompute: the changed terms' supports and every seam, old and new;
+        None if a full pass is cheaper."""
+        objects = tuple(t.support for t in changed) + tuple(idx for idx, _ in seams) \
+            + tuple(idx for idx, _ in self._seams)
+        key = tuple(map(id, objects))
+        found = self._dirty_sets.get(key)
+        if found is not None and all(a is b for a, b in zip(found[0], objects)):
+            return found[1]
+        parts = [t.support.vertices for t in changed] + [idx for idx, _ in seams] + \
+                [idx for idx, _ in self._seams]
+        vertices = np.unique(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.int64)
+        if vertices.size > PARTIAL_LIMIT * self.rest.shape[0]:
+            vertices = None
+        if len(self._dirty_sets) > 64:
+            self._dirty_sets.clear()
+            self._plans.clear()
+        self._dirty_sets[key] = (objects, vertices)  # the objects kept alive: their ids stay theirs
+        return vertices
+
+    def _full(self, terms: list[Term]) -> np.ndarray:
+        if not terms:
+            return self.rest.copy()
+        result = self.start.copy()
+        for t in terms:
+            add_term(result, t.support.vertices, t.support.rows, t.support, t.delta, self.compiled)
+        return result
+
+    def _partial(self, terms: list[Term], vertices: np.ndarray) -> np.ndarray:
+        """(v, 3) the sum at ``vertices`` (sorted): the full pass's additions there, in its order."""
+        if not terms:
+            return self.rest[vertices]
+        acc = self.start.reshape(-1)[self._flat(vertices)].reshape(-1, 3)
+        for t in terms:
+            at, rows = self._plan(t.support, vertices)
+            add_term(acc, at, rows, t.support, t.delta, self.compiled)
+        return acc
+
+    def _flat(self, vertices: np.ndarray) -> np.ndarray:
+        """(3v,) indices of the coordinates of ``vertices`` in the flattened positions: numpy's 1-D
+        fancy indexing is several times faster than its row indexing of an (n, 3) array."""
+        found = self._flats.get(id(vertices))
+        if found is None or found[0] is not vertices:
+            if len(self._flats) > 64:
+                self._flats.clear()
+            flat = (3 * np.asarray(vertices, dtype=np.int64)[:, None] + np.arange(3)).ravel()
+            found = self._flats[id(vertices)] = (vertices, flat)
+        return found[1]
+
+    def _plan(self, support: Support, vertices: np.ndarray):
+        """(positions in ``vertices``, rows of the support) of the vertices both hold."""
+        key = (id(support), id(vertices))
+        found = self._plans.get(key)
+        if found is not None and found[0] is support and found[1] is vertices:
+            return found[2]
+        slots = support.slot_map(self.rest.shape[0])[vertices]
+        at = np.flatnonzero(slots >= 0)
+        plan = (at, slots[at])
+        self._plans[key] = (support, vertices, plan)
+        return plan

@@ -1,0 +1,104 @@
+"""The per-frame sum (sdeform.posesum): compiled and numpy passes agree to the bit, so do 1 and 2
+threads, and a partial update (only the changed curves' vertices) equals a full pass on a fresh
+deformer."""
+
+import numpy as np
+import pytest
+
+import sdeform
+from sdeform.posesum import PoseSum, restrict
+from sdeform.shapes import t_shape
+
+TRUNK = [[-2, 0, 0], [-1, 0, 0], [0, 0, 0], [1, 0, 0], [2, 0, 0]]
+BRANCH = [[0, 0.35, 0], [0, 1.0, 0], [0, 1.65, 0], [0, 2.3, 0]]
+
+
+def rot(deg):
+    t = np.radians(deg)
+    return np.array([[np.cos(t), -np.sin(t), 0], [np.sin(t), np.cos(t), 0], [0, 0, 1.0]])
+
+
+def posed_t():
+    """A T: the trunk turned, the branch (a linked child) turned about its joint and bent."""
+    mesh = t_shape()
+    doc = sdeform.Document(mesh)
+    trunk = doc.add_handle("polyline", points=TRUNK)[0]
+    branch = doc.add_handle("polyline", points=BRANCH)[0]
+    doc.link((branch, 0), (trunk, 2))
+    doc.rotate_joint(trunk, 0, rot(20))
+    doc.rotate_joint(branch, 1, rot(-35))
+    doc.positions
+    return mesh, doc, trunk, branch
+
+
+def terms_and_seams(doc):
+    return list(doc.deformer._sum._terms), list(doc.deformer._sum._seams)  # noqa: SLF001 (the same package's tests)
+
+
+def test_the_compiled_pass_equals_the_numpy_pass_to_the_bit():
+    pytest.importorskip("numba")
+    mesh, doc, _, _ = posed_t()
+    terms, seams = terms_and_seams(doc)
+    assert len(terms) == 2 and any(t.support.weights is not None for t in terms)
+    compiled = PoseSum(mesh.vertices, compiled=True).positions(terms, seams)
+    reference = PoseSum(mesh.vertices, compiled=False).positions(terms, seams)
+    assert np.array_equal(compiled, reference)
+    assert np.array_equal(compiled, doc.positions)
+
+
+def test_one_and_two_threads_give_the_same_bits():
+    numba = pytest.importorskip("numba")
+    mesh, doc, _, _ = posed_t()
+    terms, seams = terms_and_seams(doc)
+    before = numba.get_num_threads()
+    results = []
+    try:
+        for n in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+            numba.set_num_threads(n)
+            results.append(PoseSum(mesh.vertices, compiled=True).positions(terms, seams))
+    finally:
+        numba.set_num_threads(before)
+    assert np.array_equal(results[0], results[1])
+
+
+def test_a_childs_drag_updates_only_its_vertices_and_equals_a_full_pass():
+    mesh, doc, trunk, branch = posed_t()
+    support = doc.deformer._setups[branch].support[2]  # noqa: SLF001
+    assert 0 < support.vertices.size < mesh.n_vertices / 2  # the child's weights vanish on the trunk
+    before = np.array(doc.positions)
+    for i in range(6):  # a drag: partial updates, the parent's term unchanged
+        doc.rotate_joint(branch, 2, rot(4 if i % 2 else -7), drag="bend")
+        after = doc.positions
+    outside = np.setdiff1d(np.arange(mesh.n_vertices), support.vertices)
+    seams = [idx for idx, _ in terms_and_seams(doc)[1]]
+    still = np.setdiff1d(outside, np.concatenate(seams)) if seams else outside
+    assert np.array_equal(after[still], before[still])
+    fresh = sdeform.Document(mesh)
+    fresh.restore(doc.state)
+    assert np.array_equal(fresh.positions, after)
+    doc.undo()
+    assert np.array_equal(doc.positions, before)
+
+
+def test_a_parents_drag_after_a_childs_equals_a_full_pass():
+    mesh, doc, trunk, branch = posed_t()
+    doc.rotate_joint(branch, 1, rot(10), drag="a")
+    doc.positions
+    doc.rotate_joint(trunk, 0, rot(5), drag="b")
+    fresh = sdeform.Document(mesh)
+    fresh.restore(doc.state)
+    assert np.array_equal(fresh.positions, doc.positions)
+
+
+def test_the_support_is_where_weights_and_influence_do_not_vanish():
+    mesh, doc, _, branch = posed_t()
+    binding = doc.deformer.binding(branch)
+    weights = doc.deformer.blend(branch).weights
+    support = restrict(binding, weights, None)
+    groups = binding.groups[binding.inverse]
+    expected = np.flatnonzero((weights != 0) & (groups != binding.identity_group))
+    assert np.array_equal(support.vertices, expected)
+    assert np.array_equal(support.features, binding.features[binding.inverse[expected]])
+    everywhere = restrict(binding, None, None)
+    assert everywhere.weights is None and everywhere.vertices.size == np.count_nonzero(
+        groups != binding.identity_group)
