@@ -1,43 +1,75 @@
-"""The per-frame kernel of :mod:`sdeform.posesum`, compiled with numba.
+"""The per-frame kernels of :mod:`sdeform.posesum`, compiled with numba.
 
-One pass over a curve's support rows: each row's displacement ``f @ D[g]``
-(its 7 features times its group's 7 x 3 matrix change, equation 5.5 of the
-thesis through ``binding.group_matrices``), times its influence and blend
-weight, added in float64 to its vertex's running sum. The arithmetic is
-:func:`sdeform.posesum.add_term_numpy`'s, operation for operation (float32
-products summed over the features in order, no fused multiply-add), so the
-two give the same bits; rows are independent (each writes its own vertex),
-so the thread count does not change the result either.
+Each adds a curve's term to the running sum: every support row's
+displacement ``f @ D[g]`` (its 7 features times its group's 7 x 3 matrix
+change, equation 5.5 of the thesis through ``binding.group_matrices``), times
+its influence and blend weight, added in float64 to its vertex's sum. The
+arithmetic is :func:`sdeform.posesum.add_term_numpy`'s, operation for
+operation (float32 products summed over the features in order; no fast-math,
+so no reassociation and no fused multiply-add), so all of them give the same
+bits; rows are independent (each writes its own vertex), so the thread
+count does not change the result either.
 
-Compiled on first use and cached on disk (``cache=True``).
+``add_chunks`` walks the support in runs of rows of one group, so the
+group's 21 numbers stay in registers and the products vectorise over rows
+(features stored by column); ``add_rows`` serves an arbitrary subset of rows
+(a partial update). Compiled on first use and cached on disk (``cache=True``).
 """
 
 from __future__ import annotations
 
-from numba import njit, prange
+from numba import njit
 
 
-@njit(cache=True, parallel=True)
-def add_term(out, targets, rows, features, groups, delta, scale, weights, use_scale, use_weights):
-    """``out[targets[i]] += displacement of support row rows[i]``, for every i."""
-    for i in prange(targets.shape[0]):
+@njit(cache=True)
+def add_chunks(out, vertices, chunks, features, delta, scale, weights, use_scale, use_weights, scratch):
+    """``out[vertices[r]] += displacement of row r`` for the rows of every chunk (group, start, end)."""
+    for c in range(chunks.shape[0]):
+        g, s, e = chunks[c, 0], chunks[c, 1], chunks[c, 2]
+        # 1-D slices: LLVM vectorises the products over them (indexing the 2-D arrays it does not)
+        f0, f1, f2, f3 = features[0, s:e], features[1, s:e], features[2, s:e], features[3, s:e]
+        f4, f5, f6 = features[4, s:e], features[5, s:e], features[6, s:e]
+        for k in range(3):
+            d0, d1, d2, d3 = delta[g, 0, k], delta[g, 1, k], delta[g, 2, k], delta[g, 3, k]
+            d4, d5, d6 = delta[g, 4, k], delta[g, 5, k], delta[g, 6, k]
+            column = scratch[k, s:e]
+            for r in range(e - s):
+                d = f0[r] * d0
+                d = d + f1[r] * d1
+                d = d + f2[r] * d2
+                d = d + f3[r] * d3
+                d = d + f4[r] * d4
+                d = d + f5[r] * d5
+                d = d + f6[r] * d6
+                column[r] = d
+            if use_scale:
+                column *= scale[s:e]
+            if use_weights:
+                column *= weights[s:e]
+        for r in range(s, e):
+            t = vertices[r]
+            out[t, 0] += scratch[0, r]
+            out[t, 1] += scratch[1, r]
+            out[t, 2] += scratch[2, r]
+
+
+@njit(cache=True)
+def add_rows(out, targets, rows, groups, features, delta, scale, weights, use_scale, use_weights):
+    """``out[targets[i]] += displacement of row rows[i]``, for every i."""
+    for i in range(targets.shape[0]):
         r = rows[i]
         g = groups[r]
-        f0, f1, f2, f3 = features[r, 0], features[r, 1], features[r, 2], features[r, 3]
-        f4, f5, f6 = features[r, 4], features[r, 5], features[r, 6]
-        x = f0 * delta[g, 0, 0] + f1 * delta[g, 1, 0] + f2 * delta[g, 2, 0] + f3 * delta[g, 3, 0] \
-            + f4 * delta[g, 4, 0] + f5 * delta[g, 5, 0] + f6 * delta[g, 6, 0]
-        y = f0 * delta[g, 0, 1] + f1 * delta[g, 1, 1] + f2 * delta[g, 2, 1] + f3 * delta[g, 3, 1] \
-            + f4 * delta[g, 4, 1] + f5 * delta[g, 5, 1] + f6 * delta[g, 6, 1]
-        z = f0 * delta[g, 0, 2] + f1 * delta[g, 1, 2] + f2 * delta[g, 2, 2] + f3 * delta[g, 3, 2] \
-            + f4 * delta[g, 4, 2] + f5 * delta[g, 5, 2] + f6 * delta[g, 6, 2]
-        if use_scale:
-            s = scale[r]
-            x, y, z = x * s, y * s, z * s
-        if use_weights:
-            w = weights[r]
-            x, y, z = x * w, y * w, z * w
         t = targets[i]
-        out[t, 0] += x
-        out[t, 1] += y
-        out[t, 2] += z
+        for k in range(3):
+            d = features[0, r] * delta[g, 0, k]
+            d = d + features[1, r] * delta[g, 1, k]
+            d = d + features[2, r] * delta[g, 2, k]
+            d = d + features[3, r] * delta[g, 3, k]
+            d = d + features[4, r] * delta[g, 4, k]
+            d = d + features[5, r] * delta[g, 5, k]
+            d = d + features[6, r] * delta[g, 6, k]
+            if use_scale:
+                d = d * scale[r]
+            if use_weights:
+                d = d * weights[r]
+            out[t, k] += d

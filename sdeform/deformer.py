@@ -104,6 +104,7 @@ class Deformer:
         self.scheme_lookup: Callable | None = None
         self._sum: PoseSum | None = None
         self._world_key = None
+        self._last_call = None  # ((curves, links), result) of the last call
 
     # -- setup ---------------------------------------------------------------
 
@@ -220,6 +221,11 @@ class Deformer:
 
     def positions(self, curves: list[Curve], links=frozenset()) -> np.ndarray:
         """(n, 3) deformed positions for these curves and links (a cached, read-only array)."""
+        call = (tuple(curves), links)
+        last = self._last_call
+        if last is not None and last[0][1] == links and len(last[0][0]) == len(curves) \
+                and all(a is b for a, b in zip(last[0][0], call[0])):
+            return last[1]  # the same curve objects (immutable) and links: a document asks often per event
         curves = sorted(curves, key=lambda c: c.id)
         rest = self.mesh.vertices
         if not curves:
@@ -242,6 +248,7 @@ class Deformer:
         turns = [self._world.get(c.id, (None,))[0] for c in curves]
         key = tuple(poses) + tuple(weights) + tuple(None if L is None else L.tobytes() for L in turns)
         if self._result_key is not None and _same(key, self._result_key):
+            self._last_call = (call, self._result)
             return self._result
         terms = []
         for c, p, w, L in zip(curves, poses, weights, turns):  # id order: the sum is a function of the state
@@ -254,6 +261,7 @@ class Deformer:
             self._sum = PoseSum(rest)
         result = self._sum.positions(terms, seams)
         self._result_key, self._result = key, result
+        self._last_call = (call, result)
         return result
 
     def _term(self, curve: Curve, pose: _Pose, weights, turn) -> Term:

@@ -31,27 +31,35 @@ from .binding import Binding, displace_sorted
 PARTIAL_LIMIT = 0.5
 
 
+#: Rows per chunk of the compiled pass (a run of one group's rows; chunks are shared between threads).
+CHUNK = 2048
+
+
 @dataclass(eq=False)
 class Support:
-    """The rows of a binding a curve moves (weights, influence and group not zero), in vertex order.
+    """The rows of a binding a curve moves (weights, influence and group not zero), in its group order.
 
     Attributes
     ----------
-    vertices : (m,) int64 vertex indices, ascending.
-    features : (m, 7) float32 their binding features.
+    vertices : (m,) int64 vertex of each row.
+    features : (7, m) float32 their binding features, by column (the compiled pass vectorises over rows).
     groups : (m,) int64 their groups.
+    chunks : (c, 3) int64 (group, first row, end row) runs of at most ``CHUNK`` rows of one group.
     scale : (m,) float32 influence, or None.
     weights : (m,) float32 blend weights, or None.
     rows : (m,) int64 ``arange(m)``.
-    slots : (n,) int64 position of each vertex in ``vertices``, -1 outside (built on first use).
+    scratch : (3, m) float32 room for the compiled pass's displacements.
+    slots : (n,) int64 row of each vertex, -1 outside (built on first use).
     """
 
     vertices: np.ndarray
     features: np.ndarray
     groups: np.ndarray
+    chunks: np.ndarray
     scale: np.ndarray | None
     weights: np.ndarray | None
     rows: np.ndarray
+    scratch: np.ndarray
     slots: np.ndarray | None = None
 
     def slot_map(self, n: int) -> np.ndarray:
@@ -65,18 +73,21 @@ class Support:
 def restrict(binding: Binding, weights: np.ndarray | None, influence: np.ndarray | None) -> Support:
     """The :class:`Support` of a curve bound by ``binding`` with these blend ``weights`` and
     ``influence`` ((n,) each, or None)."""
-    groups = binding.groups[binding.inverse]  # vertex order
-    keep = groups != binding.identity_group
+    keep = binding.groups != binding.identity_group  # sorted (group) order
     if weights is not None:
-        keep &= weights != 0
+        keep &= weights[binding.order] != 0
     if influence is not None:
-        keep &= influence != 0
-    vertices = np.flatnonzero(keep)
-    at = binding.inverse[vertices]
+        keep &= influence[binding.order] != 0
+    rows = np.flatnonzero(keep)
+    vertices = binding.order[rows]
+    bounds = np.searchsorted(rows, binding.bounds)
+    chunks = [(g, lo, min(lo + CHUNK, e)) for g, (s, e) in enumerate(zip(bounds[:-1].tolist(), bounds[1:].tolist()))
+              for lo in range(s, e, CHUNK)]
     scale = None if influence is None else influence[vertices].astype(np.float32)
-    return Support(vertices, np.ascontiguousarray(binding.features[at]), groups[vertices], scale,
+    return Support(vertices, np.ascontiguousarray(binding.features[rows].T), binding.groups[rows],
+                   np.array(chunks, dtype=np.int64).reshape(-1, 3), scale,
                    None if weights is None else np.ascontiguousarray(weights[vertices], dtype=np.float32),
-                   np.arange(vertices.size))
+                   np.arange(vertices.size), np.empty((3, vertices.size), dtype=np.float32))
 
 
 def matrix_change(binding: Binding, matrices: np.ndarray, turn: np.ndarray | None) -> np.ndarray:
@@ -90,13 +101,13 @@ def matrix_change(binding: Binding, matrices: np.ndarray, turn: np.ndarray | Non
 
 def add_term_numpy(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, support: Support,
                    delta: np.ndarray) -> None:
-    """``out[targets] += the displacement of the support's ``rows```` in numpy: the reference of the
-    compiled kernel, operation for operation."""
-    f = support.features[rows]
+    """``out[targets] +=`` the displacement of the support's ``rows``, in numpy: the reference of the
+    compiled kernels, operation for operation."""
+    f = support.features[:, rows]
     D = delta[support.groups[rows]]
-    d = f[:, 0, None] * D[:, 0]
+    d = f[0, :, None] * D[:, 0]
     for j in range(1, 7):
-        d = d + f[:, j, None] * D[:, j]
+        d = d + f[j, :, None] * D[:, j]
     if support.scale is not None:
         d *= support.scale[rows, None]
     if support.weights is not None:
@@ -104,35 +115,42 @@ def add_term_numpy(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, suppo
     out[targets] += d
 
 
-_KERNEL = []
+_KERNELS = []
 
 
-def _kernel():
-    """The compiled kernel, or None without numba (imported on first use)."""
-    if not _KERNEL:
+def _kernels():
+    """The compiled kernels (add_chunks, add_rows), or None without numba (imported on first use)."""
+    if not _KERNELS:
         try:
-            from ._posesum_jit import add_term
+            from ._posesum_jit import add_chunks, add_rows
+            _KERNELS.append((add_chunks, add_rows))
         except ImportError:  # numba missing: the numpy pass gives the same bits, slower
-            add_term = None
-        _KERNEL.append(add_term)
-    return _KERNEL[0]
+            _KERNELS.append(None)
+    return _KERNELS[0]
 
 
-def add_term(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, support: Support, delta: np.ndarray,
-             compiled: bool | None = None) -> None:
-    """``out[targets[i]] += displacement of support row rows[i]`` (out (p, 3) float64): compiled when
-    numba is there (``compiled`` forces one or the other)."""
-    kernel = _kernel() if compiled is not False else None
-    if kernel is None:
+def add_term(out: np.ndarray, support: Support, delta: np.ndarray, targets: np.ndarray | None = None,
+             rows: np.ndarray | None = None, compiled: bool | None = None) -> None:
+    """``out[targets[i]] +=`` the displacement of support row ``rows[i]`` (out (p, 3) float64); all the
+    rows into ``out[support.vertices]`` when ``targets`` is None. Compiled when numba is there
+    (``compiled`` forces one or the other)."""
+    kernels = _kernels() if compiled is not False else None
+    if kernels is None:
         if compiled:
             raise ImportError("the compiled pose sum needs numba")
+        if targets is None:
+            targets, rows = support.vertices, support.rows
         add_term_numpy(out, targets, rows, support, delta)
         return
     empty = np.zeros(0, dtype=np.float32)
-    kernel(out, targets, rows, support.features, support.groups, delta,
-           empty if support.scale is None else support.scale,
-           empty if support.weights is None else support.weights,
-           support.scale is not None, support.weights is not None)
+    scale = empty if support.scale is None else support.scale
+    weights = empty if support.weights is None else support.weights
+    flags = (support.scale is not None, support.weights is not None)
+    if targets is None:
+        kernels[0](out, support.vertices, support.chunks, support.features, delta, scale, weights, *flags,
+                   support.scratch)
+    else:
+        kernels[1](out, targets, rows, support.groups, support.features, delta, scale, weights, *flags)
 
 
 @dataclass(frozen=True, eq=False)
@@ -216,7 +234,7 @@ class PoseSum:
             return self.rest.copy()
         result = self.start.copy()
         for t in terms:
-            add_term(result, t.support.vertices, t.support.rows, t.support, t.delta, self.compiled)
+            add_term(result, t.support, t.delta, compiled=self.compiled)
         return result
 
     def _partial(self, terms: list[Term], vertices: np.ndarray) -> np.ndarray:
@@ -226,7 +244,7 @@ class PoseSum:
         acc = self.start.reshape(-1)[self._flat(vertices)].reshape(-1, 3)
         for t in terms:
             at, rows = self._plan(t.support, vertices)
-            add_term(acc, at, rows, t.support, t.delta, self.compiled)
+            add_term(acc, t.support, t.delta, at, rows, compiled=self.compiled)
         return acc
 
     def _flat(self, vertices: np.ndarray) -> np.ndarray:

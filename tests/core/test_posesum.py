@@ -97,8 +97,9 @@ def test_the_support_is_where_weights_and_influence_do_not_vanish():
     support = restrict(binding, weights, None)
     groups = binding.groups[binding.inverse]
     expected = np.flatnonzero((weights != 0) & (groups != binding.identity_group))
-    assert np.array_equal(support.vertices, expected)
-    assert np.array_equal(support.features, binding.features[binding.inverse[expected]])
+    assert np.array_equal(np.sort(support.vertices), expected)
+    assert np.array_equal(support.features.T, binding.features[binding.inverse[support.vertices]])
+    assert np.array_equal(support.groups, binding.groups[binding.inverse[support.vertices]])
     everywhere = restrict(binding, None, None)
     assert everywhere.weights is None and everywhere.vertices.size == np.count_nonzero(
         groups != binding.identity_group)
