@@ -147,8 +147,17 @@ def clearance(mesh: Mesh, blocked: np.ndarray, where: np.ndarray) -> np.ndarray:
     from scipy.spatial import cKDTree
 
     reach = CLEARANCE * mesh.radius
+    queries = mesh.vertices[where]
+    # Only blocked vertices within ``reach`` of the queries' bounding box can be within reach of a
+    # query, and farther ones give ``reach`` anyway: the same distances from a much smaller tree.
+    margin = 1.001 * reach  # wider than reach: rounding of the box cannot drop a vertex within reach
+    lo, hi = queries.min(axis=0) - margin, queries.max(axis=0) + margin
+    near = mesh.vertices[blocked]
+    near = near[((near >= lo) & (near <= hi)).all(axis=1)]
+    if not len(near):
+        return out
     # The upper bound lets the tree stop early: most vertices are far from any blocked one.
-    d, _ = cKDTree(mesh.vertices[blocked]).query(mesh.vertices[where], distance_upper_bound=reach)
+    d, _ = cKDTree(near).query(queries, distance_upper_bound=reach)
     out[where] = smoothstep(np.minimum(d, reach) / reach)
     return out
 

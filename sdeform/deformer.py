@@ -155,6 +155,10 @@ class Deformer:
                 tuple(k for k, _ in carried), *(idx for _, idx in carried))
         # FIXED (3) vertices fall in the identity group: neither ROI nor a side.
         cached = self._setups.get(curve.id)
+        if cached is not None and not _same(cached.refs, refs) and _same(cached.refs[:5], refs[:5]) \
+                and len(cached.refs) == len(refs) \
+                and all(np.array_equal(a, b) for a, b in zip(cached.refs[5:], refs[5:])):
+            cached.refs = refs  # new blends carry the same vertices (a link elsewhere): no rebinding
         if cached is not None and _same(cached.refs, refs):
             if cached.owner_key is self._owner_key:
                 return cached
