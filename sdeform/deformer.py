@@ -3,11 +3,13 @@
 Setup (rest frames, binding) is cached per curve and redone only when the
 curve's rest shape, region, ownership, frame count or shape constraints
 change; the per-frame path (current frames, group matrices, one product per
-group, one gather) is redone only for curves whose edits changed.
+group) is redone only for curves whose edits changed.
 
 Composition (docs/math.md, Composition and skeletons): positions = rest + the sum over curves of each
 curve's displacement, summed in curve-id order so the result is a
-deterministic function of the state (undo is bit-exact). A child curve (one
+deterministic function of the state (undo is bit-exact). The sum itself is
+:mod:`sdeform.posesum`'s: each curve adds only where its blend weights do not
+vanish, and a drag recomputes only the vertices the changed curves move. A child curve (one
 linked by an end to a control point of a parent) keeps its control points in
 the space its parent's frame at the joint carries: its whole displacement
 is turned by the linear part of that frame's motion (composed up the chain
@@ -38,6 +40,7 @@ class _Setup:
     owned: np.ndarray
     rest: FrameField
     binding: Binding
+    vertices: np.ndarray | None = None  # the positions it was bound to (the rest mesh's, or a pose's)
     radii: np.ndarray | None = None  # circles of influence, computed on first use
     directions: tuple | None = None  # (rest directions, their derivative features), on first use
     support: tuple | None = None  # (weights, influence, posesum.Support) the last term used
@@ -152,12 +155,14 @@ class Deformer:
         shaping = tuple((n, p) for n, p in curve.constraints
                         if getattr(self._lookup(n) if self._lookup else None, "tangents", None) is not None)
         refs = (curve.rest_control_points, curve.region, curve.n_frames, shaping,
+                None if curve.posed_at is None else curve.posed_at[1],
                 tuple(k for k, _ in carried), *(idx for _, idx in carried))
         # FIXED (3) vertices fall in the identity group: neither ROI nor a side.
         cached = self._setups.get(curve.id)
-        if cached is not None and not _same(cached.refs, refs) and _same(cached.refs[:5], refs[:5]) \
+        fixed = 5  # refs before the carried sets
+        if cached is not None and not _same(cached.refs, refs) and _same(cached.refs[:fixed], refs[:fixed]) \
                 and len(cached.refs) == len(refs) \
-                and all(np.array_equal(a, b) for a, b in zip(cached.refs[5:], refs[5:])):
+                and all(np.array_equal(a, b) for a, b in zip(cached.refs[fixed:], refs[fixed:])):
             cached.refs = refs  # new blends carry the same vertices (a link elsewhere): no rebinding
         if cached is not None and _same(cached.refs, refs):
             if cached.owner_key is self._owner_key:
@@ -170,12 +175,28 @@ class Deformer:
             owned = (curve.region == 1) & (owner == curve.id)
         rest_pts = curve.rest_control_points
         rest = rest_frames(rest_pts, self.tangents(curve, rest_pts), curve.n_frames)
-        binding = bind_vertices(self.mesh.vertices, rest, np.flatnonzero(owned),
-                                curve.start_side, curve.end_side, carried)
-        setup = _Setup(refs, self._owner_key, owned, rest, binding)
+        vertices = self.bind_positions(curve, carried)
+        binding = bind_vertices(vertices, rest, np.flatnonzero(owned), curve.start_side, curve.end_side, carried)
+        setup = _Setup(refs, self._owner_key, owned, rest, binding, vertices=vertices)
         self._setups[curve.id] = setup
         self._poses.pop(curve.id, None)
         return setup
+
+    def bind_positions(self, curve: Curve, carried: tuple = ()) -> np.ndarray:
+        """(n, 3) the positions ``curve`` is bound to: the rest mesh's, or for a curve made on a
+        posed figure the pose it was made on (``curve.posed_at``). The vertices its frames carry
+        for its children are bound at rest either way: a child's displacement is turned by the
+        carrying frame and added to rest (``world = L (rest + own) + t``), so they must be too."""
+        rest = self.mesh.vertices
+        if curve.posed_at is None:
+            return rest
+        indices, positions = curve.posed_at
+        vertices = rest.copy()
+        vertices[indices] = positions
+        for _, idx in carried:
+            vertices[idx] = rest[idx]
+        vertices.flags.writeable = False
+        return vertices
 
     # -- per frame -----------------------------------------------------------
 
@@ -250,7 +271,8 @@ class Deformer:
             self._world = self._world_maps(curves, links, {c.id: p for c, p in zip(curves, poses)})
             self._world_key = world_key
         turns = [self._world.get(c.id, (None,))[0] for c in curves]
-        key = tuple(poses) + tuple(weights) + tuple(None if L is None else L.tobytes() for L in turns)
+        key = tuple(poses) + tuple(weights) + tuple(None if L is None else L.tobytes() for L in turns) \
+            + tuple(None if c.held is None else c.held[1] for c in curves)
         if self._result_key is not None and _same(key, self._result_key):
             self._last_call = (call, self._result)
             return self._result
@@ -259,11 +281,16 @@ class Deformer:
             if p.frames is self._setups[c.id].rest:
                 continue  # an unedited curve displaces nothing, exactly
             terms.append(self._term(c, p, w, L))
-        seams = [(seam[0], seam[1] if L is None else seam[1] @ L.T)
-                 for seam, L in zip(seams, turns) if seam is not None]
-        if self._sum is None:
-            self._sum = PoseSum(rest)
-        result = self._sum.positions(terms, seams)
+        additions = [(seam[0], seam[1] if L is None else seam[1] @ L.T)
+                     for seam, L in zip(seams, turns) if seam is not None]
+        additions += [(c.held[0], c.held[1] if L is None else c.held[1] @ L.T)  # what curves made on a posed
+                      for c, L in zip(curves, turns) if c.held is not None]   # figure keep of that pose
+        if not terms and not additions:
+            result = rest
+        else:
+            if self._sum is None:
+                self._sum = PoseSum(rest)
+            result = self._sum.positions(terms, additions)
         self._result_key, self._result = key, result
         self._last_call = (call, result)
         return result
@@ -345,7 +372,8 @@ class Deformer:
         rest = self._setups[curve.id].rest
         if cached is None or cached[0] is not blend or cached[1] is not rest:
             empty = np.zeros(0, dtype=np.int64)
-            binding = bind_vertices(self.mesh.vertices[blend.seam], rest, np.arange(blend.seam.size), empty, empty)
+            binding = bind_vertices(self._setups[curve.id].vertices[blend.seam], rest, np.arange(blend.seam.size),
+                                    empty, empty)
             cached = (blend, rest, binding, None, None)
         blend_, rest_, binding, last_frames, last = cached
         if last_frames is not frames:
@@ -394,10 +422,13 @@ class Deformer:
             a = parent[cid]
             rest, now = self._setups[a.parent].rest, poses[a.parent].frames
             k = frame_index(by_id[a.parent], a.parent_index)
-            before = np.stack([rest.u[k], rest.v[k], rest.w[k]], axis=1)
-            after = np.stack([now.u[k], now.v[k], now.w[k]], axis=1)
-            L = after @ before.T
-            t = now.positions[k] - L @ rest.positions[k]
+            if now is rest:  # an unedited parent carries exactly nothing
+                L, t = np.eye(3), np.zeros(3)
+            else:
+                before = np.stack([rest.u[k], rest.v[k], rest.w[k]], axis=1)
+                after = np.stack([now.u[k], now.v[k], now.w[k]], axis=1)
+                L = after @ before.T
+                t = now.positions[k] - L @ rest.positions[k]
             up = resolve(a.parent, depth + 1)
             if up is not None:
                 L, t = up[0] @ L, up[0] @ t + up[1]

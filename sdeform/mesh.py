@@ -224,9 +224,29 @@ class Mesh:
         """(n, 3) area-weighted unit vertex normals at rest."""
         return vertex_normals(self._vertices, self._faces, self.vertex_faces)
 
+    #: Cached properties that depend only on the faces: a mesh with new positions shares them.
+    _TOPOLOGY = ("edges", "vertex_adjacency", "adjacency_columns", "adjacency_ones", "degrees", "vertex_faces",
+                 "face_adjacency", "components", "n_components", "referenced", "referenced_indices")
+
     def with_vertices(self, vertices) -> "Mesh":
-        """A mesh with these positions and the same faces."""
-        return Mesh(vertices, self._faces, name=self.name)
+        """A mesh with these positions and the same faces (sharing the topology already derived).
+
+        With as many vertices as this mesh, only the new positions are checked (the faces were);
+        otherwise it is a new mesh, checked in full.
+        """
+        v = np.asarray(vertices)
+        if v.shape != self._vertices.shape:
+            return Mesh(vertices, self._faces, name=self.name)
+        v = np.array(v, dtype=np.float64, copy=True)
+        if not np.isfinite(v).all():
+            return Mesh(v, self._faces, name=self.name)  # refused, with the message naming the vertex
+        v.flags.writeable = False
+        mesh = Mesh.__new__(Mesh)
+        mesh.name, mesh._vertices, mesh._faces = self.name, v, self._faces
+        for name in self._TOPOLOGY:
+            if name in self.__dict__:
+                mesh.__dict__[name] = self.__dict__[name]
+        return mesh
 
 
 def unique_ints(values) -> np.ndarray:
@@ -280,3 +300,35 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray, incidence: sp.csr_ma
         incidence = vertex_face_incidence(f, len(v))
     a = v[f[:, 0]]
     return normalised(incidence @ np.cross(v[f[:, 1]] - a, v[f[:, 2]] - a))
+
+
+def fitted_rotations(adjacency: sp.csr_matrix, rest: np.ndarray, posed: np.ndarray, indices) -> np.ndarray:
+    """(m, 3, 3) the rotation that best maps each vertex's rest 1-ring onto its posed 1-ring.
+
+    For vertex i with neighbours j, the rotation R minimising
+    sum_j |R (x_j - x_i) - (y_j - y_i)|^2 (Kabsch: from the SVD of the ring's
+    cross-covariance, with the sign fixed so det R = +1). The identity where a
+    vertex has no neighbours or its ring is degenerate. Vectorised over the
+    ring edges: one product per edge, one reduction per vertex, one batched SVD.
+    """
+    indices = np.asarray(indices, dtype=np.int64)
+    m = indices.size
+    out = np.broadcast_to(np.eye(3), (m, 3, 3)).copy()
+    if m == 0:
+        return out
+    rows = adjacency[indices]
+    counts = np.diff(rows.indptr)
+    owner = np.repeat(np.arange(m), counts)
+    nbr = rows.indices
+    x = rest[nbr] - rest[indices[owner]]
+    y = posed[nbr] - posed[indices[owner]]
+    cov = np.zeros((m, 3, 3))
+    np.add.at(cov, owner, x[:, :, None] * y[:, None, :])
+    u, s, vt = np.linalg.svd(cov)
+    fix = np.ones((m, 3))
+    fix[:, 2] = np.sign(np.linalg.det(np.einsum("mji,mkj->mik", vt, u)))  # det(V U^T)
+    fix[fix[:, 2] == 0, 2] = 1.0
+    R = np.einsum("mji,mj,mkj->mik", vt, fix, u)  # V diag(fix) U^T
+    ok = (counts >= 2) & (s[:, 1] > 1e-12 * np.maximum(s[:, 0], 1e-300))
+    out[ok] = R[ok]
+    return out
