@@ -40,7 +40,7 @@ FIGURE["left_arm"] = Stroke("skeleton", "top", polyline((150, 250), (120, 285), 
 FIGURE["left_forearm"] = Stroke("skeleton", "top", polyline((106, 296), (100, 300), (92, 345)), 3)
 #: the left foot from the figure's left side (camera "left", looking down +x), the right one from its right
 FIGURE["left_foot"] = Stroke("skeleton", "left", polyline((240, 405), (255, 428), (266, 440)), 3)
-FIGURE["right_foot"] = Stroke("skeleton", "side", polyline((292, 426), (258, 440), (226, 449)), 3)
+FIGURE["right_foot"] = Stroke("skeleton", "side", polyline((292, 430), (262, 435), (240, 424)), 3)
 FIGURE_LINKS = LINKS + [(("left_forearm", 0), ("left_arm", 2)), (("left_foot", 0), ("left_leg", 4)),
                         (("right_foot", 0), ("right_leg", 4))]
 #: the scene's turns, the left elbow's now the forearm's turn about its first point
