@@ -6,7 +6,7 @@ running sum, so the result is a function of the state alone and undo is
 bit-exact. A curve contributes only where its blend weights and influence do
 not vanish (a linked child's vanish outside its limb) and its group moves at
 all: its *support* (:class:`Support`, built once per binding and weights,
-its rows in vertex order). Each frame a term is one small (G, 7, 3) matrix
+its rows in the binding's group order). Each frame a term is one small (G, 7, 3) matrix
 change per group, and one pass over the support adds ``f @ D[g]`` times the
 weights into the sum (compiled, ``sdeform._posesum_jit``; the numpy
 :func:`add_term_numpy` is the reference and the fallback, to the bit).
@@ -21,17 +21,15 @@ result: the same additions, in the same order, as a full pass.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from .binding import Binding, displace_sorted
+from .binding import Binding
 
 #: A partial update recomputes at most this fraction of the vertices; beyond it one full pass is cheaper.
 PARTIAL_LIMIT = 0.5
-
-
-#: Rows per chunk of the compiled pass (a run of one group's rows; chunks are shared between threads).
+#: Rows per chunk of the compiled pass (a run of one group's rows: the unit a parallel pass would share out).
 CHUNK = 2048
 
 

@@ -46,7 +46,9 @@ def test_the_compiled_pass_equals_the_numpy_pass_to_the_bit():
     assert np.array_equal(compiled, doc.positions)
 
 
+@pytest.mark.filterwarnings("ignore:The TBB threading layer")  # numba's optional layer; the default one runs
 def test_one_and_two_threads_give_the_same_bits():
+    """The kernels are serial today; this holds the result when the pass is shared out between threads."""
     numba = pytest.importorskip("numba")
     mesh, doc, _, _ = posed_t()
     terms, seams = terms_and_seams(doc)
