@@ -3,11 +3,13 @@
 Setup (rest frames, binding) is cached per curve and redone only when the
 curve's rest shape, region, ownership, frame count or shape constraints
 change; the per-frame path (current frames, group matrices, one product per
-group, one gather) is redone only for curves whose edits changed.
+group) is redone only for curves whose edits changed.
 
 Composition (docs/math.md, Composition and skeletons): positions = rest + the sum over curves of each
 curve's displacement, summed in curve-id order so the result is a
-deterministic function of the state (undo is bit-exact). A child curve (one
+deterministic function of the state (undo is bit-exact). The sum itself is
+:mod:`sdeform.posesum`'s: each curve adds only where its blend weights do not
+vanish, and a drag recomputes only the vertices the changed curves move. A child curve (one
 linked by an end to a control point of a parent) keeps its control points in
 the space its parent's frame at the joint carries: its whole displacement
 is turned by the linear part of that frame's motion (composed up the chain
@@ -27,6 +29,7 @@ from .binding import Binding, bind_vertices, direction_features, displace_sorted
 from .curves import catmull_rom_tangents
 from .frames import FrameField, interpolate_values, rest_frames, transported_frames, twist_and_scale
 from .mesh import Mesh
+from .posesum import PoseSum, Term, matrix_change, restrict
 from .skeleton import Curve, attachments
 
 
@@ -40,6 +43,7 @@ class _Setup:
     vertices: np.ndarray | None = None  # the positions it was bound to (the rest mesh's, or a pose's)
     radii: np.ndarray | None = None  # circles of influence, computed on first use
     directions: tuple | None = None  # (rest directions, their derivative features), on first use
+    support: tuple | None = None  # (weights, influence, posesum.Support) the last term used
 
 
 @dataclass(eq=False)
@@ -47,11 +51,10 @@ class _Pose:
     curve: Curve
     setup: _Setup
     frames: FrameField
-    sorted_displacement: np.ndarray | None  # (n, 3) float32, group order, turned into the world
-    turn: bytes | None = None  # the turn (world map's L) ``sorted_displacement`` was made with
-    displacement: np.ndarray | None = None  # (n, 3) float32, vertex order, influence and weights applied
-    weights: np.ndarray | None = None  # the blend weights ``displacement`` was multiplied by
+    turn: bytes | None = None  # the turn (world map's L) ``delta`` was made with
+    weights: np.ndarray | None = None  # the blend weights of the curve's last term
     carried: tuple | None = None  # (rest directions, weights, (n, 3) float32 J d - d), see Deformer.directions
+    delta: np.ndarray | None = None  # (G, 7, 3) float32 group matrix changes, turned by ``turn``
 
 
 _NO_BLEND = CurveBlend((), None)
@@ -102,6 +105,9 @@ class Deformer:
         self._blend_cache: dict = {}
         self._world: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.scheme_lookup: Callable | None = None
+        self._sum: PoseSum | None = None
+        self._world_key = None
+        self._last_call = None  # ((curves, links), result) of the last call
 
     # -- setup ---------------------------------------------------------------
 
@@ -153,6 +159,11 @@ class Deformer:
                 tuple(k for k, _ in carried), *(idx for _, idx in carried))
         # FIXED (3) vertices fall in the identity group: neither ROI nor a side.
         cached = self._setups.get(curve.id)
+        fixed = 5  # refs before the carried sets
+        if cached is not None and not _same(cached.refs, refs) and _same(cached.refs[:fixed], refs[:fixed]) \
+                and len(cached.refs) == len(refs) \
+                and all(np.array_equal(a, b) for a, b in zip(cached.refs[fixed:], refs[fixed:])):
+            cached.refs = refs  # new blends carry the same vertices (a link elsewhere): no rebinding
         if cached is not None and _same(cached.refs, refs):
             if cached.owner_key is self._owner_key:
                 return cached
@@ -225,28 +236,21 @@ class Deformer:
         return radii
 
     def pose(self, curve: Curve, setup: _Setup) -> _Pose:
-        """Current frames of ``curve`` (cached); its displacement comes with :meth:`displaced`."""
+        """Current frames of ``curve`` (cached); its term of the sum comes with :meth:`positions`."""
         cached = self._poses.get(curve.id)
         if cached is not None and cached.curve is curve and cached.setup is setup:
             return cached
-        pose = _Pose(curve, setup, self.frames(curve, setup.rest), None)
+        pose = _Pose(curve, setup, self.frames(curve, setup.rest))
         self._poses[curve.id] = pose
         return pose
 
-    @staticmethod
-    def displaced(pose: _Pose, turn: np.ndarray | None) -> np.ndarray:
-        """(n, 3) float32 sorted displacement of an edited curve, turned by ``turn`` (the world
-        map's L) into the world: folded into the group matrices, so turning costs nothing per vertex."""
-        key = None if turn is None else turn.tobytes()
-        if pose.sorted_displacement is None or pose.turn != key:
-            binding = pose.setup.binding
-            pose.sorted_displacement = displace_sorted(binding, group_matrices(pose.frames, binding.carried_frames),
-                                                       turn=turn)
-            pose.turn, pose.displacement = key, None
-        return pose.sorted_displacement
-
     def positions(self, curves: list[Curve], links=frozenset()) -> np.ndarray:
         """(n, 3) deformed positions for these curves and links (a cached, read-only array)."""
+        call = (tuple(curves), links)
+        last = self._last_call
+        if last is not None and last[0][1] == links and len(last[0][0]) == len(curves) \
+                and all(a is b for a, b in zip(last[0][0], call[0])):
+            return last[1]  # the same curve objects (immutable) and links: a document asks often per event
         curves = sorted(curves, key=lambda c: c.id)
         rest = self.mesh.vertices
         if not curves:
@@ -261,42 +265,50 @@ class Deformer:
         poses = [self.pose(c, self.setup(c, owner, blends.get(c.id, none).carried)) for c in curves]
         weights = [blends.get(c.id, none).weights for c in curves]
         seams = [self.seam(c, blends.get(c.id, none), poses[i].frames) for i, c in enumerate(curves)]
-        self._world = self._world_maps(curves, links, {c.id: p for c, p in zip(curves, poses)})
+        world_key = (links, tuple(poses))
+        if self._world_key is None or not (world_key[0] == self._world_key[0]
+                                           and _same(world_key[1], self._world_key[1])):
+            self._world = self._world_maps(curves, links, {c.id: p for c, p in zip(curves, poses)})
+            self._world_key = world_key
         turns = [self._world.get(c.id, (None,))[0] for c in curves]
         key = tuple(poses) + tuple(weights) + tuple(None if L is None else L.tobytes() for L in turns) \
             + tuple(None if c.held is None else c.held[1] for c in curves)
         if self._result_key is not None and _same(key, self._result_key):
+            self._last_call = (call, self._result)
             return self._result
-        result = None  # rest + the first term in one pass, the others added in place
-        for c, p, w, L in zip(curves, poses, weights, turns):  # fixed order: the sum is a function of the state
+        terms = []
+        for c, p, w, L in zip(curves, poses, weights, turns):  # id order: the sum is a function of the state
             if p.frames is self._setups[c.id].rest:
                 continue  # an unedited curve displaces nothing, exactly
-            sorted_displacement = self.displaced(p, L)
-            if p.displacement is None or p.weights is not w:
-                p.displacement = _weighted(sorted_displacement, self._setups[c.id].binding, c, w)
-                p.weights = w
-            disp = p.displacement
-            if result is None:
-                result = np.add(rest, disp)
-            else:
-                result += disp
-        if result is None:
-            if not any(s is not None for s in seams) and all(c.held is None for c in curves):
-                result = rest
-                self._result_key, self._result = key, result
-                return result
-            result = rest.copy()
-        for seam, L in zip(seams, turns):
-            if seam is not None:
-                idx, disp = seam
-                result[idx] += disp if L is None else disp @ L.T
-        for c, L in zip(curves, turns):  # what curves made on a posed figure keep of that pose
-            if c.held is not None:
-                idx, offsets = c.held
-                result[idx] += offsets if L is None else offsets @ L.T
-        result.flags.writeable = False
+            terms.append(self._term(c, p, w, L))
+        additions = [(seam[0], seam[1] if L is None else seam[1] @ L.T)
+                     for seam, L in zip(seams, turns) if seam is not None]
+        additions += [(c.held[0], c.held[1] if L is None else c.held[1] @ L.T)  # what curves made on a posed
+                      for c, L in zip(curves, turns) if c.held is not None]   # figure keep of that pose
+        if not terms and not additions:
+            result = rest
+        else:
+            if self._sum is None:
+                self._sum = PoseSum(rest)
+            result = self._sum.positions(terms, additions)
         self._result_key, self._result = key, result
+        self._last_call = (call, result)
         return result
+
+    def _term(self, curve: Curve, pose: _Pose, weights, turn) -> Term:
+        """The curve's term of the sum: its support (cached on its binding, weights and influence) and
+        its matrix changes (cached on its pose and turn)."""
+        setup = self._setups[curve.id]
+        support = setup.support
+        if support is None or support[0] is not weights or support[1] is not curve.influence:
+            setup.support = support = (weights, curve.influence, restrict(setup.binding, weights, curve.influence))
+        key = None if turn is None else turn.tobytes()
+        if pose.delta is None or pose.turn != key:
+            matrices = group_matrices(pose.frames, setup.binding.carried_frames)
+            pose.delta = matrix_change(setup.binding, matrices, turn)
+            pose.turn = key
+        pose.weights = weights
+        return Term(curve.id, support[2], pose.delta)
 
     def directions(self, curves: list[Curve], rest_directions: np.ndarray, links=frozenset()) -> np.ndarray:
         """(n, 3) float32 rest directions carried through the current deformation.
