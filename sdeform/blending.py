@@ -56,9 +56,13 @@ def smoothstep(x: np.ndarray) -> np.ndarray:
     return x * x * (3.0 - 2.0 * x)
 
 
-def joint_share(child, child_end: str, vertices: np.ndarray) -> np.ndarray:
+def joint_share(child, child_end: str, vertices: np.ndarray, zone: "JointZone | None" = None) -> np.ndarray:
     """(m,) s in [0, 1]: 0 at the child's plane at the joint, 1 one bone segment along it
-    (1 everywhere for a child hanging by a middle point: no end leaves the parent there)."""
+    (1 everywhere for a child hanging by a middle point: no end leaves the parent there).
+
+    The plane is the zone's (the border of the child's ROI) when ``zone`` is given, else the
+    one through the end control point normal to the first bone.
+    """
     if child_end not in ("start", "end"):
         return np.ones(len(vertices))
     cps = child.rest_control_points
@@ -67,6 +71,8 @@ def joint_share(child, child_end: str, vertices: np.ndarray) -> np.ndarray:
     length = np.linalg.norm(axis)
     if length == 0:
         return np.ones(len(vertices))
+    if zone is not None:
+        return smoothstep(zone.depth(vertices) / length)
     return smoothstep(((vertices - p) @ axis) / (length * length))
 
 
@@ -76,34 +82,63 @@ JOINT_WIDTH = 1.0
 
 @dataclass(frozen=True)
 class JointZone:
-    """Where a child blends with its parent: around the plane of its end, one tube radius deep each way.
+    """Where a child blends with its parent: around the border of its ROI at the joint, one tube radius deep each way.
 
     ``point`` is the child's end control point at rest, ``axis`` the unit
     direction of its first bone (into the child), ``radius`` the child's
     typical cross-section radius there (the median distance of its ROI
     vertices from that bone's axis, over the half of the bone next to the
-    end) and ``outer`` its largest (95th percentile).
+    end) and ``outer`` its largest (95th percentile). ``origin`` and
+    ``normal`` (unit, into the child) are the plane of the ROI's border on
+    that side, fitted to the border's vertices: the stroke's cutting plane,
+    which a zigzagging stroke start can turn far from the first bone. The
+    transition is measured across that plane, so it is 1/2 exactly where
+    the child's ROI meets its side.
     """
 
     point: np.ndarray
     axis: np.ndarray
     radius: float
     outer: float
+    origin: np.ndarray
+    normal: np.ndarray
 
     def depth(self, vertices: np.ndarray) -> np.ndarray:
-        """(m,) signed distance past the end's plane, positive into the child."""
-        return (vertices - self.point) @ self.axis
+        """(m,) signed distance past the ROI's border plane, positive into the child."""
+        return (vertices - self.origin) @ self.normal
 
     def transition(self, vertices: np.ndarray) -> np.ndarray:
         """(m,) the child's share: 0 one radius into the parent, 1/2 on the plane, 1 one radius into the child."""
         half = JOINT_WIDTH * self.radius
         return smoothstep((self.depth(vertices) + half) / (2.0 * half))
 
+    def inside(self, vertices: np.ndarray) -> np.ndarray:
+        """(m,) 0 on the border plane, rising to 1 one radius into the child (0 behind the plane)."""
+        return smoothstep(self.depth(vertices) / (JOINT_WIDTH * self.radius))
+
     def reach(self, vertices: np.ndarray) -> np.ndarray:
         """(m,) 1 within the child's outer radius of its axis, fading to 0 one radius further out."""
         rel = vertices - self.point
         radial = np.linalg.norm(rel - np.outer(rel @ self.axis, self.axis), axis=1)
         return smoothstep(1.0 - (radial - self.outer) / (JOINT_WIDTH * self.radius))
+
+
+def border_plane(mesh: Mesh, curve, end: str, axis: np.ndarray, radius: float):
+    """(origin, unit normal into the ROI) of the plane through the border of the curve's ROI with
+    its ``end`` side, or None when that border is missing or not close to a plane."""
+    roi = curve.region == ROI
+    side = curve.region == (START if end == "start" else END)
+    touches = np.asarray(mesh.vertex_adjacency @ side.astype(np.int8)).ravel() > 0
+    border = mesh.vertices[roi & touches]
+    if len(border) < 3:
+        return None
+    origin = border.mean(axis=0)
+    _, spread, basis = np.linalg.svd(border - origin, full_matrices=False)
+    normal = basis[-1]
+    # a cutting plane cuts the ROI in a flat ring: thin across, at least a radius wide along it
+    if not (spread[-1] < 0.25 * spread[1]) or abs(normal @ axis) < 0.2:
+        return None
+    return origin, (normal if normal @ axis > 0 else -normal)
 
 
 def joint_zone(mesh: Mesh, curve, end: str) -> JointZone | None:
@@ -124,7 +159,9 @@ def joint_zone(mesh: Mesh, curve, end: str) -> JointZone | None:
     radius = float(np.median(radial))
     if not radius > 0:
         return None
-    return JointZone(p, axis, radius, float(np.percentile(radial, 95)))
+    plane = border_plane(mesh, curve, end, axis, radius)
+    origin, normal = plane if plane is not None else (p, axis)
+    return JointZone(p, axis, radius, float(np.percentile(radial, 95)), origin, normal)
 
 
 def frame_index(curve, control_index: int) -> int:
@@ -185,6 +222,8 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
     result: dict[int, CurveBlend] = {}
     carried_mask: dict[int, np.ndarray] = {}
     shares: dict[int, np.ndarray] = {}
+    hanging = {(a.child, a.child_end) for a in atts}
+    zones = {(cid, end): joint_zone(mesh, curves[cid], end) for cid, end in hanging if end in ("start", "end")}
     for cid, c in curves.items():
         carried = []
         union = np.zeros(n, dtype=bool)
@@ -195,18 +234,19 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
                 carried.append((frame_index(c, a.parent_index), np.flatnonzero(m)))
                 union |= m
                 near = m & (owner == a.child)
-                share[near] = joint_share(curves[a.child], a.child_end, mesh.vertices[near])
+                share[near] = joint_share(curves[a.child], a.child_end, mesh.vertices[near],
+                                          zones.get((a.child, a.child_end)))
         carried_mask[cid] = union
         shares[cid] = share
         seam = np.flatnonzero(union & (share < 1.0))
         result[cid] = CurveBlend(tuple(carried), None, seam if seam.size else None,
                                  (1.0 - share[seam]).astype(np.float32) if seam.size else None)
 
-    # Blend weights of linked ends, then normalisation across curves.
+    # Blend factors of linked ends (scheme x reach x clearance, before the zone's transition),
+    # then normalisation across curves.
     raw: dict[tuple[int, str], np.ndarray] = {}
+    border: dict[tuple[int, str], np.ndarray] = {}
     owner_bytes = None
-    hanging = {(a.child, a.child_end) for a in atts}
-    zones = {(cid, end): joint_zone(mesh, curves[cid], end) for cid, end in hanging if end in ("start", "end")}
     for (cid, end), others in ends.items():
         if (cid, end) not in hanging:
             continue  # the parent's end at a joint, or a link that closes a cycle: its frames carry its side
@@ -218,7 +258,7 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
                tuple(sorted(related)), hash(carried_mask[cid].tobytes()))
         hit = cache.get(key)
         if hit is not None and hit[0] is c.region and hit[1] is c.rest_control_points:
-            raw[(cid, end)] = hit[2]
+            raw[(cid, end)], border[(cid, end)] = hit[2], hit[3]
             continue
         side = c.region == (START if end == "start" else END)
         blocked = (owner >= 0) & ~np.isin(owner, list(related))
@@ -242,12 +282,20 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
             w[:] = 0.0
         else:
             near = np.flatnonzero(w > 0)
-            w[near] *= zone.transition(mesh.vertices[near]) * zone.reach(mesh.vertices[near])
+            w[near] *= zone.reach(mesh.vertices[near])
         raw[(cid, end)] = w * clearance(mesh, blocked, w > 1e-6)
-        cache[key] = (c.region, c.rest_control_points, raw[(cid, end)])
+        border[(cid, end)] = np.flatnonzero(seeds)
+        cache[key] = (c.region, c.rest_control_points, raw[(cid, end)], border[(cid, end)])
     total = np.zeros(n)
-    for w in raw.values():
-        total += w
+    transitions: dict[tuple[int, str], np.ndarray] = {}
+    for (cid, end), f in raw.items():
+        t = np.zeros(n)
+        zone = zones.get((cid, end))
+        if zone is not None:
+            near = np.flatnonzero(f > 0)
+            t[near] = zone.transition(mesh.vertices[near])
+        transitions[(cid, end)] = t
+        total += f * t
     scale = 1.0 / np.maximum(total, 1.0)
     for cid, c in curves.items():
         s_end = raw.get((cid, "start"))
@@ -255,17 +303,43 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
         if s_end is None and e_end is None and not carried_mask[cid].any():
             continue
         weights = np.ones(n)
-        for end, w_end in (("start", s_end), ("end", e_end)):
-            zone = zones.get((cid, end)) if w_end is not None else None
-            if zone is not None:  # its own part near the joint shares the parent's motion too
-                mine = np.flatnonzero((c.region == ROI) & (owner == cid))
-                weights[mine] = np.minimum(weights[mine], zone.transition(mesh.vertices[mine]))
-        if s_end is not None:
-            side = c.region == START
-            weights[side] = (s_end * scale)[side]
-        if e_end is not None:
-            side = c.region == END
-            weights[side] = (e_end * scale)[side]
+        mine = np.flatnonzero((c.region == ROI) & (owner == cid))
+        for end, f_end in (("start", s_end), ("end", e_end)):
+            zone = zones.get((cid, end)) if f_end is not None else None
+            if zone is not None:
+                # its own part near the joint shares the parent's motion too, continuing the side's
+                weights[mine] = np.minimum(weights[mine],
+                                           own_weights(mesh, zone, mine, border[(cid, end)], f_end * scale))
+        for end, f_end in (("start", s_end), ("end", e_end)):
+            if f_end is not None:
+                side = c.region == (START if end == "start" else END)
+                weights[side] = (f_end * transitions[(cid, end)] * scale)[side]
         weights[carried_mask[cid]] = shares[cid][carried_mask[cid]]
         result[cid].weights = weights.astype(np.float32)
     return result
+
+
+def own_weights(mesh: Mesh, zone: JointZone, mine: np.ndarray, border: np.ndarray,
+                factor: np.ndarray) -> np.ndarray:
+    """(m,) weights of a child's own ROI vertices ``mine`` near the joint: the zone's transition
+    times the side's blend factor (scheme x reach x clearance, normalised) where the ROI meets
+    the side, rising to 1 one radius into the child.
+
+    The factor is taken from the nearest side vertex on the border (``border``, indices), so an
+    edge across the border has the same weight at both ends (up to the transition's change over
+    the edge): the side's reach and clearance no longer stop at the ROI and tear it.
+    """
+    out = np.ones(len(mine))
+    if not len(mine):
+        return out
+    V = mesh.vertices[mine]
+    inside = zone.inside(V)
+    todo = np.flatnonzero(inside < 1.0)
+    out[:] = zone.transition(V)
+    if todo.size and len(border):
+        from scipy.spatial import cKDTree
+
+        _, nearest = cKDTree(mesh.vertices[border]).query(V[todo])
+        f = factor[border[nearest]]
+        out[todo] *= f + (1.0 - f) * inside[todo]
+    return out
