@@ -496,6 +496,16 @@ def _twist_to_follow(doc: Document, curve: Curve, index: int, new_points: np.nda
     so turning part of the curve turns their tangents but not, in general,
     their roll about them; twisting each control point after the joint by
     the missing angle makes what hangs there turn rigidly with the bone.
+
+    The joint's own control point takes half the angle of the point after it:
+    its frame turns by about half the bend (its tangent lies between the two
+    bones), and twists spread linearly between control points, so the roll
+    changes gently on both sides of the joint instead of ramping from zero
+    at it. Frames after the joint's bone are unchanged by this (they take
+    exactly the missing angle), and where the elbow's slab planes cross
+    inside a thick forearm, vertices bound on either side of a crossing keep
+    nearly the same roll (docs/skeletons.md: the armadillo's elbow squeezed
+    to 0.25 with the ramp from zero, 0.45 elsewhere with half at the joint).
     """
     L, _ = doc.world_map(curve.id)
     R_own = np.linalg.solve(L, R @ L)
@@ -507,6 +517,8 @@ def _twist_to_follow(doc: Document, curve: Curve, index: int, new_points: np.nda
         target = R_own @ now.v[k]
         u, v = moved.u[k], moved.v[k]
         twist[j] += float(np.arctan2(np.dot(np.cross(v, target), u), np.dot(v, target)))
+    if index + 1 < curve.n_points and curve.twist_spread[index] <= 1:  # a wider spread would reach past the bone
+        twist[index] += 0.5 * (twist[index + 1] - curve.twist[index + 1])
     return twist
 
 

@@ -107,10 +107,13 @@ def test_rotate_joint_keeps_every_bone_length_and_turns_what_hangs_beyond(index)
     moved = doc.posed_control_points(branch)
     if index < 2:  # the branch hangs beyond the turned point: it turns with it, rigidly
         np.testing.assert_allclose(moved, (hanging - pivot) @ R.T + pivot, atol=1e-9)
-    else:  # at index 2 the joint's own frame turns (minimally, with its tangent); the branch is carried rigidly
+    else:  # at index 2 the joint's own frame turns (with its tangent, and by half the bone's roll); the
+        # branch is carried rigidly by it, so it moves but keeps its distance from the joint point (to
+        # within how far the frame nearest the point, half a frame spacing away, moves along the curve)
         assert np.abs(moved - before).max() > 1e-3
         np.testing.assert_allclose(bones(moved), bones(before), rtol=1e-9)
-        np.testing.assert_allclose(moved[0], before[0], atol=0.05)  # it still hangs at the joint
+        np.testing.assert_allclose(np.linalg.norm(moved - pivot, axis=1), np.linalg.norm(before - pivot, axis=1),
+                                   atol=1e-4)
 
 
 def test_rotate_joint_keeps_bones_straight_with_rigid_segments():
