@@ -1,11 +1,18 @@
 """Blend scheme ``rings``: a Gaussian of the ring-geodesic distance (thesis 6.4.1, docs/skeletons.md).
 
-Breadth-first rings grow from the curve's ROI border into the linked end's
-side, through vertices that may take weight only: they stop at
-``max_rings`` and where other curves' ROIs begin, so two parts close in
-space but far along the surface do not influence each other (unlike
-``gaussian``). The weight is a Gaussian of the ring index, shifted so it
-reaches exactly 0 one ring past ``max_rings`` (no step where rings stop).
+Rings grow from the curve's ROI border into the linked end's side, through
+vertices that may take weight only: they stop at ``max_rings`` and where
+other curves' ROIs begin, so two parts close in space but far along the
+surface do not influence each other (unlike ``gaussian``). The weight is a
+Gaussian of the ring distance, shifted so it reaches exactly 0 one ring past
+``max_rings`` (no step where rings stop).
+
+The ring distance is continuous: the shortest path over the allowed part of
+the mesh's edges, in units of its median edge length (a ring is one edge
+deep). The breadth-first ring index of the thesis is an integer, so its
+weights were constant per ring and stepped by up to 0.13 between
+neighbouring vertices, which a 30 degree head turn on the armadillo made a
+3.4x stretch; the path length grows along every edge, so the weights do too.
 """
 
 from __future__ import annotations
@@ -14,13 +21,39 @@ import numpy as np
 
 import sdeform
 from sdeform.protocols import Parameter, check_parameters
-from sdeform.regions import vertex_rings
 from sdeform.rings import default_sigma, ring_falloff
+
+
+def ring_distance(mesh, seeds: np.ndarray, allowed: np.ndarray, max_rings: int) -> np.ndarray:
+    """(n,) float64 path distance from ``seeds`` over edges between ``allowed`` vertices, in median
+    edge lengths; -1 where it exceeds ``max_rings + 1`` rings or is never reached."""
+    from scipy.sparse import csgraph
+
+    seeds = np.asarray(seeds, dtype=bool) & np.asarray(allowed, dtype=bool)
+    out = np.full(mesh.n_vertices, -1.0)
+    if not seeds.any():
+        return out
+    keep = np.flatnonzero(allowed)
+    adj = mesh.vertex_adjacency[keep][:, keep].tocoo()
+    V = mesh.vertices[keep]
+    length = np.linalg.norm(V[adj.row] - V[adj.col], axis=1)
+    if not length.size:
+        out[seeds] = 0.0
+        return out
+    unit = float(np.median(length))
+    import scipy.sparse as sp
+
+    graph = sp.csr_matrix((length / unit + 1e-12, (adj.row, adj.col)), shape=(len(keep), len(keep)))
+    local = np.flatnonzero(seeds[keep])
+    dist = csgraph.dijkstra(graph, directed=False, indices=local, min_only=True, limit=max_rings + 1.0)
+    reached = np.isfinite(dist)
+    out[keep[reached]] = dist[reached]
+    return out
 
 
 class RingsBlend:
     name = "rings"
-    version = "1.0"
+    version = "1.1"
 
     parameters = (Parameter("max_rings", int, 8, minimum=1, maximum=100000,
                             help="rings of triangles the blend reaches into the linked side"),
@@ -35,7 +68,7 @@ class RingsBlend:
 
     def precompute(self, context, max_rings: int = 8, sigma: float | None = None) -> np.ndarray:
         sigma = default_sigma(max_rings) if sigma is None else sigma
-        rings = vertex_rings(context.mesh, context.seeds, context.allowed, max_rings)
+        rings = ring_distance(context.mesh, context.seeds, context.allowed, max_rings)
         return ring_falloff(rings, max_rings, sigma)
 
 
