@@ -278,13 +278,14 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
             raise PluginError(f"blend scheme {name!r} returned weights of shape {w.shape} or non-finite values")
         w = np.where(allowed, np.clip(w, 0.0, 1.0), 0.0)
         zone = zones.get((cid, end))
+        scheme_w = w.copy() if zone is not None else np.zeros(n)
         if zone is None:
             w[:] = 0.0
         else:
             near = np.flatnonzero(w > 0)
             w[near] *= zone.reach(mesh.vertices[near])
         raw[(cid, end)] = w * clearance(mesh, blocked, w > 1e-6)
-        border[(cid, end)] = np.flatnonzero(seeds)
+        border[(cid, end)] = (np.flatnonzero(seeds), scheme_w, blocked)
         cache[key] = (c.region, c.rest_control_points, raw[(cid, end)], border[(cid, end)])
     total = np.zeros(n)
     transitions: dict[tuple[int, str], np.ndarray] = {}
@@ -308,8 +309,9 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
             zone = zones.get((cid, end)) if f_end is not None else None
             if zone is not None:
                 # its own part near the joint shares the parent's motion too, continuing the side's
+                seeds, scheme_w, blocked = border[(cid, end)]
                 weights[mine] = np.minimum(weights[mine],
-                                           own_weights(mesh, zone, mine, border[(cid, end)], f_end * scale))
+                                           own_weights(mesh, zone, mine, seeds, scheme_w * scale, blocked))
         for end, f_end in (("start", s_end), ("end", e_end)):
             if f_end is not None:
                 side = c.region == (START if end == "start" else END)
@@ -320,26 +322,34 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
 
 
 def own_weights(mesh: Mesh, zone: JointZone, mine: np.ndarray, border: np.ndarray,
-                factor: np.ndarray) -> np.ndarray:
+                scheme: np.ndarray, blocked: np.ndarray) -> np.ndarray:
     """(m,) weights of a child's own ROI vertices ``mine`` near the joint: the zone's transition
-    times the side's blend factor (scheme x reach x clearance, normalised) where the ROI meets
-    the side, rising to 1 one radius into the child.
+    times the side's blend factor where the ROI meets the side, rising to 1 one radius into the child.
 
-    The factor is taken from the nearest side vertex on the border (``border``, indices), so an
-    edge across the border has the same weight at both ends (up to the transition's change over
-    the edge): the side's reach and clearance no longer stop at the ROI and tear it.
+    The factor is the side's own, continued over the border: the zone's reach and the clearance
+    before unrelated ROIs (``blocked``), both smooth functions of position, evaluated on the ROI
+    vertices themselves, times the scheme's weight (normalised across curves, ``scheme``) of the
+    nearest side vertices on the border (``border``, indices; an inverse-distance mean of the
+    eight nearest, so it has no steps between neighbours). An edge across the border then has
+    nearly the same weight at both ends: the side's fade no longer stops at the ROI and tears it.
     """
     out = np.ones(len(mine))
     if not len(mine):
         return out
     V = mesh.vertices[mine]
     inside = zone.inside(V)
-    todo = np.flatnonzero(inside < 1.0)
     out[:] = zone.transition(V)
+    todo = np.flatnonzero(inside < 1.0)
     if todo.size and len(border):
         from scipy.spatial import cKDTree
 
-        _, nearest = cKDTree(mesh.vertices[border]).query(V[todo])
-        f = factor[border[nearest]]
+        k = min(8, len(border))
+        d, nearest = cKDTree(mesh.vertices[border]).query(V[todo], k=k)
+        d, nearest = d.reshape(len(todo), k), nearest.reshape(len(todo), k)
+        inv = 1.0 / np.maximum(d, 1e-12 * mesh.radius)
+        s = (scheme[border[nearest]] * inv).sum(axis=1) / inv.sum(axis=1)
+        where = np.zeros(mesh.n_vertices, dtype=bool)
+        where[mine[todo]] = True
+        f = s * zone.reach(V[todo]) * clearance(mesh, blocked, where)[mine[todo]]
         out[todo] *= f + (1.0 - f) * inside[todo]
     return out

@@ -94,35 +94,44 @@ def _outside(scene):
 
 @pytest.mark.parametrize("scheme", ["gaussian", "rings"])
 def test_edge_ratios_outside_the_inner_sides_of_the_bent_joints(scheme, pose, rings_pose):
-    """The issue asks for no ratio above 3 or below 1/3 there. Measured: gaussian 2.43 max, 0.254 min;
-    rings 3.39 max, 0.254 min. The minimum is two faces on the outer, lower front side of the right
-    elbow, squeezed by the twist rotate_joint adds to keep the forearm's roll (-0.105 rad at points 3
-    and 4, ramped from 0 at the elbow): with that twist reset the same faces keep 0.99-1.02. The rings
-    maximum is on the head's start side at the neck: rings weights are constant per ring and step by
-    up to 0.13 between neighbouring vertices, which a 30 degree head turn makes a 3.4x stretch."""
+    """The issue asks for no ratio above 3 or below 1/3 there. Measured: gaussian 2.40 max, 0.447 min;
+    rings 2.40 max, 0.445 min. Before: both 0.254 min, two faces on the outer side of the right elbow
+    where the elbow's slab planes cross inside the thick forearm (vertices bound to frames 117 and
+    196 share a face), squeezed by the twist rotate_joint adds to keep the forearm's roll when it
+    ramped from 0 at the elbow (half of it at the elbow now); and rings 3.39 max at the turned neck,
+    from the seam of the head's ROI and from ring weights constant per ring."""
     scene = pose if scheme == "gaussian" else rings_pose
     V, P, F = scene.mesh.vertices, scene.doc.positions, scene.mesh.faces
     ratio = edge_ratios(V, P, F)
     keep = _outside(scene)
     assert keep.sum() > 0.8 * len(F)  # 83%
-    assert np.nanmax(ratio[keep]) < (2.6 if scheme == "gaussian" else 3.5)
-    assert np.nanmin(ratio[keep]) > 0.24
-    assert (keep & (np.nanmin(ratio, axis=1) < 1 / 3)).sum() <= 2
+    assert np.nanmax(ratio[keep]) < 3.0 and np.nanmin(ratio[keep]) > 1 / 3
 
 
 def test_intersecting_triangles_are_all_in_the_lifted_leg(pose, guarded_pose):
-    """The issue asks for fewer than 0.1% with self-intersection on. Measured: 233 faces (0.27%)
-    without the constraint, all where the lifted leg's knee (bent 60 degrees) folds; with the
-    constraint on the limbs 1,531 (1.77%), all in the lifted leg: it turns 81 of the leg's 200 planes
-    by up to 101 degrees, because the leg's circles of influence (up to 0.11, the thigh with its
-    armour) are as large as its bones (0.06-0.125), and the shin's slabs are torn between the turned
-    planes (edges stretched 33x). At rest no face intersects another."""
+    """Measured: 229 faces (0.26%) without the constraint, all where the lifted leg's knee folds;
+    with self-intersection on the limbs 1,540 (1.78%), all in the lifted leg. The leg's skeleton is
+    already bent 49 degrees at the knee at rest (and 90 at the ankle: the stroke's medial points
+    wander in depth), so the 60 degree turn bends it 107 degrees, and its circles of influence
+    (0.08-0.18 R, the thigh with its armour) are as large as its bones (0.10-0.20 R): no placement of
+    the shin's planes keeps them apart inside the circles, and the constraint turns 82 of the 200
+    planes by up to 101 degrees, tearing the shin (edges stretched 33x). At rest no face
+    intersects another."""
     F = pose.mesh.faces
     for scene, most in ((pose, 0.004), (guarded_pose, 0.025)):
         bad = intersecting_faces(scene.doc.positions, F)
         assert 0 < len(bad) / len(F) < most
         owner = scene.doc.deformer.owners(list(scene.doc.curves.values()))
         assert (owner[F[bad]] == scene.ids["left_leg"]).any(axis=1).all()
+
+
+@pytest.mark.xfail(strict=True, reason="self-intersection cannot unfold the lifted leg's 107 degree knee "
+                                       "(docs/skeletons.md, What still goes wrong)")
+def test_with_self_intersection_fewer_than_a_thousandth_of_the_triangles_intersect(guarded_pose):
+    """The issue's target for the armadillo: fewer than 0.1% of the faces crossing a face they share
+    no vertex with, with self-intersection on the limbs. Not met (1.78%)."""
+    F = guarded_pose.mesh.faces
+    assert len(intersecting_faces(guarded_pose.doc.positions, F)) / len(F) < 1e-3
 
 
 def test_the_parts_nobody_posed_stay_and_the_ends_move_rigidly(pose):

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 import sdeform
-from horse_walk import KNEE, LEGS, LINKS, MODEL, STROKES, WALK, horse_walk
-from scene_kit import edge_ratios, end_frame_motion, inner_side, intersecting_faces, rigid_residual
+from horse_walk import KNEE, LEGS, LINKS, MODEL, STROKES, WALK, X, Z, cameras, horse_walk
+from scene_kit import (Stroke, Turn, build, edge_ratios, end_frame_motion, inner_side, intersecting_faces, polyline,
+                       rigid_residual)
 
 pytestmark = pytest.mark.models
 pytest.importorskip("open3d")
@@ -81,59 +82,75 @@ def _bend(points):
     return np.degrees(np.arctan2(a[0] * b[1] - a[1] * b[0], a @ b))
 
 
-def _inner(scene, curves=("neck", *LEGS)):
-    """Faces on the inner side of a bent joint of these curves."""
+def _inner(scene, curves=None):
+    """Faces on the inner side of a bent joint of these curves (default: every turned one)."""
     inner = np.zeros(len(scene.mesh.faces), dtype=bool)
     for turn in scene.turns:
-        if turn.curve in curves:
+        if curves is None or turn.curve in curves:
             inner |= inner_side(scene, turn)
     return inner
 
 
-def _outside(scene, exclude_tail=True):
-    """Faces outside the inner sides of the bent joints of the legs and the neck and, by default,
-    away from everything the tail moves (the croup patch has no inner side to speak of: see
-    test_the_tail_seam_tears)."""
-    mesh, doc = scene.mesh, scene.doc
-    keep = ~_inner(scene)
-    if exclude_tail:
-        tail = scene.ids["tail"]
-        owner = doc.deformer.owners(list(doc.curves.values()))
-        touched = (owner == tail) | (doc.blend_weights(tail) > 0)
-        keep &= ~touched[mesh.faces].any(axis=1)
-    return keep
+def _outside(scene):
+    """Faces outside the inner sides of the bent joints (legs, neck, and the tail's turn over the croup)."""
+    return ~_inner(scene)
+
+
+def _seam_faces(scene, name):
+    """Faces with a vertex in the curve's ROI or in its blend: its seam with the rest of the horse."""
+    doc = scene.doc
+    cid = scene.ids[name]
+    owner = doc.deformer.owners(list(doc.curves.values()))
+    touched = (owner == cid) | (doc.blend_weights(cid) > 0)
+    return touched[scene.mesh.faces].any(axis=1)
 
 
 @pytest.mark.parametrize("scheme", ["gaussian", "rings"])
 def test_edge_ratios_outside_the_inner_sides_of_the_bent_joints(scheme, walk, rings_walk):
-    """The issue asks for no ratio above 3 (or below 1/3) there. Measured, away from the tail's seam:
-    gaussian 2.99 max / 0.57 min, rings 2.88 / 0.57: the target holds, barely. The maxima are one
-    sliver (shortest rest edge 0.2% R) on the ROI border at the back of the left hind leg's top:
-    its start-side vertex takes 0.20 of the leg's motion (transition 0.35 times the joint zone's
-    reach 0.61), its ROI vertices the transition alone (0.40, 0.35), without the reach factor
-    (3.56 with the hip turned 25 degrees instead of 20). Elsewhere every ratio is below 2.5."""
+    """The issue asks for no ratio above 3 or below 1/3 there. Measured (the tail's seam included): gaussian
+    2.05 max / 0.55 min, rings 2.12 / 0.55; before the joint zone was measured across the ROI's
+    border plane and the child's ROI continued the side's blend factor, the tail's seam tore (10.5)
+    and, away from it, a sliver at the back of the left hind leg reached 2.99."""
     scene = walk if scheme == "gaussian" else rings_walk
     V, P, F = scene.mesh.vertices, scene.doc.positions, scene.mesh.faces
     ratio = edge_ratios(V, P, F)
     keep = _outside(scene)
     assert keep.sum() > 0.8 * len(F)  # 82%
     assert np.nanmax(ratio[keep]) < 3.0 and np.nanmin(ratio[keep]) > 1 / 3
-    worst = np.nanmax(ratio, axis=1) > 2.5
-    assert (keep & worst).sum() <= 2  # one seam sliver, counted from both its faces at most
     assert np.nanmin(ratio[_inner(scene, LEGS)]) > 0.1  # the legs' inner sides compress (to 0.14), they do not collapse
 
 
-def test_the_tail_seam_tears(walk):
-    """horse.ply has no tail: the "tail" is a patch over the croup, and its ROI border is no tube
-    section. Turned 8 degrees it stretches edges 10.5x (157 faces above 3x, some squeezed to 0.06x)
-    where its ROI meets the unowned skin and the left hind leg's ROI (the largest stretch is 1.5x at
-    1 degree, 2.1x at 2, 3.4x at 3, 6.3x at 5): the ROI's
-    share of the motion is the joint zone's transition alone, the side's is also multiplied by the
-    zone's reach and by the fade near unrelated ROIs."""
-    V, P, F = walk.mesh.vertices, walk.doc.positions, walk.mesh.faces
-    ratio = np.nanmax(edge_ratios(V, P, F), axis=1)
-    seam = _outside(walk, exclude_tail=False) & ~_outside(walk)
-    assert 3.0 < ratio[seam].max() < 12.0
+@pytest.mark.parametrize("degrees", [8, 20])
+def test_the_tail_seam_does_not_tear(mesh, walk, degrees):
+    """horse.ply has no tail: the "tail" is a patch over the croup whose ROI meets the unowned skin
+    and the left hind leg's ROI, where the side's blend fades (the zone's reach, the clearance
+    before the leg's ROI). Its own ROI continues that fade from the border, so the seam stays
+    whole: at 8 degrees 2.05 max (10.5 before, 157 faces above 3), at 20 degrees 2.20 (4.7 with the
+    side's factor taken from the nearest border vertex alone, 0.30 and 0.51 on neighbours). The
+    inner side of the turn, in front of the patch, compresses (to 0.05 at 20 degrees)."""
+    scene = walk if degrees == 8 else horse_walk(mesh, turns=[Turn("tail", 0, degrees, X)])
+    V, P, F = scene.mesh.vertices, scene.doc.positions, scene.mesh.faces
+    ratio = edge_ratios(V, P, F)
+    seam = _seam_faces(scene, "tail") & ~_inner(scene, ("tail",))
+    tail_moved = np.linalg.norm(P - V, axis=1)[F[seam]].max() / scene.mesh.radius
+    assert tail_moved > 0.01 * degrees / 8  # the tail really turned (0.04 R at 8 degrees)
+    assert np.nanmax(ratio[seam]) < 3.0 and np.nanmin(ratio[seam]) > 1 / 3
+
+
+def test_a_neck_sketched_from_the_other_side_does_not_tear(mesh):
+    """The same neck drawn in the right view: its stroke starts at a different slant, so its ROI's
+    border is a cutting plane about 50 degrees from the first bone. The joint zone is measured across
+    that plane, so turning the head 15 degrees keeps every edge outside the neck's inner side
+    within 3x: 1.53 max, 0.54 min (4.4 max, 0.20 min with the zone across the plane normal to the
+    first bone). The slanted zone reaches further along the bone, and so does the inner side's
+    compression (0.34 at 1.55 tube radii along it): the inner side is taken two radii deep here."""
+    strokes = dict(STROKES, neck=Stroke("skeleton", "right", polyline((400, 228), (430, 205), (458, 182)), 5))
+    scene = build(mesh, cameras(mesh), strokes, LINKS, turns=[Turn("neck", 0, 15, Z)])
+    V, P, F = scene.mesh.vertices, scene.doc.positions, scene.mesh.faces
+    ratio = edge_ratios(V, P, F)
+    keep = ~inner_side(scene, scene.turns[0], reach=2.0)
+    assert (_seam_faces(scene, "neck") & keep).sum() > 1000
+    assert np.nanmax(ratio[keep]) < 3.0 and np.nanmin(ratio[keep]) > 1 / 3
 
 
 def test_fewer_than_a_thousandth_of_the_triangles_intersect(walk):
