@@ -154,8 +154,9 @@ def test_a_neck_sketched_from_the_other_side_does_not_tear(mesh):
 
 
 def test_fewer_than_a_thousandth_of_the_triangles_intersect(walk):
-    """With self-intersection on the legs: 3 faces (0.003%), the same 3 as at rest; the constraint
-    turns no plane in this walk (the legs' circles of influence never meet), so it changes nothing."""
+    """With self-intersection on the legs: 3 faces (0.003%), the same 3 as at rest (and without the
+    constraint). It turns 16 planes of the right fore leg, whose carpus bends 75 degrees, by up to
+    4.8 degrees: the largest edge ratio outside the inner sides is 1.81 with it, 2.00 without."""
     F = walk.mesh.faces
     posed = intersecting_faces(walk.doc.positions, F)
     assert len(posed) / len(F) < 1e-3
