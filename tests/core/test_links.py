@@ -5,6 +5,7 @@ import pytest
 
 import sdeform
 from sdeform.blending import frame_index
+from sdeform.protocols import BlendContext
 from sdeform.shapes import t_shape, u_shape
 
 
@@ -211,3 +212,37 @@ def test_carried_children_are_drawn_where_their_mesh_went(tee):
     expected = (cps - V[far].mean(0)) @ R.T + P[far].mean(0)
     np.testing.assert_allclose(drawn[2:], expected[2:], atol=1e-5)
     np.testing.assert_array_equal(doc.posed_control_points(trunk), doc.curves[trunk].control_points)
+
+
+def test_rings_weights_change_no_faster_along_an_edge_than_the_falloff_allows():
+    """The ring distance is a shortest path over edges, so across any edge it changes by at most that
+    edge's length (in median edge lengths); the weight, a Gaussian of it, by at most its steepest
+    slope times that. Integer ring indices broke this: an edge shorter than the median
+    crossing from one ring to the next changed the weight by a full ring's step (the U's vertices are
+    jittered so its edges are of many lengths)."""
+    grid = u_shape()
+    jitter = np.random.default_rng(7).uniform(-0.3, 0.3, grid.vertices.shape) * grid.mean_edge_length
+    mesh = sdeform.Mesh(grid.vertices + jitter, grid.faces)
+    doc = sdeform.Document(mesh)
+    x = -0.25
+    lower = doc.add_handle("polyline", points=[[x, 0.45, 0], [x, 1.1, 0], [x, 1.8, 0]])[0]
+    upper = doc.add_handle("polyline", points=[[x, 1.85, 0], [x, 2.6, 0], [x, 3.4, 0]])[0]
+    doc.link((upper, 0), (lower, 2))
+    doc.positions
+    curve = doc.curves[upper]
+    side = curve.region == sdeform.START
+    roi = curve.region == sdeform.ROI
+    seeds = side & (np.asarray(mesh.vertex_adjacency @ roi.astype(np.int8)).ravel() > 0)
+    scheme = doc.components.blend_schemes.get("rings")
+    context = BlendContext(mesh, curve, "start", curve.rest_control_points[0], np.zeros((0, 3)),
+                                   side, seeds, np.zeros(mesh.n_vertices, dtype=bool))
+    max_rings, sigma = 8, 4.5
+    w = scheme.precompute(context, max_rings=max_rings, sigma=sigma)
+    assert w[seeds].min() == 1.0 and ((w > 0) & (w < 1)).sum() > 100 and not w[~side].any()
+    e = mesh.edges[side[mesh.edges].all(axis=1)]
+    length = np.linalg.norm(np.diff(mesh.vertices[e], axis=1)[:, 0], axis=1)
+    g_end = np.exp(-((max_rings + 1) ** 2) / (2 * sigma * sigma))
+    steepest = np.exp(-0.5) / sigma / (1 - g_end)  # of (g(k) - g(K+1)) / (1 - g(K+1)), at k = sigma
+    step = np.abs(w[e[:, 0]] - w[e[:, 1]])
+    assert step.max() > 0.5 * steepest * (length / np.median(length)).min()  # the falloff is really there
+    assert (step <= steepest * length / np.median(length) * (1 + 1e-9) + 1e-12).all()

@@ -110,12 +110,12 @@ def test_edge_ratios_outside_the_inner_sides_of_the_bent_joints(scheme, pose, ri
 
 def test_intersecting_triangles_are_all_in_the_lifted_leg(pose, guarded_pose):
     """Measured: 229 faces (0.26%) without the constraint, all where the lifted leg's knee folds;
-    with self-intersection on the limbs 1,540 (1.78%), all in the lifted leg. The leg's skeleton is
+    with self-intersection on the limbs 1,876 (2.17%), all in the lifted leg. The leg's skeleton is
     already bent 49 degrees at the knee at rest (and 90 at the ankle: the stroke's medial points
     wander in depth), so the 60 degree turn bends it 107 degrees, and its circles of influence
     (0.08-0.18 R, the thigh with its armour) are as large as its bones (0.10-0.20 R): no placement of
-    the shin's planes keeps them apart inside the circles, and the constraint turns 82 of the 200
-    planes by up to 101 degrees, tearing the shin (edges stretched 33x). At rest no face
+    the shin's planes keeps them apart inside the circles, and the constraint turns 99 of the 200
+    planes by up to 101 degrees, tearing the shin (edges stretched 43x). At rest no face
     intersects another."""
     F = pose.mesh.faces
     for scene, most in ((pose, 0.004), (guarded_pose, 0.025)):
@@ -129,7 +129,7 @@ def test_intersecting_triangles_are_all_in_the_lifted_leg(pose, guarded_pose):
                                        "(docs/skeletons.md, What still goes wrong)")
 def test_with_self_intersection_fewer_than_a_thousandth_of_the_triangles_intersect(guarded_pose):
     """The issue's target for the armadillo: fewer than 0.1% of the faces crossing a face they share
-    no vertex with, with self-intersection on the limbs. Not met (1.78%)."""
+    no vertex with, with self-intersection on the limbs. Not met (2.17%)."""
     F = guarded_pose.mesh.faces
     assert len(intersecting_faces(guarded_pose.doc.positions, F)) / len(F) < 1e-3
 
