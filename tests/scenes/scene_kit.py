@@ -178,3 +178,31 @@ def end_frame_motion(doc: sdeform.Document, cid: int, rest: np.ndarray) -> np.nd
     before = np.stack([then.u[-1], then.v[-1], then.w[-1]], axis=1)
     after = np.stack([now.u[-1], now.v[-1], now.w[-1]], axis=1)
     return (rest - then.positions[-1]) @ (after @ before.T).T + now.positions[-1]
+
+
+def border_steps(scene: Scene) -> dict:
+    """Per child curve (by name): the largest change of its blend weight across an edge from its own
+    ROI to its start side, per length of that edge in the child's joint-zone radii.
+
+    The zone's transition alone (a smoothstep over two radii) changes by at most 0.75 per radius;
+    a seam where the two sides take different fades shows as a much larger step.
+    """
+    from sdeform.blending import joint_zone
+    from sdeform.skeleton import attachments
+
+    mesh, doc = scene.mesh, scene.doc
+    owner = doc.deformer.owners(list(doc.curves.values()))
+    E = mesh.edges
+    out = {}
+    for a in attachments(doc.curves, doc.links):
+        if a.child_end != "start":
+            continue
+        c = doc.curves[a.child]
+        w = doc.blend_weights(c.id).astype(np.float64)
+        mine = (c.region == sdeform.ROI) & (owner == c.id)
+        side = c.region == sdeform.START
+        e = E[(mine[E[:, 0]] & side[E[:, 1]]) | (mine[E[:, 1]] & side[E[:, 0]])]
+        length = np.linalg.norm(mesh.vertices[e[:, 0]] - mesh.vertices[e[:, 1]], axis=1)
+        zone = joint_zone(mesh, c, "start")
+        out[scene.names[c.id]] = float((np.abs(w[e[:, 0]] - w[e[:, 1]]) / (length / zone.radius)).max())
+    return out

@@ -13,8 +13,8 @@ import pytest
 
 import sdeform
 from horse_walk import KNEE, LEGS, LINKS, MODEL, STROKES, WALK, X, Z, cameras, horse_walk
-from scene_kit import (Stroke, Turn, build, edge_ratios, end_frame_motion, inner_side, intersecting_faces, polyline,
-                       rigid_residual)
+from scene_kit import (Stroke, Turn, border_steps, build, edge_ratios, end_frame_motion, inner_side,
+                       intersecting_faces, polyline, rigid_residual)
 
 pytestmark = pytest.mark.models
 pytest.importorskip("open3d")
@@ -161,6 +161,15 @@ def test_fewer_than_a_thousandth_of_the_triangles_intersect(walk):
     posed = intersecting_faces(walk.doc.positions, F)
     assert len(posed) / len(F) < 1e-3
     assert len(posed) <= 10
+
+
+def test_blend_weights_have_no_step_at_any_childs_roi_border(walk):
+    """Across every edge from a child's own ROI to its start side the weight changes no faster than the
+    joint zone's transition (0.75 per zone radius): the ROI continues the side's fades. Measured
+    0.75-0.90 (the tail 70, the left hind leg 4.8 and the neck 1.2 before)."""
+    steps = border_steps(walk)
+    assert len(steps) == 6
+    assert max(steps.values()) < 1.0, steps
 
 
 def test_the_parts_nobody_posed_stay_and_the_ends_move_rigidly(walk):
