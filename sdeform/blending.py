@@ -10,11 +10,13 @@ For every curve this works out, from the links and the ROI ownership:
   hangs from its parent, the blend scheme's weight on the part of that side
   the joint reaches without crossing an unrelated curve's ROI, within the
   joint zone (:class:`JointZone`: one cross-section radius of the child
-  deep on either side of its end's plane), faded smoothly to zero at the
-  zone's rim and near unrelated ROIs, and normalised where several curves'
-  blend weights sum above 1 (so other limbs stay put). The child's own ROI
-  within the zone takes the rest of the same transition, so the skin passes
-  from the parent's motion to the child's over two radii. A child's displacement is turned
+  deep on either side of the plane where its ROI meets that side), faded
+  smoothly to zero at the zone's rim and near unrelated ROIs, and
+  normalised where several curves' blend weights sum above 1 (so other
+  limbs stay put). The child's own ROI within the zone takes the rest of
+  the same transition, with the side's fades continued over the border
+  (:func:`own_weights`), so the skin passes from the parent's motion to the
+  child's over two radii without a step at the seam. A child's displacement is turned
   into its parent's frame (see the deformer), so this weight blends the
   child's end frame against what its parent does there, never against rest.
 
