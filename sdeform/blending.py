@@ -15,7 +15,7 @@ For every curve this works out, from the links and the ROI ownership:
   normalised where several curves' blend weights sum above 1 (so other
   limbs stay put). The child's own ROI within the zone takes the rest of
   the same transition, with the side's fades continued over the border
-  (:func:`own_weights`), so the skin passes from the parent's motion to the
+  (:class:`OwnBlend`), so the skin passes from the parent's motion to the
   child's over two radii without a step at the seam. A child's displacement is turned
   into its parent's frame (see the deformer), so this weight blends the
   child's end frame against what its parent does there, never against rest.
@@ -186,8 +186,16 @@ def clearance(mesh: Mesh, blocked: np.ndarray, where: np.ndarray) -> np.ndarray:
     from scipy.spatial import cKDTree
 
     reach = CLEARANCE * mesh.radius
+    query = mesh.vertices[where]
+    # Only blocked vertices within reach of the queried ones' box can matter: the tree is built on
+    # those (an unrelated ROI is often most of the mesh, the joint a small part of it).
+    candidates = mesh.vertices[blocked]
+    low, high = query.min(axis=0) - reach, query.max(axis=0) + reach
+    candidates = candidates[((candidates >= low) & (candidates <= high)).all(axis=1)]
+    if not len(candidates):
+        return out
     # The upper bound lets the tree stop early: most vertices are far from any blocked one.
-    d, _ = cKDTree(mesh.vertices[blocked]).query(mesh.vertices[where], distance_upper_bound=reach)
+    d, _ = cKDTree(candidates).query(query, distance_upper_bound=reach)
     out[where] = smoothstep(np.minimum(d, reach) / reach)
     return out
 
@@ -225,7 +233,15 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
     carried_mask: dict[int, np.ndarray] = {}
     shares: dict[int, np.ndarray] = {}
     hanging = {(a.child, a.child_end) for a in atts}
-    zones = {(cid, end): joint_zone(mesh, curves[cid], end) for cid, end in hanging if end in ("start", "end")}
+    zones = {}
+    for cid, end in hanging:
+        if end in ("start", "end"):
+            c = curves[cid]
+            hit = cache.get(("zone", cid, end))  # rest data only: kept while the curve's region and points are
+            if hit is None or hit[0] is not c.region or hit[1] is not c.rest_control_points:
+                hit = (c.region, c.rest_control_points, joint_zone(mesh, c, end))
+                cache[("zone", cid, end)] = hit
+            zones[(cid, end)] = hit[2]
     for cid, c in curves.items():
         carried = []
         union = np.zeros(n, dtype=bool)
@@ -247,7 +263,7 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
     # Blend factors of linked ends (scheme x reach x clearance, before the zone's transition),
     # then normalisation across curves.
     raw: dict[tuple[int, str], np.ndarray] = {}
-    border: dict[tuple[int, str], np.ndarray] = {}
+    own_parts: dict[tuple[int, str], tuple] = {}  # (the scheme's weights, OwnBlend or None)
     owner_bytes = None
     for (cid, end), others in ends.items():
         if (cid, end) not in hanging:
@@ -260,7 +276,7 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
                tuple(sorted(related)), hash(carried_mask[cid].tobytes()))
         hit = cache.get(key)
         if hit is not None and hit[0] is c.region and hit[1] is c.rest_control_points:
-            raw[(cid, end)], border[(cid, end)] = hit[2], hit[3]
+            raw[(cid, end)], own_parts[(cid, end)] = hit[2], hit[3]
             continue
         side = c.region == (START if end == "start" else END)
         blocked = (owner >= 0) & ~np.isin(owner, list(related))
@@ -281,14 +297,19 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
         w = np.where(allowed, np.clip(w, 0.0, 1.0), 0.0)
         zone = zones.get((cid, end))
         scheme_w = w.copy() if zone is not None else np.zeros(n)
+        own = np.zeros(n, dtype=bool)
         if zone is None:
             w[:] = 0.0
         else:
             near = np.flatnonzero(w > 0)
             w[near] *= zone.reach(mesh.vertices[near])
-        raw[(cid, end)] = w * clearance(mesh, blocked, w > 1e-6)
-        border[(cid, end)] = (np.flatnonzero(seeds), scheme_w, blocked)
-        cache[key] = (c.region, c.rest_control_points, raw[(cid, end)], border[(cid, end)])
+            mine = np.flatnonzero(roi & (owner == cid))
+            own[mine[zone.inside(mesh.vertices[mine]) < 1.0]] = True  # its ROI continues the fades
+        clear = clearance(mesh, blocked, (w > 1e-6) | own)  # one query for the side and the ROI
+        raw[(cid, end)] = w * clear
+        own_parts[(cid, end)] = (scheme_w, None if zone is None else
+                              OwnBlend.near_border(mesh, zone, np.flatnonzero(own), np.flatnonzero(seeds), clear))
+        cache[key] = (c.region, c.rest_control_points, raw[(cid, end)], own_parts[(cid, end)])
     total = np.zeros(n)
     transitions: dict[tuple[int, str], np.ndarray] = {}
     for (cid, end), f in raw.items():
@@ -306,14 +327,12 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
         if s_end is None and e_end is None and not carried_mask[cid].any():
             continue
         weights = np.ones(n)
-        mine = np.flatnonzero((c.region == ROI) & (owner == cid))
         for end, f_end in (("start", s_end), ("end", e_end)):
-            zone = zones.get((cid, end)) if f_end is not None else None
-            if zone is not None:
-                # its own part near the joint shares the parent's motion too, continuing the side's
-                seeds, scheme_w, blocked = border[(cid, end)]
-                weights[mine] = np.minimum(weights[mine],
-                                           own_weights(mesh, zone, mine, seeds, scheme_w * scale, blocked))
+            own = own_parts[(cid, end)][1] if f_end is not None else None
+            if own is not None:
+                # its own part near the joint shares the parent's motion too, continuing the side's fades
+                scheme_w = own_parts[(cid, end)][0]
+                weights[own.vertices] = np.minimum(weights[own.vertices], own.weights(scheme_w * scale))
         for end, f_end in (("start", s_end), ("end", e_end)):
             if f_end is not None:
                 side = c.region == (START if end == "start" else END)
@@ -323,35 +342,51 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
     return result
 
 
-def own_weights(mesh: Mesh, zone: JointZone, mine: np.ndarray, border: np.ndarray,
-                scheme: np.ndarray, blocked: np.ndarray) -> np.ndarray:
-    """(m,) weights of a child's own ROI vertices ``mine`` near the joint: the zone's transition
-    times the side's blend factor where the ROI meets the side, rising to 1 one radius into the child.
+@dataclass(frozen=True)
+class OwnBlend:
+    """How a child's own ROI near the joint takes its share (the part of it that does not depend on
+    the normalisation across curves, so it is computed once per link).
 
-    The factor is the side's own, continued over the border: the zone's reach and the clearance
-    before unrelated ROIs (``blocked``), both smooth functions of position, evaluated on the ROI
-    vertices themselves, times the scheme's weight (normalised across curves, ``scheme``) of the
-    nearest side vertices on the border (``border``, indices; an inverse-distance mean of the
-    eight nearest, so it has no steps between neighbours). An edge across the border then has
-    nearly the same weight at both ends: the side's fade no longer stops at the ROI and tears it.
+    ``vertices`` (m,) are the child's own ROI vertices short of one radius past the border plane;
+    ``transition`` and ``inside`` the zone's functions there; ``fades`` the zone's reach times the
+    clearance before unrelated ROIs at those vertices; ``nearest`` (m, k) border vertices of the
+    side and ``closeness`` (m, k) their inverse-distance weights.
     """
-    out = np.ones(len(mine))
-    if not len(mine):
-        return out
-    V = mesh.vertices[mine]
-    inside = zone.inside(V)
-    out[:] = zone.transition(V)
-    todo = np.flatnonzero(inside < 1.0)
-    if todo.size and len(border):
+
+    vertices: np.ndarray
+    transition: np.ndarray
+    inside: np.ndarray
+    fades: np.ndarray
+    nearest: np.ndarray
+    closeness: np.ndarray
+
+    @staticmethod
+    def near_border(mesh: Mesh, zone: JointZone, vertices: np.ndarray, border: np.ndarray,
+                    clear: np.ndarray, k: int = 8) -> "OwnBlend | None":
+        """The OwnBlend of ROI ``vertices`` (indices) against the side's ``border`` vertices (indices);
+        ``clear`` (n,) the clearance factor of :func:`clearance`. None if either is empty."""
+        if not len(vertices) or not len(border):
+            return None
         from scipy.spatial import cKDTree
 
-        k = min(8, len(border))
-        d, nearest = cKDTree(mesh.vertices[border]).query(V[todo], k=k)
-        d, nearest = d.reshape(len(todo), k), nearest.reshape(len(todo), k)
-        inv = 1.0 / np.maximum(d, 1e-12 * mesh.radius)
-        s = (scheme[border[nearest]] * inv).sum(axis=1) / inv.sum(axis=1)
-        where = np.zeros(mesh.n_vertices, dtype=bool)
-        where[mine[todo]] = True
-        f = s * zone.reach(V[todo]) * clearance(mesh, blocked, where)[mine[todo]]
-        out[todo] *= f + (1.0 - f) * inside[todo]
-    return out
+        V = mesh.vertices[vertices]
+        k = min(k, len(border))
+        d, nearest = cKDTree(mesh.vertices[border]).query(V, k=k)
+        d, nearest = d.reshape(len(V), k), nearest.reshape(len(V), k)
+        closeness = 1.0 / np.maximum(d, 1e-12 * mesh.radius)
+        closeness /= closeness.sum(axis=1, keepdims=True)
+        return OwnBlend(vertices, zone.transition(V), zone.inside(V), zone.reach(V) * clear[vertices],
+                        border[nearest], closeness)
+
+    def weights(self, scheme: np.ndarray) -> np.ndarray:
+        """(m,) the vertices' weights given the side's (n,) scheme weights, normalised across curves.
+
+        The transition times (f + (1 - f) s): f the side's blend factor continued over the border
+        (the reach and clearance at the vertex itself, both smooth functions of position, times an
+        inverse-distance mean of the scheme's weight on the eight nearest border vertices, so it has
+        no steps between neighbours), s rising from 0 on the border plane to 1 one radius in. An edge
+        across the border then has nearly the same weight at both ends: the side's fades no longer
+        stop at the ROI and tear it.
+        """
+        f = (scheme[self.nearest] * self.closeness).sum(axis=1) * self.fades
+        return self.transition * (f + (1.0 - f) * self.inside)

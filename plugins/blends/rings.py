@@ -27,6 +27,7 @@ from sdeform.rings import default_sigma, ring_falloff
 def ring_distance(mesh, seeds: np.ndarray, allowed: np.ndarray, max_rings: int) -> np.ndarray:
     """(n,) float64 path distance from ``seeds`` over edges between ``allowed`` vertices, in median
     edge lengths; -1 where it exceeds ``max_rings + 1`` rings or is never reached."""
+    import scipy.sparse as sp
     from scipy.sparse import csgraph
 
     seeds = np.asarray(seeds, dtype=bool) & np.asarray(allowed, dtype=bool)
@@ -34,16 +35,18 @@ def ring_distance(mesh, seeds: np.ndarray, allowed: np.ndarray, max_rings: int) 
     if not seeds.any():
         return out
     keep = np.flatnonzero(allowed)
-    adj = mesh.vertex_adjacency[keep][:, keep].tocoo()
-    V = mesh.vertices[keep]
-    length = np.linalg.norm(V[adj.row] - V[adj.col], axis=1)
-    if not length.size:
+    index = np.full(mesh.n_vertices, -1, dtype=np.int64)
+    index[keep] = np.arange(len(keep))
+    edges = mesh.edges[allowed[mesh.edges].all(axis=1)]  # each edge once
+    if not len(edges):
         out[seeds] = 0.0
         return out
+    V = mesh.vertices
+    length = np.linalg.norm(V[edges[:, 0]] - V[edges[:, 1]], axis=1)
     unit = float(np.median(length))
-    import scipy.sparse as sp
-
-    graph = sp.csr_matrix((length / unit + 1e-12, (adj.row, adj.col)), shape=(len(keep), len(keep)))
+    # zero-length edges would vanish from the sparse graph: a tiny floor keeps them
+    graph = sp.csr_matrix((np.maximum(length / unit, 1e-12), (index[edges[:, 0]], index[edges[:, 1]])),
+                          shape=(len(keep), len(keep)))
     local = np.flatnonzero(seeds[keep])
     dist = csgraph.dijkstra(graph, directed=False, indices=local, min_only=True, limit=max_rings + 1.0)
     reached = np.isfinite(dist)
