@@ -216,7 +216,7 @@ def test_carried_children_are_drawn_where_their_mesh_went(tee):
 
 def test_rings_weights_change_no_faster_along_an_edge_than_the_falloff_allows():
     """The ring distance is a shortest path over edges, so across any edge it changes by at most that
-    edge's length (in median edge lengths); the weight, a Gaussian of it, by at most its steepest
+    edge's length (in rings: the median length of the edges leaving the ROI's border); the weight, a Gaussian of it, by at most its steepest
     slope times that. Integer ring indices broke this: an edge shorter than the median
     crossing from one ring to the next changed the weight by a full ring's step (the U's vertices are
     jittered so its edges are of many lengths)."""
@@ -241,8 +241,9 @@ def test_rings_weights_change_no_faster_along_an_edge_than_the_falloff_allows():
     assert w[seeds].min() == 1.0 and ((w > 0) & (w < 1)).sum() > 100 and not w[~side].any()
     e = mesh.edges[side[mesh.edges].all(axis=1)]
     length = np.linalg.norm(np.diff(mesh.vertices[e], axis=1)[:, 0], axis=1)
+    unit = np.median(length[seeds[e].any(axis=1)])  # the edges leaving the ROI's border: one ring
     g_end = np.exp(-((max_rings + 1) ** 2) / (2 * sigma * sigma))
     steepest = np.exp(-0.5) / sigma / (1 - g_end)  # of (g(k) - g(K+1)) / (1 - g(K+1)), at k = sigma
     step = np.abs(w[e[:, 0]] - w[e[:, 1]])
-    assert step.max() > 0.5 * steepest * (length / np.median(length)).min()  # the falloff is really there
-    assert (step <= steepest * length / np.median(length) * (1 + 1e-9) + 1e-12).all()
+    assert step.max() > 0.5 * steepest * (length / unit).min()  # the falloff is really there
+    assert (step <= steepest * length / unit * (1 + 1e-9) + 1e-12).all()
