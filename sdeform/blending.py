@@ -20,8 +20,8 @@ For every curve this works out, from the links and the ROI ownership:
   into its parent's frame (see the deformer), so this weight blends the
   child's end frame against what its parent does there, never against rest.
 
-All of it depends only on rest data and links, so it is computed when links
-change, never per frame.
+All of it depends only on rest data, links and ownership, so it is computed when
+those change, never per frame.
 """
 
 from __future__ import annotations
@@ -189,8 +189,7 @@ def clearance(mesh: Mesh, blocked: np.ndarray, where: np.ndarray) -> np.ndarray:
     queries = mesh.vertices[where]
     # Only blocked vertices within ``reach`` of the queries' bounding box can be within reach of a
     # query, and farther ones give ``reach`` anyway: the same distances from a much smaller tree.
-    margin = 1.001 * reach  # wider than reach: rounding of the box cannot drop a vertex within reach
-    lo, hi = queries.min(axis=0) - margin, queries.max(axis=0) + margin
+    lo, hi = _reach_box(mesh, where)
     near = mesh.vertices[blocked]
     near = near[((near >= lo) & (near <= hi)).all(axis=1)]
     if not len(near):
@@ -205,8 +204,10 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
                    cache: dict | None = None) -> dict[int, CurveBlend]:
     """CurveBlend for every curve id (curves without links get no carried set, weights None).
 
-    ``cache`` (kept by the caller) holds each linked end's weights by what
-    they depend on, so linking one more limb does not recompute the others.
+    ``cache`` (kept by the caller) holds each linked end's factors by what they depend on (its
+    curve, its links and the owners of the vertices it can reach: :class:`EndFactors`), so a new
+    curve or a link elsewhere recomputes only the ends whose neighbourhood it changes, and each
+    curve's previous CurveBlend while its values stay the same.
     """
     cache = {} if cache is None else cache
     n = mesh.n_vertices
@@ -261,86 +262,221 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
         result[cid] = CurveBlend(tuple(carried), None, seam if seam.size else None,
                                  (1.0 - share[seam]).astype(np.float32) if seam.size else None)
 
-    # Blend factors of linked ends (scheme x reach x clearance, before the zone's transition),
-    # then normalisation across curves.
-    raw: dict[tuple[int, str], np.ndarray] = {}
-    own_parts: dict[tuple[int, str], tuple] = {}  # (the scheme's weights, OwnBlend or None)
-    owner_bytes = None
-    for (cid, end), others in ends.items():
-        if (cid, end) not in hanging:
-            continue  # the parent's end at a joint, or a link that closes a cycle: its frames carry its side
-        c = curves[cid]
-        related = {cid} | {o[0] for o in others}
-        if owner_bytes is None:
-            owner_bytes = hash(owner.tobytes())
-        key = (cid, end, tuple(others), c.blend, id(c.region), id(c.rest_control_points), owner_bytes,
-               tuple(sorted(related)), hash(carried_mask[cid].tobytes()))
-        hit = cache.get(key)
-        if hit is not None and hit[0] is c.region and hit[1] is c.rest_control_points:
-            raw[(cid, end)], own_parts[(cid, end)] = hit[2], hit[3]
-            continue
-        side = c.region == (START if end == "start" else END)
-        blocked = (owner >= 0) & ~np.isin(owner, list(related))
-        roi = c.region == ROI
-        adj = mesh.vertex_adjacency
-        seeds = side & (np.asarray(adj @ roi.astype(np.int8)).ravel() > 0)
-        # Only what the joint reaches over the surface without crossing an
-        # unrelated curve's ROI: a foot beyond a leg's ROI is the leg's business.
-        allowed = grow_region(mesh, side & ~blocked & ~carried_mask[cid], np.flatnonzero(seeds))
-        index = 0 if end == "start" else c.n_points - 1
-        linked_points = np.array([curves[o[0]].rest_control_points[o[1]] for o in others if o[0] in curves])
-        name, params = c.blend
-        scheme = scheme_lookup(name)
-        context = BlendContext(mesh, c, end, c.rest_control_points[index], linked_points, allowed, seeds, blocked)
-        w = np.asarray(scheme.precompute(context, **dict(params)), dtype=np.float64)
-        if w.shape != (n,) or not np.isfinite(w).all():
-            raise PluginError(f"blend scheme {name!r} returned weights of shape {w.shape} or non-finite values")
-        w = np.where(allowed, np.clip(w, 0.0, 1.0), 0.0)
-        zone = zones.get((cid, end))
-        scheme_w = w.copy() if zone is not None else np.zeros(n)
-        own = np.zeros(n, dtype=bool)
-        if zone is None:
-            w[:] = 0.0
-        else:
-            near = np.flatnonzero(w > 0)
-            w[near] *= zone.reach(mesh.vertices[near])
-            mine = np.flatnonzero(roi & (owner == cid))
-            own[mine[zone.inside(mesh.vertices[mine]) < 1.0]] = True  # its ROI continues the fades
-        clear = clearance(mesh, blocked, (w > 1e-6) | own)  # one query for the side and the ROI
-        raw[(cid, end)] = w * clear
-        own_parts[(cid, end)] = (scheme_w, None if zone is None else
-                              OwnBlend.near_border(mesh, zone, np.flatnonzero(own), np.flatnonzero(seeds), clear))
-        cache[key] = (c.region, c.rest_control_points, raw[(cid, end)], own_parts[(cid, end)])
+    # Each linked end's share of the side (scheme x reach x clearance x the zone's transition, kept
+    # per end on what it depends on), then normalisation across curves.
+    factors = {(cid, end): end_factors(mesh, curves, cid, end, others, owner, carried_mask[cid],
+                                       zones.get((cid, end)), scheme_lookup, cache)
+               for (cid, end), others in ends.items() if (cid, end) in hanging}
+    # (the parent's end at a joint, or a link that closes a cycle, has none: its frames carry its side)
     total = np.zeros(n)
-    transitions: dict[tuple[int, str], np.ndarray] = {}
-    for (cid, end), f in raw.items():
-        t = np.zeros(n)
-        zone = zones.get((cid, end))
-        if zone is not None:
-            near = np.flatnonzero(f > 0)
-            t[near] = zone.transition(mesh.vertices[near])
-        transitions[(cid, end)] = t
-        total += f * t
+    for f in factors.values():
+        total[f.vertices] += f.blend
     scale = 1.0 / np.maximum(total, 1.0)
     for cid, c in curves.items():
-        s_end = raw.get((cid, "start"))
-        e_end = raw.get((cid, "end"))
-        if s_end is None and e_end is None and not carried_mask[cid].any():
+        mine = [(end, factors[(cid, end)]) for end in ("start", "end") if (cid, end) in factors]
+        if not mine and not carried_mask[cid].any():
             continue
         weights = np.ones(n)
-        for end, f_end in (("start", s_end), ("end", e_end)):
-            own = own_parts[(cid, end)][1] if f_end is not None else None
-            if own is not None:
+        for _, f in mine:
+            if f.own is not None:
                 # its own part near the joint shares the parent's motion too, continuing the side's fades
-                scheme_w = own_parts[(cid, end)][0]
-                weights[own.vertices] = np.minimum(weights[own.vertices], own.weights(scheme_w * scale))
-        for end, f_end in (("start", s_end), ("end", e_end)):
-            if f_end is not None:
-                side = c.region == (START if end == "start" else END)
-                weights[side] = (f_end * transitions[(cid, end)] * scale)[side]
+                own = f.own
+                weights[own.vertices] = np.minimum(weights[own.vertices], own.weights(scale))
+        for end, f in mine:
+            weights[c.region == (START if end == "start" else END)] = 0.0
+            weights[f.vertices] = f.blend * scale[f.vertices]
         weights[carried_mask[cid]] = shares[cid][carried_mask[cid]]
         result[cid].weights = weights.astype(np.float32)
+    _forget(cache, curves)
+    return _reuse(result, cache)
+
+
+#: Link configurations (keys) an end keeps factors for besides the current one.
+_KEPT_KEYS = 3
+
+
+def _forget(cache: dict, curves: dict) -> None:
+    """Drop end factors of curves that are gone or changed, and all but the last few keys of each end."""
+    seen: dict[tuple, int] = {}
+    for key in reversed([k for k in cache if k[0] == "end"]):
+        entries = cache[key]
+        c = curves.get(key[1])
+        end = key[1:3]
+        seen[end] = seen.get(end, 0) + 1
+        if c is None or not entries or entries[0].region is not c.region or seen[end] > 1 + _KEPT_KEYS:
+            del cache[key]
+
+
+def _reuse(result: dict, cache: dict) -> dict:
+    """``result`` with each curve's previous CurveBlend (or weight array) kept where its values did not
+    change: the deformer keys its bindings, supports and seams on these objects' identity."""
+    previous = cache.get("blends", {})
+    for cid, new in result.items():
+        old = previous.get(cid)
+        if old is None:
+            continue
+        same_weights = (old.weights is None and new.weights is None) or (
+            old.weights is not None and new.weights is not None and np.array_equal(old.weights, new.weights))
+        if same_weights:
+            new.weights = old.weights
+        if same_weights and _same_arrays(old.seam, new.seam) and _same_arrays(old.seam_share, new.seam_share) \
+                and len(old.carried) == len(new.carried) \
+                and all(k == k2 and np.array_equal(a, b) for (k, a), (k2, b) in zip(old.carried, new.carried)):
+            result[cid] = old
+    cache["blends"] = dict(result)
     return result
+
+
+def _same_arrays(a, b) -> bool:
+    return (a is None and b is None) or (a is not None and b is not None and np.array_equal(a, b))
+
+
+@dataclass(eq=False)
+class EndFactors:
+    """A linked end's blend on its side before the normalisation across curves, and what it depends on.
+
+    ``vertices`` (m,) int64 and ``blend`` (m,) float64: where the end's factor (the scheme's weight x
+    the zone's reach x the clearance before unrelated ROIs) times the zone's transition is not zero,
+    and that product. ``own``: the child's own ROI near the border (:class:`OwnBlend`), or None.
+
+    Besides the curve and its links they depend on the owners of a few vertices only. ``watch``
+    (w,): the side's part the joint reaches and its neighbours (the reach stops at unrelated ROIs
+    and at what the curve carries), and the curve's ROI short of one radius past the border (which
+    of it the curve still owns); ``codes`` (w,) uint8 records them: 1 if owned by an unrelated
+    curve, 2 if carried by the curve's frames, 4 if owned by the curve itself. ``box`` (b,): the
+    other vertices within the clearance's box, where only being owned by an unrelated curve counts
+    (``blocked``, (b,) bool), and only within the clearance of a vertex that took it (``queries``,
+    a KD-tree of them, or None).
+    """
+
+    region: np.ndarray  # the curve's region and rest control points they were made for (identity)
+    points: np.ndarray
+    vertices: np.ndarray
+    blend: np.ndarray
+    own: "OwnBlend | None"
+    watch: np.ndarray
+    codes: np.ndarray
+    box: np.ndarray
+    blocked: np.ndarray
+    queries: object
+
+    def holds(self, mesh: Mesh, owner: np.ndarray, carried: np.ndarray, cid: int, related) -> bool:
+        """True if these factors are those of the same curve and links under ``owner`` and ``carried``."""
+        if not np.array_equal(_owner_codes(owner, carried, self.watch, cid, related), self.codes):
+            return False
+        o = owner[self.box]
+        changed = self.box[((o >= 0) & ~np.isin(o, related)) != self.blocked]
+        if not changed.size:
+            return True
+        if self.queries is None:
+            return False
+        # a vertex that starts or stops blocking farther than the clearance from every vertex
+        # that took it changes no distance the clearance uses (the margin errs on the safe side)
+        d, _ = self.queries.query(mesh.vertices[changed], distance_upper_bound=1.001 * CLEARANCE * mesh.radius)
+        return bool(np.isinf(d).all())
+
+
+#: Owner states an end keeps per key (the current and the one before: undo and redo find theirs).
+_KEPT_STATES = 2
+
+
+def _owner_codes(owner: np.ndarray, carried: np.ndarray, watch: np.ndarray, cid: int, related) -> np.ndarray:
+    """(w,) uint8 of :class:`EndFactors`: 1 blocked (owned by a curve not in ``related``), 2 carried,
+    4 owned by ``cid``, at the vertices ``watch``."""
+    o = owner[watch]
+    codes = ((o >= 0) & ~np.isin(o, related)).view(np.uint8)
+    codes |= carried[watch].view(np.uint8) << 1
+    codes |= (o == cid).view(np.uint8) << 2
+    return codes
+
+
+def _reach_box(mesh: Mesh, where: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) the bounding box of the ``where`` vertices grown by a little more than the clearance:
+    only blocked vertices inside it can be within reach of one of them."""
+    reach = CLEARANCE * mesh.radius
+    margin = 1.001 * reach  # wider than reach: rounding of the box cannot drop a vertex within reach
+    queries = mesh.vertices[where]
+    return queries.min(axis=0) - margin, queries.max(axis=0) + margin
+
+
+def end_factors(mesh: Mesh, curves: dict, cid: int, end: str, others, owner: np.ndarray,
+                carried: np.ndarray, zone: "JointZone | None", scheme_lookup, cache: dict) -> EndFactors:
+    """The :class:`EndFactors` of curve ``cid``'s ``end``, hanging by it from the joints ``others``.
+
+    ``carried`` (n,) bool: what the curve's own frames carry. Kept in ``cache`` for its curve, links
+    and blend, and found again while the owners of its ``watch`` vertices are the same: a new curve
+    elsewhere, or a link at another joint, does not recompute it.
+    """
+    c = curves[cid]
+    n = mesh.n_vertices
+    related = sorted({cid} | {o[0] for o in others})
+    linked_points = np.array([curves[o[0]].rest_control_points[o[1]] for o in others if o[0] in curves])
+    key = ("end", cid, end, tuple(others), c.blend, id(c.region), id(c.rest_control_points), tuple(related),
+           linked_points.tobytes())
+    kept = cache.pop(key, [])
+    cache[key] = kept  # last used last: _forget drops the oldest keys
+    for i, hit in enumerate(kept):
+        if hit.region is c.region and hit.points is c.rest_control_points \
+                and hit.holds(mesh, owner, carried, cid, related):
+            kept.insert(0, kept.pop(i))
+            return hit
+    side = c.region == (START if end == "start" else END)
+    blocked = (owner >= 0) & ~np.isin(owner, related)
+    roi = c.region == ROI
+    adj = mesh.vertex_adjacency
+    seeds = side & (np.asarray(adj @ roi.astype(np.int8)).ravel() > 0)
+    # Only what the joint reaches over the surface without crossing an
+    # unrelated curve's ROI: a foot beyond a leg's ROI is the leg's business.
+    allowed = grow_region(mesh, side & ~blocked & ~carried, np.flatnonzero(seeds))
+    # That reach is the same while the owners of these are (the components of the allowed
+    # vertices holding seeds, found again if nothing next to them or at a seed changes).
+    watch = allowed | (np.asarray(adj @ allowed.astype(np.int8)).ravel() > 0) | seeds
+    index = 0 if end == "start" else c.n_points - 1
+    name, params = c.blend
+    scheme = scheme_lookup(name)
+    context = BlendContext(mesh, c, end, c.rest_control_points[index], linked_points, allowed, seeds, blocked)
+    w = np.asarray(scheme.precompute(context, **dict(params)), dtype=np.float64)
+    if w.shape != (n,) or not np.isfinite(w).all():
+        raise PluginError(f"blend scheme {name!r} returned weights of shape {w.shape} or non-finite values")
+    w = np.where(allowed, np.clip(w, 0.0, 1.0), 0.0)
+    own = np.zeros(0, dtype=np.int64)
+    transition = np.zeros(n)
+    if zone is None:
+        w[:] = 0.0
+        scheme_w = w
+    else:
+        scheme_w = w.copy()
+        near = np.flatnonzero(w > 0)
+        w[near] *= zone.reach(mesh.vertices[near])
+        near = np.flatnonzero(w > 0)
+        transition[near] = zone.transition(mesh.vertices[near])
+        # its ROI continues the fades short of one radius past the border: which of those vertices
+        # it still owns is all it depends on there
+        roi_vertices = np.flatnonzero(roi)
+        close = roi_vertices[zone.inside(mesh.vertices[roi_vertices]) < 1.0]
+        watch[close] = True
+        own = close[owner[close] == cid]
+    # The clearance is only needed where the transition lets the factor count, and on the own part.
+    where = (w > 1e-6) & (transition > 0)
+    where[own] = True
+    box, queries = np.zeros(0, dtype=np.int64), None
+    if where.any():
+        from scipy.spatial import cKDTree
+
+        lo, hi = _reach_box(mesh, where)
+        box = np.flatnonzero(((mesh.vertices >= lo) & (mesh.vertices <= hi)).all(axis=1) & ~watch)
+        queries = cKDTree(mesh.vertices[where])
+    clear = clearance(mesh, blocked, where)  # one query for the side and the ROI
+    blend = w * clear * transition
+    vertices = np.flatnonzero(blend)
+    watch = np.flatnonzero(watch)
+    found = EndFactors(c.region, c.rest_control_points, vertices, blend[vertices],
+                       None if zone is None else OwnBlend.near_border(mesh, zone, own, np.flatnonzero(seeds),
+                                                                      clear, scheme_w),
+                       watch, _owner_codes(owner, carried, watch, cid, related), box, blocked[box], queries)
+    kept.insert(0, found)
+    del kept[_KEPT_STATES:]
+    return found
 
 
 @dataclass(frozen=True)
@@ -351,7 +487,8 @@ class OwnBlend:
     ``vertices`` (m,) are the child's own ROI vertices short of one radius past the border plane;
     ``transition`` and ``inside`` the zone's functions there; ``fades`` the zone's reach times the
     clearance before unrelated ROIs at those vertices; ``nearest`` (m, k) border vertices of the
-    side and ``closeness`` (m, k) their inverse-distance weights.
+    side, ``closeness`` (m, k) their inverse-distance weights and ``scheme`` (m, k) the blend
+    scheme's weights there.
     """
 
     vertices: np.ndarray
@@ -360,12 +497,14 @@ class OwnBlend:
     fades: np.ndarray
     nearest: np.ndarray
     closeness: np.ndarray
+    scheme: np.ndarray
 
     @staticmethod
     def near_border(mesh: Mesh, zone: JointZone, vertices: np.ndarray, border: np.ndarray,
-                    clear: np.ndarray, k: int = 8) -> "OwnBlend | None":
+                    clear: np.ndarray, scheme: np.ndarray, k: int = 8) -> "OwnBlend | None":
         """The OwnBlend of ROI ``vertices`` (indices) against the side's ``border`` vertices (indices);
-        ``clear`` (n,) the clearance factor of :func:`clearance`. None if either is empty."""
+        ``clear`` (n,) the clearance factor of :func:`clearance`, ``scheme`` (n,) the blend scheme's
+        weights on the side. None if either is empty."""
         if not len(vertices) or not len(border):
             return None
         from scipy.spatial import cKDTree
@@ -376,11 +515,12 @@ class OwnBlend:
         d, nearest = d.reshape(len(V), k), nearest.reshape(len(V), k)
         closeness = 1.0 / np.maximum(d, 1e-12 * mesh.radius)
         closeness /= closeness.sum(axis=1, keepdims=True)
+        nearest = border[nearest]
         return OwnBlend(vertices, zone.transition(V), zone.inside(V), zone.reach(V) * clear[vertices],
-                        border[nearest], closeness)
+                        nearest, closeness, scheme[nearest])
 
-    def weights(self, scheme: np.ndarray) -> np.ndarray:
-        """(m,) the vertices' weights given the side's (n,) scheme weights, normalised across curves.
+    def weights(self, scale: np.ndarray) -> np.ndarray:
+        """(m,) the vertices' weights given the (n,) factors that normalise the side's weights across curves.
 
         The transition times (f + (1 - f) s): f the side's blend factor continued over the border
         (the reach and clearance at the vertex itself, both smooth functions of position, times an
@@ -389,5 +529,5 @@ class OwnBlend:
         across the border then has nearly the same weight at both ends: the side's fades no longer
         stop at the ROI and tear it.
         """
-        f = (scheme[self.nearest] * self.closeness).sum(axis=1) * self.fades
+        f = (self.scheme * scale[self.nearest] * self.closeness).sum(axis=1) * self.fades
         return self.transition * (f + (1.0 - f) * self.inside)

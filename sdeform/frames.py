@@ -8,9 +8,11 @@ method (Wang et al. 2008), which approximates the rotation-minimizing frame
 with a drift far below the projection method's. Twist, roll and scale are
 applied on top, from per-control-point values.
 
-The propagation loop runs over the K frames in plain Python floats: K is
-small (200) and numpy's per-call overhead on 3-vectors would cost more
-than the arithmetic.
+The propagation is a recurrence over the K frames: compiled with numba
+(``sdeform._frames_jit``, about 10 us for 200 frames), with the same loop in
+plain Python floats as the reference and the fallback without numba (about
+1 ms: numpy's per-call overhead on 3-vectors would cost more than the
+arithmetic). Both give the same bits.
 """
 
 from __future__ import annotations
@@ -112,7 +114,8 @@ def rotate_onto(a, b, vector) -> np.ndarray:
     return vector * c + np.cross(k, vector) * s + k * np.dot(k, vector) * (1 - c)
 
 
-def propagate_frames(positions: np.ndarray, tangents: np.ndarray, v0) -> tuple[np.ndarray, np.ndarray]:
+def propagate_frames(positions: np.ndarray, tangents: np.ndarray, v0,
+                     compiled: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
     """v (K, 3) and w (K, 3) propagated from ``v0`` by double reflection.
 
     Parameters
@@ -120,17 +123,57 @@ def propagate_frames(positions: np.ndarray, tangents: np.ndarray, v0) -> tuple[n
     positions : (K, 3) float64 curve samples.
     tangents : (K, 3) float64 unit tangents at the samples.
     v0 : (3,) a unit vector orthogonal to ``tangents[0]``.
+    compiled : the numba loop (``sdeform._frames_jit``) when numba is there (None), or
+        forced on (True) or off (False: the Python loop, the reference). Both give the same bits.
     """
-    P = positions.tolist()
-    T = tangents.tolist()
-    K = len(P)
-    V = [None] * K
-    t0 = T[0]
+    kernel = _kernel() if compiled is not False else None
+    if kernel is None and compiled:
+        raise ImportError("the compiled frame propagation needs numba")
+    if kernel is None:
+        return _propagate_python(positions, tangents, v0)
+    P = np.ascontiguousarray(positions, dtype=np.float64)
+    T = np.ascontiguousarray(tangents, dtype=np.float64)
+    V = np.empty_like(T)
+    V[0] = _first_normal(T[0].tolist(), v0)
+    k = 0
+    while True:
+        k = kernel(P, T, V, k)
+        if k < 0:
+            break
+        V[k] = first_frame_v(T[k])  # tangent turned onto the previous v: keep going from any normal
+    return V, np.cross(tangents, V)
+
+
+_KERNEL = []
+
+
+def _kernel():
+    """The compiled propagation loop, or None without numba (imported on first use)."""
+    if not _KERNEL:
+        try:
+            from ._frames_jit import propagate_from
+            _KERNEL.append(propagate_from)
+        except ImportError:  # numba missing: the Python loop gives the same bits, slower
+            _KERNEL.append(None)
+    return _KERNEL[0]
+
+
+def _first_normal(t0: list, v0) -> list:
+    """``v0`` made orthogonal to the unit ``t0`` and unit, in plain floats."""
     r = [float(c) for c in v0]
     d = r[0] * t0[0] + r[1] * t0[1] + r[2] * t0[2]
     r = [r[0] - d * t0[0], r[1] - d * t0[1], r[2] - d * t0[2]]
     n = math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
-    V[0] = [r[0] / n, r[1] / n, r[2] / n]
+    return [r[0] / n, r[1] / n, r[2] / n]
+
+
+def _propagate_python(positions: np.ndarray, tangents: np.ndarray, v0) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`propagate_frames` as a loop over the K frames in plain Python floats (the reference)."""
+    P = positions.tolist()
+    T = tangents.tolist()
+    K = len(P)
+    V = [None] * K
+    V[0] = _first_normal(T[0], v0)
     for k in range(K - 1):
         x0, x1, ti, tj, ri = P[k], P[k + 1], T[k], T[k + 1], V[k]
         # Reflection 1 across the bisector plane of x0, x1.

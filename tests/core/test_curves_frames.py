@@ -89,6 +89,27 @@ def test_helix_twist_drift_against_rotation_minimizing_frame():
     np.testing.assert_allclose(np.cross(T, v), w, atol=1e-12)
 
 
+def test_compiled_propagation_gives_the_python_loops_bits():
+    pytest.importorskip("numba")
+    from sdeform.frames import sample_curve
+
+    rng = np.random.default_rng(5)
+    for i in range(60):
+        cps = rng.normal(size=(int(rng.integers(2, 8)), 3)) * [1e-3, 1.0, 100.0][i % 3]
+        if i % 5 == 0:
+            cps[1] = cps[0]  # a vanishing derivative: the kept tangent
+        _, pos, u = sample_curve(cps, catmull_rom_tangents(cps), 200)
+        v0 = first_frame_v(u[0])
+        for a, b in zip(propagate_frames(pos, u, v0, compiled=False), propagate_frames(pos, u, v0, compiled=True)):
+            assert np.array_equal(a, b)
+    # the tangent turning onto the previous normal: both restart from first_frame_v there
+    pos = np.arange(15.0).reshape(5, 3)
+    u = np.array([[1, 0, 0], [0, 1, 0], [0, 1, 0], [0, 0, 1], [0, 0, 1.0]])
+    for a, b in zip(propagate_frames(pos, u, np.array([0, 1.0, 0]), compiled=False),
+                    propagate_frames(pos, u, np.array([0, 1.0, 0]), compiled=True)):
+        assert np.array_equal(a, b)
+
+
 def test_rotate_onto_takes_a_to_b():
     rng = np.random.default_rng(3)
     for _ in range(20):
