@@ -55,6 +55,8 @@ class _Pose:
     weights: np.ndarray | None = None  # the blend weights of the curve's last term
     carried: tuple | None = None  # (rest directions, weights, (n, 3) float32 J d - d), see Deformer.directions
     delta: np.ndarray | None = None  # (G, 7, 3) float32 group matrix changes, turned by ``turn``
+    matrices: np.ndarray | None = None  # (G, 7, 3) float64 group matrices of ``frames`` (a parent's drag
+    # turns its children's deltas, not their frames)
 
 
 _NO_BLEND = CurveBlend((), None)
@@ -304,11 +306,17 @@ class Deformer:
             setup.support = support = (weights, curve.influence, restrict(setup.binding, weights, curve.influence))
         key = None if turn is None else turn.tobytes()
         if pose.delta is None or pose.turn != key:
-            matrices = group_matrices(pose.frames, setup.binding.carried_frames)
-            pose.delta = matrix_change(setup.binding, matrices, turn)
+            pose.delta = matrix_change(setup.binding, self._matrices(pose), turn)
             pose.turn = key
         pose.weights = weights
         return Term(curve.id, support[2], pose.delta)
+
+    @staticmethod
+    def _matrices(pose: _Pose) -> np.ndarray:
+        """(G, 7, 3) the group matrices of the pose's frames, with its binding's carried groups (cached)."""
+        if pose.matrices is None:
+            pose.matrices = group_matrices(pose.frames, pose.setup.binding.carried_frames)
+        return pose.matrices
 
     def directions(self, curves: list[Curve], rest_directions: np.ndarray, links=frozenset()) -> np.ndarray:
         """(n, 3) float32 rest directions carried through the current deformation.
@@ -334,7 +342,7 @@ class Deformer:
                     or pose.carried[3] != pose.turn:
                 b = setup.binding
                 moved = replace(b, features=self._direction_features(setup, rest_directions))
-                sorted_d = displace_sorted(moved, group_matrices(pose.frames, b.carried_frames), turn=L)
+                sorted_d = displace_sorted(moved, self._matrices(pose), turn=L)
                 pose.carried = (rest_directions, w, _weighted(sorted_d, b, c, w), pose.turn)
             out += pose.carried[2]
             blend = blends.get(c.id)
@@ -346,7 +354,8 @@ class Deformer:
                     feats = direction_features(binding, rest, np.asarray(rest_directions)[blend.seam])
                     key = (binding, rest_directions, replace(binding, features=feats))
                     self._seam_directions[c.id] = key  # setup: once per seam binding
-                seam = np.take(displace_sorted(key[2], group_matrices(pose.frames)), binding.inverse, axis=0)
+                seam = np.take(displace_sorted(key[2], self._matrices(pose)[:setup.rest.n_frames + 2]),
+                               binding.inverse, axis=0)
                 seam = seam * blend.seam_share[:, None].astype(np.float32)
                 out[blend.seam] += seam if L is None else seam @ L.T.astype(np.float32)
         return out
@@ -377,7 +386,11 @@ class Deformer:
             cached = (blend, rest, binding, None, None)
         blend_, rest_, binding, last_frames, last = cached
         if last_frames is not frames:
-            out = np.take(displace_sorted(binding, group_matrices(frames)), binding.inverse, axis=0)
+            pose = self._poses.get(curve.id)
+            # the seam's groups are the curve's first K + 2 (no carried ones): the same matrices
+            matrices = self._matrices(pose)[:rest.n_frames + 2] if pose is not None and pose.frames is frames \
+                else group_matrices(frames)
+            out = np.take(displace_sorted(binding, matrices), binding.inverse, axis=0)
             last = (blend.seam, out * blend.seam_share[:, None])
             cached = (blend_, rest_, binding, frames, last)
         self._seams[curve.id] = cached
