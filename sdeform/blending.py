@@ -190,14 +190,33 @@ def clearance(mesh: Mesh, blocked: np.ndarray, where: np.ndarray) -> np.ndarray:
     # Only blocked vertices within ``reach`` of the queries' bounding box can be within reach of a
     # query, and farther ones give ``reach`` anyway: the same distances from a much smaller tree.
     lo, hi = _reach_box(mesh, where)
-    near = mesh.vertices[blocked]
-    near = near[((near >= lo) & (near <= hi)).all(axis=1)]
+    near = mesh.vertices[_in_box(mesh.vertices, lo, hi) & blocked]
     if not len(near):
         return out
-    # The upper bound lets the tree stop early: most vertices are far from any blocked one.
-    d, _ = cKDTree(near).query(queries, distance_upper_bound=reach)
-    out[where] = smoothstep(np.minimum(d, reach) / reach)
+    # Most queries are farther than reach from every blocked vertex: a grid of cells one reach wide
+    # finds those that may not be (a blocked vertex in one of the 27 cells around theirs), and only
+    # they go through the tree. The upper bound lets the tree stop early.
+    close = np.flatnonzero(where)[_near_cells(queries, near, lo, 1.001 * reach)]
+    if close.size:
+        d, _ = cKDTree(near).query(mesh.vertices[close], distance_upper_bound=reach)
+        out[close] = smoothstep(np.minimum(d, reach) / reach)
     return out
+
+
+def _near_cells(queries: np.ndarray, points: np.ndarray, lo: np.ndarray, cell: float) -> np.ndarray:
+    """(q,) bool: the queries with one of ``points`` in their own or a neighbouring cube of side
+    ``cell`` (a grid from ``lo``; every point within ``cell`` of a query is among them)."""
+    qi = np.floor((queries - lo) / cell).astype(np.int64) + 1  # + 1: the neighbours stay >= 0
+    pi = np.floor((points - lo) / cell).astype(np.int64) + 1
+    dims = np.maximum(qi.max(axis=0), pi.max(axis=0)) + 2
+
+    def key(i):
+        return (i[:, 0] * dims[1] + i[:, 1]) * dims[2] + i[:, 2]
+
+    occupied = np.unique(pi, axis=0)
+    offsets = np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), axis=-1).reshape(-1, 3)
+    reached = np.unique(key((occupied[:, None, :] + offsets).reshape(-1, 3)))
+    return np.isin(key(qi), reached)
 
 
 def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lookup,
@@ -244,7 +263,13 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
                 hit = (c.region, c.rest_control_points, joint_zone(mesh, c, end))
                 cache[("zone", cid, end)] = hit
             zones[(cid, end)] = hit[2]
+    nothing = np.zeros(n, dtype=bool)
+    nothing.flags.writeable = False
     for cid, c in curves.items():
+        if not children.get(cid):
+            carried_mask[cid] = nothing  # a leaf carries nothing: no seam, no shares
+            result[cid] = CurveBlend((), None)
+            continue
         carried = []
         union = np.zeros(n, dtype=bool)
         share = np.ones(n)
@@ -274,7 +299,8 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
     scale = 1.0 / np.maximum(total, 1.0)
     for cid, c in curves.items():
         mine = [(end, factors[(cid, end)]) for end in ("start", "end") if (cid, end) in factors]
-        if not mine and not carried_mask[cid].any():
+        carries = cid in shares and result[cid].carried
+        if not mine and not carries:
             continue
         weights = np.ones(n)
         for _, f in mine:
@@ -285,7 +311,9 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
         for end, f in mine:
             weights[c.region == (START if end == "start" else END)] = 0.0
             weights[f.vertices] = f.blend * scale[f.vertices]
-        weights[carried_mask[cid]] = shares[cid][carried_mask[cid]]
+        if carries:
+            held = np.flatnonzero(carried_mask[cid])
+            weights[held] = shares[cid][held]
         result[cid].weights = weights.astype(np.float32)
     _forget(cache, curves)
     return _reuse(result, cache)
@@ -365,7 +393,7 @@ class EndFactors:
         if not np.array_equal(_owner_codes(owner, carried, self.watch, cid, related), self.codes):
             return False
         o = owner[self.box]
-        changed = self.box[((o >= 0) & ~np.isin(o, related)) != self.blocked]
+        changed = self.box[_blocking(o, related) != self.blocked]
         if not changed.size:
             return True
         if self.queries is None:
@@ -380,11 +408,20 @@ class EndFactors:
 _KEPT_STATES = 2
 
 
+def _blocking(owners: np.ndarray, related) -> np.ndarray:
+    """(m,) bool: ``owners`` (curve ids, -1 for none) that are curves not in ``related``."""
+    top = max(int(owners.max(initial=-1)), max(related)) + 2
+    table = np.ones(top, dtype=bool)  # by id + 1: one gather instead of a comparison per related id
+    table[0] = False
+    table[np.asarray(related) + 1] = False
+    return table[owners + 1]
+
+
 def _owner_codes(owner: np.ndarray, carried: np.ndarray, watch: np.ndarray, cid: int, related) -> np.ndarray:
     """(w,) uint8 of :class:`EndFactors`: 1 blocked (owned by a curve not in ``related``), 2 carried,
     4 owned by ``cid``, at the vertices ``watch``."""
     o = owner[watch]
-    codes = ((o >= 0) & ~np.isin(o, related)).view(np.uint8)
+    codes = _blocking(o, related).view(np.uint8)
     codes |= carried[watch].view(np.uint8) << 1
     codes |= (o == cid).view(np.uint8) << 2
     return codes
@@ -396,7 +433,17 @@ def _reach_box(mesh: Mesh, where: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     reach = CLEARANCE * mesh.radius
     margin = 1.001 * reach  # wider than reach: rounding of the box cannot drop a vertex within reach
     queries = mesh.vertices[where]
-    return queries.min(axis=0) - margin, queries.max(axis=0) + margin
+    return np.minimum.reduce(queries, axis=0) - margin, np.maximum.reduce(queries, axis=0) + margin
+
+
+def _in_box(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(n,) bool: the (n, 3) points inside the box [lo, hi] (by columns: an ``all`` over the three
+    columns of an (n, 3) array is several times slower)."""
+    inside = (points[:, 0] >= lo[0]) & (points[:, 0] <= hi[0])
+    for i in (1, 2):
+        inside &= points[:, i] >= lo[i]
+        inside &= points[:, i] <= hi[i]
+    return inside
 
 
 def end_factors(mesh: Mesh, curves: dict, cid: int, end: str, others, owner: np.ndarray,
@@ -421,7 +468,7 @@ def end_factors(mesh: Mesh, curves: dict, cid: int, end: str, others, owner: np.
             kept.insert(0, kept.pop(i))
             return hit
     side = c.region == (START if end == "start" else END)
-    blocked = (owner >= 0) & ~np.isin(owner, related)
+    blocked = _blocking(owner, related)
     roi = c.region == ROI
     adj = mesh.vertex_adjacency
     seeds = side & (np.asarray(adj @ roi.astype(np.int8)).ravel() > 0)
@@ -464,7 +511,7 @@ def end_factors(mesh: Mesh, curves: dict, cid: int, end: str, others, owner: np.
         from scipy.spatial import cKDTree
 
         lo, hi = _reach_box(mesh, where)
-        box = np.flatnonzero(((mesh.vertices >= lo) & (mesh.vertices <= hi)).all(axis=1) & ~watch)
+        box = np.flatnonzero(_in_box(mesh.vertices, lo, hi) & ~watch)
         queries = cKDTree(mesh.vertices[where])
     clear = clearance(mesh, blocked, where)  # one query for the side and the ROI
     blend = w * clear * transition
