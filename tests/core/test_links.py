@@ -247,3 +247,34 @@ def test_rings_weights_change_no_faster_along_an_edge_than_the_falloff_allows():
     step = np.abs(w[e[:, 0]] - w[e[:, 1]])
     assert step.max() > 0.5 * steepest * (length / unit).min()  # the falloff is really there
     assert (step <= steepest * length / unit * (1 + 1e-9) + 1e-12).all()
+
+
+@pytest.mark.parametrize("scheme", ["gaussian", "rings"])
+@pytest.mark.parametrize("place, recomputed", [("tip", 0), ("joint", 1)])
+def test_a_new_curve_recomputes_only_the_blends_it_reaches(tee, monkeypatch, scheme, place, recomputed):
+    """Each linked end's blend is kept on the owners of the vertices it reaches: a curve sketched on
+    the posed branch's tip keeps it, one across the joint computes it again. Kept or not, it is the
+    one a fresh Document computes for the same state, bit for bit, and undo is exact."""
+    import sdeform.blending as blending
+
+    doc, trunk, branch = tee_doc(tee)
+    doc.set_blend(branch, scheme)
+    bend_right_half(doc, trunk)
+    before = np.array(doc.positions)
+    if place == "tip":
+        p, q = doc.posed_control_points(branch)[2:4]
+        points = [p + t * (q - p) for t in (0.2, 0.6, 1.0)]
+    else:
+        points = [[-0.45, 0, 0], [0.0, 0, 0], [0.45, 0, 0]]
+    calls = []
+    grow = blending.grow_region
+    monkeypatch.setattr(blending, "grow_region", lambda *a: calls.append(1) or grow(*a))
+    new = doc.add_handle("polyline", points=points)[0]
+    assert len(calls) == recomputed
+    fresh = sdeform.Document(tee)
+    fresh.restore(doc.state)
+    assert np.array_equal(fresh.positions, doc.positions)
+    for cid in (trunk, branch, new):
+        assert np.array_equal(fresh.blend_weights(cid), doc.blend_weights(cid))
+    doc.undo()
+    assert np.array_equal(doc.positions, before)
