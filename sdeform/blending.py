@@ -202,13 +202,17 @@ def clearance(mesh: Mesh, blocked: np.ndarray, where: np.ndarray) -> np.ndarray:
 
 
 def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lookup,
-                   cache: dict | None = None) -> dict[int, CurveBlend]:
+                   cache: dict | None = None, geometry=None) -> dict[int, CurveBlend]:
     """CurveBlend for every curve id (curves without links get no carried set, weights None).
 
     ``cache`` (kept by the caller) holds each linked end's weights by what
     they depend on, so linking one more limb does not recompute the others.
+    ``geometry(curve)`` is the mesh as the curve was bound (the rest mesh, or
+    the pose a curve made on a posed figure was bound on): zones, distances and
+    schemes of a curve's ends are measured there, where its rest control points are.
     """
     cache = {} if cache is None else cache
+    geometry = geometry or (lambda curve: mesh)
     n = mesh.n_vertices
     atts = attachments(curves, links)
     ends = linked_ends(curves, links)
@@ -240,7 +244,7 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
             c = curves[cid]
             hit = cache.get(("zone", cid, end))  # rest data only: kept while the curve's region and points are
             if hit is None or hit[0] is not c.region or hit[1] is not c.rest_control_points:
-                hit = (c.region, c.rest_control_points, joint_zone(mesh, c, end))
+                hit = (c.region, c.rest_control_points, joint_zone(geometry(c), c, end))
                 cache[("zone", cid, end)] = hit
             zones[(cid, end)] = hit[2]
     for cid, c in curves.items():
@@ -253,7 +257,7 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
                 carried.append((frame_index(c, a.parent_index), np.flatnonzero(m)))
                 union |= m
                 near = m & (owner == a.child)
-                share[near] = joint_share(curves[a.child], a.child_end, mesh.vertices[near],
+                share[near] = joint_share(curves[a.child], a.child_end, geometry(curves[a.child]).vertices[near],
                                           zones.get((a.child, a.child_end)))
         carried_mask[cid] = union
         shares[cid] = share
@@ -288,10 +292,11 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
         # unrelated curve's ROI: a foot beyond a leg's ROI is the leg's business.
         allowed = grow_region(mesh, side & ~blocked & ~carried_mask[cid], np.flatnonzero(seeds))
         index = 0 if end == "start" else c.n_points - 1
+        shape = geometry(c)
         linked_points = np.array([curves[o[0]].rest_control_points[o[1]] for o in others if o[0] in curves])
         name, params = c.blend
         scheme = scheme_lookup(name)
-        context = BlendContext(mesh, c, end, c.rest_control_points[index], linked_points, allowed, seeds, blocked)
+        context = BlendContext(shape, c, end, c.rest_control_points[index], linked_points, allowed, seeds, blocked)
         w = np.asarray(scheme.precompute(context, **dict(params)), dtype=np.float64)
         if w.shape != (n,) or not np.isfinite(w).all():
             raise PluginError(f"blend scheme {name!r} returned weights of shape {w.shape} or non-finite values")
@@ -303,13 +308,13 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
             w[:] = 0.0
         else:
             near = np.flatnonzero(w > 0)
-            w[near] *= zone.reach(mesh.vertices[near])
+            w[near] *= zone.reach(shape.vertices[near])
             mine = np.flatnonzero(roi & (owner == cid))
-            own[mine[zone.inside(mesh.vertices[mine]) < 1.0]] = True  # its ROI continues the fades
-        clear = clearance(mesh, blocked, (w > 1e-6) | own)  # one query for the side and the ROI
+            own[mine[zone.inside(shape.vertices[mine]) < 1.0]] = True  # its ROI continues the fades
+        clear = clearance(shape, blocked, (w > 1e-6) | own)  # one query for the side and the ROI
         raw[(cid, end)] = w * clear
         own_parts[(cid, end)] = (scheme_w, None if zone is None else
-                              OwnBlend.near_border(mesh, zone, np.flatnonzero(own), np.flatnonzero(seeds), clear))
+                              OwnBlend.near_border(shape, zone, np.flatnonzero(own), np.flatnonzero(seeds), clear))
         cache[key] = (c.region, c.rest_control_points, raw[(cid, end)], own_parts[(cid, end)])
     total = np.zeros(n)
     transitions: dict[tuple[int, str], np.ndarray] = {}
@@ -318,7 +323,7 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
         zone = zones.get((cid, end))
         if zone is not None:
             near = np.flatnonzero(f > 0)
-            t[near] = zone.transition(mesh.vertices[near])
+            t[near] = zone.transition(geometry(curves[cid]).vertices[near])
         transitions[(cid, end)] = t
         total += f * t
     scale = 1.0 / np.maximum(total, 1.0)

@@ -28,7 +28,7 @@ from .blending import CurveBlend, compute_blends, frame_index
 from .binding import Binding, bind_vertices, direction_features, displace_sorted, group_matrices
 from .curves import catmull_rom_tangents
 from .frames import FrameField, interpolate_values, rest_frames, transported_frames, twist_and_scale
-from .mesh import Mesh
+from .mesh import Mesh, fitted_rotations
 from .posesum import PoseSum, Term, matrix_change, restrict
 from .skeleton import Curve, attachments
 
@@ -103,6 +103,8 @@ class Deformer:
         self._seams: dict = {}
         self._seam_directions: dict = {}
         self._blend_cache: dict = {}
+        self._geometries: dict = {}  # curve id -> (its posed_at values, the mesh as it was bound)
+        self._held_turns: dict = {}  # curve id -> (its held offsets, the rotations they stand for)
         self._world: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.scheme_lookup: Callable | None = None
         self._sum: PoseSum | None = None
@@ -144,7 +146,7 @@ class Deformer:
                                            and _same(key[2], self._blend_key[2])):
             if links:
                 self._blends = compute_blends(self.mesh, {c.id: c for c in curves}, links, owner,
-                                              self.scheme_lookup, self._blend_cache)
+                                              self.scheme_lookup, self._blend_cache, self.geometry)
             else:
                 self._blends = {}
             self._blend_key = key
@@ -181,6 +183,20 @@ class Deformer:
         self._setups[curve.id] = setup
         self._poses.pop(curve.id, None)
         return setup
+
+    def geometry(self, curve: Curve) -> Mesh:
+        """The mesh as ``curve`` was bound: the rest mesh, or the pose it was made on (cached)."""
+        if curve.posed_at is None:
+            return self.mesh
+        cache = self._geometries
+        hit = cache.get(curve.id)
+        if hit is None or hit[0] is not curve.posed_at[1]:
+            indices, positions = curve.posed_at
+            vertices = np.array(self.mesh.vertices)
+            vertices[indices] = positions
+            hit = (curve.posed_at[1], self.mesh.with_vertices(vertices))
+            cache[curve.id] = hit
+        return hit[1]
 
     def bind_positions(self, curve: Curve, carried: tuple = ()) -> np.ndarray:
         """(n, 3) the positions ``curve`` is bound to: the rest mesh's, or for a curve made on a
@@ -349,7 +365,25 @@ class Deformer:
                 seam = np.take(displace_sorted(key[2], group_matrices(pose.frames)), binding.inverse, axis=0)
                 seam = seam * blend.seam_share[:, None].astype(np.float32)
                 out[blend.seam] += seam if L is None else seam @ L.T.astype(np.float32)
+        for c in curves:  # what curves made on a posed figure keep of that pose's turn of each vertex
+            if c.held is not None:
+                idx = c.held[0]
+                d = np.asarray(rest_directions, dtype=np.float32)[idx]
+                turned = np.einsum("mij,mj->mi", self.held_rotations(c), d) - d
+                L = self._world.get(c.id, (None,))[0]
+                out[idx] += turned if L is None else turned @ L.T.astype(np.float32)
         return out
+
+    def held_rotations(self, curve: Curve) -> np.ndarray:
+        """(b, 3, 3) float32 how the pose a curve was made on turned each vertex it holds (fitted to
+        the vertex's ring, rest to pose; cached): what its held offsets do to directions."""
+        hit = self._held_turns.get(curve.id)
+        if hit is None or hit[0] is not curve.held[1]:
+            turns = fitted_rotations(self.mesh.vertex_adjacency, self.mesh.vertices, self.geometry(curve).vertices,
+                                     curve.held[0]).astype(np.float32)
+            hit = (curve.held[1], turns)
+            self._held_turns[curve.id] = hit
+        return hit[1]
 
     def prepare_directions(self, curves: list[Curve], rest_directions: np.ndarray, links=frozenset()) -> None:
         """Bind the curves and build their derivative features now (once per binding), so

@@ -302,3 +302,25 @@ def test_linking_to_a_posed_parent_keeps_the_child_where_it_is_then_carries_it()
     doc.undo()
     doc.undo()
     assert doc.positions.tobytes() == seen.tobytes()
+
+
+def test_a_curve_made_on_a_posed_figure_keeps_the_shading_normals_it_takes_over():
+    """Carried directions (the editor's normals during a drag) of the vertices it holds stay turned
+    as the pose had them, not back at rest: the ring-fitted turn of the pose it was made on."""
+    mesh, doc, trunk, branch = posed_figure()
+    normals = mesh.vertex_normals.astype(np.float32)
+    before = doc.carried_directions(normals)
+    elbow, hand = doc.posed_control_points(branch)[1:3]
+    forearm, = doc.add_handle("polyline", points=[elbow + 0.1 * (hand - elbow), hand])
+    held = doc.curves[forearm].held[0]
+    after = doc.carried_directions(normals)
+    unit = lambda a: a / np.linalg.norm(a, axis=1, keepdims=True)  # noqa: E731
+    angle = np.degrees(np.arccos(np.clip((unit(before[held]) * unit(after[held])).sum(axis=1), -1, 1)))
+    turned = np.degrees(np.arccos(np.clip((unit(before[held]) * unit(normals[held])).sum(axis=1), -1, 1)))
+    big = turned > 20
+    assert big.sum() > 300  # the pose turned most by 30-50 degrees ...
+    # ... and they stay turned: to a degree where the pose was rigid; in the elbow's bend, where the
+    # pose's Jacobian is no rotation, the ring's fitted turn misses by up to about 20 degrees
+    assert np.median(angle[big]) < 1.0 and angle.mean() < 0.2 * turned.mean()
+    others = np.setdiff1d(np.arange(mesh.n_vertices), held)
+    np.testing.assert_allclose(after[others], before[others], atol=1e-6)
