@@ -93,7 +93,11 @@ def nearest_origin(points: np.ndarray, origins: np.ndarray, chunk: int = 512) ->
     if n == 0:
         return out
     centre = origins.mean(axis=0)
-    q = origins - centre
+    # A power of two brings the centred coordinates near 1 before the float32 products, so a
+    # mesh in any unit (1e-12 to 1e20) picks the same origins: exact scaling, no overflow.
+    extent = float(np.abs(origins - centre).max(initial=0.0))
+    unit = 2.0 ** -np.ceil(np.log2(extent)) if extent > 0 and np.isfinite(extent) else 1.0
+    q = (origins - centre) * unit
     rhs = np.empty((4, q.shape[0]), dtype=np.float32)
     rhs[:3] = -2.0 * q.T
     rhs[3] = np.einsum("ij,ij->i", q, q)
@@ -103,7 +107,7 @@ def nearest_origin(points: np.ndarray, origins: np.ndarray, chunk: int = 512) ->
     for s in range(0, n, chunk):
         e = min(s + chunk, n)
         block = lhs[:e - s]
-        np.subtract(points[s:e], centre, out=block[:, :3], casting="same_kind")
+        np.multiply(points[s:e] - centre, unit, out=block[:, :3], casting="same_kind")
         np.argmin(np.matmul(block, rhs, out=dist[:e - s]), axis=1, out=out[s:e])
     return out
 

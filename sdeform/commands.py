@@ -69,50 +69,58 @@ def encode_curve(curve: Curve) -> dict:
     }
 
 
+#: The keys of a curve record, exactly (docs/session-format.md).
+CURVE_KEYS = frozenset({"id", "kind", "source", "rest_control_points", "control_points", "twist", "twist_spread",
+                        "scale", "scale_spread", "roll", "n_frames", "roi", "end", "fixed", "influence", "blend",
+                        "constraints"})
+
+
+def exact_keys(data, keys, what: str) -> dict:
+    """``data`` if it is a map with exactly ``keys``; SessionError naming the missing and unknown ones."""
+    if not isinstance(data, dict):
+        raise SessionError(f"{what} must be a map, got {type(data).__name__}")
+    if set(data) != set(keys):
+        missing, extra = sorted(set(keys) - set(data)), sorted(map(str, set(data) - set(keys)))
+        raise SessionError(f"{what} must hold exactly {sorted(keys)} (missing {missing}, unknown {extra})")
+    return data
+
+
 def decode_curve(data: dict, n_vertices: int) -> Curve:
-    """The Curve in ``data``; raises SessionError/CommandError on any fault."""
+    """The Curve in ``data``, its structure checked (values are checked by :mod:`sdeform.validation`)."""
+    exact_keys(data, CURVE_KEYS, "a curve record")
     try:
-        k = None
         arrays = {}
         for name in ("rest_control_points", "control_points", "twist", "twist_spread", "scale", "scale_spread"):
             arrays[name] = decode_array(data[name], f"curve {name}", dtype="<f8")
-        k = arrays["rest_control_points"].shape[0]
+        k = arrays["rest_control_points"].shape[0] if arrays["rest_control_points"].ndim else 0
         shapes = {"rest_control_points": (k, 3), "control_points": (k, 3), "twist": (k,),
                   "twist_spread": (k,), "scale": (k, 2), "scale_spread": (k,)}
         for name, shape in shapes.items():
             if arrays[name].shape != shape:
                 raise SessionError(f"curve {name} has shape {arrays[name].shape}, expected {shape}")
-            if not np.isfinite(arrays[name]).all():
-                raise SessionError(f"curve {name} holds non-finite values")
-        if k < 2:
-            raise SessionError("curve has fewer than 2 control points")
-        if (arrays["scale"] <= 0).any() or (arrays["twist_spread"] <= 0).any() or (arrays["scale_spread"] <= 0).any():
-            raise SessionError("curve scale or spread values are not positive")
+            arrays[name].flags.writeable = False
         region = np.zeros(n_vertices, dtype=np.int8)
         for name, label in (("roi", 1), ("end", 2), ("fixed", 3)):
             idx = decode_array(data[name], f"curve {name}", dtype="<i8", ndim=1, max_items=n_vertices)
             if idx.size and (idx.min() < 0 or idx.max() >= n_vertices):
                 raise SessionError(f"curve {name} indices out of range [0, {n_vertices})")
+            if idx.size > 1 and not (np.diff(idx) > 0).all():
+                raise SessionError(f"curve {name} indices must be strictly increasing")
+            if (region[idx] != 0).any():
+                raise SessionError(f"curve {name} indices repeat vertices of another label (a vertex has one label)")
             region[idx] = label
-        if not (region == 1).any():
-            raise SessionError("curve has an empty region of interest")
-        kind = data["kind"]
-        if kind not in ("surface", "skeleton"):
-            raise SessionError(f"curve kind {kind!r} is unknown")
-        n_frames = data["n_frames"]
-        if not isinstance(n_frames, int) or not 2 <= n_frames <= 100000:
-            raise SessionError(f"curve frame count {n_frames!r} is out of range")
-        roll = float(data["roll"])
-        if not np.isfinite(roll):
-            raise SessionError("curve roll is not finite")
-        influence = data.get("influence")
+        region.flags.writeable = False
+        kind, source, roll, n_frames, cid = (data[k] for k in ("kind", "source", "roll", "n_frames", "id"))
+        for key, value, kinds in (("id", cid, int), ("kind", kind, str), ("source", source, str),
+                                  ("roll", roll, float), ("n_frames", n_frames, int)):
+            if type(value) is not kinds:
+                raise SessionError(f"curve {key} must be {kinds.__name__}, got {type(value).__name__}")
+        influence = data["influence"]
         if influence is not None:
             influence = decode_array(influence, "curve influence", dtype="<f8", ndim=1, max_items=n_vertices)
-            if influence.shape != (n_vertices,) or not np.isfinite(influence).all():
-                raise SessionError("curve influence does not match the mesh or is not finite")
-        return Curve(id=int(data["id"]), kind=kind, region=region, roll=roll, n_frames=n_frames,
-                     influence=influence,
-                     source=str(data["source"]), blend=decode_value(data["blend"]),
+            influence.flags.writeable = False
+        return Curve(id=cid, kind=kind, region=region, roll=roll, n_frames=n_frames, influence=influence,
+                     source=source, blend=decode_value(data["blend"]),
                      constraints=decode_value(data["constraints"]), **arrays)
     except (KeyError, TypeError, ValueError) as exc:
         raise SessionError(f"curve record is malformed: {type(exc).__name__}: {exc}") from None
@@ -143,7 +151,10 @@ class AddHandle(Command):
 
     @classmethod
     def from_dict(cls, data, n_vertices: int = 0):
-        return cls(str(data["source"]), [decode_curve(c, n_vertices) for c in data["curves"]])
+        exact_keys(data, {"source", "curves"}, "add-handle data")
+        if type(data["source"]) is not str or type(data["curves"]) is not list or not data["curves"]:
+            raise SessionError("add-handle data needs a source name and a non-empty list of curves")
+        return cls(data["source"], [decode_curve(c, n_vertices) for c in data["curves"]])
 
 
 class DeleteCurve(Command):
@@ -166,7 +177,25 @@ class DeleteCurve(Command):
 
     @classmethod
     def from_dict(cls, data, n_vertices: int = 0):
+        exact_keys(data, {"curve"}, "delete-curve data")
         return cls(decode_curve(data["curve"], n_vertices))
+
+
+def _decode_field(key, value):
+    """One edited field's value, of the type the Document gives it; SessionError otherwise."""
+    if key in _ARRAY_FIELDS:
+        arr = decode_array(value, f"edited {key}", dtype="<f8")
+        arr.flags.writeable = False
+        return arr
+    if key == "roll":
+        if type(value) is not float:
+            raise SessionError(f"edited roll must be a float, got {type(value).__name__}")
+        return value
+    if key in _PLAIN_FIELDS:
+        if not isinstance(value, dict) or set(value) != {"tuple"}:
+            raise SessionError(f"edited {key} must be a tuple")
+        return decode_value(value)
+    raise SessionError(f"cannot edit curve field {key!r}")
 
 
 class EditCurve(Command):
@@ -215,9 +244,15 @@ class EditCurve(Command):
 
     @classmethod
     def from_dict(cls, data, n_vertices: int = 0):
-        old = {str(k): decode_value(v) for k, v in data["old"].items()}
-        new = {str(k): decode_value(v) for k, v in data["new"].items()}
-        return cls(int(data["curve"]), old, new, str(data["label"]), data.get("drag"))
+        exact_keys(data, {"curve", "label", "drag", "old", "new"}, "edit-curve data")
+        curve, label, drag = data["curve"], data["label"], data["drag"]
+        if type(curve) is not int or type(label) is not str or not (drag is None or type(drag) in (str, int)):
+            raise SessionError("edit-curve data needs an integer curve id, a text label and a text, integer "
+                               "or nil drag token")
+        if not isinstance(data["old"], dict) or not isinstance(data["new"], dict):
+            raise SessionError("edit-curve old and new values must be maps")
+        sides = [{k: _decode_field(k, v) for k, v in data[side].items()} for side in ("old", "new")]
+        return cls(curve, sides[0], sides[1], label, drag)
 
 
 
@@ -231,7 +266,7 @@ def decode_links(data) -> frozenset:
     """The links in [curve, index, curve, index] records; SessionError on a malformed record."""
     out = set()
     for item in data:
-        if not (isinstance(item, (list, tuple)) and len(item) == 4 and all(isinstance(x, int) for x in item)):
+        if not (isinstance(item, (list, tuple)) and len(item) == 4 and all(type(x) is int for x in item)):
             raise SessionError(f"link record {item!r} is not four integers")
         out.add(((item[0], item[1]), (item[2], item[3])))
     return frozenset(out)
@@ -261,7 +296,10 @@ class SetLinks(Command):
 
     @classmethod
     def from_dict(cls, data, n_vertices: int = 0):
-        return cls(decode_links(data["old"]), decode_links(data["new"]), str(data["label"]))
+        exact_keys(data, {"old", "new", "label"}, "set-links data")
+        if type(data["label"]) is not str or type(data["old"]) is not list or type(data["new"]) is not list:
+            raise SessionError("set-links data needs old and new link lists and a text label")
+        return cls(decode_links(data["old"]), decode_links(data["new"]), data["label"])
 
 
 def _reversed(curve: Curve) -> dict:

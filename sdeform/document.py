@@ -20,15 +20,23 @@ from .pluginmanager import call_observers, components_of, default_plugin_manager
 from .session_writer import save_session
 from .skeleton import Curve, normalise_link
 from .state import DocumentState
+from .protocols import HandleSpec
+from .validation import (MAX_ID, check_drag, check_id, check_index, check_label, check_mesh_scale, check_n_frames,
+                         check_number, check_path, check_state, check_transition, component_culprit,
+                         plugin_failure)
 
 log = logging.getLogger(__name__)
 
 
 def _as_point(value, what: str) -> np.ndarray:
+    if isinstance(value, (str, bytes, dict)):
+        raise CommandError(f"{what} must be 3 numbers, got {value!r}")
     try:
         p = np.asarray(value, dtype=np.float64).reshape(3)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise CommandError(f"{what} must be 3 numbers, got {value!r}") from None
+    if np.asarray(value).dtype.kind not in "iuf":
+        raise CommandError(f"{what} must be 3 numbers, got {value!r}")
     if not np.isfinite(p).all():
         raise CommandError(f"{what} must be finite, got {p.tolist()}")
     return p
@@ -55,6 +63,11 @@ class Document:
                  n_frames: int = DEFAULT_FRAMES):
         if not isinstance(mesh, Mesh):
             raise MeshError(f"Document needs a sdeform.Mesh, got {type(mesh).__name__}")
+        try:
+            check_mesh_scale(mesh)
+        except CommandError as exc:
+            raise MeshError(str(exc)) from None
+        n_frames = check_n_frames(n_frames)
         self.mesh = mesh
         plugins = list(plugins)
         if plugin_manager is None:
@@ -64,6 +77,8 @@ class Document:
         self.n_frames = int(n_frames)
         self._state = DocumentState(mesh.n_vertices)
         self.version = 0
+        self._running = False  # inside _run: the document refuses re-entrant changes
+        self._bounds = mesh.bounding_sphere
         self.history = CommandStack(self._run)
         self.deformer = Deformer(mesh, self.components.constraints.get)
         self.deformer.scheme_lookup = self.components.blend_schemes.get
@@ -88,6 +103,9 @@ class Document:
         if state.n_vertices != self.mesh.n_vertices:
             raise CommandError(f"the state is for a mesh of {state.n_vertices} vertices, "
                                f"this document's has {self.mesh.n_vertices}")
+        if self._running or self.history.in_macro:
+            raise CommandError("cannot restore a state while a command or a grouped edit runs")
+        check_state(state, self._bounds, self.components)
         self._state = state
         self.version += 1
 
@@ -183,7 +201,7 @@ class Document:
 
     def curve(self, curve_id) -> Curve:
         """The curve with this id; CommandError listing the ids there are."""
-        return self._state.curve(curve_id)
+        return self._state.curve(check_id(curve_id))
 
     @property
     def can_undo(self) -> bool:
@@ -201,34 +219,73 @@ class Document:
     # -- every change goes through a command ----------------------------------
 
     def _run(self, command: Command, direction: str) -> None:
-        """Apply or revert ``command``, then deform; on any error the state is as it was.
+        """Apply or revert ``command``, deform, tell the observers: all of it or nothing.
 
-        The history's runner. Commands map a state to a new one, so a
-        command that raises changes nothing; a deformation that raises (a
-        constraint's veto) puts the previous state back.
+        The history's runner, and the document's transaction: the new state
+        is checked (:func:`sdeform.validation.check_transition`), deformed
+        (a constraint may veto; every position must be finite) and observed;
+        if any of it raises, state and version are put back and the history
+        records nothing. Observers may not change the document (re-entrant
+        calls are refused). When the history rolls back a failed push or
+        grouped edit, observers hear an undo and their failures are logged.
         """
-        before = self._state
-        after = command.revert(before) if direction == "undo" else command.apply(before)
-        if not isinstance(after, DocumentState):
-            raise CommandError(f"command {getattr(command, 'name', type(command).__name__)!r} returned "
-                               f"{type(after).__name__} from {'revert' if direction == 'undo' else 'apply'}, "
-                               "not the new DocumentState")
-        self._state = after
+        if self._running:
+            raise CommandError("cannot change the document while a command runs (an observer or plugin hook "
+                               "called push, undo, redo or restore); change it after the command returns")
+        rollback = self.history.rolling_back
+        name = getattr(command, "name", "") or type(command).__name__
+        before, version = self._state, self.version
+        self._running = True
         try:
-            self.positions  # constraints may veto here; bindings are built here
+            try:
+                after = command.revert(before) if direction == "undo" else command.apply(before)
+            except Exception as exc:
+                self._reraise(exc)
+            if not isinstance(after, DocumentState):
+                raise CommandError(f"command {name!r} returned {type(after).__name__} from "
+                                   f"{'revert' if direction == 'undo' else 'apply'}, not the new DocumentState")
+            check_transition(before, after, self._bounds, self.components)
+            self._state = after
+            try:
+                positions = self.positions  # constraints may veto here; bindings are built here
+            except Exception as exc:
+                self._reraise(exc)
+            if not np.isfinite(positions).all():
+                raise CommandError(f"{command.label or name} would move vertices to non-finite positions")
+            self.version += 1
+            try:
+                call_observers(self.plugin_manager, document=self, command=command, direction=direction)
+            except SdeformError as exc:
+                if not rollback:
+                    raise
+                log.warning("an observer failed while a failed edit was rolled back: %s", exc)
         except BaseException:
-            self._state = before
+            self._state, self.version = before, version
             raise
-        self.version += 1
-        call_observers(self.plugin_manager, document=self, command=command, direction=direction)
+        finally:
+            self._running = False
+
+    def _reraise(self, exc: Exception):
+        """Raise ``exc`` as it should reach the user: a PluginError naming the plugin component whose
+        code raised it, else unchanged (an SdeformError, or a bug in sdeform itself)."""
+        culprit = None if isinstance(exc, SdeformError) else component_culprit(exc, self.components)
+        if culprit is None:
+            raise exc
+        raise plugin_failure(exc, *culprit) from exc
 
     def push(self, command: Command) -> bool:
         """Apply a command and record it for undo; False if it changed nothing."""
-        return self.history.push(command)
+        if not isinstance(command, Command):
+            raise CommandError(f"push needs a sdeform.Command, got {type(command).__name__}")
+        check_label(getattr(command, "label", ""), f"command {type(command).__name__} label")
+        try:
+            return self.history.push(command)
+        except Exception as exc:
+            self._reraise(exc)
 
     def macro(self, label: str):
         """``with doc.macro("Pose arm"):`` groups the edits inside into one undo step."""
-        return self.history.macro(label)
+        return self.history.macro(check_label(label, "macro label"))
 
     def undo(self) -> Command | None:
         return self.history.undo()
@@ -244,6 +301,9 @@ class Document:
         ``params`` go to the source (e.g. ``points=`` for ``"polyline"``,
         ``stroke=`` and ``camera=`` for ``"sketch"``).
         """
+        if not isinstance(source, str):
+            raise HandleError(f"handle source must be a name, got {source!r}")
+        K = self.n_frames if n_frames is None else check_n_frames(n_frames)
         try:
             handle_source = self.components.handle_sources.get(source)
         except PluginError as exc:
@@ -253,13 +313,18 @@ class Document:
             specs = handle_source.create(self.mesh, **params)
         except SdeformError:
             raise
-        except TypeError as exc:
+        except TypeError as exc:  # unknown or missing parameters, or input of the wrong type
             raise HandleError(f"handle source {source!r}: {exc}") from None
+        except Exception as exc:
+            self._reraise(exc)
+        if not isinstance(specs, (list, tuple)) or not all(isinstance(s, HandleSpec) for s in specs):
+            raise PluginError(f"plugin {self.components.handle_sources.owners.get(source)!r}: handle source "
+                              f"{source!r} create returned {type(specs).__name__}, not a list of HandleSpec")
         if not specs:
             raise HandleError(f"handle source {source!r} made no handle from this input")
-        K = int(n_frames or self.n_frames)
-        if K < 2:
-            raise HandleError(f"a curve needs at least 2 frames, got {K}")
+        if self._state.next_id + len(specs) - 1 > MAX_ID:
+            raise CommandError(f"curve ids are exhausted: the next id would be {self._state.next_id}, "
+                               f"above {MAX_ID}")
         curves = []
         for i, spec in enumerate(specs):
             spec = spec.validate(self.mesh.n_vertices, source)
@@ -285,6 +350,8 @@ class Document:
 
     def _joint(self, joint, what: str) -> tuple[int, int]:
         try:
+            if not isinstance(joint, (tuple, list)):
+                raise TypeError
             cid, index = joint
         except (TypeError, ValueError):
             raise CommandError(f"{what} must be (curve id, control point index), got {joint!r}") from None
@@ -318,6 +385,9 @@ class Document:
         ca, cb = self.curve(a), self.curve(b)
         if ca.id == cb.id:
             raise CommandError(f"cannot merge curve {ca.id} with itself")
+        if self._state.next_id > MAX_ID:
+            raise CommandError(f"curve ids are exhausted: the next id would be {self._state.next_id}, "
+                               f"above {MAX_ID}")
         links = self._state.links
         merged, remap = merge_curve_data(ca, cb, links, self._state.next_id, self.mesh.radius)
         new_links = set()
@@ -337,13 +407,12 @@ class Document:
     def _edit(self, curve_id, label: str, drag=None, **new) -> bool:
         curve = self.curve(curve_id)
         old = {k: getattr(curve, k) for k in new}
-        return self.push(EditCurve(curve.id, old, new, label, drag))
+        return self.push(EditCurve(curve.id, old, new, label, check_drag(drag)))
 
     def _index(self, curve: Curve, index) -> int:
-        try:
-            i = int(index)
-        except (TypeError, ValueError):
-            raise CommandError(f"control point index must be an integer, got {index!r}") from None
+        if isinstance(index, (bool, np.bool_)) or not isinstance(index, (int, np.integer)):
+            raise CommandError(f"control point index must be an integer, got {index!r}")
+        i = int(index)
         if not 0 <= i < curve.n_points:
             raise CommandError(f"curve {curve.id} has control points 0..{curve.n_points - 1}, not {index!r}")
         return i
@@ -361,6 +430,11 @@ class Document:
         into one undo step (one mouse drag).
         """
         curve = self.curve(curve_id)
+        if not isinstance(moves, Mapping):
+            raise CommandError(f"moves must map control point index -> new (x, y, z), got {moves!r}")
+        if not isinstance(posed, bool):
+            raise CommandError(f"posed must be True or False, got {posed!r}")
+        drag = check_drag(drag)
         points = np.array(curve.control_points)
         targets = {self._index(curve, index): _as_point(value, f"new position of control point {index}")
                    for index, value in dict(moves).items()}
@@ -379,7 +453,7 @@ class Document:
         (docs/math.md, Frames).
         """
         curve = self.curve(curve_id)
-        R, t = _rotation(rotation), _as_point(translation, "translation")
+        R, t, drag = _rotation(rotation), _as_point(translation, "translation"), check_drag(drag)
         L, shift = self.world_map(curve.id)
         # The same motion in the curve's own space: L^-1 (R (L y + shift) + t - shift).
         R_own = np.linalg.solve(L, R @ L)
@@ -404,7 +478,7 @@ class Document:
         """
         curve = self.curve(curve_id)
         i = self._index(curve, index)
-        R = _rotation(rotation)
+        R, drag = _rotation(rotation), check_drag(drag)
         posed = self.posed_control_points(curve.id)
         pivot = posed[i]
         if i == 0:
@@ -420,10 +494,8 @@ class Document:
         """Twist the frames at a control point by ``angle`` radians, spread over neighbours."""
         curve = self.curve(curve_id)
         i = self._index(curve, index)
-        angle, spread = float(angle), float(spread)
-        if not np.isfinite(angle):
-            raise CommandError(f"twist angle must be finite, got {angle}")
-        if not (np.isfinite(spread) and spread > 0):
+        angle, spread = check_number(angle, "twist angle"), check_number(spread, "twist spread")
+        if not spread > 0:
             raise CommandError(f"twist spread must be a positive number of control points, got {spread}")
         twist, spreads = np.array(curve.twist), np.array(curve.twist_spread)
         twist[i], spreads[i] = angle, spread
@@ -434,12 +506,12 @@ class Document:
         """Scale the cross-section at a control point (``axis`` "both", "v" or "w")."""
         curve = self.curve(curve_id)
         i = self._index(curve, index)
-        factor, spread = float(factor), float(spread)
-        if not (np.isfinite(factor) and factor > 0):
+        factor, spread = check_number(factor, "scale factor"), check_number(spread, "scale spread")
+        if not factor > 0:
             raise CommandError(f"scale factor must be a positive number, got {factor}")
-        if not (np.isfinite(spread) and spread > 0):
+        if not spread > 0:
             raise CommandError(f"scale spread must be a positive number of control points, got {spread}")
-        columns = {"both": [0, 1], "v": [0], "w": [1]}.get(axis)
+        columns = {"both": [0, 1], "v": [0], "w": [1]}.get(axis) if isinstance(axis, str) else None
         if columns is None:
             raise CommandError(f"scale axis must be 'both', 'v' or 'w', got {axis!r}")
         scale, spreads = np.array(curve.scale), np.array(curve.scale_spread)
@@ -450,10 +522,14 @@ class Document:
     def set_constraint(self, curve_id: int, name: str, enabled: bool = True, **params) -> bool:
         """Switch a constraint on a curve on (with ``params``) or off (undoable)."""
         curve = self.curve(curve_id)
+        if not isinstance(name, str):
+            raise CommandError(f"constraint must be a name, got {name!r}")
+        if not isinstance(enabled, bool):
+            raise CommandError(f"enabled must be True or False, got {enabled!r}")
         constraint = self.components.constraints.get(name)
         entries = [(n, p) for n, p in curve.constraints if n != name]
         if enabled:
-            checked = constraint.validate(**params) if hasattr(constraint, "validate") else dict(params)
+            checked = self._validated(constraint, params)
             entries.append((name, freeze_params(checked)))
         label = f"{'Enable' if enabled else 'Disable'} {name} on curve {curve.id}"
         return self._edit(curve.id, label, constraints=tuple(sorted(entries)))
@@ -461,9 +537,25 @@ class Document:
     def set_blend(self, curve_id: int, scheme: str, **params) -> bool:
         """Choose the blend scheme (and its parameters) used at a curve's linked ends."""
         curve = self.curve(curve_id)
+        if not isinstance(scheme, str):
+            raise CommandError(f"blend scheme must be a name, got {scheme!r}")
         component = self.components.blend_schemes.get(scheme)
-        checked = component.validate(**params) if hasattr(component, "validate") else dict(params)
+        checked = self._validated(component, params)
         return self._edit(curve.id, f"Blend curve {curve.id} with {scheme}", blend=(scheme, freeze_params(checked)))
+
+    def _validated(self, component, params: dict) -> dict:
+        """A component's checked parameters (its ``validate``; plugin failures named)."""
+        if not hasattr(component, "validate"):
+            return dict(params)
+        try:
+            checked = component.validate(**params)
+        except TypeError as exc:
+            raise CommandError(f"{component.name!r}: {exc}") from None
+        except Exception as exc:
+            self._reraise(exc)
+        if not isinstance(checked, dict):
+            raise PluginError(f"{component.name!r} validate returned {type(checked).__name__}, not a dict")
+        return checked
 
     # -- files -----------------------------------------------------------------
 
@@ -472,16 +564,19 @@ class Document:
 
         See :func:`sdeform.session_writer.save_session`; reopen with :func:`sdeform.open_session`.
         """
-        save_session(self, path)
+        save_session(self, check_path(path, "session path"))
 
     def export_mesh(self, path) -> None:
         """Write the posed mesh to ``path`` (format from the suffix)."""
-        write_mesh(self.plugin_manager, path, self.positions, self.mesh.faces)
+        write_mesh(self.plugin_manager, check_path(path, "mesh path"), self.positions, self.mesh.faces)
 
 
 def _rotation(rotation) -> np.ndarray:
     """``rotation`` as a checked (3, 3) proper rotation matrix."""
-    R = np.asarray(rotation, dtype=np.float64)
+    try:
+        R = np.asarray(rotation, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise CommandError(f"rotation must be a finite 3x3 matrix, got {rotation!r}") from None
     if R.shape != (3, 3) or not np.isfinite(R).all():
         raise CommandError(f"rotation must be a finite 3x3 matrix, got shape {R.shape}")
     if not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) <= 0:

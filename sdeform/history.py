@@ -110,6 +110,8 @@ class CommandStack:
         self.index = 0  # commands[:index] are applied
         self.clean_index: int | None = 0
         self._macro: list[Macro] = []
+        #: True while ``run`` reverts what a failed push or grouped edit already applied.
+        self.rolling_back = False
 
     @property
     def in_macro(self) -> bool:
@@ -151,8 +153,22 @@ class CommandStack:
         if self._macro:
             self._macro[-1].children.append(command)
             return True
-        self._record(command)
+        commands, index, clean = list(self.commands), self.index, self.clean_index
+        try:
+            self._record(command)
+        except BaseException:  # a plugin command's merge raised: the push happens not at all
+            self.commands, self.index, self.clean_index = commands, index, clean
+            self._rollback(command)
+            raise
         return True
+
+    def _rollback(self, command: Command) -> None:
+        """Revert a command that was applied but is not recorded (``run`` sees ``rolling_back``)."""
+        self.rolling_back = True
+        try:
+            self._run(command, "undo")
+        finally:
+            self.rolling_back = False
 
     def _record(self, command: Command) -> None:
         del self.commands[self.index:]
@@ -199,7 +215,7 @@ class CommandStack:
         except BaseException:
             self._macro.pop()
             if macro.children:
-                self._run(macro, "undo")
+                self._rollback(macro)
             raise
         self._macro.pop()
         if macro.children:

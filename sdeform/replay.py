@@ -22,12 +22,13 @@ import numpy as np
 
 from .commands import CORE_COMMANDS, AddHandle, DeleteCurve, EditCurve, SetLinks, decode_curve, decode_links
 from .document import Document
-from .errors import SessionError
+from .errors import SdeformError, SessionError
 from .history import Command, Macro
 from .pluginmanager import components_of, default_plugin_manager, get_plugin_manager
 from .session_writer import KINDS, MAX_DEPTH, commands_in, curves_held, used_names
 from .skeleton import Curve
 from .state import DocumentState
+from .validation import MAX_ID, check_curve, check_transition
 
 log = logging.getLogger(__name__)
 
@@ -53,23 +54,29 @@ def build_document(session: SessionFile, plugins: Iterable[Any] = (), plugin_man
         recorded = _check_installed(session.components, components)
         n = session.mesh.n_vertices
         bounds = session.mesh.bounding_sphere
-        state_curves = _decode_state_curves(session.state, n, bounds)
+        state_curves = _decode_state_curves(session.state, n, bounds, components)
         state_links = _checked_links(session.state["links"], "state links")
         commands = [_decode_command(c, components, n, f"history step {i + 1}", 0, bounds)
                     for i, c in enumerate(session.history["commands"])]
+        next_id = session.state["next_id"]
+        if not 1 <= next_id <= MAX_ID + 1:
+            raise SessionError(f"state next_id {next_id} is outside [1, {MAX_ID + 1}]")
         for kind, name in sorted(used_names(state_curves, commands)):
             if (kind, name) not in recorded and name not in getattr(components, KINDS[kind]):
                 raise SessionError(f"the session uses {kind} {name!r}, which no installed plugin provides")
         index = session.history["index"]
-        state = _replay(n, commands, index, state_curves, state_links, session.state["next_id"])
+        state = _replay(n, commands, index, state_curves, state_links, next_id, bounds, components)
+        del state_curves  # the replayed curves are the history's: share their regions, drop these
         if session.format_version < 2 and (state_links or any(isinstance(c, SetLinks) for c in commands_in(commands))):
             warnings.warn(f"{session.name} was saved with session format version {session.format_version}, before "
                           "linked curves composed like bones: its linked pose now follows the new composition "
                           "(docs/skeletons.md) and may differ from what was saved; saving writes version 2",
                           SessionWarning, stacklevel=3)
-        _check_params(components, state_curves)
-        doc = Document(session.mesh, plugin_manager=pm, n_frames=session.state["settings"]["n_frames"])
-        doc.restore(state)
+        try:
+            doc = Document(session.mesh, plugin_manager=pm, n_frames=session.state["settings"]["n_frames"])
+            doc.restore(state)
+        except SdeformError as exc:
+            raise SessionError(str(exc)) from None
         doc.history.reset(commands, index, clean_index=index)
         if deform:
             try:
@@ -107,7 +114,7 @@ def _check_installed(records: list[dict], components) -> set[tuple[str, str]]:
     return seen
 
 
-def _decode_state_curves(state: dict, n_vertices: int, bounds) -> list[Curve]:
+def _decode_state_curves(state: dict, n_vertices: int, bounds, components) -> list[Curve]:
     curves = []
     for i, data in enumerate(state["curves"]):
         if not isinstance(data, dict):
@@ -118,7 +125,7 @@ def _decode_state_curves(state: dict, n_vertices: int, bounds) -> list[Curve]:
             raise
         except Exception as exc:  # e.g. CurveError, OverflowError on absurd numbers
             raise SessionError(f"state curve {i + 1} is malformed: {type(exc).__name__}: {exc}") from None
-        _check_curve(curve, f"state curve {curve.id}", bounds)
+        _check_curve(curve, f"state curve {curve.id}", bounds, n_vertices, components)
         curves.append(curve)
     ids = [c.id for c in curves]
     if ids != sorted(set(ids)):
@@ -126,25 +133,12 @@ def _decode_state_curves(state: dict, n_vertices: int, bounds) -> list[Curve]:
     return curves
 
 
-def _check_curve(curve: Curve, where: str, bounds) -> None:
-    if not 1 <= curve.id < 2**53:
-        raise SessionError(f"{where}: id {curve.id} is out of range")
-    for key in ("rest_control_points", "control_points", "twist", "twist_spread", "scale", "scale_spread", "roll"):
-        _check_value(key, getattr(curve, key), where, bounds)
-    _check_setting(curve.blend, f"{where} blend")
-    constraints = curve.constraints
-    if not isinstance(constraints, tuple):
-        raise SessionError(f"{where}: constraints must be a list")
-    for entry in constraints:
-        _check_setting(entry, f"{where} constraint")
-
-
-def _check_setting(value, where: str) -> None:
-    """A (name, params) pair as freeze_params makes it."""
-    if not (isinstance(value, tuple) and len(value) == 2 and isinstance(value[0], str)
-            and isinstance(value[1], tuple)
-            and all(isinstance(p, tuple) and len(p) == 2 and isinstance(p[0], str) for p in value[1])):
-        raise SessionError(f"{where} must be (name, ((key, value), ...)), got {reprlib.repr(value)}")
+def _check_curve(curve: Curve, where: str, bounds, n_vertices: int, components=None) -> None:
+    """The shared check of every field (sdeform.validation), as a SessionError naming ``where``."""
+    try:
+        check_curve(curve, n_vertices, bounds, components)
+    except SdeformError as exc:
+        raise SessionError(f"{where}: {exc}") from None
 
 
 def _checked_links(records, where: str) -> frozenset:
@@ -209,54 +203,13 @@ def _decode_command(entry, components, n_vertices: int, where: str, depth: int, 
     if isinstance(command, SetLinks):
         for side, links in (("old", command.old), ("new", command.new)):
             _checked_links([[*a, *b] for a, b in sorted(links)], f"{where} {side} links")
-    for curve in curves_held(command):
-        _check_curve(curve, f"{where} ({name}) curve {curve.id}", bounds)
     return command
 
 
-#: Ranges of the values a curve may hold in a session: far beyond any pose an artist makes
-#: (a million times the model's size, a millionfold scale), near enough that deforming
-#: stays finite. Points are relative to the mesh's bounding sphere (center, R).
-_RANGES = {"twist": (-1e6, 1e6), "roll": (-1e6, 1e6), "twist_spread": (1e-6, 1e6),
-           "scale": (1e-6, 1e6), "scale_spread": (1e-6, 1e6)}
-_MAX_REACH = 1e6
-
-
-def _check_value(key: str, value, where: str, bounds) -> None:
-    """A curve field's value is a finite float64 array (or number) in its range."""
-    if key == "roll":
-        if not isinstance(value, (int, float)) or isinstance(value, bool):
-            raise SessionError(f"{where}: roll must be a number")
-        value = np.float64(value)
-    elif not isinstance(value, np.ndarray) or value.dtype != np.float64:
-        raise SessionError(f"{where}: {key} must be a float64 array")
-    if not np.isfinite(value).all():
-        raise SessionError(f"{where}: {key} must be finite")
-    if key in _RANGES:
-        low, high = _RANGES[key]
-        if value.size and (value.min() < low or value.max() > high):
-            raise SessionError(f"{where}: {key} is outside [{low:g}, {high:g}]")
-    else:  # control points
-        center, radius = bounds
-        if value.size and np.abs(value - center).max() > _MAX_REACH * max(radius, 1e-300):
-            raise SessionError(f"{where}: {key} lie more than {_MAX_REACH:g} mesh radii from the mesh")
-
-
 def _check_edit(command: EditCurve, where: str, bounds) -> None:
-    """The values an EditCurve sets are what the Document's edits could have made."""
-    if not (command.drag is None or isinstance(command.drag, (str, int))):
+    """An EditCurve's drag token is what the Document stores (its values are checked once applied)."""
+    if not (command.drag is None or type(command.drag) in (str, int)):
         raise SessionError(f"{where}: drag token must be text or an integer")
-    for side in (command.old, command.new):
-        for key, value in side.items():
-            if key == "blend":
-                _check_setting(value, f"{where} blend")
-            elif key == "constraints":
-                if not isinstance(value, tuple):
-                    raise SessionError(f"{where}: constraints must be a list")
-                for entry in value:
-                    _check_setting(entry, f"{where} constraint")
-            else:
-                _check_value(key, value, where, bounds)
 
 
 def _differs(a: Curve, b: Curve) -> str | None:
@@ -299,12 +252,13 @@ def _check_before(state: DocumentState, command: Command, forward: bool, where: 
             raise SessionError(f"{where} expects other links than there are: the history is inconsistent")
 
 
-def _run(state: DocumentState, command: Command, forward: bool, where: str) -> DocumentState:
+def _run(state: DocumentState, command: Command, forward: bool, where: str, bounds=None,
+         components=None) -> DocumentState:
     """The state after applying (``forward``) or reverting ``command``, each step checked."""
     if isinstance(command, Macro):
         children = list(enumerate(command.children))
         for j, child in (children if forward else reversed(children)):
-            state = _run(state, child, forward, f"{where}, part {j + 1}")
+            state = _run(state, child, forward, f"{where}, part {j + 1}", bounds, components)
         return state
     _check_before(state, command, forward, where)
     try:
@@ -316,11 +270,16 @@ def _run(state: DocumentState, command: Command, forward: bool, where: str) -> D
         raise SessionError(f"{where} ({command.name}) does not {action}: {type(exc).__name__}: {exc}") from None
     if not isinstance(after, DocumentState):
         raise SessionError(f"{where} ({command.name}) returned {type(after).__name__}, not a DocumentState")
+    if bounds is not None:
+        try:  # the same check the Document makes after each command: what it refuses, this refuses
+            check_transition(state, after, bounds, components)
+        except SdeformError as exc:
+            raise SessionError(f"{where}: {exc}") from None
     return after
 
 
 def _replay(n_vertices: int, commands: list[Command], index: int, state_curves: list[Curve],
-            state_links: frozenset, next_id: int) -> DocumentState:
+            state_links: frozenset, next_id: int, bounds=None, components=None) -> DocumentState:
     """The state after commands[:index], checked against the saved one; the redo tail must replay too.
 
     Every core command is checked against the state it meets (an edit's old
@@ -332,7 +291,7 @@ def _replay(n_vertices: int, commands: list[Command], index: int, state_curves: 
     for i, command in enumerate(commands):
         if i == index:
             at_index = state
-        state = _run(state, command, True, f"history step {i + 1}")
+        state = _run(state, command, True, f"history step {i + 1}", bounds, components)
     if index == len(commands):
         at_index = state
     highest = state.next_id
@@ -350,17 +309,3 @@ def _replay(n_vertices: int, commands: list[Command], index: int, state_curves: 
     if next_id < highest:
         raise SessionError(f"state next_id {next_id} is below ids the history uses (up to {highest - 1})")
     return at_index.with_next_id(next_id)
-
-
-def _check_params(components, curves: list[Curve]) -> None:
-    """Installed blend schemes and constraints accept the parameters the curves carry."""
-    for curve in curves:
-        settings = [("blend scheme", components.blend_schemes, curve.blend)]
-        settings += [("constraint", components.constraints, c) for c in curve.constraints]
-        for kind, registry, (name, params) in settings:
-            if name not in registry or not hasattr(registry.get(name), "validate"):
-                continue
-            try:
-                registry.get(name).validate(**dict(params))
-            except Exception as exc:
-                raise SessionError(f"curve {curve.id}: {kind} {name!r} refuses its saved parameters: {exc}") from None

@@ -12,6 +12,8 @@ from __future__ import annotations
 from types import MappingProxyType
 from typing import Iterable, Mapping
 
+import numpy as np
+
 from .errors import CommandError
 from .skeleton import Curve, normalise_link
 
@@ -74,6 +76,8 @@ class DocumentState:
     def curve(self, curve_id) -> Curve:
         """The curve with this id; CommandError listing the ids there are."""
         try:
+            if isinstance(curve_id, bool) or not isinstance(curve_id, (int, np.integer)):
+                raise TypeError  # no 3.5, True or "3": ids are integers
             return self._curves[int(curve_id)]
         except (KeyError, TypeError, ValueError):
             known = ", ".join(map(str, self._curves)) or "none"
