@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import weakref
 from typing import Any
 
 import numpy as np
@@ -85,6 +86,24 @@ def exact_keys(data, keys, what: str) -> dict:
     return data
 
 
+#: Regions decoded from the same index bytes are one array: a curve held by the saved state, the
+#: command that made it and the one that deleted it costs its (n,) region once (docs/reliability.md).
+_REGIONS: "weakref.WeakValueDictionary[tuple, np.ndarray]" = weakref.WeakValueDictionary()
+
+
+def _region_key(data: dict, n_vertices: int):
+    """The encoded roi, end and fixed arrays of a curve record as a hashable key, or None."""
+    key = [n_vertices]
+    for field in ("roi", "end", "fixed"):
+        enc = data[field]
+        if not (isinstance(enc, dict) and set(enc) == {"dtype", "shape", "data"} and type(enc["data"]) is bytes
+                and type(enc["dtype"]) is str and type(enc["shape"]) is list
+                and all(type(x) is int for x in enc["shape"])):
+            return None
+        key.append((enc["dtype"], tuple(enc["shape"]), enc["data"]))
+    return tuple(key)
+
+
 def decode_curve(data: dict, n_vertices: int) -> Curve:
     """The Curve in ``data``, its structure checked (values are checked by :mod:`sdeform.validation`)."""
     exact_keys(data, CURVE_KEYS, "a curve record")
@@ -99,8 +118,11 @@ def decode_curve(data: dict, n_vertices: int) -> Curve:
             if arrays[name].shape != shape:
                 raise SessionError(f"curve {name} has shape {arrays[name].shape}, expected {shape}")
             arrays[name].flags.writeable = False
-        region = np.zeros(n_vertices, dtype=np.int8)
-        for name, label in (("roi", 1), ("end", 2), ("fixed", 3)):
+        key = _region_key(data, n_vertices)
+        region = None if key is None else _REGIONS.get(key)
+        for name, label in (("roi", 1), ("end", 2), ("fixed", 3)) if region is None else ():
+            if name == "roi":
+                region = np.zeros(n_vertices, dtype=np.int8)
             idx = decode_array(data[name], f"curve {name}", dtype="<i8", ndim=1, max_items=n_vertices)
             if idx.size and (idx.min() < 0 or idx.max() >= n_vertices):
                 raise SessionError(f"curve {name} indices out of range [0, {n_vertices})")
@@ -109,7 +131,10 @@ def decode_curve(data: dict, n_vertices: int) -> Curve:
             if (region[idx] != 0).any():
                 raise SessionError(f"curve {name} indices repeat vertices of another label (a vertex has one label)")
             region[idx] = label
-        region.flags.writeable = False
+        if region.flags.writeable:
+            region.flags.writeable = False
+            if key is not None:
+                _REGIONS[key] = region
         kind, source, roll, n_frames, cid = (data[k] for k in ("kind", "source", "roll", "n_frames", "id"))
         for key, value, kinds in (("id", cid, int), ("kind", kind, str), ("source", source, str),
                                   ("roll", roll, float), ("n_frames", n_frames, int)):

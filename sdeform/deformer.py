@@ -100,6 +100,7 @@ class Deformer:
         self._seam_directions: dict = {}
         self._blend_cache: dict = {}
         self._world: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._current: dict[int, Curve] = {}  # the curves of the last positions(), to bind on demand
         self.scheme_lookup: Callable | None = None
 
     # -- setup ---------------------------------------------------------------
@@ -240,9 +241,16 @@ class Deformer:
                 self._poses.pop(cid, None)
         blends = self.blends(curves, links, owner)
         none = _NO_BLEND
-        poses = [self.pose(c, self.setup(c, owner, blends.get(c.id, none).carried)) for c in curves]
+        self._current = {c.id: c for c in curves}
+        # A curve at rest, unlinked and unconstrained displaces nothing: its set-up (a binding over
+        # every vertex, 52 bytes each) waits until it is edited or asked for (_bound).
+        linked = {j[0] for link in links for j in link}
+        poses = [self.pose(c, self.setup(c, owner, blends.get(c.id, none).carried))
+                 if c.is_edited or c.constraints or c.id in linked or c.id in self._setups else None
+                 for c in curves]
         weights = [blends.get(c.id, none).weights for c in curves]
-        seams = [self.seam(c, blends.get(c.id, none), poses[i].frames) for i, c in enumerate(curves)]
+        seams = [None if poses[i] is None else self.seam(c, blends.get(c.id, none), poses[i].frames)
+                 for i, c in enumerate(curves)]
         self._world = self._world_maps(curves, links, {c.id: p for c, p in zip(curves, poses)})
         turns = [self._world.get(c.id, (None,))[0] for c in curves]
         key = tuple(poses) + tuple(weights) + tuple(None if L is None else L.tobytes() for L in turns)
@@ -250,7 +258,7 @@ class Deformer:
             return self._result
         result = None  # rest + the first term in one pass, the others added in place
         for c, p, w, L in zip(curves, poses, weights, turns):  # fixed order: the sum is a function of the state
-            if p.frames is self._setups[c.id].rest:
+            if p is None or p.frames is self._setups[c.id].rest:
                 continue  # an unedited curve displaces nothing, exactly
             sorted_displacement = self.displaced(p, L)
             if p.displacement is None or p.weights is not w:
@@ -286,6 +294,8 @@ class Deformer:
         out = np.array(rest_directions, dtype=np.float32)
         blends = self._blends if links else {}
         for c in sorted(curves, key=lambda c: c.id):
+            if c.id not in self._poses:
+                continue  # at rest, not bound: J = I
             setup, pose = self._setups[c.id], self._poses[c.id]
             if pose.frames is setup.rest:
                 continue
@@ -317,7 +327,7 @@ class Deformer:
         the first :meth:`directions` of a drag costs no more than the next ones."""
         self.positions(curves, links)
         for c in curves:
-            self._direction_features(self._setups[c.id], rest_directions)
+            self._direction_features(self._bound(c.id), rest_directions)
 
     @staticmethod
     def _direction_features(setup: _Setup, rest_directions: np.ndarray) -> np.ndarray:
@@ -343,17 +353,26 @@ class Deformer:
         self._seams[curve.id] = cached
         return last
 
+    def _bound(self, curve_id: int) -> _Setup:
+        """The set-up of a curve of the last :meth:`positions`, built now if it waited (a curve at rest)."""
+        if curve_id not in self._setups or curve_id not in self._poses:
+            curve = self._current[curve_id]
+            carried = self._blends.get(curve_id, _NO_BLEND).carried if self._blends else ()
+            self.pose(curve, self.setup(curve, self._owner, carried))
+        return self._setups[curve_id]
+
     def frame_field(self, curve: Curve) -> FrameField:
-        """The current frame field of a curve already posed by :meth:`positions`."""
+        """The current frame field of a curve of the last :meth:`positions`."""
+        self._bound(curve.id)
         return self._poses[curve.id].frames
 
     def rest_frame_field(self, curve_id: int) -> FrameField:
-        """The rest frame field of a curve already bound by :meth:`positions`."""
-        return self._setups[curve_id].rest
+        """The rest frame field of a curve of the last :meth:`positions`."""
+        return self._bound(curve_id).rest
 
     def binding(self, curve_id: int) -> Binding:
-        """The binding of a curve already bound by :meth:`positions`."""
-        return self._setups[curve_id].binding
+        """The binding of a curve of the last :meth:`positions`."""
+        return self._bound(curve_id).binding
 
     def blend(self, curve_id: int) -> CurveBlend | None:
         """What the links give a curve (carried sets, end weights), or None if it has no links."""

@@ -62,7 +62,9 @@ class HandleSpec:
             influence = np.asarray(self.influence, dtype=np.float64)
             if influence.shape != (n_vertices,) or not np.isfinite(influence).all():
                 raise HandleError(f"handle source {source!r} produced a bad influence array")
-            influence = np.clip(influence, 0.0, 1.0)
+            if influence.size and not (influence.min() >= 0.0 and influence.max() <= 1.0):
+                raise HandleError(f"handle source {source!r} produced influence outside [0, 1] "
+                                  f"({influence.min():g}..{influence.max():g})")
         return HandleSpec(cp, region.astype(np.int8), self.kind, dict(self.params), influence)
 
 

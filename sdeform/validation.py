@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import os
+import weakref
 from numbers import Integral, Real
 from typing import Any
 
@@ -287,27 +288,54 @@ def check_transition(before: DocumentState | None, after: DocumentState, bounds,
         raise CommandError(f"curve ids are exhausted: the next id would be {after.next_id}, above {MAX_ID}")
     old = before.curves if before is not None else {}
     n = after.n_vertices
+    posed = _LAST_COUNT[1] if before is not None and _LAST_COUNT[0] is before else None
+    added = 0
     for cid, curve in after.curves.items():
         was = old.get(cid)
         if was is not curve:
             check_curve(curve, n, bounds, components, previous=was)
-    estimate = document_bytes(after)
+            added += was is None
+            if posed is not None:
+                posed += _posed(curve) - (was is not None and _posed(was))
+    if posed is not None and len(old) + added > len(after.curves):  # some curves were removed
+        posed -= sum(_posed(c) for cid, c in old.items() if cid not in after.curves)
+    else:
+        posed = sum(1 for c in after.curves.values() if _posed(c))
+    _LAST_COUNT[:] = [after, posed]
+    estimate = document_bytes(after, posed)
     if estimate > MAX_DOCUMENT_BYTES:
         raise CommandError(f"the document would need about {estimate / 2**30:.1f} GiB "
                            f"({len(after.curves)} curves on {n} vertices), more than the limit of "
                            f"{MAX_DOCUMENT_BYTES / 2**30:.0f} GiB")
 
 
-def document_bytes(state: DocumentState) -> int:
+#: The last state check_transition counted, and how many of its curves are posed (edited or
+#: constrained): a replayed history of many curves is counted step by step, not curve by curve.
+_LAST_COUNT: list = [None, 0]
+
+
+def document_bytes(state: DocumentState, posed: int | None = None) -> int:
     """Estimated memory of a document in this state: every curve's region, and the set-up of every
-    curve the pose moves (the deformer binds only those; docs/reliability.md)."""
+    curve the pose moves (the deformer binds only those; docs/reliability.md). ``posed`` is the
+    number of edited or constrained curves, if known."""
     n, curves = state.n_vertices, state.curves
-    cheap = len(curves) * n * (REGION_BYTES_PER_VERTEX + SETUP_BYTES_PER_VERTEX)
-    if cheap <= MAX_DOCUMENT_BYTES:
-        return cheap  # an upper bound already within the limit: no need to count
-    parents = {max(a[0], b[0]) for a, b in state.links} | {min(a[0], b[0]) for a, b in state.links}
-    posed = sum(1 for c in curves.values() if c.is_edited or c.constraints or c.id in parents)
+    if posed is None:
+        posed = sum(1 for c in curves.values() if _posed(c))
+    linked = {j[0] for link in state.links for j in link}
+    posed += sum(1 for cid in linked if cid in curves and not _posed(curves[cid]))
     return len(curves) * n * REGION_BYTES_PER_VERTEX + posed * n * SETUP_BYTES_PER_VERTEX
+
+
+_POSED: "weakref.WeakKeyDictionary[Curve, bool]" = weakref.WeakKeyDictionary()
+
+
+def _posed(curve: Curve) -> int:
+    """1 if the deformer sets the curve up (it is edited or constrained), else 0; remembered per
+    curve, which is immutable."""
+    posed = _POSED.get(curve)
+    if posed is None:
+        posed = _POSED[curve] = int(bool(curve.constraints) or curve.is_edited)
+    return posed
 
 
 # --------------------------------------------------------------------------- plugin failures
