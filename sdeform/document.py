@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import time
+from contextlib import contextmanager
 from typing import Any, Iterable, Mapping
 
 import numpy as np
@@ -283,9 +284,23 @@ class Document:
         except Exception as exc:
             self._reraise(exc)
 
+    @contextmanager
     def macro(self, label: str):
-        """``with doc.macro("Pose arm"):`` groups the edits inside into one undo step."""
-        return self.history.macro(check_label(label, "macro label"))
+        """``with doc.macro("Pose arm"):`` groups the edits inside into one undo step.
+
+        If the block raises, its edits are rolled back and the state is the
+        very one before the block (next curve id included).
+        """
+        label = check_label(label, "macro label")
+        before = self._state
+        try:
+            with self.history.macro(label) as grouped:
+                yield grouped
+        except BaseException:
+            if self._state is not before:  # reverted by value; this is the very state, next id included
+                self._state = before
+                self.version += 1
+            raise
 
     def undo(self) -> Command | None:
         return self.history.undo()

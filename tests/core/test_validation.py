@@ -35,11 +35,21 @@ def one_curve(plugins=(), scale: float = 1.0):
     return doc, cid
 
 
+def curve_values(state) -> list:
+    """The curves by value: a rolled-back edit may rebuild equal curves."""
+    out = []
+    for cid, c in state.curves.items():
+        for name in c.__dataclass_fields__:
+            v = getattr(c, name)
+            out.append((cid, name, v.tobytes() + str(v.shape).encode() if isinstance(v, np.ndarray) else repr(v)))
+    return out
+
+
 def snapshot(doc) -> tuple:
     """Everything a refused call must leave as it was."""
     h = doc.history
     state = doc.state
-    return (dict(state.curves), state.links, state.next_id, doc.positions.tobytes(), list(h.commands), h.index,
+    return (curve_values(state), state.links, state.next_id, doc.positions.tobytes(), list(h.commands), h.index,
             h.clean_index, doc.version)
 
 
