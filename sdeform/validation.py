@@ -297,10 +297,10 @@ def check_transition(before: DocumentState | None, after: DocumentState, bounds,
             added += was is None
             if posed is not None:
                 posed += _posed(curve) - (was is not None and _posed(was))
-    if posed is not None and len(old) + added > len(after.curves):  # some curves were removed
-        posed -= sum(_posed(c) for cid, c in old.items() if cid not in after.curves)
-    else:
+    if posed is None:
         posed = sum(1 for c in after.curves.values() if _posed(c))
+    elif len(old) + added > len(after.curves):  # some curves were removed
+        posed -= sum(_posed(c) for cid, c in old.items() if cid not in after.curves)
     _LAST_COUNT[:] = [after, posed]
     estimate = document_bytes(after, posed)
     if estimate > MAX_DOCUMENT_BYTES:
