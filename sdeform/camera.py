@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from numbers import Integral, Real
 
 import numpy as np
 
@@ -31,12 +32,20 @@ class Camera:
 
     def __post_init__(self):
         for name in ("eye", "target", "up"):
-            value = np.asarray(getattr(self, name), dtype=np.float64)
+            try:
+                value = np.asarray(getattr(self, name), dtype=np.float64)
+            except (TypeError, ValueError, OverflowError):
+                value = np.full(1, np.nan)
             if value.shape != (3,) or not np.isfinite(value).all():
                 raise CameraError(f"camera {name} must be 3 finite numbers, got {getattr(self, name)!r}")
             object.__setattr__(self, name, tuple(float(x) for x in value))
-        if not (0.0 < float(self.fov_y) < 180.0):
-            raise CameraError(f"camera fov_y must be in (0, 180) degrees, got {self.fov_y}")
+        if isinstance(self.fov_y, (bool, np.bool_)) or not isinstance(self.fov_y, Real) \
+                or not 0.0 < float(self.fov_y) < 180.0:
+            raise CameraError(f"camera fov_y must be in (0, 180) degrees, got {self.fov_y!r}")
+        for name in ("width", "height"):  # integers: no "x", 2.5 or True
+            value = getattr(self, name)
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, Integral) or not 1 <= value <= 1 << 16:
+                raise CameraError(f"camera {name} must be an integer in [1, 65536], got {value!r}")
         if int(self.width) < 1 or int(self.height) < 1:
             raise CameraError(f"camera size must be positive, got {self.width}x{self.height}")
         object.__setattr__(self, "fov_y", float(self.fov_y))

@@ -466,3 +466,11 @@ def test_a_command_adding_an_invalid_curve_is_refused_by_the_api_and_the_reader(
     curve = doc.curve(cid)
     bad = curve.replace(id=doc.state.next_id, n_frames=1)
     refused_alike(doc, AddHandle("polyline", [bad]))
+
+
+@pytest.mark.parametrize("kwargs", [{"width": "x"}, {"height": 2.5}, {"width": True}, {"fov_y": "wide"},
+                                    {"eye": "abc"}])
+def test_camera_arguments_of_the_wrong_type_raise_camera_errors(kwargs):
+    args = dict(eye=(0.0, 0.0, 5.0), target=(0.0, 0.0, 0.0)) | kwargs
+    with pytest.raises(sdeform.CameraError):
+        sdeform.Camera(**args)
