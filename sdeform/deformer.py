@@ -246,7 +246,7 @@ class Deformer:
         # every vertex, 52 bytes each) waits until it is edited or asked for (_bound).
         linked = {j[0] for link in links for j in link}
         poses = [self.pose(c, self.setup(c, owner, blends.get(c.id, none).carried))
-                 if c.is_edited or c.constraints or c.id in linked or c.id in self._setups else None
+                 if c.id in self._setups or c.id in linked or c.constraints or c.is_edited else None
                  for c in curves]
         weights = [blends.get(c.id, none).weights for c in curves]
         seams = [None if poses[i] is None else self.seam(c, blends.get(c.id, none), poses[i].frames)
