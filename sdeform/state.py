@@ -94,9 +94,34 @@ class DocumentState:
                              self._links if links is None else links,
                              self._next_id if next_id is None else next_id)
 
+    def _extended(self, by_id: dict, added: list) -> "DocumentState":
+        """This state's links with the curves ``by_id``: this state's (checked) and ``added``, checked here.
+
+        Adding curves keeps every link valid, so a history of thousands of
+        curves replays in time linear in its length, not quadratic.
+        """
+        top = self._next_id
+        for curve in added:
+            if not isinstance(curve, Curve):
+                raise CommandError(f"a document holds Curve objects, got {type(curve).__name__}")
+            if curve.id in by_id:
+                raise CommandError(f"curve id {curve.id} already exists")
+            if curve.region.shape != (self._n_vertices,):
+                raise CommandError(f"curve {curve.id} region has {curve.region.shape[0]} entries, "
+                                   f"the mesh has {self._n_vertices} vertices")
+            by_id[curve.id] = curve
+            top = max(top, int(curve.id) + 1)
+        if added and any(c.id < last for c, last in zip(added, [max(self._curves, default=0)]
+                                                              + [c.id for c in added])):
+            by_id = dict(sorted(by_id.items()))
+        state = DocumentState.__new__(DocumentState)
+        state._n_vertices, state._curves = self._n_vertices, MappingProxyType(by_id)
+        state._links, state._next_id = self._links, top
+        return state
+
     def with_curves(self, curves: Iterable[Curve]) -> "DocumentState":
         """This state with ``curves`` added (their ids must be new)."""
-        return self._with(curves=[*self._curves.values(), *curves])
+        return self._extended(dict(self._curves), list(curves))
 
     def without_curves(self, curve_ids: Iterable[int]) -> "DocumentState":
         """This state without these curves, which must exist and have no links."""
@@ -106,7 +131,7 @@ class DocumentState:
             if self.links_of(curve.id):
                 raise CommandError(f"curve {curve.id} still has links; unlink it first")
             drop.add(curve.id)
-        return self._with(curves=[c for cid, c in self._curves.items() if cid not in drop])
+        return self._extended({cid: c for cid, c in self._curves.items() if cid not in drop}, [])
 
     def with_curve_fields(self, curve_id: int, **fields) -> "DocumentState":
         """This state with some fields of one curve replaced (``Curve.replace`` checks them)."""
