@@ -19,7 +19,7 @@ from .io import write_mesh
 from .mesh import Mesh
 from .pluginmanager import call_observers, components_of, default_plugin_manager, get_plugin_manager
 from .session_writer import save_session
-from .skeleton import Curve, normalise_link
+from .skeleton import Curve, attachments, normalise_link
 from .state import DocumentState
 from .protocols import HandleSpec
 from .validation import (MAX_ID, check_drag, check_id, check_index, check_label, check_mesh_scale, check_n_frames,
@@ -324,8 +324,10 @@ class Document:
         except PluginError as exc:
             raise HandleError(str(exc)) from None
         started = time.perf_counter()
+        before = self.positions
+        posed = self._posed_mesh(before)
         try:
-            specs = handle_source.create(self.mesh, **params)
+            specs = handle_source.create(posed, **params)
         except SdeformError:
             raise
         except TypeError as exc:  # unknown or missing parameters, or input of the wrong type
@@ -340,16 +342,44 @@ class Document:
         if self._state.next_id + len(specs) - 1 > MAX_ID:
             raise CommandError(f"curve ids are exhausted: the next id would be {self._state.next_id}, "
                                f"above {MAX_ID}")
+        posed_at = None
+        if posed is not self.mesh:
+            moved = np.flatnonzero((before != self.mesh.vertices).any(axis=1))
+            posed_at = (moved, before[moved])
         curves = []
         for i, spec in enumerate(specs):
             spec = spec.validate(self.mesh.n_vertices, source)
             blend = spec.params.pop("blend", ("gaussian", ()))
             curves.append(Curve.new(self._state.next_id + i, spec.control_points, spec.region, kind=spec.kind,
-                                    n_frames=K, source=source, blend=blend, influence=spec.influence))
+                                    n_frames=K, source=source, blend=blend, influence=spec.influence,
+                                    posed_at=posed_at))
+        if posed_at is not None:
+            curves[-1] = curves[-1].replace(held=self._held(curves, before))
         self.push(AddHandle(source, curves))
         log.debug("%s handle: curves %s bound in %.1f ms", source, [c.id for c in curves],
                   1e3 * (time.perf_counter() - started))
         return [c.id for c in curves]
+
+    def _posed_mesh(self, positions: np.ndarray) -> Mesh:
+        """The mesh as posed now, for handle sources to cast strokes on and segment (the rest mesh if
+        nothing moves; cached while the pose stands, so its ray-casting scene is built once)."""
+        if positions is self.mesh.vertices or np.array_equal(positions, self.mesh.vertices):
+            return self.mesh
+        cached = getattr(self, "_posed", None)
+        if cached is None or cached[0] is not positions:
+            cached = (positions, self.mesh.with_vertices(positions))
+            self._posed = cached
+        return cached[1]
+
+    def _held(self, curves: list[Curve], before: np.ndarray) -> tuple:
+        """What new curves made on a posed figure must add so that no vertex moves: ``before`` minus
+        the positions with them added unedited (the vertices they take over lose their old owner's
+        displacement), as ``(indices, offsets)`` where that is not zero."""
+        state = self._state.with_curves(curves)
+        after = self.deformer.positions(list(state.curves.values()), state.links)
+        offsets = before - after
+        moved = np.flatnonzero(offsets.any(axis=1))
+        return moved, offsets[moved]
 
     def delete_curve(self, curve_id: int) -> None:
         """Remove a curve and its links (one undoable step)."""
@@ -385,7 +415,7 @@ class Document:
             raise CommandError(f"cannot link curve {a[0]} to itself")
         pair = normalise_link(a, b)
         links = self._state.links
-        return self.push(SetLinks(links, links | {pair}, f"Link {a} to {b}"))
+        return self._relink(links | {pair}, f"Link {a} to {b}")
 
     def unlink(self, a, b) -> bool:
         """Remove the link between control points ``a`` and ``b`` (undoable)."""
@@ -393,7 +423,46 @@ class Document:
         links = self._state.links
         if pair not in links:
             raise CommandError(f"control points {pair[0]} and {pair[1]} are not linked")
-        return self.push(SetLinks(links, links - {pair}, f"Unlink {pair[0]} from {pair[1]}"))
+        return self._relink(links - {pair}, f"Unlink {pair[0]} from {pair[1]}")
+
+    def _relink(self, new_links: frozenset, label: str) -> bool:
+        """Set the links, keeping every curve where it is posed (Blender's "keep offset").
+
+        A curve whose parent changes gets a new own space (:meth:`world_map`); its control points
+        are re-expressed in it, with the roll that keeps its frames, so its points and what it
+        binds stay where they are seen. One undo step.
+        """
+        links = self._state.links
+        if new_links == links:
+            return False
+        curves = list(self._state.curves.values())
+        self.positions
+        before = {c.id: self.deformer.world_map(c.id) for c in curves}
+        old_parents = {a.child: a for a in attachments(self._state.curves, links)}
+        new_parents = {a.child: a for a in attachments(self._state.curves, new_links)}
+        changed = [cid for cid in sorted(set(old_parents) | set(new_parents))
+                   if old_parents.get(cid) != new_parents.get(cid)]
+        self.deformer.positions(curves, new_links)
+        after = {cid: self.deformer.world_map(cid) for cid in changed}
+        moves = []
+        for cid in changed:
+            (Lb, tb), (La, ta) = before[cid], after[cid]
+            if np.abs(Lb - La).max() <= 1e-12 and np.abs(tb - ta).max() <= 1e-12 * self.mesh.radius:
+                continue  # the same space to rounding: nothing to keep
+            # own_new = La^-1 (Lb own_old + tb - ta): the same world points in the new own space
+            R_own = np.linalg.solve(La, Lb)
+            t_own = np.linalg.solve(La, tb - ta)
+            moves.append((cid, R_own, t_own))
+        if not moves:
+            return self.push(SetLinks(links, new_links, label))
+        with self.macro(label):
+            self.push(SetLinks(links, new_links, label))
+            for cid, R_own, t_own in moves:
+                curve = self.curve(cid)
+                points = curve.control_points @ R_own.T + t_own
+                roll = curve.roll + _roll_correction(self, curve, R_own, points)
+                self._edit(cid, f"Keep curve {cid} in place", control_points=points, roll=roll)
+        return True
 
     def merge_curves(self, a: int, b: int) -> int:
         """Join two curves that share an end into one; return the new curve's id (undoable)."""

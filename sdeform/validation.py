@@ -262,6 +262,10 @@ def check_curve(curve: Curve, n_vertices: int, bounds, components=None, previous
             raise CommandError(f"{where}: influence must be (n,) float64 for the mesh's {n_vertices} vertices")
         if not (np.isfinite(inf).all() and inf.min(initial=0.0) >= 0.0 and inf.max(initial=0.0) <= 1.0):
             raise CommandError(f"{where}: influence must lie in [0, 1]")
+    for name in ("posed_at", "held"):  # a curve made on a posed figure (absent on older curves)
+        value = getattr(curve, name, None)
+        if value is not None and fresh(name):
+            _check_sparse(value, name, n_vertices, where, bounds if name == "posed_at" else None)
     if fresh("blend"):
         _check_setting(curve.blend, "blend scheme", where, components.blend_schemes if components else None)
     if fresh("constraints"):
@@ -272,6 +276,22 @@ def check_curve(curve: Curve, n_vertices: int, bounds, components=None, previous
         names = [e[0] for e in curve.constraints]
         if names != sorted(set(names)):
             raise CommandError(f"{where}: constraints must have unique names in sorted order")
+
+
+def _check_sparse(value, name: str, n_vertices: int, where: str, bounds) -> None:
+    """(indices (a,) int64, values (a, 3) float64): distinct indices in range, finite values (positions
+    within reach of the mesh when ``bounds`` is given)."""
+    if not (isinstance(value, tuple) and len(value) == 2):
+        raise CommandError(f"{where}: {name} must be (indices, values)")
+    indices, values = value
+    if not (isinstance(indices, np.ndarray) and indices.dtype == np.int64 and indices.ndim == 1):
+        raise CommandError(f"{where}: {name} indices must be a (a,) int64 array")
+    if indices.size and (indices.min() < 0 or indices.max() >= n_vertices or np.unique(indices).size != indices.size):
+        raise CommandError(f"{where}: {name} indices must be distinct vertices of the mesh")
+    if bounds is None:
+        _array(values, name, (indices.size, 3), where)
+    else:
+        _check_points(values, name, indices.size, where, bounds)
 
 
 def check_state(state: DocumentState, bounds, components=None) -> None:
