@@ -35,13 +35,22 @@ def one_curve(plugins=(), scale: float = 1.0):
     return doc, cid
 
 
+def value_key(v):
+    """A comparable form of a curve field: arrays by dtype, shape and bytes, tuples element by element."""
+    if isinstance(v, np.ndarray):
+        return (v.dtype.str, v.shape, v.tobytes())
+    if isinstance(v, tuple):
+        return tuple(value_key(x) for x in v)
+    return (type(v).__name__, repr(v))
+
+
 def curve_values(state) -> list:
     """The curves by value: a rolled-back edit may rebuild equal curves."""
     out = []
     for cid, c in state.curves.items():
         for name in c.__dataclass_fields__:
             v = getattr(c, name)
-            out.append((cid, name, v.tobytes() + str(v.shape).encode() if isinstance(v, np.ndarray) else repr(v)))
+            out.append((cid, name, value_key(v)))
     return out
 
 
