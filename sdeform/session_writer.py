@@ -55,8 +55,33 @@ def _from_version_1(payload: dict) -> dict:
 
 
 def _from_version_2(payload: dict) -> dict:
-    """Version 2 to 3: every curve was bound to the rest mesh; the reader takes the new fields'
-    absence as None, so the payload is unchanged."""
+    """Version 2 to 3: every curve was bound to the rest mesh, so each curve record (in the state and
+    in the core commands of the history) gains ``posed_at`` and ``held`` as None: key sets stay exact."""
+    def curve(record):
+        if isinstance(record, dict):
+            record.setdefault("posed_at", None)
+            record.setdefault("held", None)
+
+    def command(entry, depth=0):
+        if not (isinstance(entry, dict) and isinstance(entry.get("data"), dict)) or depth > MAX_DEPTH:
+            return
+        data = entry["data"]
+        if entry.get("name") == "add-handle" and isinstance(data.get("curves"), list):
+            for record in data["curves"]:
+                curve(record)
+        elif entry.get("name") == "delete-curve":
+            curve(data.get("curve"))
+        elif entry.get("name") == "macro" and isinstance(data.get("children"), list):
+            for child in data["children"]:
+                command(child, depth + 1)
+
+    state, history = payload.get("state"), payload.get("history")
+    if isinstance(state, dict) and isinstance(state.get("curves"), list):
+        for record in state["curves"]:
+            curve(record)
+    if isinstance(history, dict) and isinstance(history.get("commands"), list):
+        for entry in history["commands"]:
+            command(entry)
     return payload
 
 
