@@ -22,8 +22,8 @@ from .session_writer import save_session
 from .skeleton import Curve, attachments, normalise_link
 from .state import DocumentState
 from .protocols import HandleSpec
-from .validation import (MAX_ID, check_drag, check_id, check_index, check_label, check_mesh_scale, check_n_frames,
-                         check_number, check_path, check_state, check_transition, component_culprit,
+from .validation import (MAX_ID, check_drag, check_id, check_label, check_mesh_scale, check_n_frames,
+                         check_number, check_state, check_transition, component_culprit,
                          plugin_failure)
 
 log = logging.getLogger(__name__)
@@ -648,11 +648,11 @@ class Document:
 
         See :func:`sdeform.session_writer.save_session`; reopen with :func:`sdeform.open_session`.
         """
-        save_session(self, check_path(path, "session path"))
+        save_session(self, path)
 
     def export_mesh(self, path) -> None:
         """Write the posed mesh to ``path`` (format from the suffix)."""
-        write_mesh(self.plugin_manager, check_path(path, "mesh path"), self.positions, self.mesh.faces)
+        write_mesh(self.plugin_manager, path, self.positions, self.mesh.faces)
 
 
 def _rotation(rotation) -> np.ndarray:

@@ -14,7 +14,6 @@ them into :class:`~sdeform.errors.SessionError` naming the file and step.
 from __future__ import annotations
 
 import math
-import os
 import weakref
 from numbers import Integral, Real
 from typing import Any
@@ -27,7 +26,7 @@ from .skeleton import Curve
 from .state import DocumentState
 
 __all__ = ["LIMITS", "MAX_DOCUMENT_BYTES", "MAX_ID", "check_curve", "check_drag", "check_index", "check_id",
-           "check_label", "check_mesh_scale", "check_n_frames", "check_number", "check_path", "check_state",
+           "check_label", "check_mesh_scale", "check_n_frames", "check_number", "check_state",
            "check_transition", "document_bytes", "plugin_failure"]
 
 #: Largest curve id (and next id - 1): exact in a float64, so every JSON or msgpack reader keeps it.
@@ -111,19 +110,6 @@ def check_drag(value) -> Any:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, Integral) or not -2**63 <= int(value) < 2**63:
         raise CommandError(f"drag token must be None, text or a 64-bit integer, got {value!r}")
     return int(value)
-
-
-def check_path(path, what: str = "path"):
-    """A file path: text, bytes or os.PathLike, without NUL bytes."""
-    try:
-        text = os.fspath(path)
-    except TypeError:
-        raise CommandError(f"{what} must be a file name (text or os.PathLike), got {type(path).__name__}") from None
-    if (b"\0" if isinstance(text, bytes) else "\0") in text:
-        raise CommandError(f"{what} {text!r} holds a NUL byte")
-    if not text:
-        raise CommandError(f"{what} is empty")
-    return path
 
 
 def check_mesh_scale(mesh) -> None:

@@ -311,8 +311,7 @@ def test_arguments_of_the_wrong_type_raise_command_errors():
     for call in (lambda: doc.set_twist(cid, 0, "a"), lambda: doc.set_scale(cid, 0, "f"),
                  lambda: doc.set_scale(cid, 0, 2, axis=3), lambda: doc.transform_curve(cid, "R"),
                  lambda: doc.transform_curve(cid, np.eye(3), "abc"), lambda: doc.move_control_points(cid, 5),
-                 lambda: doc.move_control_points(cid, {0: "xyz"}), lambda: doc.save(None),
-                 lambda: doc.save("a\0b"), lambda: doc.link(cid, 3), lambda: doc.link("ab", (cid, 0)),
+                 lambda: doc.move_control_points(cid, {0: "xyz"}), lambda: doc.link(cid, 3), lambda: doc.link("ab", (cid, 0)),
                  lambda: doc.set_blend(cid, 7), lambda: doc.set_constraint(cid, "rigid-segments", enabled="yes"),
                  lambda: doc.move_control_points(cid, {0: (0, 0, 0)}, drag=object()),
                  lambda: doc.move_control_points(cid, {0: (0, 0, 0)}, drag=True)):
