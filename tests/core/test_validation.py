@@ -8,6 +8,7 @@ error is an SdeformError naming its input (docs/reliability.md, API and history)
 from __future__ import annotations
 
 import hashlib
+import re
 
 import msgpack
 import numpy as np
@@ -107,7 +108,7 @@ def resign(outer: dict, payload: dict) -> bytes:
 def test_values_the_reader_refuses_the_api_refuses_with_the_same_message(new, message):
     doc, cid = one_curve()
     api, reader = refused_alike(doc, edit(doc, cid, **new(doc.curve(cid))))
-    assert pytest.approx(0) == 0 and message and __import__("re").search(message, api)
+    assert re.search(message, api)
 
 
 def test_the_public_edits_refuse_out_of_range_values_and_change_nothing():
@@ -217,7 +218,7 @@ def test_an_observer_that_calls_undo_is_refused_and_nothing_changes():
 def test_plugin_parameters_are_validated_in_the_redo_tail(new, message):
     doc, cid = one_curve()
     api, _ = refused_alike(doc, edit(doc, cid, **new))
-    assert __import__("re").search(message, api)
+    assert re.search(message, api)
 
 
 def test_an_array_as_a_blend_parameter_is_refused_in_a_file():
