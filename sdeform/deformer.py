@@ -106,6 +106,7 @@ class Deformer:
         self._geometries: dict = {}  # curve id -> (its posed_at values, the mesh as it was bound)
         self._held_turns: dict = {}  # curve id -> (its held offsets, the rotations they stand for)
         self._world: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._current: dict[int, Curve] = {}  # the curves of the last positions(), to bind on demand
         self.scheme_lookup: Callable | None = None
         self._sum: PoseSum | None = None
         self._world_key = None
@@ -278,9 +279,16 @@ class Deformer:
                 self._poses.pop(cid, None)
         blends = self.blends(curves, links, owner)
         none = _NO_BLEND
-        poses = [self.pose(c, self.setup(c, owner, blends.get(c.id, none).carried)) for c in curves]
+        self._current = {c.id: c for c in curves}
+        # A curve at rest, unlinked and unconstrained displaces nothing: its set-up (a binding over
+        # every vertex, 52 bytes each) waits until it is edited or asked for (_bound).
+        linked = {j[0] for link in links for j in link}
+        poses = [self.pose(c, self.setup(c, owner, blends.get(c.id, none).carried))
+                 if c.id in self._setups or c.id in linked or c.constraints or c.is_edited else None
+                 for c in curves]
         weights = [blends.get(c.id, none).weights for c in curves]
-        seams = [self.seam(c, blends.get(c.id, none), poses[i].frames) for i, c in enumerate(curves)]
+        seams = [None if poses[i] is None else self.seam(c, blends.get(c.id, none), poses[i].frames)
+                 for i, c in enumerate(curves)]
         world_key = (links, tuple(poses))
         if self._world_key is None or not (world_key[0] == self._world_key[0]
                                            and _same(world_key[1], self._world_key[1])):
@@ -294,7 +302,7 @@ class Deformer:
             return self._result
         terms = []
         for c, p, w, L in zip(curves, poses, weights, turns):  # id order: the sum is a function of the state
-            if p.frames is self._setups[c.id].rest:
+            if p is None or p.frames is self._setups[c.id].rest:
                 continue  # an unedited curve displaces nothing, exactly
             terms.append(self._term(c, p, w, L))
         additions = [(seam[0], seam[1] if L is None else seam[1] @ L.T)
@@ -341,6 +349,8 @@ class Deformer:
         out = np.array(rest_directions, dtype=np.float32)
         blends = self._blends if links else {}
         for c in sorted(curves, key=lambda c: c.id):
+            if c.id not in self._poses:
+                continue  # at rest, not bound: J = I
             setup, pose = self._setups[c.id], self._poses[c.id]
             if pose.frames is setup.rest:
                 continue
@@ -390,7 +400,7 @@ class Deformer:
         the first :meth:`directions` of a drag costs no more than the next ones."""
         self.positions(curves, links)
         for c in curves:
-            self._direction_features(self._setups[c.id], rest_directions)
+            self._direction_features(self._bound(c.id), rest_directions)
 
     @staticmethod
     def _direction_features(setup: _Setup, rest_directions: np.ndarray) -> np.ndarray:
@@ -417,17 +427,26 @@ class Deformer:
         self._seams[curve.id] = cached
         return last
 
+    def _bound(self, curve_id: int) -> _Setup:
+        """The set-up of a curve of the last :meth:`positions`, built now if it waited (a curve at rest)."""
+        if curve_id not in self._setups or curve_id not in self._poses:
+            curve = self._current[curve_id]
+            carried = self._blends.get(curve_id, _NO_BLEND).carried if self._blends else ()
+            self.pose(curve, self.setup(curve, self._owner, carried))
+        return self._setups[curve_id]
+
     def frame_field(self, curve: Curve) -> FrameField:
-        """The current frame field of a curve already posed by :meth:`positions`."""
+        """The current frame field of a curve of the last :meth:`positions`."""
+        self._bound(curve.id)
         return self._poses[curve.id].frames
 
     def rest_frame_field(self, curve_id: int) -> FrameField:
-        """The rest frame field of a curve already bound by :meth:`positions`."""
-        return self._setups[curve_id].rest
+        """The rest frame field of a curve of the last :meth:`positions`."""
+        return self._bound(curve_id).rest
 
     def binding(self, curve_id: int) -> Binding:
-        """The binding of a curve already bound by :meth:`positions`."""
-        return self._setups[curve_id].binding
+        """The binding of a curve of the last :meth:`positions`."""
+        return self._bound(curve_id).binding
 
     def blend(self, curve_id: int) -> CurveBlend | None:
         """What the links give a curve (carried sets, end weights), or None if it has no links."""
