@@ -34,6 +34,8 @@ def _plain(value):
 def _same_value(a, b) -> bool:
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         return np.array_equal(a, b)
+    if isinstance(a, tuple) and isinstance(b, tuple) and any(isinstance(x, np.ndarray) for x in a + b):
+        return len(a) == len(b) and all(_same_value(x, y) for x, y in zip(a, b))
     return a == b
 
 
@@ -249,6 +251,15 @@ def _decode_field(key, value):
         if not isinstance(value, dict) or set(value) != {"tuple"}:
             raise SessionError(f"edited {key} must be a tuple")
         return decode_value(value)
+    if key == "held":
+        if value is None:
+            return None
+        if not isinstance(value, dict) or set(value) != {"tuple"} or not isinstance(value["tuple"], list) \
+                or len(value["tuple"]) != 2:
+            raise SessionError("edited held offsets must be an (indices, offsets) pair or nil")
+        indices = decode_array(value["tuple"][0], "edited held indices", dtype="<i8", ndim=1)
+        offsets = decode_array(value["tuple"][1], "edited held offsets", dtype="<f8", ndim=2)
+        return indices, offsets
     raise SessionError(f"cannot edit curve field {key!r}")
 
 
@@ -261,7 +272,7 @@ class EditCurve(Command):
     name = "edit-curve"
 
     def __init__(self, curve_id: int, old: dict, new: dict, label: str, drag: Any = None):
-        unknown = set(new) - set(_ARRAY_FIELDS) - _PLAIN_FIELDS
+        unknown = set(new) - set(_ARRAY_FIELDS) - _PLAIN_FIELDS - {"held"}
         if unknown or set(old) != set(new):
             raise CommandError(f"cannot edit curve fields {sorted(unknown or set(old) ^ set(new))}")
         self.curve_id = int(curve_id)
@@ -408,7 +419,7 @@ def merge_curve_data(a: Curve, b: Curve, links, new_id: int, radius: float):
         influence = np.maximum(ia, ib)
     merged = Curve(id=new_id, kind=a.kind, region=region, roll=a.roll, n_frames=max(a.n_frames, b.n_frames),
                    blend=a.blend, constraints=a.constraints, source="merge", influence=influence,
-                   posed_at=_same_pose(a, b), held=_summed(a.held, b.held, region.shape[0]), **cat)
+                   posed_at=_same_pose(a, b), held=sum_offsets(a.held, b.held, region.shape[0]), **cat)
     remap = {}
     for i in range(a.n_points):
         remap[(a.id, i)] = (new_id, a.n_points - 1 - i if shared[0] == "start" else i)
@@ -429,8 +440,8 @@ def _same_pose(a: Curve, b: Curve):
     return pa
 
 
-def _summed(x, y, n_vertices: int):
-    """Two sparse (indices, offsets) pairs added (None for none)."""
+def sum_offsets(x, y, n_vertices: int):
+    """Two sparse (indices, (a, 3) offsets) pairs added (None for none): held offsets combined."""
     if x is None or y is None:
         return x if y is None else y
     dense = np.zeros((n_vertices, 3))

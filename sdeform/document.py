@@ -9,7 +9,8 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from .commands import AddHandle, DeleteCurve, EditCurve, SetLinks, freeze_params, merge_curve_data
+from .commands import (AddHandle, DeleteCurve, EditCurve, SetLinks, freeze_params, merge_curve_data,
+                       sum_offsets)
 from .deformer import Deformer
 from .errors import CommandError, HandleError, MeshError, PluginError, SdeformError
 from .frames import DEFAULT_FRAMES, FrameField, rotate_onto, sample_curve
@@ -442,7 +443,7 @@ class Document:
         new_parents = {a.child: a for a in attachments(self._state.curves, new_links)}
         changed = [cid for cid in sorted(set(old_parents) | set(new_parents))
                    if old_parents.get(cid) != new_parents.get(cid)]
-        self.deformer.positions(curves, new_links)
+        trial = self.deformer.positions(curves, new_links)
         after = {cid: self.deformer.world_map(cid) for cid in changed}
         moves = []
         for cid in changed:
@@ -453,8 +454,9 @@ class Document:
             R_own = np.linalg.solve(La, Lb)
             t_own = np.linalg.solve(La, tb - ta)
             moves.append((cid, R_own, t_own))
-        if not moves:
-            return self.push(SetLinks(links, new_links, label))
+        seen = self.positions
+        if not moves and np.array_equal(trial, seen):
+            return self.push(SetLinks(links, new_links, label))  # nothing moves: one plain step
         with self.macro(label):
             self.push(SetLinks(links, new_links, label))
             for cid, R_own, t_own in moves:
@@ -462,6 +464,15 @@ class Document:
                 points = curve.control_points @ R_own.T + t_own
                 roll = curve.roll + _roll_correction(self, curve, R_own, points)
                 self._edit(cid, f"Keep curve {cid} in place", control_points=points, roll=roll)
+            if changed:  # what the new blend moved at once, the curve that changed parent holds back
+                offsets = seen - self.positions
+                moved = np.flatnonzero(offsets.any(axis=1))
+                if moved.size:
+                    cid = changed[0]
+                    L, _ = self.world_map(cid)
+                    own = np.linalg.solve(L, offsets[moved].T).T
+                    held = sum_offsets(self.curve(cid).held, (moved, own), self.mesh.n_vertices)
+                    self._edit(cid, f"Keep curve {cid} in place", held=held)
         return True
 
     def merge_curves(self, a: int, b: int) -> int:

@@ -241,7 +241,11 @@ def _check_before(state: DocumentState, command: Command, forward: bool, where: 
         expected = command.old if forward else command.new
         for key, value in expected.items():
             current = getattr(curve, key)
-            same = np.array_equal(current, value) if isinstance(value, np.ndarray) else current == value
+            if key == "held":
+                same = (current is None) == (value is None) and (value is None or all(
+                    a.shape == b.shape and np.array_equal(a, b) for a, b in zip(current, value)))
+            else:
+                same = np.array_equal(current, value) if isinstance(value, np.ndarray) else current == value
             if not same:
                 raise SessionError(f"{where} expects curve {command.curve_id} {key} to be what it is not: "
                                    "the history is inconsistent")

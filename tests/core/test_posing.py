@@ -276,9 +276,9 @@ def test_deleting_a_curve_made_on_a_posed_figure_gives_its_part_back():
     assert doc.positions.tobytes() == before.tobytes()
 
 
-def test_linking_to_a_posed_parent_keeps_the_child_where_it_is_then_carries_it():
+def test_linking_to_a_posed_parent_keeps_the_child_where_it_is_then_carries_it(tmp_path):
     """Blender's "keep offset": linking re-expresses the child in its parent's carried space, so
-    its points (and the part it owns) stay where they are seen; turning the parent then carries it."""
+    its points stay where they are seen, and no vertex moves; turning the parent then carries it."""
     mesh = t_shape()
     doc = sdeform.Document(mesh)
     trunk = doc.add_handle("polyline", points=TRUNKS["T"][0])[0]
@@ -290,18 +290,20 @@ def test_linking_to_a_posed_parent_keeps_the_child_where_it_is_then_carries_it()
     doc.link((branch, 0), (trunk, 2))
     assert len(doc.history.commands) == steps + 1  # one undo step
     np.testing.assert_allclose(doc.posed_control_points(branch), points, atol=1e-12)
-    owner = doc.deformer.owners(list(doc.curves.values()))
-    far = (owner == branch) & (mesh.vertices[:, 1] > 1.2)  # the branch's own part, beyond the joint zone
-    assert far.sum() > 300
-    assert np.linalg.norm(doc.positions[far] - seen[far], axis=1).max() < 1e-6 * mesh.radius
+    # nothing moves: what the new blend would move at once the branch holds back (Curve.held)
+    assert np.abs(doc.positions - seen).max() < 1e-9 * mesh.radius
+    assert doc.curves[branch].held is not None
     L0, t0 = doc.world_map(branch)
     doc.rotate_joint(trunk, 2, rot(30, axis=0))  # turning the joint's frame carries the branch rigidly
     L1, t1 = doc.world_map(branch)
     M = L1 @ np.linalg.inv(L0)
     np.testing.assert_allclose(doc.posed_control_points(branch), points @ M.T + (t1 - M @ t0), atol=1e-9)
-    doc.undo()
-    doc.undo()
-    assert doc.positions.tobytes() == seen.tobytes()
+    doc.save(tmp_path / "kept.sdeform")
+    again = sdeform.open_session(tmp_path / "kept.sdeform")
+    assert again.positions.tobytes() == doc.positions.tobytes()
+    again.undo()
+    again.undo()
+    assert again.positions.tobytes() == seen.tobytes()
 
 
 def test_a_curve_made_on_a_posed_figure_keeps_the_shading_normals_it_takes_over():
