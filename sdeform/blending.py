@@ -220,15 +220,19 @@ def _near_cells(queries: np.ndarray, points: np.ndarray, lo: np.ndarray, cell: f
 
 
 def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lookup,
-                   cache: dict | None = None) -> dict[int, CurveBlend]:
+                   cache: dict | None = None, geometry=None) -> dict[int, CurveBlend]:
     """CurveBlend for every curve id (curves without links get no carried set, weights None).
 
     ``cache`` (kept by the caller) holds each linked end's factors by what they depend on (its
     curve, its links and the owners of the vertices it can reach: :class:`EndFactors`), so a new
     curve or a link elsewhere recomputes only the ends whose neighbourhood it changes, and each
     curve's previous CurveBlend while its values stay the same.
+    ``geometry(curve)`` is the mesh as the curve was bound (the rest mesh, or
+    the pose a curve made on a posed figure was bound on): zones, distances and
+    schemes of a curve's ends are measured there, where its rest control points are.
     """
     cache = {} if cache is None else cache
+    geometry = geometry or (lambda curve: mesh)
     n = mesh.n_vertices
     atts = attachments(curves, links)
     ends = linked_ends(curves, links)
@@ -260,7 +264,7 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
             c = curves[cid]
             hit = cache.get(("zone", cid, end))  # rest data only: kept while the curve's region and points are
             if hit is None or hit[0] is not c.region or hit[1] is not c.rest_control_points:
-                hit = (c.region, c.rest_control_points, joint_zone(mesh, c, end))
+                hit = (c.region, c.rest_control_points, joint_zone(geometry(c), c, end))
                 cache[("zone", cid, end)] = hit
             zones[(cid, end)] = hit[2]
     nothing = np.zeros(n, dtype=bool)
@@ -279,7 +283,7 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
                 carried.append((frame_index(c, a.parent_index), np.flatnonzero(m)))
                 union |= m
                 near = m & (owner == a.child)
-                share[near] = joint_share(curves[a.child], a.child_end, mesh.vertices[near],
+                share[near] = joint_share(curves[a.child], a.child_end, geometry(curves[a.child]).vertices[near],
                                           zones.get((a.child, a.child_end)))
         carried_mask[cid] = union
         shares[cid] = share
@@ -289,8 +293,8 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
 
     # Each linked end's share of the side (scheme x reach x clearance x the zone's transition, kept
     # per end on what it depends on), then normalisation across curves.
-    factors = {(cid, end): end_factors(mesh, curves, cid, end, others, owner, carried_mask[cid],
-                                       zones.get((cid, end)), scheme_lookup, cache)
+    factors = {(cid, end): end_factors(mesh, geometry(curves[cid]), curves, cid, end, others, owner,
+                                       carried_mask[cid], zones.get((cid, end)), scheme_lookup, cache)
                for (cid, end), others in ends.items() if (cid, end) in hanging}
     # (the parent's end at a joint, or a link that closes a cycle, has none: its frames carry its side)
     total = np.zeros(n)
@@ -388,8 +392,9 @@ class EndFactors:
     blocked: np.ndarray
     queries: object
 
-    def holds(self, mesh: Mesh, owner: np.ndarray, carried: np.ndarray, cid: int, related) -> bool:
-        """True if these factors are those of the same curve and links under ``owner`` and ``carried``."""
+    def holds(self, shape: Mesh, owner: np.ndarray, carried: np.ndarray, cid: int, related) -> bool:
+        """True if these factors are those of the same curve and links under ``owner`` and ``carried``
+        (``shape``: the mesh as the curve was bound)."""
         if not np.array_equal(_owner_codes(owner, carried, self.watch, cid, related), self.codes):
             return False
         o = owner[self.box]
@@ -400,7 +405,7 @@ class EndFactors:
             return False
         # a vertex that starts or stops blocking farther than the clearance from every vertex
         # that took it changes no distance the clearance uses (the margin errs on the safe side)
-        d, _ = self.queries.query(mesh.vertices[changed], distance_upper_bound=1.001 * CLEARANCE * mesh.radius)
+        d, _ = self.queries.query(shape.vertices[changed], distance_upper_bound=1.001 * CLEARANCE * shape.radius)
         return bool(np.isinf(d).all())
 
 
@@ -446,12 +451,13 @@ def _in_box(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return inside
 
 
-def end_factors(mesh: Mesh, curves: dict, cid: int, end: str, others, owner: np.ndarray,
+def end_factors(mesh: Mesh, shape: Mesh, curves: dict, cid: int, end: str, others, owner: np.ndarray,
                 carried: np.ndarray, zone: "JointZone | None", scheme_lookup, cache: dict) -> EndFactors:
     """The :class:`EndFactors` of curve ``cid``'s ``end``, hanging by it from the joints ``others``.
 
-    ``carried`` (n,) bool: what the curve's own frames carry. Kept in ``cache`` for its curve, links
-    and blend, and found again while the owners of its ``watch`` vertices are the same: a new curve
+    ``mesh`` is the rest mesh (its topology), ``shape`` the mesh as the curve was bound, where its
+    zone, scheme and distances are measured; ``carried`` (n,) bool: what the curve's own frames
+    carry. Kept in ``cache`` for its curve, links and blend, and found again while the owners of its ``watch`` vertices are the same: a new curve
     elsewhere, or a link at another joint, does not recompute it.
     """
     c = curves[cid]
@@ -464,7 +470,7 @@ def end_factors(mesh: Mesh, curves: dict, cid: int, end: str, others, owner: np.
     cache[key] = kept  # last used last: _forget drops the oldest keys
     for i, hit in enumerate(kept):
         if hit.region is c.region and hit.points is c.rest_control_points \
-                and hit.holds(mesh, owner, carried, cid, related):
+                and hit.holds(shape, owner, carried, cid, related):
             kept.insert(0, kept.pop(i))
             return hit
     side = c.region == (START if end == "start" else END)
@@ -481,7 +487,7 @@ def end_factors(mesh: Mesh, curves: dict, cid: int, end: str, others, owner: np.
     index = 0 if end == "start" else c.n_points - 1
     name, params = c.blend
     scheme = scheme_lookup(name)
-    context = BlendContext(mesh, c, end, c.rest_control_points[index], linked_points, allowed, seeds, blocked)
+    context = BlendContext(shape, c, end, c.rest_control_points[index], linked_points, allowed, seeds, blocked)
     w = np.asarray(scheme.precompute(context, **dict(params)), dtype=np.float64)
     if w.shape != (n,) or not np.isfinite(w).all():
         raise PluginError(f"blend scheme {name!r} returned weights of shape {w.shape} or non-finite values")
@@ -494,13 +500,13 @@ def end_factors(mesh: Mesh, curves: dict, cid: int, end: str, others, owner: np.
     else:
         scheme_w = w.copy()
         near = np.flatnonzero(w > 0)
-        w[near] *= zone.reach(mesh.vertices[near])
+        w[near] *= zone.reach(shape.vertices[near])
         near = np.flatnonzero(w > 0)
-        transition[near] = zone.transition(mesh.vertices[near])
+        transition[near] = zone.transition(shape.vertices[near])
         # its ROI continues the fades short of one radius past the border: which of those vertices
         # it still owns is all it depends on there
         roi_vertices = np.flatnonzero(roi)
-        close = roi_vertices[zone.inside(mesh.vertices[roi_vertices]) < 1.0]
+        close = roi_vertices[zone.inside(shape.vertices[roi_vertices]) < 1.0]
         watch[close] = True
         own = close[owner[close] == cid]
     # The clearance is only needed where the transition lets the factor count, and on the own part.
@@ -510,15 +516,15 @@ def end_factors(mesh: Mesh, curves: dict, cid: int, end: str, others, owner: np.
     if where.any():
         from scipy.spatial import cKDTree
 
-        lo, hi = _reach_box(mesh, where)
-        box = np.flatnonzero(_in_box(mesh.vertices, lo, hi) & ~watch)
-        queries = cKDTree(mesh.vertices[where])
-    clear = clearance(mesh, blocked, where)  # one query for the side and the ROI
+        lo, hi = _reach_box(shape, where)
+        box = np.flatnonzero(_in_box(shape.vertices, lo, hi) & ~watch)
+        queries = cKDTree(shape.vertices[where])
+    clear = clearance(shape, blocked, where)  # one query for the side and the ROI
     blend = w * clear * transition
     vertices = np.flatnonzero(blend)
     watch = np.flatnonzero(watch)
     found = EndFactors(c.region, c.rest_control_points, vertices, blend[vertices],
-                       None if zone is None else OwnBlend.near_border(mesh, zone, own, np.flatnonzero(seeds),
+                       None if zone is None else OwnBlend.near_border(shape, zone, own, np.flatnonzero(seeds),
                                                                       clear, scheme_w),
                        watch, _owner_codes(owner, carried, watch, cid, related), box, blocked[box], queries)
     kept.insert(0, found)
