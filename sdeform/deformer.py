@@ -61,6 +61,10 @@ class _Pose:
 
 _NO_BLEND = CurveBlend((), None)
 
+#: Curves whose binding before the current one is kept: a link is tried before it is made, and undo
+#: and redo go back and forth, so a curve's set-up often returns to the one before (52 bytes a vertex).
+KEPT_SETUPS = 4
+
 
 def _same(a: tuple, b: tuple) -> bool:
     """Element-wise identity (equality for plain values) of two key tuples."""
@@ -95,13 +99,14 @@ class Deformer:
         self.mesh = mesh
         self._lookup = constraint_lookup
         self._setups: dict[int, _Setup] = {}
+        self._previous: dict[int, _Setup] = {}  # a curve's binding before its current one (oldest first)
         self._poses: dict[int, _Pose] = {}
         self._owner_key = None
         self._owner = None
         self._result_key = None
         self._result = None
-        self._blend_key = None
         self._blends: dict = {}
+        self._blend_memo: list = []  # [(key, blends)], newest first
         self._seams: dict = {}
         self._seam_directions: dict = {}
         self._blend_cache: dict = {}
@@ -142,18 +147,24 @@ class Deformer:
         return self._owner
 
     def blends(self, curves: list[Curve], links, owner: np.ndarray) -> dict:
-        """Carried sets and end weights of every curve (cached on links and rest data)."""
+        """Carried sets and end weights of every curve (cached on links and rest data: the last two,
+        as a link is tried on the pose before it is made)."""
         key = (self._owner_key, frozenset(links),
                tuple(x for c in curves for x in (c.id, c.blend, c.rest_control_points, c.region)))
-        if self._blend_key is None or not (key[0] is self._blend_key[0] and key[1] == self._blend_key[1]
-                                           and _same(key[2], self._blend_key[2])):
-            if links:
-                self._blends = compute_blends(self.mesh, {c.id: c for c in curves}, links, owner,
-                                              self.scheme_lookup, self._blend_cache, self.geometry)
-            else:
-                self._blends = {}
-            self._blend_key = key
-        return self._blends
+        for i, (old, blends) in enumerate(self._blend_memo):
+            if key[0] is old[0] and key[1] == old[1] and _same(key[2], old[2]):
+                break
+        else:
+            blends = {} if not links else compute_blends(
+                self.mesh, {c.id: c for c in curves}, links, owner, self.scheme_lookup, self._blend_cache,
+                self.geometry)
+            i = None
+        if i is not None:
+            del self._blend_memo[i]
+        self._blend_memo.insert(0, (key, blends))
+        del self._blend_memo[2:]
+        self._blends = blends
+        return blends
 
     def setup(self, curve: Curve, owner: np.ndarray, carried: tuple = ()) -> _Setup:
         """Rest frames and binding of ``curve`` (cached)."""
@@ -163,29 +174,55 @@ class Deformer:
                 None if curve.posed_at is None else curve.posed_at[1],
                 tuple(k for k, _ in carried), *(idx for _, idx in carried))
         # FIXED (3) vertices fall in the identity group: neither ROI nor a side.
-        cached = self._setups.get(curve.id)
-        fixed = 5  # refs before the carried sets
-        if cached is not None and not _same(cached.refs, refs) and _same(cached.refs[:fixed], refs[:fixed]) \
-                and len(cached.refs) == len(refs) \
-                and all(np.array_equal(a, b) for a, b in zip(cached.refs[fixed:], refs[fixed:])):
-            cached.refs = refs  # new blends carry the same vertices (a link elsewhere): no rebinding
-        if cached is not None and _same(cached.refs, refs):
-            if cached.owner_key is self._owner_key:
+        current = self._setups.get(curve.id)
+        owned = None
+        for cached in (current, self._previous.get(curve.id)):
+            if cached is None:
+                continue
+            fits, owned = self._fits(cached, curve, refs, owner, owned)
+            if fits:
+                if cached is not current:  # back to the binding before (a link tried and undone, an undo)
+                    self._keep_previous(curve.id, current)
+                    self._setups[curve.id] = cached
+                    self._poses.pop(curve.id, None)
                 return cached
-            owned = (curve.region == 1) & (owner == curve.id)
-            if np.array_equal(owned, cached.owned):
-                cached.owner_key = self._owner_key
-                return cached
-        else:
+        if owned is None:
             owned = (curve.region == 1) & (owner == curve.id)
         rest_pts = curve.rest_control_points
         rest = rest_frames(rest_pts, self.tangents(curve, rest_pts), curve.n_frames)
         vertices = self.bind_positions(curve, carried)
         binding = bind_vertices(vertices, rest, np.flatnonzero(owned), curve.start_side, curve.end_side, carried)
         setup = _Setup(refs, self._owner_key, owned, rest, binding, vertices=vertices)
+        self._keep_previous(curve.id, current)
         self._setups[curve.id] = setup
         self._poses.pop(curve.id, None)
         return setup
+
+    def _fits(self, cached: _Setup, curve: Curve, refs: tuple, owner: np.ndarray, owned):
+        """(True if ``cached`` is the binding ``refs`` and ``owner`` ask for, the owned mask if computed)."""
+        fixed = 5  # refs before the carried sets
+        if not _same(cached.refs, refs):
+            if _same(cached.refs[:fixed], refs[:fixed]) and len(cached.refs) == len(refs) \
+                    and all(np.array_equal(a, b) for a, b in zip(cached.refs[fixed:], refs[fixed:])):
+                cached.refs = refs  # new blends carry the same vertices (a link elsewhere): no rebinding
+            else:
+                return False, owned
+        if cached.owner_key is self._owner_key:
+            return True, owned
+        if owned is None:
+            owned = (curve.region == 1) & (owner == curve.id)
+        if np.array_equal(owned, cached.owned):
+            cached.owner_key = self._owner_key
+            return True, owned
+        return False, owned
+
+    def _keep_previous(self, curve_id: int, setup: _Setup | None) -> None:
+        """Keep the binding a curve had before its newest one (the last ``KEPT_SETUPS`` of them)."""
+        self._previous.pop(curve_id, None)
+        if setup is not None:
+            self._previous[curve_id] = setup
+            while len(self._previous) > KEPT_SETUPS:
+                del self._previous[next(iter(self._previous))]
 
     def geometry(self, curve: Curve) -> Mesh:
         """The mesh as ``curve`` was bound: the rest mesh, or the pose it was made on (cached)."""
@@ -277,7 +314,7 @@ class Deformer:
         owner = self.owners(curves)
         for cid in list(self._setups):
             if cid not in {c.id for c in curves}:
-                self._setups.pop(cid)
+                self._keep_previous(cid, self._setups.pop(cid))  # a redo finds it again
                 self._poses.pop(cid, None)
         blends = self.blends(curves, links, owner)
         none = _NO_BLEND

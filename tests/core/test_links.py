@@ -278,3 +278,18 @@ def test_a_new_curve_recomputes_only_the_blends_it_reaches(tee, monkeypatch, sch
         assert np.array_equal(fresh.blend_weights(cid), doc.blend_weights(cid))
     doc.undo()
     assert np.array_equal(doc.positions, before)
+
+
+def test_undoing_a_link_finds_the_bindings_before_it(tee):
+    """A link rebinds the parent (it carries the child now); undo and redo go back to the bindings
+    each state had, with no rebinding, and to the same positions bit for bit."""
+    doc, trunk, branch = tee_doc(tee, linked=False)
+    bend_right_half(doc, trunk)
+    before, bound = np.array(doc.positions), doc.deformer.binding(trunk)
+    doc.link((branch, 0), (trunk, 2))
+    after, linked = np.array(doc.positions), doc.deformer.binding(trunk)
+    assert linked is not bound
+    doc.undo()
+    assert np.array_equal(doc.positions, before) and doc.deformer.binding(trunk) is bound
+    doc.redo()
+    assert np.array_equal(doc.positions, after) and doc.deformer.binding(trunk) is linked
