@@ -93,7 +93,9 @@ class BlendContext:
     allowed : (n,) bool, vertices that may take a weight: that end's side, less
         the vertices of curves not linked there and of the curve's children.
     seeds : (n,) bool, the vertices of that side touching the curve's ROI.
-    blocked : (n,) bool, vertices of other curves' ROIs not linked at this end.
+    blocked : (n,) bool, vertices of other curves' ROIs not linked at this end. The weights are
+        kept while ``allowed``, ``seeds`` and ``blocked`` next to ``allowed`` stay the same
+        (docs/skeletons.md, Decisions and limits): a scheme reads ``blocked`` there only.
     """
 
     mesh: Any
