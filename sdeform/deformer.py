@@ -30,6 +30,7 @@ from .curves import catmull_rom_tangents
 from .frames import FrameField, interpolate_values, rest_frames, transported_frames, twist_and_scale
 from .mesh import Mesh
 from .posesum import PoseSum, Term, matrix_change, restrict
+from .protocols import PosedCurve
 from .skeleton import Curve, attachments
 
 
@@ -291,8 +292,31 @@ class Deformer:
             if self._sum is None:
                 self._sum = PoseSum(rest)
             result = self._sum.positions(terms, additions)
+        result = self._adjust_positions(curves, poses, result)
         self._result_key, self._result = key, result
         self._last_call = (call, result)
+        return result
+
+    def _adjust_positions(self, curves: list[Curve], poses: list[_Pose], result: np.ndarray) -> np.ndarray:
+        """``result`` after the ``adjust_positions`` of every posed curve's constraints, in curve-id order
+        (a function of the state, like the sum)."""
+        for c, pose in zip(curves, poses):
+            setup = self._setups[c.id]
+            if pose.frames is setup.rest:
+                continue
+            for constraint, params in self._constraints(c):
+                adjust = getattr(constraint, "adjust_positions", None)
+                if adjust is None:
+                    continue
+                found = self._world.get(c.id)
+                world = (np.eye(3), np.zeros(3)) if found is None else found
+                joints = np.array([frame_index(c, i) for i in range(c.n_points)], dtype=np.int64)
+                posed = PosedCurve(c, setup.binding, setup.vertices, setup.rest, pose.frames, world,
+                                   self.radii(c), joints)
+                result = adjust(result, posed, **params)
+        if not result.flags.writeable:
+            return result
+        result.flags.writeable = False
         return result
 
     def _term(self, curve: Curve, pose: _Pose, weights, turn) -> Term:

@@ -124,6 +124,31 @@ class BlendScheme(Protocol):
         """Return (n,) float64 weights in [0, 1], zero where not ``context.allowed``."""
 
 
+@dataclass(frozen=True)
+class PosedCurve:
+    """What a constraint's ``adjust_positions`` sees of one posed curve (per frame).
+
+    Attributes
+    ----------
+    curve : the Curve.
+    binding : its ``sdeform.binding.Binding`` (vertices sorted by group: start side, slabs, end side).
+    bound_positions : (n, 3) float64 the positions the curve is bound to (the rest mesh's, or a pose's).
+    rest_frames, frames : its rest and current FrameField (K frames), in the curve's own space.
+    world : (L (3, 3), t (3,)) taking the curve's own space to the world (identity without a parent).
+    radii : (K,) its circles of influence (thesis 5.5).
+    joint_frames : (k,) int the frame nearest each control point.
+    """
+
+    curve: Any
+    binding: Any
+    bound_positions: np.ndarray
+    rest_frames: Any
+    frames: Any
+    world: tuple
+    radii: np.ndarray
+    joint_frames: np.ndarray
+
+
 @runtime_checkable
 class Constraint(Protocol):
     """Reshapes a curve, adjusts its frames, or vetoes an edit with a reason."""
@@ -141,6 +166,10 @@ class Constraint(Protocol):
 
     def adjust_frames(self, frames, rest_frames, radii: np.ndarray, **params: Any):
         """Return the frames to deform with; raise ConstraintViolation to refuse."""
+
+    # Optional: ``adjust_positions(positions, posed: PosedCurve, **params) -> positions``, called per
+    # frame on the (n, 3) read-only deformed positions of the whole figure once every curve's term is
+    # summed, for a curve that is not at rest; return them unchanged or a new array.
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,8 @@ Every plane k is tested against every earlier plane j < k (already
 adjusted); a plane that meets one is turned about the line through p_k
 parallel to the planes' intersection until the intersection lies on the rim
 of j's circle (equation 5.8). With ``mode="block"`` the edit is refused
-instead, with the reason.
+instead, with the reason; ``mode="fold"`` leaves the frames alone and keeps
+each joint's bones apart on the deformed positions (:mod:`.joint_fold`).
 
 Turning frame k turns its whole (u, v, w): the cross-section bound to plane
 k stays rigid on the tilted plane, slab k's vertices are pushed along the
@@ -56,9 +57,11 @@ import sdeform
 from sdeform.frames import FrameField
 from sdeform.protocols import Parameter, check_parameters
 
+from .joint_fold import separate_joints
+
 VERSION = "1.0"
 
-MODES = ("rotate", "block")
+MODES = ("rotate", "block", "fold")
 
 #: Planes closer to parallel than this (sine of their angle) never meet.
 _PARALLEL = 1e-9
@@ -428,7 +431,8 @@ class SelfIntersection:
     name = "self-intersection"
     version = VERSION
     parameters = (Parameter("mode", str, "rotate", choices=MODES,
-                            help="'rotate' turns frame planes apart, 'block' refuses the edit"),)
+                            help="'rotate' turns frame planes apart, 'block' refuses the edit, "
+                                 "'fold' keeps each joint's bones on their sides of its plane"),)
 
     def __init__(self):
         self._rest_cache: dict[int, tuple] = {}
@@ -477,6 +481,8 @@ class SelfIntersection:
 
         Raises ConstraintViolation in ``mode="block"`` when any two planes meet.
         """
+        if mode == "fold":
+            return frames
         rho = plane_radii(radii, frames)
         rest_pairs = self.rest_pairs(rest_frames, radii)
         if mode == "block":
@@ -487,6 +493,13 @@ class SelfIntersection:
             return frames
         turned, self.last_pairs = turn_apart(frames, rho, rest_pairs)
         return turned
+
+    def adjust_positions(self, positions, posed, mode: str = "rotate", **_):
+        """In ``mode="fold"`` the positions with every joint's bones kept on their sides of the
+        joint's plane (:func:`.joint_fold.separate_joints`); else ``positions`` itself."""
+        if mode != "fold":
+            return positions
+        return separate_joints(positions, posed)
 
 
 def _reason(frames: FrameField, rho: np.ndarray, pairs: PlanePairs, hit: np.ndarray) -> str:

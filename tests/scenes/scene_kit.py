@@ -69,7 +69,9 @@ class Scene:
 
 def build(mesh, cameras: dict, strokes: dict, links: list, constraints: dict | None = None,
           blends: dict | None = None, turns=()) -> Scene:
-    """Sketch every curve, link, constrain, then turn the joints: all through the public API."""
+    """Sketch every curve, link, constrain, then turn the joints: all through the public API.
+
+    ``constraints`` maps a curve's name to its constraints, each a name or ``(name, parameters)``."""
     doc = sdeform.Document(mesh)
     ids = {}
     for name, s in strokes.items():
@@ -77,8 +79,9 @@ def build(mesh, cameras: dict, strokes: dict, links: list, constraints: dict | N
     for (child, ci), (parent, pi) in links:
         doc.link((ids[child], ci), (ids[parent], pi))
     for name, entries in (constraints or {}).items():
-        for constraint in entries:
-            doc.set_constraint(ids[name], constraint)
+        for constraint in entries:  # a name, or (name, parameters)
+            name_, params = (constraint, {}) if isinstance(constraint, str) else constraint
+            doc.set_constraint(ids[name], name_, **params)
     for name, scheme in (blends or {}).items():
         doc.set_blend(ids[name], scheme)
     scene = Scene(mesh, doc, ids, cameras)
