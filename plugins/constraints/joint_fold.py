@@ -8,8 +8,9 @@ planes to keep them apart tears the shin. This mode leaves the frames alone
 and acts on the deformed positions instead, the standard fix for knee and
 elbow collapse in skinning: at each interior control point (a joint) the
 frame plane there, as posed, separates the curve into the bones before it
-and the bones after it. A bound vertex of a slab after the joint (or of the
-end side) is kept in front of that plane, one before it behind, by a soft
+and the bones after it. A vertex of a slab after the joint is kept in front
+of that plane, one before it behind (the curve's start and end sides, moved
+rigidly, are left alone), by a soft
 clamp of its signed distance ``s`` along the plane's normal:
 
     s -> c - e + e^2 / (e + c - s)   where s < c,  c = min(rest distance, e),
@@ -38,8 +39,8 @@ _CACHE: dict[int, tuple] = {}
 def joint_sides(posed) -> list:
     """Per interior joint ``(frame j, vertices (m,), side (m,) +-1, rest distances (m,), gap)``.
 
-    The vertices are the curve's slab and end-side vertices; ``side`` is +1 for those
-    after plane j (slabs j and later, the end side), -1 before it; the rest distance is
+    The vertices are the curve's slab vertices (the start and end sides move rigidly and
+    stay so); ``side`` is +1 for those after plane j (slabs j and later), -1 before it; the rest distance is
     ``side * (x - p_j) . u_j`` on the positions the curve is bound to. Cached per binding.
     """
     b = posed.binding
@@ -47,9 +48,9 @@ def joint_sides(posed) -> list:
     if hit is not None and hit[0]() is b and hit[1] == posed.joint_frames.tobytes():
         return hit[2]
     K = b.n_frames
-    s, e = int(b.bounds[1]), int(b.bounds[K + 1])
+    s, e = int(b.bounds[1]), int(b.bounds[K])
     vertices = b.order[s:e]
-    slab = b.groups[s:e] - 1  # the end side (group K) counts as slab K-1's follower
+    slab = b.groups[s:e] - 1
     x = posed.bound_positions[vertices]
     rest = posed.rest_frames
     out = []

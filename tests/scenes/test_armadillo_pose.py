@@ -39,7 +39,14 @@ def rings_pose(mesh):
 
 @pytest.fixture(scope="module")
 def guarded_pose(mesh):
-    """The same pose with self-intersection on the four limbs."""
+    """The same pose with self-intersection on the four limbs, in mode "fold" (the joints' bones kept
+    on their sides of the joints' planes)."""
+    return armadillo_pose(mesh, limb_constraints=(("self-intersection", {"mode": "fold"}),))
+
+
+@pytest.fixture(scope="module")
+def turned_pose(mesh):
+    """The same pose with self-intersection on the four limbs in its default mode, "rotate"."""
     return armadillo_pose(mesh, limb_constraints=("self-intersection",))
 
 
@@ -108,30 +115,49 @@ def test_edge_ratios_outside_the_inner_sides_of_the_bent_joints(scheme, pose, ri
     assert np.nanmax(ratio[keep]) < 3.0 and np.nanmin(ratio[keep]) > 1 / 3
 
 
-def test_intersecting_triangles_are_all_in_the_lifted_leg(pose, guarded_pose):
-    """Measured: 229 faces (0.26%) without the constraint, all where the lifted leg's knee folds;
-    with self-intersection on the limbs 1,876 (2.17%), all in the lifted leg. The leg's skeleton is
-    already bent 49 degrees at the knee at rest (and 90 at the ankle: the stroke's medial points
-    wander in depth), so the 60 degree turn bends it 107 degrees, and its circles of influence
-    (0.08-0.18 R, the thigh with its armour) are as large as its bones (0.10-0.20 R): no placement of
-    the shin's planes keeps them apart inside the circles, and the constraint turns 99 of the 200
-    planes by up to 101 degrees, tearing the shin (edges stretched 43x). At rest no face
+def test_intersecting_triangles_are_all_in_the_lifted_leg(pose, guarded_pose, turned_pose):
+    """Measured: 229 faces (0.26%) without the constraint, all where the lifted leg's calf folds into the
+    back of its thigh (every intersecting pair is a face of the thigh, slabs 49-98 of 200, against one
+    of the shin, 102-138: the leg's skeleton is already bent 49 degrees at the knee at rest, so the 60
+    degree turn bends it 107 degrees); 25 (0.029%) with self-intersection in mode "fold", the calf and
+    the thigh meeting near the knee's plane. Mode "rotate" tears the shin instead: its circles of
+    influence (0.08-0.18 R) are as large as its bones (0.10-0.20 R), so it turns 99 of the 200 planes by
+    up to 101 degrees and 1,876 faces (2.17%) intersect, mostly within the shin. At rest no face
     intersects another."""
     F = pose.mesh.faces
-    for scene, most in ((pose, 0.004), (guarded_pose, 0.025)):
+    for scene, most in ((pose, 0.004), (guarded_pose, 0.001), (turned_pose, 0.025)):
         bad = intersecting_faces(scene.doc.positions, F)
         assert 0 < len(bad) / len(F) < most
         owner = scene.doc.deformer.owners(list(scene.doc.curves.values()))
         assert (owner[F[bad]] == scene.ids["left_leg"]).any(axis=1).all()
 
 
-@pytest.mark.xfail(strict=True, reason="self-intersection cannot unfold the lifted leg's 107 degree knee "
-                                       "(docs/skeletons.md, What still goes wrong)")
-def test_with_self_intersection_fewer_than_a_thousandth_of_the_triangles_intersect(guarded_pose):
+def test_with_self_intersection_fewer_than_a_thousandth_of_the_triangles_intersect(pose, guarded_pose):
     """The issue's target for the armadillo: fewer than 0.1% of the faces crossing a face they share
-    no vertex with, with self-intersection on the limbs. Not met (2.17%)."""
+    no vertex with, with self-intersection (mode "fold") on the limbs: 25 faces, 0.029%; and never
+    more than without the constraint (229)."""
     F = guarded_pose.mesh.faces
-    assert len(intersecting_faces(guarded_pose.doc.positions, F)) / len(F) < 1e-3
+    guarded = len(intersecting_faces(guarded_pose.doc.positions, F))
+    assert guarded / len(F) < 1e-3
+    assert guarded <= len(intersecting_faces(pose.doc.positions, F))
+
+
+def test_fold_mode_keeps_the_edge_ratios_outside_the_inner_sides_and_leaves_the_rest_still(pose, guarded_pose):
+    """Mode "fold" only moves vertices of the bent limbs where they cross their joint's plane: outside the
+    inner sides of the bent joints the edge ratios stay within 3x (measured 2.40 max, 0.543 min), and
+    every vertex outside the limbs' slabs (their rigid ends included) is where it is without the
+    constraint."""
+    V, F = guarded_pose.mesh.vertices, guarded_pose.mesh.faces
+    P, P0 = guarded_pose.doc.positions, pose.doc.positions
+    ratio = edge_ratios(V, P, F)
+    keep = _outside(guarded_pose)
+    assert np.nanmax(ratio[keep]) < 3.0 and np.nanmin(ratio[keep]) > 1 / 3
+    moved = np.any(P != P0, axis=1)
+    slabs = np.zeros(len(V), dtype=bool)  # the posed limbs' slab vertices: what the clamp may move
+    for limb in LIMBS:
+        binding = guarded_pose.doc.deformer.binding(guarded_pose.ids[limb])
+        slabs[binding.vertices_in(1, binding.n_frames)] = True
+    assert moved.any() and not (moved & ~slabs).any()
 
 
 def test_blend_weights_have_no_step_at_any_childs_roi_border(pose):
