@@ -104,10 +104,11 @@ def prepared(mesh, constraints: dict, pose: str):
 
 @pytest.mark.parametrize("level", LEVELS)
 @pytest.mark.parametrize("pose", ["bent", "shifted"])
-def test_overhead_interleaved(benchmark, armadillo_mesh, level, pose):
+@pytest.mark.parametrize("mode", ["rotate", "fold"])
+def test_overhead_interleaved(benchmark, armadillo_mesh, level, pose, mode):
     """One unconstrained and one self-intersection update per round, each timed on its own."""
     mesh = armadillo_mesh(level)
-    docs = [prepared(mesh, {}, pose), prepared(mesh, {"self-intersection": {"mode": "rotate"}}, pose)]
+    docs = [prepared(mesh, {}, pose), prepared(mesh, {"self-intersection": {"mode": mode}}, pose)]
     times: list[list[float]] = [[], []]
     step = iter(range(10**9))
 

@@ -15,7 +15,7 @@ clamp of its signed distance ``s`` along the plane's normal:
 
     s -> c - e + e^2 / (e + c - s)   where s < c,  c = min(rest distance, e),
 
-with ``e`` a small gap (``GAP`` times the plane's circle of influence). The
+with ``e`` a small gap (``GAP`` times the circles of influence near the joint). The
 clamp is the identity down to ``c``, C1 there, and tends to ``c - e`` (0 for a
 vertex that was on its side at rest): monotone in ``s``, so the vertices it
 moves keep their order along the normal and the layers of a folded skin
@@ -29,62 +29,85 @@ import weakref
 
 import numpy as np
 
-#: The clamp's gap e, as a fraction of the joint plane's circle of influence (0.002 R at the
-#: armadillo's knee; 0.005 R left 44 intersecting faces against 28).
+#: The clamp's gap e, as a fraction of the largest circle of influence of the slabs within 2% of the
+#: frames around the joint (0.0025 R at the armadillo's knee; 0.005 R there left 44 intersecting faces
+#: against 28 at 0.002 R).
 GAP = 0.02
 
 _CACHE: dict[int, tuple] = {}
+_XYZ = np.arange(3)
 
 
-def joint_sides(posed) -> list:
-    """Per interior joint ``(frame j, vertices (m,), side (m,) +-1, rest distances (m,), gap)``.
+def joint_sides(posed):
+    """``(vertices (m,), frames (J,), side (J, m), floor (J, m), gap (J,), scratch)`` of the J
+    interior joints (``scratch``: the per-frame buffers of :func:`separate_joints`).
 
-    The vertices are the curve's slab vertices (the start and end sides move rigidly and
-    stay so); ``side`` is +1 for those after plane j (slabs j and later), -1 before it; the rest distance is
+    The vertices are the curve's slab vertices (the start and end sides move rigidly and stay
+    so); ``side[i]`` is +1 for those after joint i's plane (slabs j and later, j its frame),
+    -1 before it; ``floor`` is ``c = min(rest distance, gap)`` of the clamp, the rest distance
     ``side * (x - p_j) . u_j`` on the positions the curve is bound to. Cached per binding.
     """
     b = posed.binding
     hit = _CACHE.get(id(b))
-    if hit is not None and hit[0]() is b and hit[1] == posed.joint_frames.tobytes():
+    key = posed.joint_frames.tobytes()
+    if hit is not None and hit[0]() is b and hit[1] == key:
         return hit[2]
     K = b.n_frames
     s, e = int(b.bounds[1]), int(b.bounds[K])
-    vertices = b.order[s:e]
+    vertices = np.ascontiguousarray(b.order[s:e], dtype=np.intp)  # np.take's own index type
     slab = b.groups[s:e] - 1
     x = posed.bound_positions[vertices]
     rest = posed.rest_frames
-    out = []
-    for j in np.asarray(posed.joint_frames)[1:-1].tolist():
-        side = np.where(slab >= j, 1.0, -1.0)
-        dist = side * ((x - rest.positions[j]) @ rest.u[j])
-        out.append((j, vertices, side, dist, GAP * float(posed.radii[j])))
+    reach = max(2, K // 50)
+    frames = np.asarray(posed.joint_frames, dtype=np.int64)[1:-1]
+    # (J, m): one contiguous row per joint, so that the per-frame reductions run along rows
+    side = np.where(slab[None, :] >= frames[:, None], 1.0, -1.0)
+    dist = side * (rest.u[frames] @ x.T - np.einsum("ij,ij->i", rest.positions[frames], rest.u[frames])[:, None])
+    # a slab may hold no vertex: the largest circle within ``reach`` frames of the joint
+    gap = GAP * np.array([posed.radii[max(j - reach, 0):j + reach + 1].max(initial=0.0) for j in frames.tolist()])
+    # per-frame scratch, reused: fresh (m, 3) arrays each frame cost more in page faults than the
+    # arithmetic (the update's other buffers are kept for the same reason)
+    scratch = (np.empty((len(vertices), 3)), np.empty((len(frames), len(vertices))),
+               np.empty((len(frames), len(vertices)), dtype=bool))
+    found = (vertices, frames, side, np.minimum(dist, gap[:, None]), gap, scratch)
     if len(_CACHE) > 32:
         _CACHE.clear()
-    _CACHE[id(b)] = (weakref.ref(b), posed.joint_frames.tobytes(), out)
-    return out
+    _CACHE[id(b)] = (weakref.ref(b), key, found)
+    return found
 
 
 def separate_joints(positions: np.ndarray, posed) -> np.ndarray:
     """(n, 3) ``positions`` with each joint's bones kept on their sides of its plane
-    (a new array if any vertex moved, else ``positions`` itself)."""
+    (a new array if any vertex moved, else ``positions`` itself).
+
+    Every joint is tested on ``positions`` in one (J, 3) x (3, m) product; the few
+    vertices that cross are clamped joint by joint, in order along the curve.
+    """
+    vertices, frames, side, floor, gap, (X, dist, low) = joint_sides(posed)
+    if not len(frames) or not len(vertices):
+        return positions
     L, t = posed.world
-    frames = posed.frames
-    out = None
-    for j, vertices, side, rest_dist, gap in joint_sides(posed):
-        if gap <= 0.0:
-            continue
-        normal = L @ frames.u[j]
-        origin = L @ frames.positions[j] + t
-        src = positions if out is None else out
-        dist = side * ((src[vertices] - origin) @ normal)
-        floor = np.minimum(rest_dist, gap)
-        low = dist < floor
-        if not low.any():
-            continue
-        d, c = dist[low], floor[low]
-        clamped = c - gap + gap * gap / (gap + c - d)
-        if out is None:
-            out = np.array(positions)
-        idx = vertices[low]
-        out[idx] += ((clamped - d) * side[low])[:, None] * normal
-    return positions if out is None else out
+    normals = posed.frames.u[frames] @ L.T  # (J, 3) the joints' posed planes in the world
+    origins = posed.frames.positions[frames] @ L.T + t
+    offset = np.einsum("ij,ij->i", origins, normals)
+    np.take(positions, vertices, axis=0, out=X)  # np.take: several times faster than indexing here
+    np.matmul(normals, X.T, out=dist)
+    dist -= offset[:, None]
+    dist *= side
+    np.less(dist, floor, out=low)
+    low[gap <= 0.0] = False
+    crossing = low.any(axis=1)
+    if not crossing.any():
+        return positions
+    out = np.array(positions)
+    for i in np.flatnonzero(crossing).tolist():
+        rows = np.flatnonzero(low[i])
+        idx = vertices[rows]
+        n, g, sd, c = normals[i], gap[i], side[i, rows], floor[i, rows]
+        now = np.take(out, idx, axis=0)
+        d = sd * (now @ n - offset[i])  # after the clamps of earlier joints
+        d = np.minimum(d, c)
+        clamped = c - g + g * g / (g + c - d)
+        now += ((clamped - d) * sd)[:, None] * n
+        np.put(out.reshape(-1), (idx[:, None] * 3 + _XYZ).reshape(-1), now)  # a put: half the cost of out[idx] =
+    return out

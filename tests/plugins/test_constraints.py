@@ -8,6 +8,7 @@ import pytest
 import sdeform
 from sdeform.frames import FrameField
 from sdeform.shapes import block, cylinder
+from sdeform_builtins.constraints.joint_fold import GAP
 from sdeform_builtins.constraints.self_intersection import PlanePairs, SelfIntersection, _nonzero, plane_radii
 
 LIMB_POINTS = [[-2.0, 0, 0], [0.0, 0, 0], [2.0, 0, 0]]
@@ -332,16 +333,19 @@ def test_scaled_cross_sections_widen_the_circles():
 
 
 @pytest.mark.parametrize("name, params", [("rigid-segments", {"tangent_scale": 0.1}),
-                                          ("self-intersection", {"mode": "rotate"})])
+                                          ("self-intersection", {"mode": "rotate"}),
+                                          ("self-intersection", {"mode": "fold"})])
 def test_toggling_a_constraint_is_one_bit_identical_undo_step(name, params):
-    if name == "rigid-segments":
+    if name == "rigid-segments" or params.get("mode") == "fold":  # fold: a rigid limb's joint
         doc = sdeform.Document(cylinder(radius=0.25, length=4.0, segments=24, rings=80))
         cid = doc.add_handle("polyline", points=LIMB_POINTS)[0]
+        if name != "rigid-segments":
+            doc.set_constraint(cid, "rigid-segments")
         doc.move_control_points(cid, {2: (0.0, 2.0, 0.0)})
     else:
         doc, cid = sheet_doc()
         doc.move_control_points(cid, SHARP)
-    off = doc.positions.copy()
+    off, before = doc.positions.copy(), doc.curves[cid].constraints
     steps = doc.history.index
     assert doc.set_constraint(cid, name, **params)
     on = doc.positions.copy()
@@ -349,7 +353,7 @@ def test_toggling_a_constraint_is_one_bit_identical_undo_step(name, params):
     assert np.abs(on - off).max() > 1e-3
     assert doc.curves[cid].constraint_params(name) == params
     doc.undo()
-    assert np.array_equal(doc.positions, off) and doc.curves[cid].constraints == ()
+    assert np.array_equal(doc.positions, off) and doc.curves[cid].constraints == before
     doc.redo()
     assert np.array_equal(doc.positions, on)
     doc.set_constraint(cid, name, enabled=False)
@@ -402,6 +406,37 @@ def test_unknown_constraint_name_is_a_plugin_error_naming_the_installed_ones():
     with pytest.raises(sdeform.PluginError, match="unknown constraint 'rigid'.*rigid-segments"):
         doc.set_constraint(cid, "rigid")
     assert doc.curves[cid].constraints == ()
+
+
+def test_fold_mode_keeps_each_joints_bones_on_their_sides_of_its_plane():
+    """Mode "fold" leaves the frames alone and clamps the positions: every slab vertex after the
+    bent joint ends in front of the joint's posed plane (behind it, before the joint), up to the
+    rest distance of those already across at rest, less the clamp's small gap; the intersections of
+    the fold go."""
+    from sdeform.blending import frame_index
+
+    counts = []
+    for mode in (None, "fold"):
+        doc = sdeform.Document(cylinder(radius=0.25, length=4.0, segments=48, rings=160))
+        cid = doc.add_handle("polyline", points=LIMB_POINTS)[0]
+        doc.set_constraint(cid, "rigid-segments")
+        if mode:
+            assert doc.set_constraint(cid, "self-intersection", mode=mode)
+            assert np.array_equal(doc.positions, doc.mesh.vertices)  # at rest nothing moves
+        doc.move_control_points(cid, {2: (0.0, 2.0, 0.0)})
+        counts.append(intersecting_triangles(doc.mesh, doc.positions))
+    curve = doc.curves[cid]
+    frames, rest, b = doc.frame_field(cid), doc.deformer.rest_frame_field(cid), doc.deformer.binding(cid)
+    j = frame_index(curve, 1)
+    vertices = b.vertices_in(1, b.n_frames)
+    side = np.where(b.groups[b.bounds[1]:b.bounds[b.n_frames]] - 1 >= j, 1.0, -1.0)
+    posed = side * ((doc.positions[vertices] - frames.positions[j]) @ frames.u[j])
+    at_rest = side * ((doc.mesh.vertices[vertices] - rest.positions[j]) @ rest.u[j])
+    reach = max(2, b.n_frames // 50)
+    gap = GAP * doc.deformer.radii(curve)[max(j - reach, 0):j + reach + 1].max()
+    bad = posed < np.minimum(at_rest, 0.0) - gap - 1e-9
+    assert not bad.any(), (posed[bad], at_rest[bad], gap)
+    assert counts[0] > 50 and counts[1] <= 0.05 * counts[0], counts
 
 
 def test_self_intersection_removes_the_inner_fold_of_a_rigid_joint():

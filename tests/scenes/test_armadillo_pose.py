@@ -119,7 +119,7 @@ def test_intersecting_triangles_are_all_in_the_lifted_leg(pose, guarded_pose, tu
     """Measured: 229 faces (0.26%) without the constraint, all where the lifted leg's calf folds into the
     back of its thigh (every intersecting pair is a face of the thigh, slabs 49-98 of 200, against one
     of the shin, 102-138: the leg's skeleton is already bent 49 degrees at the knee at rest, so the 60
-    degree turn bends it 107 degrees); 25 (0.029%) with self-intersection in mode "fold", the calf and
+    degree turn bends it 107 degrees); 28 (0.032%) with self-intersection in mode "fold", the calf and
     the thigh meeting near the knee's plane. Mode "rotate" tears the shin instead: its circles of
     influence (0.08-0.18 R) are as large as its bones (0.10-0.20 R), so it turns 99 of the 200 planes by
     up to 101 degrees and 1,876 faces (2.17%) intersect, mostly within the shin. At rest no face
@@ -134,7 +134,7 @@ def test_intersecting_triangles_are_all_in_the_lifted_leg(pose, guarded_pose, tu
 
 def test_with_self_intersection_fewer_than_a_thousandth_of_the_triangles_intersect(pose, guarded_pose):
     """The issue's target for the armadillo: fewer than 0.1% of the faces crossing a face they share
-    no vertex with, with self-intersection (mode "fold") on the limbs: 25 faces, 0.029%; and never
+    no vertex with, with self-intersection (mode "fold") on the limbs: 28 faces, 0.032%; and never
     more than without the constraint (229)."""
     F = guarded_pose.mesh.faces
     guarded = len(intersecting_faces(guarded_pose.doc.positions, F))
