@@ -58,7 +58,8 @@ def cameras(mesh):
 def armadillo_pose(mesh, blend: str = "gaussian", limb_constraints=(), turns=TURNS):
     """The scene: every curve sketched, linked, the limbs constrained if asked, then the pose turned.
 
-    No constraint by default: self-intersection on these limbs tears the lifted leg's shin
+    No constraint by default. ``limb_constraints`` holds names or ``(name, parameters)``: self-intersection
+    in its default mode "rotate" tears the lifted leg's shin, in mode "fold" it meets issue 13's target
     (tests/scenes/test_armadillo_pose.py, test_intersecting_triangles_are_all_in_the_lifted_leg)."""
     children = [child for (child, _), _ in LINKS]
     return build(mesh, cameras(mesh), STROKES, LINKS,

@@ -153,14 +153,22 @@ def test_a_neck_sketched_from_the_other_side_does_not_tear(mesh):
     assert np.nanmax(ratio[keep]) < 3.0 and np.nanmin(ratio[keep]) > 1 / 3
 
 
-def test_fewer_than_a_thousandth_of_the_triangles_intersect(walk):
+@pytest.fixture(scope="module")
+def free_walk(mesh):
+    """The walk without any constraint on the legs."""
+    return horse_walk(mesh, leg_constraints=())
+
+
+def test_fewer_than_a_thousandth_of_the_triangles_intersect(walk, free_walk):
     """With self-intersection on the legs: 3 faces (0.003%), the same 3 as at rest (and without the
     constraint). It turns 16 planes of the right fore leg, whose carpus bends 75 degrees, by up to
-    4.8 degrees: the largest edge ratio outside the inner sides is 1.81 with it, 2.00 without."""
+    4.8 degrees: the largest edge ratio outside the inner sides is 1.81 with it, 2.00 without. In mode
+    "fold" also 3 (edge ratios 2.00 max, 0.530 min). Never more than without the constraint."""
     F = walk.mesh.faces
     posed = intersecting_faces(walk.doc.positions, F)
     assert len(posed) / len(F) < 1e-3
     assert len(posed) <= 10
+    assert len(posed) <= len(intersecting_faces(free_walk.doc.positions, F))
 
 
 def test_blend_weights_have_no_step_at_any_childs_roi_border(walk):
