@@ -28,7 +28,7 @@ from .blending import CurveBlend, compute_blends, frame_index
 from .binding import Binding, bind_vertices, direction_features, displace_sorted, group_matrices
 from .curves import catmull_rom_tangents
 from .frames import FrameField, interpolate_values, rest_frames, transported_frames, twist_and_scale
-from .mesh import Mesh
+from .mesh import Mesh, fitted_rotations
 from .posesum import PoseSum, Term, matrix_change, restrict
 from .protocols import PosedCurve
 from .skeleton import Curve, attachments
@@ -104,7 +104,10 @@ class Deformer:
         self._seams: dict = {}
         self._seam_directions: dict = {}
         self._blend_cache: dict = {}
+        self._geometries: dict = {}  # curve id -> (its posed_at values, the mesh as it was bound)
+        self._held_turns: dict = {}  # curve id -> (its held offsets, the rotations they stand for)
         self._world: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._current: dict[int, Curve] = {}  # the curves of the last positions(), to bind on demand
         self.scheme_lookup: Callable | None = None
         self._sum: PoseSum | None = None
         self._world_key = None
@@ -145,7 +148,7 @@ class Deformer:
                                            and _same(key[2], self._blend_key[2])):
             if links:
                 self._blends = compute_blends(self.mesh, {c.id: c for c in curves}, links, owner,
-                                              self.scheme_lookup, self._blend_cache)
+                                              self.scheme_lookup, self._blend_cache, self.geometry)
             else:
                 self._blends = {}
             self._blend_key = key
@@ -182,6 +185,20 @@ class Deformer:
         self._setups[curve.id] = setup
         self._poses.pop(curve.id, None)
         return setup
+
+    def geometry(self, curve: Curve) -> Mesh:
+        """The mesh as ``curve`` was bound: the rest mesh, or the pose it was made on (cached)."""
+        if curve.posed_at is None:
+            return self.mesh
+        cache = self._geometries
+        hit = cache.get(curve.id)
+        if hit is None or hit[0] is not curve.posed_at[1]:
+            indices, positions = curve.posed_at
+            vertices = np.array(self.mesh.vertices)
+            vertices[indices] = positions
+            hit = (curve.posed_at[1], self.mesh.with_vertices(vertices))
+            cache[curve.id] = hit
+        return hit[1]
 
     def bind_positions(self, curve: Curve, carried: tuple = ()) -> np.ndarray:
         """(n, 3) the positions ``curve`` is bound to: the rest mesh's, or for a curve made on a
@@ -263,9 +280,16 @@ class Deformer:
                 self._poses.pop(cid, None)
         blends = self.blends(curves, links, owner)
         none = _NO_BLEND
-        poses = [self.pose(c, self.setup(c, owner, blends.get(c.id, none).carried)) for c in curves]
+        self._current = {c.id: c for c in curves}
+        # A curve at rest, unlinked and unconstrained displaces nothing: its set-up (a binding over
+        # every vertex, 52 bytes each) waits until it is edited or asked for (_bound).
+        linked = {j[0] for link in links for j in link}
+        poses = [self.pose(c, self.setup(c, owner, blends.get(c.id, none).carried))
+                 if c.id in self._setups or c.id in linked or c.constraints or c.is_edited else None
+                 for c in curves]
         weights = [blends.get(c.id, none).weights for c in curves]
-        seams = [self.seam(c, blends.get(c.id, none), poses[i].frames) for i, c in enumerate(curves)]
+        seams = [None if poses[i] is None else self.seam(c, blends.get(c.id, none), poses[i].frames)
+                 for i, c in enumerate(curves)]
         world_key = (links, tuple(poses))
         if self._world_key is None or not (world_key[0] == self._world_key[0]
                                            and _same(world_key[1], self._world_key[1])):
@@ -279,7 +303,7 @@ class Deformer:
             return self._result
         terms = []
         for c, p, w, L in zip(curves, poses, weights, turns):  # id order: the sum is a function of the state
-            if p.frames is self._setups[c.id].rest:
+            if p is None or p.frames is self._setups[c.id].rest:
                 continue  # an unedited curve displaces nothing, exactly
             terms.append(self._term(c, p, w, L))
         additions = [(seam[0], seam[1] if L is None else seam[1] @ L.T)
@@ -349,6 +373,8 @@ class Deformer:
         out = np.array(rest_directions, dtype=np.float32)
         blends = self._blends if links else {}
         for c in sorted(curves, key=lambda c: c.id):
+            if c.id not in self._poses:
+                continue  # at rest, not bound: J = I
             setup, pose = self._setups[c.id], self._poses[c.id]
             if pose.frames is setup.rest:
                 continue
@@ -373,14 +399,32 @@ class Deformer:
                 seam = np.take(displace_sorted(key[2], group_matrices(pose.frames)), binding.inverse, axis=0)
                 seam = seam * blend.seam_share[:, None].astype(np.float32)
                 out[blend.seam] += seam if L is None else seam @ L.T.astype(np.float32)
+        for c in curves:  # what curves made on a posed figure keep of that pose's turn of each vertex
+            if c.held is not None:
+                idx = c.held[0]
+                d = np.asarray(rest_directions, dtype=np.float32)[idx]
+                turned = np.einsum("mij,mj->mi", self.held_rotations(c), d) - d
+                L = self._world.get(c.id, (None,))[0]
+                out[idx] += turned if L is None else turned @ L.T.astype(np.float32)
         return out
+
+    def held_rotations(self, curve: Curve) -> np.ndarray:
+        """(b, 3, 3) float32 how the pose a curve was made on turned each vertex it holds (fitted to
+        the vertex's ring, rest to pose; cached): what its held offsets do to directions."""
+        hit = self._held_turns.get(curve.id)
+        if hit is None or hit[0] is not curve.held[1]:
+            turns = fitted_rotations(self.mesh.vertex_adjacency, self.mesh.vertices, self.geometry(curve).vertices,
+                                     curve.held[0]).astype(np.float32)
+            hit = (curve.held[1], turns)
+            self._held_turns[curve.id] = hit
+        return hit[1]
 
     def prepare_directions(self, curves: list[Curve], rest_directions: np.ndarray, links=frozenset()) -> None:
         """Bind the curves and build their derivative features now (once per binding), so
         the first :meth:`directions` of a drag costs no more than the next ones."""
         self.positions(curves, links)
         for c in curves:
-            self._direction_features(self._setups[c.id], rest_directions)
+            self._direction_features(self._bound(c.id), rest_directions)
 
     @staticmethod
     def _direction_features(setup: _Setup, rest_directions: np.ndarray) -> np.ndarray:
@@ -407,17 +451,26 @@ class Deformer:
         self._seams[curve.id] = cached
         return last
 
+    def _bound(self, curve_id: int) -> _Setup:
+        """The set-up of a curve of the last :meth:`positions`, built now if it waited (a curve at rest)."""
+        if curve_id not in self._setups or curve_id not in self._poses:
+            curve = self._current[curve_id]
+            carried = self._blends.get(curve_id, _NO_BLEND).carried if self._blends else ()
+            self.pose(curve, self.setup(curve, self._owner, carried))
+        return self._setups[curve_id]
+
     def frame_field(self, curve: Curve) -> FrameField:
-        """The current frame field of a curve already posed by :meth:`positions`."""
+        """The current frame field of a curve of the last :meth:`positions`."""
+        self._bound(curve.id)
         return self._poses[curve.id].frames
 
     def rest_frame_field(self, curve_id: int) -> FrameField:
-        """The rest frame field of a curve already bound by :meth:`positions`."""
-        return self._setups[curve_id].rest
+        """The rest frame field of a curve of the last :meth:`positions`."""
+        return self._bound(curve_id).rest
 
     def binding(self, curve_id: int) -> Binding:
-        """The binding of a curve already bound by :meth:`positions`."""
-        return self._setups[curve_id].binding
+        """The binding of a curve of the last :meth:`positions`."""
+        return self._bound(curve_id).binding
 
     def blend(self, curve_id: int) -> CurveBlend | None:
         """What the links give a curve (carried sets, end weights), or None if it has no links."""
