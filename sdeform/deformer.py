@@ -325,9 +325,9 @@ class Deformer:
         """``result`` after the ``adjust_positions`` of every posed curve's constraints, in curve-id order
         (a function of the state, like the sum)."""
         for c, pose in zip(curves, poses):
-            setup = self._setups[c.id]
-            if pose.frames is setup.rest:
+            if pose is None or pose.frames is self._setups[c.id].rest:
                 continue
+            setup = self._setups[c.id]
             for constraint, params in self._constraints(c):
                 adjust = getattr(constraint, "adjust_positions", None)
                 if adjust is None:
