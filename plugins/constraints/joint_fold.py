@@ -39,13 +39,17 @@ _XYZ = np.arange(3)
 
 
 def joint_sides(posed):
-    """``(vertices (m,), frames (J,), side (J, m), floor (J, m), gap (J,), scratch)`` of the J
-    interior joints (``scratch``: the per-frame buffers of :func:`separate_joints`).
+    """``(lo, frames (J,), side (J, m), floor (J, m), gap (J,), scratch)`` of the J interior joints.
 
-    The vertices are the curve's slab vertices (the start and end sides move rigidly and stay
-    so); ``side[i]`` is +1 for those after joint i's plane (slabs j and later, j its frame),
-    -1 before it; ``floor`` is ``c = min(rest distance, gap)`` of the clamp, the rest distance
-    ``side * (x - p_j) . u_j`` on the positions the curve is bound to. Cached per binding.
+    Columns are the vertices ``lo .. lo + m - 1``, the index range of the curve's slab
+    vertices, in vertex order (a slice of the positions, not a gather: gathering a large ROI
+    in slab order costs more in cache misses than the arithmetic). ``side[i]`` is +1 for
+    the slab vertices after joint i's plane (slabs j and later, j its frame), -1 before it,
+    0 for the other vertices in the range (the curve's start and end sides, moved rigidly,
+    stay so, and vertices it does not bind); ``floor`` is ``c = min(rest distance, gap)`` of
+    the clamp (-inf where ``side`` is 0), the rest distance ``side * (x - p_j) . u_j`` on the
+    positions the curve is bound to; ``scratch`` a (J, m) bool buffer of
+    :func:`separate_joints`. Cached per binding.
     """
     b = posed.binding
     hit = _CACHE.get(id(b))
@@ -54,22 +58,29 @@ def joint_sides(posed):
         return hit[2]
     K = b.n_frames
     s, e = int(b.bounds[1]), int(b.bounds[K])
-    vertices = np.ascontiguousarray(b.order[s:e], dtype=np.intp)  # np.take's own index type
-    slab = b.groups[s:e] - 1
-    x = posed.bound_positions[vertices]
-    rest = posed.rest_frames
-    reach = max(2, K // 50)
+    vertices = b.order[s:e]
     frames = np.asarray(posed.joint_frames, dtype=np.int64)[1:-1]
-    # (J, m): one contiguous row per joint, so that the per-frame reductions run along rows
-    side = np.where(slab[None, :] >= frames[:, None], 1.0, -1.0)
-    dist = side * (rest.u[frames] @ x.T - np.einsum("ij,ij->i", rest.positions[frames], rest.u[frames])[:, None])
-    # a slab may hold no vertex: the largest circle within ``reach`` frames of the joint
-    gap = GAP * np.array([posed.radii[max(j - reach, 0):j + reach + 1].max(initial=0.0) for j in frames.tolist()])
-    # per-frame scratch, reused: fresh (m, 3) arrays each frame cost more in page faults than the
-    # arithmetic (the update's other buffers are kept for the same reason)
-    scratch = (np.empty((len(vertices), 3)), np.empty((len(frames), len(vertices))),
-               np.empty((len(frames), len(vertices)), dtype=bool))
-    found = (vertices, frames, side, np.minimum(dist, gap[:, None]), gap, scratch)
+    if not len(vertices) or not len(frames):
+        found = None
+    else:
+        lo, hi = int(vertices.min()), int(vertices.max()) + 1
+        slab = np.full(hi - lo, -1, dtype=np.int64)
+        slab[vertices - lo] = b.groups[s:e] - 1
+        bound = slab >= 0
+        x = posed.bound_positions[lo:hi]
+        rest = posed.rest_frames
+        # (J, m): one contiguous row per joint, so that the per-frame reductions run along rows
+        side = np.where(slab[None, :] >= frames[:, None], 1.0, -1.0) * bound
+        dist = side * (rest.u[frames] @ x.T
+                       - np.einsum("ij,ij->i", rest.positions[frames], rest.u[frames])[:, None])
+        # a slab may hold no vertex: the largest circle within ``reach`` frames of the joint
+        reach = max(2, K // 50)
+        gap = GAP * np.array([posed.radii[max(j - reach, 0):j + reach + 1].max(initial=0.0)
+                              for j in frames.tolist()])
+        floor = np.where(bound & (gap[:, None] > 0.0), np.minimum(dist, gap[:, None]), -np.inf)
+        # per-frame scratch, reused (the update's other buffers are kept for the same reason)
+        scratch = np.empty((len(frames), hi - lo), dtype=bool)
+        found = (lo, frames, side, floor, gap, scratch)
     if len(_CACHE) > 32:
         _CACHE.clear()
     _CACHE[id(b)] = (weakref.ref(b), key, found)
@@ -83,26 +94,25 @@ def separate_joints(positions: np.ndarray, posed) -> np.ndarray:
     Every joint is tested on ``positions`` in one (J, 3) x (3, m) product; the few
     vertices that cross are clamped joint by joint, in order along the curve.
     """
-    vertices, frames, side, floor, gap, (X, dist, low) = joint_sides(posed)
-    if not len(frames) or not len(vertices):
+    found = joint_sides(posed)
+    if found is None:
         return positions
+    lo, frames, side, floor, gap, low = found
     L, t = posed.world
     normals = posed.frames.u[frames] @ L.T  # (J, 3) the joints' posed planes in the world
     origins = posed.frames.positions[frames] @ L.T + t
     offset = np.einsum("ij,ij->i", origins, normals)
-    np.take(positions, vertices, axis=0, out=X)  # np.take: several times faster than indexing here
-    np.matmul(normals, X.T, out=dist)
+    dist = normals @ positions[lo:lo + low.shape[1]].T  # matmul's out= takes a slow path for this layout
     dist -= offset[:, None]
     dist *= side
     np.less(dist, floor, out=low)
-    low[gap <= 0.0] = False
     crossing = low.any(axis=1)
     if not crossing.any():
         return positions
     out = np.array(positions)
     for i in np.flatnonzero(crossing).tolist():
         rows = np.flatnonzero(low[i])
-        idx = vertices[rows]
+        idx = lo + rows
         n, g, sd, c = normals[i], gap[i], side[i, rows], floor[i, rows]
         now = np.take(out, idx, axis=0)
         d = sd * (now @ n - offset[i])  # after the clamps of earlier joints
