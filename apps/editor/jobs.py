@@ -5,26 +5,23 @@ from __future__ import annotations
 import threading
 from typing import Callable
 
-import open3d.visualization.gui as gui
-
 
 class Jobs:
     """Runs jobs on worker threads and their ``done`` callbacks on the GUI thread.
 
     Open3D widgets and the scene may only be touched on the GUI thread, so a
-    job's result comes back with ``post_to_main_thread`` (the Open3D examples'
-    pattern).
+    job's result comes back through ``call_soon``, which the window's own loop
+    step drains (``post_to_main_thread`` was seen to hold results for seconds,
+    see ``EditorWindow.loop_step``).
 
     Parameters
     ----------
-    app : the Open3D application.
-    window : the window whose GUI thread runs ``done``.
+    call_soon : ``call_soon(fn)`` runs ``fn`` on the GUI thread soon; callable from any thread.
     on_busy : called with a message when a job that makes the user wait starts.
     """
 
-    def __init__(self, app: gui.Application, window: gui.Window, on_busy: Callable[[str], None]):
-        self.app = app
-        self.window = window
+    def __init__(self, call_soon: Callable[[Callable[[], None]], None], on_busy: Callable[[str], None]):
+        self.call_soon = call_soon
         self.on_busy = on_busy
 
     def run(self, job: Callable[[], object], done: Callable[[object, BaseException | None], None],
@@ -38,6 +35,6 @@ class Jobs:
                 result, error = job(), None
             except BaseException as exc:  # reported in the GUI thread
                 result, error = None, exc
-            self.app.post_to_main_thread(self.window, lambda: done(result, error))
+            self.call_soon(lambda: done(result, error))
 
         threading.Thread(target=work, daemon=True).start()

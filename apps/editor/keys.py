@@ -38,6 +38,19 @@ KEYMAP: dict[Chord, str] = {
     Chord("delete"): "delete_curve",
     Chord("backspace"): "delete_curve",
     Chord("escape"): "cancel",
+    Chord("f"): "frame_selected",
+    Chord("period"): "frame_selected",
+    Chord("home"): "frame_all",
+    # Blender's numpad views. Open3D 0.20 delivers no numpad key events at all (measured
+    # under Xvfb: KP_1 .. KP_Decimal never reach the window), and the top-row digits pick
+    # modes, so the views sit on Alt+digit, the digit Blender uses (Ctrl: the opposite side).
+    Chord("1", alt=True): "view_front",
+    Chord("3", alt=True): "view_right",
+    Chord("7", alt=True): "view_top",
+    Chord("1", ctrl=True, alt=True): "view_back",
+    Chord("3", ctrl=True, alt=True): "view_left",
+    Chord("7", ctrl=True, alt=True): "view_bottom",
+    Chord("5", alt=True): "toggle_ortho",
 }
 
 

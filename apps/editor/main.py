@@ -20,6 +20,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--save-as", metavar="PATH",
                         help="where Save (Ctrl+S) writes a document opened from a mesh, instead of asking")
     parser.add_argument("--size", default="1280x800", metavar="WxH", help="window size in pixels")
+    parser.add_argument("--up", default="auto", metavar="AXIS",
+                        help="the model's up axis: auto (guessed from its shape), +x, -x, +y, -y, +z or -z")
     parser.add_argument("--trace", metavar="PATH", help="append JSON lines of cameras, edits and timings to PATH")
     return parser
 
@@ -51,6 +53,9 @@ def main(argv=None) -> int:
 
     if hasattr(signal, "SIGUSR1"):  # `kill -USR1 <pid>` prints every thread's stack (hang reports)
         faulthandler.register(signal.SIGUSR1, all_threads=True)
+    if args.up.lower() not in ("auto", "+x", "-x", "+y", "-y", "+z", "-z", "x", "y", "z"):
+        print(f"sdeform-editor: error: --up must be auto, +x, -x, +y, -y, +z or -z, got {args.up!r}", file=sys.stderr)
+        return 2
     try:
         width, height = (int(v) for v in args.size.lower().split("x"))
     except ValueError:
@@ -76,8 +81,11 @@ def main(argv=None) -> int:
     _warm_up_in_background()
     app = gui.Application.instance
     app.initialize()
-    EditorWindow(document, save_as=args.save_as, size=(width, height), trace=args.trace)
-    app.run()
+    window = EditorWindow(document, save_as=args.save_as, size=(width, height), trace=args.trace, up=args.up)
+    # The editor's own loop (see EditorWindow.loop_step): Open3D handles events and draws
+    # in run_one_tick; the window applies coalesced input once per turn.
+    while app.run_one_tick():
+        window.loop_step()
     return 0
 
 

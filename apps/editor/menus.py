@@ -17,12 +17,16 @@ MENU_OPEN, MENU_SAVE, MENU_SAVE_AS, MENU_EXPORT, MENU_QUIT = 1, 2, 3, 4, 5
 MENU_UNDO, MENU_REDO, MENU_DELETE = 11, 12, 13
 MENU_MODES = {21: Mode.CAMERA, 22: Mode.SKETCH, 23: Mode.EDIT, 24: Mode.LINK}
 MENU_ROI, MENU_RESET_VIEW, MENU_KEYS = 31, 32, 41
+MENU_VIEWS = {33: ("Front", "view_front"), 34: ("Right", "view_right"), 35: ("Top", "view_top"),
+              36: ("Orthographic on/off", "toggle_ortho"), 37: ("Frame selected", "frame_selected"),
+              38: ("Frame all", "frame_all")}
 
 #: Menu item -> the action it runs (the same names as the keymap's, see keys.py).
 MENU_ACTIONS = {MENU_OPEN: "open", MENU_SAVE: "save", MENU_SAVE_AS: "save_as", MENU_EXPORT: "export",
                 MENU_QUIT: "quit", MENU_UNDO: "undo", MENU_REDO: "redo", MENU_DELETE: "delete_curve",
                 MENU_ROI: "toggle_roi", MENU_RESET_VIEW: "reset_view", MENU_KEYS: "keys",
-                **{item: f"mode_{mode.value}" for item, mode in MENU_MODES.items()}}
+                **{item: f"mode_{mode.value}" for item, mode in MENU_MODES.items()},
+                **{item: action for item, (_, action) in MENU_VIEWS.items()}}
 
 
 def _label(text: str, action: str) -> str:
@@ -87,8 +91,11 @@ class Menus:
         view_menu.add_item(_label("Show regions of interest", "toggle_roi"), MENU_ROI)
         view_menu.set_checked(MENU_ROI, bool(show_roi))
         view_menu.add_item("Reset view", MENU_RESET_VIEW)
+        view_menu.add_separator()
+        for item, (text, action) in MENU_VIEWS.items():
+            view_menu.add_item(_label(text, action), item)
         help_menu = gui.Menu()
-        help_menu.add_item("Keys", MENU_KEYS)
+        help_menu.add_item("Mouse and keys", MENU_KEYS)
         menu = gui.Menu()
         menu.add_menu("File", file_menu)
         menu.add_menu("Edit", edit_menu)

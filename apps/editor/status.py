@@ -7,6 +7,7 @@ import os
 import numpy as np
 import open3d.visualization.gui as gui
 
+from .latency import LatencyMeter
 from .render import SceneView
 from .state import EditorState
 
@@ -40,8 +41,9 @@ class StatusLine:
     clock : the GUI's frame clock.
     """
 
-    def __init__(self, state: EditorState, view: SceneView, clock: FrameClock):
+    def __init__(self, state: EditorState, view: SceneView, clock: FrameClock, latency: LatencyMeter | None = None):
         self.state = state
+        self.latency = latency
         self.view = view
         self.clock = clock
         self.widget = gui.Label("")
@@ -53,7 +55,8 @@ class StatusLine:
             self.widget.text = message or "Open a mesh or a session (Ctrl+O)"
             return
         mesh = ctl.doc.mesh
-        frame = self.clock.median_ms() or 0.0
+        shown = self.latency.median_ms() if self.latency is not None else None
+        frame = f"input to picture {shown:.0f} ms" if shown is not None else "input to picture -"
         self.widget.text = (f"{os.path.basename(mesh.name)}: {mesh.n_vertices:,} vertices, {mesh.n_faces:,} faces  |  "
-                            f"update {self.view.last_update_ms:.1f} ms  |  frame {frame:.0f} ms  |  "
+                            f"update {self.view.last_update_ms:.1f} ms  |  {frame}  |  "
                             f"{message or ctl.hint()}")

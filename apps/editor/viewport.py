@@ -8,7 +8,8 @@ import open3d.visualization.rendering as rendering
 
 import sdeform
 
-from .interaction import Pointer, camera_from_matrices
+from .interaction import Pointer
+from .navigation import OrbitView, opening_view
 from .render import SceneView
 
 #: Seconds after a change at which the scene is drawn again, and the idle refresh period.
@@ -42,37 +43,47 @@ class Viewport:
         view.set_shadowing(False, rendering.View.ShadowType.PCF)
         view.set_ambient_occlusion(False)
         view.set_antialiasing(False)
+        # The editor navigates itself (navigation.py): every mouse event is consumed before
+        # the widget's own controls see it, and the camera moves once per frame.
         self.widget.set_view_controls(gui.SceneWidget.Controls.ROTATE_CAMERA)
         self.view = SceneView(scene)
+        self.orbit: OrbitView | None = None
         self._redraw_at: list[float] = []
         self._last_redraw = 0.0
 
     # -- camera ------------------------------------------------------------------
 
     def camera(self) -> sdeform.Camera:
-        """The view's camera in sdeform terms (pixels relative to the 3D view)."""
-        cam = self.widget.scene.camera
+        """The view's camera in sdeform terms (pixels relative to the 3D view): the one drawn with."""
         f = self.widget.frame
-        return camera_from_matrices(cam.get_view_matrix(), cam.get_projection_matrix(), f.width, f.height)
+        if self.orbit is None:
+            return sdeform.Camera.look_at((0, 0, 3), (0, 0, 0), width=max(f.width, 1), height=max(f.height, 1))
+        return self.orbit.camera(f.width, f.height)
 
     def frame(self) -> list[int]:
         """[x, y, width, height] of the view in window pixels."""
         f = self.widget.frame
         return [f.x, f.y, f.width, f.height]
 
-    def reset_view(self, vertices: np.ndarray | None) -> None:
-        """Frame the whole model from its broad side (``vertices``: the rest mesh's, for its extent)."""
-        c, r = self.view.center, self.view.radius
-        self.widget.setup_camera(45.0, self.widget.scene.bounding_box, c.astype(np.float32))
-        # Look across the model's thinnest horizontal extent (a horse from its side, a
-        # block at its long face), y up, a little from the right and above.
-        extent = np.ptp(vertices, axis=0) if vertices is not None else np.ones(3)
-        side = np.array([0.0, 0.0, 1.0]) if extent[2] <= extent[0] else np.array([1.0, 0.0, 0.0])
-        across = np.array([side[2], 0.0, -side[0]])
-        direction = side + 0.3 * across + np.array([0.0, 0.25, 0.0])
-        direction /= np.linalg.norm(direction)
-        self.widget.look_at(c.astype(np.float32), (c + 2.6 * r * direction).astype(np.float32),
-                            np.array([0.0, 1.0, 0.0], dtype=np.float32))
+    def reset_view(self, vertices: np.ndarray | None, up: np.ndarray | None = None) -> None:
+        """Frame the whole model upright (``up``: its up axis) from its broad side."""
+        if vertices is None:
+            return
+        self.orbit = opening_view(vertices, np.array([0.0, 1.0, 0.0]) if up is None else up)
+        self.apply_camera()
+
+    def apply_camera(self) -> None:
+        """Hand the orbit camera to the renderer (view and projection)."""
+        if self.orbit is None:
+            return
+        f = self.widget.frame
+        cam = self.camera()
+        near, far = self.orbit.near_far()
+        o3d_cam = self.widget.scene.camera
+        o3d_cam.set_projection(cam.fov_y, max(f.width, 1) / max(f.height, 1), near, far,
+                               rendering.Camera.FovType.Vertical)
+        o3d_cam.look_at(np.asarray(cam.target, dtype=np.float32), np.asarray(cam.eye, dtype=np.float32),
+                        np.asarray(cam.basis[1], dtype=np.float32))
 
     def pointer(self, event: gui.MouseEvent, kind: str) -> Pointer:
         """An Open3D mouse event as a controller :class:`~.interaction.Pointer` in view pixels."""

@@ -14,15 +14,19 @@ drawn in docs/editor.md).
 
 from __future__ import annotations
 
+import collections
 import time
 
+import numpy as np
 import open3d.visualization.gui as gui
 
 from .dialogs import Dialogs
 from .files import FileActions
 from .interaction import KEYMAP, Changes, Chord, Controller, action_for
 from .jobs import Jobs
+from .latency import LatencyMeter
 from .menus import Menus
+from .navigation import MOUSE_BINDINGS, NavigationInput, drag_navigation, up_axis_from_name
 from .panel import Panel
 from .render import LiveMesh
 from .shading import CarriedNormals
@@ -35,6 +39,11 @@ from .viewport import Viewport
 WARM_UP_TICKS = 8
 #: Seconds between status line refreshes while idle (frame and update times move).
 STATUS_PERIOD = 0.5
+#: Seconds after an Escape during which a window close request is refused: Open3D closes
+#: the window on Escape in some states (mid-drag); Escape only ever abandons a gesture.
+ESCAPE_GUARD = 1.0
+#: Open3D's wheel_dy for one step of the wheel turned forward (away from the user).
+WHEEL_FORWARD_DY = 1.0
 
 _KEY_NAMES = {getattr(gui.KeyName, n): n.lower() for n in dir(gui.KeyName)
               if not n.startswith("_") and isinstance(getattr(gui.KeyName, n), gui.KeyName)}
@@ -79,7 +88,7 @@ class EditorWindow:
     """
 
     def __init__(self, document: OpenDocument | None = None, save_as: str | None = None,
-                 size: tuple[int, int] = (1280, 800), trace: str | None = None):
+                 size: tuple[int, int] = (1280, 800), trace: str | None = None, up: str | None = None):
         self.app = gui.Application.instance
         self.window = self.app.create_window("sdeform editor", *size)
         self.state = EditorState(save_as)
@@ -87,6 +96,11 @@ class EditorWindow:
         self.trace = Trace(trace, self.clock.median_ms)
         self.live: LiveMesh | None = None
         self.keys = ChordReader()
+        self.up_name = up
+        self.nav = NavigationInput()
+        self.latency = LatencyMeter()
+        self._drew = False
+        self._escape_at = -1e9
         self._closing = False
         self._view_size = None
         self._last_status = 0.0
@@ -98,10 +112,11 @@ class EditorWindow:
         self.window.add_child(self.viewport.widget)
         self.panel = Panel(em, self.state, self.apply, self.perform, self.viewport.camera)
         self.window.add_child(self.panel.widget)
-        self.status = StatusLine(self.state, self.viewport.view, self.clock)
+        self.status = StatusLine(self.state, self.viewport.view, self.clock, self.latency)
         self.window.add_child(self.status.widget)
         self.dialogs = Dialogs(self.window, self.trace)
-        self.jobs = Jobs(self.app, self.window, self.status.show)
+        self._soon: collections.deque = collections.deque()
+        self.jobs = Jobs(self.call_soon, self.status.show)
         self.files = FileActions(self.state, self.dialogs, self.jobs, self.trace, show_document=self.set_document,
                                  refresh=self.refresh, show_status=self.status.show)
         self.menus = Menus(self.app, self.window, self.state, self.perform)
@@ -110,6 +125,7 @@ class EditorWindow:
         self.window.set_on_key(self._on_key)
         self.window.set_on_close(self._on_close)
         self.window.set_on_tick_event(self._on_tick)
+
         self.menus.update(force=True)
         # Open3D's ImGui bridge reallocates its vertex buffers when the UI grows, waiting for
         # Filament to go idle; with llvmpipe that wait was seen to hang when it happened in the
@@ -145,6 +161,7 @@ class EditorWindow:
             if first:
                 self.reset_view()
             else:
+                self.viewport.apply_camera()
                 self._trace_camera()
 
     # -- document ----------------------------------------------------------------
@@ -176,10 +193,23 @@ class EditorWindow:
             carried.prepare()
 
     def reset_view(self) -> None:
-        """Frame the whole model from its broad side."""
+        """Frame the whole model, upright (its up axis from ``--up`` or guessed), from its broad side."""
         ctl = self.state.controller
-        self.viewport.reset_view(ctl.doc.mesh.vertices if ctl is not None else None)
+        if ctl is None:
+            return
+        vertices = ctl.doc.mesh.vertices
+        self.viewport.reset_view(vertices, up_axis_from_name(self.up_name, vertices))
+        self._camera_moved()
+
+    def _camera_moved(self) -> None:
+        """The camera changed: relight, redraw the overlay, draw."""
+        ctl = self.state.controller
+        view = self.viewport.view
+        if ctl is not None:
+            view.set_view_direction(self.viewport.camera().basis[2])
+            view.set_curves(ctl.doc, ctl.selection, ctl.link_first, ctl.point_radius, self.viewport.camera())
         self._trace_camera()
+        self.viewport.redraw()
 
     def _trace_camera(self) -> None:
         self.trace("camera", **self.viewport.camera().to_dict(), frame=self.viewport.frame())
@@ -187,10 +217,41 @@ class EditorWindow:
     # -- events --------------------------------------------------------------------
 
     def _on_mouse(self, event):
+        """Every view mouse event is consumed here: navigation is recorded, tools go to the controller.
+
+        Nothing is deformed or drawn per event: motion is coalesced and the next
+        GUI tick applies the newest state once (see ``_on_tick``).
+        """
+        consumed = gui.Widget.EventCallbackResult.CONSUMED
         ctl = self.state.controller
         if ctl is None:
-            return gui.Widget.EventCallbackResult.IGNORED
-        t = event.type
+            return consumed
+        t, now = event.type, time.perf_counter()
+        if t == gui.MouseEvent.Type.WHEEL:
+            self.nav.scroll(event.wheel_dy / WHEEL_FORWARD_DY, now)
+            self.latency.input(now)
+            return consumed
+        if t == gui.MouseEvent.Type.BUTTON_DOWN and not ctl.dragging and not self.nav.held:
+            button = ("middle" if event.is_button_down(gui.MouseButton.MIDDLE) else
+                      "right" if event.is_button_down(gui.MouseButton.RIGHT) else
+                      "left" if event.is_button_down(gui.MouseButton.LEFT) else None)
+            kind = None if button is None else drag_navigation(
+                button, event.is_modifier_down(gui.KeyModifier.SHIFT), event.is_modifier_down(gui.KeyModifier.CTRL),
+                event.is_modifier_down(gui.KeyModifier.ALT), ctl.mode.value == "camera" or ctl.busy)
+            if kind is not None:
+                self.nav.press(kind, float(event.x), float(event.y))
+                self.trace("navigate", kind=kind, button=button)
+                return consumed
+            if button != "left":
+                return consumed
+        if self.nav.held:
+            if t in (gui.MouseEvent.Type.DRAG, gui.MouseEvent.Type.MOVE):
+                self.nav.move(float(event.x), float(event.y), now)
+                self.latency.input(now)
+            elif t == gui.MouseEvent.Type.BUTTON_UP:
+                self.nav.move(float(event.x), float(event.y), now)
+                self.nav.release()
+            return consumed
         kind = None
         if t == gui.MouseEvent.Type.BUTTON_DOWN and event.is_button_down(gui.MouseButton.LEFT):
             kind = "press"
@@ -199,23 +260,52 @@ class EditorWindow:
         elif t == gui.MouseEvent.Type.BUTTON_UP and ctl.dragging:
             kind = "release"
         if kind is None:
-            return gui.Widget.EventCallbackResult.IGNORED
+            return consumed
         pointer = self.viewport.pointer(event, kind)
         if kind == "press":
             self.trace("press", x=pointer.x, y=pointer.y, mode=ctl.mode.value, camera=pointer.camera.to_dict())
-        consumed, changes = ctl.pointer(pointer)
-        if kind == "release" and consumed:
+        self.latency.input(now)
+        _, changes = ctl.pointer(pointer)
+        if kind == "release":
             self.trace("release", x=pointer.x, y=pointer.y)
         self.apply(changes)
-        return gui.Widget.EventCallbackResult.CONSUMED if consumed else gui.Widget.EventCallbackResult.IGNORED
+        return consumed
 
     def _on_key(self, event) -> bool:
         chord = self.keys.read(event)
+        if chord is not None and chord.key == "escape":
+            self._escape_at = time.perf_counter()
         action = None if chord is None else action_for(chord)
         if action is None:
+            if chord is not None:
+                self.trace("key", key=chord.key, code=int(event.key))
             return False
         self.perform(action)
         return True
+
+    def call_soon(self, fn) -> None:
+        """Run ``fn`` on the GUI thread at the next loop step (thread-safe; jobs report back with it)."""
+        self._soon.append(fn)
+
+    def loop_step(self) -> None:
+        """Once per turn of the app loop (main.py drives it with ``run_one_tick``): callbacks, then a frame.
+
+        Open3D 0.20's own tick callback and ``post_to_main_thread`` were seen to stop
+        for seconds under Xvfb after a burst of mouse events (the run loop kept
+        turning, but neither ran until the next input), so the editor applies its
+        coalesced input and runs job results from its own loop instead.
+        """
+        while self._soon:
+            self._soon.popleft()()
+        ctl = self.state.controller
+        if ctl is None:
+            return
+        wants = self._frame_step()
+        if not wants and (self.nav.held or ctl.dragging):
+            # Open3D hands mouse motion to the app around a window draw: while a drag
+            # is held, ask for (cheap, scene-cached) window draws so its motion and
+            # release arrive now rather than with the next input.
+            self.window.post_redraw()
 
     def _on_tick(self) -> bool:
         now = time.perf_counter()
@@ -226,32 +316,69 @@ class EditorWindow:
                 self.panel.show_info("")
                 self.window.set_needs_layout()
             return True
-        view = self.viewport.view
         redraw = self.viewport.tick(now)
-        view.tick()
+        self.viewport.view.tick()
         ctl = self.state.controller
         if ctl is None:
             return redraw
-        if self._stroke_dirty:
-            self._stroke_dirty = False
-            view.set_stroke(ctl.stroke, self.viewport.camera() if ctl.stroke else None)
-            redraw = True
-        if ctl.dragging:
-            changes = ctl.flush()
-            if changes.any:
-                self.apply(changes)
-                redraw = True
-        camera = self.viewport.camera()
-        if view.set_view_direction(camera.basis[2]):
-            view.set_curves(ctl.doc, ctl.selection, ctl.link_first, ctl.point_radius, camera)
-            redraw = True
+        redraw = self._frame_step() or redraw
         if now - self._last_status > STATUS_PERIOD:
             self._last_status = now
             self.status.show(ctl.message or None)
             redraw = True
         return redraw
 
+    def _frame_step(self) -> bool:
+        """Apply the newest input once and hand one frame to the renderer; True if more frames are wanted.
+
+        Runs once per turn of the app loop (and on Open3D's ticks when they come). However
+        many events came in since the last step, the camera turns once and a drag
+        is deformed once (coalescing); a frame is only asked for when the last one
+        has been drawn, so frames never queue up behind the renderer.
+        """
+        now = time.perf_counter()
+        ctl = self.state.controller
+        if ctl is None or self._warm_up:
+            return False
+        if self._drew:  # the frame asked for in the last step has been drawn since
+            self._drew = False
+            for ms in self.latency.drawn(now):
+                self.trace("latency", ms=round(ms, 1), backlog=self.latency.backlog)
+        view = self.viewport.view
+        handed = False
+        if self.nav.pending and self.viewport.orbit is not None:
+            events, first = self.nav.apply(self.viewport.orbit, self.viewport.frame()[3])
+            self.viewport.apply_camera()
+            self.trace("camera_step", events=events, wait_ms=round((now - first) * 1e3, 1) if first else None)
+            handed = True
+        if self._stroke_dirty:
+            self._stroke_dirty = False
+            view.set_stroke(ctl.stroke, self.viewport.camera() if ctl.stroke else None)
+            handed = True
+        if ctl.dragging:
+            changes = ctl.flush()
+            if changes.any:
+                self.apply(changes)
+                handed = True
+        camera = self.viewport.camera()
+        if view.set_view_direction(camera.basis[2]):
+            view.set_curves(ctl.doc, ctl.selection, ctl.link_first, ctl.point_radius, camera)
+            handed = True
+        if handed:
+            self.latency.handed()
+        if handed or self.latency.flushing:
+            # Filament presents a frame only after later ones are drawn: a few more
+            # frames after a change bring the newest picture to the screen.
+            self.viewport.redraw()
+            self.window.post_redraw()
+            self._drew = True
+            return True
+        return False
+
     def _on_close(self) -> bool:
+        if not self._closing and time.perf_counter() - self._escape_at < ESCAPE_GUARD:
+            self.trace("close_refused", reason="escape")
+            return False
         if self._closing or not self.state.dirty:
             return True
         self.files.ask_unsaved(self.close_now)
@@ -303,12 +430,18 @@ class EditorWindow:
         """Run a named action from a key, a menu item or a panel button."""
         window_actions = {"open": self.files.open_dialog, "save": self.files.save,
                           "save_as": self.files.save_as_dialog, "export": self.files.export_dialog,
-                          "quit": self.quit, "reset_view": self._reset_and_draw, "keys": self.show_keys}
+                          "quit": self.quit, "reset_view": self._reset_and_draw, "keys": self.show_keys,
+                          "frame_selected": self.frame_selected, "frame_all": self.frame_all,
+                          "toggle_ortho": self.toggle_ortho,
+                          **{f"view_{name}": (lambda n=name: self.set_view(n))
+                             for name in ("front", "back", "right", "left", "top", "bottom")}}
         if action in window_actions:
             self.trace("action", name=action)
             window_actions[action]()
             return
         ctl = self.state.controller
+        if action == "cancel":
+            self.nav.cancel()
         if ctl is None or (ctl.busy and action != "cancel" and not action.startswith("mode_")):
             return
         changes = ctl.perform(action)
@@ -317,7 +450,51 @@ class EditorWindow:
 
     def _reset_and_draw(self) -> None:
         self.reset_view()
-        self.viewport.redraw()
+
+    def _navigate(self, change) -> None:
+        orbit = self.viewport.orbit
+        if orbit is None:
+            return
+        change(orbit)
+        self.viewport.apply_camera()
+        self.latency.input(time.perf_counter())
+        self._camera_moved()
+        self.latency.handed()
+
+    def set_view(self, name: str) -> None:
+        """Numpad views: front (1), right (3), top (7); Ctrl for the opposite side."""
+        self._navigate(lambda orbit: orbit.view(name))
+
+    def toggle_ortho(self) -> None:
+        """Numpad 5: orthographic on or off, the size at the target kept."""
+        def flip(orbit):
+            orbit.ortho = not orbit.ortho
+        self._navigate(flip)
+
+    def frame_selected(self) -> None:
+        """Numpad . or F: centre the selected control point (or curve; the whole model if none)."""
+        ctl = self.state.controller
+        if ctl is None:
+            return
+        sel = ctl.selection
+        if sel is None:
+            self.frame_all()
+            return
+        points = ctl.doc.posed_control_points(sel.curve)
+        radius = self.viewport.view.radius
+        if sel.point is not None:
+            center, reach = points[sel.point], 0.15 * radius
+        else:
+            center = 0.5 * (points.min(axis=0) + points.max(axis=0))
+            reach = max(float(np.linalg.norm(points - center, axis=1).max()), 0.05 * radius)
+        self._navigate(lambda orbit: orbit.frame(center, reach))
+
+    def frame_all(self) -> None:
+        """Home: the whole model in view, the direction kept."""
+        view = self.viewport.view
+        positions = view.positions
+        center = 0.5 * (positions.min(axis=0) + positions.max(axis=0)) if positions is not None else view.center
+        self._navigate(lambda orbit: orbit.frame(center, view.radius))
 
     def quit(self) -> None:
         """Close the window and end the app (after Save / Discard if there are unsaved changes)."""
@@ -331,5 +508,7 @@ class EditorWindow:
         self.app.quit()
 
     def show_keys(self) -> None:
-        rows = "\n".join(f"{str(chord):<16} {action.replace('_', ' ')}" for chord, action in KEYMAP.items())
-        self.dialogs.message("Keys", rows)
+        """Help > Keys and mouse: the mouse bindings, then every key."""
+        mouse = "\n".join(f"{gesture:<26} {what}" for gesture, what, _ in MOUSE_BINDINGS)
+        keys = "\n".join(f"{str(chord):<16} {action.replace('_', ' ')}" for chord, action in KEYMAP.items())
+        self.dialogs.message("Mouse and keys", f"Mouse\n{mouse}\n\nKeys\n{keys}")
