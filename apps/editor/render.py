@@ -22,6 +22,7 @@ import open3d.visualization.rendering as rendering
 import sdeform
 from sdeform.mesh import normalised
 
+from .overlay import depth_buffer, hidden, link_segments, to_front
 from .shading import BASE_COLOUR, CarriedNormals, headlight, region_albedo
 
 MESH = "model"
@@ -32,6 +33,16 @@ POINT_COLOUR = np.array([0.12, 0.50, 0.95])
 SELECTED_COLOUR = np.array([1.00, 0.55, 0.05])
 LINK_COLOUR = np.array([0.10, 0.80, 0.30])
 STROKE_COLOUR = (0.95, 0.20, 0.20)
+BACKGROUND = np.array([0.16, 0.17, 0.19])
+#: How much of its colour a hidden overlay item keeps (the rest is the background's).
+HIDDEN_KEEP = 0.45
+
+
+def dimmed(colours):
+    """Colours of overlay items the model hides: faded towards the background."""
+    return HIDDEN_KEEP * np.asarray(colours) + (1 - HIDDEN_KEEP) * BACKGROUND
+
+
 #: GUI ticks a replaced geometry stays in the scene (hidden) before it is removed.
 RETIRE_TICKS = 10
 
@@ -141,49 +152,88 @@ class SceneView:
 
     def set_curves(self, doc: sdeform.Document, selection=None, link_first=None, point_radius: float = 0.01,
                    camera: sdeform.Camera | None = None) -> None:
-        """Redraw every curve (its K frame origins) and its control-point spheres.
+        """Redraw the x-ray overlay: every curve (its K frame origins), control point and link.
 
-        Surface curves lie on the surface, so the lines are drawn nudged a
-        little towards the eye (redrawn when the view turns) instead of
-        z-fighting with the triangles under them.
+        Everything is drawn on top of the model (slid along its rays into a shell in
+        front of it, :func:`~.overlay.to_front`), at the posed positions, dimmed where
+        the model hides it; the selected control point is never dimmed.
         """
         keep = set()
-        eye = None if camera is None else np.asarray(camera.eye)
+        xray = None
+        if camera is not None and self.positions is not None:
+            buffer = depth_buffer(camera, self.positions)
+            dist = float(np.linalg.norm(np.asarray(camera.eye) - self.center))
+            r = self.radius
+            front, shell = max(dist - 1.3 * r, 0.05 * dist), 0.02 * r
+            span = (max(dist - r, 1e-6), dist + r)
+
+            def xray(points):
+                """(hidden mask, points in front, their scale factor) for (k, 3) points."""
+                points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+                moved = to_front(camera, points, front, shell, span)
+                eye = np.asarray(camera.eye)
+                scale = np.linalg.norm(moved - eye, axis=1) / np.maximum(np.linalg.norm(points - eye, axis=1), 1e-12)
+                return hidden(camera, buffer, points, 0.02 * r), moved, scale
+        ball = o3d.geometry.TriangleMesh.create_sphere(1.0, resolution=12)
+        ball.compute_vertex_normals()
+        ball_v, ball_f = np.asarray(ball.vertices), np.asarray(ball.triangles)
+        ball_n = np.asarray(ball.vertex_normals)
         forward = self.view_direction
         for cid, curve in doc.curves.items():
             path = np.asarray(doc.frame_field(cid).positions)
-            if eye is not None:
-                towards = eye - path
-                towards /= np.maximum(np.linalg.norm(towards, axis=1, keepdims=True), 1e-300)
-                path = path + 0.006 * self.radius * towards
+            colour = np.array(SKELETON_COLOUR if curve.kind == "skeleton" else CURVE_COLOUR)
+            seg_colours = np.tile(colour, (len(path) - 1, 1))
+            if xray is not None:
+                hide, path, _ = xray(path)
+                seg_colours[hide[:-1] & hide[1:]] = dimmed(colour)
             lines = o3d.geometry.LineSet(o3d.utility.Vector3dVector(path),
                                          o3d.utility.Vector2iVector(np.stack([np.arange(len(path) - 1),
                                                                               np.arange(1, len(path))], 1)))
-            lines.paint_uniform_color(SKELETON_COLOUR if curve.kind == "skeleton" else CURVE_COLOUR)
+            lines.colors = o3d.utility.Vector3dVector(seg_colours)
             self._replace(f"curve-{cid}", lines, self.line_material)
             keep.add(f"curve-{cid}")
-            ball = o3d.geometry.TriangleMesh.create_sphere(point_radius, resolution=12)
-            ball.compute_vertex_normals()
-            ball_v, ball_f = np.asarray(ball.vertices), np.asarray(ball.triangles)
-            ball_n = np.asarray(ball.vertex_normals)
             k = curve.n_points
+            centres = doc.posed_control_points(cid)
+            radii = np.full(k, point_radius)
             colours = np.tile(POINT_COLOUR, (k, 1))
+            selected = None
             if selection is not None and selection.curve == cid:
                 colours[:] = 0.5 * (POINT_COLOUR + SELECTED_COLOUR)
                 if selection.point is not None:
-                    colours[selection.point] = SELECTED_COLOUR
+                    selected = selection.point
+                    colours[selected] = SELECTED_COLOUR
+                    radii[selected] *= 1.35
             if link_first is not None and link_first[0] == cid:
                 colours[link_first[1]] = LINK_COLOUR
+            if xray is not None:
+                hide, centres, scale = xray(centres)
+                if selected is not None:
+                    hide[selected] = False
+                colours[hide] = dimmed(colours[hide])
+                radii = radii * scale
             spheres = o3d.geometry.TriangleMesh()
             spheres.vertices = o3d.utility.Vector3dVector(
-                (ball_v[None] + doc.posed_control_points(cid)[:, None]).reshape(-1, 3))
+                (ball_v[None] * radii[:, None, None] + centres[:, None]).reshape(-1, 3))
             spheres.triangles = o3d.utility.Vector3iVector(
                 (ball_f[None] + len(ball_v) * np.arange(k)[:, None, None]).reshape(-1, 3))
             shade = headlight(np.tile(ball_n, (k, 1)), forward, np.repeat(colours, len(ball_v), axis=0))
             spheres.vertex_colors = o3d.utility.Vector3dVector(shade.astype(np.float64))
             self._replace(f"points-{cid}", spheres, self.mesh_material)
             keep.add(f"points-{cid}")
-        for key in [k for k in self._shown if k.startswith(("curve-", "points-")) and k not in keep]:
+        segments = link_segments(doc)
+        if len(segments):
+            ends = segments.reshape(-1, 3)
+            seg_colours = np.tile(LINK_COLOUR, (len(segments), 1))
+            if xray is not None:
+                hide, ends, _ = xray(ends)
+                hide = hide.reshape(-1, 2).all(axis=1)
+                seg_colours[hide] = dimmed(seg_colours[hide])
+            links = o3d.geometry.LineSet(o3d.utility.Vector3dVector(ends),
+                                         o3d.utility.Vector2iVector(np.arange(len(ends)).reshape(-1, 2)))
+            links.colors = o3d.utility.Vector3dVector(seg_colours)
+            self._replace("links", links, self.line_material)
+            keep.add("links")
+        for key in [k for k in self._shown if k.startswith(("curve-", "points-", "links")) and k not in keep]:
             self._drop(key)
 
     # -- stroke overlay --------------------------------------------------------

@@ -10,6 +10,7 @@ import sdeform
 from sdeform.shapes import block
 from sdeform_apps.editor.keys import Chord, action_for
 from sdeform_apps.editor.latency import LatencyMeter
+from sdeform_apps.editor.overlay import depth_buffer, hidden, link_segments, to_front
 from sdeform_apps.editor.navigation import (NavigationError, NavigationInput, OrbitView, drag_navigation,
                                             guess_up_axis, model_axes, opening_view, up_axis_from_name)
 from sdeform_test_support import model_path
@@ -246,3 +247,53 @@ def test_latency_counts_from_the_oldest_input_to_the_flushed_frame():
     assert not meter.flushing and meter.median_ms() == pytest.approx(300.0)
     meter.handed()  # a frame with no new input measures nothing
     assert meter.backlog == 0
+
+
+# -- x-ray overlay geometry -----------------------------------------------------------
+
+
+def _wall_camera():
+    return sdeform.Camera.look_at((0, 0, 5), (0, 0, 0), up=(0, 1, 0), fov_y=45.0, width=400, height=300)
+
+
+def _wall(z=0.0):
+    g = np.linspace(-1, 1, 120)
+    x, y = np.meshgrid(g, g)
+    return np.stack([x.ravel(), y.ravel(), np.full(x.size, z)], 1)
+
+
+def test_points_behind_the_surface_are_hidden_points_on_it_or_in_front_are_not():
+    cam = _wall_camera()
+    buffer = depth_buffer(cam, _wall())
+    points = np.array([[0.2, 0.1, -0.5],   # behind the wall
+                       [0.2, 0.1, 0.0],    # on it (a surface curve)
+                       [0.2, 0.1, 0.5],    # in front
+                       [3.0, 0.0, -0.5]])  # behind, but beside the wall
+    assert hidden(cam, buffer, points, slack=0.05).tolist() == [True, False, False, False]
+
+
+def test_overlay_points_move_in_front_keeping_their_pixels_and_order():
+    cam = _wall_camera()
+    points = np.array([[0.3, 0.2, -0.8], [0.3, 0.2, 0.4], [-0.5, 0.1, 0.0]])
+    moved = to_front(cam, points, front=2.0, shell=0.05, depth_range=(4.0, 6.0))
+    before, depth = cam.project(points)
+    after, new_depth = cam.project(moved)
+    assert np.allclose(before, after)
+    assert (new_depth >= 2.0 - 1e-12).all() and (new_depth <= 2.05 + 1e-12).all()
+    assert np.array_equal(np.argsort(depth), np.argsort(new_depth))
+    assert new_depth.max() < 5.0 - 1.0  # in front of anything within the model's radius
+
+
+def test_links_are_drawn_between_the_posed_linked_points():
+    from sdeform.shapes import cylinder
+
+    doc = sdeform.Document(cylinder(radius=0.5, length=4.0, segments=16, rings=32))
+    a = np.stack([np.linspace(-1.5, 0.0, 3), np.zeros(3), np.zeros(3)], 1)
+    b = np.stack([np.linspace(0.0, 1.5, 3), np.zeros(3), np.zeros(3)], 1)
+    (ca,) = doc.add_handle("polyline", points=a)
+    (cb,) = doc.add_handle("polyline", points=b)
+    assert link_segments(doc).shape == (0, 2, 3)
+    doc.link((ca, 2), (cb, 0))
+    (segment,) = link_segments(doc)
+    assert np.allclose(segment[0], doc.posed_control_points(ca)[2])
+    assert np.allclose(segment[1], doc.posed_control_points(cb)[0])
