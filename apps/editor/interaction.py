@@ -197,7 +197,7 @@ class Controller:
         """One line telling the user what the current mode does."""
         skeleton = "skeleton" in self.features and self.skeleton
         return {
-            Mode.CAMERA: "Camera: drag to orbit, right-drag or Ctrl+drag to pan, wheel to zoom",
+            Mode.CAMERA: "Camera: drag or middle-drag to orbit, Shift+drag or right-drag to pan, wheel to zoom",
             Mode.SKETCH: ("Sketch: drag over the model to draw a " + ("skeleton" if skeleton else "surface")
                           + " curve (Shift+drag: " + ("surface" if skeleton else "skeleton") + ")"
                           if "skeleton" in self.features else

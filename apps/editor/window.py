@@ -248,6 +248,9 @@ class EditorWindow:
             if t in (gui.MouseEvent.Type.DRAG, gui.MouseEvent.Type.MOVE):
                 self.nav.move(float(event.x), float(event.y), now)
                 self.latency.input(now)
+                # Ask Open3D for a window draw as its own camera control would (a consumed
+                # event asks for none): without it, queued motion was seen to wait for new input.
+                self.window.post_redraw()
             elif t == gui.MouseEvent.Type.BUTTON_UP:
                 self.nav.move(float(event.x), float(event.y), now)
                 self.nav.release()
