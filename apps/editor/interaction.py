@@ -166,6 +166,7 @@ class Controller:
     _pending: _PendingMove | None = None
     _tokens: Iterator[int] = field(default_factory=lambda: itertools.count(1))
     _slider_token: tuple | None = None
+    _applied_drag: str | None = None  # token of the drag in progress once a move of it was applied
 
     # -- state queries ---------------------------------------------------------
 
@@ -363,6 +364,7 @@ class Controller:
             target = drag_target(camera, anchor, self._event.pixel + offset)
             self._pending = _PendingMove(curve_id, index, target, token)
         changes = self.flush() | Changes(mesh=moved, curves=True, panel=True)
+        self._applied_drag = None
         changes.dragging = False  # the drag is over: the view may take the exact path now
         return changes
 
@@ -381,6 +383,8 @@ class Controller:
                                                    drag=pending.token)
         except sdeform.SdeformError as exc:
             return self._report(exc)
+        if changed and self._gesture is not None:
+            self._applied_drag = pending.token
         return Changes(mesh=changed, curves=changed, dragging=changed, panel=changed)
 
     def _link_gesture(self):
@@ -408,7 +412,11 @@ class Controller:
         return self.select(Selection(*hit)) | Changes(mesh=True, curves=True, panel=True)
 
     def cancel(self) -> Changes:
-        """Abandon the current gesture (Escape): a stroke is dropped, a drag is undone."""
+        """Abandon the current gesture (Escape): a stroke is dropped, a drag is undone.
+
+        A drag's applied moves are one merged undo step, so undoing it once puts the
+        document back where the drag started.
+        """
         changes = Changes()
         if self._gesture is not None:
             self._gesture.close()
@@ -417,6 +425,11 @@ class Controller:
             if self.stroke:
                 self.stroke = []
                 changes = changes | Changes(overlay=True)
+            if self._applied_drag is not None:
+                self.doc.undo()
+                self._validate_selection()
+                changes = changes | Changes(mesh=True, curves=True, panel=True)
+        self._applied_drag = None
         self.link_first = None
         return changes
 

@@ -221,6 +221,29 @@ def test_escape_cancels_a_drag_before_anything_is_applied():
     assert len(doc.history.commands) == 1
 
 
+def test_escape_after_applied_moves_puts_the_document_back_where_the_drag_started():
+    doc, cid = _doc_with_curve()
+    before = doc.positions.copy()
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
+    start = _px(doc.curves[cid].control_points[1])
+    _events(ctl, [("press", start), ("move", start + [30, 0])])
+    ctl.flush()
+    _events(ctl, [("move", start + [60, 10])])
+    ctl.flush()
+    assert not np.allclose(doc.positions, before)
+    changes = ctl.perform("cancel")
+    assert changes.mesh and not ctl.dragging
+    np.testing.assert_array_equal(doc.positions, before)
+    assert doc.history.undo_label != "" and doc.history.redo_label  # the drag is redoable, nothing else moved
+    # A finished drag is not undone by a later Escape.
+    _events(ctl, [("press", start), ("move", start + [30, 0])])
+    ctl.flush()
+    _events(ctl, [("release", start + [30, 0])])
+    moved = doc.positions.copy()
+    ctl.perform("cancel")
+    np.testing.assert_array_equal(doc.positions, moved)
+
+
 def test_sketch_stroke_becomes_a_curve_through_the_handle_source():
     doc = sdeform.Document(block())
     if "sketch" not in ia.capabilities(doc):
