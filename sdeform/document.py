@@ -82,6 +82,7 @@ class Document:
         self._running = False  # inside _run: the document refuses re-entrant changes
         self._bounds = mesh.bounding_sphere
         self.history = CommandStack(self._run)
+        self._posed = None  # (positions, the mesh posed there) for handle sources, while the pose stands
         self.deformer = Deformer(mesh, self.components.constraints.get)
         self.deformer.scheme_lookup = self.components.blend_schemes.get
 
@@ -366,7 +367,7 @@ class Document:
         nothing moves; cached while the pose stands, so its ray-casting scene is built once)."""
         if positions is self.mesh.vertices or np.array_equal(positions, self.mesh.vertices):
             return self.mesh
-        cached = getattr(self, "_posed", None)
+        cached = self._posed
         if cached is None or cached[0] is not positions:
             cached = (positions, self.mesh.with_vertices(positions))
             self._posed = cached
@@ -437,12 +438,12 @@ class Document:
         if new_links == links:
             return False
         curves = list(self._state.curves.values())
-        self.positions
-        before = {c.id: self.deformer.world_map(c.id) for c in curves}
         old_parents = {a.child: a for a in attachments(self._state.curves, links)}
         new_parents = {a.child: a for a in attachments(self._state.curves, new_links)}
         changed = [cid for cid in sorted(set(old_parents) | set(new_parents))
                    if old_parents.get(cid) != new_parents.get(cid)]
+        self.positions
+        before = {cid: self.deformer.world_map(cid) for cid in changed}
         trial = self.deformer.positions(curves, new_links)
         after = {cid: self.deformer.world_map(cid) for cid in changed}
         moves = []

@@ -33,3 +33,15 @@ class PluginError(SdeformError):
 
 class ConstraintViolation(CommandError):
     """A constraint refused an edit; the message gives its reason."""
+
+
+def first_frame_in(exc: BaseException, codes: dict):
+    """``codes[code]`` for the outermost frame of ``exc``'s traceback whose code object is a key of
+    ``codes`` (functions' ``__code__``), or None: which of several callables raised it."""
+    tb = exc.__traceback__
+    while tb is not None:
+        found = codes.get(tb.tb_frame.f_code)
+        if found is not None:
+            return found
+        tb = tb.tb_next
+    return None

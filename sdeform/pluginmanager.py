@@ -18,7 +18,7 @@ from typing import Any, Iterable
 import pluggy
 
 from . import hookspecs
-from .errors import PluginError
+from .errors import PluginError, first_frame_in
 
 #: The entry-point group every plugin (built-in or not) registers under.
 ENTRY_POINT_GROUP = "sdeform"
@@ -237,10 +237,4 @@ def _culprit(hook, exc: BaseException) -> str:
     """The name of the plugin whose implementation of ``hook`` raised ``exc`` (from its traceback)."""
     codes = {impl.function.__code__: impl.plugin_name for impl in hook.get_hookimpls()
              if hasattr(impl.function, "__code__")}
-    tb = exc.__traceback__
-    while tb is not None:
-        name = codes.get(tb.tb_frame.f_code)
-        if name is not None:
-            return name
-        tb = tb.tb_next
-    return "unknown"
+    return first_frame_in(exc, codes) or "unknown"

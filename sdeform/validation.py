@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import CommandError, PluginError, SdeformError
+from .errors import CommandError, PluginError, SdeformError, first_frame_in
 from .protocols import END, FIXED, ROI, START
 from .skeleton import Curve
 from .state import DocumentState
@@ -370,10 +370,4 @@ def component_culprit(exc: BaseException, components) -> tuple[str, str | None, 
                 code = getattr(fn, "__code__", None)
                 if code is not None:
                     codes.setdefault(code, (f"{registry.kind} {name!r}", registry.owners.get(name), hook))
-    tb = exc.__traceback__
-    while tb is not None:
-        found = codes.get(tb.tb_frame.f_code)
-        if found is not None:
-            return found
-        tb = tb.tb_next
-    return None
+    return first_frame_in(exc, codes)

@@ -103,6 +103,31 @@ def drag_history(doc: sdeform.Document, n_steps: int, seed: int = 0) -> None:
     doc.history.reset(history.commands, history.index, history.clean_index)
 
 
+
+def value_key(v):
+    """A comparable form of a curve field: arrays by dtype, shape and bytes, tuples element by element."""
+    if isinstance(v, np.ndarray):
+        return (v.dtype.str, v.shape, v.tobytes())
+    if isinstance(v, tuple):
+        return tuple(value_key(x) for x in v)
+    return (type(v).__name__, repr(v))
+
+
+def curve_values(state) -> list:
+    """The curves of a state (or a document) by value: a rolled-back edit may rebuild equal curves."""
+    return [(cid, name, value_key(getattr(c, name))) for cid, c in state.curves.items()
+            for name in c.__dataclass_fields__]
+
+
+def snapshot(doc) -> tuple:
+    """Everything a refused call must leave as it was: curves by value, links, next id, positions'
+    bytes, the history (commands, index, clean index) and, last, the document's version."""
+    h = doc.history
+    state = doc.state
+    return (curve_values(state), state.links, state.next_id, doc.positions.tobytes(), list(h.commands), h.index,
+            h.clean_index, doc.version)
+
+
 @pytest.fixture
 def models():
     """``models("horse.ply")``: the path of a shared model, or a skip."""

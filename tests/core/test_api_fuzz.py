@@ -17,36 +17,13 @@ import sdeform
 import sdeform.shapes
 from sdeform import session
 from sdeform.errors import SdeformError
+from sdeform_test_support import snapshot
 
 N_CALLS = 10_000
 BAD = [float("nan"), float("inf"), -float("inf"), 1e300, -1.0, 0.0, 1e-300, "a", None, True, 3.5, [1, 2],
        np.array([1.0, 2.0, 3.0]), {}, (), 2**63, -2**70, b"x", object()]
 
 
-def value_key(v):
-    """A comparable form of a curve field: arrays by dtype, shape and bytes, tuples element by element."""
-    if isinstance(v, np.ndarray):
-        return (v.dtype.str, v.shape, v.tobytes())
-    if isinstance(v, tuple):
-        return tuple(value_key(x) for x in v)
-    return (type(v).__name__, repr(v))
-
-
-def curve_values(state) -> list:
-    """The curves by value: a rolled-back edit may rebuild equal curves."""
-    out = []
-    for cid, c in state.curves.items():
-        for name in c.__dataclass_fields__:
-            v = getattr(c, name)
-            out.append((cid, name, value_key(v)))
-    return out
-
-
-def snapshot(doc) -> tuple:
-    h = doc.history
-    state = doc.state
-    return (curve_values(state), state.links, state.next_id, doc.positions.tobytes(), list(h.commands), h.index,
-            h.clean_index)
 
 
 class Fuzzer:
@@ -181,13 +158,13 @@ def test_ten_thousand_random_calls_raise_only_sdeform_errors_and_refusals_change
     refused, kinds = 0, {}
     for step in range(N_CALLS):
         name, thunk = fuzz.call()
-        before = snapshot(doc)
+        before = snapshot(doc)[:7]
         try:
             thunk()
         except SdeformError:
             refused += 1
             kinds[name] = kinds.get(name, 0) + 1
-            assert snapshot(doc) == before, f"call {step} ({name}) was refused but changed the document"
+            assert snapshot(doc)[:7] == before, f"call {step} ({name}) was refused but changed the document"
         except Exception as exc:  # pragma: no cover - what the test is for
             pytest.fail(f"call {step} ({name}) raised {type(exc).__name__}: {exc}")
         if step % 1000 == 999:

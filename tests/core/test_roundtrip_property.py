@@ -16,6 +16,7 @@ import sdeform
 import sdeform.shapes
 from sdeform import session
 from sdeform.errors import SdeformError
+from sdeform_test_support import curve_values
 
 MESH = sdeform.shapes.block(divisions=(12, 3, 3))
 unit = st.floats(-1.0, 1.0, allow_nan=False)
@@ -71,17 +72,6 @@ def apply(doc: sdeform.Document, step: tuple) -> None:
         doc.delete_curve(curve.id)
 
 
-def value_key(v):
-    """A comparable form of a curve field: arrays by dtype, shape and bytes, tuples element by element."""
-    if isinstance(v, np.ndarray):
-        return (v.dtype.str, v.shape, v.tobytes())
-    if isinstance(v, tuple):
-        return tuple(value_key(x) for x in v)
-    return (type(v).__name__, repr(v))
-
-
-def curve_values(doc) -> list:
-    return [(cid, name, value_key(v)) for cid, c in doc.curves.items() for name, v in vars(c).items()]
 
 
 @settings(max_examples=30, deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])

@@ -20,6 +20,7 @@ from sdeform import session
 from sdeform.commands import AddHandle, EditCurve
 from sdeform.errors import CommandError, HandleError, MeshError, PluginError, SdeformError, SessionError
 from sdeform.validation import MAX_ID
+from sdeform_test_support import snapshot
 
 
 def block_mesh(scale: float = 1.0) -> sdeform.Mesh:
@@ -36,31 +37,6 @@ def one_curve(plugins=(), scale: float = 1.0):
     return doc, cid
 
 
-def value_key(v):
-    """A comparable form of a curve field: arrays by dtype, shape and bytes, tuples element by element."""
-    if isinstance(v, np.ndarray):
-        return (v.dtype.str, v.shape, v.tobytes())
-    if isinstance(v, tuple):
-        return tuple(value_key(x) for x in v)
-    return (type(v).__name__, repr(v))
-
-
-def curve_values(state) -> list:
-    """The curves by value: a rolled-back edit may rebuild equal curves."""
-    out = []
-    for cid, c in state.curves.items():
-        for name in c.__dataclass_fields__:
-            v = getattr(c, name)
-            out.append((cid, name, value_key(v)))
-    return out
-
-
-def snapshot(doc) -> tuple:
-    """Everything a refused call must leave as it was."""
-    h = doc.history
-    state = doc.state
-    return (curve_values(state), state.links, state.next_id, doc.positions.tobytes(), list(h.commands), h.index,
-            h.clean_index, doc.version)
 
 
 def edit(doc, cid, **new) -> EditCurve:
