@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .compiled import setup_kernel
 from .frames import FrameField
 
 N_FEATURES = 7
@@ -70,45 +71,34 @@ class Binding:
         return self.order[self.bounds[group_lo]:self.bounds[group_hi]]
 
 
-def nearest_origin(points: np.ndarray, origins: np.ndarray, chunk: int = 512) -> np.ndarray:
+def nearest_origin(points: np.ndarray, origins: np.ndarray, chunk: int = 512, compiled: bool | None = None) -> np.ndarray:
     """(n,) index of the nearest of a few (K ~ 200) ``origins`` to each point.
 
-    Brute force as one small matrix product per chunk: with coordinates
-    centred on the origins, ``|x - p|^2 - |x|^2 = |p|^2 - 2 x.p`` is
-    ``[x, 1] @ [-2p, |p|^2]``, so a chunk of 512 points is one (512, 4) x
-    (4, K) product and an argmin over a block that stays in cache. For
-    K ~ 200 this is 4-5 times faster than scipy's cKDTree query, whose
-    per-point cost dominates when every point of a large ROI is queried.
-
-    The products are float32 (30% faster than float64 at 600k points): the
-    chosen origin is the nearest up to float32 rounding of the centred
-    squared distances, about 1e-7 of the extent squared, so only points
-    equidistant from two origins to within that (where either is as near)
-    may get the other one. The result is deterministic.
+    Exact in float64: the smallest ``(x0 - p0)^2 + (x1 - p1)^2 + (x2 - p2)^2``, the lowest index
+    among equal ones, compiled (the distances to all origins in one vectorised loop per point) or
+    in numpy (``compiled=False``, or without numba: the same sums, ``chunk`` points at a time,
+    and the same answer). Each point's answer depends on that point alone, so a binding's rows
+    never depend on which rows share a call.
     """
-    points = np.asarray(points, dtype=np.float64)
-    origins = np.asarray(origins, dtype=np.float64)
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    origins = np.ascontiguousarray(origins, dtype=np.float64)
     n = points.shape[0]
     out = np.empty(n, dtype=np.intp)
     if n == 0:
         return out
-    centre = origins.mean(axis=0)
-    # A power of two brings the centred coordinates near 1 before the float32 products, so a
-    # mesh in any unit (1e-12 to 1e20) picks the same origins: exact scaling, no overflow.
-    extent = float(np.abs(origins - centre).max(initial=0.0))
-    unit = 2.0 ** -np.ceil(np.log2(extent)) if extent > 0 and np.isfinite(extent) else 1.0
-    q = (origins - centre) * unit
-    rhs = np.empty((4, q.shape[0]), dtype=np.float32)
-    rhs[:3] = -2.0 * q.T
-    rhs[3] = np.einsum("ij,ij->i", q, q)
-    lhs = np.empty((min(chunk, n), 4), dtype=np.float32)
-    lhs[:, 3] = 1.0
-    dist = np.empty((lhs.shape[0], q.shape[0]), dtype=np.float32)  # reused: no allocation per chunk
+    kernel = setup_kernel("nearest_origin") if compiled is not False else None
+    if kernel is not None and np.isfinite(origins).all() and np.isfinite(points).all():
+        kernel(points, np.ascontiguousarray(origins.T), out)
+        return out
     for s in range(0, n, chunk):
-        e = min(s + chunk, n)
-        block = lhs[:e - s]
-        np.multiply(points[s:e] - centre, unit, out=block[:, :3], casting="same_kind")
-        np.argmin(np.matmul(block, rhs, out=dist[:e - s]), axis=1, out=out[s:e])
+        x = points[s:s + chunk]
+        d = np.subtract.outer(x[:, 0], origins[:, 0])
+        d *= d
+        for c in (1, 2):
+            e = np.subtract.outer(x[:, c], origins[:, c])
+            e *= e
+            d += e
+        np.argmin(d, axis=1, out=out[s:s + chunk])
     return out
 
 
@@ -131,7 +121,8 @@ def assign_slabs(points: np.ndarray, frames: FrameField) -> np.ndarray:
     return group
 
 
-def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, carried=()) -> Binding:
+def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, carried=(),
+                  compiled: bool | None = None) -> Binding:
     """Bind a curve's vertices to its rest frame field.
 
     Parameters
@@ -143,6 +134,8 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
     carried : sequence of (frame index, (d,) int vertex indices) moved rigidly
         with that frame; they take precedence over roi, start and end.
         Every other vertex is left where it is.
+    compiled : the features' compiled pass (True) or numpy's (False): the same bits; by default
+        compiled where numba is there.
     """
     n = vertices.shape[0]
     K = frames.n_frames
@@ -164,29 +157,20 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
     inverse = np.empty(n, dtype=np.intp)  # np.take converts any other index type per call
     inverse[order] = np.arange(n)
 
-    # Local coordinates of every moved vertex in its group's frame, one small
-    # product per group over its contiguous sorted slice: (alpha, beta, gamma)
-    # along (u, v, w) and, for slabs, the rest width d_rest (equation 5.4),
-    # which is affine in the vertex as well.
-    b = bounds.tolist()
-    loc = _local_coordinates(vertices[order], local_maps(frames), b, carried_frames, affine=True)
-    feats = np.zeros((n, N_FEATURES), dtype=np.float32)
-    # Rigid groups: coordinates in the first / last / carrying frame.
-    for g in (0, K, *range(K + 2, G)):
-        s, e = b[g], b[g + 1]
-        feats[s:e, 0] = 1.0
-        feats[s:e, 1] = loc[s:e, 1]
-        feats[s:e, 2] = loc[s:e, 2]
-        feats[s:e, 6] = loc[s:e, 0]
-    # Slabs: coordinates in frame k plus the stretch ratio r (equation 5.4).
-    s, e = b[1], b[K]
-    alpha, beta, gamma, d_rest = loc[s:e].T
+    # Local coordinates of every moved vertex in its group's frame: (alpha, beta,
+    # gamma) along (u, v, w) and, for slabs, the rest width d_rest (equation
+    # 5.4), which is affine in the vertex as well; then the features. Row by
+    # row, each from its own vertex and group only (compiled, or by groups in numpy: the same bits).
+    T = local_maps(frames)
     chord = np.linalg.norm(frames.positions[1:] - frames.positions[:-1], axis=1)
-    stretch = d_rest > (0.05 * np.maximum(chord, 1e-300))[groups[s:e] - 1]
-    r = np.where(stretch, alpha / np.where(stretch, d_rest, 1.0), 0.0)
-    # one interleaving pass into the (m, 7) float32 rows, not seven strided column writes
-    np.stack([np.broadcast_to(1.0, r.shape), beta, gamma, r, r * beta, r * gamma, np.where(stretch, 0.0, alpha)],
-             axis=1, out=feats[s:e], casting="same_kind")
+    threshold = 0.05 * np.maximum(chord, 1e-300)
+    feats = np.empty((n, N_FEATURES), dtype=np.float32)
+    kernel = setup_kernel("binding_features") if compiled is not False else None
+    if kernel is not None:
+        kernel(np.ascontiguousarray(vertices, dtype=np.float64), order, groups, T, _frame_of(K, carried_frames),
+               threshold, K, feats)
+    else:
+        _features_numpy(vertices[order], T, bounds.tolist(), groups, carried_frames, threshold, feats)
     # The identity group keeps zero features: it never moves.
     rest_matrices = group_matrices(frames, carried_frames)
     for arr in (order, inverse, bounds, groups, feats, rest_matrices, carried_frames):
@@ -194,19 +178,56 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
     return Binding(order, inverse, bounds, groups, feats, rest_matrices, K, carried_frames)
 
 
+def _frame_of(n_frames: int, carried_frames) -> np.ndarray:
+    """(G,) int64 the frame whose local coordinates each group's features are in (the identity
+    group's 0 is unused)."""
+    K = n_frames
+    return np.array([0, *range(K - 1), K - 1, 0, *np.asarray(carried_frames).tolist()], dtype=np.int64)
+
+
+def _features_numpy(x: np.ndarray, T: np.ndarray, bounds: list, groups: np.ndarray, carried_frames,
+                    threshold: np.ndarray, out: np.ndarray) -> None:
+    """:func:`sdeform._setup_jit.binding_features` in numpy, group by group on the sorted rows ``x``
+    (the same operations in the same order: the same bits)."""
+    K = T.shape[0]
+    loc = _local_coordinates(x, T, bounds, carried_frames, affine=True)
+    out[:] = 0.0
+    # Rigid groups: coordinates in the first / last / carrying frame.
+    for g in (0, K, *range(K + 2, len(bounds) - 1)):
+        s, e = bounds[g], bounds[g + 1]
+        out[s:e, 0] = 1.0
+        out[s:e, 1] = loc[s:e, 1]
+        out[s:e, 2] = loc[s:e, 2]
+        out[s:e, 6] = loc[s:e, 0]
+    # Slabs: coordinates in frame k plus the stretch ratio r (equation 5.4).
+    s, e = bounds[1], bounds[K]
+    alpha, beta, gamma, d_rest = loc[s:e].T
+    stretch = d_rest > threshold[groups[s:e] - 1]
+    r = np.where(stretch, alpha / np.where(stretch, d_rest, 1.0), 0.0)
+    np.stack([np.broadcast_to(1.0, r.shape), beta, gamma, r, r * beta, r * gamma, np.where(stretch, 0.0, alpha)],
+             axis=1, out=out[s:e], casting="same_kind")
+
+
 def _local_coordinates(x: np.ndarray, T: np.ndarray, bounds: list, carried_frames, affine: bool) -> np.ndarray:
     """(n, 4) ``x @ T[k]`` (plus the offset row if ``affine``) for sorted rows ``x``, with k
-    each group's frame: one small product per group over its contiguous slice; the
-    identity group stays zero."""
+    each group's frame, group by group over contiguous slices; the identity group stays zero.
+    Written out by coordinates (``x0 T0 + x1 T1 + x2 T2 + T3``, in that order), not a matrix
+    product: every row gets the bits the compiled binding pass gives it, whatever rows share
+    its slice."""
     K = T.shape[0]
-    frame_of = [0, *range(K - 1), K - 1, -1, *np.asarray(carried_frames).tolist()]
+    frame_of = _frame_of(K, carried_frames).tolist()
     out = np.zeros((x.shape[0], 4), dtype=np.float64)
     for g, k in enumerate(frame_of):
         s, e = bounds[g], bounds[g + 1]
         if e > s and g != K + 1:
-            np.matmul(x[s:e], T[k, :3], out=out[s:e])
-            if affine:
-                out[s:e] += T[k, 3]
+            x0, x1, x2 = x[s:e, 0], x[s:e, 1], x[s:e, 2]
+            for c in range(4):
+                col = x0 * T[k, 0, c]
+                col += x1 * T[k, 1, c]
+                col += x2 * T[k, 2, c]
+                if affine:
+                    col += T[k, 3, c]
+                out[s:e, c] = col
     return out
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
+from .compiled import setup_kernel
 from .errors import MeshError
 
 
@@ -203,9 +204,12 @@ class Mesh:
         The center is the bounding box center; the radius the largest
         distance from it. Not minimal, but stable and cheap.
         """
-        v = self._vertices[self.referenced]
-        center = 0.5 * (v.min(axis=0) + v.max(axis=0))
-        radius = float(np.sqrt(((v - center) ** 2).sum(axis=1).max()))
+        kernel = setup_kernel("bounding_sphere")
+        if kernel is not None:  # one pass, no copies: a posed figure is a new mesh (the same bits)
+            center, radius = kernel(self._vertices, self.referenced)
+            radius = float(radius)
+        else:
+            center, radius = bounding_sphere_numpy(self._vertices[self.referenced])
         center.flags.writeable = False
         return center, radius
 
@@ -249,6 +253,13 @@ class Mesh:
         return mesh
 
 
+def bounding_sphere_numpy(vertices: np.ndarray) -> tuple[np.ndarray, float]:
+    """(center, radius) of :attr:`Mesh.bounding_sphere` for these (referenced) vertices: the reference
+    of the compiled pass (sdeform/_setup_jit.py)."""
+    center = 0.5 * (vertices.min(axis=0) + vertices.max(axis=0))
+    return center, float(np.sqrt(((vertices - center) ** 2).sum(axis=1).max()))
+
+
 def unique_ints(values) -> np.ndarray:
     """Sorted unique values of a 1-D integer array.
 
@@ -286,6 +297,22 @@ def normalised(vectors: np.ndarray) -> np.ndarray:
     # 1 / max(length, tiny) keeps zero rows at zero; much cheaper than a masked divide.
     inverse = 1.0 / np.maximum(length, np.finfo(vectors.dtype).tiny if vectors.dtype.kind == "f" else 1e-300)
     return vectors * inverse[:, None]
+
+
+def vertex_areas(vertices: np.ndarray, faces: np.ndarray, compiled: bool | None = None) -> np.ndarray:
+    """(n,) float64 a third of the area of each vertex's triangles (zero for vertices no face uses).
+
+    Compiled when numba is there (one pass over the faces, no (m, 3) temporaries), else numpy:
+    the same sums in the same order, the same bits (``compiled`` forces one or the other).
+    """
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    kernel = setup_kernel("vertex_areas") if compiled is not False else None
+    if kernel is not None:
+        return kernel(v, f, len(v))
+    a = v[f[:, 0]]
+    face_area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - a, v[f[:, 2]] - a), axis=1)
+    return np.bincount(f.ravel(), weights=np.repeat(face_area / 3.0, 3), minlength=len(v))
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray, incidence: sp.csr_matrix | None = None) -> np.ndarray:

@@ -7,6 +7,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
+from .compiled import setup_kernel
 from .mesh import Mesh
 from .protocols import END, ROI, START
 
@@ -32,9 +33,35 @@ def grow_region(mesh: Mesh, inside: np.ndarray, seeds) -> np.ndarray:
     seeds = seeds[inside[seeds]]
     if seeds.size == 0:
         return np.zeros(mesh.n_vertices, dtype=bool)
+    if setup_kernel("ring_distances") is not None:
+        return ring_distances(mesh, inside, seeds) >= 0
     # the search only expands inside vertices; the outside neighbours it
     # touches on the way are dropped by the mask
     return _reach(_outgoing_graph(mesh, inside), seeds) & inside
+
+
+def ring_distances(mesh: Mesh, allowed: np.ndarray, seeds: np.ndarray, compiled: bool | None = None) -> np.ndarray:
+    """(n,) int32 ring index of every vertex from the nearest of ``seeds`` through ``allowed`` vertices
+    only (-1 where none reaches it; seeds not allowed are dropped).
+
+    Compiled, one first-in-first-out breadth-first search over the vertex graph (its cost is what it
+    reaches); else scipy's unweighted shortest paths on the graph restricted to ``allowed``: the
+    same integers (``compiled`` forces one or the other).
+    """
+    allowed = np.asarray(allowed, dtype=bool)
+    seeds = np.asarray(seeds, dtype=np.int64)
+    seeds = seeds[allowed[seeds]]
+    kernel = setup_kernel("ring_distances") if compiled is not False else None
+    adj = mesh.vertex_adjacency
+    if kernel is not None:
+        return kernel(adj.indptr, adj.indices, allowed, seeds)
+    dist = np.full(mesh.n_vertices, -1, dtype=np.int32)
+    if seeds.size:
+        found = csgraph.dijkstra(_restricted_graph(mesh, allowed), directed=True, indices=seeds, unweighted=True,
+                                 min_only=True)
+        reached = np.isfinite(found)
+        dist[reached] = found[reached].astype(np.int32)
+    return dist
 
 
 #: Breadth-first searches tried before :func:`_reach` labels all components instead.
@@ -160,21 +187,27 @@ def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value:
     outside = ~roi
     if not outside.any():
         return region
-    graph = _restricted_graph(mesh, outside)
-    # the border: outside vertices that lost an edge to the restriction, i.e. touch the ROI
-    border = outside & (np.diff(graph.indptr) < mesh.degrees)
+    # the border: outside vertices with an edge to the ROI
+    border = outside & (np.asarray(mesh.vertex_adjacency @ roi.astype(np.int32)).ravel() > 0)
     seed_start = border & (start_value < end_value)
     seed_end = border & ~seed_start
     idx = np.flatnonzero(outside)
     # What each side's seeds reach over the outside: most vertices are reached
-    # from one side only and take its label at once; the flood (one BFS from
+    # from one side only and take its label at once; the flood (one search from
     # all seeds, each vertex taking its nearest seed's side) runs only where
     # both sides reach.
-    from_start = _reach(graph, np.flatnonzero(seed_start))
-    from_end = _reach(graph, np.flatnonzero(seed_end))
+    if setup_kernel("ring_distances") is not None:  # a compiled search, no outside graph
+        from_start = ring_distances(mesh, outside, np.flatnonzero(seed_start)) >= 0
+        from_end = ring_distances(mesh, outside, np.flatnonzero(seed_end)) >= 0
+    else:
+        graph = _restricted_graph(mesh, outside)
+        from_start = _reach(graph, np.flatnonzero(seed_start))
+        from_end = _reach(graph, np.flatnonzero(seed_end))
     label = np.where(from_start[idx], START, END).astype(np.int8)
     mixed = from_start & from_end
     if mixed.any():
+        # (the nearest seed's side where both are as near is the search's order: scipy's, kept as it
+        # was; what both sides reach is whole components of the outside, the same graph there)
         seeds = np.flatnonzero(border & mixed)
         _, _, source = csgraph.dijkstra(_restricted_graph(mesh, mixed), directed=True, indices=seeds,
                                         unweighted=True, min_only=True, return_predecessors=True)

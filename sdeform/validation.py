@@ -264,6 +264,14 @@ def check_curve(curve: Curve, n_vertices: int, bounds, components=None, previous
             raise CommandError(f"{where}: constraints must have unique names in sorted order")
 
 
+def _distinct(indices: np.ndarray, n_vertices: int) -> bool:
+    """True if ``indices`` (all in [0, n_vertices)) has no repeat: marks in an (n,) mask, not a sort
+    (a posed figure's offsets index most of the mesh)."""
+    marks = np.zeros(n_vertices, dtype=bool)
+    marks[indices] = True
+    return int(np.count_nonzero(marks)) == indices.size
+
+
 def _check_sparse(value, name: str, n_vertices: int, where: str, bounds) -> None:
     """(indices (a,) int64, values (a, 3) float64): distinct indices in range, finite values (positions
     within reach of the mesh when ``bounds`` is given)."""
@@ -272,7 +280,7 @@ def _check_sparse(value, name: str, n_vertices: int, where: str, bounds) -> None
     indices, values = value
     if not (isinstance(indices, np.ndarray) and indices.dtype == np.int64 and indices.ndim == 1):
         raise CommandError(f"{where}: {name} indices must be a (a,) int64 array")
-    if indices.size and (indices.min() < 0 or indices.max() >= n_vertices or np.unique(indices).size != indices.size):
+    if indices.size and (indices.min() < 0 or indices.max() >= n_vertices or not _distinct(indices, n_vertices)):
         raise CommandError(f"{where}: {name} indices must be distinct vertices of the mesh")
     if bounds is None:
         _array(values, name, (indices.size, 3), where)

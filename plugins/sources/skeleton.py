@@ -43,10 +43,7 @@ def vertex_areas(mesh) -> np.ndarray:
     with _LOCK:
         areas = _AREAS.get(mesh)
     if areas is None:
-        v, f = mesh.vertices, mesh.faces
-        a = v[f[:, 0]]
-        face_area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - a, v[f[:, 2]] - a), axis=1)
-        areas = np.bincount(f.ravel(), weights=np.repeat(face_area / 3.0, 3), minlength=mesh.n_vertices)
+        areas = sdeform.mesh.vertex_areas(mesh.vertices, mesh.faces)
         areas.flags.writeable = False
         with _LOCK:
             _AREAS[mesh] = areas

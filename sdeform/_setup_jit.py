@@ -1,0 +1,164 @@
+"""Set-up passes over every vertex or face, compiled with numba (a new curve or a link on a posed figure).
+
+Each is the numpy code it stands for (kept beside it as the reference and the
+fallback without numba) operation for operation, in the same order, on float64
+(no fast-math: no reassociation and no fused multiply-add), so both give the
+same bits (tests/core/test_setup_jit.py). What they save is numpy's
+temporaries: a posed figure is a new mesh, and these run once per new mesh.
+Compiled on first use and cached on disk (``cache=True``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def bounding_sphere(vertices, referenced):
+    """(center (3,), radius) of :attr:`sdeform.Mesh.bounding_sphere`: the referenced vertices' bounding
+    box centre and their largest distance from it."""
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    for i in range(vertices.shape[0]):
+        if referenced[i]:
+            for c in range(3):
+                x = vertices[i, c]
+                if x < lo[c]:
+                    lo[c] = x
+                if x > hi[c]:
+                    hi[c] = x
+    center = np.empty(3)
+    for c in range(3):
+        center[c] = 0.5 * (lo[c] + hi[c])
+    largest = 0.0
+    for i in range(vertices.shape[0]):
+        if referenced[i]:
+            d0 = vertices[i, 0] - center[0]
+            d1 = vertices[i, 1] - center[1]
+            d2 = vertices[i, 2] - center[2]
+            s = d0 * d0 + d1 * d1 + d2 * d2
+            if s > largest:
+                largest = s
+    return center, math.sqrt(largest)
+
+
+@njit(cache=True)
+def vertex_areas(vertices, faces, n_vertices):
+    """(n,) a third of the area of each vertex's triangles, summed in face order (``np.bincount``'s)."""
+    out = np.zeros(n_vertices)
+    for f in range(faces.shape[0]):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        e0, e1, e2 = vertices[b, 0] - vertices[a, 0], vertices[b, 1] - vertices[a, 1], vertices[b, 2] - vertices[a, 2]
+        g0, g1, g2 = vertices[c, 0] - vertices[a, 0], vertices[c, 1] - vertices[a, 1], vertices[c, 2] - vertices[a, 2]
+        n0 = e1 * g2 - e2 * g1
+        n1 = e2 * g0 - e0 * g2
+        n2 = e0 * g1 - e1 * g0
+        third = 0.5 * math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) / 3.0
+        out[a] += third
+        out[b] += third
+        out[c] += third
+    return out
+
+
+@njit(cache=True)
+def ring_distances(indptr, indices, allowed, seeds):
+    """(n,) int32 rings from the allowed ``seeds`` through ``allowed`` vertices (-1 where not reached):
+    a breadth-first search over the CSR vertex graph, first in first out."""
+    n = allowed.shape[0]
+    blocked = np.int32(-2)
+    dist = np.empty(n, dtype=np.int32)  # -1: allowed, not reached yet; -2: not allowed (one look-up per edge)
+    for i in range(n):
+        dist[i] = -1 if allowed[i] else blocked
+    queue = np.empty(n, dtype=np.int32)
+    tail = 0
+    for i in range(seeds.shape[0]):
+        s = seeds[i]
+        if dist[s] == -1:
+            dist[s] = 0
+            queue[tail] = s
+            tail += 1
+    head = 0
+    while head < tail:
+        v = queue[head]
+        head += 1
+        ring = dist[v] + 1
+        for j in range(indptr[v], indptr[v + 1]):
+            w = indices[j]
+            if dist[w] == -1:
+                dist[w] = ring
+                queue[tail] = w
+                tail += 1
+    for i in range(n):
+        if dist[i] == blocked:
+            dist[i] = -1
+    return dist
+
+
+@njit(cache=True)
+def binding_features(vertices, order, groups, T, frame_of, threshold, n_frames, out):
+    """Fill ``out`` (n, 7) float32 with :func:`sdeform.binding.bind_vertices`' sorted features: row i is
+    vertex ``order[i]`` of group ``groups[i]``, in the local coordinates of frame ``frame_of[group]``
+    (``x @ T[k, :3] + T[k, 3]``, summed in that order); slabs (groups 1 .. K-1) with the stretch ratio
+    where the rest width exceeds ``threshold[slab]``, the identity group K+1 zero. Each row depends on
+    that row's vertex and group only."""
+    K = n_frames
+    for i in range(order.shape[0]):
+        g = groups[i]
+        if g == K + 1:
+            for c in range(7):
+                out[i, c] = 0.0
+            continue
+        k = frame_of[g]
+        v = order[i]
+        x0, x1, x2 = vertices[v, 0], vertices[v, 1], vertices[v, 2]
+        alpha = x0 * T[k, 0, 0] + x1 * T[k, 1, 0] + x2 * T[k, 2, 0] + T[k, 3, 0]
+        beta = x0 * T[k, 0, 1] + x1 * T[k, 1, 1] + x2 * T[k, 2, 1] + T[k, 3, 1]
+        gamma = x0 * T[k, 0, 2] + x1 * T[k, 1, 2] + x2 * T[k, 2, 2] + T[k, 3, 2]
+        out[i, 0] = 1.0
+        out[i, 1] = beta
+        out[i, 2] = gamma
+        if 1 <= g <= K - 1:
+            d_rest = x0 * T[k, 0, 3] + x1 * T[k, 1, 3] + x2 * T[k, 2, 3] + T[k, 3, 3]
+            r = 0.0
+            alpha_fixed = alpha
+            if d_rest > threshold[g - 1]:
+                r = alpha / d_rest
+                alpha_fixed = 0.0
+            out[i, 3] = r
+            out[i, 4] = r * beta
+            out[i, 5] = r * gamma
+            out[i, 6] = alpha_fixed
+        else:
+            out[i, 3] = 0.0
+            out[i, 4] = 0.0
+            out[i, 5] = 0.0
+            out[i, 6] = alpha
+
+
+@njit(cache=True)
+def nearest_origin(points, origins_by_coordinate, out):
+    """Fill ``out`` (n,) with the index of the origin nearest each point: the smallest squared
+    distance ``(x0 - p0)^2 + (x1 - p1)^2 + (x2 - p2)^2`` in float64, the lowest index among equal
+    ones (numpy's argmin over the same sums). ``origins_by_coordinate`` (3, K): one row per
+    coordinate, so the distances to all K vectorise. Each row depends on that point only. For
+    finite inputs (the caller sends NaNs to numpy's argmin, which names the first NaN)."""
+    ox, oy, oz = origins_by_coordinate[0], origins_by_coordinate[1], origins_by_coordinate[2]
+    K = ox.shape[0]
+    d = np.empty(K)
+    for i in range(points.shape[0]):
+        x0, x1, x2 = points[i, 0], points[i, 1], points[i, 2]
+        for j in range(K):
+            a = x0 - ox[j]
+            b = x1 - oy[j]
+            c = x2 - oz[j]
+            d[j] = a * a + b * b + c * c
+        best = d[0]
+        for j in range(1, K):
+            best = min(best, d[j])
+        for j in range(K):
+            if d[j] == best:
+                out[i] = j
+                break

@@ -1,0 +1,105 @@
+"""The compiled set-up passes (sdeform/_setup_jit.py) against their numpy code: the same bits, and
+answers per row that do not depend on which rows share a call."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sdeform
+from sdeform import regions
+from sdeform.binding import bind_vertices, nearest_origin
+from sdeform.compiled import setup_kernel
+from sdeform.curves import catmull_rom_tangents
+from sdeform.frames import rest_frames
+from sdeform.mesh import bounding_sphere_numpy, vertex_areas
+from sdeform.shapes import block, u_shape
+
+pytestmark = pytest.mark.skipif(setup_kernel("vertex_areas") is None, reason="numba is not installed")
+
+
+def noisy_block(seed: int) -> sdeform.Mesh:
+    mesh = block(size=(4.0, 1.0, 1.0), divisions=(40, 8, 8))
+    rng = np.random.default_rng(seed)
+    return mesh.with_vertices(mesh.vertices + rng.normal(scale=0.02, size=mesh.vertices.shape))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_bounding_sphere_and_areas_are_numpy_bits(seed):
+    mesh = noisy_block(seed)
+    center, radius = mesh.bounding_sphere
+    ref_center, ref_radius = bounding_sphere_numpy(mesh.vertices[mesh.referenced])
+    assert np.array_equal(center, ref_center) and radius == ref_radius
+    assert vertex_areas(mesh.vertices, mesh.faces, compiled=True).tobytes() == \
+        vertex_areas(mesh.vertices, mesh.faces, compiled=False).tobytes()
+    assert np.isclose(vertex_areas(mesh.vertices, mesh.faces).sum(),
+                      0.5 * np.linalg.norm(np.cross(*(mesh.vertices[mesh.faces[:, i]] - mesh.vertices[mesh.faces[:, 0]]
+                                                      for i in (1, 2))), axis=1).sum())
+
+
+def test_unreferenced_vertices_stay_out_of_the_sphere():
+    mesh = block()
+    far = np.vstack([mesh.vertices, [[100.0, 0.0, 0.0]]])
+    center, radius = sdeform.Mesh(far, mesh.faces).bounding_sphere
+    assert np.array_equal(center, block().bounding_sphere[0]) and radius == block().bounding_sphere[1]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_nearest_origin_is_the_exact_argmin_per_point(seed):
+    rng = np.random.default_rng(seed)
+    origins = np.cumsum(rng.normal(size=(200, 3)), axis=0) + 1e3
+    points = origins.mean(0) + rng.normal(scale=10.0, size=(3000, 3))
+    points[:50] = origins[rng.integers(0, 200, 50)]  # on an origin
+    points[50:60] = 0.5 * (origins[10] + origins[11])  # halfway: either is as near, the lower index wins
+    d = ((points[:, None, :] - origins[None]) ** 2).sum(axis=2)
+    ref = np.argmin(d, axis=1)
+    got = nearest_origin(points, origins)
+    assert np.array_equal(got, nearest_origin(points, origins, compiled=False))
+    assert np.all(d[np.arange(len(points)), got] == d.min(axis=1))
+    assert np.all(got[50:60] <= 11)
+    subset = rng.permutation(len(points))[:777]  # any rows, any neighbours in the call
+    assert np.array_equal(nearest_origin(points[subset], origins), got[subset])
+    assert (got == ref).mean() > 0.999
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_binding_features_are_the_numpy_bits_and_per_row(seed):
+    mesh = noisy_block(seed)
+    v = mesh.vertices
+    rng = np.random.default_rng(seed)
+    pts = np.stack([np.linspace(-1.8, 1.8, 5), rng.normal(scale=0.1, size=5), rng.normal(scale=0.1, size=5)], 1)
+    frames = rest_frames(pts, catmull_rom_tangents(pts), 60)
+    x = v[:, 0]
+    roi = np.flatnonzero(np.abs(x) < 1.5)
+    start, end = np.flatnonzero(x <= -1.5), np.flatnonzero(x >= 1.5)
+    carried = ((30, np.flatnonzero((x > 0.5) & (v[:, 1] > 0.3))),)
+    a = bind_vertices(v, frames, roi, start, end, carried, compiled=True)
+    b = bind_vertices(v, frames, roi, start, end, carried, compiled=False)
+    for name in ("order", "groups", "bounds", "features", "rest_matrices"):
+        assert getattr(a, name).tobytes() == getattr(b, name).tobytes(), name
+    # a vertex's features depend on it alone: bind a subset and find the same rows
+    keep = np.sort(rng.choice(mesh.n_vertices, mesh.n_vertices // 3, replace=False))
+    sub = bind_vertices(v[keep], frames, np.flatnonzero(np.isin(keep, roi)), np.flatnonzero(np.isin(keep, start)),
+                        np.flatnonzero(np.isin(keep, end)),
+                        ((30, np.flatnonzero(np.isin(keep, carried[0][1]))),))
+    full_rows = a.features[a.inverse[keep]]
+    sub_rows = sub.features[sub.inverse]
+    assert full_rows.tobytes() == sub_rows.tobytes()
+
+
+@pytest.mark.parametrize("frac", [0.05, 0.5, 0.9])
+def test_ring_distances_compiled_and_scipy_agree(frac):
+    mesh = u_shape()
+    rng = np.random.default_rng(int(frac * 10))
+    allowed = rng.random(mesh.n_vertices) < frac + 0.1
+    seeds = rng.choice(mesh.n_vertices, 5, replace=False)
+    got = regions.ring_distances(mesh, allowed, seeds, compiled=True)
+    assert np.array_equal(got, regions.ring_distances(mesh, allowed, seeds, compiled=False))
+    assert np.all(got[~allowed] == -1)
+    # rings: every reached vertex but the seeds has a neighbour one ring closer
+    adj = mesh.vertex_adjacency.tocoo()
+    reached = np.flatnonzero(got > 0)
+    closer = np.zeros(mesh.n_vertices, dtype=bool)
+    hit = (got[adj.row] > 0) & (got[adj.col] == got[adj.row] - 1)
+    closer[adj.row[hit]] = True
+    assert closer[reached].all()
