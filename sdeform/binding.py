@@ -111,9 +111,14 @@ def assign_slabs(points: np.ndarray, frames: FrameField) -> np.ndarray:
     if len(points) == 0:
         return np.zeros(0, dtype=np.int64)
     j = nearest_origin(points, frames.positions)
-    # (x - p_j).u_j as x.u_j - p_j.u_j: no (n, 3) difference
-    side = np.einsum("ij,ij->i", points, frames.u[j])
-    side -= np.einsum("ij,ij->i", frames.positions, frames.u)[j]
+    # (x - p_j).u_j as x.u_j - p_j.u_j: no (n, 3) difference; written out by coordinates, so each
+    # point's side depends on that point alone (as its nearest origin does)
+    points = np.asarray(points, dtype=np.float64)
+    u, p = frames.u, frames.positions
+    uj = u[j]
+    side = points[:, 0] * uj[:, 0] + points[:, 1] * uj[:, 1]
+    side += points[:, 2] * uj[:, 2]
+    side -= (p[:, 0] * u[:, 0] + p[:, 1] * u[:, 1] + p[:, 2] * u[:, 2])[j]
     # slab j (group j+1) in front of pi_j, slab j-1 behind it: group 0 is the
     # start side (behind pi_0), group K the end side (in front of pi_{K-1})
     group = j + 1
@@ -122,7 +127,7 @@ def assign_slabs(points: np.ndarray, frames: FrameField) -> np.ndarray:
 
 
 def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, carried=(),
-                  compiled: bool | None = None) -> Binding:
+                  compiled: bool | None = None, previous: tuple | None = None) -> Binding:
     """Bind a curve's vertices to its rest frame field.
 
     Parameters
@@ -136,6 +141,11 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
         Every other vertex is left where it is.
     compiled : the features' compiled pass (True) or numpy's (False): the same bits; by default
         compiled where numba is there.
+    previous : (binding, its vertices, its (n,) bool roi mask) of an earlier binding to these very
+        ``frames``: the vertices whose position and group did not change keep their features, and
+        those of its ROI still in the ROI at the same position their slab. The result is the
+        binding made from scratch, bit for bit: every vertex's slab and features depend on its
+        position and group alone (nearest origins, sides and local coordinates row by row).
     """
     n = vertices.shape[0]
     K = frames.n_frames
@@ -143,7 +153,17 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
     group = np.full(n, K + 1, dtype=np.int64)
     group[np.asarray(start, dtype=np.int64)] = 0
     group[np.asarray(end, dtype=np.int64)] = K
-    group[roi] = assign_slabs(vertices[roi], frames)
+    if previous is not None:
+        old, old_vertices, old_roi = previous
+        old_group = old.groups[old.inverse]
+        same = np.ones(n, dtype=bool) if old_vertices is vertices else _same_rows(vertices, old_vertices)
+        # an old ROI vertex's group is its slab unless it was carried
+        kept = roi[old_roi[roi] & same[roi] & (old_group[roi] <= K)]
+        group[kept] = old_group[kept]
+        fresh = roi[~(old_roi[roi] & same[roi] & (old_group[roi] <= K))]
+        group[fresh] = assign_slabs(vertices[fresh], frames)
+    else:
+        group[roi] = assign_slabs(vertices[roi], frames)
     carried_frames = np.array([int(k) for k, _ in carried], dtype=np.int64)
     for i, (_, idx) in enumerate(carried):
         group[np.asarray(idx, dtype=np.int64)] = K + 2 + i
@@ -161,21 +181,69 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
     # gamma) along (u, v, w) and, for slabs, the rest width d_rest (equation
     # 5.4), which is affine in the vertex as well; then the features. Row by
     # row, each from its own vertex and group only (compiled, or by groups in numpy: the same bits).
-    T = local_maps(frames)
-    chord = np.linalg.norm(frames.positions[1:] - frames.positions[:-1], axis=1)
-    threshold = 0.05 * np.maximum(chord, 1e-300)
-    feats = np.empty((n, N_FEATURES), dtype=np.float32)
-    kernel = setup_kernel("binding_features") if compiled is not False else None
-    if kernel is not None:
-        kernel(np.ascontiguousarray(vertices, dtype=np.float64), order, groups, T, _frame_of(K, carried_frames),
-               threshold, K, feats)
+    features = _FeatureMaker(vertices, frames, carried_frames, compiled)
+    if previous is None:
+        feats = features(order, groups, bounds)
     else:
-        _features_numpy(vertices[order], T, bounds.tolist(), groups, carried_frames, threshold, feats)
+        changed = (group != old_group) | ~same
+        if not np.array_equal(old.carried_frames, carried_frames):  # the carried groups' frames moved
+            changed |= (group >= K + 2) | (old_group >= K + 2)
+        rows = np.flatnonzero(changed)
+        by_vertex = np.take(old.features, old.inverse, axis=0)
+        if rows.size:
+            by_vertex[rows] = features.of_rows(rows, group[rows])
+        feats = np.take(by_vertex, order, axis=0)
     # The identity group keeps zero features: it never moves.
     rest_matrices = group_matrices(frames, carried_frames)
     for arr in (order, inverse, bounds, groups, feats, rest_matrices, carried_frames):
         arr.flags.writeable = False
     return Binding(order, inverse, bounds, groups, feats, rest_matrices, K, carried_frames)
+
+
+def _same_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(n,) bool: rows of two (n, 3) float64 arrays with the same bits."""
+    a = np.ascontiguousarray(a, dtype=np.float64).view(np.int64)
+    b = np.ascontiguousarray(b, dtype=np.float64).view(np.int64)
+    same = a[:, 0] == b[:, 0]
+    same &= a[:, 1] == b[:, 1]
+    same &= a[:, 2] == b[:, 2]
+    return same
+
+
+class _FeatureMaker:
+    """The features of given rows (vertex, group) for one rest frame field and carried frames:
+    compiled row by row, or in numpy group by group (the same bits)."""
+
+    def __init__(self, vertices: np.ndarray, frames: FrameField, carried_frames: np.ndarray, compiled):
+        self.vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+        self.K = frames.n_frames
+        self.carried_frames = carried_frames
+        self.T = local_maps(frames)
+        chord = np.linalg.norm(frames.positions[1:] - frames.positions[:-1], axis=1)
+        self.threshold = 0.05 * np.maximum(chord, 1e-300)
+        self.kernel = setup_kernel("binding_features") if compiled is not False else None
+
+    def __call__(self, order: np.ndarray, groups: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+        """(r, 7) float32 features of vertices ``order`` whose ``groups`` are sorted (``bounds``)."""
+        out = np.empty((order.shape[0], N_FEATURES), dtype=np.float32)
+        if self.kernel is not None:
+            self.kernel(self.vertices, order, groups, self.T, _frame_of(self.K, self.carried_frames),
+                        self.threshold, self.K, out)
+        else:
+            _features_numpy(self.vertices[order], self.T, bounds.tolist(), groups, self.carried_frames,
+                            self.threshold, out)
+        return out
+
+    def of_rows(self, rows: np.ndarray, groups: np.ndarray) -> np.ndarray:
+        """(r, 7) float32 features of vertices ``rows`` in ``groups`` (any order)."""
+        if self.kernel is not None:
+            return self(rows, groups, None)
+        by = np.argsort(groups, kind="stable")
+        G = self.K + 2 + len(self.carried_frames)
+        bounds = np.searchsorted(groups[by], np.arange(G + 1))
+        out = np.empty((rows.shape[0], N_FEATURES), dtype=np.float32)
+        out[by] = self(rows[by], groups[by], bounds)
+        return out
 
 
 def _frame_of(n_frames: int, carried_frames) -> np.ndarray:

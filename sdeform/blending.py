@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import PluginError
-from .mesh import Mesh
+from .mesh import Mesh, unique_ints
 from .protocols import END, ROI, START, BlendContext
 from .regions import grow_region
 from .skeleton import attachments, linked_ends
@@ -177,9 +177,11 @@ def frame_index(curve, control_index: int) -> int:
 CLEARANCE = 0.1
 
 
-def clearance(mesh: Mesh, blocked: np.ndarray, where: np.ndarray) -> np.ndarray:
+def clearance(mesh: Mesh, blocked: np.ndarray, where: np.ndarray, in_box: np.ndarray | None = None) -> np.ndarray:
     """(n,) factor in [0, 1]: 0 on ``blocked`` vertices, rising smoothly to 1 at
-    ``CLEARANCE * R`` from the nearest one (only computed ``where`` needed)."""
+    ``CLEARANCE * R`` from the nearest one (only computed ``where`` needed). ``in_box``: the (n,)
+    mask of the vertices inside ``_box_of(mesh.vertices[where], CLEARANCE * mesh.radius)``, if the
+    caller has it."""
     out = np.ones(mesh.n_vertices)
     if not blocked.any() or not where.any():
         return out
@@ -189,16 +191,23 @@ def clearance(mesh: Mesh, blocked: np.ndarray, where: np.ndarray) -> np.ndarray:
     queries = mesh.vertices[where]
     # Only blocked vertices within ``reach`` of the queries' bounding box can be within reach of a
     # query, and farther ones give ``reach`` anyway: the same distances from a much smaller tree.
-    lo, hi = _reach_box(mesh, where)
-    near = mesh.vertices[_in_box(mesh.vertices, lo, hi) & blocked]
+    lo, hi = _box_of(queries, reach)
+    if in_box is None:
+        in_box = _in_box(mesh.vertices, lo, hi)
+    near = mesh.vertices[in_box & blocked]
     if not len(near):
         return out
     # Most queries are farther than reach from every blocked vertex: a grid of cells one reach wide
     # finds those that may not be (a blocked vertex in one of the 27 cells around theirs), and only
-    # they go through the tree. The upper bound lets the tree stop early.
+    # they go through the tree, which holds only the blocked vertices within reach of their box
+    # (the same distances again). The upper bound lets the tree stop early.
     close = np.flatnonzero(where)[_near_cells(queries, near, lo, 1.001 * reach)]
     if close.size:
-        d, _ = cKDTree(near).query(mesh.vertices[close], distance_upper_bound=reach)
+        points = mesh.vertices[close]
+        near = near[_in_box(near, *_box_of(points, reach))]
+        if not len(near):
+            return out
+        d, _ = cKDTree(near).query(points, distance_upper_bound=reach)
         out[close] = smoothstep(np.minimum(d, reach) / reach)
     return out
 
@@ -213,10 +222,13 @@ def _near_cells(queries: np.ndarray, points: np.ndarray, lo: np.ndarray, cell: f
     def key(i):
         return (i[:, 0] * dims[1] + i[:, 1]) * dims[2] + i[:, 2]
 
-    occupied = np.unique(pi, axis=0)
+    # the key is linear in the cell, so a neighbour's key is the cell's plus the offset's
+    occupied = unique_ints(key(pi))
     offsets = np.stack(np.meshgrid([-1, 0, 1], [-1, 0, 1], [-1, 0, 1], indexing="ij"), axis=-1).reshape(-1, 3)
-    reached = np.unique(key((occupied[:, None, :] + offsets).reshape(-1, 3)))
-    return np.isin(key(qi), reached)
+    reached = unique_ints((occupied[:, None] + key(offsets)[None, :]).ravel())
+    wanted = key(qi)
+    found = np.minimum(np.searchsorted(reached, wanted), reached.size - 1)
+    return reached[found] == wanted
 
 
 def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lookup,
@@ -378,7 +390,7 @@ class EndFactors:
     curve, 2 if carried by the curve's frames, 4 if owned by the curve itself. ``box`` (b,): the
     other vertices within the clearance's box, where only being owned by an unrelated curve counts
     (``blocked``, (b,) bool), and only within the clearance of a vertex that took it (``queries``,
-    a KD-tree of them, or None).
+    (q, 3) those vertices, or None; their KD-tree is built the first time it is needed).
     """
 
     region: np.ndarray  # the curve's region and rest control points they were made for (identity)
@@ -390,7 +402,8 @@ class EndFactors:
     codes: np.ndarray
     box: np.ndarray
     blocked: np.ndarray
-    queries: object
+    queries: np.ndarray | None
+    tree: object = None
 
     def holds(self, shape: Mesh, owner: np.ndarray, carried: np.ndarray, cid: int, related) -> bool:
         """True if these factors are those of the same curve and links under ``owner`` and ``carried``
@@ -403,9 +416,13 @@ class EndFactors:
             return True
         if self.queries is None:
             return False
+        if self.tree is None:
+            from scipy.spatial import cKDTree
+
+            self.tree = cKDTree(self.queries)
         # a vertex that starts or stops blocking farther than the clearance from every vertex
         # that took it changes no distance the clearance uses (the margin errs on the safe side)
-        d, _ = self.queries.query(shape.vertices[changed], distance_upper_bound=1.001 * CLEARANCE * shape.radius)
+        d, _ = self.tree.query(shape.vertices[changed], distance_upper_bound=1.001 * CLEARANCE * shape.radius)
         return bool(np.isinf(d).all())
 
 
@@ -432,13 +449,11 @@ def _owner_codes(owner: np.ndarray, carried: np.ndarray, watch: np.ndarray, cid:
     return codes
 
 
-def _reach_box(mesh: Mesh, where: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(lo, hi) the bounding box of the ``where`` vertices grown by a little more than the clearance:
-    only blocked vertices inside it can be within reach of one of them."""
-    reach = CLEARANCE * mesh.radius
+def _box_of(points: np.ndarray, reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) the bounding box of (m, 3) ``points`` grown by a little more than ``reach``: only
+    points inside it can be within ``reach`` of one of them."""
     margin = 1.001 * reach  # wider than reach: rounding of the box cannot drop a vertex within reach
-    queries = mesh.vertices[where]
-    return np.minimum.reduce(queries, axis=0) - margin, np.maximum.reduce(queries, axis=0) + margin
+    return np.minimum.reduce(points, axis=0) - margin, np.maximum.reduce(points, axis=0) + margin
 
 
 def _in_box(points: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -500,9 +515,15 @@ def end_factors(mesh: Mesh, shape: Mesh, curves: dict, cid: int, end: str, other
     else:
         scheme_w = w.copy()
         near = np.flatnonzero(w > 0)
+        # The transition first: more than a radius behind the border plane it is zero, and so is the
+        # factor whatever the reach (w there is left as it is: only the product counts); the reach
+        # only where it is not.
+        across = zone.transition(shape.vertices[near])
+        ahead = across > 0
+        near, across = near[ahead], across[ahead]
         w[near] *= zone.reach(shape.vertices[near])
-        near = np.flatnonzero(w > 0)
-        transition[near] = zone.transition(shape.vertices[near])
+        took = w[near] > 0
+        transition[near[took]] = across[took]
         # its ROI continues the fades short of one radius past the border: which of those vertices
         # it still owns is all it depends on there
         roi_vertices = np.flatnonzero(roi)
@@ -512,14 +533,12 @@ def end_factors(mesh: Mesh, shape: Mesh, curves: dict, cid: int, end: str, other
     # The clearance is only needed where the transition lets the factor count, and on the own part.
     where = (w > 1e-6) & (transition > 0)
     where[own] = True
-    box, queries = np.zeros(0, dtype=np.int64), None
+    box, queries, in_box = np.zeros(0, dtype=np.int64), None, None
     if where.any():
-        from scipy.spatial import cKDTree
-
-        lo, hi = _reach_box(shape, where)
-        box = np.flatnonzero(_in_box(shape.vertices, lo, hi) & ~watch)
-        queries = cKDTree(shape.vertices[where])
-    clear = clearance(shape, blocked, where)  # one query for the side and the ROI
+        queries = shape.vertices[where]
+        in_box = _in_box(shape.vertices, *_box_of(queries, CLEARANCE * shape.radius))
+        box = np.flatnonzero(in_box & ~watch)
+    clear = clearance(shape, blocked, where, in_box)  # one query for the side and the ROI
     blend = w * clear * transition
     vertices = np.flatnonzero(blend)
     watch = np.flatnonzero(watch)

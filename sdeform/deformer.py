@@ -190,9 +190,20 @@ class Deformer:
         if owned is None:
             owned = (curve.region == 1) & (owner == curve.id)
         rest_pts = curve.rest_control_points
-        rest = rest_frames(rest_pts, self.tangents(curve, rest_pts), curve.n_frames)
         vertices = self.bind_positions(curve, carried)
-        binding = bind_vertices(vertices, rest, np.flatnonzero(owned), curve.start_side, curve.end_side, carried)
+        # The same rest points, frame count and shaping constraints: the same rest frames, and the
+        # binding before is a start (what changed is which vertices it owns or carries; the rows
+        # that keep their group and position keep their features, the same bits as from scratch).
+        base = next((c for c in (current, self._previous.get(curve.id))
+                     if c is not None and c.refs[0] is refs[0] and _same(c.refs[2:4], refs[2:4])), None)
+        if base is not None:
+            rest = base.rest
+            binding = bind_vertices(vertices, rest, np.flatnonzero(owned), curve.start_side, curve.end_side, carried,
+                                    previous=(base.binding, base.vertices, base.owned))
+        else:
+            rest = rest_frames(rest_pts, self.tangents(curve, rest_pts), curve.n_frames)
+            binding = bind_vertices(vertices, rest, np.flatnonzero(owned), curve.start_side, curve.end_side,
+                                    carried)
         setup = _Setup(refs, self._owner_key, owned, rest, binding, vertices=vertices)
         self._keep_previous(curve.id, current)
         self._setups[curve.id] = setup

@@ -40,8 +40,13 @@ class GaussianBlend:
 
     def precompute(self, context, sigma_scale: float = 1.0) -> np.ndarray:
         sigma = self.sigma(context, sigma_scale)
-        d2 = ((context.mesh.vertices - context.joint) ** 2).sum(axis=1)
-        return np.where(context.allowed, np.exp(-d2 / (2 * sigma * sigma)), 0.0)
+        # only where a weight may go (an end's side, often a small part of the mesh): the same
+        # values there, zero elsewhere
+        where = np.flatnonzero(context.allowed)
+        d2 = ((context.mesh.vertices[where] - context.joint) ** 2).sum(axis=1)
+        weights = np.zeros(context.mesh.n_vertices)
+        weights[where] = np.exp(-d2 / (2 * sigma * sigma))
+        return weights
 
 
 @sdeform.hookimpl

@@ -103,3 +103,40 @@ def test_ring_distances_compiled_and_scipy_agree(frac):
     hit = (got[adj.row] > 0) & (got[adj.col] == got[adj.row] - 1)
     closer[adj.row[hit]] = True
     assert closer[reached].all()
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+@pytest.mark.parametrize("seed", range(4))
+def test_a_binding_made_from_the_one_before_is_the_one_made_from_scratch(seed, compiled):
+    """Rebinding from a previous binding (ownership, sides, carried sets and some positions changed)
+    gives every array of a fresh binding bit for bit."""
+    mesh = noisy_block(seed)
+    rng = np.random.default_rng(seed + 10)
+    v = np.array(mesh.vertices)
+    n = len(v)
+    pts = np.stack([np.linspace(-1.8, 1.8, 5), rng.normal(scale=0.1, size=5), rng.normal(scale=0.1, size=5)], 1)
+    frames = rest_frames(pts, catmull_rom_tangents(pts), 60)
+    x = v[:, 0]
+
+    def sets(lo, hi, carried_frames):
+        roi = np.flatnonzero((x > lo) & (x < hi) & (rng.random(n) < 0.95))
+        rest = np.setdiff1d(np.arange(n), roi)
+        start, end = rest[x[rest] <= lo], rest[x[rest] >= hi]
+        carried = tuple((k, np.flatnonzero(rng.random(n) < 0.05)) for k in carried_frames)
+        return roi, start, end, carried
+
+    roi1, s1, e1, c1 = sets(-1.5, 1.5, [30])
+    first = bind_vertices(v, frames, roi1, s1, e1, c1, compiled=compiled)
+    mask1 = np.zeros(n, dtype=bool)
+    mask1[roi1] = True
+    v2 = v.copy()
+    moved = rng.choice(n, n // 20, replace=False)
+    v2[moved] += rng.normal(scale=0.01, size=(len(moved), 3))
+    v2[moved[:5]] = -0.0 * v2[moved[:5]]  # signs of zero count as a change of position
+    for lo, hi, carried_frames, positions in ((-1.4, 1.6, [30], v), (-1.5, 1.2, [12, 30], v2), (-1.5, 1.5, [], v2)):
+        roi2, s2, e2, c2 = sets(lo, hi, carried_frames)
+        again = bind_vertices(positions, frames, roi2, s2, e2, c2, compiled=compiled,
+                              previous=(first, v, mask1))
+        fresh = bind_vertices(positions, frames, roi2, s2, e2, c2, compiled=compiled)
+        for name in ("order", "inverse", "groups", "bounds", "features", "rest_matrices", "carried_frames"):
+            assert getattr(again, name).tobytes() == getattr(fresh, name).tobytes(), name
