@@ -29,6 +29,8 @@ rounding never drops one. Hit points are as exact as the float64 arithmetic
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 #: Face boxes are widened by this many pixels, so a ray through a box's edge stays a candidate.
@@ -102,7 +104,7 @@ def candidate_pairs(relative, faces, camera, pixels) -> tuple[np.ndarray, np.nda
         y = -camera.focal * _dot(up, relative) / depth + 0.5 * camera.height
     # Corners as rows (3, m): the per-face extremes are then three contiguous rows,
     # ten times faster than a reduction over the columns of an (m, 3) array.
-    corners = np.ascontiguousarray(np.asarray(faces).T)
+    corners = _corners_of(faces)
     crossing = np.zeros(0, dtype=np.int64)
     front = None
     if not (depth > 0).all():
@@ -210,6 +212,29 @@ def moller_trumbore(relative, triangles, directions) -> np.ndarray:
         t = (e2x * qx + e2y * qy + e2z * qz) * inverse
         meets = (det != 0) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
     return np.where(meets, t, np.inf)
+
+
+#: (3, m) corner rows of the last few face arrays, by the array's id (with a weak reference to it):
+#: a posed figure is a new mesh each time but shares its faces with the rest mesh.
+_CORNERS: dict = {}
+_KEPT_CORNERS = 4
+
+
+def _corners_of(faces) -> np.ndarray:
+    """(3, m) the faces' corners as rows, read-only (cached per face array)."""
+    hit = _CORNERS.get(id(faces))
+    if hit is not None and hit[0]() is faces:
+        return hit[1]
+    corners = np.ascontiguousarray(np.asarray(faces).T)
+    corners.flags.writeable = False
+    try:
+        ref = weakref.ref(faces)
+    except TypeError:  # not an ndarray (a list): nothing to key on
+        return corners
+    while len(_CORNERS) >= _KEPT_CORNERS:
+        del _CORNERS[next(iter(_CORNERS))]
+    _CORNERS[id(faces)] = (ref, corners)
+    return corners
 
 
 def _covers_marked(mark_x, mark_y, x0, x1, y0, y1) -> np.ndarray:
