@@ -162,3 +162,57 @@ def nearest_origin(points, origins_by_coordinate, out):
             if d[j] == best:
                 out[i] = j
                 break
+
+
+@njit(cache=True)
+def seed_components(indptr, indices, allowed, seeds):
+    """(n,) int32 which search reached each vertex (-1: none): from each allowed seed not reached
+    yet, in order, a breadth-first search through ``allowed`` vertices. Vertices share a number
+    exactly when they are connected through allowed vertices to the same seeds."""
+    n = allowed.shape[0]
+    comp = np.full(n, -1, dtype=np.int32)
+    queue = np.empty(n, dtype=np.int32)
+    label = 0
+    for i in range(seeds.shape[0]):
+        s = seeds[i]
+        if not allowed[s] or comp[s] >= 0:
+            continue
+        comp[s] = label
+        queue[0] = s
+        head, tail = 0, 1
+        while head < tail:
+            v = queue[head]
+            head += 1
+            for j in range(indptr[v], indptr[v + 1]):
+                w = indices[j]
+                if comp[w] < 0 and allowed[w]:
+                    comp[w] = label
+                    queue[tail] = w
+                    tail += 1
+        label += 1
+    return comp
+
+
+@njit(cache=True)
+def restricted_rows(indptr, indices, mask):
+    """(indptr, indices) of the CSR graph keeping, in the rows of ``mask`` vertices, their edges to
+    other ``mask`` vertices in their order (rows outside the mask are empty)."""
+    n = mask.shape[0]
+    out_ptr = np.zeros(n + 1, dtype=indptr.dtype)
+    count = 0
+    for v in range(n):
+        if mask[v]:
+            for j in range(indptr[v], indptr[v + 1]):
+                if mask[indices[j]]:
+                    count += 1
+        out_ptr[v + 1] = count
+    out = np.empty(count, dtype=indices.dtype)
+    k = 0
+    for v in range(n):
+        if mask[v]:
+            for j in range(indptr[v], indptr[v + 1]):
+                w = indices[j]
+                if mask[w]:
+                    out[k] = w
+                    k += 1
+    return out_ptr, out

@@ -189,10 +189,11 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
         if not np.array_equal(old.carried_frames, carried_frames):  # the carried groups' frames moved
             changed |= (group >= K + 2) | (old_group >= K + 2)
         rows = np.flatnonzero(changed)
-        by_vertex = np.take(old.features, old.inverse, axis=0)
+        # each sorted row from the old sorted row of its vertex: both orders run by group, then
+        # vertex, so for the groups that stayed this gather reads the old rows in sequence
+        feats = np.take(old.features, np.take(old.inverse, order), axis=0)
         if rows.size:
-            by_vertex[rows] = features.of_rows(rows, group[rows])
-        feats = np.take(by_vertex, order, axis=0)
+            feats[inverse[rows]] = features.of_rows(rows, group[rows])
     # The identity group keeps zero features: it never moves.
     rest_matrices = group_matrices(frames, carried_frames)
     for arr in (order, inverse, bounds, groups, feats, rest_matrices, carried_frames):

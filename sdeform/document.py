@@ -442,7 +442,7 @@ class Document:
         new_parents = {a.child: a for a in attachments(self._state.curves, new_links)}
         changed = [cid for cid in sorted(set(old_parents) | set(new_parents))
                    if old_parents.get(cid) != new_parents.get(cid)]
-        self.positions
+        seen = self.positions  # (the deformer's result is never changed in place: safe to keep)
         before = {cid: self.deformer.world_map(cid) for cid in changed}
         trial = self.deformer.positions(curves, new_links)
         after = {cid: self.deformer.world_map(cid) for cid in changed}
@@ -455,7 +455,6 @@ class Document:
             R_own = np.linalg.solve(La, Lb)
             t_own = np.linalg.solve(La, tb - ta)
             moves.append((cid, R_own, t_own))
-        seen = self.positions
         if not moves and np.array_equal(trial, seen):
             return self.push(SetLinks(links, new_links, label))  # nothing moves: one plain step
         with self.macro(label):

@@ -147,6 +147,19 @@ def _restricted_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
     return sp.csr_matrix((mesh.adjacency_ones[:indices.size], indices, indptr), shape=(n, n))
 
 
+def _mixed_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
+    """The vertex graph restricted to ``mask`` for a search from mask vertices: compiled, only the
+    mask's rows (the others are never reached from it), else :func:`_restricted_graph`. Either
+    way the mask's rows hold exactly their edges inside it, in the same order."""
+    kernel = setup_kernel("restricted_rows")
+    if kernel is None:
+        return _restricted_graph(mesh, mask)
+    adj = mesh.vertex_adjacency
+    indptr, indices = kernel(adj.indptr, adj.indices, np.asarray(mask, dtype=bool))
+    n = mesh.n_vertices
+    return sp.csr_matrix((mesh.adjacency_ones[:indices.size], indices, indptr), shape=(n, n))
+
+
 def _outgoing_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
     """(n, n) adjacency keeping every edge of the mask's vertices and none of the others'.
 
@@ -196,9 +209,17 @@ def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value:
     # from one side only and take its label at once; the flood (one search from
     # all seeds, each vertex taking its nearest seed's side) runs only where
     # both sides reach.
-    if setup_kernel("ring_distances") is not None:  # a compiled search, no outside graph
-        from_start = ring_distances(mesh, outside, np.flatnonzero(seed_start)) >= 0
-        from_end = ring_distances(mesh, outside, np.flatnonzero(seed_end)) >= 0
+    components = setup_kernel("seed_components")
+    if components is not None:  # one compiled search per piece of the outside the seeds reach
+        adj = mesh.vertex_adjacency
+        seeds = np.flatnonzero(border)
+        comp = components(adj.indptr, adj.indices, outside, seeds)
+        pieces = np.zeros(int(comp.max(initial=-1)) + 2, dtype=bool)  # by piece + 1: unreached at 0
+        pieces[comp[seeds[seed_start[seeds]]] + 1] = True
+        from_start = pieces[comp + 1]
+        pieces[:] = False
+        pieces[comp[seeds[seed_end[seeds]]] + 1] = True
+        from_end = pieces[comp + 1]
     else:
         graph = _restricted_graph(mesh, outside)
         from_start = _reach(graph, np.flatnonzero(seed_start))
@@ -209,7 +230,7 @@ def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value:
         # (the nearest seed's side where both are as near is the search's order: scipy's, kept as it
         # was; what both sides reach is whole components of the outside, the same graph there)
         seeds = np.flatnonzero(border & mixed)
-        _, _, source = csgraph.dijkstra(_restricted_graph(mesh, mixed), directed=True, indices=seeds,
+        _, _, source = csgraph.dijkstra(_mixed_graph(mesh, mixed), directed=True, indices=seeds,
                                         unweighted=True, min_only=True, return_predecessors=True)
         m = mixed[idx]
         label[m] = np.where(seed_start[source[idx[m]]], START, END)
