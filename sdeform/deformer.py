@@ -327,8 +327,6 @@ class Deformer:
                  if c.id in self._setups or c.id in linked or c.constraints or c.is_edited else None
                  for c in curves]
         weights = [blends.get(c.id, none).weights for c in curves]
-        seams = [None if poses[i] is None else self.seam(c, blends.get(c.id, none), poses[i].frames)
-                 for i, c in enumerate(curves)]
         world_key = (links, tuple(poses))
         if self._world_key is None or not (world_key[0] == self._world_key[0]
                                            and _same(world_key[1], self._world_key[1])):
@@ -340,15 +338,17 @@ class Deformer:
         if self._result_key is not None and _same(key, self._result_key):
             self._last_call = (call, self._result)
             return self._result
-        terms = []
+        terms, seams = [], []
         for c, p, w, L in zip(curves, poses, weights, turns):  # id order: the sum is a function of the state
             if p is None or p.frames is self._setups[c.id].rest:
                 continue  # an unedited curve displaces nothing, exactly
             terms.append(self._term(c, p, w, L))
-        additions = [(seam[0], seam[1] if L is None else seam[1] @ L.T)
-                     for seam, L in zip(seams, turns) if seam is not None]
-        additions += [(c.held[0], c.held[1] if L is None else c.held[1] @ L.T)  # what curves made on a posed
-                      for c, L in zip(curves, turns) if c.held is not None]   # figure keep of that pose
+            seam = self.seam(c, blends.get(c.id, none), p, L)
+            if seam is not None:
+                seams.append(seam)
+        terms += seams  # a parent's share on its children's joint seams, after every curve's own term
+        additions = [(c.held[0], c.held[1] if L is None else c.held[1] @ L.T)  # what curves made on a posed
+                     for c, L in zip(curves, turns) if c.held is not None]   # figure keep of that pose
         if not terms and not additions:
             result = rest
         else:
@@ -478,28 +478,29 @@ class Deformer:
             setup.directions = (rest_directions, direction_features(setup.binding, setup.rest, rest_directions))
         return setup.directions[1]
 
-    def seam(self, curve: Curve, blend: CurveBlend, frames: FrameField):
-        """(vertices, displacement) of the parent's slab deformation on a child's joint seam."""
-        if blend.seam is None or frames is self._setups[curve.id].rest:
+    def seam(self, curve: Curve, blend: CurveBlend, pose: _Pose, turn) -> Term | None:
+        """The term of the parent's slab deformation on its children's joint seams (weighted by the
+        seam's share, turned by the curve's world map like its own term), or None without a seam."""
+        if blend.seam is None:
             return None
-        cached = self._seams.get(curve.id)
         rest = self._setups[curve.id].rest
+        cached = self._seams.get(curve.id)
         if cached is None or cached[0] is not blend or cached[1] is not rest:
             empty = np.zeros(0, dtype=np.int64)
             binding = bind_vertices(self._setups[curve.id].vertices[blend.seam], rest, np.arange(blend.seam.size),
                                     empty, empty)
-            cached = (blend, rest, binding, None, None)
-        blend_, rest_, binding, last_frames, last = cached
-        if last_frames is not frames:
-            pose = self._poses.get(curve.id)
+            local = restrict(binding, blend.seam_share, None)  # rows over the seam's own numbering
+            support = replace(local, vertices=blend.seam[local.vertices])
+            cached = (blend, rest, binding, support, None)
+        blend_, rest_, binding, support, last = cached
+        key = None if turn is None else turn.tobytes()
+        if last is None or last[0] is not pose.frames or last[1] != key:
             # the seam's groups are the curve's first K + 2 (no carried ones): the same matrices
-            matrices = self._matrices(pose)[:rest.n_frames + 2] if pose is not None and pose.frames is frames \
-                else group_matrices(frames)
-            out = np.take(displace_sorted(binding, matrices), binding.inverse, axis=0)
-            last = (blend.seam, out * blend.seam_share[:, None])
-            cached = (blend_, rest_, binding, frames, last)
+            delta = matrix_change(binding, self._matrices(pose)[:rest.n_frames + 2], turn)
+            last = (pose.frames, key, Term(curve.id, support, delta))
+            cached = (blend_, rest_, binding, support, last)
         self._seams[curve.id] = cached
-        return last
+        return last[2]
 
     def _bound(self, curve_id: int) -> _Setup:
         """The set-up of a curve of the last :meth:`positions`, built now if it waited (a curve at rest)."""

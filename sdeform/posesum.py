@@ -15,7 +15,7 @@ Adding a zero changes nothing except ``-0.0 + 0.0``; the sum therefore starts
 from ``rest + 0.0`` (no negative zeros), so a vertex skipped by a term and a
 vertex the term adds zero to have the same bits, and :class:`PoseSum` may,
 when only some terms changed, recompute only the vertices they can move (the
-union of their supports, and every seam) and keep the rest of the previous
+union of their supports, and every fixed addition) and keep the rest of the previous
 result: the same additions, in the same order, as a full pass.
 """
 
@@ -153,7 +153,8 @@ def add_term(out: np.ndarray, support: Support, delta: np.ndarray, targets: np.n
 
 @dataclass(frozen=True, eq=False)
 class Term:
-    """One curve's term of the sum: its support and its (G, 7, 3) float32 matrix changes."""
+    """One term of the sum: a curve's own (or its share on its children's joint seams): its support
+    and its (G, 7, 3) float32 matrix changes."""
 
     curve_id: int
     support: Support
@@ -161,7 +162,7 @@ class Term:
 
 
 class PoseSum:
-    """``rest + 0.0 + the terms in order + the seams``: the deformed positions, recomputed only where
+    """``rest + 0.0 + the terms in order + the additions``: the deformed positions, recomputed only where
     the terms that changed since the last call can move vertices."""
 
     def __init__(self, rest: np.ndarray, compiled: bool | None = None):
@@ -170,27 +171,27 @@ class PoseSum:
         self.start.flags.writeable = False
         self.compiled = compiled
         self._terms: tuple = ()
-        self._seams: tuple = ()
+        self._additions: tuple = ()
         self._result: np.ndarray | None = None
         self._dirty_sets: dict = {}
         self._plans: dict = {}
         self._flats: dict = {}
 
-    def positions(self, terms: list[Term], seams: list) -> np.ndarray:
-        """(n, 3) float64 read-only positions for ``terms`` (in order) and ``seams`` ((vertices (s,),
+    def positions(self, terms: list[Term], additions: list) -> np.ndarray:
+        """(n, 3) float64 read-only positions for ``terms`` (in order) and ``additions`` ((vertices (s,),
         displacement (s, 3) float64) each, added last, in order)."""
         changed = self._changed(terms)
-        vertices = None if changed is None else self._dirty(changed, seams)
+        vertices = None if changed is None else self._dirty(changed, additions)
         if vertices is None:
             result = self._full(terms)
         else:
             result = self._result.copy()
             result.reshape(-1)[self._flat(vertices)] = self._partial(terms, vertices).reshape(-1)
         flat = result.reshape(-1)
-        for idx, disp in seams:
+        for idx, disp in additions:
             flat[self._flat(idx)] += disp.reshape(-1)
         result.flags.writeable = False
-        self._terms, self._seams, self._result = tuple(terms), tuple(seams), result
+        self._terms, self._additions, self._result = tuple(terms), tuple(additions), result
         return result
 
     def _changed(self, terms: list[Term]) -> list[Term] | None:
@@ -207,17 +208,17 @@ class PoseSum:
                 changed.append(b)
         return changed
 
-    def _dirty(self, changed: list[Term], seams: list) -> np.ndarray | None:
-        """Sorted vertices to recompute: the changed terms' supports and every seam, old and new;
+    def _dirty(self, changed: list[Term], additions: list) -> np.ndarray | None:
+        """Sorted vertices to recompute: the changed terms' supports and every addition, old and new;
         None if a full pass is cheaper."""
-        objects = tuple(t.support for t in changed) + tuple(idx for idx, _ in seams) \
-            + tuple(idx for idx, _ in self._seams)
+        objects = tuple(t.support for t in changed) + tuple(idx for idx, _ in additions) \
+            + tuple(idx for idx, _ in self._additions)
         key = tuple(map(id, objects))
         found = self._dirty_sets.get(key)
         if found is not None and all(a is b for a, b in zip(found[0], objects)):
             return found[1]
-        parts = [t.support.vertices for t in changed] + [idx for idx, _ in seams] + \
-                [idx for idx, _ in self._seams]
+        parts = [t.support.vertices for t in changed] + [idx for idx, _ in additions] + \
+                [idx for idx, _ in self._additions]
         vertices = np.unique(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.int64)
         if vertices.size > PARTIAL_LIMIT * self.rest.shape[0]:
             vertices = None

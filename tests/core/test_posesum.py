@@ -31,17 +31,18 @@ def posed_t():
     return mesh, doc, trunk, branch
 
 
-def terms_and_seams(doc):
-    return list(doc.deformer._sum._terms), list(doc.deformer._sum._seams)  # noqa: SLF001 (the same package's tests)
+def terms_and_additions(doc):
+    return list(doc.deformer._sum._terms), list(doc.deformer._sum._additions)  # noqa: SLF001 (the same package's tests)
 
 
 def test_the_compiled_pass_equals_the_numpy_pass_to_the_bit():
     pytest.importorskip("numba")
     mesh, doc, _, _ = posed_t()
-    terms, seams = terms_and_seams(doc)
-    assert len(terms) == 2 and any(t.support.weights is not None for t in terms)
-    compiled = PoseSum(mesh.vertices, compiled=True).positions(terms, seams)
-    reference = PoseSum(mesh.vertices, compiled=False).positions(terms, seams)
+    terms, additions = terms_and_additions(doc)
+    # the two curves' own terms, then the trunk's share on the branch's joint seam
+    assert [t.curve_id for t in terms] == [1, 2, 1] and any(t.support.weights is not None for t in terms)
+    compiled = PoseSum(mesh.vertices, compiled=True).positions(terms, additions)
+    reference = PoseSum(mesh.vertices, compiled=False).positions(terms, additions)
     assert np.array_equal(compiled, reference)
     assert np.array_equal(compiled, doc.positions)
 
@@ -51,13 +52,13 @@ def test_one_and_two_threads_give_the_same_bits():
     """The kernels are serial today; this holds the result when the pass is shared out between threads."""
     numba = pytest.importorskip("numba")
     mesh, doc, _, _ = posed_t()
-    terms, seams = terms_and_seams(doc)
+    terms, additions = terms_and_additions(doc)
     before = numba.get_num_threads()
     results = []
     try:
         for n in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
             numba.set_num_threads(n)
-            results.append(PoseSum(mesh.vertices, compiled=True).positions(terms, seams))
+            results.append(PoseSum(mesh.vertices, compiled=True).positions(terms, additions))
     finally:
         numba.set_num_threads(before)
     assert np.array_equal(results[0], results[1])
@@ -71,9 +72,8 @@ def test_a_childs_drag_updates_only_its_vertices_and_equals_a_full_pass():
     for i in range(6):  # a drag: partial updates, the parent's term unchanged
         doc.rotate_joint(branch, 2, rot(4 if i % 2 else -7), drag="bend")
         after = doc.positions
-    outside = np.setdiff1d(np.arange(mesh.n_vertices), support.vertices)
-    seams = [idx for idx, _ in terms_and_seams(doc)[1]]
-    still = np.setdiff1d(outside, np.concatenate(seams)) if seams else outside
+    # the trunk's term and its share on the joint seam do not change: nothing outside the child moves
+    still = np.setdiff1d(np.arange(mesh.n_vertices), support.vertices)
     assert np.array_equal(after[still], before[still])
     fresh = sdeform.Document(mesh)
     fresh.restore(doc.state)
