@@ -13,7 +13,10 @@ count does not change the result either.
 ``add_chunks`` walks the support in runs of rows of one group, so the
 group's 21 numbers stay in registers and the products vectorise over rows
 (features stored by column); ``add_rows`` serves an arbitrary subset of rows
-(a partial update). Compiled on first use and cached on disk (``cache=True``).
+(a partial update). A child curve's term is its own displacement turned by
+its world map: ``displace_chunks`` computes the first (kept while only the
+turn changes: a parent's drag), ``add_turned`` adds the second. Compiled on
+first use and cached on disk (``cache=True``).
 """
 
 from __future__ import annotations
@@ -22,35 +25,61 @@ from numba import njit
 
 
 @njit(cache=True)
+def _displace_chunk(g, s, e, features, delta, scale, weights, use_scale, use_weights, scratch):
+    """``scratch[:, s:e]`` = the displacements of rows s..e-1 (all of group g), weighted."""
+    # 1-D slices: LLVM vectorises the products over them (indexing the 2-D arrays it does not)
+    f0, f1, f2, f3 = features[0, s:e], features[1, s:e], features[2, s:e], features[3, s:e]
+    f4, f5, f6 = features[4, s:e], features[5, s:e], features[6, s:e]
+    for k in range(3):
+        d0, d1, d2, d3 = delta[g, 0, k], delta[g, 1, k], delta[g, 2, k], delta[g, 3, k]
+        d4, d5, d6 = delta[g, 4, k], delta[g, 5, k], delta[g, 6, k]
+        column = scratch[k, s:e]
+        for r in range(e - s):
+            d = f0[r] * d0
+            d = d + f1[r] * d1
+            d = d + f2[r] * d2
+            d = d + f3[r] * d3
+            d = d + f4[r] * d4
+            d = d + f5[r] * d5
+            d = d + f6[r] * d6
+            column[r] = d
+        if use_scale:
+            column *= scale[s:e]
+        if use_weights:
+            column *= weights[s:e]
+
+
+@njit(cache=True)
 def add_chunks(out, vertices, chunks, features, delta, scale, weights, use_scale, use_weights, scratch):
     """``out[vertices[r]] += displacement of row r`` for the rows of every chunk (group, start, end)."""
     for c in range(chunks.shape[0]):
         g, s, e = chunks[c, 0], chunks[c, 1], chunks[c, 2]
-        # 1-D slices: LLVM vectorises the products over them (indexing the 2-D arrays it does not)
-        f0, f1, f2, f3 = features[0, s:e], features[1, s:e], features[2, s:e], features[3, s:e]
-        f4, f5, f6 = features[4, s:e], features[5, s:e], features[6, s:e]
-        for k in range(3):
-            d0, d1, d2, d3 = delta[g, 0, k], delta[g, 1, k], delta[g, 2, k], delta[g, 3, k]
-            d4, d5, d6 = delta[g, 4, k], delta[g, 5, k], delta[g, 6, k]
-            column = scratch[k, s:e]
-            for r in range(e - s):
-                d = f0[r] * d0
-                d = d + f1[r] * d1
-                d = d + f2[r] * d2
-                d = d + f3[r] * d3
-                d = d + f4[r] * d4
-                d = d + f5[r] * d5
-                d = d + f6[r] * d6
-                column[r] = d
-            if use_scale:
-                column *= scale[s:e]
-            if use_weights:
-                column *= weights[s:e]
+        _displace_chunk(g, s, e, features, delta, scale, weights, use_scale, use_weights, scratch)
         for r in range(s, e):
             t = vertices[r]
             out[t, 0] += scratch[0, r]
             out[t, 1] += scratch[1, r]
             out[t, 2] += scratch[2, r]
+
+
+@njit(cache=True)
+def displace_chunks(chunks, features, delta, scale, weights, use_scale, use_weights, out):
+    """``out[:, r]`` = the displacement of row r, for the rows of every chunk ((3, m) float32)."""
+    for c in range(chunks.shape[0]):
+        _displace_chunk(chunks[c, 0], chunks[c, 1], chunks[c, 2], features, delta, scale, weights,
+                        use_scale, use_weights, out)
+
+
+@njit(cache=True)
+def add_turned(out, targets, rows, own, turn):
+    """``out[targets[i]] += turn @ own[:, rows[i]]``, for every i (each sum in float64, left to right)."""
+    for i in range(targets.shape[0]):
+        r = rows[i]
+        t = targets[i]
+        o0, o1, o2 = float(own[0, r]), float(own[1, r]), float(own[2, r])
+        out[t, 0] += turn[0, 0] * o0 + turn[0, 1] * o1 + turn[0, 2] * o2
+        out[t, 1] += turn[1, 0] * o0 + turn[1, 1] * o1 + turn[1, 2] * o2
+        out[t, 2] += turn[2, 0] * o0 + turn[2, 1] * o1 + turn[2, 2] * o2
 
 
 @njit(cache=True)

@@ -52,12 +52,12 @@ class _Pose:
     curve: Curve
     setup: _Setup
     frames: FrameField
-    turn: bytes | None = None  # the turn (world map's L) ``delta`` was made with
+    turn: bytes | None = None  # the turn (world map's L) of the curve's last term
     weights: np.ndarray | None = None  # the blend weights of the curve's last term
     carried: tuple | None = None  # (rest directions, weights, (n, 3) float32 J d - d), see Deformer.directions
-    delta: np.ndarray | None = None  # (G, 7, 3) float32 group matrix changes, turned by ``turn``
+    delta: np.ndarray | None = None  # (G, 7, 3) float32 group matrix changes
     matrices: np.ndarray | None = None  # (G, 7, 3) float64 group matrices of ``frames`` (a parent's drag
-    # turns its children's deltas, not their frames)
+    # changes its children's turns, not their frames)
 
 
 _NO_BLEND = CurveBlend((), None)
@@ -383,18 +383,17 @@ class Deformer:
         return result
 
     def _term(self, curve: Curve, pose: _Pose, weights, turn) -> Term:
-        """The curve's term of the sum: its support (cached on its binding, weights and influence) and
-        its matrix changes (cached on its pose and turn)."""
+        """The curve's term of the sum: its support (cached on its binding, weights and influence), its
+        matrix changes (cached on its pose) and its world map's turn (a child's; None for a root)."""
         setup = self._setups[curve.id]
         support = setup.support
         if support is None or support[0] is not weights or support[1] is not curve.influence:
             setup.support = support = (weights, curve.influence, restrict(setup.binding, weights, curve.influence))
-        key = None if turn is None else turn.tobytes()
-        if pose.delta is None or pose.turn != key:
-            pose.delta = matrix_change(setup.binding, self._matrices(pose), turn)
-            pose.turn = key
+        if pose.delta is None:
+            pose.delta = matrix_change(setup.binding, self._matrices(pose))
+        pose.turn = None if turn is None else turn.tobytes()
         pose.weights = weights
-        return Term(curve.id, support[2], pose.delta)
+        return Term(curve.id, support[2], pose.delta, turn)
 
     @staticmethod
     def _matrices(pose: _Pose) -> np.ndarray:
@@ -493,14 +492,12 @@ class Deformer:
             support = replace(local, vertices=blend.seam[local.vertices])
             cached = (blend, rest, binding, support, None)
         blend_, rest_, binding, support, last = cached
-        key = None if turn is None else turn.tobytes()
-        if last is None or last[0] is not pose.frames or last[1] != key:
+        if last is None or last[0] is not pose.frames:
             # the seam's groups are the curve's first K + 2 (no carried ones): the same matrices
-            delta = matrix_change(binding, self._matrices(pose)[:rest.n_frames + 2], turn)
-            last = (pose.frames, key, Term(curve.id, support, delta))
+            last = (pose.frames, matrix_change(binding, self._matrices(pose)[:rest.n_frames + 2]))
             cached = (blend_, rest_, binding, support, last)
         self._seams[curve.id] = cached
-        return last[2]
+        return Term(curve.id, support, last[1], turn)
 
     def _bound(self, curve_id: int) -> _Setup:
         """The set-up of a curve of the last :meth:`positions`, built now if it waited (a curve at rest)."""

@@ -88,19 +88,14 @@ def restrict(binding: Binding, weights: np.ndarray | None, influence: np.ndarray
                    np.arange(vertices.size), np.empty((3, vertices.size), dtype=np.float32))
 
 
-def matrix_change(binding: Binding, matrices: np.ndarray, turn: np.ndarray | None) -> np.ndarray:
-    """(G, 7, 3) float32 change of every group's matrix from rest, turned by ``turn`` (the world map's
-    L, folded into the small matrices: it costs nothing per vertex), as ``displace_sorted`` forms it."""
-    delta = matrices - binding.rest_matrices
-    if turn is not None:
-        delta = delta @ np.asarray(turn).T
-    return np.ascontiguousarray(delta, dtype=np.float32)
+def matrix_change(binding: Binding, matrices: np.ndarray) -> np.ndarray:
+    """(G, 7, 3) float32 change of every group's matrix from rest, as ``displace_sorted`` forms it."""
+    return np.ascontiguousarray(matrices - binding.rest_matrices, dtype=np.float32)
 
 
-def add_term_numpy(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, support: Support,
-                   delta: np.ndarray) -> None:
-    """``out[targets] +=`` the displacement of the support's ``rows``, in numpy: the reference of the
-    compiled kernels, operation for operation."""
+def displacement_numpy(support: Support, delta: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """(r, 3) float32 weighted displacements of the support's ``rows``, in numpy: the reference of
+    the compiled kernels, operation for operation."""
     f = support.features[:, rows]
     D = delta[support.groups[rows]]
     d = f[0, :, None] * D[:, 0]
@@ -110,18 +105,32 @@ def add_term_numpy(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, suppo
         d *= support.scale[rows, None]
     if support.weights is not None:
         d *= support.weights[rows, None]
-    out[targets] += d
+    return d
+
+
+def add_term_numpy(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, support: Support,
+                   delta: np.ndarray) -> None:
+    """``out[targets] +=`` the displacement of the support's ``rows``, in numpy."""
+    out[targets] += displacement_numpy(support, delta, rows)
+
+
+def add_turned_numpy(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, own: np.ndarray,
+                     turn: np.ndarray) -> None:
+    """``out[targets[i]] += turn @ own[:, rows[i]]``, in numpy, as ``_posesum_jit.add_turned`` sums."""
+    o = own[:, rows].astype(np.float64)
+    out[targets] += np.stack([turn[i, 0] * o[0] + turn[i, 1] * o[1] + turn[i, 2] * o[2] for i in range(3)], axis=1)
 
 
 _KERNELS = []
 
 
 def _kernels():
-    """The compiled kernels (add_chunks, add_rows), or None without numba (imported on first use)."""
+    """The compiled kernels (add_chunks, add_rows, displace_chunks, add_turned), or None without numba
+    (imported on first use)."""
     if not _KERNELS:
         try:
-            from ._posesum_jit import add_chunks, add_rows
-            _KERNELS.append((add_chunks, add_rows))
+            from ._posesum_jit import add_chunks, add_rows, add_turned, displace_chunks
+            _KERNELS.append((add_chunks, add_rows, displace_chunks, add_turned))
         except ImportError:  # numba missing: the numpy pass gives the same bits, slower
             _KERNELS.append(None)
     return _KERNELS[0]
@@ -140,25 +149,65 @@ def add_term(out: np.ndarray, support: Support, delta: np.ndarray, targets: np.n
             targets, rows = support.vertices, support.rows
         add_term_numpy(out, targets, rows, support, delta)
         return
-    empty = np.zeros(0, dtype=np.float32)
-    scale = empty if support.scale is None else support.scale
-    weights = empty if support.weights is None else support.weights
-    flags = (support.scale is not None, support.weights is not None)
     if targets is None:
-        kernels[0](out, support.vertices, support.chunks, support.features, delta, scale, weights, *flags,
+        kernels[0](out, support.vertices, support.chunks, support.features, delta, *_flags(support),
                    support.scratch)
     else:
-        kernels[1](out, targets, rows, support.groups, support.features, delta, scale, weights, *flags)
+        kernels[1](out, targets, rows, support.groups, support.features, delta, *_flags(support))
+
+
+def _flags(support: Support):
+    empty = np.zeros(0, dtype=np.float32)
+    return (empty if support.scale is None else support.scale, empty if support.weights is None else support.weights,
+            support.scale is not None, support.weights is not None)
+
+
+def displacement(support: Support, delta: np.ndarray, compiled: bool | None = None) -> np.ndarray:
+    """(3, m) float32 the weighted displacement of every row of the support (compiled when numba is there)."""
+    kernels = _kernels() if compiled is not False else None
+    if kernels is None:
+        if compiled:
+            raise ImportError("the compiled pose sum needs numba")
+        return np.ascontiguousarray(displacement_numpy(support, delta, support.rows).T)
+    out = np.empty((3, support.vertices.size), dtype=np.float32)
+    kernels[2](support.chunks, support.features, delta, *_flags(support), out)
+    return out
+
+
+def add_turned(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, own: np.ndarray, turn: np.ndarray,
+               compiled: bool | None = None) -> None:
+    """``out[targets[i]] += turn @ own[:, rows[i]]`` (out (p, 3) float64, own (3, m) float32, turn
+    (3, 3) float64)."""
+    kernels = _kernels() if compiled is not False else None
+    if kernels is None:
+        if compiled:
+            raise ImportError("the compiled pose sum needs numba")
+        add_turned_numpy(out, targets, rows, own, turn)
+        return
+    kernels[3](out, targets, rows, own, np.ascontiguousarray(turn, dtype=np.float64))
 
 
 @dataclass(frozen=True, eq=False)
 class Term:
-    """One term of the sum: a curve's own (or its share on its children's joint seams): its support
-    and its (G, 7, 3) float32 matrix changes."""
+    """One term of the sum: a curve's own (or its share on its children's joint seams): its support,
+    its (G, 7, 3) float32 matrix changes and, for a child curve, the turn (3, 3) of its world map.
+
+    A turned term adds ``turn @ (its own displacement)``: the own displacement, one (3, m) float32
+    pass over the features, is kept while only the turn changes (a parent's drag moves its children
+    by their turns alone), and the turn costs one small product per row."""
 
     curve_id: int
     support: Support
     delta: np.ndarray
+    turn: np.ndarray | None = None
+
+    def same_motion(self, other: "Term") -> bool:
+        """Whether the two terms displace the same (the same delta, turns of equal value)."""
+        if self.delta is not other.delta:
+            return False
+        if self.turn is None or other.turn is None:
+            return self.turn is other.turn
+        return self.turn is other.turn or np.array_equal(self.turn, other.turn)
 
 
 class PoseSum:
@@ -176,6 +225,7 @@ class PoseSum:
         self._dirty_sets: dict = {}
         self._plans: dict = {}
         self._flats: dict = {}
+        self._owns: dict = {}  # id(support) -> (support, delta, (3, m) own displacement) of turned terms
 
     def positions(self, terms: list[Term], additions: list) -> np.ndarray:
         """(n, 3) float64 read-only positions for ``terms`` (in order) and ``additions`` ((vertices (s,),
@@ -192,6 +242,9 @@ class PoseSum:
             flat[self._flat(idx)] += disp.reshape(-1)
         result.flags.writeable = False
         self._terms, self._additions, self._result = tuple(terms), tuple(additions), result
+        if len(self._owns) > len(terms):  # keep only the current terms' own displacements
+            current = {id(t.support) for t in terms}
+            self._owns = {k: v for k, v in self._owns.items() if k in current}
         return result
 
     def _changed(self, terms: list[Term]) -> list[Term] | None:
@@ -204,7 +257,7 @@ class PoseSum:
         for a, b in zip(old, terms):
             if a.curve_id != b.curve_id or a.support is not b.support:
                 return None
-            if a.delta is not b.delta:
+            if not a.same_motion(b):
                 changed.append(b)
         return changed
 
@@ -233,7 +286,7 @@ class PoseSum:
             return self.rest.copy()
         result = self.start.copy()
         for t in terms:
-            add_term(result, t.support, t.delta, compiled=self.compiled)
+            self._add(result, t)
         return result
 
     def _partial(self, terms: list[Term], vertices: np.ndarray) -> np.ndarray:
@@ -242,9 +295,27 @@ class PoseSum:
             return self.rest[vertices]
         acc = self.start.reshape(-1)[self._flat(vertices)].reshape(-1, 3)
         for t in terms:
-            at, rows = self._plan(t.support, vertices)
-            add_term(acc, t.support, t.delta, at, rows, compiled=self.compiled)
+            self._add(acc, t, *self._plan(t.support, vertices))
         return acc
+
+    def _add(self, out: np.ndarray, term: Term, targets: np.ndarray | None = None,
+             rows: np.ndarray | None = None) -> None:
+        """``out[targets[i]] +=`` the term's displacement of support row ``rows[i]`` (every row into
+        its vertex when ``targets`` is None)."""
+        if term.turn is None:
+            add_term(out, term.support, term.delta, targets, rows, compiled=self.compiled)
+            return
+        if targets is None:
+            targets, rows = term.support.vertices, term.support.rows
+        add_turned(out, targets, rows, self._own(term), term.turn, compiled=self.compiled)
+
+    def _own(self, term: Term) -> np.ndarray:
+        """(3, m) the turned term's own displacement, recomputed only when its delta changes."""
+        found = self._owns.get(id(term.support))
+        if found is None or found[0] is not term.support or found[1] is not term.delta:
+            found = (term.support, term.delta, displacement(term.support, term.delta, compiled=self.compiled))
+            self._owns[id(term.support)] = found
+        return found[2]
 
     def _flat(self, vertices: np.ndarray) -> np.ndarray:
         """(3v,) indices of the coordinates of ``vertices`` in the flattened positions: numpy's 1-D
