@@ -1,22 +1,25 @@
 """The per-frame kernels of :mod:`sdeform.posesum`, compiled with numba.
 
-Each adds a curve's term to the running sum: every support row's
-displacement ``f @ D[g]`` (its 7 features times its group's 7 x 3 matrix
-change, equation 5.5 of the thesis through ``binding.group_matrices``), times
-its influence and blend weight, added in float64 to its vertex's sum. The
-arithmetic is :func:`sdeform.posesum.add_term_numpy`'s, operation for
-operation (float32 products summed over the features in order; no fast-math,
-so no reassociation and no fused multiply-add), so all of them give the same
-bits; rows are independent (each writes its own vertex), so the thread
-count does not change the result either.
+A term of the sum is added in two passes. ``displace_chunks`` computes its
+*own* displacement, every support row's ``f @ D[g]`` (its 7 features times
+its group's 7 x 3 matrix change, equation 5.5 of the thesis through
+``binding.group_matrices``) times its influence and blend weight, in runs of
+rows of one group, so the group's 21 numbers stay in registers and the
+products vectorise over rows (features stored by column). ``add_own`` then
+adds it, turned by a child's world map or not, to the running float64 sum
+at its vertices, walking them in ascending order (sequential writes, the
+rows read where they lie); ``set_own`` does the same for the first term of
+a full pass, writing ``start + displacement`` so the sum needs no copy of
+the start. A parent's drag changes its children's turns, not their own
+displacements: those are kept and only ``add_own`` runs again.
 
-``add_chunks`` walks the support in runs of rows of one group, so the
-group's 21 numbers stay in registers and the products vectorise over rows
-(features stored by column); ``add_rows`` serves an arbitrary subset of rows
-(a partial update). A child curve's term is its own displacement turned by
-its world map: ``displace_chunks`` computes the first (kept while only the
-turn changes: a parent's drag), ``add_turned`` adds the second. Compiled on
-first use and cached on disk (``cache=True``).
+The arithmetic is :mod:`sdeform.posesum`'s numpy reference, operation for
+operation (float32 products summed over the features in order, the turn's
+products summed in float64 left to right; no fast-math, so no reassociation
+and no fused multiply-add), so both give the same bits; rows are
+independent (each writes its own vertex), so the thread count does not
+change the result either. Compiled on first use and cached on disk
+(``cache=True``).
 """
 
 from __future__ import annotations
@@ -50,19 +53,6 @@ def _displace_chunk(g, s, e, features, delta, scale, weights, use_scale, use_wei
 
 
 @njit(cache=True)
-def add_chunks(out, vertices, chunks, features, delta, scale, weights, use_scale, use_weights, scratch):
-    """``out[vertices[r]] += displacement of row r`` for the rows of every chunk (group, start, end)."""
-    for c in range(chunks.shape[0]):
-        g, s, e = chunks[c, 0], chunks[c, 1], chunks[c, 2]
-        _displace_chunk(g, s, e, features, delta, scale, weights, use_scale, use_weights, scratch)
-        for r in range(s, e):
-            t = vertices[r]
-            out[t, 0] += scratch[0, r]
-            out[t, 1] += scratch[1, r]
-            out[t, 2] += scratch[2, r]
-
-
-@njit(cache=True)
 def displace_chunks(chunks, features, delta, scale, weights, use_scale, use_weights, out):
     """``out[:, r]`` = the displacement of row r, for the rows of every chunk ((3, m) float32)."""
     for c in range(chunks.shape[0]):
@@ -71,34 +61,39 @@ def displace_chunks(chunks, features, delta, scale, weights, use_scale, use_weig
 
 
 @njit(cache=True)
-def add_turned(out, targets, rows, own, turn):
-    """``out[targets[i]] += turn @ own[:, rows[i]]``, for every i (each sum in float64, left to right)."""
+def add_own(out, targets, rows, own, turn, use_turn):
+    """``out[targets[i]] += own[:, rows[i]]``, turned by ``turn`` (3, 3) if ``use_turn``."""
     for i in range(targets.shape[0]):
         r = rows[i]
         t = targets[i]
         o0, o1, o2 = float(own[0, r]), float(own[1, r]), float(own[2, r])
-        out[t, 0] += turn[0, 0] * o0 + turn[0, 1] * o1 + turn[0, 2] * o2
-        out[t, 1] += turn[1, 0] * o0 + turn[1, 1] * o1 + turn[1, 2] * o2
-        out[t, 2] += turn[2, 0] * o0 + turn[2, 1] * o1 + turn[2, 2] * o2
+        if use_turn:
+            out[t, 0] += turn[0, 0] * o0 + turn[0, 1] * o1 + turn[0, 2] * o2
+            out[t, 1] += turn[1, 0] * o0 + turn[1, 1] * o1 + turn[1, 2] * o2
+            out[t, 2] += turn[2, 0] * o0 + turn[2, 1] * o1 + turn[2, 2] * o2
+        else:
+            out[t, 0] += o0
+            out[t, 1] += o1
+            out[t, 2] += o2
 
 
 @njit(cache=True)
-def add_rows(out, targets, rows, groups, features, delta, scale, weights, use_scale, use_weights):
-    """``out[targets[i]] += displacement of row rows[i]``, for every i."""
-    for i in range(targets.shape[0]):
-        r = rows[i]
-        g = groups[r]
-        t = targets[i]
-        for k in range(3):
-            d = features[0, r] * delta[g, 0, k]
-            d = d + features[1, r] * delta[g, 1, k]
-            d = d + features[2, r] * delta[g, 2, k]
-            d = d + features[3, r] * delta[g, 3, k]
-            d = d + features[4, r] * delta[g, 4, k]
-            d = d + features[5, r] * delta[g, 5, k]
-            d = d + features[6, r] * delta[g, 6, k]
-            if use_scale:
-                d = d * scale[r]
-            if use_weights:
-                d = d * weights[r]
-            out[t, k] += d
+def set_own(out, start, slots, own, turn, use_turn):
+    """``out[v] = start[v] + own[:, slots[v]]`` (turned if ``use_turn``) where ``slots[v] >= 0``,
+    ``start[v]`` elsewhere: ``add_own`` on a copy of ``start``, in one pass."""
+    for v in range(out.shape[0]):
+        r = slots[v]
+        if r < 0:
+            out[v, 0] = start[v, 0]
+            out[v, 1] = start[v, 1]
+            out[v, 2] = start[v, 2]
+            continue
+        o0, o1, o2 = float(own[0, r]), float(own[1, r]), float(own[2, r])
+        if use_turn:
+            out[v, 0] = start[v, 0] + (turn[0, 0] * o0 + turn[0, 1] * o1 + turn[0, 2] * o2)
+            out[v, 1] = start[v, 1] + (turn[1, 0] * o0 + turn[1, 1] * o1 + turn[1, 2] * o2)
+            out[v, 2] = start[v, 2] + (turn[2, 0] * o0 + turn[2, 1] * o1 + turn[2, 2] * o2)
+        else:
+            out[v, 0] = start[v, 0] + o0
+            out[v, 1] = start[v, 1] + o1
+            out[v, 2] = start[v, 2] + o2

@@ -7,9 +7,11 @@ bit-exact. A curve contributes only where its blend weights and influence do
 not vanish (a linked child's vanish outside its limb) and its group moves at
 all: its *support* (:class:`Support`, built once per binding and weights,
 its rows in the binding's group order). Each frame a term is one small (G, 7, 3) matrix
-change per group, and one pass over the support adds ``f @ D[g]`` times the
-weights into the sum (compiled, ``sdeform._posesum_jit``; the numpy
-:func:`add_term_numpy` is the reference and the fallback, to the bit).
+change per group; one pass over the support computes its own displacement
+``f @ D[g]`` times the weights, kept while the term's matrices do not change,
+and one pass adds it, turned by a child's world map, into the sum
+(compiled, ``sdeform._posesum_jit``; the numpy functions here are the
+reference and the fallback, to the bit).
 
 Adding a zero changes nothing except ``-0.0 + 0.0``; the sum therefore starts
 from ``rest + 0.0`` (no negative zeros), so a vertex skipped by a term and a
@@ -46,8 +48,8 @@ class Support:
     scale : (m,) float32 influence, or None.
     weights : (m,) float32 blend weights, or None.
     rows : (m,) int64 ``arange(m)``.
-    scratch : (3, m) float32 room for the compiled pass's displacements.
     slots : (n,) int64 row of each vertex, -1 outside (built on first use).
+    ascending : ((m,) vertices ascending, (m,) their rows), built on first use: the order sums walk.
     """
 
     vertices: np.ndarray
@@ -57,8 +59,8 @@ class Support:
     scale: np.ndarray | None
     weights: np.ndarray | None
     rows: np.ndarray
-    scratch: np.ndarray
     slots: np.ndarray | None = None
+    ascending: tuple | None = None
 
     def slot_map(self, n: int) -> np.ndarray:
         if self.slots is None:
@@ -66,6 +68,14 @@ class Support:
             slots[self.vertices] = self.rows
             self.slots = slots
         return self.slots
+
+    def vertex_order(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """(the support's vertices ascending, the row of each)."""
+        if self.ascending is None:
+            slots = self.slot_map(n)
+            vertices = np.flatnonzero(slots >= 0)
+            self.ascending = (vertices, slots[vertices])
+        return self.ascending
 
 
 def restrict(binding: Binding, weights: np.ndarray | None, influence: np.ndarray | None) -> Support:
@@ -85,7 +95,7 @@ def restrict(binding: Binding, weights: np.ndarray | None, influence: np.ndarray
     return Support(vertices, np.ascontiguousarray(binding.features[rows].T), binding.groups[rows],
                    np.array(chunks, dtype=np.int64).reshape(-1, 3), scale,
                    None if weights is None else np.ascontiguousarray(weights[vertices], dtype=np.float32),
-                   np.arange(vertices.size), np.empty((3, vertices.size), dtype=np.float32))
+                   np.arange(vertices.size))
 
 
 def matrix_change(binding: Binding, matrices: np.ndarray) -> np.ndarray:
@@ -93,98 +103,102 @@ def matrix_change(binding: Binding, matrices: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(matrices - binding.rest_matrices, dtype=np.float32)
 
 
-def displacement_numpy(support: Support, delta: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """(r, 3) float32 weighted displacements of the support's ``rows``, in numpy: the reference of
-    the compiled kernels, operation for operation."""
-    f = support.features[:, rows]
-    D = delta[support.groups[rows]]
+# -- the numpy reference: the compiled kernels' arithmetic, operation for operation --------------
+
+def displacement_numpy(support: Support, delta: np.ndarray) -> np.ndarray:
+    """(3, m) float32 weighted displacement of every row of the support."""
+    f = support.features
+    D = delta[support.groups]
     d = f[0, :, None] * D[:, 0]
     for j in range(1, 7):
         d = d + f[j, :, None] * D[:, j]
     if support.scale is not None:
-        d *= support.scale[rows, None]
+        d *= support.scale[:, None]
     if support.weights is not None:
-        d *= support.weights[rows, None]
-    return d
+        d *= support.weights[:, None]
+    return np.ascontiguousarray(d.T)
 
 
-def add_term_numpy(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, support: Support,
-                   delta: np.ndarray) -> None:
-    """``out[targets] +=`` the displacement of the support's ``rows``, in numpy."""
-    out[targets] += displacement_numpy(support, delta, rows)
-
-
-def add_turned_numpy(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, own: np.ndarray,
-                     turn: np.ndarray) -> None:
-    """``out[targets[i]] += turn @ own[:, rows[i]]``, in numpy, as ``_posesum_jit.add_turned`` sums."""
+def _turned_numpy(own: np.ndarray, rows: np.ndarray, turn: np.ndarray | None) -> np.ndarray:
     o = own[:, rows].astype(np.float64)
-    out[targets] += np.stack([turn[i, 0] * o[0] + turn[i, 1] * o[1] + turn[i, 2] * o[2] for i in range(3)], axis=1)
+    if turn is None:
+        return o.T
+    return np.stack([turn[i, 0] * o[0] + turn[i, 1] * o[1] + turn[i, 2] * o[2] for i in range(3)], axis=1)
 
+
+def add_own_numpy(out, targets, rows, own, turn) -> None:
+    """``out[targets[i]] += turn @ own[:, rows[i]]`` (no turn when None)."""
+    out[targets] += _turned_numpy(own, rows, turn)
+
+
+def set_own_numpy(out, start, slots, own, turn) -> None:
+    """``out = start``, then ``out[v] += turn @ own[:, slots[v]]`` where ``slots[v] >= 0``."""
+    out[:] = start
+    at = np.flatnonzero(slots >= 0)
+    out[at] += _turned_numpy(own, slots[at], turn)
+
+
+# -- the passes, compiled when numba is there -----------------------------------------------------
 
 _KERNELS = []
 
 
 def _kernels():
-    """The compiled kernels (add_chunks, add_rows, displace_chunks, add_turned), or None without numba
-    (imported on first use)."""
+    """The compiled kernels (displace_chunks, add_own, set_own), or None without numba (imported on
+    first use)."""
     if not _KERNELS:
         try:
-            from ._posesum_jit import add_chunks, add_rows, add_turned, displace_chunks
-            _KERNELS.append((add_chunks, add_rows, displace_chunks, add_turned))
-        except ImportError:  # numba missing: the numpy pass gives the same bits, slower
+            from ._posesum_jit import add_own, displace_chunks, set_own
+            _KERNELS.append((displace_chunks, add_own, set_own))
+        except ImportError:  # numba missing: the numpy passes give the same bits, slower
             _KERNELS.append(None)
     return _KERNELS[0]
 
 
-def add_term(out: np.ndarray, support: Support, delta: np.ndarray, targets: np.ndarray | None = None,
-             rows: np.ndarray | None = None, compiled: bool | None = None) -> None:
-    """``out[targets[i]] +=`` the displacement of support row ``rows[i]`` (out (p, 3) float64); all the
-    rows into ``out[support.vertices]`` when ``targets`` is None. Compiled when numba is there
-    (``compiled`` forces one or the other)."""
+def _compiled(compiled: bool | None):
     kernels = _kernels() if compiled is not False else None
-    if kernels is None:
-        if compiled:
-            raise ImportError("the compiled pose sum needs numba")
-        if targets is None:
-            targets, rows = support.vertices, support.rows
-        add_term_numpy(out, targets, rows, support, delta)
-        return
-    if targets is None:
-        kernels[0](out, support.vertices, support.chunks, support.features, delta, *_flags(support),
-                   support.scratch)
-    else:
-        kernels[1](out, targets, rows, support.groups, support.features, delta, *_flags(support))
+    if kernels is None and compiled:
+        raise ImportError("the compiled pose sum needs numba")
+    return kernels
 
 
-def _flags(support: Support):
-    empty = np.zeros(0, dtype=np.float32)
-    return (empty if support.scale is None else support.scale, empty if support.weights is None else support.weights,
-            support.scale is not None, support.weights is not None)
+_NO_TURN = np.eye(3)
 
 
 def displacement(support: Support, delta: np.ndarray, compiled: bool | None = None) -> np.ndarray:
-    """(3, m) float32 the weighted displacement of every row of the support (compiled when numba is there)."""
-    kernels = _kernels() if compiled is not False else None
+    """(3, m) float32 the weighted displacement of every row of the support."""
+    kernels = _compiled(compiled)
     if kernels is None:
-        if compiled:
-            raise ImportError("the compiled pose sum needs numba")
-        return np.ascontiguousarray(displacement_numpy(support, delta, support.rows).T)
+        return displacement_numpy(support, delta)
+    empty = np.zeros(0, dtype=np.float32)
     out = np.empty((3, support.vertices.size), dtype=np.float32)
-    kernels[2](support.chunks, support.features, delta, *_flags(support), out)
+    kernels[0](support.chunks, support.features, delta, empty if support.scale is None else support.scale,
+               empty if support.weights is None else support.weights, support.scale is not None,
+               support.weights is not None, out)
     return out
 
 
-def add_turned(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, own: np.ndarray, turn: np.ndarray,
-               compiled: bool | None = None) -> None:
-    """``out[targets[i]] += turn @ own[:, rows[i]]`` (out (p, 3) float64, own (3, m) float32, turn
-    (3, 3) float64)."""
-    kernels = _kernels() if compiled is not False else None
+def add_own(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
+            compiled: bool | None = None) -> None:
+    """``out[targets[i]] += turn @ own[:, rows[i]]`` (out (p, 3) float64, own (3, m) float32, turn (3, 3)
+    float64 or None for none)."""
+    kernels = _compiled(compiled)
     if kernels is None:
-        if compiled:
-            raise ImportError("the compiled pose sum needs numba")
-        add_turned_numpy(out, targets, rows, own, turn)
-        return
-    kernels[3](out, targets, rows, own, np.ascontiguousarray(turn, dtype=np.float64))
+        add_own_numpy(out, targets, rows, own, turn)
+    else:
+        kernels[1](out, targets, rows, own, _NO_TURN if turn is None else np.ascontiguousarray(turn, dtype=np.float64),
+                   turn is not None)
+
+
+def set_own(out: np.ndarray, start: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
+            compiled: bool | None = None) -> None:
+    """``out = start`` plus ``turn @ own[:, slots[v]]`` at every vertex v with ``slots[v] >= 0``."""
+    kernels = _compiled(compiled)
+    if kernels is None:
+        set_own_numpy(out, start, slots, own, turn)
+    else:
+        kernels[2](out, start, slots, own, _NO_TURN if turn is None else np.ascontiguousarray(turn, dtype=np.float64),
+                   turn is not None)
 
 
 @dataclass(frozen=True, eq=False)
@@ -192,8 +206,8 @@ class Term:
     """One term of the sum: a curve's own (or its share on its children's joint seams): its support,
     its (G, 7, 3) float32 matrix changes and, for a child curve, the turn (3, 3) of its world map.
 
-    A turned term adds ``turn @ (its own displacement)``: the own displacement, one (3, m) float32
-    pass over the features, is kept while only the turn changes (a parent's drag moves its children
+    The term adds ``turn @ (its own displacement)``: the own displacement, one (3, m) float32 pass
+    over the features, is kept while the matrices do not change (a parent's drag moves its children
     by their turns alone), and the turn costs one small product per row."""
 
     curve_id: int
@@ -225,7 +239,7 @@ class PoseSum:
         self._dirty_sets: dict = {}
         self._plans: dict = {}
         self._flats: dict = {}
-        self._owns: dict = {}  # id(support) -> (support, delta, (3, m) own displacement) of turned terms
+        self._owns: dict = {}  # id(support) -> (support, delta, (3, m) float32 own displacement)
 
     def positions(self, terms: list[Term], additions: list) -> np.ndarray:
         """(n, 3) float64 read-only positions for ``terms`` (in order) and ``additions`` ((vertices (s,),
@@ -284,8 +298,11 @@ class PoseSum:
     def _full(self, terms: list[Term]) -> np.ndarray:
         if not terms:
             return self.rest.copy()
-        result = self.start.copy()
-        for t in terms:
+        n = self.rest.shape[0]
+        result = np.empty_like(self.start)
+        first = terms[0]
+        set_own(result, self.start, first.support.slot_map(n), self._own(first), first.turn, compiled=self.compiled)
+        for t in terms[1:]:
             self._add(result, t)
         return result
 
@@ -302,15 +319,12 @@ class PoseSum:
              rows: np.ndarray | None = None) -> None:
         """``out[targets[i]] +=`` the term's displacement of support row ``rows[i]`` (every row into
         its vertex when ``targets`` is None)."""
-        if term.turn is None:
-            add_term(out, term.support, term.delta, targets, rows, compiled=self.compiled)
-            return
         if targets is None:
-            targets, rows = term.support.vertices, term.support.rows
-        add_turned(out, targets, rows, self._own(term), term.turn, compiled=self.compiled)
+            targets, rows = term.support.vertex_order(self.rest.shape[0])
+        add_own(out, targets, rows, self._own(term), term.turn, compiled=self.compiled)
 
     def _own(self, term: Term) -> np.ndarray:
-        """(3, m) the turned term's own displacement, recomputed only when its delta changes."""
+        """(3, m) the term's own displacement, recomputed only when its delta changes."""
         found = self._owns.get(id(term.support))
         if found is None or found[0] is not term.support or found[1] is not term.delta:
             found = (term.support, term.delta, displacement(term.support, term.delta, compiled=self.compiled))
