@@ -141,25 +141,3 @@ def test_a_binding_made_from_the_one_before_is_the_one_made_from_scratch(seed, c
         for name in ("order", "inverse", "groups", "bounds", "features", "rest_matrices", "carried_frames"):
             assert getattr(again, name).tobytes() == getattr(fresh, name).tobytes(), name
 
-
-@pytest.mark.parametrize("cut", ["half a band", "both arms", "base"])
-def test_label_sides_compiled_and_numpy_agree(cut, monkeypatch):
-    """The compiled searches (the seeds' pieces of the outside, the mixed part's graph) label as the
-    scipy graphs do."""
-    mesh = u_shape()
-    v = mesh.vertices
-    if cut == "half a band":
-        roi = (v[:, 0] < 0) & (v[:, 1] > 1.5) & (v[:, 1] < 2.0) & (v[:, 2] > 0)
-        s0, s1 = v[:, 1] - 1.5, 2.0 - v[:, 1]
-    elif cut == "both arms":
-        roi = (v[:, 1] > 1.5) & (v[:, 1] < 2.0)
-        s0, s1 = v[:, 1] - 1.5, 2.0 - v[:, 1]
-    else:
-        roi = np.abs(v[:, 0]) < 0.1
-        s0, s1 = v[:, 0] + 0.1, 0.1 - v[:, 0]
-    seeds = np.flatnonzero(~roi)[::7]
-    compiled = regions.label_sides(mesh, roi, s0, s1), regions.grow_region(mesh, ~roi, seeds)
-    monkeypatch.setattr(regions, "setup_kernel", lambda name: None)  # scipy's graphs and searches
-    reference = regions.label_sides(mesh, roi, s0, s1), regions.grow_region(mesh, ~roi, seeds)
-    assert np.array_equal(compiled[0], reference[0])
-    assert np.array_equal(compiled[1], reference[1])

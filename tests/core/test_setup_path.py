@@ -151,7 +151,7 @@ def label_sides_reference(mesh, roi, start_value, end_value):
 
 
 @pytest.mark.parametrize("cut", ["half a band", "both arms", "base"])
-def test_label_sides_matches_one_flood_from_every_border_seed(cut):
+def test_label_sides_matches_one_flood_from_every_border_seed(cut, monkeypatch):
     """Bands across a U; half a band leaves the outside reached from both sides (the flood decides)."""
     from sdeform.shapes import u_shape
 
@@ -168,6 +168,12 @@ def test_label_sides_matches_one_flood_from_every_border_seed(cut):
         s0, s1 = v[:, 0] + 0.1, 0.1 - v[:, 0]
     got = regions.label_sides(mesh, roi, s0, s1)
     assert np.array_equal(got, label_sides_reference(mesh, roi, s0, s1))
+    seeds = np.flatnonzero(~roi)[::7]
+    grown = regions.grow_region(mesh, ~roi, seeds)
+    with monkeypatch.context() as m:  # without the compiled searches: scipy's graphs, the same labels
+        m.setattr(regions, "setup_kernel", lambda name: None)
+        assert np.array_equal(regions.label_sides(mesh, roi, s0, s1), got)
+        assert np.array_equal(regions.grow_region(mesh, ~roi, seeds), grown)
     if cut == "half a band":
         from sdeform.protocols import END, START
 
