@@ -216,3 +216,36 @@ def restricted_rows(indptr, indices, mask):
                     out[k] = w
                     k += 1
     return out_ptr, out
+
+
+@njit(cache=True)
+def sort_by_group(group, n_groups):
+    """(order, inverse, groups, bounds) of a stable sort of the vertices by ``group`` (n,) in
+    [0, n_groups): a counting sort, the same as ``np.argsort(group, kind="stable")``."""
+    n = group.shape[0]
+    bounds = np.zeros(n_groups + 1, dtype=np.int64)
+    for v in range(n):
+        bounds[group[v] + 1] += 1
+    for g in range(n_groups):
+        bounds[g + 1] += bounds[g]
+    fill = bounds[:-1].copy()
+    order = np.empty(n, dtype=np.intp)
+    inverse = np.empty(n, dtype=np.intp)
+    groups = np.empty(n, dtype=np.int64)
+    for v in range(n):
+        g = group[v]
+        i = fill[g]
+        fill[g] = i + 1
+        order[i] = v
+        inverse[v] = i
+        groups[i] = g
+    return order, inverse, groups, bounds
+
+
+@njit(cache=True)
+def gather_rows(features, rows, out):
+    """``out[i] = features[rows[i]]`` for (n, 7) float32 rows."""
+    for i in range(rows.shape[0]):
+        r = rows[i]
+        for c in range(features.shape[1]):
+            out[i, c] = features[r, c]

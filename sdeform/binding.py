@@ -168,14 +168,7 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
     for i, (_, idx) in enumerate(carried):
         group[np.asarray(idx, dtype=np.int64)] = K + 2 + i
     G = K + 2 + len(carried_frames)
-    # A stable argsort of 16-bit keys is a radix sort in numpy: several times
-    # faster than sorting int64.
-    key = group.astype(np.int16) if G < 2**15 else group
-    order = np.argsort(key, kind="stable")
-    groups = group[order]
-    bounds = np.searchsorted(groups, np.arange(G + 1)).astype(np.int64)
-    inverse = np.empty(n, dtype=np.intp)  # np.take converts any other index type per call
-    inverse[order] = np.arange(n)
+    order, inverse, groups, bounds = _sort_by_group(group, G, compiled)
 
     # Local coordinates of every moved vertex in its group's frame: (alpha, beta,
     # gamma) along (u, v, w) and, for slabs, the rest width d_rest (equation
@@ -191,7 +184,13 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
         rows = np.flatnonzero(changed)
         # each sorted row from the old sorted row of its vertex: both orders run by group, then
         # vertex, so for the groups that stayed this gather reads the old rows in sequence
-        feats = np.take(old.features, np.take(old.inverse, order), axis=0)
+        source = np.take(old.inverse, order)
+        gather = setup_kernel("gather_rows") if compiled is not False else None
+        if gather is not None:
+            feats = np.empty((n, N_FEATURES), dtype=np.float32)
+            gather(old.features, source, feats)
+        else:
+            feats = np.take(old.features, source, axis=0)
         if rows.size:
             feats[inverse[rows]] = features.of_rows(rows, group[rows])
     # The identity group keeps zero features: it never moves.
@@ -199,6 +198,23 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
     for arr in (order, inverse, bounds, groups, feats, rest_matrices, carried_frames):
         arr.flags.writeable = False
     return Binding(order, inverse, bounds, groups, feats, rest_matrices, K, carried_frames)
+
+
+def _sort_by_group(group: np.ndarray, n_groups: int, compiled) -> tuple:
+    """(order, inverse, groups, bounds) of the vertices sorted by group, stably (a counting sort
+    compiled, else numpy's: the same arrays)."""
+    kernel = setup_kernel("sort_by_group") if compiled is not False else None
+    if kernel is not None:
+        return kernel(group, n_groups)
+    # A stable argsort of 16-bit keys is a radix sort in numpy: several times
+    # faster than sorting int64.
+    key = group.astype(np.int16) if n_groups < 2**15 else group
+    order = np.argsort(key, kind="stable")
+    groups = group[order]
+    bounds = np.searchsorted(groups, np.arange(n_groups + 1)).astype(np.int64)
+    inverse = np.empty(group.shape[0], dtype=np.intp)  # np.take converts any other index type per call
+    inverse[order] = np.arange(group.shape[0])
+    return order, inverse, groups, bounds
 
 
 def _same_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
