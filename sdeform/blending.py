@@ -279,6 +279,21 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
                 hit = (c.region, c.rest_control_points, joint_zone(geometry(c), c, end))
                 cache[("zone", cid, end)] = hit
             zones[(cid, end)] = hit[2]
+    def child_share(a) -> np.ndarray:
+        """(n,) the joint share of each ROI vertex of the child of attachment ``a`` (1 elsewhere):
+        rest data only, kept while the child's region, points, zone and bound mesh are."""
+        child, zone, shape = curves[a.child], zones.get((a.child, a.child_end)), geometry(curves[a.child])
+        key = ("share", a.child, a.child_end)
+        hit = cache.get(key)
+        if hit is None or hit[0] is not child.region or hit[1] is not child.rest_control_points \
+                or hit[2] is not zone or hit[3] is not shape:
+            roi = np.flatnonzero(child.region == ROI)
+            full = np.ones(n)
+            full[roi] = joint_share(child, a.child_end, shape.vertices[roi], zone)
+            full.flags.writeable = False
+            hit = cache[key] = (child.region, child.rest_control_points, zone, shape, full)
+        return hit[4]
+
     nothing = np.zeros(n, dtype=bool)
     nothing.flags.writeable = False
     for cid, c in curves.items():
@@ -295,8 +310,7 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
                 carried.append((frame_index(c, a.parent_index), np.flatnonzero(m)))
                 union |= m
                 near = m & (owner == a.child)
-                share[near] = joint_share(curves[a.child], a.child_end, geometry(curves[a.child]).vertices[near],
-                                          zones.get((a.child, a.child_end)))
+                share[near] = child_share(a)[near]
         carried_mask[cid] = union
         shares[cid] = share
         seam = np.flatnonzero(union & (share < 1.0))
@@ -340,7 +354,12 @@ _KEPT_KEYS = 3
 
 
 def _forget(cache: dict, curves: dict) -> None:
-    """Drop end factors of curves that are gone or changed, and all but the last few keys of each end."""
+    """Drop end factors of curves that are gone or changed, and all but the last few keys of each end;
+    and the joint shares of curves that are gone or changed."""
+    for key in [k for k in cache if k[0] == "share"]:
+        c = curves.get(key[1])
+        if c is None or cache[key][0] is not c.region:
+            del cache[key]
     seen: dict[tuple, int] = {}
     for key in reversed([k for k in cache if k[0] == "end"]):
         entries = cache[key]
