@@ -139,10 +139,22 @@ class Deformer:
     def owners(self, curves: list[Curve]) -> np.ndarray:
         """(n,) id of the curve owning each vertex (-1 for none): the latest ROI wins."""
         key = tuple((c.id, c.region) for c in curves)
-        if self._owner_key is None or not _same(tuple(x for pair in key for x in pair),
-                                                tuple(x for pair in self._owner_key for x in pair)):
-            owner = np.full(self.mesh.n_vertices, -1, dtype=np.int64)
-            for c in sorted(curves, key=lambda c: c.id):
+        old = self._owner_key
+
+        def flat(pairs):
+            return tuple(x for pair in pairs for x in pair)
+
+        if old is None or not _same(flat(key), flat(old)):
+            ids = [c.id for c in curves]
+            if old is not None and len(key) > len(old) and ids == sorted(ids) \
+                    and _same(flat(key[:len(old)]), flat(old)) and (not old or ids[len(old)] > old[-1][0]):
+                # curves added after the last ones (a new curve): the later ROIs win on the old owners
+                owner = self._owner.copy()
+                added = curves[len(old):]
+            else:
+                owner = np.full(self.mesh.n_vertices, -1, dtype=np.int64)
+                added = sorted(curves, key=lambda c: c.id)
+            for c in added:
                 owner[c.region == 1] = c.id
             self._owner_key, self._owner = key, owner
         return self._owner
@@ -258,9 +270,7 @@ class Deformer:
         rest = self.mesh.vertices
         if curve.posed_at is None:
             return rest
-        indices, positions = curve.posed_at
-        vertices = rest.copy()
-        vertices[indices] = positions
+        vertices = np.array(self.geometry(curve).vertices)  # the rest mesh with posed_at put in
         for _, idx in carried:
             vertices[idx] = rest[idx]
         vertices.flags.writeable = False

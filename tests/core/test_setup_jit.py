@@ -141,3 +141,21 @@ def test_a_binding_made_from_the_one_before_is_the_one_made_from_scratch(seed, c
         for name in ("order", "inverse", "groups", "bounds", "features", "rest_matrices", "carried_frames"):
             assert getattr(again, name).tobytes() == getattr(fresh, name).tobytes(), name
 
+
+
+def test_owners_of_added_curves_are_those_of_a_fresh_deformer():
+    """A new curve's ROI is put over the owners before it (the latest wins), as a fresh count does."""
+    from sdeform.deformer import Deformer
+
+    mesh = block(size=(4.0, 1.0, 1.0), divisions=(40, 8, 8))
+    doc = sdeform.Document(mesh)
+    doc.add_handle("polyline", points=[[-1.8, 0, 0], [0, 0, 0], [1.0, 0, 0]])
+    doc.positions
+    doc.add_handle("polyline", points=[[-0.5, 0, 0], [0.8, 0, 0], [1.8, 0, 0]])  # over the first one's end
+    got = doc.deformer.owners(list(doc.curves.values()))
+    fresh = Deformer(mesh).owners(list(doc.curves.values()))
+    assert np.array_equal(got, fresh)
+    assert set(np.unique(got).tolist()) == {-1, *doc.curves}
+    doc.undo()  # fewer curves: counted again
+    assert np.array_equal(doc.deformer.owners(list(doc.curves.values())),
+                          Deformer(mesh).owners(list(doc.curves.values())))
