@@ -10,8 +10,8 @@ Per-frame updates (one drag event: ``rotate_joint(..., drag=token)`` then
 ``doc.positions``) of a leaf (the left forearm, about its elbow) and of the
 root (the body, which carries all nine others), each round also timing a
 numpy copy of an array the size of the positions ((n, 3) float64), so that
-the ratio is measured under the same load: the median of each and their
-ratio are in ``extra_info``. Then the link-time cost on the posed figure: a
+the ratio is measured under the same load: the median of each (the update's
+also in CPU time) and their ratio are in ``extra_info``. Then the link-time cost on the posed figure: a
 link (``doc.link`` then ``doc.positions``) and a new curve
 (``doc.add_handle`` then ``doc.positions``), each on a fresh Document holding
 the posed state (its curves bound before timing).
@@ -95,27 +95,28 @@ def drag_beside_copy(benchmark, figure, curve: str, index: int, rounds: int = 20
     turns = [rotation(1.0, (1.0, 0.3, 0.0)), rotation(-1.0, (1.0, 0.3, 0.0))]
     src = np.array(doc.positions)
     dst = np.empty_like(src)
-    times: list[list[float]] = [[], []]
+    times: list[list[float]] = [[], [], []]
     step = iter(range(10**9))
 
     def event():
         i = next(step)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         doc.rotate_joint(cid, index, turns[(i // 4) % 2], drag="bench")  # to and fro, never a no-op
         doc.positions
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.thread_time()
         np.copyto(dst, src)
         t2 = time.perf_counter()
         times[0].append(t1 - t)
         times[1].append(t2 - t1)
+        times[2].append(c1 - c)  # CPU time of this thread: what the other jobs of a loaded machine steal less of
 
     warmup = 10
     benchmark.pedantic(event, rounds=rounds, warmup_rounds=warmup)
-    update, copy = (float(np.median(t[warmup:])) * 1e3 for t in times)
+    update, copy, update_cpu = (float(np.median(t[warmup:])) * 1e3 for t in times)
     moved = sum(doc.curves[c].roi.size for c in doc.curves)
     benchmark.extra_info.update(vertices=mesh.n_vertices, curves=len(doc.curves), roi_vertices=moved,
-                                update_ms=round(update, 3), copy_ms=round(copy, 3),
-                                update_over_copy=round(update / copy, 2))
+                                update_ms=round(update, 3), update_cpu_ms=round(update_cpu, 3),
+                                copy_ms=round(copy, 3), update_over_copy=round(update / copy, 2))
 
 
 def test_figure_drag_leaf_172966(benchmark, figure):
