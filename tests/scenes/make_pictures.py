@@ -6,6 +6,8 @@ writes docs/images/horse-walk.png and docs/images/armadillo-pose.png: for each
 of two views, the rest figure with its curves where they were sketched, and
 the posed figure with the curves where they are posed. Both panels of a view
 share one camera, so sizes compare. Needs the shared models (SDEFORM_MODELS).
+``make_pictures.py thesis`` draws only the thesis-results scenes (thesis_scenes.py):
+docs/images/thesis-bunny-ear.png and docs/images/thesis-horse-leg.png.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from sdeform_apps import pictures  # noqa: E402
 
 from armadillo_pose import armadillo_pose  # noqa: E402
 from horse_walk import horse_walk  # noqa: E402
+from thesis_scenes import BUNNY, bunny_ear, horse_leg  # noqa: E402
 
 PANEL = (640, 520)
 
@@ -56,9 +59,32 @@ def figure(scene, views, labels, path, margin=1.08):
     print("wrote", path)
 
 
+class Posed:
+    """A document and its mesh, as :func:`figure` draws them."""
+
+    def __init__(self, doc):
+        self.doc, self.mesh = doc, doc.mesh
+
+
+def thesis_figures(models: Path, images: Path):
+    bunny = sdeform.load_mesh(models / BUNNY)
+    doc, _ = bunny_ear(bunny)
+    figure(Posed(doc), [("side", (1.0, 0.0, 0.0), (0.0, 1.0, 0.0)), ("side", (0.0, 0.3, 1.0), (0.0, 1.0, 0.0))],
+           [("rest, from behind", "ear twisted 90, scaled 1.5"), ("rest, left side", "ear twisted 90, scaled 1.5")],
+           images / "thesis-bunny-ear.png", margin=0.9)
+    horse = sdeform.load_mesh(models / "horse.ply")
+    doc, _ = horse_leg(horse, "hind_left", 60.0)
+    figure(Posed(doc), [("side", (-1.0, 0.0, 0.0), (0.0, 0.0, 1.0))],
+           [("rest, left side", "hock bent 60, rigid segments")],
+           images / "thesis-horse-leg.png", margin=0.8)
+
+
 def main():
     models = Path(os.environ.get("SDEFORM_MODELS", REPO.parent / "shared" / "models"))
     images = REPO / "docs" / "images"
+    thesis_figures(models, images)
+    if sys.argv[1:] == ["thesis"]:
+        return
     horse = horse_walk(sdeform.load_mesh(models / "horse.ply"))
     figure(horse, [("side", (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)), ("side", (-0.8, 0.9, 0.35), (0.0, 0.0, 1.0))],
            [("rest, right side", "walk, right side"), ("rest, from the front left", "walk, from the front left")],
