@@ -13,7 +13,8 @@ from .commands import (AddHandle, DeleteCurve, EditCurve, SetLinks, freeze_param
                        sum_offsets)
 from .deformer import Deformer
 from .errors import CommandError, HandleError, MeshError, PluginError, SdeformError
-from .frames import DEFAULT_FRAMES, FrameField, rotate_onto, sample_curve
+from .curves import catmull_rom_tangents
+from .frames import DEFAULT_FRAMES, FrameField, adaptive_frame_count, rotate_onto, sample_curve
 from .blending import frame_index
 from .history import Command, CommandStack
 from .io import write_mesh
@@ -22,7 +23,7 @@ from .pluginmanager import call_observers, components_of, default_plugin_manager
 from .session_writer import save_session
 from .skeleton import Curve, attachments, normalise_link
 from .state import DocumentState
-from .protocols import HandleSpec
+from .protocols import ROI, HandleSpec
 from .validation import (MAX_ID, check_drag, check_id, check_label, check_mesh_scale, check_n_frames,
                          check_number, check_state, check_transition, component_culprit,
                          plugin_failure)
@@ -58,25 +59,26 @@ class Document:
         (the Document then has a plugin manager of its own).
     plugin_manager : a ready manager to use instead (default: the process's
         manager of the installed plugins, :func:`sdeform.default_plugin_manager`).
-    n_frames : frames per new curve (K).
+    n_frames : frames per new curve (K); None (the default) derives each new curve's count from the
+        triangles under it (:func:`sdeform.frames.adaptive_frame_count`).
     """
 
     def __init__(self, mesh: Mesh, plugins: Iterable[Any] = (), plugin_manager=None,
-                 n_frames: int = DEFAULT_FRAMES):
+                 n_frames: int | None = None):
         if not isinstance(mesh, Mesh):
             raise MeshError(f"Document needs a sdeform.Mesh, got {type(mesh).__name__}")
         try:
             check_mesh_scale(mesh)
         except CommandError as exc:
             raise MeshError(str(exc)) from None
-        n_frames = check_n_frames(n_frames)
+        n_frames = None if n_frames is None else check_n_frames(n_frames)
         self.mesh = mesh
         plugins = list(plugins)
         if plugin_manager is None:
             plugin_manager = get_plugin_manager(plugins) if plugins else default_plugin_manager()
         self.plugin_manager = plugin_manager
         self.components = components_of(self.plugin_manager)
-        self.n_frames = int(n_frames)
+        self.n_frames = n_frames
         self._state = DocumentState(mesh.n_vertices)
         self.version = 0
         self._running = False  # inside _run: the document refuses re-entrant changes
@@ -320,7 +322,7 @@ class Document:
         """
         if not isinstance(source, str):
             raise HandleError(f"handle source must be a name, got {source!r}")
-        K = self.n_frames if n_frames is None else check_n_frames(n_frames)
+        K = self.n_frames if n_frames is None else check_n_frames(n_frames)  # None: each curve's own
         try:
             handle_source = self.components.handle_sources.get(source)
         except PluginError as exc:
@@ -353,14 +355,28 @@ class Document:
             spec = spec.validate(self.mesh.n_vertices, source)
             blend = spec.params.pop("blend", ("gaussian", ()))
             curves.append(Curve.new(self._state.next_id + i, spec.control_points, spec.region, kind=spec.kind,
-                                    n_frames=K, source=source, blend=blend, influence=spec.influence,
-                                    posed_at=posed_at))
+                                    n_frames=self._frame_count(spec) if K is None else K, source=source,
+                                    blend=blend, influence=spec.influence, posed_at=posed_at))
         if posed_at is not None:
             curves[-1] = curves[-1].replace(held=self._held(curves, before))
         self.push(AddHandle(source, curves))
         log.debug("%s handle: curves %s bound in %.1f ms", source, [c.id for c in curves],
                   1e3 * (time.perf_counter() - started))
         return [c.id for c in curves]
+
+    def _frame_count(self, spec: HandleSpec) -> int:
+        """The adaptive frame count of a new curve: its rest length over the median length of the
+        edges in its ROI (at rest: the binding is at rest)."""
+        points = np.asarray(spec.control_points, dtype=np.float64)
+        samples = sample_curve(points, catmull_rom_tangents(points), 4 * DEFAULT_FRAMES)[1]
+        length = float(np.linalg.norm(np.diff(samples, axis=0), axis=1).sum())
+        inside = np.asarray(spec.region) == ROI
+        edges = self.mesh.edges
+        edges = edges[inside[edges[:, 0]] & inside[edges[:, 1]]]
+        if not len(edges):
+            return DEFAULT_FRAMES
+        V = self.mesh.vertices
+        return adaptive_frame_count(length, float(np.median(np.linalg.norm(V[edges[:, 0]] - V[edges[:, 1]], axis=1))))
 
     def _posed_mesh(self, positions: np.ndarray) -> Mesh:
         """The mesh as posed now, for handle sources to cast strokes on and segment (the rest mesh if

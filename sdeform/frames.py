@@ -24,8 +24,21 @@ import numpy as np
 
 from .curves import hermite_curve
 
-#: Default number of frames per curve (the thesis uses 200).
+#: Frames per curve where no count is given and none is derived (the thesis uses 200), and the
+#: fewest the adaptive count gives.
 DEFAULT_FRAMES = 200
+#: The most frames the adaptive count gives (a curve 10x longer than its triangles are wide, and more).
+MAX_ADAPTIVE_FRAMES = 2000
+
+
+def adaptive_frame_count(curve_length: float, edge_length: float) -> int:
+    """Frames for a curve of ``curve_length`` over triangles whose edges are ``edge_length`` long
+    (the median under the curve): one frame per edge length along the curve (thesis 5.2: ideally
+    every vertex lies on a frame's plane), at least ``DEFAULT_FRAMES``, at most
+    ``MAX_ADAPTIVE_FRAMES`` (docs/math.md, Frame count)."""
+    if not (edge_length > 0 and math.isfinite(edge_length) and math.isfinite(curve_length)):
+        return DEFAULT_FRAMES
+    return int(min(MAX_ADAPTIVE_FRAMES, max(DEFAULT_FRAMES, math.ceil(curve_length / edge_length) + 1)))
 
 
 @dataclass(frozen=True)

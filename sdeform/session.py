@@ -242,9 +242,10 @@ def _check_state_keys(state: dict) -> None:
     settings = _field(state, "settings", dict, "state")
     if set(settings) != {"n_frames"}:
         raise SessionError("the state settings must hold exactly n_frames")
-    n_frames = _field(settings, "n_frames", int, "settings")
-    if not 2 <= n_frames <= 100000:
-        raise SessionError(f"settings n_frames {n_frames} is out of range [2, 100000]")
+    if settings["n_frames"] is not None:  # None: each new curve's count derived from its triangles
+        n_frames = _field(settings, "n_frames", int, "settings")
+        if not 2 <= n_frames <= 100000:
+            raise SessionError(f"settings n_frames {n_frames} is out of range [2, 100000]")
 
 
 def _check_history_keys(history: dict) -> None:

@@ -197,7 +197,7 @@ def dumps_session(doc, mark_clean: bool = True) -> bytes:
 def encode_state(doc) -> dict:
     """The document state map. A new kind of state (links, ...) is a new key and a new format version."""
     state = doc.state
-    return {"next_id": int(state.next_id), "settings": {"n_frames": int(doc.n_frames)},
+    return {"next_id": int(state.next_id), "settings": {"n_frames": None if doc.n_frames is None else int(doc.n_frames)},
             "curves": [encode_curve(c) for c in state.curves.values()], "links": encode_links(state.links)}
 
 
