@@ -139,29 +139,69 @@ def binding_features(vertices, order, groups, T, frame_of, threshold, n_frames, 
 
 
 @njit(cache=True)
-def nearest_origin(points, origins_by_coordinate, out):
+def nearest_origin(points, origins_by_coordinate, block, out):
     """Fill ``out`` (n,) with the index of the origin nearest each point: the smallest squared
     distance ``(x0 - p0)^2 + (x1 - p1)^2 + (x2 - p2)^2`` in float64, the lowest index among equal
     ones (numpy's argmin over the same sums). ``origins_by_coordinate`` (3, K): one row per
-    coordinate, so the distances to all K vectorise. Each row depends on that point only. For
-    finite inputs (the caller sends NaNs to numpy's argmin, which names the first NaN)."""
+    coordinate. The origins are taken in runs of ``block`` consecutive ones, each in a sphere:
+    the run whose centre is nearest first, then only the runs whose sphere could hold an origin
+    as near as the best so far (with a margin far above rounding), each origin of a run visited
+    exactly as brute force would. Each row depends on that point only. For finite inputs (the
+    caller sends NaNs to numpy's argmin, which names the first NaN)."""
     ox, oy, oz = origins_by_coordinate[0], origins_by_coordinate[1], origins_by_coordinate[2]
     K = ox.shape[0]
-    d = np.empty(K)
+    nb = (K + block - 1) // block
+    cx = np.empty(nb)
+    cy = np.empty(nb)
+    cz = np.empty(nb)
+    rad = np.empty(nb)
+    for b in range(nb):
+        s, e = b * block, min(K, (b + 1) * block)
+        lo0, lo1, lo2 = ox[s], oy[s], oz[s]
+        hi0, hi1, hi2 = ox[s], oy[s], oz[s]
+        for j in range(s, e):
+            lo0, hi0 = min(lo0, ox[j]), max(hi0, ox[j])
+            lo1, hi1 = min(lo1, oy[j]), max(hi1, oy[j])
+            lo2, hi2 = min(lo2, oz[j]), max(hi2, oz[j])
+        cx[b], cy[b], cz[b] = 0.5 * (lo0 + hi0), 0.5 * (lo1 + hi1), 0.5 * (lo2 + hi2)
+        r = 0.0
+        for j in range(s, e):
+            a, c, d = ox[j] - cx[b], oy[j] - cy[b], oz[j] - cz[b]
+            r = max(r, math.sqrt(a * a + c * c + d * d))
+        rad[b] = r * (1.0 + 1e-9)
+    centre = np.empty(nb)
+    dist = np.empty(block)
     for i in range(points.shape[0]):
         x0, x1, x2 = points[i, 0], points[i, 1], points[i, 2]
-        for j in range(K):
-            a = x0 - ox[j]
-            b = x1 - oy[j]
-            c = x2 - oz[j]
-            d[j] = a * a + b * b + c * c
-        best = d[0]
-        for j in range(1, K):
-            best = min(best, d[j])
-        for j in range(K):
-            if d[j] == best:
-                out[i] = j
-                break
+        for b in range(nb):  # (vectorised: no branch)
+            a, c, d = x0 - cx[b], x1 - cy[b], x2 - cz[b]
+            centre[b] = a * a + c * c + d * d
+        first = 0
+        for b in range(1, nb):
+            if centre[b] < centre[first]:
+                first = b
+        best = np.inf
+        best_j = K
+        for step in range(nb + 1):
+            b = first if step == 0 else step - 1
+            if step > 0:
+                if b == first:
+                    continue
+                # skip the run if its sphere lies wholly farther than the best: |x - c| > r + sqrt(best),
+                # both sides widened by far more than their rounding
+                reach = rad[b] + math.sqrt(best)
+                slack = 1e-9 * (reach + math.sqrt(centre[b]))
+                if centre[b] > (reach + slack) * (reach + slack):
+                    continue
+            s = b * block
+            m = min(K, s + block) - s
+            for k in range(m):  # (vectorised)
+                a, c, d = x0 - ox[s + k], x1 - oy[s + k], x2 - oz[s + k]
+                dist[k] = a * a + c * c + d * d
+            for k in range(m):
+                if dist[k] < best or (dist[k] == best and s + k < best_j):
+                    best, best_j = dist[k], s + k
+        out[i] = best_j
 
 
 @njit(cache=True)

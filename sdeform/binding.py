@@ -75,7 +75,8 @@ def nearest_origin(points: np.ndarray, origins: np.ndarray, chunk: int = 512, co
     """(n,) index of the nearest of a few (K ~ 200) ``origins`` to each point.
 
     Exact in float64: the smallest ``(x0 - p0)^2 + (x1 - p1)^2 + (x2 - p2)^2``, the lowest index
-    among equal ones, compiled (the distances to all origins in one vectorised loop per point) or
+    among equal ones, compiled (runs of about 1.5 sqrt(K) consecutive origins bounded by spheres:
+    only the runs that could hold a nearer origin are searched, a few of them along a curve) or
     in numpy (``compiled=False``, or without numba: the same sums, ``chunk`` points at a time,
     and the same answer). Each point's answer depends on that point alone, so a binding's rows
     never depend on which rows share a call.
@@ -88,7 +89,8 @@ def nearest_origin(points: np.ndarray, origins: np.ndarray, chunk: int = 512, co
         return out
     kernel = setup_kernel("nearest_origin") if compiled is not False else None
     if kernel is not None and np.isfinite(origins).all() and np.isfinite(points).all():
-        kernel(points, np.ascontiguousarray(origins.T), out)
+        run = int(np.clip(1.5 * np.sqrt(len(origins)), 16, 128))  # the speed's best balance, not the answer's
+        kernel(points, np.ascontiguousarray(origins.T), run, out)
         return out
     for s in range(0, n, chunk):
         x = points[s:s + chunk]

@@ -44,19 +44,24 @@ def test_unreferenced_vertices_stay_out_of_the_sphere():
     assert np.array_equal(center, block().bounding_sphere[0]) and radius == block().bounding_sphere[1]
 
 
-@pytest.mark.parametrize("seed", range(4))
-def test_nearest_origin_is_the_exact_argmin_per_point(seed):
+@pytest.mark.parametrize("seed, K", [(0, 200), (1, 200), (2, 7), (3, 1500)])
+def test_nearest_origin_is_the_exact_argmin_per_point(seed, K):
     rng = np.random.default_rng(seed)
-    origins = np.cumsum(rng.normal(size=(200, 3)), axis=0) + 1e3
-    points = origins.mean(0) + rng.normal(scale=10.0, size=(3000, 3))
-    points[:50] = origins[rng.integers(0, 200, 50)]  # on an origin
-    points[50:60] = 0.5 * (origins[10] + origins[11])  # halfway: either is as near, the lower index wins
+    if K > 1000:  # a long smooth curve, points in a tube around it: most runs of origins skipped
+        t = np.linspace(0.0, 40.0, K)
+        origins = np.stack([t, 5 * np.sin(t / 6), 0.05 * t * t], axis=1) + 1e3
+        points = origins[rng.integers(0, K, 3000)] + rng.normal(scale=2.0, size=(3000, 3))
+    else:
+        origins = np.cumsum(rng.normal(size=(K, 3)), axis=0) + 1e3
+        points = origins.mean(0) + rng.normal(scale=10.0, size=(3000, 3))
+    points[:50] = origins[rng.integers(0, K, 50)]  # on an origin
+    points[50:60] = 0.5 * (origins[5] + origins[6])  # halfway: either is as near, the lower index wins
     d = ((points[:, None, :] - origins[None]) ** 2).sum(axis=2)
     ref = np.argmin(d, axis=1)
     got = nearest_origin(points, origins)
     assert np.array_equal(got, nearest_origin(points, origins, compiled=False))
     assert np.all(d[np.arange(len(points)), got] == d.min(axis=1))
-    assert np.all(got[50:60] <= 11)
+    assert np.all(got[50:60] <= 6)
     subset = rng.permutation(len(points))[:777]  # any rows, any neighbours in the call
     assert np.array_equal(nearest_origin(points[subset], origins), got[subset])
     assert (got == ref).mean() > 0.999
