@@ -87,7 +87,7 @@ def nearest_origin(points: np.ndarray, origins: np.ndarray, chunk: int = 512, co
     out = np.empty(n, dtype=np.intp)
     if n == 0:
         return out
-    kernel = setup_kernel("nearest_origin") if compiled is not False else None
+    kernel = setup_kernel("nearest_origin", n, compiled)
     if kernel is not None and np.isfinite(origins).all() and np.isfinite(points).all():
         run = int(np.clip(1.5 * np.sqrt(len(origins)), 16, 128))  # the speed's best balance, not the answer's
         kernel(points, np.ascontiguousarray(origins.T), run, out)
@@ -104,7 +104,7 @@ def nearest_origin(points: np.ndarray, origins: np.ndarray, chunk: int = 512, co
     return out
 
 
-def assign_slabs(points: np.ndarray, frames: FrameField) -> np.ndarray:
+def assign_slabs(points: np.ndarray, frames: FrameField, compiled: bool | None = None) -> np.ndarray:
     """(n,) group of each point among 0 (before pi_0) .. K (after pi_{K-1}).
 
     The nearest frame origin p_j decides between the slabs on either side of
@@ -112,7 +112,7 @@ def assign_slabs(points: np.ndarray, frames: FrameField) -> np.ndarray:
     """
     if len(points) == 0:
         return np.zeros(0, dtype=np.int64)
-    j = nearest_origin(points, frames.positions)
+    j = nearest_origin(points, frames.positions, compiled=compiled)
     # (x - p_j).u_j as x.u_j - p_j.u_j: no (n, 3) difference; written out by coordinates, so each
     # point's side depends on that point alone (as its nearest origin does)
     points = np.asarray(points, dtype=np.float64)
@@ -163,9 +163,9 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
         kept = roi[old_roi[roi] & same[roi] & (old_group[roi] <= K)]
         group[kept] = old_group[kept]
         fresh = roi[~(old_roi[roi] & same[roi] & (old_group[roi] <= K))]
-        group[fresh] = assign_slabs(vertices[fresh], frames)
+        group[fresh] = assign_slabs(vertices[fresh], frames, compiled)
     else:
-        group[roi] = assign_slabs(vertices[roi], frames)
+        group[roi] = assign_slabs(vertices[roi], frames, compiled)
     carried_frames = np.array([int(k) for k, _ in carried], dtype=np.int64)
     for i, (_, idx) in enumerate(carried):
         group[np.asarray(idx, dtype=np.int64)] = K + 2 + i
@@ -187,7 +187,7 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
         # each sorted row from the old sorted row of its vertex: both orders run by group, then
         # vertex, so for the groups that stayed this gather reads the old rows in sequence
         source = np.take(old.inverse, order)
-        gather = setup_kernel("gather_rows") if compiled is not False else None
+        gather = setup_kernel("gather_rows", n, compiled)
         if gather is not None:
             feats = np.empty((n, N_FEATURES), dtype=np.float32)
             gather(old.features, source, feats)
@@ -205,7 +205,7 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
 def _sort_by_group(group: np.ndarray, n_groups: int, compiled) -> tuple:
     """(order, inverse, groups, bounds) of the vertices sorted by group, stably (a counting sort
     compiled, else numpy's: the same arrays)."""
-    kernel = setup_kernel("sort_by_group") if compiled is not False else None
+    kernel = setup_kernel("sort_by_group", group.shape[0], compiled)
     if kernel is not None:
         return kernel(group, n_groups)
     # A stable argsort of 16-bit keys is a radix sort in numpy: several times
@@ -240,7 +240,7 @@ class _FeatureMaker:
         self.T = local_maps(frames)
         chord = np.linalg.norm(frames.positions[1:] - frames.positions[:-1], axis=1)
         self.threshold = 0.05 * np.maximum(chord, 1e-300)
-        self.kernel = setup_kernel("binding_features") if compiled is not False else None
+        self.kernel = setup_kernel("binding_features", self.vertices.shape[0], compiled)
 
     def __call__(self, order: np.ndarray, groups: np.ndarray, bounds: np.ndarray) -> np.ndarray:
         """(r, 7) float32 features of vertices ``order`` whose ``groups`` are sorted (``bounds``)."""

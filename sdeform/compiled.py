@@ -8,10 +8,17 @@ from __future__ import annotations
 
 _KERNELS: dict = {}
 
+#: Below this many vertices (or rows) the numpy code is used: it is quick there, and a process that
+#: only handles small meshes loads no compiled code for them (loading costs tens of ms a kernel).
+COMPILED_FROM = 20_000
 
-def setup_kernel(name: str):
-    """The kernel ``name`` of :mod:`sdeform._setup_jit` (compiled on first use, cached on disk), or None
-    without numba."""
+
+def setup_kernel(name: str, size: int | None = None, compiled: bool | None = None):
+    """The kernel ``name`` of :mod:`sdeform._setup_jit` (compiled on first use, cached on disk), or None:
+    without numba, with ``compiled=False``, or by default (``compiled=None``) for work of fewer than
+    ``COMPILED_FROM`` vertices (``size``). ``compiled=True`` asks for it whatever the size."""
+    if compiled is False or (compiled is None and size is not None and size < COMPILED_FROM):
+        return None
     if name not in _KERNELS:
         try:
             from . import _setup_jit

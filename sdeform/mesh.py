@@ -204,7 +204,7 @@ class Mesh:
         The center is the bounding box center; the radius the largest
         distance from it. Not minimal, but stable and cheap.
         """
-        kernel = setup_kernel("bounding_sphere")
+        kernel = setup_kernel("bounding_sphere", self.n_vertices)
         if kernel is not None:  # one pass, no copies: a posed figure is a new mesh (the same bits)
             center, radius = kernel(self._vertices, self.referenced)
             radius = float(radius)
@@ -307,7 +307,7 @@ def vertex_areas(vertices: np.ndarray, faces: np.ndarray, compiled: bool | None 
     """
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
-    kernel = setup_kernel("vertex_areas") if compiled is not False else None
+    kernel = setup_kernel("vertex_areas", len(v), compiled)
     if kernel is not None:
         return kernel(v, f, len(v))
     a = v[f[:, 0]]

@@ -33,7 +33,7 @@ def grow_region(mesh: Mesh, inside: np.ndarray, seeds) -> np.ndarray:
     seeds = seeds[inside[seeds]]
     if seeds.size == 0:
         return np.zeros(mesh.n_vertices, dtype=bool)
-    if setup_kernel("ring_distances") is not None:
+    if setup_kernel("ring_distances", mesh.n_vertices) is not None:
         return ring_distances(mesh, inside, seeds) >= 0
     # the search only expands inside vertices; the outside neighbours it
     # touches on the way are dropped by the mask
@@ -51,7 +51,7 @@ def ring_distances(mesh: Mesh, allowed: np.ndarray, seeds: np.ndarray, compiled:
     allowed = np.asarray(allowed, dtype=bool)
     seeds = np.asarray(seeds, dtype=np.int64)
     seeds = seeds[allowed[seeds]]
-    kernel = setup_kernel("ring_distances") if compiled is not False else None
+    kernel = setup_kernel("ring_distances", mesh.n_vertices, compiled)
     adj = mesh.vertex_adjacency
     if kernel is not None:
         return kernel(adj.indptr, adj.indices, allowed, seeds)
@@ -151,7 +151,7 @@ def _mixed_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
     """The vertex graph restricted to ``mask`` for a search from mask vertices: compiled, only the
     mask's rows (the others are never reached from it), else :func:`_restricted_graph`. Either
     way the mask's rows hold exactly their edges inside it, in the same order."""
-    kernel = setup_kernel("restricted_rows")
+    kernel = setup_kernel("restricted_rows", mesh.n_vertices)
     if kernel is None:
         return _restricted_graph(mesh, mask)
     adj = mesh.vertex_adjacency
@@ -209,7 +209,7 @@ def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value:
     # from one side only and take its label at once; the flood (one search from
     # all seeds, each vertex taking its nearest seed's side) runs only where
     # both sides reach.
-    components = setup_kernel("seed_components")
+    components = setup_kernel("seed_components", n)
     if components is not None:  # one compiled search per piece of the outside the seeds reach
         adj = mesh.vertex_adjacency
         seeds = np.flatnonzero(border)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import sdeform
+import sdeform.compiled
 from sdeform import regions
 from sdeform.binding import bind_vertices, nearest_origin
 from sdeform.compiled import setup_kernel
@@ -27,7 +28,7 @@ def noisy_block(seed: int) -> sdeform.Mesh:
 @pytest.mark.parametrize("seed", range(3))
 def test_bounding_sphere_and_areas_are_numpy_bits(seed):
     mesh = noisy_block(seed)
-    center, radius = mesh.bounding_sphere
+    center, radius = setup_kernel("bounding_sphere", compiled=True)(mesh.vertices, mesh.referenced)
     ref_center, ref_radius = bounding_sphere_numpy(mesh.vertices[mesh.referenced])
     assert np.array_equal(center, ref_center) and radius == ref_radius
     assert vertex_areas(mesh.vertices, mesh.faces, compiled=True).tobytes() == \
@@ -37,7 +38,8 @@ def test_bounding_sphere_and_areas_are_numpy_bits(seed):
                                                       for i in (1, 2))), axis=1).sum())
 
 
-def test_unreferenced_vertices_stay_out_of_the_sphere():
+def test_unreferenced_vertices_stay_out_of_the_sphere(monkeypatch):
+    monkeypatch.setattr(sdeform.compiled, "COMPILED_FROM", 0)  # the compiled pass on a small mesh
     mesh = block()
     far = np.vstack([mesh.vertices, [[100.0, 0.0, 0.0]]])
     center, radius = sdeform.Mesh(far, mesh.faces).bounding_sphere
@@ -58,12 +60,12 @@ def test_nearest_origin_is_the_exact_argmin_per_point(seed, K):
     points[50:60] = 0.5 * (origins[5] + origins[6])  # halfway: either is as near, the lower index wins
     d = ((points[:, None, :] - origins[None]) ** 2).sum(axis=2)
     ref = np.argmin(d, axis=1)
-    got = nearest_origin(points, origins)
+    got = nearest_origin(points, origins, compiled=True)
     assert np.array_equal(got, nearest_origin(points, origins, compiled=False))
     assert np.all(d[np.arange(len(points)), got] == d.min(axis=1))
     assert np.all(got[50:60] <= 6)
     subset = rng.permutation(len(points))[:777]  # any rows, any neighbours in the call
-    assert np.array_equal(nearest_origin(points[subset], origins), got[subset])
+    assert np.array_equal(nearest_origin(points[subset], origins, compiled=True), got[subset])
     assert (got == ref).mean() > 0.999
 
 
@@ -86,7 +88,7 @@ def test_binding_features_are_the_numpy_bits_and_per_row(seed):
     keep = np.sort(rng.choice(mesh.n_vertices, mesh.n_vertices // 3, replace=False))
     sub = bind_vertices(v[keep], frames, np.flatnonzero(np.isin(keep, roi)), np.flatnonzero(np.isin(keep, start)),
                         np.flatnonzero(np.isin(keep, end)),
-                        ((30, np.flatnonzero(np.isin(keep, carried[0][1]))),))
+                        ((30, np.flatnonzero(np.isin(keep, carried[0][1]))),), compiled=True)
     full_rows = a.features[a.inverse[keep]]
     sub_rows = sub.features[sub.inverse]
     assert full_rows.tobytes() == sub_rows.tobytes()

@@ -15,6 +15,7 @@ from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 import sdeform
+import sdeform.compiled
 from sdeform import regions
 from sdeform.binding import assign_slabs, bind_vertices, local_maps, nearest_origin, slab_terms
 from sdeform.curves import catmull_rom_tangents
@@ -169,9 +170,12 @@ def test_label_sides_matches_one_flood_from_every_border_seed(cut, monkeypatch):
     got = regions.label_sides(mesh, roi, s0, s1)
     assert np.array_equal(got, label_sides_reference(mesh, roi, s0, s1))
     seeds = np.flatnonzero(~roi)[::7]
-    grown = regions.grow_region(mesh, ~roi, seeds)
+    with monkeypatch.context() as m:  # the compiled searches, on this small mesh too
+        m.setattr(sdeform.compiled, "COMPILED_FROM", 0)
+        assert np.array_equal(regions.label_sides(mesh, roi, s0, s1), got)
+        grown = regions.grow_region(mesh, ~roi, seeds)
     with monkeypatch.context() as m:  # without the compiled searches: scipy's graphs, the same labels
-        m.setattr(regions, "setup_kernel", lambda name: None)
+        m.setattr(regions, "setup_kernel", lambda *args, **kwargs: None)
         assert np.array_equal(regions.label_sides(mesh, roi, s0, s1), got)
         assert np.array_equal(regions.grow_region(mesh, ~roi, seeds), grown)
     if cut == "half a band":
