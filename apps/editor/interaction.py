@@ -23,6 +23,8 @@ import numpy as np
 import sdeform
 
 from .keys import KEYMAP, Chord, action_for, shortcut_of  # noqa: F401  (re-exported)
+from .gizmo import (SCALE_AXES, SCALE_LIMITS, Gizmo, bone_rotation, gizmo_for, pick_gizmo, scale_ratio,
+                    screen_angle, twist_angle, unwrap, view_rotation)
 from .picking import (PICK_TOLERANCE_PX, camera_from_matrices, clean_stroke, drag_target,  # noqa: F401
                       pick_sphere, pixel_radius)
 
@@ -123,10 +125,10 @@ class Changes:
 
 
 @dataclass
-class _PendingMove:
-    curve: int
-    point: int
-    target: np.ndarray
+class _Pending:
+    """The newest step of a drag, not applied yet: ``apply()`` makes the Document command."""
+
+    apply: Callable[[], bool]
     token: str
 
 
@@ -163,7 +165,8 @@ class Controller:
     after_add: Callable[[sdeform.Document], None] | None = None  # runs in the job (e.g. bind caches)
     _gesture: Iterator | None = None
     _event: Pointer | None = None
-    _pending: _PendingMove | None = None
+    _pending: _Pending | None = None
+    active_part: str | None = None  # the gizmo part being dragged
     _tokens: Iterator[int] = field(default_factory=lambda: itertools.count(1))
     _slider_token: tuple | None = None
     _applied_drag: str | None = None  # token of the drag in progress once a move of it was applied
@@ -203,11 +206,12 @@ class Controller:
                           + " curve (Shift+drag: " + ("surface" if skeleton else "skeleton") + ")"
                           if "skeleton" in self.features else
                           "Sketch: drag over the model to draw a surface curve"),
-            Mode.EDIT: "Edit: click a control point, drag it in the view plane; click empty space to deselect",
+            Mode.EDIT: ("Edit: click a control point; drag it to turn its bone about the joint (Shift: stretch); "
+                        "rings rotate and twist, square handles scale"),
             Mode.LINK: ("Link: click a control point, then one on another curve"
                         if self.link_first is None else
                         f"Link: now click the control point to link with curve {self.link_first[0]} "
-                        f"point {self.link_first[1] + 1}"),
+                        f"point {self.link_first[1]}"),
         }[self.mode]
 
     # -- mode and selection ----------------------------------------------------
@@ -336,8 +340,19 @@ class Controller:
 
         self.run_job(job, done)
 
+    def gizmo(self, camera: sdeform.Camera) -> Gizmo | None:
+        """The gizmos of the selected control point in ``camera`` (None without a selected point)."""
+        sel = self.selection
+        if sel is None or sel.point is None or sel.curve not in self.doc.curves:
+            return None
+        return gizmo_for(self.doc, sel.curve, sel.point, camera)
+
     def _edit_gesture(self):
         event = self._event
+        gizmo = self.gizmo(event.camera)
+        part = None if gizmo is None else pick_gizmo(gizmo, event.camera, event.pixel)
+        if part is not None:
+            return (yield from self._gizmo_drag(gizmo, part))
         hit = self.pick(event.camera, event.pixel)
         if hit is None:
             changes = self.select(None)
@@ -353,23 +368,100 @@ class Controller:
         offset = anchor_pixel - event.pixel
         token = f"drag-{next(self._tokens)}"
         camera = event.camera
+        # A bone's end point turns about its joint (length kept); Shift, or the first
+        # point (no joint before it), stretches: the point moves freely.
+        stretch = event.shift or index == 0
+        doc = self.doc
+
+        def pending_for(target):
+            if stretch:
+                return lambda: doc.move_control_points(curve_id, {index: target}, drag=token)
+
+            def turn():
+                posed = doc.posed_control_points(curve_id)
+                rotation = bone_rotation(posed[index - 1], posed[index], target)
+                if np.allclose(rotation, np.eye(3), atol=1e-12):
+                    return False
+                return doc.rotate_joint(curve_id, index - 1, rotation, drag=token)
+            return turn
+
         yield changes
         moved = False
         while self._event.kind == "move":
-            target = drag_target(camera, anchor, self._event.pixel + offset)
-            self._pending = _PendingMove(curve_id, index, target, token)
+            self._pending = _Pending(pending_for(drag_target(camera, anchor, self._event.pixel + offset)), token)
             moved = True
             yield Changes()
         if moved:
-            target = drag_target(camera, anchor, self._event.pixel + offset)
-            self._pending = _PendingMove(curve_id, index, target, token)
+            self._pending = _Pending(pending_for(drag_target(camera, anchor, self._event.pixel + offset)), token)
+        return self._end_drag(moved)
+
+    def _gizmo_drag(self, gizmo: Gizmo, part: str):
+        """A drag of a gizmo part: the rotate ring, the twist ring or a scale handle."""
+        sel = self.selection
+        cid, index = sel.curve, sel.point
+        camera, press = self._event.camera, self._event.pixel
+        token = f"{part}-{next(self._tokens)}"
+        doc, spread = self.doc, self.spread
+        curve = doc.curves[cid]
+        self.active_part = part
+        if part == "rotate":
+            start = screen_angle(camera, gizmo.center, press)
+            state = {"applied": 0.0, "last": start}
+
+            def pending_for(pixel):
+                def turn():
+                    angle = unwrap(screen_angle(camera, gizmo.center, pixel), state["last"])
+                    state["last"] = angle
+                    step = (angle - start) - state["applied"]
+                    if abs(step) < 1e-12:
+                        return False
+                    state["applied"] += step
+                    return doc.rotate_joint(cid, index, view_rotation(camera, step), drag=token)
+                return turn
+        elif part == "twist":
+            start_twist = float(curve.twist[index])
+
+            def pending_for(pixel):
+                angle = start_twist + twist_angle(gizmo, camera, pixel, press)
+                return lambda: doc.set_twist(cid, index, angle, spread=spread, drag=token)
+        else:
+            axis = SCALE_AXES[part]
+            start_v, start_w = (float(x) for x in curve.scale[index])
+
+            def pending_for(pixel):
+                ratio = float(np.clip(scale_ratio(gizmo, part, camera, pixel, press), *SCALE_LIMITS))
+
+                def scale():
+                    lo, hi = SCALE_LIMITS
+                    if axis == "both" and start_v != start_w:
+                        a = doc.set_scale(cid, index, float(np.clip(start_v * ratio, lo, hi)), spread=spread,
+                                          axis="v", drag=token)
+                        b = doc.set_scale(cid, index, float(np.clip(start_w * ratio, lo, hi)), spread=spread,
+                                          axis="w", drag=token)
+                        return a or b
+                    start = start_v if axis in ("both", "v") else start_w
+                    return doc.set_scale(cid, index, float(np.clip(start * ratio, lo, hi)), spread=spread,
+                                         axis=axis, drag=token)
+                return scale
+        yield Changes(curves=True)
+        moved = False
+        while self._event.kind == "move":
+            self._pending = _Pending(pending_for(self._event.pixel), token)
+            moved = True
+            yield Changes()
+        if moved:
+            self._pending = _Pending(pending_for(self._event.pixel), token)
+        self.active_part = None
+        return self._end_drag(moved)
+
+    def _end_drag(self, moved: bool) -> Changes:
         changes = self.flush() | Changes(mesh=moved, curves=True, panel=True)
         self._applied_drag = None
         changes.dragging = False  # the drag is over: the view may take the exact path now
         return changes
 
     def flush(self) -> Changes:
-        """Apply the latest pending drag move (the window calls this once per frame).
+        """Apply the latest pending drag step (the window calls this once per frame).
 
         Moves arriving faster than the display are coalesced: only the
         newest target is applied, with the drag's token, so the undo step is
@@ -379,8 +471,7 @@ class Controller:
         if pending is None:
             return Changes()
         try:
-            changed = self.doc.move_control_points(pending.curve, {pending.point: pending.target},
-                                                   drag=pending.token)
+            changed = pending.apply()
         except sdeform.SdeformError as exc:
             return self._report(exc)
         if changed and self._gesture is not None:
@@ -408,7 +499,7 @@ class Controller:
         except sdeform.SdeformError as exc:
             return self._report(exc)
         self.last_link = (first, hit)
-        self.message = f"Linked curve {first[0]} point {first[1] + 1} with curve {hit[0]} point {hit[1] + 1}"
+        self.message = f"Linked curve {first[0]} point {first[1]} with curve {hit[0]} point {hit[1]}"
         return self.select(Selection(*hit)) | Changes(mesh=True, curves=True, panel=True)
 
     def cancel(self) -> Changes:
@@ -422,6 +513,7 @@ class Controller:
             self._gesture.close()
             self._gesture = None
             self._pending = None
+            self.active_part = None
             if self.stroke:
                 self.stroke = []
                 changes = changes | Changes(overlay=True)

@@ -144,14 +144,15 @@ def test_edit_click_selects_near_point_and_empty_click_deselects():
     assert ctl.selection is None
 
 
-def test_one_drag_is_one_undo_step_and_lands_under_the_cursor():
+def test_one_shift_drag_is_one_undo_step_and_lands_under_the_cursor():
+    """Shift+drag stretches: the point moves freely (the plain drag turns the bone, test_editor_gizmo)."""
     doc, cid = _doc_with_curve()
     ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
     rest = doc.positions.copy()
     anchor = doc.curves[cid].control_points[3].copy()
     start = _px(anchor) + [2.0, 1.0]  # grabbed a little off centre
     path = [start + [0.0, -8.0 * i] for i in range(1, 8)]
-    _events(ctl, [("press", start)])
+    _events(ctl, [("press", start)], shift=True)
     for p in path:
         ctl.pointer(Pointer("move", *p, CAM))
         ctl.flush()  # one display frame per move
@@ -165,7 +166,7 @@ def test_one_drag_is_one_undo_step_and_lands_under_the_cursor():
     np.testing.assert_array_equal(doc.positions, rest)
     # A second drag is a second step.
     p = _px(doc.curves[cid].control_points[3])
-    _events(ctl, [("press", p), ("move", p + [5, 5]), ("release", p + [10, 10])])
+    _events(ctl, [("press", p), ("move", p + [5, 5]), ("release", p + [10, 10])], shift=True)
     assert len(doc.history.commands) == 2 and doc.history.index == 2
 
 
@@ -184,7 +185,8 @@ def test_a_carried_childs_point_is_picked_where_it_is_posed_and_lands_under_the_
     assert np.linalg.norm(posed - doc.curves[branch].control_points[3]) > 0.5  # carried away from rest
     ctl = Controller(doc, point_radius=0.08, mode=Mode.EDIT)
     start = _px(posed, cam)
-    _events(ctl, [("press", start), ("move", start + [20, -10]), ("release", start + [40, -20])], camera=cam)
+    _events(ctl, [("press", start), ("move", start + [20, -10]), ("release", start + [40, -20])], camera=cam,
+            shift=True)
     assert ctl.selection == Selection(branch, 3)
     np.testing.assert_allclose(_px(doc.posed_control_points(branch)[3], cam), start + [40, -20], atol=1e-6)
 
@@ -193,7 +195,7 @@ def test_moves_faster_than_the_display_are_coalesced_into_the_latest():
     doc, cid = _doc_with_curve()
     ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
     start = _px(doc.curves[cid].control_points[1])
-    _events(ctl, [("press", start)])
+    _events(ctl, [("press", start)], shift=True)
     applied = []
     real_move = doc.move_control_points
 
