@@ -15,10 +15,22 @@ import sdeform
 
 from .dialogs import Dialogs
 from .jobs import Jobs
+from .recent import RecentFiles
 from .state import MESH_FILTER, SESSION_SUFFIX, EditorState, OpenDocument, load_document
 from .trace import Trace
 
 EXPORT_FILTERS = [(".ply", "PLY"), (".obj", "OBJ"), (".off", "OFF"), (".stl", "STL"), (".glb", "glTF binary")]
+
+
+def suggested_session_path(document: OpenDocument | None) -> str:
+    """Where Save As proposes to write: the session file, else the mesh's name with .sdeform beside it."""
+    if document is None:
+        return ""
+    if document.session_path:
+        return document.session_path
+    if document.source_path:
+        return os.path.splitext(document.source_path)[0] + SESSION_SUFFIX
+    return os.path.join(os.getcwd(), "untitled" + SESSION_SUFFIX)
 
 
 class FileActions:
@@ -30,19 +42,24 @@ class FileActions:
     dialogs : the window's dialogs.
     jobs : runs reading and writing off the GUI thread.
     trace : records saves.
-    show_document : called on the GUI thread with a newly opened document.
+    show_document : called on the GUI thread with a newly opened document and what ``prepare`` made.
+    prepare : ``prepare(doc)`` runs in the opening job after reading (binding, normal features).
+    recent : the recent-files list opened and saved files go to (default: the user's config file).
     refresh : redraws the panel, title and status after a save or an export.
     show_status : puts a message (None: the mode's hint) in the status line.
     """
 
     def __init__(self, state: EditorState, dialogs: Dialogs, jobs: Jobs, trace: Trace,
-                 show_document: Callable[[OpenDocument], None], refresh: Callable[[], None],
-                 show_status: Callable[[str | None], None]):
+                 show_document: Callable[[OpenDocument, object], None], refresh: Callable[[], None],
+                 show_status: Callable[[str | None], None], prepare: Callable[[sdeform.Document], object] = None,
+                 recent: RecentFiles | None = None):
         self.state = state
         self.dialogs = dialogs
         self.jobs = jobs
         self.trace = trace
         self.show_document = show_document
+        self.prepare = prepare
+        self.recent = recent if recent is not None else RecentFiles()
         self.refresh = refresh
         self.show_status = show_status
 
@@ -61,10 +78,12 @@ class FileActions:
 
     def open_dialog(self) -> None:
         def choose():
-            self.dialogs.choose_file(gui.FileDialog.OPEN, "Open mesh or session",
+            document = self.state.document
+            here = document.session_path or document.source_path if document is not None else None
+            self.dialogs.choose_path(gui.FileDialog.OPEN, "Open mesh or session",
                                      [(f"{MESH_FILTER} {SESSION_SUFFIX}", "Meshes and sessions"),
                                       (SESSION_SUFFIX, "Sessions"), (MESH_FILTER, "Meshes"), ("", "All files")],
-                                     self.open_path)
+                                     self.open_path, initial=here or "", recent=self.recent.paths())
 
         self.unless_unsaved(choose)
 
@@ -75,9 +94,15 @@ class FileActions:
                 self.dialogs.error(f"Could not open {os.path.basename(path)}", error)
                 self.show_status(None)
                 return
-            self.show_document(document)
+            document, prepared = document
+            self.recent.add(path)
+            self.show_document(document, prepared)
 
-        self.jobs.run(lambda: load_document(path), done)
+        def job():
+            document = load_document(path)
+            return document, (self.prepare(document.doc) if self.prepare is not None else None)
+
+        self.jobs.run(job, done, what=f"Opening {os.path.basename(path)}")
 
     def save(self, then: Callable[[], None] | None = None) -> None:
         """Save to the session file (or ``save_as``, or ask where); then run ``then`` if it worked."""
@@ -104,19 +129,20 @@ class FileActions:
                 self.dialogs.error(f"Could not save {os.path.basename(path)}", error)
                 return
             document.session_path = path
+            self.recent.add(path)
             ctl.message = f"Saved {path}"
             self.trace("saved", path=path, index=doc.history.index, n_commands=len(doc.history.commands))
             self.refresh()
             if then is not None:
                 then()
 
-        self.jobs.run(lambda: doc.save(path), done)
+        self.jobs.run(lambda: doc.save(path), done, what=f"Saving {os.path.basename(path)}")
 
     def save_as_dialog(self, then: Callable[[], None] | None = None) -> None:
         if self.state.controller is None:
             return
-        self.dialogs.choose_file(gui.FileDialog.SAVE, "Save session", [(SESSION_SUFFIX, "sdeform sessions")],
-                                 lambda path: self.save_to(path, then))
+        self.dialogs.choose_path(gui.FileDialog.SAVE, "Save session", [(SESSION_SUFFIX, "sdeform sessions")],
+                                 lambda path: self.save_to(path, then), initial=suggested_session_path(self.state.document))
 
     def export_dialog(self) -> None:
         ctl = self.state.controller
@@ -133,6 +159,8 @@ class FileActions:
                     ctl.message = f"Exported the posed mesh to {path}"
                     self.refresh()
 
-            self.jobs.run(lambda: doc.export_mesh(path), done)
+            self.jobs.run(lambda: doc.export_mesh(path), done, what=f"Exporting {os.path.basename(path)}")
 
-        self.dialogs.choose_file(gui.FileDialog.SAVE, "Export posed mesh", EXPORT_FILTERS, export)
+        source = self.state.document.session_path or self.state.document.source_path or "posed.ply"
+        initial = os.path.splitext(source)[0] + "-posed.ply"
+        self.dialogs.choose_path(gui.FileDialog.SAVE, "Export posed mesh", EXPORT_FILTERS, export, initial=initial)

@@ -23,7 +23,7 @@ import numpy as np
 import sdeform
 
 from .keys import KEYMAP, Chord, action_for, shortcut_of  # noqa: F401  (re-exported)
-from .gizmo import (SCALE_AXES, SCALE_LIMITS, Gizmo, bone_rotation, gizmo_for, pick_gizmo, scale_ratio,
+from .gizmo import (SCALE_AXES, SCALE_LIMITS, Gizmo, axis_angle, bone_rotation, gizmo_for, pick_gizmo, scale_ratio,
                     screen_angle, twist_angle, unwrap, view_rotation)
 from .picking import (PICK_TOLERANCE_PX, camera_from_matrices, clean_stroke, drag_target,  # noqa: F401
                       pick_sphere, pixel_radius)
@@ -96,8 +96,9 @@ def capabilities(doc: sdeform.Document) -> frozenset[str]:
 # -- the controller ------------------------------------------------------------
 
 
-def run_now(job: Callable[[], object], done: Callable[[object, BaseException | None], None]) -> None:
-    """Run a job synchronously (tests, and the default without a window)."""
+def run_now(job: Callable[[], object], done: Callable[[object, BaseException | None], None],
+            what: str = "") -> None:
+    """Run a job synchronously (tests, and the default without a window); ``what`` names it."""
     try:
         result = job()
     except BaseException as exc:  # the window shows it; the document is unchanged
@@ -140,7 +141,7 @@ class Controller:
     ----------
     doc : the Document being edited.
     point_radius : world radius of the drawn control-point spheres (picking uses it).
-    run_job : ``run_job(job, done)`` runs ``job()`` and calls ``done(result, error)``;
+    run_job : ``run_job(job, done, what=...)`` runs ``job()`` and calls ``done(result, error)``;
         the window passes one that runs jobs on a worker thread.
     """
 
@@ -168,7 +169,6 @@ class Controller:
     _pending: _Pending | None = None
     active_part: str | None = None  # the gizmo part being dragged
     _tokens: Iterator[int] = field(default_factory=lambda: itertools.count(1))
-    _slider_token: tuple | None = None
     _applied_drag: str | None = None  # token of the drag in progress once a move of it was applied
 
     # -- state queries ---------------------------------------------------------
@@ -232,7 +232,6 @@ class Controller:
         if selection == self.selection:
             return Changes()
         self.selection = selection
-        self._slider_token = None
         return Changes(curves=True, panel=True, mesh=self.show_roi)
 
     def _validate_selection(self) -> None:
@@ -338,12 +337,12 @@ class Controller:
             if self.on_changes is not None:
                 self.on_changes(changes)
 
-        self.run_job(job, done)
+        self.run_job(job, done, what=f"Creating {source} curve")
 
     def gizmo(self, camera: sdeform.Camera) -> Gizmo | None:
-        """The gizmos of the selected control point in ``camera`` (None without a selected point)."""
+        """The gizmos of the selected control point in ``camera`` (None outside Edit mode or without one)."""
         sel = self.selection
-        if sel is None or sel.point is None or sel.curve not in self.doc.curves:
+        if self.mode is not Mode.EDIT or sel is None or sel.point is None or sel.curve not in self.doc.curves:
             return None
         return gizmo_for(self.doc, sel.curve, sel.point, camera)
 
@@ -527,14 +526,6 @@ class Controller:
 
     # -- panel edits (sliders and buttons) -------------------------------------
 
-    def _slider_drag(self, what: str) -> str:
-        """One undo step per slider gesture: the token lives until the selection or kind changes."""
-        sel = self.selection
-        key = (what, sel.curve, sel.point)
-        if self._slider_token is None or self._slider_token[0] != key:
-            self._slider_token = (key, f"{what}-{next(self._tokens)}")
-        return self._slider_token[1]
-
     def _needs_point(self) -> Selection | None:
         sel = self.selection
         if sel is None or sel.point is None:
@@ -542,39 +533,75 @@ class Controller:
             return None
         return sel
 
-    def end_slider(self) -> None:
-        """Finish the current slider gesture: the next slider change is a new undo step."""
-        self._slider_token = None
+    def _command(self, run: Callable[[Selection], bool]) -> Changes:
+        """Run one Document command on the selected point (one undo step); report a refusal."""
+        sel = self._needs_point()
+        if sel is None:
+            return Changes(panel=True)
+        try:
+            changed = run(sel)
+        except sdeform.SdeformError as exc:
+            return self._report(exc)
+        return Changes(mesh=changed, curves=changed, panel=True)
+
+    def set_position(self, axis: int, value: float) -> Changes:
+        """Put the selected control point's posed coordinate ``axis`` (0 x, 1 y, 2 z) at ``value``."""
+        def run(sel):
+            target = np.array(self.doc.posed_control_points(sel.curve)[sel.point])
+            target[axis] = value
+            return self.doc.move_control_points(sel.curve, {sel.point: target})
+        return self._command(run)
 
     def set_twist(self, degrees: float) -> Changes:
-        sel = self._needs_point()
-        if sel is None:
-            return Changes(panel=True)
-        try:
-            changed = self.doc.set_twist(sel.curve, sel.point, np.radians(degrees), spread=self.spread,
-                                         drag=self._slider_drag("twist"))
-        except sdeform.SdeformError as exc:
-            return self._report(exc)
-        return Changes(mesh=changed, curves=changed, dragging=changed, panel=changed)
+        """Twist at the selected control point, in degrees."""
+        return self._command(lambda sel: self.doc.set_twist(sel.curve, sel.point, np.radians(degrees),
+                                                            spread=self.spread))
 
-    def set_scale(self, factor: float) -> Changes:
-        sel = self._needs_point()
-        if sel is None:
-            return Changes(panel=True)
-        try:
-            changed = self.doc.set_scale(sel.curve, sel.point, factor, spread=self.spread,
-                                         drag=self._slider_drag("scale"))
-        except sdeform.SdeformError as exc:
-            return self._report(exc)
-        return Changes(mesh=changed, curves=changed, dragging=changed, panel=changed)
+    def set_scale(self, factor: float, axis: str = "both") -> Changes:
+        """Scale of the cross-section at the selected control point along ``axis`` (both, v or w)."""
+        return self._command(lambda sel: self.doc.set_scale(sel.curve, sel.point, factor, spread=self.spread,
+                                                            axis=axis))
 
-    def selected_twist_scale(self) -> tuple[float, float]:
-        """Twist (degrees) and scale at the selected control point, (0, 1) if none."""
+    def turn(self, axis, degrees: float) -> Changes:
+        """Turn the curve beyond the selected point about it by ``degrees`` about ``axis`` (a 3-vector)."""
+        if not np.isfinite(degrees) or degrees == 0:
+            return Changes()
+        return self._command(lambda sel: self.doc.rotate_joint(sel.curve, sel.point,
+                                                               axis_angle(axis, np.radians(degrees))))
+
+    def selected_values(self) -> dict | None:
+        """The selected control point's values as the Document holds them now (None without one).
+
+        ``position`` (posed), ``twist`` (degrees), ``scale_v``, ``scale_w``.
+        """
         sel = self.selection
-        if sel is None or sel.point is None:
-            return 0.0, 1.0
+        if sel is None or sel.point is None or sel.curve not in self.doc.curves:
+            return None
         curve = self.doc.curves[sel.curve]
-        return float(np.degrees(curve.twist[sel.point])), float(curve.scale[sel.point].mean())
+        return {"position": np.array(self.doc.posed_control_points(sel.curve)[sel.point]),
+                "twist": float(np.degrees(curve.twist[sel.point])),
+                "scale_v": float(curve.scale[sel.point, 0]), "scale_w": float(curve.scale[sel.point, 1])}
+
+    # -- history -----------------------------------------------------------------
+
+    def history_entries(self) -> list[str]:
+        """One line per history step, numbered as everywhere in the editor: step n is the state after
+        n commands ("0  Original mesh", "1  Add sketch handle", ...); :meth:`jump_to` goes to one."""
+        hist = self.doc.history
+        return ["0  Original mesh"] + [f"{n}  {command.label}" for n, command in enumerate(hist.commands, start=1)]
+
+    def jump_to(self, step: int) -> Changes:
+        """Undo or redo until ``step`` commands are applied (a click in the history panel)."""
+        hist = self.doc.history
+        if self.dragging or not 0 <= step <= len(hist.commands) or step == hist.index:
+            return Changes()
+        while hist.index > step and self.doc.undo() is not None:
+            pass
+        while hist.index < step and self.doc.redo() is not None:
+            pass
+        self._validate_selection()
+        self.message = f"History: step {hist.index} of {len(hist.commands)}"
+        return Changes(mesh=True, curves=True, panel=True)
 
     def set_constraint(self, name: str, enabled: bool, **params) -> Changes:
         """Switch a constraint on the selected curve on (with ``params``, else its defaults) or off."""
@@ -619,9 +646,8 @@ class Controller:
         if command is None:
             self.message = f"Nothing to {step}"
             return Changes(panel=True)
-        self._slider_token = None
         self._validate_selection()
-        self.message = f"{step.capitalize()}: {command.label}"
+        self.message = f"{step.capitalize()}: {command.label} (now at step {self.doc.history.index})"
         return Changes(mesh=True, curves=True, panel=True)
 
     def undo(self) -> Changes:

@@ -1,4 +1,11 @@
-"""Input-to-picture latency: from the oldest input a frame shows to that frame being on screen.
+"""Input-to-frame latency: from the oldest input a frame shows to the frames that flush it drawn.
+
+This is what the editor can measure from inside, not the whole way to the eye:
+it starts when Open3D hands the event to the editor (a late X event delivery
+before that is not seen) and ends when the editor's third frame after the change
+was drawn (when Filament actually presents the image is not reported). The status
+line calls it "input to frame"; docs/editor.md has the screenshot measurements of
+the rest.
 
 Pure Python (no Open3D). The window tells the meter when input arrives, when a
 frame with the newest state was handed to the renderer, and when each frame
@@ -38,6 +45,10 @@ class LatencyMeter:
         if t is not None:
             self._shown.append([t, self.flush_frames])
 
+    def discard(self) -> None:
+        """Forget input waiting for a picture: it changed nothing (a click on empty space, a hover)."""
+        self._waiting = None
+
     def drawn(self, now: float) -> list[float]:
         """A frame was drawn at ``now``; return the latencies (ms) of inputs whose picture is now on screen."""
         done = []
@@ -61,5 +72,5 @@ class LatencyMeter:
         return len(self._shown)
 
     def median_ms(self) -> float | None:
-        """Median input-to-picture latency of the recent frames (None before the first)."""
+        """Median input-to-frame latency of the recent frames (None before the first)."""
         return float(np.median(self._latencies)) if self._latencies else None

@@ -9,20 +9,22 @@ settings get widgets from the components' declared parameters
 
 from __future__ import annotations
 
-import time
 from typing import Callable
+
+import numpy as np
 
 import open3d.visualization.gui as gui
 
 import sdeform
 
+from .gizmo import SCALE_LIMITS
 from .interaction import Changes, Mode, shortcut_of
 from .parameter_widgets import ParameterGroup
 from .parameters import parameter_fields, shown_values
 from .state import EditorState
 
-#: Seconds without slider movement after which the next slider change is a new undo step.
-SLIDER_GESTURE_GAP = 0.6
+#: Axes the panel's Turn button turns about: the view axis or a world axis.
+TURN_AXES = ("View", "X", "Y", "Z")
 
 Apply = Callable[[Changes | None], None]
 
@@ -48,7 +50,6 @@ class Panel:
         self.width = int(20 * em)
         self._updating = False
         self._modes: list[Mode] = []
-        self._last_slider = 0.0
         margin = int(0.6 * em)
         panel = gui.ScrollableVert(int(0.4 * em), gui.Margins(margin, margin, margin, margin))
         self.widget = panel
@@ -72,13 +73,34 @@ class Panel:
         self.selection_label = gui.Label("No curve selected")
         panel.add_child(self.selection_label)
         grid = gui.VGrid(2, int(0.3 * em))
-        self.twist_slider = _row(grid, "Twist (deg)", gui.Slider(gui.Slider.DOUBLE), (-180.0, 180.0),
-                                 lambda value: self._on_slider("set_twist", value))
-        self.scale_slider = _row(grid, "Scale", gui.Slider(gui.Slider.DOUBLE), (0.2, 3.0),
-                                 lambda value: self._on_slider("set_scale", value))
+        self.position_edits = [
+            _row(grid, f"Position {name}", gui.NumberEdit(gui.NumberEdit.DOUBLE), (-1e9, 1e9),
+                 lambda value, a=axis: self._on_value(lambda ctl: ctl.set_position(a, float(value))))
+            for axis, name in enumerate("XYZ")]
+        self.twist_edit = _row(grid, "Twist (deg)", gui.NumberEdit(gui.NumberEdit.DOUBLE), (-3600.0, 3600.0),
+                               lambda value: self._on_value(lambda ctl: ctl.set_twist(float(value))))
+        self.scale_edits = {
+            axis: _row(grid, f"Scale {axis}", gui.NumberEdit(gui.NumberEdit.DOUBLE), SCALE_LIMITS,
+                       lambda value, a=axis: self._on_value(lambda ctl: ctl.set_scale(float(value), axis=a)))
+            for axis in ("v", "w")}
         self.spread_edit = _row(grid, "Spread (points)", gui.NumberEdit(gui.NumberEdit.DOUBLE), (0.25, 32.0),
                                 lambda value: self._set_tool("spread", float(value)))
+        for edit in self.position_edits + [self.twist_edit, *self.scale_edits.values()]:
+            edit.decimal_precision = 4
         panel.add_child(grid)
+        row = gui.Horiz(int(0.3 * em))
+        row.add_child(gui.Label("Turn"))
+        self.turn_edit = gui.NumberEdit(gui.NumberEdit.DOUBLE)
+        self.turn_edit.set_limits(-360.0, 360.0)
+        self.turn_edit.double_value = 15.0
+        row.add_child(self.turn_edit)
+        row.add_child(gui.Label("deg about"))
+        self.turn_axis = gui.Combobox()
+        for name in TURN_AXES:
+            self.turn_axis.add_item(name)
+        row.add_child(self.turn_axis)
+        self.turn_button = _button(row, "Turn", self._on_turn)
+        panel.add_child(row)
 
         self.constraints = ConstraintControls(em, state, apply)
         panel.add_child(self.constraints.widget)
@@ -96,8 +118,16 @@ class Panel:
         self.contours_button = _button(panel, "Suggestive contours from this view", self._on_contours)
 
         panel.add_fixed(int(0.5 * em))
-        self.undo_button = _button(panel, "Undo", lambda: self.perform("undo"))
-        self.redo_button = _button(panel, "Redo", lambda: self.perform("redo"))
+        row = gui.Horiz(int(0.3 * em))
+        self.undo_button = _button(row, "Undo", lambda: self.perform("undo"))
+        self.redo_button = _button(row, "Redo", lambda: self.perform("redo"))
+        panel.add_child(row)
+        panel.add_child(gui.Label("History (click a step to go there)"))
+        self.history_list = gui.ListView()
+        self.history_list.set_max_visible_items(8)
+        self.history_list.set_on_selection_changed(self._on_history)
+        panel.add_child(self.history_list)
+        self._history_shown: list[str] = []
         self.info_label = gui.Label("")
         panel.add_child(self.info_label)
 
@@ -123,20 +153,25 @@ class Panel:
             self.frames_edit.int_value = ctl.n_frames
             self.spread_edit.double_value = ctl.spread
             self.roi_check.checked = ctl.show_roi
-            twist, scale = ctl.selected_twist_scale()
-            self.twist_slider.double_value = twist
-            self.scale_slider.double_value = scale
+            values = ctl.selected_values()
+            has_point = values is not None
+            if has_point:
+                for edit, value in zip(self.position_edits, values["position"]):
+                    edit.double_value = float(value)
+                self.twist_edit.double_value = values["twist"]
+                self.scale_edits["v"].double_value = values["scale_v"]
+                self.scale_edits["w"].double_value = values["scale_w"]
+            for edit in self.position_edits + [self.twist_edit, *self.scale_edits.values()]:
+                edit.enabled = has_point
+            self.turn_button.enabled = has_point
             sel = ctl.selection
             if sel is None:
                 self.selection_label.text = "No curve selected"
             else:
                 curve = ctl.doc.curves[sel.curve]
-                point = "" if sel.point is None else f", point {sel.point + 1} of {curve.n_points}"
+                point = "" if sel.point is None else f", point {sel.point} (0-{curve.n_points - 1})"
                 self.selection_label.text = (f"Curve {sel.curve} ({curve.kind}){point}\n"
                                              f"ROI {curve.roi.size:,} vertices")
-            has_point = sel is not None and sel.point is not None
-            self.twist_slider.enabled = has_point
-            self.scale_slider.enabled = has_point
             self.delete_button.enabled = sel is not None
             self.merge_button.visible = "merge_curves" in features
             self.merge_button.enabled = ctl.last_link is not None
@@ -148,6 +183,11 @@ class Panel:
             self.redo_button.text = f"Redo {hist.redo_label}" if hist.redo_label else "Redo"
             self.undo_button.enabled = bool(hist.undo_label)
             self.redo_button.enabled = bool(hist.redo_label)
+            entries = ctl.history_entries()
+            if entries != self._history_shown:
+                self._history_shown = entries
+                self.history_list.set_items(entries)
+            self.history_list.selected_index = hist.index
         finally:
             self._updating = False
 
@@ -178,16 +218,26 @@ class Panel:
         if ctl is not None:
             setattr(ctl, name, value)
 
-    def _on_slider(self, method: str, value) -> None:
+    def _on_value(self, edit: Callable) -> None:
+        """A number typed into a field of the selected point: one command, one undo step."""
+        ctl = self._controller()
+        if ctl is not None:
+            self.apply(edit(ctl))
+
+    def _on_turn(self) -> None:
         ctl = self._controller()
         if ctl is None:
             return
-        # Open3D sliders report no release: a pause ends one slider gesture (one undo step).
-        now = time.perf_counter()
-        if now - self._last_slider > SLIDER_GESTURE_GAP:
-            ctl.end_slider()
-        self._last_slider = now
-        self.apply(getattr(ctl, method)(float(value)))
+        name = self.turn_axis.selected_text or TURN_AXES[0]
+        axis = self.camera().basis[2] if name == "View" else np.eye(3)["XYZ".index(name)]
+        self.apply(ctl.turn(axis, float(self.turn_edit.double_value)))
+
+    def _on_history(self, text: str, double: bool) -> None:
+        ctl = self._controller()
+        if ctl is None:
+            return
+        step = int(text.split()[0])
+        self.apply(ctl.jump_to(step))
 
     def _on_contours(self) -> None:
         ctl = self._controller()

@@ -22,6 +22,7 @@ import open3d.visualization.rendering as rendering
 import sdeform
 from sdeform.mesh import normalised
 
+from .gizmo import HANDLE_PX, RING_PX, SCALE_AXES, Gizmo
 from .overlay import depth_buffer, hidden, link_segments, to_front
 from .shading import BASE_COLOUR, CarriedNormals, headlight, region_albedo
 
@@ -34,6 +35,12 @@ SELECTED_COLOUR = np.array([1.00, 0.55, 0.05])
 LINK_COLOUR = np.array([0.10, 0.80, 0.30])
 STROKE_COLOUR = (0.95, 0.20, 0.20)
 BACKGROUND = np.array([0.16, 0.17, 0.19])
+#: Gizmo colours, Blender's: the view ring white, the twist ring yellow, v red, w green, both white.
+GIZMO_COLOURS = {"rotate": np.array([0.92, 0.92, 0.92]), "twist": np.array([1.00, 0.80, 0.10]),
+                 "scale_v": np.array([0.95, 0.25, 0.25]), "scale_w": np.array([0.35, 0.85, 0.30]),
+                 "scale_both": np.array([0.92, 0.92, 0.92])}
+#: The part being dragged.
+ACTIVE_GIZMO_COLOUR = np.array([1.00, 0.55, 0.05])
 #: How much of its colour a hidden overlay item keeps (the rest is the background's).
 HIDDEN_KEEP = 0.45
 
@@ -151,7 +158,8 @@ class SceneView:
     # -- curves and control points ---------------------------------------------
 
     def set_curves(self, doc: sdeform.Document, selection=None, link_first=None, point_radius: float = 0.01,
-                   camera: sdeform.Camera | None = None) -> None:
+                   camera: sdeform.Camera | None = None, gizmo: Gizmo | None = None,
+                   active_part: str | None = None) -> None:
         """Redraw the x-ray overlay: every curve (its K frame origins), control point and link.
 
         Everything is drawn on top of the model (slid along its rays into a shell in
@@ -160,6 +168,7 @@ class SceneView:
         """
         keep = set()
         xray = None
+        in_front = None
         if camera is not None and self.positions is not None:
             buffer = depth_buffer(camera, self.positions)
             dist = float(np.linalg.norm(np.asarray(camera.eye) - self.center))
@@ -174,6 +183,14 @@ class SceneView:
                 eye = np.asarray(camera.eye)
                 scale = np.linalg.norm(moved - eye, axis=1) / np.maximum(np.linalg.norm(points - eye, axis=1), 1e-12)
                 return hidden(camera, buffer, points, 0.02 * r), moved, scale
+
+            def in_front(points):
+                """Gizmo points slid in front of the whole overlay (pixels kept), and their scale."""
+                points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+                moved = to_front(camera, points, front - 0.6 * shell, 0.5 * shell, span)
+                eye = np.asarray(camera.eye)
+                scale = np.linalg.norm(moved - eye, axis=1) / np.maximum(np.linalg.norm(points - eye, axis=1), 1e-12)
+                return moved, scale
         ball = o3d.geometry.TriangleMesh.create_sphere(1.0, resolution=12)
         ball.compute_vertex_normals()
         ball_v, ball_f = np.asarray(ball.vertices), np.asarray(ball.triangles)
@@ -233,8 +250,49 @@ class SceneView:
             links.colors = o3d.utility.Vector3dVector(seg_colours)
             self._replace("links", links, self.line_material)
             keep.add("links")
-        for key in [k for k in self._shown if k.startswith(("curve-", "points-", "links")) and k not in keep]:
+        if gizmo is not None and in_front is not None:
+            keep |= self._set_gizmo(gizmo, active_part, in_front, ball_v, ball_f, ball_n)
+        for key in [k for k in self._shown if k.startswith(("curve-", "points-", "links", "gizmo-"))
+                    and k not in keep]:
             self._drop(key)
+
+    def _set_gizmo(self, gizmo: Gizmo, active_part: str | None, in_front, ball_v, ball_f, ball_n) -> set[str]:
+        """Draw the selected point's gizmos on top of everything; return their keys."""
+        def colour(part):
+            return ACTIVE_GIZMO_COLOUR if part == active_part else GIZMO_COLOURS[part]
+
+        loops = [("twist", gizmo.twist_ring())] + ([("rotate", gizmo.rotate_ring())] if gizmo.rotate else [])
+        points, segments, colours = [], [], []
+        for part, loop in loops:
+            start = sum(len(p) for p in points)
+            n = len(loop)
+            points.append(loop)
+            segments.append(np.stack([np.arange(n), (np.arange(n) + 1) % n], 1) + start)
+            colours.append(np.tile(colour(part), (n, 1)))
+        handles = [part for part in SCALE_AXES]
+        for part in handles:  # a line from the point to each scale handle
+            start = sum(len(p) for p in points)
+            points.append(np.stack([gizmo.center, gizmo.handle(part)]))
+            segments.append(np.array([[start, start + 1]]))
+            colours.append(np.tile(colour(part), (1, 1)))
+        pts, _ = in_front(np.concatenate(points))
+        lines = o3d.geometry.LineSet(o3d.utility.Vector3dVector(pts),
+                                     o3d.utility.Vector2iVector(np.concatenate(segments)))
+        lines.colors = o3d.utility.Vector3dVector(np.concatenate(colours))
+        self._replace("gizmo-lines", lines, self.line_material)
+        centres, scale = in_front(np.stack([gizmo.handle(part) for part in handles]))
+        radius = gizmo.size * HANDLE_PX / RING_PX * scale
+        k = len(handles)
+        balls = o3d.geometry.TriangleMesh()
+        balls.vertices = o3d.utility.Vector3dVector(
+            (ball_v[None] * radius[:, None, None] + centres[:, None]).reshape(-1, 3))
+        balls.triangles = o3d.utility.Vector3iVector(
+            (ball_f[None] + len(ball_v) * np.arange(k)[:, None, None]).reshape(-1, 3))
+        albedo = np.repeat(np.stack([colour(part) for part in handles]), len(ball_v), axis=0)
+        shade = headlight(np.tile(ball_n, (k, 1)), self.view_direction, albedo)
+        balls.vertex_colors = o3d.utility.Vector3dVector(shade.astype(np.float64))
+        self._replace("gizmo-handles", balls, self.mesh_material)
+        return {"gizmo-lines", "gizmo-handles"}
 
     # -- stroke overlay --------------------------------------------------------
 

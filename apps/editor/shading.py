@@ -56,6 +56,15 @@ class CarriedNormals:
         return self.doc.carried_directions(self.rest_normals)
 
 
+def prepared_normals(doc: sdeform.Document) -> CarriedNormals:
+    """The Document's curves bound and their normal features built: work to do off the GUI thread
+    when a document is opened (a session's curves bind on first use)."""
+    doc.positions
+    carried = CarriedNormals(doc, doc.mesh.vertex_normals)
+    carried.prepare()
+    return carried
+
+
 def headlight(normals: np.ndarray, view_direction, albedo: np.ndarray) -> np.ndarray:
     """(n, 3) float32 vertex colours lit by a light at the eye, two-sided.
 

@@ -56,7 +56,7 @@ class StatusLine:
             return
         mesh = ctl.doc.mesh
         shown = self.latency.median_ms() if self.latency is not None else None
-        frame = f"input to picture {shown:.0f} ms" if shown is not None else "input to picture -"
+        frame = f"input to frame {shown:.0f} ms" if shown is not None else "input to frame -"
         self.widget.text = (f"{os.path.basename(mesh.name)}: {mesh.n_vertices:,} vertices, {mesh.n_faces:,} faces  |  "
                             f"update {self.view.last_update_ms:.1f} ms  |  {frame}  |  "
                             f"{message or ctl.hint()}")

@@ -85,10 +85,12 @@ class Viewport:
         o3d_cam.look_at(np.asarray(cam.target, dtype=np.float32), np.asarray(cam.eye, dtype=np.float32),
                         np.asarray(cam.basis[1], dtype=np.float32))
 
-    def pointer(self, event: gui.MouseEvent, kind: str) -> Pointer:
-        """An Open3D mouse event as a controller :class:`~.interaction.Pointer` in view pixels."""
+    def pointer(self, event: gui.MouseEvent, kind: str, where: tuple[int, int] | None = None) -> Pointer:
+        """An Open3D mouse event as a controller :class:`~.interaction.Pointer` in view pixels
+        (at ``where``, window pixels, instead of the event's position if given)."""
         f = self.widget.frame
-        return Pointer(kind, float(event.x - f.x), float(event.y - f.y), self.camera(),
+        x, y = where or (event.x, event.y)
+        return Pointer(kind, float(x - f.x), float(y - f.y), self.camera(),
                        shift=event.is_modifier_down(gui.KeyModifier.SHIFT),
                        ctrl=event.is_modifier_down(gui.KeyModifier.CTRL),
                        alt=event.is_modifier_down(gui.KeyModifier.ALT))

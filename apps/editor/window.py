@@ -28,8 +28,9 @@ from .latency import LatencyMeter
 from .menus import Menus
 from .navigation import MOUSE_BINDINGS, NavigationInput, drag_navigation, up_axis_from_name
 from .panel import Panel
+from .pointer import PointerQuery
 from .render import LiveMesh
-from .shading import CarriedNormals
+from .shading import CarriedNormals, prepared_normals
 from .state import EditorState, OpenDocument
 from .status import FrameClock, StatusLine
 from .trace import Trace
@@ -39,6 +40,8 @@ from .viewport import Viewport
 WARM_UP_TICKS = 8
 #: Seconds between status line refreshes while idle (frame and update times move).
 STATUS_PERIOD = 0.5
+#: Seconds between refreshes of the status line's progress text while a job runs.
+PROGRESS_PERIOD = 0.2
 #: Seconds after an Escape during which a window close request is refused: Open3D closes
 #: the window on Escape in some states (mid-drag); Escape only ever abandons a gesture.
 ESCAPE_GUARD = 1.0
@@ -100,11 +103,14 @@ class EditorWindow:
         self.nav = NavigationInput()
         self.latency = LatencyMeter()
         self._drew = False
+        self._applied = False  # apply() ran since the last frame step
         self._escape_at = -1e9
         self._closing = False
         self._view_size = None
         self._last_status = 0.0
         self._stroke_dirty = False
+        self._pointer_at: tuple[int, int] | None = None  # where the last motion event left the pointer
+        self.pointer_query = PointerQuery()
 
         em = self.window.theme.font_size
         self.viewport = Viewport(self.window)
@@ -118,13 +124,13 @@ class EditorWindow:
         self._soon: collections.deque = collections.deque()
         self.jobs = Jobs(self.call_soon, self.status.show)
         self.files = FileActions(self.state, self.dialogs, self.jobs, self.trace, show_document=self.set_document,
+                                 prepare=prepared_normals,
                                  refresh=self.refresh, show_status=self.status.show)
         self.menus = Menus(self.app, self.window, self.state, self.perform)
 
         self.window.set_on_layout(self._on_layout)
         self.window.set_on_key(self._on_key)
         self.window.set_on_close(self._on_close)
-        self.window.set_on_tick_event(self._on_tick)
 
         self.menus.update(force=True)
         # Open3D's ImGui bridge reallocates its vertex buffers when the UI grows, waiting for
@@ -166,21 +172,23 @@ class EditorWindow:
 
     # -- document ----------------------------------------------------------------
 
-    def set_document(self, document: OpenDocument) -> None:
-        """Show ``document``: its mesh is uploaded once, its normals prepared for drags."""
+    def set_document(self, document: OpenDocument, carried: CarriedNormals | None = None) -> None:
+        """Show ``document``: its mesh is uploaded once, its normals prepared for drags.
+
+        ``carried``: its carried normals already prepared (:func:`~.shading.prepared_normals`,
+        in the job that opened it), else they are prepared here.
+        """
         doc = document.doc
         view = self.viewport.view
         view.set_mesh(doc.mesh, doc.positions)
-        rest_normals = view.exact_normals(doc.mesh.vertices)
         controller = Controller(doc, point_radius=0.015 * view.radius, run_job=self.jobs.run,
                                 on_changes=self.apply, on_error=self.dialogs.error,
                                 after_add=self._prepare_carried)
         self.state.show(document, controller)
-        # Carried normals share the Document's deformer, so they are prepared
-        # here on the GUI thread (the curves were just bound by doc.positions
-        # above; this adds one pass per curve), never in a job racing a drag.
-        carried = CarriedNormals(doc, rest_normals)
-        carried.prepare()
+        # Carried normals share the Document's deformer, so they are prepared before the
+        # document is shown (in the opening job, or here), never in a job racing a drag.
+        if carried is None or carried.doc is not doc:
+            carried = prepared_normals(doc)
         self.live = LiveMesh(view, doc, carried)
         if self._view_size is not None:
             self.reset_view()
@@ -207,9 +215,17 @@ class EditorWindow:
         view = self.viewport.view
         if ctl is not None:
             view.set_view_direction(self.viewport.camera().basis[2])
-            view.set_curves(ctl.doc, ctl.selection, ctl.link_first, ctl.point_radius, self.viewport.camera())
+            self._show_curves()
         self._trace_camera()
         self.viewport.redraw()
+
+    def _show_curves(self) -> None:
+        """Redraw the x-ray overlay and the selected point's gizmos for the current camera."""
+        ctl = self.state.controller
+        camera = self.viewport.camera()
+        self.viewport.view.set_curves(ctl.doc, ctl.selection, ctl.link_first, ctl.point_radius, camera,
+                                      gizmo=ctl.gizmo(camera),
+                                      active_part=ctl.active_part)
 
     def _trace_camera(self) -> None:
         self.trace("camera", **self.viewport.camera().to_dict(), frame=self.viewport.frame())
@@ -220,13 +236,25 @@ class EditorWindow:
         """Every view mouse event is consumed here: navigation is recorded, tools go to the controller.
 
         Nothing is deformed or drawn per event: motion is coalesced and the next
-        GUI tick applies the newest state once (see ``_on_tick``).
+        turn of the editor's loop applies the newest state once (see ``loop_step``).
         """
         consumed = gui.Widget.EventCallbackResult.CONSUMED
         ctl = self.state.controller
         if ctl is None:
             return consumed
         t, now = event.type, time.perf_counter()
+        # Open3D gives a button event the pointer's position when the event is handled
+        # (GLFW asks the X server), not where the button went down: behind a busy frame that
+        # was 20-50 px off. Motion events carry their own position, so a press or release is
+        # placed where the last motion before it left the pointer.
+        where = None
+        if t in (gui.MouseEvent.Type.MOVE, gui.MouseEvent.Type.DRAG):
+            self._pointer_at = (event.x, event.y)
+        elif t in (gui.MouseEvent.Type.BUTTON_DOWN, gui.MouseEvent.Type.BUTTON_UP) and self._pointer_at is not None:
+            where = self._pointer_at
+            if where != (event.x, event.y):
+                self.trace("button_position", kind=int(t == gui.MouseEvent.Type.BUTTON_DOWN),
+                           reported=[event.x, event.y], used=list(where))
         if t == gui.MouseEvent.Type.WHEEL:
             self.nav.scroll(event.wheel_dy / WHEEL_FORWARD_DY, now)
             self.latency.input(now)
@@ -239,7 +267,8 @@ class EditorWindow:
                 button, event.is_modifier_down(gui.KeyModifier.SHIFT), event.is_modifier_down(gui.KeyModifier.CTRL),
                 event.is_modifier_down(gui.KeyModifier.ALT), ctl.mode.value == "camera" or ctl.busy)
             if kind is not None:
-                self.nav.press(kind, float(event.x), float(event.y))
+                x, y = where or (event.x, event.y)
+                self.nav.press(kind, float(x), float(y))
                 self.trace("navigate", kind=kind, button=button)
                 return consumed
             if button != "left":
@@ -252,7 +281,8 @@ class EditorWindow:
                 # event asks for none): without it, queued motion was seen to wait for new input.
                 self.window.post_redraw()
             elif t == gui.MouseEvent.Type.BUTTON_UP:
-                self.nav.move(float(event.x), float(event.y), now)
+                x, y = where or (event.x, event.y)
+                self.nav.move(float(x), float(y), now)
                 self.nav.release()
             return consumed
         kind = None
@@ -264,7 +294,7 @@ class EditorWindow:
             kind = "release"
         if kind is None:
             return consumed
-        pointer = self.viewport.pointer(event, kind)
+        pointer = self.viewport.pointer(event, kind, where if kind != "move" else None)
         if kind == "press":
             self.trace("press", x=pointer.x, y=pointer.y, mode=ctl.mode.value, camera=pointer.camera.to_dict())
         self.latency.input(now)
@@ -276,6 +306,12 @@ class EditorWindow:
 
     def _on_key(self, event) -> bool:
         chord = self.keys.read(event)
+        if self.dialogs.showing is not None:
+            # A dialog has the keyboard (its path field); only Escape, to close it.
+            if chord is not None and chord.key == "escape":
+                self.dialogs.close()
+                return True
+            return False
         if chord is not None and chord.key == "escape":
             self._escape_at = time.perf_counter()
         action = None if chord is None else action_for(chord)
@@ -286,6 +322,15 @@ class EditorWindow:
         self.perform(action)
         return True
 
+    def _pointer_on_panel(self) -> bool:
+        """True if the mouse pointer is over the side panel (asked of the X server; False if unknown)."""
+        at = self.pointer_query.position()
+        if at is None:
+            return False
+        origin, f = self.window.os_frame, self.panel.widget.frame
+        x, y = at[0] - origin.x, at[1] - origin.y
+        return f.x <= x < f.x + f.width and f.y <= y < f.y + f.height
+
     def call_soon(self, fn) -> None:
         """Run ``fn`` on the GUI thread at the next loop step (thread-safe; jobs report back with it)."""
         self._soon.append(fn)
@@ -295,23 +340,25 @@ class EditorWindow:
 
         Open3D 0.20's own tick callback and ``post_to_main_thread`` were seen to stop
         for seconds under Xvfb after a burst of mouse events (the run loop kept
-        turning, but neither ran until the next input), so the editor applies its
-        coalesced input and runs job results from its own loop instead.
+        turning, but neither ran until the next input), so the editor runs job
+        results, its coalesced input and its redraw schedule from its own loop. A
+        redraw it wants is asked for with ``post_redraw`` (which wakes Open3D's loop):
+        relying on the tick callback for the spaced redraws left the last pictures of
+        an edit (a new curve, a selection) undrawn until the next input, seconds later.
         """
         while self._soon:
             self._soon.popleft()()
+        if self._tick(time.perf_counter()):
+            self.window.post_redraw()
         ctl = self.state.controller
-        if ctl is None:
-            return
-        wants = self._frame_step()
-        if not wants and (self.nav.held or ctl.dragging):
+        if ctl is not None and (self.nav.held or ctl.dragging):
             # Open3D hands mouse motion to the app around a window draw: while a drag
             # is held, ask for (cheap, scene-cached) window draws so its motion and
             # release arrive now rather than with the next input.
             self.window.post_redraw()
 
-    def _on_tick(self) -> bool:
-        now = time.perf_counter()
+    def _tick(self, now: float) -> bool:
+        """The editor's per-turn work: warm-up, the redraw schedule, the frame step, the status line."""
         self.clock.tick(now)
         if self._warm_up:
             self._warm_up -= 1
@@ -325,7 +372,11 @@ class EditorWindow:
         if ctl is None:
             return redraw
         redraw = self._frame_step() or redraw
-        if now - self._last_status > STATUS_PERIOD:
+        if self.jobs.active and now - self._last_status > PROGRESS_PERIOD:
+            self._last_status = now
+            self.status.show(self.jobs.progress_text(now))
+            redraw = True
+        elif not self.jobs.active and now - self._last_status > STATUS_PERIOD:
             self._last_status = now
             self.status.show(ctl.message or None)
             redraw = True
@@ -348,7 +399,7 @@ class EditorWindow:
             for ms in self.latency.drawn(now):
                 self.trace("latency", ms=round(ms, 1), backlog=self.latency.backlog)
         view = self.viewport.view
-        handed = False
+        handed, self._applied = self._applied, False  # edits applied by event handlers or job results
         if self.nav.pending and self.viewport.orbit is not None:
             events, first = self.nav.apply(self.viewport.orbit, self.viewport.frame()[3])
             self.viewport.apply_camera()
@@ -365,10 +416,12 @@ class EditorWindow:
                 handed = True
         camera = self.viewport.camera()
         if view.set_view_direction(camera.basis[2]):
-            view.set_curves(ctl.doc, ctl.selection, ctl.link_first, ctl.point_radius, camera)
+            self._show_curves()
             handed = True
         if handed:
             self.latency.handed()
+        elif not (self.latency.flushing or ctl.dragging or ctl.busy or self.nav.held):
+            self.latency.discard()  # input that changed nothing has no picture to wait for
         if handed or self.latency.flushing:
             # Filament presents a frame only after later ones are drawn: a few more
             # frames after a change bring the newest picture to the screen.
@@ -400,7 +453,7 @@ class EditorWindow:
             ms = self.live.refresh(changes.dragging, ctl.show_roi, sel.curve if sel else None)
             self.trace("update", ms=round(ms, 3), dragging=changes.dragging)
         if changes.curves:
-            view.set_curves(ctl.doc, sel, ctl.link_first, ctl.point_radius, self.viewport.camera())
+            self._show_curves()
         if changes.overlay:
             self._stroke_dirty = True
             if not ctl.stroke:  # the stroke ended: drop the overlay now
@@ -417,6 +470,7 @@ class EditorWindow:
                        camera=self.viewport.camera().to_dict())
         self.viewport.changed(time.perf_counter())
         self.window.post_redraw()
+        self._applied = True
 
     def refresh(self) -> None:
         """Redraw the panel, the title, the menus and the status line from the state."""

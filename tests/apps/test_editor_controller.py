@@ -299,25 +299,69 @@ def test_a_click_in_sketch_mode_is_too_short_for_a_curve():
     assert len(doc.history.commands) == 0 and "short" in ctl.message
 
 
-def test_twist_slider_gesture_is_one_step_and_needs_a_point():
+def test_numeric_entry_sets_the_documents_values_one_step_each_and_needs_a_point():
     doc, cid = _doc_with_curve()
     ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
     assert ctl.set_twist(30.0) == Changes(panel=True)  # nothing selected
-    assert len(doc.history.commands) == 1
+    assert ctl.selected_values() is None and len(doc.history.commands) == 1
     ctl.select(Selection(cid, 3))
-    for angle in (10.0, 20.0, 45.0):
-        ctl.set_twist(angle)
-    assert len(doc.history.commands) == 2
-    assert doc.curves[cid].twist[3] == pytest.approx(np.radians(45.0))
-    assert ctl.selected_twist_scale()[0] == pytest.approx(45.0)
-    ctl.end_slider()
-    ctl.set_twist(60.0)
-    assert len(doc.history.commands) == 3
+    ctl.set_twist(45.0)
     ctl.spread = 2.0
-    ctl.end_slider()
-    ctl.set_scale(1.5)
+    ctl.set_scale(1.5, axis="v")
+    ctl.set_scale(0.5, axis="w")
+    ctl.set_position(1, 0.25)
+    assert len(doc.history.commands) == 5  # one step per value typed
     curve = doc.curves[cid]
-    assert curve.scale[3].tolist() == [1.5, 1.5] and curve.scale_spread[3] == 2.0
+    assert curve.twist[3] == pytest.approx(np.radians(45.0))
+    assert curve.scale[3].tolist() == [1.5, 0.5] and curve.scale_spread[3] == 2.0
+    values = ctl.selected_values()
+    assert values["twist"] == pytest.approx(45.0) and (values["scale_v"], values["scale_w"]) == (1.5, 0.5)
+    np.testing.assert_allclose(values["position"], [1.5, 0.25, 0.0], atol=1e-12)
+    np.testing.assert_allclose(doc.posed_control_points(cid)[3], values["position"])
+    # Shown values are the document's after undo, too.
+    doc.undo()
+    np.testing.assert_allclose(ctl.selected_values()["position"], [1.5, 0.0, 0.0], atol=1e-12)
+    # A refused value leaves everything as it was and says why.
+    before = doc.positions.copy()
+    changes = ctl.set_scale(-1.0)
+    assert changes.panel and "scale factor" in ctl.message
+    np.testing.assert_array_equal(doc.positions, before)
+
+
+def test_turn_by_a_typed_angle_turns_the_part_beyond_the_point_keeping_lengths():
+    doc, cid = _doc_with_curve()
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
+    ctl.select(Selection(cid, 1))
+    before = doc.posed_control_points(cid)
+    ctl.turn([0, 0, 1], 90.0)
+    after = doc.posed_control_points(cid)
+    np.testing.assert_allclose(after[:2], before[:2], atol=1e-12)
+    np.testing.assert_allclose(after[2], before[1] + [0, 1.0, 0], atol=1e-9)  # +x turned to +y
+    assert ctl.turn([0, 0, 1], 0.0) == Changes() and len(doc.history.commands) == 2
+
+
+def test_history_lists_every_step_numbered_and_jumps_there():
+    doc, cid = _doc_with_curve()
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
+    ctl.select(Selection(cid, 2))
+    rest = doc.positions.copy()
+    ctl.set_twist(30.0)
+    twisted = doc.positions.copy()
+    ctl.set_scale(2.0)
+    assert ctl.history_entries() == ["0  Original mesh", "1  Add polyline handle", "2  Twist curve 1",
+                                     "3  Scale curve 1"]
+    changes = ctl.jump_to(1)
+    assert changes.mesh and doc.history.index == 1
+    np.testing.assert_array_equal(doc.positions, rest)
+    ctl.jump_to(2)
+    np.testing.assert_array_equal(doc.positions, twisted)
+    ctl.jump_to(0)
+    assert not doc.curves and ctl.selection is None
+    ctl.jump_to(3)
+    assert doc.history.index == 3 and doc.curves[cid].scale[2].tolist() == [2.0, 2.0]
+    assert ctl.jump_to(7) == Changes() and ctl.jump_to(3) == Changes()
+    ctl.undo()
+    assert ctl.message == "Undo: Scale curve 1 (now at step 2)"  # the history panel's numbering
 
 
 def test_undo_redo_and_delete_keep_the_selection_valid():

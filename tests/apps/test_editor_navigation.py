@@ -297,3 +297,12 @@ def test_links_are_drawn_between_the_posed_linked_points():
     (segment,) = link_segments(doc)
     assert np.allclose(segment[0], doc.posed_control_points(ca)[2])
     assert np.allclose(segment[1], doc.posed_control_points(cb)[0])
+
+
+def test_input_that_changes_nothing_is_not_counted_against_a_later_change():
+    meter = LatencyMeter(flush_frames=1)
+    meter.input(0.0)      # a click on empty space: no picture follows
+    meter.discard()
+    meter.input(100.0)    # much later, an edit
+    meter.handed()
+    assert meter.drawn(100.05) == [pytest.approx(50.0)]
