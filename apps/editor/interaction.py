@@ -206,8 +206,7 @@ class Controller:
                           + " curve (Shift+drag: " + ("surface" if skeleton else "skeleton") + ")"
                           if "skeleton" in self.features else
                           "Sketch: drag over the model to draw a surface curve"),
-            Mode.EDIT: ("Edit: click a control point; drag it to turn its bone about the joint (Shift: stretch); "
-                        "rings rotate and twist, square handles scale"),
+            Mode.EDIT: "Edit: drag a point to turn its bone (Shift: stretch); white ring turns, yellow twists, dots scale",
             Mode.LINK: ("Link: click a control point, then one on another curve"
                         if self.link_first is None else
                         f"Link: now click the control point to link with curve {self.link_first[0]} "

@@ -84,8 +84,13 @@ def main(argv=None) -> int:
     window = EditorWindow(document, save_as=args.save_as, size=(width, height), trace=args.trace, up=args.up)
     # The editor's own loop (see EditorWindow.loop_step): Open3D handles events and draws
     # in run_one_tick; the window applies coalesced input once per turn.
-    while app.run_one_tick():
-        window.loop_step()
+    import time
+
+    while True:
+        start = time.perf_counter()
+        if not app.run_one_tick():
+            break
+        window.loop_step(time.perf_counter() - start)
     return 0
 
 

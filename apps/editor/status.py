@@ -48,15 +48,26 @@ class StatusLine:
         self.clock = clock
         self.widget = gui.Label("")
 
-    def show(self, message: str | None = None) -> None:
-        """Show ``message`` after the mesh and timings (None: the current mode's hint)."""
+    def show(self, message: str | None = None) -> bool:
+        """Show ``message`` after the mesh and timings (None: the current mode's hint); True if the text changed.
+
+        The window draws a frame only for a changed text: with software rendering under
+        load a frame costs 0.1-0.9 s of the GUI thread, so an unchanged status line
+        redrawn twice a second kept the editor busy and input waiting.
+        """
+        text = self.text(message)
+        if text == self.widget.text:
+            return False
+        self.widget.text = text
+        return True
+
+    def text(self, message: str | None = None) -> str:
+        """The status line for ``message`` (None: the current mode's hint)."""
         ctl = self.state.controller
         if ctl is None:
-            self.widget.text = message or "Open a mesh or a session (Ctrl+O)"
-            return
+            return message or "Open a mesh or a session (Ctrl+O)"
         mesh = ctl.doc.mesh
         shown = self.latency.median_ms() if self.latency is not None else None
         frame = f"input to frame {shown:.0f} ms" if shown is not None else "input to frame -"
-        self.widget.text = (f"{os.path.basename(mesh.name)}: {mesh.n_vertices:,} vertices, {mesh.n_faces:,} faces  |  "
-                            f"update {self.view.last_update_ms:.1f} ms  |  {frame}  |  "
-                            f"{message or ctl.hint()}")
+        return (f"{os.path.basename(mesh.name)}: {mesh.n_vertices:,} vertices, {mesh.n_faces:,} faces  |  "
+                f"update {self.view.last_update_ms:.1f} ms  |  {frame}  |  {message or ctl.hint()}")

@@ -15,9 +15,12 @@ from .render import SceneView
 #: Seconds after a change at which the scene is drawn again, and the idle refresh period.
 #: Filament skips frames while the (software) GPU is behind and keeps images in flight, so
 #: the last frame of an edit is only on screen once some later frames have been drawn;
-#: a few spaced redraws do that without queueing a frame on every tick.
-REDRAW_AFTER_CHANGE = (0.1, 0.3, 0.7, 1.2, 2.0, 3.0, 4.5)
-IDLE_REDRAW_PERIOD = 1.0
+#: a few spaced redraws do that without queueing a frame on every tick. Few: under load a
+#: software-rendered frame holds the GUI thread 0.1-0.9 s (measured, load average 6),
+#: input waiting behind it (the earlier 7 redraws over 4.5 s and one a second when idle
+#: kept the GUI thread drawing most of the time).
+REDRAW_AFTER_CHANGE = (0.3, 1.0, 2.5)
+IDLE_REDRAW_PERIOD = 5.0
 
 
 class Viewport:

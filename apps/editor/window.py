@@ -22,6 +22,7 @@ import open3d.visualization.gui as gui
 
 from .dialogs import Dialogs
 from .files import FileActions
+from .gizmo import SCALE_AXES
 from .interaction import KEYMAP, Changes, Chord, Controller, action_for
 from .jobs import Jobs
 from .latency import LatencyMeter
@@ -40,6 +41,8 @@ from .viewport import Viewport
 WARM_UP_TICKS = 8
 #: Seconds between status line refreshes while idle (frame and update times move).
 STATUS_PERIOD = 0.5
+#: A turn of Open3D's loop longer than this (seconds) is written to the trace.
+SLOW_TICK = 0.15
 #: Seconds between refreshes of the status line's progress text while a job runs.
 PROGRESS_PERIOD = 0.2
 #: Seconds after an Escape during which a window close request is refused: Open3D closes
@@ -223,9 +226,16 @@ class EditorWindow:
         """Redraw the x-ray overlay and the selected point's gizmos for the current camera."""
         ctl = self.state.controller
         camera = self.viewport.camera()
+        gizmo = ctl.gizmo(camera)
         self.viewport.view.set_curves(ctl.doc, ctl.selection, ctl.link_first, ctl.point_radius, camera,
-                                      gizmo=ctl.gizmo(camera),
-                                      active_part=ctl.active_part)
+                                      gizmo=gizmo, active_part=ctl.active_part)
+        if gizmo is not None and self.trace.enabled and not ctl.dragging:
+            # Where the gizmo parts are on screen (view pixels): scripts and tests grab them there.
+            def px(points):
+                return np.round(camera.project(np.reshape(points, (-1, 3)))[0], 2).tolist()
+            self.trace("gizmo", selection=[ctl.selection.curve, ctl.selection.point], center=px(gizmo.center)[0],
+                       handles={part: px(gizmo.handle(part))[0] for part in SCALE_AXES},
+                       twist_ring=px(gizmo.twist_ring(32)), rotate=gizmo.rotate)
 
     def _trace_camera(self) -> None:
         self.trace("camera", **self.viewport.camera().to_dict(), frame=self.viewport.frame())
@@ -335,7 +345,7 @@ class EditorWindow:
         """Run ``fn`` on the GUI thread at the next loop step (thread-safe; jobs report back with it)."""
         self._soon.append(fn)
 
-    def loop_step(self) -> None:
+    def loop_step(self, tick_seconds: float = 0.0) -> None:
         """Once per turn of the app loop (main.py drives it with ``run_one_tick``): callbacks, then a frame.
 
         Open3D 0.20's own tick callback and ``post_to_main_thread`` were seen to stop
@@ -346,6 +356,9 @@ class EditorWindow:
         relying on the tick callback for the spaced redraws left the last pictures of
         an edit (a new curve, a selection) undrawn until the next input, seconds later.
         """
+        if tick_seconds > SLOW_TICK:
+            # Open3D's turn (events, layout, drawing) took long: the trace says so.
+            self.trace("slow_tick", ms=round(tick_seconds * 1e3, 1))
         while self._soon:
             self._soon.popleft()()
         if self._tick(time.perf_counter()):
@@ -374,12 +387,10 @@ class EditorWindow:
         redraw = self._frame_step() or redraw
         if self.jobs.active and now - self._last_status > PROGRESS_PERIOD:
             self._last_status = now
-            self.status.show(self.jobs.progress_text(now))
-            redraw = True
+            redraw = self.status.show(self.jobs.progress_text(now)) or redraw
         elif not self.jobs.active and now - self._last_status > STATUS_PERIOD:
             self._last_status = now
-            self.status.show(ctl.message or None)
-            redraw = True
+            redraw = self.status.show(ctl.message or None) or redraw
         return redraw
 
     def _frame_step(self) -> bool:
@@ -460,7 +471,9 @@ class EditorWindow:
                 view.set_stroke([], None)
                 self._stroke_dirty = False
         if changes.panel or changes.mesh:
+            t0 = time.perf_counter()
             self.refresh()
+            self.trace("refresh", ms=round((time.perf_counter() - t0) * 1e3, 2))
         if self.trace.enabled and (changes.panel or changes.curves) and not changes.dragging:
             hist = ctl.doc.history
             self.trace("state", mode=ctl.mode.value, index=hist.index, n_commands=len(hist.commands),

@@ -2,7 +2,8 @@
 
 The test starts its own X server, runs ``sdeform-editor`` on the procedural
 block written to a .ply file, sketches a stroke, switches to Edit mode, drags the curve's last
-control point, undoes and redoes, saves with Ctrl+S and quits. The editor's
+control point (its bone turns about its joint), drags the rotate ring, the twist ring and a
+scale handle of another point, undoes and redoes, saves with Ctrl+S and quits. The editor's
 ``--trace`` file tells the test where the view and the control points are;
 the saved session tells it what the editor really did.
 """
@@ -21,6 +22,7 @@ import numpy as np
 import pytest
 
 import sdeform
+from sdeform_apps.editor import gizmo as gz
 
 pytestmark = pytest.mark.gui
 
@@ -67,7 +69,9 @@ class Editor:
     """A running editor process with its trace file."""
 
     def __init__(self, display: str, tmp_path: Path, *args: str):
-        self.env = dict(os.environ, DISPLAY=display, PYTHONFAULTHANDLER="1")
+        # A private config directory: the editor's recent-files list is not the user's.
+        self.env = dict(os.environ, DISPLAY=display, PYTHONFAULTHANDLER="1",
+                        XDG_CONFIG_HOME=str(tmp_path / "config"))
         self.trace = tmp_path / "trace.jsonl"
         self.log = open(tmp_path / "editor.log", "w")
         self.proc = subprocess.Popen([str(EDITOR), *args, "--trace", str(self.trace),
@@ -157,6 +161,11 @@ def _drag(editor: Editor, points: np.ndarray, pause: float = 0.04) -> None:
     editor.wait_for(lambda e: e["event"] == "release", "the button release")
 
 
+def _last_gizmo(editor: Editor) -> dict:
+    """The last gizmo the editor drew (where its parts are, view pixels)."""
+    return [e for e in editor.events() if e["event"] == "gizmo"][-1]
+
+
 def _key(editor: Editor, chord: str) -> None:
     editor.xdo("key", "--clearmodifiers", chord)
 
@@ -198,9 +207,10 @@ def test_sketch_drag_undo_redo_save_quit(display, tmp_path):
         lift = np.array([0.0, -90.0])
         path = anchor_px + np.linspace(0.0, 1.0, 15)[:, None] * lift
         _drag(editor, path + origin)
+        bend = editor.events()[editor.seen - 1]  # the release: where the drag ended (view pixels)
         state = editor.wait_for(lambda e: e["event"] == "state" and e["n_commands"] == 2 and e["index"] == 2,
                                 "the drag's undo step")
-        assert state["undo"].startswith("Move curve"), state
+        assert state["undo"] == "Turn curve 1 at point 4", state  # a bone's end turns about its joint
         # The drag changed the mesh's pixels inside the 3D view (not only the panel).
         fx, fy, fw, fh = camera_event["frame"]
         wx, wy = _window_origin(editor)
@@ -212,10 +222,46 @@ def test_sketch_drag_undo_redo_save_quit(display, tmp_path):
         after = editor.screenshot(tmp_path / "after-drag.png", until=lambda image: changed_pixels(image) > 2000)
         assert changed_pixels(after) > 2000, f"only {changed_pixels(after)} view pixels changed after the drag"
 
+        # The gizmos of point 2: click it (a click selects, no command), then drag the rotate ring.
+        click = camera.project(np.asarray(state["curves"][curve_id])[2][None])[0][0]
+        _drag(editor, np.array([click, click]) + origin)
+        gizmo = editor.wait_for(lambda e: e["event"] == "gizmo" and e["selection"] == [int(curve_id), 2],
+                                "the gizmo of point 2")
+        center = np.asarray(gizmo["center"])
+        handles = np.asarray(list(gizmo["handles"].values()))
+        angles = np.radians(np.arange(0, 360, 10))
+        on_ring = center + gz.RING_PX * np.stack([np.cos(angles), np.sin(angles)], 1)
+        clear = np.min(np.linalg.norm(on_ring[:, None] - handles[None], axis=2), axis=1)
+        a0 = angles[int(np.argmax(clear))]  # the ring point farthest from the scale handles
+        sweep = a0 + np.radians(np.linspace(0, 40, 12))
+        _drag(editor, center + gz.RING_PX * np.stack([np.cos(sweep), np.sin(sweep)], 1) + origin)
+        press, turn_release = [e for e in editor.events() if e["event"] in ("press", "release")][-2:]
+        editor.wait_for(lambda e: e["event"] == "state" and e["n_commands"] == 3 and e["undo"].startswith("Turn")
+                        and not e["busy"], "the rotate ring's undo step")
+
+        # The twist ring (the gizmo as drawn now): grab it where it is farthest from the handles.
+        gizmo = _last_gizmo(editor)
+        handles = np.asarray(list(gizmo["handles"].values()))
+        ring = np.asarray(gizmo["twist_ring"])
+        i = int(np.argmax(np.min(np.linalg.norm(ring[:, None] - handles[None], axis=2), axis=1)))
+        along = ring[(i + 1) % len(ring)] - ring[i - 1]
+        along = 30.0 * along / max(np.linalg.norm(along), 1e-9)
+        _drag(editor, ring[i] + np.linspace(0, 1, 8)[:, None] * along + origin)
+        state = editor.wait_for(lambda e: e["event"] == "state" and e["n_commands"] == 4, "the twist ring's step")
+        assert state["undo"] == "Twist curve 1", state
+
+        # The v scale handle: drag it out to about twice its distance.
+        gizmo = _last_gizmo(editor)
+        center, handle = np.asarray(gizmo["center"]), np.asarray(gizmo["handles"]["scale_v"])
+        _drag(editor, handle + np.linspace(0, 1, 8)[:, None] * (handle - center) + origin)
+        scale_press, scale_release = [e for e in editor.events() if e["event"] in ("press", "release")][-2:]
+        state = editor.wait_for(lambda e: e["event"] == "state" and e["n_commands"] == 5, "the scale handle's step")
+        assert state["undo"] == "Scale curve 1", state
+
         _key(editor, "ctrl+z")
-        editor.wait_for(lambda e: e["event"] == "state" and e["index"] == 1, "undo")
+        editor.wait_for(lambda e: e["event"] == "state" and e["index"] == 4, "undo")
         _key(editor, "ctrl+shift+z")
-        editor.wait_for(lambda e: e["event"] == "state" and e["index"] == 2, "redo")
+        editor.wait_for(lambda e: e["event"] == "state" and e["index"] == 5, "redo")
         _key(editor, "ctrl+s")
         editor.wait_for(lambda e: e["event"] == "saved", "the save")
         deadline = time.time() + 20
@@ -229,12 +275,41 @@ def test_sketch_drag_undo_redo_save_quit(display, tmp_path):
         editor.close()
 
     doc = sdeform.open_session(session)
-    assert len(doc.curves) == 1
-    curve = next(iter(doc.curves.values()))
-    from sdeform_apps.editor.interaction import drag_target
-
-    expected = drag_target(camera, curve.rest_control_points[-1], anchor_px + lift)
-    np.testing.assert_allclose(curve.control_points[-1], expected, atol=1e-6 * 4)
-    np.testing.assert_array_equal(curve.control_points[:-1], curve.rest_control_points[:-1])
-    assert len(doc.history.commands) == 2 and doc.history.index == 2
+    assert len(doc.curves) == 1 and len(doc.history.commands) == 5 and doc.history.index == 5
     assert not doc.is_dirty
+    cid = next(iter(doc.curves))
+    rest = doc.curves[cid].rest_control_points
+
+    def points_at(step):
+        while doc.history.index > step:
+            doc.undo()
+        return doc.posed_control_points(cid), doc.curves[cid]
+
+    final, curve = points_at(5)
+    twisted, twisted_curve = points_at(4)
+    turned, _ = points_at(3)
+    bent, _ = points_at(2)
+    lengths = np.linalg.norm(np.diff(rest, axis=0), axis=1)
+    # The bone turn: the joints before the end stay, the last bone keeps its length and points at the cursor.
+    np.testing.assert_array_equal(bent[:5], rest[:5])
+    np.testing.assert_allclose(np.linalg.norm(np.diff(bent, axis=0), axis=1), lengths, atol=1e-6)
+    direction = camera.project(bent[5][None])[0][0] - camera.project(bent[4][None])[0][0]
+    wanted = np.array([bend["x"], bend["y"]]) - camera.project(bent[4][None])[0][0]
+    assert direction @ wanted / (np.linalg.norm(direction) * np.linalg.norm(wanted)) > 0.999
+    # The rotate ring: points beyond 2 turned about it by the angle swept on screen, lengths kept (1e-6).
+    swept = gz.unwrap(gz.screen_angle(camera, bent[2], [turn_release["x"], turn_release["y"]]),
+                      gz.screen_angle(camera, bent[2], [press["x"], press["y"]]))
+    swept -= gz.screen_angle(camera, bent[2], [press["x"], press["y"]])
+    assert np.degrees(swept) == pytest.approx(40.0, abs=3.0)
+    R = gz.axis_angle(camera.basis[2], swept)
+    np.testing.assert_allclose(turned[3:], (bent[3:] - bent[2]) @ R.T + bent[2], atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(np.diff(turned, axis=0), axis=1), lengths, atol=1e-6)
+    # The twist ring twisted at point 2; the scale handle scaled v only, by the ratio its drag made.
+    assert abs(twisted_curve.twist[2]) > np.radians(5)
+    g = gz.gizmo_for(doc, cid, 2, camera)
+    ratio = gz.scale_ratio(g, "scale_v", camera, [scale_release["x"], scale_release["y"]],
+                           [scale_press["x"], scale_press["y"]])
+    assert ratio == pytest.approx(2.0, abs=0.15)
+    np.testing.assert_allclose(curve.scale[2], [twisted_curve.scale[2, 0] * ratio, twisted_curve.scale[2, 1]],
+                               rtol=1e-3)  # the gizmo rebuilt from the reopened session
+    np.testing.assert_array_equal(final, twisted)  # scaling moves no control point
