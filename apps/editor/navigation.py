@@ -314,4 +314,9 @@ MOUSE_BINDINGS = (
     ("Right-drag", "pan", "context menu in Blender"),
     ("Left-drag in Camera mode", "orbit", "-"),
     ("Left click / drag", "the mode's tool: sketch, pick and drag, link", "select / tool"),
+    ("Edit: drag a control point", "turn its bone about the point before it (length kept)", "R on a pose bone"),
+    ("Edit: Shift+drag a point", "stretch: the point moves freely in the view plane", "G on a pose bone"),
+    ("Edit: drag the white ring", "turn the curve beyond the selected point about the view axis", "R (view ring)"),
+    ("Edit: drag the yellow ring", "twist the frames at the selected point", "R Y Y (about the bone)"),
+    ("Edit: drag a red/green/white dot", "scale the cross-section along v / w / both", "S with axis"),
 )

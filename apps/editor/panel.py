@@ -54,6 +54,10 @@ class Panel:
         panel = gui.ScrollableVert(int(0.4 * em), gui.Margins(margin, margin, margin, margin))
         self.widget = panel
 
+        # First in the panel, so text put here is drawn (ImGui culls what is scrolled out of
+        # view): the window's start-up warm-up text goes here (EditorWindow).
+        self.info_label = gui.Label("")
+        panel.add_child(self.info_label)
         panel.add_child(gui.Label("Mode"))
         self.mode_radio = gui.RadioButton(gui.RadioButton.VERT)
         self.mode_radio.set_on_selection_changed(self._on_mode_radio)
@@ -128,8 +132,6 @@ class Panel:
         self.history_list.set_on_selection_changed(self._on_history)
         panel.add_child(self.history_list)
         self._history_shown: list[str] = []
-        self.info_label = gui.Label("")
-        panel.add_child(self.info_label)
 
     def show_info(self, text: str) -> None:
         """Put ``text`` in the line at the bottom of the panel."""
@@ -155,12 +157,13 @@ class Panel:
             self.roi_check.checked = ctl.show_roi
             values = ctl.selected_values()
             has_point = values is not None
-            if has_point:
-                for edit, value in zip(self.position_edits, values["position"]):
-                    edit.double_value = float(value)
-                self.twist_edit.double_value = values["twist"]
-                self.scale_edits["v"].double_value = values["scale_v"]
-                self.scale_edits["w"].double_value = values["scale_w"]
+            if not has_point:  # disabled fields show the neutral values, not the last point's
+                values = {"position": (0.0, 0.0, 0.0), "twist": 0.0, "scale_v": 1.0, "scale_w": 1.0}
+            for edit, value in zip(self.position_edits, values["position"]):
+                edit.double_value = float(value)
+            self.twist_edit.double_value = values["twist"]
+            self.scale_edits["v"].double_value = values["scale_v"]
+            self.scale_edits["w"].double_value = values["scale_w"]
             for edit in self.position_edits + [self.twist_edit, *self.scale_edits.values()]:
                 edit.enabled = has_point
             self.turn_button.enabled = has_point

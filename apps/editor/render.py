@@ -50,8 +50,9 @@ def dimmed(colours):
     return HIDDEN_KEEP * np.asarray(colours) + (1 - HIDDEN_KEEP) * BACKGROUND
 
 
-#: GUI ticks a replaced geometry stays in the scene (hidden) before it is removed.
-RETIRE_TICKS = 10
+#: Seconds a replaced geometry stays in the scene (hidden) before it is removed (the render
+#: thread may still draw it for a frame or two; a frame is up to ~1 s under load).
+RETIRE_SECONDS = 1.5
 
 
 def _material(shader: str, **settings) -> rendering.MaterialRecord:
@@ -80,7 +81,7 @@ class SceneView:
         self._shown: dict[str, str] = {}  # key -> scene name of the geometry shown for it
         self._retired: list[tuple[str, int]] = []  # (scene name, tick after which to remove it)
         self._serial = itertools.count(1)
-        self._ticks = 0
+        self._digests: dict[str, bytes] = {}  # key -> fingerprint of the geometry shown for it
         self._tmesh = None
         self._normals_mesh = None
         self.positions = None
@@ -317,26 +318,48 @@ class SceneView:
 
         Removing a geometry and adding one under the same name at event rate
         crashes Open3D 0.20 (a buffer freed while the render thread still
-        draws it), so names are never reused and removals wait a few frames.
+        draws it), so names are never reused and removals wait a while. A
+        geometry identical to the one shown is not re-added: every add costs
+        Filament handles, and re-adding the whole overlay on every change (the
+        gizmos made it more) was seen to fill Filament's handle arena ("HandleAllocator
+        arena is full"), after which the 3D view stopped being redrawn.
         """
+        digest = _digest(geometry)
+        if key in self._shown and self._digests.get(key) == digest:
+            return
         name = f"{key}#{next(self._serial)}"
         self.scene.add_geometry(name, geometry, material)
         self._drop(key)
         self._shown[key] = name
+        self._digests[key] = digest
 
     def _drop(self, key: str) -> None:
         old = self._shown.pop(key, None)
+        self._digests.pop(key, None)
         if old is not None:
             self.scene.show_geometry(old, False)
-            self._retired.append((old, self._ticks + RETIRE_TICKS))
+            self._retired.append((old, time.perf_counter() + RETIRE_SECONDS))
 
     def tick(self) -> None:
-        """Once per GUI tick: remove geometries retired long enough ago."""
-        self._ticks += 1
-        due = [name for name, when in self._retired if when <= self._ticks]
-        self._retired = [(name, when) for name, when in self._retired if when > self._ticks]
+        """Once per turn of the editor's loop: remove geometries retired long enough ago."""
+        now = time.perf_counter()
+        due = [name for name, when in self._retired if when <= now]
+        self._retired = [(name, when) for name, when in self._retired if when > now]
         for name in due:
             self.scene.remove_geometry(name)
+
+
+def _digest(geometry) -> bytes:
+    """A fingerprint of a legacy LineSet's or TriangleMesh's arrays (equal fingerprints: same drawing)."""
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=16)
+    for name in ("points", "lines", "colors", "vertices", "triangles", "vertex_colors"):
+        values = getattr(geometry, name, None)
+        if values is not None:
+            h.update(name.encode())
+            h.update(np.ascontiguousarray(np.asarray(values)).tobytes())
+    return h.digest()
 
 
 class LiveMesh:

@@ -25,7 +25,7 @@ from .files import FileActions
 from .gizmo import SCALE_AXES
 from .interaction import KEYMAP, Changes, Chord, Controller, action_for
 from .jobs import Jobs
-from .latency import LatencyMeter
+from .latency import FLUSH_FRAMES, LatencyMeter
 from .menus import Menus
 from .navigation import MOUSE_BINDINGS, NavigationInput, drag_navigation, up_axis_from_name
 from .panel import Panel
@@ -107,6 +107,7 @@ class EditorWindow:
         self.latency = LatencyMeter()
         self._drew = False
         self._applied = False  # apply() ran since the last frame step
+        self._widget_frames = 0  # window frames still to draw after a key went to a widget
         self._escape_at = -1e9
         self._closing = False
         self._view_size = None
@@ -141,7 +142,7 @@ class EditorWindow:
         # middle of editing. Drawing a lot of text for the first few frames sizes those buffers
         # once, at start-up, while the renderer has nothing else to do.
         self._warm_up = WARM_UP_TICKS
-        self.panel.show_info("\n".join(["." * 120] * 40))
+        self.panel.show_info("\n".join(["." * 160] * 60))
         if document is not None:
             self.set_document(document)
         else:
@@ -318,6 +319,7 @@ class EditorWindow:
         chord = self.keys.read(event)
         if self.dialogs.showing is not None:
             # A dialog has the keyboard (its path field); only Escape, to close it.
+            self._widget_frames = FLUSH_FRAMES  # bring the typed text to the screen
             if chord is not None and chord.key == "escape":
                 self.dialogs.close()
                 return True
@@ -361,7 +363,10 @@ class EditorWindow:
             self.trace("slow_tick", ms=round(tick_seconds * 1e3, 1))
         while self._soon:
             self._soon.popleft()()
-        if self._tick(time.perf_counter()):
+        if self._tick(time.perf_counter()) or self._widget_frames > 0:
+            # A widget that took a key redraws itself once; Filament presents that frame
+            # only after later ones, so a few more are asked for (FLUSH_FRAMES).
+            self._widget_frames = max(self._widget_frames - 1, 0)
             self.window.post_redraw()
         ctl = self.state.controller
         if ctl is not None and (self.nav.held or ctl.dragging):
