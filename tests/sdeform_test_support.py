@@ -104,6 +104,22 @@ def drag_history(doc: sdeform.Document, n_steps: int, seed: int = 0) -> None:
 
 
 
+def tube_with_polyline(n: int = 4):
+    """A cylinder along x (radius 0.5, length 4) with one n-point polyline curve on its axis, x from -1.5
+    to 1.5: (document, curve id). The editor's controller and gizmo tests share it."""
+    from sdeform.shapes import cylinder
+
+    doc = sdeform.Document(cylinder(radius=0.5, length=4.0, segments=24, rings=48))
+    points = np.stack([np.linspace(-1.5, 1.5, n), np.zeros(n), np.zeros(n)], 1)
+    (cid,) = doc.add_handle("polyline", points=points)
+    return doc, cid
+
+
+def project_point(camera: sdeform.Camera, point) -> np.ndarray:
+    """(2,) the pixel of one 3D point."""
+    return camera.project(np.asarray(point, dtype=float)[None])[0][0]
+
+
 def value_key(v):
     """A comparable form of a curve field: arrays by dtype, shape and bytes, tuples element by element."""
     if isinstance(v, np.ndarray):

@@ -11,20 +11,17 @@ from sdeform_apps.editor import interaction as ia
 from sdeform_apps.editor.interaction import Changes, Chord, Controller, Mode, Pointer, Selection
 from sdeform.mesh import normalised, vertex_face_incidence, vertex_normals
 from sdeform_apps.editor.shading import CarriedNormals, headlight
+from sdeform_test_support import project_point, tube_with_polyline
 
 CAM = sdeform.Camera.look_at((0.3, 0.2, 6.0), (0.0, 0.0, 0.0), up=(0, 1, 0), fov_y=45.0, width=800, height=600)
 
 
-def _doc_with_curve(mesh=None, n=4):
-    mesh = mesh if mesh is not None else cylinder(radius=0.5, length=4.0, segments=24, rings=48)
-    doc = sdeform.Document(mesh)
-    points = np.stack([np.linspace(-1.5, 1.5, n), np.zeros(n), np.zeros(n)], 1)
-    (cid,) = doc.add_handle("polyline", points=points)
-    return doc, cid
+def _doc_with_curve(n=4):
+    return tube_with_polyline(n)
 
 
 def _px(point, camera=CAM):
-    return camera.project(np.asarray(point, dtype=float)[None])[0][0]
+    return project_point(camera, point)
 
 
 def _events(controller, kind_points, camera=CAM, **mods):

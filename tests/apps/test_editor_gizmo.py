@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import sdeform
-from sdeform.shapes import cylinder
+from sdeform_test_support import project_point, tube_with_polyline
 from sdeform_apps.editor import gizmo as gz
 from sdeform_apps.editor.interaction import Controller, Mode, Pointer, Selection
 
@@ -15,15 +15,12 @@ SIDE = sdeform.Camera.look_at((0.3, 0.2, 6.0), (0.0, 0.0, 0.0), up=(0, 1, 0), fo
 ALONG = sdeform.Camera.look_at((-7.0, 0.4, 0.3), (0.0, 0.0, 0.0), up=(0, 1, 0), fov_y=45.0, width=800, height=600)
 
 
-def _doc(n=4):
-    doc = sdeform.Document(cylinder(radius=0.5, length=4.0, segments=24, rings=48))
-    points = np.stack([np.linspace(-1.5, 1.5, n), np.zeros(n), np.zeros(n)], 1)
-    (cid,) = doc.add_handle("polyline", points=points)
-    return doc, cid
+def _doc():
+    return tube_with_polyline(4)
 
 
 def _px(point, camera=SIDE):
-    return camera.project(np.asarray(point, dtype=float)[None])[0][0]
+    return project_point(camera, point)
 
 
 def _drag(ctl, path, camera=SIDE, **mods):
