@@ -144,6 +144,8 @@ class EditorWindow:
         self._warm_up = WARM_UP_TICKS
         self.panel.show_info("\n".join(["." * 160] * 60))
         if document is not None:
+            if document.source_path:  # opened from the command line: a recent file too
+                self.files.recent.add(document.source_path)
             self.set_document(document)
         else:
             self.refresh()
