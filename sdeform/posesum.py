@@ -165,6 +165,11 @@ def _compiled(compiled: bool | None):
 _NO_TURN = np.eye(3)
 
 
+def _turn_arguments(turn: np.ndarray | None) -> tuple:
+    """(turn, use it) as the compiled kernels take them."""
+    return (_NO_TURN, False) if turn is None else (np.ascontiguousarray(turn, dtype=np.float64), True)
+
+
 def displacement(support: Support, delta: np.ndarray, compiled: bool | None = None) -> np.ndarray:
     """(3, m) float32 the weighted displacement of every row of the support."""
     kernels = _compiled(compiled)
@@ -186,8 +191,7 @@ def add_own(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, own: np.ndar
     if kernels is None:
         add_own_numpy(out, targets, rows, own, turn)
     else:
-        kernels[1](out, targets, rows, own, _NO_TURN if turn is None else np.ascontiguousarray(turn, dtype=np.float64),
-                   turn is not None)
+        kernels[1](out, targets, rows, own, *_turn_arguments(turn))
 
 
 def set_own(out: np.ndarray, start: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
@@ -197,8 +201,7 @@ def set_own(out: np.ndarray, start: np.ndarray, slots: np.ndarray, own: np.ndarr
     if kernels is None:
         set_own_numpy(out, start, slots, own, turn)
     else:
-        kernels[2](out, start, slots, own, _NO_TURN if turn is None else np.ascontiguousarray(turn, dtype=np.float64),
-                   turn is not None)
+        kernels[2](out, start, slots, own, *_turn_arguments(turn))
 
 
 @dataclass(frozen=True, eq=False)
