@@ -151,7 +151,7 @@ class Controller:
     mode: Mode = Mode.SKETCH
     skeleton: bool = False
     n_points: int = 6
-    n_frames: int = 200
+    n_frames: int = 0  # frames per new curve; 0: derived from the triangles under it (the library's default)
     spread: float = 1.0
     show_roi: bool = False
     selection: Selection | None = None
@@ -313,7 +313,7 @@ class Controller:
 
     def add_handle(self, source: str, **params) -> None:
         """Create curves with a handle source (as a job) and select the first one."""
-        doc, n_frames = self.doc, int(self.n_frames)
+        doc, n_frames = self.doc, (int(self.n_frames) or None)
         self.busy = True
         self.message = f"Creating {source} curve..."
 

@@ -69,7 +69,7 @@ class Panel:
         grid = gui.VGrid(2, int(0.3 * em))
         self.points_edit = _row(grid, "Control points", gui.NumberEdit(gui.NumberEdit.INT), (2, 32),
                                 lambda value: self._set_tool("n_points", int(value)))
-        self.frames_edit = _row(grid, "Frames K", gui.NumberEdit(gui.NumberEdit.INT), (8, 4000),
+        self.frames_edit = _row(grid, "Frames K (0 = auto)", gui.NumberEdit(gui.NumberEdit.INT), (0, 4000),
                                 lambda value: self._set_tool("n_frames", int(value)))
         panel.add_child(grid)
 

@@ -261,6 +261,21 @@ def test_sketch_stroke_becomes_a_curve_through_the_handle_source():
     np.testing.assert_allclose(curve.control_points[[0, -1], 0], [-1.5, 1.5], atol=0.05)
 
 
+def test_new_curves_take_the_frames_field_or_the_librarys_adaptive_count():
+    """Frames K 0 (the default) leaves the count to the library (one frame per edge along the curve,
+    at least 200); any other value is the count."""
+    mesh = cylinder(radius=0.1, length=40.0, segments=6, rings=800)  # 800 rings of edge 0.05 along 40
+    doc = sdeform.Document(mesh)
+    ctl = Controller(doc, point_radius=0.05)
+    assert ctl.n_frames == 0
+    points = [[-20.1, 0, 0], [0, 0, 0], [20.1, 0, 0]]
+    ctl.add_handle("polyline", points=points)
+    ctl.n_frames = 150
+    ctl.add_handle("polyline", points=points)
+    counts = [c.n_frames for c in doc.curves.values()]
+    assert counts[0] > 400 and counts[1] == 150
+
+
 def test_shift_stroke_makes_a_skeleton_curve():
     doc = sdeform.Document(cylinder(radius=0.5, length=4.0, segments=32, rings=64))
     if "skeleton" not in ia.capabilities(doc):
