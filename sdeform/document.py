@@ -45,6 +45,10 @@ def _as_point(value, what: str) -> np.ndarray:
     return p
 
 
+#: Edges the adaptive frame count measures at most (every k-th of the mesh's, in their order).
+EDGE_SAMPLE = 16384
+
+
 class Document:
     """The only mutable object: a rest mesh, its curves and their history.
 
@@ -366,17 +370,19 @@ class Document:
 
     def _frame_count(self, spec: HandleSpec) -> int:
         """The adaptive frame count of a new curve: its rest length over the median length of the
-        edges in its ROI (at rest: the binding is at rest)."""
+        edges in its ROI (at rest: the binding is at rest), from every k-th edge of the mesh
+        (``EDGE_SAMPLE`` of them at most)."""
         points = np.asarray(spec.control_points, dtype=np.float64)
         samples = sample_curve(points, catmull_rom_tangents(points), 4 * DEFAULT_FRAMES)[1]
         length = float(np.linalg.norm(np.diff(samples, axis=0), axis=1).sum())
-        inside = np.asarray(spec.region) == ROI
+        region = np.asarray(spec.region)
         edges = self.mesh.edges
-        edges = edges[inside[edges[:, 0]] & inside[edges[:, 1]]]
+        edges = np.ascontiguousarray(edges[::max(1, len(edges) // EDGE_SAMPLE)])  # a median needs no more
+        edges = edges[(region[edges[:, 0]] == ROI) & (region[edges[:, 1]] == ROI)]
         if not len(edges):
             return DEFAULT_FRAMES
-        V = self.mesh.vertices
-        return adaptive_frame_count(length, float(np.median(np.linalg.norm(V[edges[:, 0]] - V[edges[:, 1]], axis=1))))
+        d = self.mesh.vertices[edges[:, 0]] - self.mesh.vertices[edges[:, 1]]
+        return adaptive_frame_count(length, float(np.median(np.sqrt(np.einsum("ij,ij->i", d, d)))))
 
     def _posed_mesh(self, positions: np.ndarray) -> Mesh:
         """The mesh as posed now, for handle sources to cast strokes on and segment (the rest mesh if
