@@ -11,20 +11,17 @@ from sdeform_apps.editor import interaction as ia
 from sdeform_apps.editor.interaction import Changes, Chord, Controller, Mode, Pointer, Selection
 from sdeform.mesh import normalised, vertex_face_incidence, vertex_normals
 from sdeform_apps.editor.shading import CarriedNormals, headlight
+from sdeform_test_support import project_point, tube_with_polyline
 
 CAM = sdeform.Camera.look_at((0.3, 0.2, 6.0), (0.0, 0.0, 0.0), up=(0, 1, 0), fov_y=45.0, width=800, height=600)
 
 
-def _doc_with_curve(mesh=None, n=4):
-    mesh = mesh if mesh is not None else cylinder(radius=0.5, length=4.0, segments=24, rings=48)
-    doc = sdeform.Document(mesh)
-    points = np.stack([np.linspace(-1.5, 1.5, n), np.zeros(n), np.zeros(n)], 1)
-    (cid,) = doc.add_handle("polyline", points=points)
-    return doc, cid
+def _doc_with_curve(n=4):
+    return tube_with_polyline(n)
 
 
 def _px(point, camera=CAM):
-    return camera.project(np.asarray(point, dtype=float)[None])[0][0]
+    return project_point(camera, point)
 
 
 def _events(controller, kind_points, camera=CAM, **mods):
@@ -144,14 +141,15 @@ def test_edit_click_selects_near_point_and_empty_click_deselects():
     assert ctl.selection is None
 
 
-def test_one_drag_is_one_undo_step_and_lands_under_the_cursor():
+def test_one_shift_drag_is_one_undo_step_and_lands_under_the_cursor():
+    """Shift+drag stretches: the point moves freely (the plain drag turns the bone, test_editor_gizmo)."""
     doc, cid = _doc_with_curve()
     ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
     rest = doc.positions.copy()
     anchor = doc.curves[cid].control_points[3].copy()
     start = _px(anchor) + [2.0, 1.0]  # grabbed a little off centre
     path = [start + [0.0, -8.0 * i] for i in range(1, 8)]
-    _events(ctl, [("press", start)])
+    _events(ctl, [("press", start)], shift=True)
     for p in path:
         ctl.pointer(Pointer("move", *p, CAM))
         ctl.flush()  # one display frame per move
@@ -165,7 +163,7 @@ def test_one_drag_is_one_undo_step_and_lands_under_the_cursor():
     np.testing.assert_array_equal(doc.positions, rest)
     # A second drag is a second step.
     p = _px(doc.curves[cid].control_points[3])
-    _events(ctl, [("press", p), ("move", p + [5, 5]), ("release", p + [10, 10])])
+    _events(ctl, [("press", p), ("move", p + [5, 5]), ("release", p + [10, 10])], shift=True)
     assert len(doc.history.commands) == 2 and doc.history.index == 2
 
 
@@ -184,7 +182,8 @@ def test_a_carried_childs_point_is_picked_where_it_is_posed_and_lands_under_the_
     assert np.linalg.norm(posed - doc.curves[branch].control_points[3]) > 0.5  # carried away from rest
     ctl = Controller(doc, point_radius=0.08, mode=Mode.EDIT)
     start = _px(posed, cam)
-    _events(ctl, [("press", start), ("move", start + [20, -10]), ("release", start + [40, -20])], camera=cam)
+    _events(ctl, [("press", start), ("move", start + [20, -10]), ("release", start + [40, -20])], camera=cam,
+            shift=True)
     assert ctl.selection == Selection(branch, 3)
     np.testing.assert_allclose(_px(doc.posed_control_points(branch)[3], cam), start + [40, -20], atol=1e-6)
 
@@ -193,7 +192,7 @@ def test_moves_faster_than_the_display_are_coalesced_into_the_latest():
     doc, cid = _doc_with_curve()
     ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
     start = _px(doc.curves[cid].control_points[1])
-    _events(ctl, [("press", start)])
+    _events(ctl, [("press", start)], shift=True)
     applied = []
     real_move = doc.move_control_points
 
@@ -262,6 +261,21 @@ def test_sketch_stroke_becomes_a_curve_through_the_handle_source():
     np.testing.assert_allclose(curve.control_points[[0, -1], 0], [-1.5, 1.5], atol=0.05)
 
 
+def test_new_curves_take_the_frames_field_or_the_librarys_adaptive_count():
+    """Frames K 0 (the default) leaves the count to the library (one frame per edge along the curve,
+    at least 200); any other value is the count."""
+    mesh = cylinder(radius=0.1, length=40.0, segments=6, rings=800)  # 800 rings of edge 0.05 along 40
+    doc = sdeform.Document(mesh)
+    ctl = Controller(doc, point_radius=0.05)
+    assert ctl.n_frames == 0
+    points = [[-20.1, 0, 0], [0, 0, 0], [20.1, 0, 0]]
+    ctl.add_handle("polyline", points=points)
+    ctl.n_frames = 150
+    ctl.add_handle("polyline", points=points)
+    counts = [c.n_frames for c in doc.curves.values()]
+    assert counts[0] > 400 and counts[1] == 150
+
+
 def test_shift_stroke_makes_a_skeleton_curve():
     doc = sdeform.Document(cylinder(radius=0.5, length=4.0, segments=32, rings=64))
     if "skeleton" not in ia.capabilities(doc):
@@ -297,25 +311,69 @@ def test_a_click_in_sketch_mode_is_too_short_for_a_curve():
     assert len(doc.history.commands) == 0 and "short" in ctl.message
 
 
-def test_twist_slider_gesture_is_one_step_and_needs_a_point():
+def test_numeric_entry_sets_the_documents_values_one_step_each_and_needs_a_point():
     doc, cid = _doc_with_curve()
     ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
     assert ctl.set_twist(30.0) == Changes(panel=True)  # nothing selected
-    assert len(doc.history.commands) == 1
+    assert ctl.selected_values() is None and len(doc.history.commands) == 1
     ctl.select(Selection(cid, 3))
-    for angle in (10.0, 20.0, 45.0):
-        ctl.set_twist(angle)
-    assert len(doc.history.commands) == 2
-    assert doc.curves[cid].twist[3] == pytest.approx(np.radians(45.0))
-    assert ctl.selected_twist_scale()[0] == pytest.approx(45.0)
-    ctl.end_slider()
-    ctl.set_twist(60.0)
-    assert len(doc.history.commands) == 3
+    ctl.set_twist(45.0)
     ctl.spread = 2.0
-    ctl.end_slider()
-    ctl.set_scale(1.5)
+    ctl.set_scale(1.5, axis="v")
+    ctl.set_scale(0.5, axis="w")
+    ctl.set_position(1, 0.25)
+    assert len(doc.history.commands) == 5  # one step per value typed
     curve = doc.curves[cid]
-    assert curve.scale[3].tolist() == [1.5, 1.5] and curve.scale_spread[3] == 2.0
+    assert curve.twist[3] == pytest.approx(np.radians(45.0))
+    assert curve.scale[3].tolist() == [1.5, 0.5] and curve.scale_spread[3] == 2.0
+    values = ctl.selected_values()
+    assert values["twist"] == pytest.approx(45.0) and (values["scale_v"], values["scale_w"]) == (1.5, 0.5)
+    np.testing.assert_allclose(values["position"], [1.5, 0.25, 0.0], atol=1e-12)
+    np.testing.assert_allclose(doc.posed_control_points(cid)[3], values["position"])
+    # Shown values are the document's after undo, too.
+    doc.undo()
+    np.testing.assert_allclose(ctl.selected_values()["position"], [1.5, 0.0, 0.0], atol=1e-12)
+    # A refused value leaves everything as it was and says why.
+    before = doc.positions.copy()
+    changes = ctl.set_scale(-1.0)
+    assert changes.panel and "scale factor" in ctl.message
+    np.testing.assert_array_equal(doc.positions, before)
+
+
+def test_turn_by_a_typed_angle_turns_the_part_beyond_the_point_keeping_lengths():
+    doc, cid = _doc_with_curve()
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
+    ctl.select(Selection(cid, 1))
+    before = doc.posed_control_points(cid)
+    ctl.turn([0, 0, 1], 90.0)
+    after = doc.posed_control_points(cid)
+    np.testing.assert_allclose(after[:2], before[:2], atol=1e-12)
+    np.testing.assert_allclose(after[2], before[1] + [0, 1.0, 0], atol=1e-9)  # +x turned to +y
+    assert ctl.turn([0, 0, 1], 0.0) == Changes() and len(doc.history.commands) == 2
+
+
+def test_history_lists_every_step_numbered_and_jumps_there():
+    doc, cid = _doc_with_curve()
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
+    ctl.select(Selection(cid, 2))
+    rest = doc.positions.copy()
+    ctl.set_twist(30.0)
+    twisted = doc.positions.copy()
+    ctl.set_scale(2.0)
+    assert ctl.history_entries() == ["0  Original mesh", "1  Add polyline handle", "2  Twist curve 1",
+                                     "3  Scale curve 1"]
+    changes = ctl.jump_to(1)
+    assert changes.mesh and doc.history.index == 1
+    np.testing.assert_array_equal(doc.positions, rest)
+    ctl.jump_to(2)
+    np.testing.assert_array_equal(doc.positions, twisted)
+    ctl.jump_to(0)
+    assert not doc.curves and ctl.selection is None
+    ctl.jump_to(3)
+    assert doc.history.index == 3 and doc.curves[cid].scale[2].tolist() == [2.0, 2.0]
+    assert ctl.jump_to(7) == Changes() and ctl.jump_to(3) == Changes()
+    ctl.undo()
+    assert ctl.message == "Undo: Scale curve 1 (now at step 2)"  # the history panel's numbering
 
 
 def test_undo_redo_and_delete_keep_the_selection_valid():
