@@ -1,29 +1,30 @@
 """Contours and suggestive contours of a mesh seen from a camera, and their chaining into lines.
 
-Per view (DeCarlo et al. 2003; the tests of Rusinkiewicz' ``rtsc``), with v
-the unit vector from a point to the camera eye (perspective), n the normal,
-w the projection of v on the tangent plane and theta the angle between n
-and v:
+Per view, the definitions and default tests of rtsc 1.6 (Rusinkiewicz and
+DeCarlo's real-time suggestive contours; DeCarlo et al. 2003), with v the
+unit vector from a point to the camera eye (perspective), n the normal,
+(u, v) = (v.e1, v.e2) its components along the principal directions,
+sin^2 = u^2 + v^2 and kappa_r sin^2 = k1 u^2 + k2 v^2:
 
-* **contours** are the zero crossings of n.v, kept where the radial
-  curvature kappa_r (the normal curvature along w) is >= 0: the part of
-  the contour generator a viewer can see (where kappa_r < 0 it lies
-  behind the surface);
-* **suggestive contours** are the zero crossings of kappa_r where the
-  surface faces the viewer (n.v > 0) and the derivative of kappa_r along
-  w is positive, above a threshold: with C the curvature derivative
-  tensor and tau_r the radial torsion, the test is
-  ``sin^2(theta) (sin(theta) C(w,w,w) - 2 cos(theta) tau_r^2) / cos(theta)
-  > threshold / feature_size^2`` (rtsc's ``sctest`` with its extra
-  sin^2 factor), so lines fade out where the surface turns away or the
-  inflection is weak. ``feature_size`` (see :mod:`.curvature`) makes the
-  threshold dimensionless: the same value works at any scale.
+* **contours** are the zero crossings of n.v, kept where kappa_r >= 0
+  (rtsc's ``test_c``: where kappa_r < 0 the contour generator lies behind
+  the surface); no back-face culling;
+* **suggestive contours** are the zero crossings of kappa_r, kept where
+  ``num / den > 0`` (num and den of the same sign, rtsc's ``test_sc``:
+  D_w kappa_r sin(theta) / cos(theta) above the threshold) with C = (P, Q,
+  S, T) the curvature derivative tensor, tau_r = (k2 - k1) u v / sin^2,
+  ``num = (u^2 (u P + 3 v Q) + v^2 (3 u S + v T)) / sin^2 - 2 (n.v) tau_r^2
+  - (threshold / feature_size^2) (n.v)`` and ``den = n.v``, in faces not culled as back faces (culled: every corner has
+  n.v <= 0). ``feature_size`` (see :mod:`.curvature`) makes the threshold
+  dimensionless: the same value works at any scale.
 
-Values are computed per vertex and interpolated linearly along edges; each
-face crossed by a zero set gives one segment, clipped to where its test
-holds. Segments meet on shared mesh edges, which is how
+Values are computed per vertex and interpolated linearly along edges (rtsc's
+default, no Hermite interpolation); each face crossed by a zero set gives
+its segment, clipped to where the test holds (one or two pieces, as rtsc
+draws them). Pieces end on shared mesh edges, which is how
 :func:`chain_lines` links them into polylines (the thesis' algorithm 7,
-done for all segments at once on the segment graph).
+done for all segments at once on the segment graph). rtsc's fading (on by
+default) only sets a line's opacity from num/den: it selects nothing.
 """
 
 from __future__ import annotations
@@ -53,14 +54,14 @@ class ViewTerms:
     ndotv : n.v, cosine of the angle between normal and view vector.
     kr : kappa_r sin^2(theta), the radial curvature times the squared
         length of w (its zero set is kappa_r's, and it stays finite).
-    sc_test : the suggestive-contour test numerator minus
-        ``threshold * ndotv``: the test passes where ``sc_test >= 0`` and
-        ``ndotv > 0``.
+    sc_num : the suggestive-contour test's numerator (threshold included);
+        its denominator is ``ndotv``, and the test passes where the two have
+        the same sign (rtsc's ``(num >= 0) == (den >= 0)``).
     """
 
     ndotv: np.ndarray
     kr: np.ndarray
-    sc_test: np.ndarray
+    sc_num: np.ndarray
 
 
 @dataclass(frozen=True, eq=False)
@@ -176,31 +177,36 @@ def _unit_terms(topo: _Topology, rows: np.ndarray, eye: np.ndarray, index: np.nd
     return ndotv, u, v, c.k1[index] * u * u + c.k2[index] * v * v
 
 
-def _sc_test(c, ndotv, u, v, threshold: float, index=None) -> np.ndarray:
-    """The suggestive-contour test minus ``threshold * ndotv`` (``ndotv, u, v`` given at ``index``)."""
+def _sc_numerator(c, ndotv, u, v, threshold: float, index=None) -> np.ndarray:
+    """rtsc's suggestive-contour test numerator at vertices ``index`` (``ndotv, u, v`` given there).
+
+    ``C(w,w,w) sin^3 / sin^2 - 2 (n.v) tau_r^2 - (threshold / feature_size^2) (n.v)``
+    with tau_r = (k2 - k1) u v / sin^2; where the view runs along the normal
+    (sin^2 = 0, w undefined) only the threshold term is left.
+    """
     k1, k2, dc = c.k1, c.k2, c.dcurv
     if index is not None:
         k1, k2, dc = k1[index], k2[index], dc[index]
     u2, v2 = u * u, v * v
     P, Q, S, T = dc[:, 0], dc[:, 1], dc[:, 2], dc[:, 3]
-    # sin^3(theta) C(w, w, w) for the unit projected view direction w
-    test = u2 * (u * P + 3.0 * v * Q) + v2 * (3.0 * u * S + v * T)
+    cubic = u2 * (u * P + 3.0 * v * Q) + v2 * (3.0 * u * S + v * T)
     sin2 = u2 + v2
-    dk = k2 - k1
-    torsion = np.divide(dk * dk * u2 * v2, sin2, out=np.zeros_like(sin2), where=sin2 > 1e-300)
-    test -= 2.0 * ndotv * torsion
-    test -= (float(threshold) / c.feature_size ** 2) * ndotv
-    return test
+    csc2 = np.divide(1.0, sin2, out=np.zeros_like(sin2), where=sin2 > 1e-300)
+    torsion = (k2 - k1) * u * v * csc2
+    num = cubic * csc2
+    num -= 2.0 * ndotv * torsion * torsion
+    num -= (float(threshold) / c.feature_size ** 2) * ndotv
+    return num
 
 
 def view_terms(mesh, eye, threshold: float = DEFAULT_THRESHOLD) -> ViewTerms:
-    """n.v, kappa_r sin^2(theta) and the suggestive-contour test at every vertex, seen from ``eye``."""
+    """n.v, kappa_r sin^2(theta) and the suggestive-contour test numerator at every vertex, seen from ``eye``."""
     eye = np.asarray(getattr(eye, "eye", eye), dtype=np.float64).reshape(3)
     topo = _topology(mesh)
     rows, _ = _raw_terms(topo, eye)
     everything = np.arange(topo.n)
     ndotv, u, v, kr = _unit_terms(topo, rows, eye, everything)
-    return ViewTerms(ndotv, kr, _sc_test(topo.curvature, ndotv, u, v, threshold))
+    return ViewTerms(ndotv, kr, _sc_numerator(topo.curvature, ndotv, u, v, threshold))
 
 
 def _sign_code(ndotv: np.ndarray, kr: np.ndarray) -> np.ndarray:
@@ -212,23 +218,33 @@ def _sign_code(ndotv: np.ndarray, kr: np.ndarray) -> np.ndarray:
     return code
 
 
-def _positive_part(g1: np.ndarray, g2: np.ndarray, strict: bool):
-    """[lo, hi] of s in [0, 1] where g1 + s (g2 - g1) >= 0 (> 0 if strict); lo > hi if empty."""
-    ok1 = g1 > 0 if strict else g1 >= 0
-    ok2 = g2 > 0 if strict else g2 >= 0
+def _valid_pieces(n1, n2, d1, d2):
+    """Where num/den >= 0 along segments, rtsc's way: ((lo1, hi1), (lo2, hi2)) in s in [0, 1].
+
+    num and den are linear from (n1, d1) at s = 0 to (n2, d2) at s = 1; a
+    point is valid when they have the same sign (``(num >= 0) == (den >= 0)``),
+    so validity flips where either crosses zero: the valid part is [0, a]
+    and [b, 1] when the start is valid, [a, b] when it is not (a <= b the
+    crossings, 1 where there is none). An empty piece has lo >= hi.
+    """
     with np.errstate(divide="ignore", invalid="ignore"):
-        z = np.clip(g1 / (g1 - g2), 0.0, 1.0)
-    lo = np.where(ok1, 0.0, np.where(ok2, z, 1.0))
-    hi = np.where(ok2, 1.0, np.where(ok1, z, 0.0))
-    return lo, hi
+        zn = np.where((n1 >= 0) != (n2 >= 0), n1 / (n1 - n2), 1.0)
+        zd = np.where((d1 >= 0) != (d2 >= 0), d1 / (d1 - d2), 1.0)
+    a, b = np.minimum(zn, zd), np.maximum(zn, zd)
+    start_valid = (n1 >= 0) == (d1 >= 0)
+    first = (np.where(start_valid, 0.0, a), np.where(start_valid, a, b))
+    second = (np.where(start_valid, b, 1.0), np.where(start_valid, 1.0, 0.0))  # empty if the start is not valid
+    return first, second
 
 
-def _face_segments(topo: _Topology, faces: np.ndarray, F: np.ndarray, val: np.ndarray, tests):
-    """Zero-crossing segments of ``val`` (given at the corners F (k, 3) of ``faces``), clipped to the tests.
+def _face_segments(topo: _Topology, faces: np.ndarray, F: np.ndarray, val: np.ndarray, num: np.ndarray,
+                   den: np.ndarray | None):
+    """Zero-crossing segments of ``val`` (given at the corners F (k, 3) of ``faces``), kept where num/den >= 0.
 
-    ``tests`` is a list of ((k, 3) corner values, strict) pairs; a segment
-    keeps the part where every test is >= 0 (> 0 if strict). Returns
-    (segments (s, 2, 3), faces (s,), edge keys (s, 2)).
+    ``num`` and ``den`` are (k, 3) corner values (``den`` None: 1). A face's
+    segment runs from edge a-b to edge a-c (a the corner whose sign differs);
+    each face gives up to two pieces. Returns (segments (s, 2, 3), faces (s,),
+    edge keys (s, 2)).
     """
     # The odd corner a: the only positive one, or the only non-positive one.
     pos = (val > 0).view(np.int8)
@@ -247,33 +263,37 @@ def _face_segments(topo: _Topology, faces: np.ndarray, F: np.ndarray, val: np.nd
     va, vb, vc = vf[ka], vf[kb], vf[kc]
     w1 = va / (va - vb)  # along a -> b
     w2 = va / (va - vc)  # along a -> c
-    lo = np.zeros(len(keep))
-    hi = np.ones(len(keep))
-    for values, strict in tests:
-        tf = values.ravel()
-        ta = tf[ka]
-        g1 = ta + w1 * (tf[kb] - ta)
-        g2 = ta + w2 * (tf[kc] - ta)
-        l, h = _positive_part(g1, g2, strict)
-        np.maximum(lo, l, out=lo)
-        np.minimum(hi, h, out=hi)
-    alive = np.flatnonzero(hi > lo)
-    lo, hi, w1, w2 = lo[alive], hi[alive], w1[alive], w2[alive]
+
+    def at_ends(values):
+        f = values.ravel()
+        t = f[ka]
+        return t + w1 * (f[kb] - t), t + w2 * (f[kc] - t)
+
+    n1, n2 = at_ends(num)
+    d1, d2 = at_ends(den) if den is not None else (np.ones_like(n1), np.ones_like(n1))
+    pieces = _valid_pieces(n1, n2, d1, d2)
     Ff = F.ravel()
-    ia, ib, ic = Ff[ka[alive]], Ff[kb[alive]], Ff[kc[alive]]
+    ia, ib, ic = Ff[ka], Ff[kb], Ff[kc]
     X = topo.vertices
     A = X[ia]
     p1 = A + w1[:, None] * (X[ib] - A)
     d = A + w2[:, None] * (X[ic] - A)
     d -= p1
-    seg = np.empty((len(alive), 2, 3))
-    seg[:, 0] = p1 + lo[:, None] * d
-    seg[:, 1] = p1 + hi[:, None] * d
     n = topo.n
     key_ab = np.minimum(ia, ib) * n + np.maximum(ia, ib)
     key_ac = np.minimum(ia, ic) * n + np.maximum(ia, ic)
-    keys = np.stack([np.where(lo == 0.0, key_ab, -1), np.where(hi == 1.0, key_ac, -1)], axis=1)
-    return seg, faces[keep[alive]].astype(np.int64), keys.astype(np.int64)
+    segs, fcs, keys = [], [], []
+    for lo, hi in pieces:  # two pieces at most
+        alive = np.flatnonzero(hi > lo)
+        lo, hi = lo[alive], hi[alive]
+        seg = np.empty((len(alive), 2, 3))
+        seg[:, 0] = p1[alive] + lo[:, None] * d[alive]
+        seg[:, 1] = p1[alive] + hi[:, None] * d[alive]
+        segs.append(seg)
+        fcs.append(faces[keep[alive]].astype(np.int64))
+        keys.append(np.stack([np.where(lo == 0.0, key_ab[alive], -1), np.where(hi == 1.0, key_ac[alive], -1)],
+                             axis=1).astype(np.int64))
+    return np.concatenate(segs), np.concatenate(fcs), np.concatenate(keys)
 
 
 def extract_lines(mesh, camera, threshold: float = DEFAULT_THRESHOLD, contours: bool = True,
@@ -302,12 +322,12 @@ def extract_lines(mesh, camera, threshold: float = DEFAULT_THRESHOLD, contours: 
     parts = []
     F_c = F_s = np.zeros((0, 3), np.int64)
     if contours:
-        faces_c = np.flatnonzero((acc & 3) == 3)
+        faces_c = np.flatnonzero((acc & 3) == 3)  # n.v changes sign (no back-face culling)
         F_c = topo.faces[faces_c]
-        alive = kr_sign[F_c].max(axis=1) >= 0  # kappa_r interpolates the corners: all negative, no visible contour
+        alive = kr_sign[F_c].max(axis=1) > 0  # rtsc's quick reject: kappa_r <= 0 at every corner
         faces_c, F_c = faces_c[alive], F_c[alive]
     if suggestive:
-        faces_s = np.flatnonzero((acc & 13) == 13)  # kappa_r changes sign, some corner faces the viewer
+        faces_s = np.flatnonzero((acc & 13) == 13)  # kappa_r changes sign; not culled (some corner n.v > 0)
         F_s = topo.faces[faces_s]
     # Unit-vector terms at the crossing faces' vertices only, each vertex once.
     used = np.zeros(topo.n, dtype=bool)
@@ -318,14 +338,16 @@ def extract_lines(mesh, camera, threshold: float = DEFAULT_THRESHOLD, contours: 
     ndotv, kr = np.empty(topo.n), np.empty(topo.n)
     ndotv[idx], kr[idx] = ndotv_i, kr_i
     if contours:
-        parts.append((0, _face_segments(topo, faces_c, F_c, ndotv[F_c], [(kr[F_c], False)])))
+        parts.append((0, _face_segments(topo, faces_c, F_c, ndotv[F_c], kr[F_c], None)))
     if suggestive:
-        test = np.empty(topo.n)
-        test[idx] = _sc_test(topo.curvature, ndotv_i, u_i, v_i, threshold, idx)
-        test_F = test[F_s]
-        alive = test_F.max(axis=1) >= 0  # the test interpolates the corners: all negative, no line
-        faces_s, F_s, test_F = faces_s[alive], F_s[alive], test_F[alive]
-        parts.append((1, _face_segments(topo, faces_s, F_s, kr[F_s], [(test_F, False), (ndotv[F_s], True)])))
+        num = np.empty(topo.n)
+        num[idx] = _sc_numerator(topo.curvature, ndotv_i, u_i, v_i, threshold, idx)
+        num_F, den_F = num[F_s], ndotv[F_s]
+        # rtsc's quick reject: num/den <= 0 at every corner with the same signs of num and den throughout
+        fails = (((num_F <= 0) & (den_F >= 0)).all(axis=1)) | (((num_F >= 0) & (den_F <= 0)).all(axis=1))
+        alive = ~fails
+        faces_s, F_s, num_F, den_F = faces_s[alive], F_s[alive], num_F[alive], den_F[alive]
+        parts.append((1, _face_segments(topo, faces_s, F_s, kr[F_s], num_F, den_F)))
     if not parts:
         return Lines(np.zeros((0, 2, 3)), np.zeros(0, np.int64), np.zeros(0, dtype="<U10"), np.zeros((0, 2), np.int64))
     segments = np.concatenate([p[1][0] for p in parts])
