@@ -10,7 +10,8 @@ geodesic distance in units of the local edge length.
 
 The ``rings`` blend scheme and the suggestive-contour source both use
 :func:`ring_falloff`, so a line's region and a rings-blended link fade the
-same way.
+same way. :func:`thesis_ring_weights` is the thesis' own falloff (6.4), kept
+for comparison (docs/math.md, chapter 6).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import numpy as np
 
 from .regions import vertex_rings
 
-__all__ = ["default_sigma", "ring_distance", "ring_falloff", "ring_weights"]
+__all__ = ["default_sigma", "ring_distance", "ring_falloff", "ring_weights", "thesis_ring_weights"]
 
 
 def default_sigma(max_rings: int) -> float:
@@ -68,3 +69,14 @@ def ring_weights(dist: np.ndarray, max_rings: int, sigma: float | None = None) -
     if not s > 0:
         raise ValueError(f"sigma must be positive, got {sigma}")
     return ring_falloff(np.asarray(dist, dtype=np.int64), K, s)
+
+
+def thesis_ring_weights(dist: np.ndarray) -> np.ndarray:
+    """(n,) the thesis' weights (6.4): ``exp(-d^2 / (2 sigma^2))`` with ``sigma = sqrt(d)``, d the ring index.
+
+    That is ``exp(-d / 2)``: 1 on the line (d = 0, where sigma = 0 and the
+    Gaussian's limit is taken), 0.61 one ring out, and exp(-K/2) on the last
+    ring K, past which the weight drops to 0 (vertices at -1).
+    """
+    d = np.asarray(dist, dtype=np.int64)
+    return np.where(d >= 0, np.exp(-0.5 * np.maximum(d, 0).astype(np.float64)), 0.0)

@@ -10,9 +10,17 @@ surface curve per remaining line, all in one undo step:
 * control points: ``n_points`` at equal arc length along the 3D polyline;
 * region: the ring-geodesic neighbourhood of the triangles the line
   crosses (:mod:`.rings`), at most ``max_rings`` rings, never entering
-  another kept line's triangles. Those vertices are the ROI, with influence
-  a Gaussian of the ring index (1 on the line, 0 just past the last ring);
-  every other vertex is ``FIXED``: the curve never moves it.
+  another kept line's triangles. With ``region="rings"`` (the default)
+  those vertices are the ROI; with ``region="planes"`` (the thesis, 6.3)
+  the line is segmented as a sketch (section 3.1: cutting planes at its
+  ends) and the rings keep their START / ROI / END labels. Every vertex
+  past the rings is ``FIXED``: the curve never moves it;
+* influence: with ``falloff="thesis"`` (the default) the thesis'
+  exp(-d^2 / 2 sigma^2) with sigma = sqrt(d), d the ring index (6.4), that
+  is exp(-d/2), stopping with a step of exp(-K/2) after the last ring K;
+  with ``falloff="gaussian"`` (the default when ``sigma`` is given) a
+  Gaussian of width ``sigma`` shifted to reach 0 just past the last ring.
+  docs/math.md (chapter 6) has the measured difference.
 
 :func:`suggestive_lines` returns the lines this source would use, in the
 same order (longest first), so a UI can show them numbered and pass the
@@ -27,12 +35,13 @@ import numpy as np
 
 import sdeform
 from sdeform.camera import Camera
-from sdeform.curves import resample_polyline
+from sdeform.curves import catmull_rom, resample_polyline
 from sdeform.errors import HandleError
 from sdeform.protocols import FIXED, ROI, HandleSpec, Parameter
 
 from sdeform.lines import DEFAULT_THRESHOLD, KINDS, Polyline, chain_lines, extract_lines
-from sdeform.rings import ring_distance, ring_weights
+from sdeform.rings import ring_distance, ring_weights, thesis_ring_weights
+from sdeform.regions import segment_between_planes
 
 from .._open3d_raycast import visible_points
 from .stroke import check_camera
@@ -44,6 +53,9 @@ NAME = "suggestive-contours"
 DEFAULT_POINTS = 6
 DEFAULT_RINGS = 10
 DEFAULT_MIN_LENGTH = 0.25
+#: How a line's region and influence are made (docs/math.md, chapter 6): ours first (the defaults), then the thesis'.
+REGIONS = ("rings", "planes")
+FALLOFFS = ("thesis", "gaussian")
 #: A line counts as seen when at least this fraction of its length is unoccluded and on screen.
 VISIBLE_FRACTION = 0.5
 
@@ -148,12 +160,26 @@ def control_points(line: Polyline, n_points: int) -> np.ndarray:
     return resample_polyline(line.points, n_points)
 
 
-def line_region(mesh, line: Polyline, others, max_rings: int, sigma: float | None = None):
-    """(region (n,) int8, influence (n,) float64) of a curve on ``line``, the other lines' triangles as barriers."""
+def line_region(mesh, line: Polyline, others, max_rings: int, sigma: float | None = None, region: str = "rings",
+                falloff: str = "thesis", points: np.ndarray | None = None):
+    """(region (n,) int8, influence (n,) float64) of a curve on ``line``, the other lines' triangles as barriers.
+
+    ``region="planes"`` labels the rings by the thesis' segmentation of the
+    curve through ``points`` (its control points; default: the line's).
+    """
     barrier = np.concatenate([o.faces for o in others]) if others else None
     dist = ring_distance(mesh, line.faces, max_rings, barrier)
-    region = np.where(dist >= 0, ROI, FIXED).astype(np.int8)
-    return region, ring_weights(dist, max_rings, sigma)
+    reached = dist >= 0
+    if region == "planes":
+        pts = control_points(line, DEFAULT_POINTS) if points is None else points
+        _, tangents = catmull_rom(pts, np.array([0.0, 1.0]))
+        seeds = np.unique(mesh.faces[line.faces].ravel())
+        sides = segment_between_planes(mesh, pts[0], tangents[0], pts[-1], -tangents[-1], seeds)
+        labels = np.where(reached, sides, FIXED).astype(np.int8)
+    else:
+        labels = np.where(reached, ROI, FIXED).astype(np.int8)
+    weights = thesis_ring_weights(dist) if falloff == "thesis" else ring_weights(dist, max_rings, sigma)
+    return labels, weights
 
 
 class SuggestiveContourSource:
@@ -172,14 +198,29 @@ class SuggestiveContourSource:
         Parameter("sigma", float, None, minimum=0.0, above_minimum=True,
                   help="width of the falloff in rings (default (max_rings + 1) / 2)"),
         Parameter("visible_only", bool, True, help="keep only the lines seen from the camera"),
+        Parameter("region", str, REGIONS[0], choices=REGIONS,
+                  help="'rings': the rings are the ROI; 'planes': the thesis' cutting planes label them (6.3)"),
+        Parameter("falloff", str, None, choices=FALLOFFS,
+                  help="'thesis': exp(-d/2), sigma = sqrt(d) (6.4); 'gaussian': width sigma, 0 past the last ring "
+                       "(default 'thesis', or 'gaussian' when sigma is given)"),
     )
 
     def create(self, mesh, camera=None, min_length: float | None = None, max_rings: int = DEFAULT_RINGS,
                threshold: float = DEFAULT_THRESHOLD, n_points: int = DEFAULT_POINTS, exclude=(),
-               kinds=KINDS, sigma: float | None = None, visible_only: bool = True, **extra):
+               kinds=KINDS, sigma: float | None = None, visible_only: bool = True, region: str = REGIONS[0],
+               falloff: str | None = None, **extra):
         if extra:
             raise HandleError(f"{NAME} handle: unknown parameters {sorted(extra)} (known: camera, min_length, "
-                              "max_rings, threshold, n_points, exclude, kinds, sigma, visible_only)")
+                              "max_rings, threshold, n_points, exclude, kinds, sigma, visible_only, region, falloff)")
+        if region not in REGIONS:
+            raise HandleError(f"{NAME}: region must be one of {list(REGIONS)}, got {region!r}")
+        if falloff is None:
+            falloff = "gaussian" if sigma is not None else "thesis"
+        if falloff not in FALLOFFS:
+            raise HandleError(f"{NAME}: falloff must be one of {list(FALLOFFS)}, got {falloff!r}")
+        if sigma is not None and falloff == "thesis":
+            raise HandleError(f"{NAME}: sigma sets the 'gaussian' falloff's width; the thesis falloff has "
+                              "sigma = sqrt(ring distance): leave sigma out or use falloff='gaussian'")
         camera = _check_camera(camera)
         max_rings = _number(max_rings, "max_rings", 0, integer=True)
         n_points = _number(n_points, "n_points", 2, integer=True)
@@ -203,8 +244,13 @@ class SuggestiveContourSource:
             raise HandleError(f"{NAME}: every line of this view is excluded; nothing to make a curve from")
         specs = []
         for i, line in enumerate(kept):  # one curve per line
-            region, influence = line_region(mesh, line, kept[:i] + kept[i + 1:], max_rings, sigma)
-            specs.append(HandleSpec(control_points(line, n_points), region, "surface", {}, influence))
+            points = control_points(line, n_points)
+            labels, influence = line_region(mesh, line, kept[:i] + kept[i + 1:], max_rings, sigma, region, falloff,
+                                            points)
+            if not (labels == ROI).any():
+                raise HandleError(f"{NAME}: line {found.index(line)} has no vertex between its end planes within "
+                                  f"{max_rings} rings; use region='rings' or exclude it")
+            specs.append(HandleSpec(points, labels, "surface", {}, influence))
         return specs
 
 

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 import sdeform
+from sdeform.curves import catmull_rom
 from sdeform.protocols import FIXED, ROI
+from sdeform.regions import segment_between_planes
 from sdeform.lines import Lines, chain_lines, chain_segments, extract_lines, view_terms
 from sdeform.rings import ring_distance, ring_weights
 from sdeform_builtins.sources.suggestive_contours import suggestive_lines, winding_number
@@ -297,15 +299,74 @@ def test_homer_mouth_line_drags_the_mouth_and_nothing_past_the_rings(models):
     assert moved[fixed].max() < 1e-9
     # the mouth region moves outward, by up to about the drag
     roi = curve.region == ROI
-    assert moved[roi].max() == pytest.approx(step, rel=0.5)
+    assert 0.3 * step < moved[roi].max() < 1.5 * step
     out = ((doc.positions - before)[roi] @ normal)
-    assert out.max() > 0.5 * step
+    assert out.max() > 0.3 * step
     doc.undo()
     np.testing.assert_array_equal(doc.positions, before)
 
 
 MOUTH_CENTER = np.array([0.5, 0.757, 0.571])  # the lip line, seen in docs/images/contours-homer-front.png
 MOUTH_RADIUS = 0.1
+
+
+# -- the chapter-6 region and falloff, and ours -------------------------------------------------------
+
+
+def test_falloffs_thesis_by_default_and_the_shifted_gaussian_when_asked():
+    """Thesis 6.4: exp(-d^2 / 2 sigma^2) with sigma = sqrt(d), i.e. exp(-d/2) in rings; ours on request."""
+    mesh = bumpy_sphere()
+    cam = sdeform.Camera.look_at((0.3, 0.4, 4.0), (0, 0, 0))
+    found = suggestive_lines(mesh, cam, min_length=0.2)
+    K = 4
+    made = {}
+    for name, params in {"default": {}, "thesis": {"falloff": "thesis"}, "gaussian": {"falloff": "gaussian"},
+                         "sigma": {"sigma": 1.5}}.items():
+        doc = sdeform.Document(mesh)
+        ids = doc.add_handle("suggestive-contours", camera=cam, min_length=0.2, max_rings=K, **params)
+        made[name] = [doc.curves[cid].influence for cid in ids]
+    for i, line in enumerate(found):
+        dist = ring_distance(mesh, line.faces, K, np.concatenate([o.faces for j, o in enumerate(found) if j != i]))
+        thesis = np.where(dist >= 0, np.exp(-dist / 2.0), 0.0)
+        np.testing.assert_allclose(made["default"][i], thesis, rtol=1e-15, atol=0)
+        np.testing.assert_array_equal(made["thesis"][i], made["default"][i])
+        assert made["default"][i][dist == K].min() == pytest.approx(np.exp(-K / 2))  # the step past the last ring
+        np.testing.assert_array_equal(made["gaussian"][i], ring_weights(dist, K))  # the earlier default, unchanged
+        np.testing.assert_array_equal(made["sigma"][i], ring_weights(dist, K, 1.5))
+        assert made["gaussian"][i][dist == K].max() < 0.2 and (made["gaussian"][i][dist < 0] == 0).all()
+
+
+def test_planes_region_labels_the_rings_by_the_cutting_planes_and_moves_nothing_past_them():
+    mesh = bumpy_sphere()
+    cam = sdeform.Camera.look_at((0.3, 0.4, 4.0), (0, 0, 0))
+    found = suggestive_lines(mesh, cam, min_length=0.2)
+    K = 4
+    rings_doc, planes_doc = sdeform.Document(mesh), sdeform.Document(mesh)
+    ids_r = rings_doc.add_handle("suggestive-contours", camera=cam, min_length=0.2, max_rings=K)
+    ids_p = planes_doc.add_handle("suggestive-contours", camera=cam, min_length=0.2, max_rings=K, region="planes")
+    sides = 0
+    for i, (a, b) in enumerate(zip(ids_r, ids_p)):
+        ra, rb = rings_doc.curves[a].region, planes_doc.curves[b].region
+        reach = ra == ROI
+        assert ((rb == FIXED) == ~reach).all()  # the same rings ...
+        assert (rb[reach] != FIXED).all() and (rb == ROI).any()  # ... labelled by the planes
+        sides += int(np.isin(rb, (sdeform.START, sdeform.END)).sum())
+        np.testing.assert_array_equal(rings_doc.curves[a].influence, planes_doc.curves[b].influence)
+        # the labels are the section 3.1 segmentation of the curve, where the rings reach
+        pts = planes_doc.curves[b].control_points
+        _, tang = catmull_rom(pts, np.array([0.0, 1.0]))
+        seg = segment_between_planes(mesh, pts[0], tang[0], pts[-1], -tang[-1], np.unique(mesh.faces[found[i].faces]))
+        np.testing.assert_array_equal(rb[reach], seg[reach])
+    assert sides > 0, "some ring vertices lie past a line's end planes"
+    # a drag moves nothing past the rings, and undo is exact
+    cid = ids_p[0]
+    c = planes_doc.curves[cid]
+    before = np.array(planes_doc.positions)
+    planes_doc.move_control_points(cid, {2: c.control_points[2] * 1.05, 1: c.control_points[1] * 1.03})
+    moved = np.linalg.norm(planes_doc.positions - before, axis=1)
+    assert moved.max() > 1e-3 and moved[c.region == FIXED].max() == 0.0
+    planes_doc.undo()
+    np.testing.assert_array_equal(planes_doc.positions, before)
 
 
 # -- bad input ----------------------------------------------------------------------------------------
@@ -334,6 +395,9 @@ def test_bad_input_is_refused_and_changes_nothing():
     check_refused(doc, "unknown parameters", camera=cam, rings=3)
     check_refused(doc, "exclude names lines", camera=cam, min_length=0.2, exclude=[99])
     check_refused(doc, "kinds", camera=cam, kinds=["ridges"])
+    check_refused(doc, "region must be one of", camera=cam, region="cones")
+    check_refused(doc, "falloff must be one of", camera=cam, falloff="linear")
+    check_refused(doc, "sigma sets the 'gaussian' falloff", camera=cam, sigma=2.0, falloff="thesis")
     # a flat sheet has neither contours nor suggestive contours from above
     flat = cosine_sheet(a=0.0, nx=30, ny=30)
     check_refused(sdeform.Document(flat), "no contour or suggestive line",
