@@ -66,7 +66,7 @@ class ViewTerms:
 
 @dataclass(frozen=True, eq=False)
 class Lines:
-    """Line segments, one per face a line crosses.
+    """Line segments, one per face a line crosses (two where its test holds at both ends but not between).
 
     Attributes
     ----------
