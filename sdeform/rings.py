@@ -10,8 +10,8 @@ geodesic distance in units of the local edge length.
 
 The ``rings`` blend scheme and the suggestive-contour source both use
 :func:`ring_falloff`, so a line's region and a rings-blended link fade the
-same way. :func:`thesis_ring_weights` is the thesis' own falloff (6.4), kept
-for comparison (docs/math.md, chapter 6).
+same way. :func:`thesis_ring_weights` is the thesis' own falloff (6.4), the
+suggestive-contour source's default (docs/math.md, chapter 6, compares them).
 """
 
 from __future__ import annotations

@@ -53,7 +53,7 @@ NAME = "suggestive-contours"
 DEFAULT_POINTS = 6
 DEFAULT_RINGS = 10
 DEFAULT_MIN_LENGTH = 0.25
-#: How a line's region and influence are made (docs/math.md, chapter 6): ours first (the defaults), then the thesis'.
+#: How a line's region and influence are made, the defaults first (docs/math.md, chapter 6).
 REGIONS = ("rings", "planes")
 FALLOFFS = ("thesis", "gaussian")
 #: A line counts as seen when at least this fraction of its length is unoccluded and on screen.
@@ -196,7 +196,7 @@ class SuggestiveContourSource:
                   help="suggestive-contour threshold, scaled by the feature size (docs/suggestive-contours.md)"),
         Parameter("n_points", int, DEFAULT_POINTS, minimum=2, help="control points of each curve"),
         Parameter("sigma", float, None, minimum=0.0, above_minimum=True,
-                  help="width of the falloff in rings (default (max_rings + 1) / 2)"),
+                  help="width of the 'gaussian' falloff in rings (default (max_rings + 1) / 2)"),
         Parameter("visible_only", bool, True, help="keep only the lines seen from the camera"),
         Parameter("region", str, REGIONS[0], choices=REGIONS,
                   help="'rings': the rings are the ROI; 'planes': the thesis' cutting planes label them (6.3)"),
