@@ -271,29 +271,27 @@ def _face_segments(topo: _Topology, faces: np.ndarray, F: np.ndarray, val: np.nd
 
     n1, n2 = at_ends(num)
     d1, d2 = at_ends(den) if den is not None else (np.ones_like(n1), np.ones_like(n1))
-    pieces = _valid_pieces(n1, n2, d1, d2)
+    (lo1, hi1), (lo2, hi2) = _valid_pieces(n1, n2, d1, d2)
+    first, second = np.flatnonzero(hi1 > lo1), np.flatnonzero(hi2 > lo2)  # the second piece is rare
+    rows = np.concatenate([first, second])
+    lo = np.concatenate([lo1[first], lo2[second]])
+    hi = np.concatenate([hi1[first], hi2[second]])
+    w1, w2 = w1[rows], w2[rows]
     Ff = F.ravel()
-    ia, ib, ic = Ff[ka], Ff[kb], Ff[kc]
+    ia, ib, ic = Ff[ka[rows]], Ff[kb[rows]], Ff[kc[rows]]
     X = topo.vertices
     A = X[ia]
     p1 = A + w1[:, None] * (X[ib] - A)
     d = A + w2[:, None] * (X[ic] - A)
     d -= p1
+    seg = np.empty((len(rows), 2, 3))
+    seg[:, 0] = p1 + lo[:, None] * d
+    seg[:, 1] = p1 + hi[:, None] * d
     n = topo.n
     key_ab = np.minimum(ia, ib) * n + np.maximum(ia, ib)
     key_ac = np.minimum(ia, ic) * n + np.maximum(ia, ic)
-    segs, fcs, keys = [], [], []
-    for lo, hi in pieces:  # two pieces at most
-        alive = np.flatnonzero(hi > lo)
-        lo, hi = lo[alive], hi[alive]
-        seg = np.empty((len(alive), 2, 3))
-        seg[:, 0] = p1[alive] + lo[:, None] * d[alive]
-        seg[:, 1] = p1[alive] + hi[:, None] * d[alive]
-        segs.append(seg)
-        fcs.append(faces[keep[alive]].astype(np.int64))
-        keys.append(np.stack([np.where(lo == 0.0, key_ab[alive], -1), np.where(hi == 1.0, key_ac[alive], -1)],
-                             axis=1).astype(np.int64))
-    return np.concatenate(segs), np.concatenate(fcs), np.concatenate(keys)
+    keys = np.stack([np.where(lo == 0.0, key_ab, -1), np.where(hi == 1.0, key_ac, -1)], axis=1)
+    return seg, faces[keep[rows]].astype(np.int64), keys.astype(np.int64)
 
 
 def extract_lines(mesh, camera, threshold: float = DEFAULT_THRESHOLD, contours: bool = True,
