@@ -336,7 +336,7 @@ def test_falloffs_thesis_by_default_and_the_shifted_gaussian_when_asked():
         assert made["gaussian"][i][dist == K].max() < 0.2 and (made["gaussian"][i][dist < 0] == 0).all()
 
 
-def test_planes_region_labels_the_rings_by_the_cutting_planes_and_moves_nothing_past_them():
+def test_planes_region_labels_the_rings_by_the_cutting_planes_and_moves_nothing_past_them(tmp_path):
     mesh = bumpy_sphere()
     cam = sdeform.Camera.look_at((0.3, 0.4, 4.0), (0, 0, 0))
     found = suggestive_lines(mesh, cam, min_length=0.2)
@@ -365,6 +365,10 @@ def test_planes_region_labels_the_rings_by_the_cutting_planes_and_moves_nothing_
     planes_doc.move_control_points(cid, {2: c.control_points[2] * 1.05, 1: c.control_points[1] * 1.03})
     moved = np.linalg.norm(planes_doc.positions - before, axis=1)
     assert moved.max() > 1e-3 and moved[c.region == FIXED].max() == 0.0
+    planes_doc.save(tmp_path / "planes.sdeform")
+    again = sdeform.open_session(tmp_path / "planes.sdeform")
+    np.testing.assert_array_equal(again.positions, planes_doc.positions)
+    np.testing.assert_array_equal(again.curves[cid].region, c.region)
     planes_doc.undo()
     np.testing.assert_array_equal(planes_doc.positions, before)
 
