@@ -16,7 +16,7 @@ from .errors import CommandError, HandleError, MeshError, PluginError, SdeformEr
 from .frames import DEFAULT_FRAMES, FrameField, rotate_onto, sample_curve
 from .blending import frame_index
 from .history import Command, CommandStack
-from .io import write_mesh
+from .io import posed_mesh, write_mesh
 from .mesh import Mesh
 from .pluginmanager import call_observers, components_of, default_plugin_manager, get_plugin_manager
 from .session_writer import save_session
@@ -663,8 +663,11 @@ class Document:
         save_session(self, path)
 
     def export_mesh(self, path) -> None:
-        """Write the posed mesh to ``path`` (format from the suffix)."""
-        write_mesh(self.plugin_manager, path, self.positions, self.mesh.faces)
+        """Write the posed mesh with the attributes it was read with to ``path`` (format from the suffix).
+
+        Normals are carried through the pose (:func:`sdeform.io.posed_mesh`); docs/mesh-formats.md.
+        """
+        write_mesh(self.plugin_manager, path, posed_mesh(self.mesh, self.positions, self.carried_directions))
 
 
 def _rotation(rotation) -> np.ndarray:

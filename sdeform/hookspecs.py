@@ -18,6 +18,7 @@ if TYPE_CHECKING:  # pragma: no cover - typing only
 
     from .document import Document
     from .history import Command
+    from .io import MeshFormat
     from .mesh import Mesh
     from .protocols import BlendScheme, Constraint, HandleSource
 
@@ -86,16 +87,39 @@ def sdeform_read_mesh(path: str) -> "Mesh | None":
     """
 
 
-@hookspec(firstresult=True)
-def sdeform_write_mesh(path: str, vertices: Any, faces: Any) -> "bool | None":
-    """Write a triangle mesh to ``path``, or return ``None`` if this plugin cannot.
+#: Version of the ``sdeform_write_mesh`` hook: 2 passes the mesh with its attributes (docs/plugins.md).
+WRITE_MESH_HOOK_VERSION = 2
 
-    Called by ``Document.export_mesh``; the first plugin returning ``True`` wins.
+
+@hookspec(firstresult=True)
+def sdeform_write_mesh(path: str, mesh: "Mesh", vertices: Any, faces: Any) -> "bool | None":
+    """Write a mesh to ``path``, or return ``None`` if this plugin cannot.
+
+    Called by ``Document.export_mesh`` and ``sdeform.io.write_mesh``; the
+    first plugin returning ``True`` wins. Hook version 2: implement it as
+    ``sdeform_write_mesh(path, mesh)`` and write ``mesh.vertices`` (posed
+    positions) with ``mesh.attributes`` (polygons, texture coordinates, posed
+    normals, colours, materials; ``None`` for a plain triangle mesh). An
+    implementation of version 1, ``sdeform_write_mesh(path, vertices, faces)``,
+    still works: it gets the positions and triangles, and a warning says the
+    attributes were not written.
 
     :param path: destination path; its suffix names the format.
-    :param vertices: (n, 3) float64 positions.
-    :param faces: (m, 3) int64 triangles.
+    :param mesh: the :class:`sdeform.Mesh` to write (positions and attributes).
+    :param vertices: (n, 3) float64 positions (``mesh.vertices``; version 1).
+    :param faces: (m, 3) int64 triangles (``mesh.faces``; version 1).
     :return: ``True`` once written, ``None`` for a format it does not know.
+    """
+
+
+@hookspec
+def sdeform_mesh_formats() -> "list[MeshFormat]":
+    """Declare the mesh file formats this plugin reads or writes.
+
+    ``sdeform plugins`` lists them and ``sdeform export`` accepts the
+    suffixes declared as written.
+
+    :return: a list of :class:`sdeform.io.MeshFormat` (suffix, read, write, description).
     """
 
 

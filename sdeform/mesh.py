@@ -22,6 +22,11 @@ class Mesh:
         Vertex indices of each triangle. Stored as read-only int64.
     name : str, optional
         Where the mesh came from, used in error messages.
+    attributes : sdeform.attributes.MeshAttributes, optional
+        What the file held besides positions and triangles (its polygons,
+        texture coordinates, normals, colours, materials), for exports; the
+        triangles must be its polygons' fan triangulation. ``None`` for a plain
+        triangle mesh.
 
     Non-manifold edges, several components, holes, duplicated, unreferenced
     vertices and zero-area faces are all accepted: the deformation lives on
@@ -30,7 +35,7 @@ class Mesh:
     coordinates, indices out of range, or all vertices at one point.
     """
 
-    def __init__(self, vertices, faces, name: str = "mesh"):
+    def __init__(self, vertices, faces, name: str = "mesh", attributes=None):
         self.name = str(name)
         try:
             v = np.array(vertices, dtype=np.float64, copy=True)
@@ -73,8 +78,14 @@ class Mesh:
             raise MeshError(f"{self.name}: degenerate mesh (all vertices at one point)")
         v.flags.writeable = False
         f.flags.writeable = False
+        if attributes is not None:
+            attributes.check(v.shape[0], self.name)
+            if attributes.triangle_corners.shape != f.shape or not np.array_equal(
+                    attributes.corners[attributes.triangle_corners], f):
+                raise MeshError(f"{self.name}: the triangles are not the fan triangulation of the attributes' polygons")
         self._vertices = v
         self._faces = f
+        self._attributes = attributes
 
     @property
     def vertices(self) -> np.ndarray:
@@ -85,6 +96,11 @@ class Mesh:
     def faces(self) -> np.ndarray:
         """(m, 3) int64 triangle indices, read-only."""
         return self._faces
+
+    @property
+    def attributes(self):
+        """The file's polygons and attributes (:class:`sdeform.attributes.MeshAttributes`), or ``None``."""
+        return self._attributes
 
     @property
     def n_vertices(self) -> int:
@@ -228,8 +244,16 @@ class Mesh:
     _TOPOLOGY = ("edges", "vertex_adjacency", "adjacency_columns", "adjacency_ones", "degrees", "vertex_faces",
                  "face_adjacency", "components", "n_components", "referenced", "referenced_indices")
 
+    def with_attributes(self, attributes) -> "Mesh":
+        """This mesh with other attributes (checked), sharing positions, faces and derived topology."""
+        if attributes is not None:
+            attributes.check(self.n_vertices, self.name)
+        mesh = self.with_vertices(self._vertices)
+        mesh._attributes = attributes
+        return mesh
+
     def with_vertices(self, vertices) -> "Mesh":
-        """A mesh with these positions and the same faces (sharing the topology already derived).
+        """A mesh with these positions, the same faces and attributes (sharing the topology already derived).
 
         With as many vertices as this mesh, only the new positions are checked (the faces were);
         otherwise it is a new mesh, checked in full.
@@ -242,7 +266,7 @@ class Mesh:
             return Mesh(v, self._faces, name=self.name)  # refused, with the message naming the vertex
         v.flags.writeable = False
         mesh = Mesh.__new__(Mesh)
-        mesh.name, mesh._vertices, mesh._faces = self.name, v, self._faces
+        mesh.name, mesh._vertices, mesh._faces, mesh._attributes = self.name, v, self._faces, self._attributes
         for name in self._TOPOLOGY:
             if name in self.__dict__:
                 mesh.__dict__[name] = self.__dict__[name]

@@ -31,8 +31,6 @@ temporary file in the destination folder and is moved into place with
 
 from __future__ import annotations
 
-import base64
-import json
 import os
 import re
 from itertools import chain
@@ -41,9 +39,14 @@ import numpy as np
 
 import sdeform
 from sdeform import Mesh, MeshError
-from sdeform.fileio import checked_regular_file, read_regular_file, write_atomically
+from sdeform.attributes import (Layer, Material, MeshAttributes, fan_triangulate, polygon_vertex_normals,
+                                triangle_attributes)
+from sdeform.fileio import read_regular_file, write_atomically
+from sdeform.io import MeshFormat
+from sdeform.mesh import face_normals
 
-from .ply import read_ply
+from .gltf import GltfBuilder, gltf_layout, mesh_gltf, read_gltf
+from .ply import ply_bytes, read_ply
 from .stl import read_stl
 
 _COMMENT = re.compile(r"#[^\n]*")
@@ -54,6 +57,9 @@ _INDENT = re.compile(rb"^[ \t]+", re.MULTILINE)
 _AFTER_SLASH = re.compile(rb"/\S*")
 _SPACES = re.compile(rb"[ \t\r\f\v]{2,}|[\t\r\f\v]")  # anything but a single space
 _EDGE_SPACE = re.compile(rb" ?\n ?")
+_OBJ_NORMAL = re.compile(rb"^vn[ \t]", re.MULTILINE)
+_OBJ_USEMTL = re.compile(rb"^usemtl[ \t]+([^\n#]*)", re.MULTILINE)
+_OBJ_MTLLIB = re.compile(rb"^mtllib[ \t]+([^\n#]*)", re.MULTILINE)
 
 
 # --------------------------------------------------------------------------- reading
@@ -67,10 +73,10 @@ def sdeform_read_mesh(path):
     if reader is None:
         return None
     try:
-        vertices, faces = reader(path)
+        vertices, attributes = reader(path)
     except OSError as exc:
         raise MeshError(f"{path}: cannot be read ({exc.strerror or exc})") from None
-    return Mesh(vertices, faces, name=path)
+    return Mesh(vertices, fan_triangulate(attributes.corners, attributes.counts), name=path, attributes=attributes)
 
 
 def _read_bytes(path: str) -> bytes:
@@ -81,15 +87,17 @@ def _read_text(path: str) -> str:
     return _read_bytes(path).decode("utf-8", errors="replace")
 
 
-def read_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
-    """Return ((n, 3) float64 positions, (m, 3) int64 triangles) of a Wavefront OBJ file.
+def read_obj(path: str) -> tuple[np.ndarray, MeshAttributes]:
+    """Return ((n, 3) float64 positions, attributes) of a Wavefront OBJ file.
 
-    One vertex per ``v`` line (``vt``/``vn`` are ignored, so texture seams never
-    split vertices); ``f`` polygons of any size are triangulated as a fan from
-    their first corner; negative indices count back from the last ``v`` line
-    before the face. Raises :class:`MeshError` naming the path and line.
+    One vertex per ``v`` line (texture coordinates and normals are kept per
+    corner, so their seams never split vertices); ``f`` polygons of any size
+    are kept (the mesh's triangles fan them from their first corner);
+    negative indices count back from the last line of their kind before the
+    face. ``usemtl`` and ``mtllib`` give the materials (from the ``.mtl``
+    files when they can be read). Raises :class:`MeshError` naming the path and line.
     """
-    data = _read_bytes(path)
+    original = data = _read_bytes(path)
     if _INDENT.search(data):  # rare; removing it keeps the common case's patterns simple
         data = _INDENT.sub(b"", data)
     newlines = np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == ord("\n"))
@@ -157,7 +165,177 @@ def read_obj(path: str) -> tuple[np.ndarray, np.ndarray]:
             f"{path}: line {n}: face index {text.split()[c].decode()[:40]} is out of range "
             f"(the file has {len(vertices)} vertices, numbered from 1): {line_text(n)!r}"
         )
-    return vertices, fan_triangulate(index, counts)
+    bodies = [m.group(1) for m in f_found]
+    texcoords = _obj_layer(path, data, b"vt", 2, bodies, f_lines, counts, 1, line_number, line_text)
+    normals = _obj_layer(path, data, b"vn", 3, bodies, f_lines, counts, 2, line_number, line_text)
+    materials, polygon_material, libraries = _obj_materials(path, data, f_lines, line_number)
+    vn_lines = line_number([m.start() for m in _OBJ_NORMAL.finditer(data)])
+    source = ObjSource(original.split(b"\n"), v_lines - 1, vn_lines - 1, vertices)
+    return vertices, MeshAttributes(counts, index, texcoords=texcoords, normals=normals,
+                                    polygon_material=polygon_material, materials=materials,
+                                    material_libraries=libraries, source=source)
+
+
+def _obj_layer(path, data, keyword, width, bodies, f_lines, counts, slot, line_number, line_text):
+    """The ``vt`` (slot 1) or ``vn`` (slot 2) table and each corner's row in it, or ``None`` if there is none."""
+    pattern = re.compile(rb"^" + keyword + rb"[ \t]+([^\n#]*)", re.MULTILINE)
+    found = list(pattern.finditer(data))
+    if not found:
+        return None
+    rows = [m.group(1).split()[:width] for m in found]
+    lines = line_number([m.start() for m in found])
+    if keyword == b"vt":  # "vt u" alone means v = 0
+        rows = [row + [b"0"] * (width - len(row)) if row else row for row in rows]
+    for k, row in enumerate(rows):
+        if len(row) < width or not _all_floats(row):
+            n = int(lines[k])
+            raise MeshError(f"{path}: line {n}: '{keyword.decode()}' needs {width} numbers: {line_text(n)!r}")
+    values = np.array(rows, dtype=np.float64).reshape(-1, width)
+    if not np.isfinite(values).all():
+        n = int(lines[np.flatnonzero(~np.isfinite(values).all(axis=1))[0]])
+        raise MeshError(f"{path}: line {n}: non-finite values {line_text(n)!r}")
+    refs = []
+    for body in bodies:
+        for token in body.split():
+            parts = token.split(b"/")
+            refs.append(parts[slot] if len(parts) > slot else b"")
+    present = np.array([bool(r) for r in refs])
+    try:
+        raw = np.array([int(r) if r else 0 for r in refs], dtype=np.int64)
+    except (ValueError, OverflowError):
+        k = next(k for k, r in enumerate(refs) if r and not _all_ints([r]))
+        n = int(f_lines[np.searchsorted(np.cumsum(counts), k, side="right")])
+        raise MeshError(f"{path}: line {n}: face corners' {keyword.decode()} indices must be integers: "
+                        f"{line_text(n)!r}") from None
+    seen = np.repeat(np.searchsorted(lines, f_lines), counts)
+    index = np.where(raw < 0, seen + raw, raw - 1)
+    bad = present & ((raw == 0) | (index < 0) | (index >= len(values)))
+    if bad.any():
+        c = int(np.flatnonzero(bad)[0])
+        n = int(f_lines[np.searchsorted(np.cumsum(counts), c, side="right")])
+        raise MeshError(f"{path}: line {n}: {keyword.decode()} index {int(raw[c])} is out of range "
+                        f"(the file has {len(values)} '{keyword.decode()}' lines, numbered from 1): {line_text(n)!r}")
+    index[~present] = -1
+    return Layer(values, index)
+
+
+def _obj_materials(path, data, f_lines, line_number):
+    """(materials, per-face material index or None, mtllib names) from ``usemtl``/``mtllib`` lines."""
+    libraries = tuple(name.decode("utf-8", "replace") for m in _OBJ_MTLLIB.finditer(data) for name in m.group(1).split())
+    uses = list(_OBJ_USEMTL.finditer(data))
+    if not uses:
+        return (), None, libraries
+    names = [m.group(1).strip().decode("utf-8", "replace") for m in uses]
+    unique = list(dict.fromkeys(names))
+    use_lines = line_number([m.start() for m in uses])
+    which = np.searchsorted(use_lines, f_lines) - 1  # the last usemtl before each face
+    code = np.array([unique.index(name) for name in names], dtype=np.int64)
+    polygon_material = np.where(which >= 0, code[np.maximum(which, 0)], -1)
+    library = read_mtl_files(path, libraries)
+    materials = tuple(library.get(name, Material(name)) for name in unique)
+    return materials, polygon_material, libraries
+
+
+def read_mtl_files(obj_path: str, libraries) -> dict:
+    """Materials by name from the ``.mtl`` files (``Kd``, ``d``, ``map_Kd``); unreadable files give none.
+
+    A material file or texture that is missing is not an error (the OBJ's
+    geometry is whole without it): its materials get the default colour.
+    """
+    folder = os.path.dirname(os.path.abspath(obj_path))
+    out = {}
+    for name in libraries:
+        file = os.path.join(folder, name)
+        try:
+            text = read_regular_file(file, MeshError, what="material file").decode("utf-8", "replace")
+        except MeshError:
+            continue
+        current, fields = None, {}
+        for line in (text + "\nnewmtl").splitlines():
+            words = line.split("#")[0].split()
+            if not words:
+                continue
+            if words[0] == "newmtl":
+                if current is not None:
+                    out.setdefault(current, _mtl_material(current, fields, os.path.dirname(file)))
+                current, fields = " ".join(words[1:]), {}
+            elif current is not None:
+                fields[words[0]] = words[1:]
+    return out
+
+
+def _mtl_material(name: str, fields: dict, folder: str) -> Material:
+    try:
+        kd = [float(x) for x in fields.get("Kd", [0.8, 0.8, 0.8])[:3]]
+        alpha = float(fields.get("d", [1.0])[0])
+    except ValueError:
+        kd, alpha = [0.8, 0.8, 0.8], 1.0
+    texture = fields.get("map_Kd")
+    if not texture:
+        return Material(name, (*kd, alpha))
+    file = os.path.join(folder, texture[-1])  # options (-s, -o, ...) come before the file name
+    try:
+        data = read_regular_file(file, MeshError, what="texture image")
+    except MeshError:
+        data = None
+    mime = None if data is None else "image/png" if data.startswith(b"\x89PNG") else \
+        "image/jpeg" if data.startswith(b"\xff\xd8") else None
+    if mime is None:
+        data = None
+    return Material(name, (*kd, alpha) if "Kd" in fields else (1.0, 1.0, 1.0, alpha), texture=file,
+                    texture_bytes=data, texture_mime=mime)
+
+
+class ObjSource:
+    """An OBJ file's lines, for writing it back with new positions and normals and every other line kept."""
+
+    def __init__(self, lines: list, v_lines: np.ndarray, vn_lines: np.ndarray, positions: np.ndarray):
+        self.lines = lines  # the file split at "\n"
+        self.v_lines = np.asarray(v_lines, dtype=np.int64)
+        self.vn_lines = np.asarray(vn_lines, dtype=np.int64)
+        self.positions = positions  # as read: lines whose position is unchanged are kept byte for byte
+        self.normals = None
+
+    def fits(self, mesh) -> bool:
+        att = mesh.attributes
+        return mesh.n_vertices == self.v_lines.size and (
+            att.normals is None or len(att.normals.values) == self.vn_lines.size)
+
+    def rewritten(self, positions: np.ndarray, normals) -> bytes:
+        lines = list(self.lines)
+        changed = np.flatnonzero((positions != self.positions).any(axis=1))
+        for k, line_index in zip(changed.tolist(), self.v_lines[changed].tolist()):
+            lines[line_index] = _replaced_numbers(lines[line_index], b"v", positions[k])
+        if normals is not None and self.vn_lines.size:
+            rest = self._rest_normals()
+            moved = np.flatnonzero((normals.values != rest).any(axis=1))
+            for k, line_index in zip(moved.tolist(), self.vn_lines[moved].tolist()):
+                lines[line_index] = _replaced_numbers(lines[line_index], b"vn", normals.values[k])
+        return b"\n".join(lines)
+
+    def _rest_normals(self) -> np.ndarray:
+        if self.normals is None:
+            rows = [_numbers(self.lines[i]) for i in self.vn_lines.tolist()]
+            self.normals = np.array([r[:3] for r in rows], dtype=np.float64).reshape(-1, 3)
+        return self.normals
+
+
+def _numbers(line: bytes) -> list:
+    return [float(t) for t in line.split(b"#")[0].split()[1:4]]
+
+
+def _replaced_numbers(line: bytes, keyword: bytes, values) -> bytes:
+    """``line`` with its first three numbers replaced (extra numbers, such as vertex colours, kept)."""
+    end = b"\r" if line.endswith(b"\r") else b""
+    body, hash_, comment = line.rstrip(b"\r").partition(b"#")
+    indent = body[:len(body) - len(body.lstrip())]
+    extra = body.split()[4:]
+    text = indent + keyword + (" %r %r %r" % tuple(float(x) for x in values)).encode()
+    if extra:
+        text += b" " + b" ".join(extra)
+    if hash_:
+        text += b" #" + comment
+    return text + end
 
 
 def _obj_vertices(bodies: list) -> "np.ndarray | int":
@@ -178,26 +356,8 @@ def _obj_vertices(bodies: list) -> "np.ndarray | int":
     return np.array(rows, dtype=np.float64)
 
 
-def fan_triangulate(corners: np.ndarray, counts: np.ndarray) -> np.ndarray:
-    """Return (sum(counts - 2), 3) triangles fanning each polygon from its first corner.
-
-    Parameters
-    ----------
-    corners : (sum(counts),) int
-        Vertex indices of all polygons, one after the other.
-    counts : (p,) int
-        Number of corners of each polygon, each at least 3.
-    """
-    starts = np.cumsum(counts) - counts
-    per_polygon = counts - 2
-    polygon = np.repeat(np.arange(counts.size), per_polygon)
-    first = starts[polygon]
-    step = np.arange(polygon.size) - np.repeat(np.cumsum(per_polygon) - per_polygon, per_polygon) + 1
-    return np.stack([corners[first], corners[first + step], corners[first + step + 1]], axis=1)
-
-
-def read_off(path: str) -> tuple[np.ndarray, np.ndarray]:
-    """Return ((n, 3) float64 positions, (m, 3) int64 triangles) of an ASCII OFF file.
+def read_off(path: str) -> tuple[np.ndarray, MeshAttributes]:
+    """Return ((n, 3) float64 positions, the polygons) of an ASCII OFF file.
 
     Accepts the ``OFF``/``COFF``/``NOFF``/``4OFF`` headers (extra per-vertex
     columns and face colours are ignored) and polygons of any size, fan
@@ -264,7 +424,7 @@ def read_off(path: str) -> tuple[np.ndarray, np.ndarray]:
             f"{path}: line {line_no + 1}: face index {list(chain.from_iterable(polygons))[out[0]][:40]} is out of range "
             f"[0, {n_vertices}): {text.strip()!r}"
         )
-    return vertices, fan_triangulate(corners, counts)
+    return vertices, MeshAttributes(counts, corners)
 
 
 def _clamped_int(token) -> int:
@@ -291,92 +451,19 @@ def _all_ints(tokens) -> bool:
     return bool(tokens)
 
 
-def _read_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
-    polygons = read_ply(_read_bytes(path), path)
-    return polygons.vertices, fan_triangulate(polygons.corners, polygons.counts)
+def _read_ply(path: str) -> tuple[np.ndarray, MeshAttributes]:
+    return read_ply(_read_bytes(path), path)
 
 
-def _read_stl(path: str) -> tuple[np.ndarray, np.ndarray]:
+def _read_stl(path: str) -> tuple[np.ndarray, MeshAttributes]:
     corners = read_stl(_read_bytes(path), path)
-    return weld_coincident(corners.reshape(-1, 3), np.arange(corners.shape[0] * 3).reshape(-1, 3))
+    vertices, faces = weld_coincident(corners.reshape(-1, 3), np.arange(corners.shape[0] * 3).reshape(-1, 3))
+    return vertices, triangle_attributes(faces)
 
 
-def _read_gltf(path: str) -> tuple[np.ndarray, np.ndarray]:
-    check_gltf(_read_bytes(path), path)
-    return _read_open3d(path, weld=True)
-
-
-def check_gltf(data: bytes, path: str) -> None:
-    """Refuse a .glb/.gltf file whose container is inconsistent, before ASSIMP reads it.
-
-    A GLB's declared length must be the file's and its chunks must fit in it;
-    the JSON must parse, and each buffer's ``byteLength`` must fit in what an
-    embedded buffer holds. (ASSIMP's own checks of accessors remain.)
-    """
-    if data[:4] == b"glTF":
-        if len(data) < 20:
-            raise MeshError(f"{path}: truncated GLB ({len(data)} bytes)")
-        version, length = int.from_bytes(data[4:8], "little"), int.from_bytes(data[8:12], "little")
-        if version != 2:
-            raise MeshError(f"{path}: GLB version {version}; sdeform reads glTF 2.0")
-        if length != len(data):
-            raise MeshError(f"{path}: the GLB header declares {length:,} bytes but the file has {len(data):,} "
-                            "(truncated or damaged)")
-        at, chunks = 12, []
-        while at < len(data):
-            if at + 8 > len(data):
-                raise MeshError(f"{path}: truncated GLB chunk header at byte {at:,}")
-            size = int.from_bytes(data[at:at + 4], "little")
-            if at + 8 + size > len(data):
-                raise MeshError(f"{path}: a GLB chunk declares {size:,} bytes but only {len(data) - at - 8:,} are left")
-            chunks.append((data[at + 4:at + 8], data[at + 8:at + 8 + size]))
-            at += 8 + size
-        if not chunks or chunks[0][0] != b"JSON":
-            raise MeshError(f"{path}: a GLB file must start with its JSON chunk")
-        text, binary = chunks[0][1], [c for kind, c in chunks[1:] if kind == b"BIN\0"]
-    else:
-        text, binary = data, []
-    try:
-        gltf = json.loads(text.decode("utf-8"))
-    except (UnicodeDecodeError, ValueError, RecursionError):
-        raise MeshError(f"{path}: not a glTF file (its JSON does not parse)") from None
-    if not isinstance(gltf, dict):
-        raise MeshError(f"{path}: not a glTF file (its JSON is not an object)")
-    buffers = gltf.get("buffers", [])
-    if not isinstance(buffers, list):
-        raise MeshError(f"{path}: glTF 'buffers' must be a list")
-    for k, buffer in enumerate(buffers):
-        length = buffer.get("byteLength") if isinstance(buffer, dict) else None
-        if type(length) is not int or length < 0:
-            raise MeshError(f"{path}: glTF buffer {k} has no valid byteLength")
-        uri = buffer.get("uri")
-        if uri is None:
-            have = len(binary[0]) if binary and k == 0 else 0
-        elif isinstance(uri, str) and uri.startswith("data:"):
-            have = len(uri) * 3 // 4
-        else:
-            raise MeshError(f"{path}: glTF buffer {k} refers to another file ({str(uri)[:60]!r}); "
-                            "sdeform reads self-contained .glb/.gltf files only")
-        if length > have:
-            raise MeshError(f"{path}: glTF buffer {k} declares {length:,} bytes but holds {have:,} (truncated)")
-
-
-def _read_open3d(path: str, weld: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Positions and triangles through Open3D; ``weld`` merges exactly coincident positions."""
-    import open3d as o3d
-
-    checked_regular_file(path, MeshError, what="mesh file")
-
-    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-        mesh = o3d.io.read_triangle_mesh(path, enable_post_processing=False, print_progress=False)
-    vertices = np.asarray(mesh.vertices, dtype=np.float64)
-    faces = np.asarray(mesh.triangles, dtype=np.int64)
-    if vertices.shape[0] == 0:
-        kind = os.path.splitext(path)[1].lstrip(".").upper()
-        raise MeshError(f"{path}: not a readable {kind} mesh (broken, empty, or unsupported variant)")
-    if weld and faces.size:
-        vertices, faces = weld_coincident(vertices, faces)
-    return vertices, faces
+def _read_gltf(path: str) -> tuple[np.ndarray, MeshAttributes]:
+    vertices, _, attributes = read_gltf(_read_bytes(path), path)
+    return vertices, attributes
 
 
 def weld_coincident(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -407,30 +494,33 @@ _READERS = {
 # --------------------------------------------------------------------------- writing
 
 
+#: What ``sdeform plugins`` lists and ``sdeform export`` accepts (through ``sdeform_mesh_formats``).
+FORMATS = [
+    MeshFormat(".obj", read=True, write=True, description="Wavefront OBJ: polygons, UVs, normals, groups, materials"),
+    MeshFormat(".ply", read=True, write=True, description="PLY: polygons and every vertex property"),
+    MeshFormat(".glb", read=True, write=True, description="binary glTF 2.0: normals, UVs, colours, material"),
+    MeshFormat(".gltf", read=True, write=True, description="glTF 2.0 text, buffer and textures embedded"),
+    MeshFormat(".off", read=True, write=True, description="ASCII OFF: polygons"),
+    MeshFormat(".stl", read=True, write=True, description="binary STL: triangles and face normals"),
+]
+
+
 @sdeform.hookimpl
-def sdeform_write_mesh(path, vertices, faces):
-    """Write a triangle mesh to ``path`` if its suffix is a known format; return ``True``, else ``None``."""
+def sdeform_mesh_formats():
+    return FORMATS
+
+
+@sdeform.hookimpl
+def sdeform_write_mesh(path, mesh):
+    """Write ``mesh`` (posed positions, attributes) to ``path`` if its suffix is a known format; ``True``, else ``None``."""
     path = os.fspath(path)
     writer = _WRITERS.get(os.path.splitext(path)[1].lower())
     if writer is None:
         return None
-    vertices, faces = _checked_arrays(path, vertices, faces)
-    write_atomically(path, lambda tmp: writer(tmp, vertices, faces), MeshError)
+    if not isinstance(mesh, Mesh):
+        raise MeshError(f"{path}: the mesh to write must be a sdeform.Mesh, got {type(mesh).__name__}")
+    write_atomically(path, lambda tmp: writer(tmp, mesh), MeshError)
     return True
-
-
-def _checked_arrays(path, vertices, faces) -> tuple[np.ndarray, np.ndarray]:
-    v = np.ascontiguousarray(vertices, dtype=np.float64)
-    f = np.ascontiguousarray(faces)
-    if v.ndim != 2 or v.shape[1] != 3 or v.shape[0] == 0:
-        raise MeshError(f"{path}: vertices to write must be a non-empty (n, 3) array, got shape {v.shape}")
-    if f.ndim != 2 or f.shape[1] != 3 or not np.issubdtype(f.dtype, np.integer):
-        raise MeshError(f"{path}: faces to write must be an (m, 3) integer array, got {f.dtype} {f.shape}")
-    if not np.isfinite(v).all():
-        raise MeshError(f"{path}: refusing to write non-finite vertex coordinates")
-    if f.size and (f.min() < 0 or f.max() >= v.shape[0]):
-        raise MeshError(f"{path}: face indices out of range [0, {v.shape[0]})")
-    return v, f.astype(np.int64)
 
 
 def _write_bytes(tmp: str, chunks) -> None:
@@ -439,107 +529,101 @@ def _write_bytes(tmp: str, chunks) -> None:
             stream.write(chunk)
 
 
-def write_obj(tmp: str, vertices: np.ndarray, faces: np.ndarray) -> None:
-    """OBJ text with shortest round-trip floats (``%r``), so reading back is exact."""
-    n, m = len(vertices), len(faces)
-    head = f"# sdeform\n# {n} vertices, {m} triangles\n".encode()
-    body_v = (("v %r %r %r\n" * n) % tuple(vertices.ravel().tolist())).encode()
-    body_f = (("f %d %d %d\n" * m) % tuple((faces + 1).ravel().tolist())).encode()
-    _write_bytes(tmp, [head, body_v, body_f])
+def _polygons(mesh: Mesh):
+    """The attributes of ``mesh``, its triangles as polygons when it has none."""
+    return mesh.attributes if mesh.attributes is not None else triangle_attributes(mesh.faces)
 
 
-def write_off(tmp: str, vertices: np.ndarray, faces: np.ndarray) -> None:
-    """ASCII OFF with shortest round-trip floats, so reading back is exact."""
-    n, m = len(vertices), len(faces)
-    body_v = (("%r %r %r\n" * n) % tuple(vertices.ravel().tolist())).encode()
-    body_f = (("3 %d %d %d\n" * m) % tuple(faces.ravel().tolist())).encode()
-    _write_bytes(tmp, [f"OFF\n{n} {m} 0\n".encode(), body_v, body_f])
+def write_obj(tmp: str, mesh: Mesh) -> None:
+    """OBJ text: the source file's lines with positions and normals replaced, or a new file.
+
+    Floats are written as shortest round-trip text (``%r``), so reading back is exact.
+    """
+    att = mesh.attributes
+    if att is not None and isinstance(att.source, ObjSource) and att.source.fits(mesh):
+        _write_bytes(tmp, [att.source.rewritten(mesh.vertices, att.normals)])
+        return
+    att = _polygons(mesh)
+    n = mesh.n_vertices
+    parts = [f"# sdeform\n# {n} vertices, {att.n_polygons} polygons\n".encode(),
+             (("v %r %r %r\n" * n) % tuple(mesh.vertices.ravel().tolist())).encode()]
+    refs = [(att.corners + 1).astype(str)]
+    for prefix, layer in (("vt", att.texcoords), ("vn", att.normals)):
+        if layer is None:
+            refs.append(None)
+            continue
+        rows = att.corners if layer.index is None else layer.index
+        parts.append(((f"{prefix}" + " %r" * layer.values.shape[1] + "\n") * len(layer.values)
+                      % tuple(layer.values.ravel().tolist())).encode())
+        refs.append(np.where(rows >= 0, (rows + 1).astype(str), ""))
+    tex, nor = refs[1], refs[2]
+    corner = refs[0]
+    if tex is not None or nor is not None:
+        slash = np.full(corner.size, "/", dtype=object)
+        corner = corner.astype(object) + slash + (tex.astype(object) if tex is not None else "") + \
+            ((slash + nor.astype(object)) if nor is not None else "")
+    ends = np.cumsum(att.counts)
+    tokens = corner.tolist()
+    starts = ends - att.counts
+    parts.append("".join("f " + " ".join(tokens[a:b]) + "\n" for a, b in zip(starts.tolist(), ends.tolist())).encode())
+    _write_bytes(tmp, parts)
 
 
-def write_stl(tmp: str, vertices: np.ndarray, faces: np.ndarray) -> None:
+def write_off(tmp: str, mesh: Mesh) -> None:
+    """ASCII OFF with shortest round-trip floats (exact) and the polygons as they were."""
+    att = _polygons(mesh)
+    n, p = mesh.n_vertices, att.n_polygons
+    body_v = (("%r %r %r\n" * n) % tuple(mesh.vertices.ravel().tolist())).encode()
+    ends = np.cumsum(att.counts).tolist()
+    corners = att.corners.astype(str).tolist()
+    body_f = "".join(f"{b - a} " + " ".join(corners[a:b]) + "\n"
+                     for a, b in zip([0] + ends[:-1], ends)).encode()
+    _write_bytes(tmp, [f"OFF\n{n} {p} 0\n".encode(), body_v, body_f])
+
+
+def write_stl(tmp: str, mesh: Mesh) -> None:
     """Binary STL (float32 corners and unit normals, zero for degenerate triangles)."""
-    corners = vertices[faces]
-    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    length = np.linalg.norm(normals, axis=1, keepdims=True)
-    normals = np.divide(normals, length, out=np.zeros_like(normals), where=length > 0)
+    corners = mesh.vertices[mesh.faces]
     record = np.dtype([("normal", "<f4", 3), ("corners", "<f4", (3, 3)), ("attribute", "<u2")])
-    data = np.zeros(len(faces), dtype=record)
-    data["normal"] = normals
+    data = np.zeros(mesh.n_faces, dtype=record)
+    data["normal"] = face_normals(mesh.vertices, mesh.faces)
     data["corners"] = corners
     header = b"binary STL written by sdeform".ljust(80, b" ")
-    _write_bytes(tmp, [header, np.uint32(len(faces)).tobytes(), data.tobytes()])
+    _write_bytes(tmp, [header, np.uint32(mesh.n_faces).tobytes(), data.tobytes()])
 
 
-def _gltf_parts(vertices: np.ndarray, faces: np.ndarray) -> tuple[dict, bytes]:
-    """The glTF 2.0 JSON and binary buffer of one triangle mesh (uint32 indices, float32 positions)."""
-    indices = faces.astype("<u4").tobytes()
-    positions32 = vertices.astype("<f4")
-    positions = positions32.tobytes()
-    offset = len(indices)  # a multiple of 4, as float32 accessors need
-    buffer = indices + positions
-    gltf = {
-        "asset": {"version": "2.0", "generator": "sdeform"},
-        "scene": 0,
-        "scenes": [{"nodes": [0]}],
-        "nodes": [{"mesh": 0}],
-        "meshes": [{"primitives": [{"attributes": {"POSITION": 1}, "indices": 0, "mode": 4}]}],
-        "buffers": [{"byteLength": len(buffer)}],
-        "bufferViews": [
-            {"buffer": 0, "byteOffset": 0, "byteLength": len(indices), "target": 34963},
-            {"buffer": 0, "byteOffset": offset, "byteLength": len(positions), "target": 34962},
-        ],
-        "accessors": [
-            {"bufferView": 0, "componentType": 5125, "count": int(faces.size), "type": "SCALAR"},
-            {
-                "bufferView": 1,
-                "componentType": 5126,
-                "count": len(vertices),
-                "type": "VEC3",
-                "min": positions32.min(axis=0).astype(float).tolist(),
-                "max": positions32.max(axis=0).astype(float).tolist(),
-            },
-        ],
-    }
-    return gltf, buffer
+def gltf_builder(mesh: Mesh) -> GltfBuilder:
+    """The glTF document of ``mesh`` (its positions, normals, UVs, colours and materials)."""
+    layout = gltf_layout(mesh)
+    return mesh_gltf(layout, mesh.vertices[layout.vertex], gltf_normals(mesh, layout),
+                     name=os.path.splitext(os.path.basename(mesh.name))[0] or "mesh")
 
 
-def write_glb(tmp: str, vertices: np.ndarray, faces: np.ndarray) -> None:
-    """Binary glTF 2.0: a JSON chunk and a BIN chunk, each padded to 4 bytes."""
-    gltf, buffer = _gltf_parts(vertices, faces)
-    text = json.dumps(gltf, separators=(",", ":")).encode()
-    text += b" " * (-len(text) % 4)
-    buffer += b"\0" * (-len(buffer) % 4)
-    total = 12 + 8 + len(text) + 8 + len(buffer)
-    _write_bytes(
-        tmp,
-        [
-            b"glTF" + np.array([2, total], "<u4").tobytes(),
-            np.array([len(text), 0x4E4F534A], "<u4").tobytes(),  # "JSON"
-            text,
-            np.array([len(buffer), 0x004E4942], "<u4").tobytes(),  # "BIN\0"
-            buffer,
-        ],
-    )
+def gltf_normals(mesh: Mesh, layout) -> np.ndarray:
+    """(w, 3) normals per glTF vertex: the mesh's own where it has them, else recomputed from its polygons."""
+    att = _polygons(mesh)
+    smooth = polygon_vertex_normals(mesh.vertices, att.counts, att.corners)[layout.vertex]
+    if layout.normals is None:
+        return smooth
+    out = np.array(layout.normals)
+    missing = layout.normal_rows < 0
+    out[missing] = smooth[missing]
+    return out
 
 
-def write_gltf(tmp: str, vertices: np.ndarray, faces: np.ndarray) -> None:
-    """Text glTF 2.0 with the buffer embedded as a base64 data URI (one self-contained file)."""
-    gltf, buffer = _gltf_parts(vertices, faces)
-    gltf["buffers"][0]["uri"] = "data:application/octet-stream;base64," + base64.b64encode(buffer).decode()
-    _write_bytes(tmp, [json.dumps(gltf).encode()])
+def write_glb(tmp: str, mesh: Mesh) -> None:
+    """Binary glTF 2.0 (float32 attributes, uint32 indices, the texture embedded)."""
+    _write_bytes(tmp, [gltf_builder(mesh).glb()])
 
 
-def write_ply(tmp: str, vertices: np.ndarray, faces: np.ndarray) -> None:
-    """Binary PLY with float64 positions through Open3D (exact)."""
-    import open3d as o3d
+def write_gltf(tmp: str, mesh: Mesh) -> None:
+    """Text glTF 2.0 with the buffer (and texture) embedded as a base64 data URI: one self-contained file."""
+    _write_bytes(tmp, [gltf_builder(mesh).gltf()])
 
-    mesh = o3d.geometry.TriangleMesh(
-        o3d.utility.Vector3dVector(np.array(vertices)), o3d.utility.Vector3iVector(faces.astype(np.int32))
-    )
-    with o3d.utility.VerbosityContextManager(o3d.utility.VerbosityLevel.Error):
-        ok = o3d.io.write_triangle_mesh(tmp, mesh, write_ascii=False, write_vertex_normals=False)
-    if not ok:
-        raise OSError("Open3D's PLY writer failed")
+
+def write_ply(tmp: str, mesh: Mesh) -> None:
+    """PLY: the source file with positions and normals replaced, or a new binary file (float64 positions)."""
+    _write_bytes(tmp, [ply_bytes(mesh)])
 
 
 _WRITERS = {

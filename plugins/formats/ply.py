@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import struct
 from array import array
-from itertools import accumulate
+from itertools import accumulate, chain
 from dataclasses import dataclass
 
 import numpy as np
@@ -116,8 +116,22 @@ def _property(words: list, where: str, line: str) -> Property:
                     f"with PLY types, got {line.strip()[:80]!r}")
 
 
-def read_ply(data: bytes, path: str) -> Polygons:
-    """Read the PLY file whose bytes are ``data``; :class:`MeshError` naming ``path`` and the fault."""
+#: Vertex properties read into the mesh's attributes (all of them are kept by the PLY writer).
+_NORMAL = ("nx", "ny", "nz")
+_COLOR = ("red", "green", "blue", "alpha")
+_UV = (("s", "t"), ("u", "v"), ("texture_u", "texture_v"), ("texture_s", "texture_t"))
+
+
+def read_ply(data: bytes, path: str):
+    """(positions, attributes) of the PLY file whose bytes are ``data``; :class:`MeshError` naming ``path``.
+
+    Besides x, y, z and the polygons: per-vertex normals (nx ny nz), colours
+    (red green blue [alpha]) and texture coordinates (s t, u v, texture_u
+    texture_v). The file itself is kept (:class:`PlySource`) so that the writer
+    writes every property back.
+    """
+    from sdeform.attributes import Layer, MeshAttributes
+
     order, elements, offset = parse_header(data, path)
     by_name = {e.name: e for e in elements}
     vertex, face = by_name.get("vertex"), by_name.get("face")
@@ -133,11 +147,141 @@ def read_ply(data: bytes, path: str) -> Polygons:
     if not lists:
         raise MeshError(f"{path}: the PLY faces have no 'vertex_indices' list, got "
                         f"{[p.name for p in face.properties]}")
+    scalars = {p.name: p for p in vertex.properties if p.count is None}
+    wanted_vertex = ["x", "y", "z"] + [n for n in _NORMAL + _COLOR + tuple(chain(*_UV)) if n in scalars]
     read = _read_ascii if order is None else _read_binary
-    columns = read(data, offset, elements, order, path, wanted={"vertex": ["x", "y", "z"], "face": [lists[0].name]})
-    vertices = np.stack([columns["vertex"][axis].astype(np.float64) for axis in "xyz"], axis=1)
+    spans = {}
+    columns = read(data, offset, elements, order, path, wanted={"vertex": wanted_vertex, "face": [lists[0].name]},
+                   spans=spans)
+    table = columns["vertex"]
+    vertices = np.stack([table[axis].astype(np.float64) for axis in "xyz"], axis=1)
     corners, counts = columns["face"][lists[0].name]
-    return _checked(path, vertices, corners, counts)
+    polygons = _checked(path, vertices, corners, counts)
+    normals = colors = texcoords = None
+    if all(n in scalars for n in _NORMAL):
+        normals = Layer(np.stack([table[n].astype(np.float64) for n in _NORMAL], axis=1))
+    if all(n in scalars for n in _COLOR[:3]):
+        rgba = [_unit(table[n], scalars[n].dtype) for n in _COLOR[:3]]
+        rgba.append(_unit(table["alpha"], scalars["alpha"].dtype) if "alpha" in scalars
+                    else np.ones(vertex.count))
+        colors = Layer(np.stack(rgba, axis=1))
+    for u, v in _UV:
+        if u in scalars and v in scalars:
+            texcoords = Layer(np.stack([table[u].astype(np.float64), table[v].astype(np.float64)], axis=1))
+            break
+    source = PlySource(data, order, elements, vertex, spans.get("vertex"), vertices, normals)
+    return polygons.vertices, MeshAttributes(polygons.counts, polygons.corners, texcoords=texcoords,
+                                             normals=normals, colors=colors, source=source)
+
+
+def _unit(values: np.ndarray, dtype: str) -> np.ndarray:
+    """A colour channel in [0, 1]: integer types scaled by their maximum, floats as they are."""
+    values = np.asarray(values, dtype=np.float64)
+    if dtype[0] in "iu":
+        return values / float(np.iinfo(np.dtype(dtype)).max)
+    return values
+
+
+class PlySource:
+    """A PLY file as read: written back with new positions and normals, every other byte kept."""
+
+    def __init__(self, data: bytes, order, elements: list, vertex: Element, span, positions, normals):
+        self.data, self.order, self.elements, self.vertex = data, order, elements, vertex
+        self.span = span  # (start, end) of the vertex records: bytes, or lines for ASCII
+        self.positions = positions
+        self.normals = None if normals is None else normals.values
+
+    def fits(self, mesh) -> bool:
+        return self.span is not None and mesh.n_vertices == self.vertex.count and \
+            all(p.count is None for p in self.vertex.properties)
+
+    def rewritten(self, positions: np.ndarray, normals) -> bytes:
+        changed_rows = (positions != self.positions).any(axis=1)
+        new_normals = None
+        if normals is not None and self.normals is not None:
+            new_normals = normals.values
+            changed_rows |= (new_normals != self.normals).any(axis=1)
+        if not changed_rows.any():
+            return self.data
+        start, end = self.span
+        props = self.vertex.properties
+        names = [p.name for p in props]
+        if self.order is not None:
+            dtype = _record_dtype(props, self.order)
+            records = np.frombuffer(self.data, dtype=dtype, count=self.vertex.count, offset=start).copy()
+            for k, axis in enumerate("xyz"):
+                records[f"p{names.index(axis)}"] = positions[:, k]
+            if new_normals is not None:
+                for k, axis in enumerate(_NORMAL):
+                    records[f"p{names.index(axis)}"] = new_normals[:, k]
+            return self.data[:start] + records.tobytes() + self.data[end:]
+        # ASCII: the changed records' lines are rewritten, shortest round-trip floats for float properties
+        text = self.data[start:end].split(b"\n")
+        replace = {names.index(axis): positions[:, k] for k, axis in enumerate("xyz")}
+        if new_normals is not None:
+            replace.update({names.index(axis): new_normals[:, k] for k, axis in enumerate(_NORMAL)})
+        for row in np.flatnonzero(changed_rows).tolist():
+            end_cr = text[row].endswith(b"\r")
+            tokens = text[row].split()
+            for column, values in replace.items():
+                tokens[column] = _ascii_value(values[row], props[column].dtype)
+            text[row] = b" ".join(tokens) + (b"\r" if end_cr else b"")
+        return self.data[:start] + b"\n".join(text) + self.data[end:]
+
+
+def _ascii_value(value: float, dtype: str) -> bytes:
+    if dtype[0] == "f":
+        return (str(np.float32(value)) if dtype == "f4" else repr(float(value))).encode()
+    return str(int(round(value))).encode()
+
+
+def ply_bytes(mesh) -> bytes:
+    """A PLY file of ``mesh``: its source file with positions and normals replaced when it was read from
+    one, else binary little-endian with float64 positions, float32 normals, uchar colours, float32 s t
+    (per-vertex layers only) and the polygons."""
+    att = mesh.attributes
+    if att is not None and isinstance(att.source, PlySource) and att.source.fits(mesh):
+        return att.source.rewritten(mesh.vertices, att.normals)
+    from sdeform.attributes import triangle_attributes
+
+    if att is None:
+        att = triangle_attributes(mesh.faces)
+    n = mesh.n_vertices
+    fields = [("x", "<f8"), ("y", "<f8"), ("z", "<f8")]
+    header = ["ply", "format binary_little_endian 1.0", "comment written by sdeform", f"element vertex {n}",
+              "property double x", "property double y", "property double z"]
+    columns = {"x": mesh.vertices[:, 0], "y": mesh.vertices[:, 1], "z": mesh.vertices[:, 2]}
+    if att.normals is not None and att.normals.per_vertex:
+        for k, name in enumerate(_NORMAL):
+            fields.append((name, "<f4"))
+            header.append(f"property float {name}")
+            columns[name] = att.normals.values[:, k]
+    if att.colors is not None and att.colors.per_vertex:
+        for k, name in enumerate(_COLOR):
+            fields.append((name, "u1"))
+            header.append(f"property uchar {name}")
+            columns[name] = np.clip(np.round(att.colors.values[:, k] * 255), 0, 255)
+    if att.texcoords is not None and att.texcoords.per_vertex:
+        for k, name in enumerate(("s", "t")):
+            fields.append((name, "<f4"))
+            header.append(f"property float {name}")
+            columns[name] = att.texcoords.values[:, k]
+    header += [f"element face {att.n_polygons}", "property list uchar int vertex_indices", "end_header"]
+    records = np.zeros(n, dtype=np.dtype(fields))
+    for name, values in columns.items():
+        records[name] = values
+    if att.counts.max() > 255:
+        raise MeshError(f"{mesh.name}: a polygon of {int(att.counts.max())} corners does not fit a PLY uchar count")
+    starts = np.cumsum(att.counts) - att.counts
+    out = np.empty(att.n_polygons + att.corners.size * 4, dtype=np.uint8)  # bytes: count, then int32 corners
+    position = starts * 4 + np.arange(att.n_polygons)  # byte offset of each polygon's count
+    out[position] = att.counts
+    corner_bytes = att.corners.astype("<i4").view(np.uint8).reshape(-1, 4)
+    owner = np.repeat(np.arange(att.n_polygons), att.counts)
+    at = position[owner] + 1 + (np.arange(att.corners.size) - starts[owner]) * 4
+    for b in range(4):
+        out[at + b] = corner_bytes[:, b]
+    return ("\n".join(header) + "\n").encode() + records.tobytes() + out.tobytes()
 
 
 def _checked(path: str, vertices: np.ndarray, corners: np.ndarray, counts: np.ndarray) -> Polygons:
@@ -161,18 +305,23 @@ def _checked(path: str, vertices: np.ndarray, corners: np.ndarray, counts: np.nd
 # --------------------------------------------------------------------------- binary
 
 
-def _read_binary(data: bytes, offset: int, elements: list, order: str, path: str, wanted: dict) -> dict:
-    """Wanted columns of each element: scalars as arrays, lists as (items, counts)."""
+def _read_binary(data: bytes, offset: int, elements: list, order: str, path: str, wanted: dict,
+                 spans: dict | None = None) -> dict:
+    """Wanted columns of each element: scalars as arrays, lists as (items, counts); ``spans`` gets each
+    element's (start, end) byte offsets."""
     found = {}
     for element in elements:
         if element.count == 0:
             continue
+        start = offset
         if all(p.count is None for p in element.properties):
             table, offset = _fixed_records(data, offset, element, order, path)
             found[element.name] = {name: table[name] for name in wanted.get(element.name, ())}
         else:
             found[element.name], offset = _list_records(data, offset, element, order, path,
                                                         wanted.get(element.name, ()))
+        if spans is not None:
+            spans[element.name] = (start, offset)
     extra = data[offset:]
     if extra.strip(b" \t\r\n\0"):
         raise MeshError(f"{path}: {len(extra):,} bytes follow the last element the header declares "
@@ -348,9 +497,12 @@ def _gather_lists(data: bytes, props: list, keep: list, starts: dict, counts: di
 # --------------------------------------------------------------------------- ASCII
 
 
-def _read_ascii(data: bytes, offset: int, elements: list, order, path: str, wanted: dict) -> dict:
-    """Wanted columns of each element from text records, one record a line."""
+def _read_ascii(data: bytes, offset: int, elements: list, order, path: str, wanted: dict,
+                spans: dict | None = None) -> dict:
+    """Wanted columns of each element from text records, one record a line; ``spans`` gets each
+    element's (start, end) byte offsets (its lines without the last line end)."""
     body = data[offset:]
+    at = offset
     found, line = {}, 0
     for element in elements:
         if element.count == 0:
@@ -362,6 +514,10 @@ def _read_ascii(data: bytes, offset: int, elements: list, order, path: str, want
         if len(rows) <= element.count:  # every record ends its line: a file cut inside its last line is refused
             raise MeshError(f"{path}: truncated: the header declares {element.count:,} {element.name} records "
                             f"but {max(len(rows) - 1, 0):,} complete lines follow")
+        if spans is not None:
+            length = sum(len(r) + 1 for r in rows[:element.count]) - 1
+            spans[element.name] = (at, at + length)
+            at += length + 1
         body = rows[element.count]
         found[element.name] = _ascii_records(rows[:element.count], element, path, line, wanted.get(element.name, ()))
         line += element.count
