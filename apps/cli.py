@@ -18,6 +18,7 @@ import sys
 import traceback
 
 import sdeform
+from sdeform.io import mesh_formats, old_style_writers
 from sdeform.pluginmanager import components_of, skip_broken_plugins
 
 from .terminal import one_line, printable
@@ -33,7 +34,9 @@ def cmd_plugins(args) -> int:
     pm = sdeform.default_plugin_manager()
     components = components_of(pm)
     rows = components.describe()
-    readers = [impl.plugin_name for impl in pm.hook.sdeform_read_mesh.get_hookimpls()]
+    formats = mesh_formats(pm)
+    declared = {plugin for _, plugin in formats}
+    readers = [impl.plugin_name for impl in pm.hook.sdeform_read_mesh.get_hookimpls() if impl.plugin_name not in declared]
     width = max([len(r[1]) for r in rows] + [4])
     print(f"{'kind':<14} {'name':<{width}} {'plugin':<30} version")
     for kind, name, plugin, version in rows:
@@ -42,9 +45,25 @@ def cmd_plugins(args) -> int:
             default = "derived" if parameter.default is None else repr(parameter.default)
             print(printable(f"{'':<14}   {parameter.name} = {default}: {parameter.describe()}"
                             + (f"; {parameter.help}" if parameter.help else ""), limit=400))
+    versions = {name: version for _, name, version in _plugin_versions(pm)}
+    for fmt, plugin in formats:
+        does = " and ".join(k for k, on in (("reads", fmt.read), ("writes", fmt.write)) if on)
+        print(printable(f"{'mesh format':<14} {fmt.suffix:<{width}} {plugin:<30} {versions.get(plugin, '-')}", limit=400))
+        print(printable(f"{'':<14}   {does}: {fmt.description}", limit=400))
     for plugin in readers:
         print(f"{'mesh reader':<14} {'-':<{width}} {printable(plugin):<30} -")
+    for plugin in old_style_writers(pm):
+        if plugin not in declared:
+            print(f"{'mesh writer':<14} {'?':<{width}} {printable(plugin):<30} -  (old write hook: formats undeclared)")
     return 0
+
+
+def _plugin_versions(pm):
+    """(plugin object, plugin name, distribution version or '-') of every registered plugin."""
+    dists = {id(plugin): dist for plugin, dist in pm.list_plugin_distinfo()}
+    for name, plugin in pm.list_name_plugin():
+        dist = dists.get(id(plugin))
+        yield plugin, name, getattr(dist, "version", None) or "-"
 
 
 def configure_logging(verbose: bool = False, quiet: bool = False) -> None:

@@ -12,14 +12,13 @@ import os
 import sdeform
 from sdeform.commands import decode_curve, decode_links
 from sdeform.errors import PluginError, SdeformError, SessionError
+from sdeform.io import mesh_formats
 from sdeform.pluginmanager import components_of
 from sdeform.replay import KINDS
 from sdeform.session import read_session
 
 from .terminal import printable
 
-#: Formats ``export`` writes (through the ``sdeform_write_mesh`` hook).
-EXPORT_SUFFIXES = (".ply", ".obj", ".off", ".stl", ".glb")
 VIEWS = ("front", "side", "top", "iso")
 
 
@@ -29,7 +28,8 @@ def add_subcommands(subparsers) -> None:
     p.set_defaults(func=cmd_info)
     p = subparsers.add_parser("export", help="write the posed mesh of a session")
     p.add_argument("session", help="a .sdeform session file")
-    p.add_argument("out", help="output mesh: OUT.ply, .obj, .off, .stl or .glb")
+    p.add_argument("out", help="output mesh: OUT.obj, .ply, .glb, .gltf, .off, .stl "
+                               "or another format a plugin writes (sdeform plugins lists them)")
     p.set_defaults(func=cmd_export)
     p = subparsers.add_parser("render", help="render the posed mesh of a session to a PNG picture")
     p.add_argument("session", help="a .sdeform session file")
@@ -119,12 +119,18 @@ def cmd_info(args) -> int:
 def cmd_export(args) -> int:
     """Write the session's posed mesh; the format comes from the suffix."""
     suffix = os.path.splitext(args.out)[1].lower()
-    if suffix not in EXPORT_SUFFIXES:
-        raise sdeform.MeshError(f"{args.out}: export writes {', '.join(EXPORT_SUFFIXES)}, not {suffix or 'no suffix'!r}")
+    writable = export_suffixes()
+    if suffix not in writable:
+        raise sdeform.MeshError(f"{args.out}: export writes {', '.join(writable)}, not {suffix or 'no suffix'!r}")
     doc = sdeform.open_session(args.session)
     doc.export_mesh(args.out)
     print(f"wrote {printable(args.out, limit=4096)} ({doc.mesh.n_vertices:,} vertices, {doc.mesh.n_faces:,} faces)")
     return 0
+
+
+def export_suffixes() -> list[str]:
+    """The suffixes ``export`` writes: every format a plugin declares writing (``sdeform_mesh_formats``)."""
+    return list(dict.fromkeys(fmt.suffix.lower() for fmt, _ in mesh_formats() if fmt.write))
 
 
 def cmd_render(args) -> int:

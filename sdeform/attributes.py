@@ -16,8 +16,6 @@ row per vertex.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Any
-
 import numpy as np
 
 from .errors import MeshError
@@ -72,6 +70,19 @@ class Material:
 
 
 @dataclass(frozen=True, eq=False)
+class SourceFile:
+    """The bytes of the file a mesh was read from, for a writer of the same format to write it back
+    with only positions and normals replaced (``suffix`` names the format: ".obj", ".ply").
+
+    Plain data (sessions store it); ``cache`` holds what a writer parsed from it.
+    """
+
+    suffix: str
+    data: bytes = field(repr=False)
+    cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+
+@dataclass(frozen=True, eq=False)
 class MeshAttributes:
     """A mesh file's polygons and the attributes on them (everything but positions).
 
@@ -88,10 +99,10 @@ class MeshAttributes:
     materials : tuple of Material
     material_libraries : tuple of str
         The ``mtllib`` files as the source names them (referenced, never rewritten).
-    source : Any
-        The reader's record of the file, for a writer of the same format to
-        write back what the generic fields do not hold (OBJ lines, PLY
-        properties). ``None`` for a mesh built in code.
+    source : SourceFile or None
+        The file as read, for a writer of the same format to write back what
+        the generic fields do not hold (OBJ lines, PLY properties). ``None``
+        for a mesh built in code or read from a format written from scratch.
     """
 
     counts: np.ndarray
@@ -102,7 +113,7 @@ class MeshAttributes:
     polygon_material: np.ndarray | None = None
     materials: tuple = ()
     material_libraries: tuple = ()
-    source: Any = None
+    source: SourceFile | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "counts", _frozen(self.counts, np.int64))
@@ -212,3 +223,112 @@ def polygon_vertex_normals(positions: np.ndarray, counts: np.ndarray, corners: n
     from .mesh import vertex_normals
 
     return vertex_normals(positions, fan_triangulate(corners, counts))
+
+
+# --------------------------------------------------------------------------- sessions
+
+
+def encode_attributes(att: MeshAttributes) -> dict:
+    """The attributes as a session's plain data (docs/session-format.md, ``mesh.attributes``)."""
+    import zlib
+
+    from .serial import encode_array
+
+    def layer(value):
+        if value is None:
+            return None
+        return {"values": encode_array(value.values.astype("<f8")),
+                "index": None if value.index is None else encode_array(value.index.astype("<i8"))}
+
+    def blob(data):
+        return None if data is None else encode_array(np.frombuffer(data, dtype="|u1"))
+
+    return {
+        "counts": encode_array(att.counts.astype("<i8")), "corners": encode_array(att.corners.astype("<i8")),
+        "texcoords": layer(att.texcoords), "normals": layer(att.normals), "colors": layer(att.colors),
+        "polygon_material": None if att.polygon_material is None else encode_array(att.polygon_material.astype("<i8")),
+        "materials": [{"name": m.name, "base_color": [float(x) for x in m.base_color], "texture": m.texture,
+                       "texture_bytes": blob(m.texture_bytes), "texture_mime": m.texture_mime}
+                      for m in att.materials],
+        "material_libraries": list(att.material_libraries),
+        "source": None if att.source is None else {"suffix": att.source.suffix,
+                                                   "zlib": blob(zlib.compress(att.source.data, 6))},
+    }
+
+
+_ATTRIBUTE_KEYS = {"counts", "corners", "texcoords", "normals", "colors", "polygon_material", "materials",
+                   "material_libraries", "source"}
+
+
+def decode_attributes(data, n_vertices: int, name: str) -> MeshAttributes:
+    """The attributes from a session's plain data; :class:`SessionError` on any fault."""
+    import zlib
+
+    from .errors import SessionError
+    from .serial import decode_array
+
+    if not isinstance(data, dict) or set(data) != _ATTRIBUTE_KEYS:
+        raise SessionError(f"the mesh attributes must hold exactly {sorted(_ATTRIBUTE_KEYS)}")
+
+    def layer(value, what):
+        if value is None:
+            return None
+        if not isinstance(value, dict) or set(value) != {"values", "index"}:
+            raise SessionError(f"mesh attributes {what}: must hold exactly values and index")
+        index = None if value["index"] is None else decode_array(value["index"], f"mesh {what} index", "<i8", 1)
+        return Layer(decode_array(value["values"], f"mesh {what} values", "<f8", 2), index)
+
+    def blob(value, what):
+        return None if value is None else decode_array(value, what, "|u1", 1).tobytes()
+
+    def text(value, what, optional=True):
+        if (value is None and optional) or isinstance(value, str):
+            return value
+        raise SessionError(f"mesh attributes {what} must be text")
+
+    materials = []
+    if not isinstance(data["materials"], list) or not isinstance(data["material_libraries"], list):
+        raise SessionError("mesh attributes materials and material_libraries must be lists")
+    for k, m in enumerate(data["materials"]):
+        keys = {"name", "base_color", "texture", "texture_bytes", "texture_mime"}
+        if not isinstance(m, dict) or set(m) != keys:
+            raise SessionError(f"mesh material {k} must hold exactly {sorted(keys)}")
+        color = m["base_color"]
+        if not isinstance(color, list) or len(color) != 4 or not all(isinstance(x, (int, float)) for x in color):
+            raise SessionError(f"mesh material {k}: base_color must be 4 numbers")
+        materials.append(Material(text(m["name"], "material name", False), tuple(float(x) for x in color),
+                                  text(m["texture"], "texture"), blob(m["texture_bytes"], f"material {k} texture"),
+                                  text(m["texture_mime"], "texture mime type")))
+    source = data["source"]
+    if source is not None:
+        if not isinstance(source, dict) or set(source) != {"suffix", "zlib"}:
+            raise SessionError("mesh attributes source must hold exactly suffix and zlib")
+        from .fileio import MAX_FILE_BYTES
+
+        try:
+            inflate = zlib.decompressobj()
+            raw = inflate.decompress(blob(source["zlib"], "mesh source file"), MAX_FILE_BYTES + 1)
+        except zlib.error as exc:
+            raise SessionError(f"mesh source file: cannot be decompressed ({exc})") from None
+        if len(raw) > MAX_FILE_BYTES or inflate.unconsumed_tail or not inflate.eof:
+            raise SessionError("mesh source file: larger than a mesh file may be, or its compressed data is cut short")
+        source = SourceFile(text(source["suffix"], "source suffix", False), raw)
+    material = data["polygon_material"]
+    att = MeshAttributes(decode_array(data["counts"], "mesh polygon counts", "<i8", 1),
+                         decode_array(data["corners"], "mesh polygon corners", "<i8", 1),
+                         texcoords=layer(data["texcoords"], "texcoords"), normals=layer(data["normals"], "normals"),
+                         colors=layer(data["colors"], "colors"),
+                         polygon_material=None if material is None else decode_array(material, "mesh polygon materials",
+                                                                                     "<i8", 1),
+                         materials=tuple(materials),
+                         material_libraries=tuple(text(x, "material library", False)
+                                                  for x in data["material_libraries"]),
+                         source=source)
+    try:
+        att.check(n_vertices, name)
+    except MeshError as exc:
+        raise SessionError(f"the mesh attributes are invalid: {exc}") from None
+    if att.polygon_material is not None and (att.polygon_material.shape != att.counts.shape or (
+            att.polygon_material.size and att.polygon_material.max() >= len(att.materials))):
+        raise SessionError("the mesh's polygon materials do not match its polygons and materials")
+    return att

@@ -21,6 +21,7 @@ import msgpack
 
 from .errors import MeshError, SessionError
 from .fileio import read_regular_file
+from .attributes import decode_attributes
 from .mesh import Mesh
 from .replay import SessionWarning, build_document
 from .serial import decode_array
@@ -217,16 +218,19 @@ def _check_components(records: list) -> list[dict]:
 
 
 def _decode_mesh(data: dict) -> Mesh:
-    if set(data) != {"name", "vertices", "faces"} or not isinstance(data["name"], str):
-        raise SessionError("the mesh must hold exactly name, vertices and faces")
+    if set(data) - {"attributes"} != {"name", "vertices", "faces"} or not isinstance(data["name"], str):
+        raise SessionError("the mesh must hold exactly name, vertices and faces, and may hold attributes")
     vertices = decode_array(data["vertices"], "mesh vertices", dtype="<f8", ndim=2)
     faces_dtype = data["faces"].get("dtype") if isinstance(data["faces"], dict) else None
     faces = decode_array(data["faces"], "mesh faces", dtype=faces_dtype if faces_dtype in ("<i4", "<i8") else "<i8",
                          ndim=2)
     if vertices.shape[1] != 3 or faces.shape[1] != 3:
         raise SessionError(f"mesh arrays have shapes {vertices.shape} and {faces.shape}; need (n, 3) and (m, 3)")
+    attributes = None
+    if "attributes" in data:
+        attributes = decode_attributes(data["attributes"], vertices.shape[0], data["name"])
     try:
-        return Mesh(vertices, faces, name=data["name"])
+        return Mesh(vertices, faces, name=data["name"], attributes=attributes)
     except MeshError as exc:
         raise SessionError(f"the rest mesh is invalid: {exc}") from None
 

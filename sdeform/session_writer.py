@@ -24,6 +24,7 @@ from typing import Callable, Iterable, Iterator
 import msgpack
 
 from .commands import CORE_COMMANDS, AddHandle, DeleteCurve, EditCurve, encode_curve, encode_links
+from .attributes import encode_attributes
 from .errors import SessionError
 from .fileio import write_bytes_atomically
 from .history import Command, Macro
@@ -204,8 +205,11 @@ def encode_state(doc) -> dict:
 def _encode_mesh(mesh: Mesh) -> dict:
     faces = mesh.faces
     small = mesh.n_vertices < 2**31
-    return {"name": mesh.name, "vertices": encode_array(mesh.vertices.astype("<f8")),
-            "faces": encode_array(faces.astype("<i4" if small else "<i8"))}
+    record = {"name": mesh.name, "vertices": encode_array(mesh.vertices.astype("<f8")),
+              "faces": encode_array(faces.astype("<i4" if small else "<i8"))}
+    if mesh.attributes is not None:  # what the mesh file held besides positions (docs/session-format.md)
+        record["attributes"] = encode_attributes(mesh.attributes)
+    return record
 
 
 def _encode_command(doc, command: Command, where: str) -> dict:

@@ -597,8 +597,7 @@ def read_gltf(data: bytes, path: str) -> tuple[np.ndarray, np.ndarray, MeshAttri
     material = np.concatenate(material_of)
     att = MeshAttributes(np.full(len(faces), 3), faces.ravel(), texcoords=layer(texcoords, 1),
                          normals=layer(normals, 0), colors=layer(colors, 2),
-                         polygon_material=material if materials else None, materials=tuple(materials),
-                         source=("gltf", None))
+                         polygon_material=material if materials else None, materials=tuple(materials))
     return vertices, faces, att
 
 

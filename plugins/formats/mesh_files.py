@@ -39,8 +39,8 @@ import numpy as np
 
 import sdeform
 from sdeform import Mesh, MeshError
-from sdeform.attributes import (Layer, Material, MeshAttributes, fan_triangulate, polygon_vertex_normals,
-                                triangle_attributes)
+from sdeform.attributes import (Layer, Material, MeshAttributes, SourceFile, fan_triangulate,
+                                polygon_vertex_normals, triangle_attributes)
 from sdeform.fileio import read_regular_file, write_atomically
 from sdeform.io import MeshFormat
 from sdeform.mesh import face_normals
@@ -169,8 +169,8 @@ def read_obj(path: str) -> tuple[np.ndarray, MeshAttributes]:
     texcoords = _obj_layer(path, data, b"vt", 2, bodies, f_lines, counts, 1, line_number, line_text)
     normals = _obj_layer(path, data, b"vn", 3, bodies, f_lines, counts, 2, line_number, line_text)
     materials, polygon_material, libraries = _obj_materials(path, data, f_lines, line_number)
-    vn_lines = line_number([m.start() for m in _OBJ_NORMAL.finditer(data)])
-    source = ObjSource(original.split(b"\n"), v_lines - 1, vn_lines - 1, vertices)
+    source = SourceFile(".obj", original)
+    source.cache["obj"] = ObjSource(original, vertices, None if normals is None else normals.values)
     return vertices, MeshAttributes(counts, index, texcoords=texcoords, normals=normals,
                                     polygon_material=polygon_material, materials=materials,
                                     material_libraries=libraries, source=source)
@@ -287,14 +287,30 @@ def _mtl_material(name: str, fields: dict, folder: str) -> Material:
 
 
 class ObjSource:
-    """An OBJ file's lines, for writing it back with new positions and normals and every other line kept."""
+    """An OBJ file's lines, for writing it back with new positions and normals and every other line kept.
 
-    def __init__(self, lines: list, v_lines: np.ndarray, vn_lines: np.ndarray, positions: np.ndarray):
-        self.lines = lines  # the file split at "\n"
-        self.v_lines = np.asarray(v_lines, dtype=np.int64)
-        self.vn_lines = np.asarray(vn_lines, dtype=np.int64)
-        self.positions = positions  # as read: lines whose position is unchanged are kept byte for byte
-        self.normals = None
+    Built from the file's bytes (:class:`sdeform.attributes.SourceFile`); the
+    rest positions and normals are those the file's lines give, so lines
+    whose values are unchanged are kept byte for byte.
+    """
+
+    def __init__(self, data: bytes, positions=None, normals=None):
+        self.lines = data.split(b"\n")
+        kinds = [line.lstrip()[:3] for line in self.lines]
+        self.v_lines = np.array([k for k, w in enumerate(kinds) if w[:2] in (b"v ", b"v\t")], dtype=np.int64)
+        self.vn_lines = np.array([k for k, w in enumerate(kinds) if w in (b"vn ", b"vn\t")], dtype=np.int64)
+        self.positions = positions if positions is not None else self._numbers(self.v_lines)
+        self.normals = normals if normals is not None else self._numbers(self.vn_lines)
+
+    @classmethod
+    def of(cls, source: SourceFile) -> "ObjSource":
+        if "obj" not in source.cache:
+            source.cache["obj"] = cls(source.data)
+        return source.cache["obj"]
+
+    def _numbers(self, rows) -> np.ndarray:
+        return np.array([[float(t) for t in self.lines[i].split(b"#")[0].split()[1:4]] for i in rows.tolist()],
+                        dtype=np.float64).reshape(-1, 3)
 
     def fits(self, mesh) -> bool:
         att = mesh.attributes
@@ -307,21 +323,10 @@ class ObjSource:
         for k, line_index in zip(changed.tolist(), self.v_lines[changed].tolist()):
             lines[line_index] = _replaced_numbers(lines[line_index], b"v", positions[k])
         if normals is not None and self.vn_lines.size:
-            rest = self._rest_normals()
-            moved = np.flatnonzero((normals.values != rest).any(axis=1))
+            moved = np.flatnonzero((normals.values != self.normals).any(axis=1))
             for k, line_index in zip(moved.tolist(), self.vn_lines[moved].tolist()):
                 lines[line_index] = _replaced_numbers(lines[line_index], b"vn", normals.values[k])
         return b"\n".join(lines)
-
-    def _rest_normals(self) -> np.ndarray:
-        if self.normals is None:
-            rows = [_numbers(self.lines[i]) for i in self.vn_lines.tolist()]
-            self.normals = np.array([r[:3] for r in rows], dtype=np.float64).reshape(-1, 3)
-        return self.normals
-
-
-def _numbers(line: bytes) -> list:
-    return [float(t) for t in line.split(b"#")[0].split()[1:4]]
 
 
 def _replaced_numbers(line: bytes, keyword: bytes, values) -> bytes:
@@ -540,9 +545,11 @@ def write_obj(tmp: str, mesh: Mesh) -> None:
     Floats are written as shortest round-trip text (``%r``), so reading back is exact.
     """
     att = mesh.attributes
-    if att is not None and isinstance(att.source, ObjSource) and att.source.fits(mesh):
-        _write_bytes(tmp, [att.source.rewritten(mesh.vertices, att.normals)])
-        return
+    if att is not None and att.source is not None and att.source.suffix == ".obj":
+        source = ObjSource.of(att.source)
+        if source.fits(mesh):
+            _write_bytes(tmp, [source.rewritten(mesh.vertices, att.normals)])
+            return
     att = _polygons(mesh)
     n = mesh.n_vertices
     parts = [f"# sdeform\n# {n} vertices, {att.n_polygons} polygons\n".encode(),

@@ -130,7 +130,7 @@ def read_ply(data: bytes, path: str):
     texture_v). The file itself is kept (:class:`PlySource`) so that the writer
     writes every property back.
     """
-    from sdeform.attributes import Layer, MeshAttributes
+    from sdeform.attributes import Layer, MeshAttributes, SourceFile
 
     order, elements, offset = parse_header(data, path)
     by_name = {e.name: e for e in elements}
@@ -169,7 +169,8 @@ def read_ply(data: bytes, path: str):
         if u in scalars and v in scalars:
             texcoords = Layer(np.stack([table[u].astype(np.float64), table[v].astype(np.float64)], axis=1))
             break
-    source = PlySource(data, order, elements, vertex, spans.get("vertex"), vertices, normals)
+    source = SourceFile(".ply", data)
+    source.cache["ply"] = PlySource(data, order, elements, vertex, spans.get("vertex"), vertices, normals)
     return polygons.vertices, MeshAttributes(polygons.counts, polygons.corners, texcoords=texcoords,
                                              normals=normals, colors=colors, source=source)
 
@@ -190,6 +191,13 @@ class PlySource:
         self.span = span  # (start, end) of the vertex records: bytes, or lines for ASCII
         self.positions = positions
         self.normals = None if normals is None else normals.values
+
+    @classmethod
+    def of(cls, source) -> "PlySource":
+        """The PlySource of a :class:`sdeform.attributes.SourceFile` holding a PLY file (parsed once)."""
+        if "ply" not in source.cache:
+            source.cache["ply"] = read_ply(source.data, "the source PLY")[1].source.cache["ply"]
+        return source.cache["ply"]
 
     def fits(self, mesh) -> bool:
         return self.span is not None and mesh.n_vertices == self.vertex.count and \
@@ -240,8 +248,10 @@ def ply_bytes(mesh) -> bytes:
     one, else binary little-endian with float64 positions, float32 normals, uchar colours, float32 s t
     (per-vertex layers only) and the polygons."""
     att = mesh.attributes
-    if att is not None and isinstance(att.source, PlySource) and att.source.fits(mesh):
-        return att.source.rewritten(mesh.vertices, att.normals)
+    if att is not None and att.source is not None and att.source.suffix == ".ply":
+        source = PlySource.of(att.source)
+        if source.fits(mesh):
+            return source.rewritten(mesh.vertices, att.normals)
     from sdeform.attributes import triangle_attributes
 
     if att is None:

@@ -320,7 +320,7 @@ def test_the_stl_reader_gives_open3d_s_welded_mesh(tmp_path):
     o3d = pytest.importorskip("open3d")
     block = sdeform.shapes.block(divisions=(6, 3, 3))
     path = tmp_path / "block.stl"
-    io_mesh.write_stl(str(path), block.vertices, block.faces)
+    io_mesh.write_stl(str(path), block)
     mesh = sdeform.load_mesh(path)
     theirs = o3d.io.read_triangle_mesh(str(path), enable_post_processing=False)
     v, f = io_mesh.weld_coincident(np.asarray(theirs.vertices), np.asarray(theirs.triangles))
@@ -344,7 +344,7 @@ def test_ascii_stl_is_read_and_a_truncated_one_refused(tmp_path):
 def test_a_truncated_binary_stl_is_refused(tmp_path, cut):
     block = sdeform.shapes.block(divisions=(4, 2, 2))
     path = tmp_path / "b.stl"
-    io_mesh.write_stl(str(path), block.vertices, block.faces)
+    io_mesh.write_stl(str(path), block)
     data = path.read_bytes()
     path.write_bytes(data[:int(len(data) * cut)])
     with pytest.raises(MeshError, match="declares .* triangles"):
@@ -362,7 +362,7 @@ def test_a_binary_stl_declaring_2_to_the_32_triangles_is_refused(tmp_path):
 def test_inconsistent_glb_files_are_refused_before_assimp_reads_them(tmp_path, damage):
     block = sdeform.shapes.block(divisions=(4, 2, 2))
     path = tmp_path / "b.glb"
-    io_mesh.write_glb(str(path), block.vertices, block.faces)
+    io_mesh.write_glb(str(path), block)
     data = bytearray(path.read_bytes())
     if damage == "length":
         data = data[:len(data) // 2]

@@ -116,7 +116,7 @@ def test_obj_reader_matches_a_naive_reader_on_beast(models):
 def test_round_trip_preserves_faces_and_positions(tmp_path, suffix):
     mesh = _jittered_block()
     path = tmp_path / f"block{suffix}"
-    assert io_mesh.sdeform_write_mesh(path=str(path), vertices=mesh.vertices, faces=mesh.faces) is True
+    assert io_mesh.sdeform_write_mesh(path=str(path), mesh=mesh) is True
     back = sdeform.load_mesh(path)
     assert back.n_vertices == mesh.n_vertices
     if suffix in EXACT:
@@ -139,14 +139,14 @@ def test_obj_and_off_writers_are_exact_for_awkward_floats(tmp_path):
     faces = np.array([[0, 1, 2]])
     for suffix in (".obj", ".off"):
         path = tmp_path / f"tri{suffix}"
-        io_mesh.sdeform_write_mesh(path=str(path), vertices=vertices, faces=faces)
+        io_mesh.sdeform_write_mesh(path=str(path), mesh=sdeform.Mesh(vertices, faces))
         back = sdeform.load_mesh(path)
         assert back.vertices.tobytes() == np.asarray(vertices, dtype=np.float64).tobytes()
 
 
 def test_writing_an_unknown_suffix_returns_none(tmp_path):
     block = sdeform.shapes.block(divisions=(4, 2, 2))
-    assert io_mesh.sdeform_write_mesh(path=str(tmp_path / "a.xyz"), vertices=block.vertices, faces=block.faces) is None
+    assert io_mesh.sdeform_write_mesh(path=str(tmp_path / "a.xyz"), mesh=block) is None
     assert not os.listdir(tmp_path)
 
 
@@ -155,14 +155,14 @@ def test_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path, monke
     path = tmp_path / "mesh.obj"
     path.write_bytes(b"old contents")
 
-    def half_written(tmp, vertices, faces):
+    def half_written(tmp, mesh):
         with open(tmp, "wb") as stream:
             stream.write(b"v 1 2")
         raise OSError("disk full")
 
     monkeypatch.setitem(io_mesh._WRITERS, ".obj", half_written)
     with pytest.raises(MeshError, match=r"mesh\.obj.*disk full"):
-        io_mesh.sdeform_write_mesh(path=str(path), vertices=block.vertices, faces=block.faces)
+        io_mesh.sdeform_write_mesh(path=str(path), mesh=block)
     assert path.read_bytes() == b"old contents"
     assert os.listdir(tmp_path) == ["mesh.obj"]
 
@@ -172,7 +172,7 @@ def test_successful_write_replaces_the_old_file_and_keeps_its_mode(tmp_path):
     path = tmp_path / "mesh.ply"
     path.write_bytes(b"old contents")
     os.chmod(path, 0o640)
-    io_mesh.sdeform_write_mesh(path=str(path), vertices=block.vertices, faces=block.faces)
+    io_mesh.sdeform_write_mesh(path=str(path), mesh=block)
     assert os.stat(path).st_mode & 0o777 == 0o640
     assert sdeform.load_mesh(path).n_vertices == block.n_vertices
     assert os.listdir(tmp_path) == ["mesh.ply"]
@@ -181,11 +181,11 @@ def test_successful_write_replaces_the_old_file_and_keeps_its_mode(tmp_path):
 def test_export_through_a_symlink_replaces_its_target_and_keeps_the_link(tmp_path):
     block = sdeform.shapes.block(divisions=(4, 2, 2))
     real = tmp_path / "real.obj"
-    io_mesh.sdeform_write_mesh(path=str(real), vertices=block.vertices, faces=block.faces)
+    io_mesh.sdeform_write_mesh(path=str(real), mesh=block)
     link = tmp_path / "link.obj"
     link.symlink_to(real)
     moved = block.vertices + 1.0
-    io_mesh.sdeform_write_mesh(path=str(link), vertices=moved, faces=block.faces)
+    io_mesh.sdeform_write_mesh(path=str(link), mesh=block.with_vertices(moved))
     assert link.is_symlink() and np.array_equal(sdeform.load_mesh(real).vertices, moved)
     assert sorted(os.listdir(tmp_path)) == ["link.obj", "real.obj"]
 
@@ -194,7 +194,7 @@ def test_writing_into_a_missing_folder_names_the_path(tmp_path):
     block = sdeform.shapes.block(divisions=(4, 2, 2))
     target = tmp_path / "nowhere" / "mesh.obj"
     with pytest.raises(MeshError, match="nowhere"):
-        io_mesh.sdeform_write_mesh(path=str(target), vertices=block.vertices, faces=block.faces)
+        io_mesh.sdeform_write_mesh(path=str(target), mesh=block)
 
 
 def test_document_export_writes_the_posed_mesh(tmp_path):
