@@ -517,7 +517,7 @@ def read_gltf(data: bytes, path: str) -> tuple[np.ndarray, np.ndarray, MeshAttri
     reader = _Reader(gltf, binary, path)
     positions, normals, texcoords, colors, triangles, material_of = [], [], [], [], [], []
     has = {"NORMAL": False, "TEXCOORD_0": False, "COLOR_0": False}
-    materials, material_index = [], {}
+    materials, material_index, first_base, presence = [], {}, {}, []
     base = 0
     for mesh_index, matrix in _mesh_instances(reader):
         mesh = reader.item("meshes", mesh_index, "a node")
@@ -539,6 +539,14 @@ def read_gltf(data: bytes, path: str) -> tuple[np.ndarray, np.ndarray, MeshAttri
             tri = _triangles(primitive.get("mode", 4), index, reader, where)
             if tri is None:
                 continue
+            # primitives sharing their vertex accessors (one per material, as we write them) share vertices
+            shared = (tuple(str(attributes.get(k)) for k in ("POSITION", "NORMAL", "TEXCOORD_0", "COLOR_0")),
+                      matrix.tobytes())
+            if shared in first_base:
+                triangles.append((tri + first_base[shared], None))
+                material_of.append(_primitive_material(reader, primitive, materials, material_index, len(tri)))
+                continue
+            first_base[shared] = base
             linear = matrix[:3, :3]
             identity = np.array_equal(matrix, np.eye(4))
             positions.append(xyz if identity else xyz @ linear.T + matrix[:3, 3])
@@ -566,15 +574,9 @@ def read_gltf(data: bytes, path: str) -> tuple[np.ndarray, np.ndarray, MeshAttri
             colors.append(color)
             present = np.zeros((n, 3), dtype=bool)
             present[:, 0], present[:, 1], present[:, 2] = "NORMAL" in got, "TEXCOORD_0" in got, "COLOR_0" in got
-            triangles.append((tri + base, present))
-            m = primitive.get("material")
-            if m is not None:
-                if m not in material_index:
-                    material_index[m] = len(materials)
-                    materials.append(_material(reader, m))
-                material_of.append(np.full(len(tri), material_index[m]))
-            else:
-                material_of.append(np.full(len(tri), -1))
+            triangles.append((tri + base, None))
+            presence.append(present)
+            material_of.append(_primitive_material(reader, primitive, materials, material_index, len(tri)))
             base += n
     if not triangles:
         raise reader.fail("the glTF file has no triangles (no mesh, or only points and lines)")
@@ -582,7 +584,7 @@ def read_gltf(data: bytes, path: str) -> tuple[np.ndarray, np.ndarray, MeshAttri
 
     wedge_positions = np.concatenate(positions)
     wedge_triangles = np.concatenate([t for t, _ in triangles])
-    present = np.concatenate([p for _, p in triangles])
+    present = np.concatenate(presence)
     if not np.isfinite(wedge_positions).all():
         raise reader.fail("glTF POSITION values are not finite")
     vertices, faces = weld_coincident(wedge_positions, wedge_triangles)
@@ -599,6 +601,18 @@ def read_gltf(data: bytes, path: str) -> tuple[np.ndarray, np.ndarray, MeshAttri
                          normals=layer(normals, 0), colors=layer(colors, 2),
                          polygon_material=material if materials else None, materials=tuple(materials))
     return vertices, faces, att
+
+
+def _primitive_material(reader: _Reader, primitive: dict, materials: list, material_index: dict,
+                        n_triangles: int) -> np.ndarray:
+    """(t,) the index in ``materials`` of a primitive's material (read once), -1 without one."""
+    m = primitive.get("material")
+    if m is None:
+        return np.full(n_triangles, -1)
+    if m not in material_index:
+        material_index[m] = len(materials)
+        materials.append(_material(reader, m))
+    return np.full(n_triangles, material_index[m])
 
 
 def _material(reader: _Reader, index: int) -> Material:

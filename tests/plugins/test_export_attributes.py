@@ -7,6 +7,7 @@ import json
 import logging
 import os
 import struct
+import zlib
 
 import numpy as np
 import pytest
@@ -20,10 +21,18 @@ from sdeform_apps.cli import main
 from sdeform_builtins.formats import gltf as gltf_format
 from sdeform_test_support import model_path
 
-# 1x1 and 2x2 PNG images (a real texture file for the material tests)
-PNG = bytes.fromhex(
-    "89504e470d0a1a0a0000000d4948445200000002000000020802000000fdd49a73"
-    "0000001649444154789c63f8cfc0f01f0418181818fe0300110b02fe2ec2e2d90000000049454e44ae426082")
+def png_image(width: int, height: int) -> bytes:
+    """A real RGB PNG file (a texture for the material tests)."""
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    rows = b"".join(b"\0" + b"".join(bytes((60 * x % 256, 120 * y % 256, 200)) for x in range(width))
+                    for y in range(height))
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
+            + chunk(b"IDAT", zlib.compress(rows)) + chunk(b"IEND", b""))
+
+
+PNG = png_image(2, 2)
 
 
 def attribute_arrays(mesh: sdeform.Mesh) -> dict:
