@@ -1,32 +1,28 @@
 """Built-in mesh reading and writing through the ``sdeform_read_mesh`` / ``sdeform_write_mesh`` hooks.
 
-Formats, by suffix (case-insensitive):
+Formats, by suffix (case-insensitive); docs/mesh-formats.md has the table of what each keeps:
 
 ======== ====================================== ==========================================
 suffix   read                                   write
 ======== ====================================== ==========================================
-.obj     own parser: polygons fan-triangulated, own writer, exact (shortest round-trip
-         ``v/vt/vn`` and negative indices,      float text)
-         texture coordinates and normals
-         ignored, so vertices = ``v`` lines
-.off     own parser, polygons fan-triangulated  own writer, exact
-.ply     own reader (``ply.py``: ASCII and      Open3D, binary float64, exact
-         binary, keeps the file's vertices,
-         polygons fan-triangulated)
-.stl     own reader (``stl.py``), then exactly  own binary writer, float32
+.obj     own parser: polygons, ``vt``/``vn``    the source's lines with positions and
+         per corner, ``usemtl``/``mtllib``      normals replaced, or a new file (exact
+         (vertices = ``v`` lines)               shortest round-trip floats)
+.off     own parser, polygons                   own writer, polygons, exact
+.ply     own reader (``ply.py``), polygons,     the source with x y z / nx ny nz replaced,
+         normals, colours, UVs; file kept       or a new binary file (float64 positions)
+.stl     own reader (``stl.py``), then exactly  own binary writer, float32, face normals
          coincident corners welded
-.glb     Open3D (ASSIMP) after our structural   own writer: one mesh, float32 positions,
-.gltf    checks, then coincident positions      uint32 indices (.gltf: buffer embedded)
-         welded
+.glb     own reader (``gltf.py``), coincident   own writer (``gltf.py``): POSITION, NORMAL,
+.gltf    positions welded, attributes per       TEXCOORD_0, COLOR_0, indices, materials
+         corner                                 with the texture embedded
 ======== ====================================== ==========================================
 
 Every reader reads only a regular file of at most ``sdeform.fileio.MAX_FILE_BYTES``
 and checks declared counts against the bytes present before allocating
-(docs/reliability.md, "Files"). Open3D is imported only inside the functions
-that need it, so ``import sdeform`` and reading ``.obj``/``.off``/``.ply``/``.stl``
-never load it. Every write goes to a
-temporary file in the destination folder and is moved into place with
-``os.replace``, so a failed export never leaves half a file where an old one was.
+(docs/reliability.md, "Files"). Every write goes to a temporary file in the
+destination folder and is moved into place with ``os.replace``, so a failed
+export never leaves half a file where an old one was.
 """
 
 from __future__ import annotations
