@@ -162,47 +162,62 @@ def read_obj(path: str) -> tuple[np.ndarray, MeshAttributes]:
             f"(the file has {len(vertices)} vertices, numbered from 1): {line_text(n)!r}"
         )
     bodies = [m.group(1) for m in f_found]
-    texcoords = _obj_layer(path, data, b"vt", 2, bodies, f_lines, counts, 1, line_number, line_text)
-    normals = _obj_layer(path, data, b"vn", 3, bodies, f_lines, counts, 2, line_number, line_text)
+    if any(b"/" in body for body in bodies):
+        vt_refs, vn_refs = _corner_fields(bodies)
+        if vt_refs.size != index.size:
+            raise MeshError(f"{path}: face corners are malformed (expected v, v/vt, v//vn or v/vt/vn)")
+    else:
+        vt_refs = vn_refs = np.full(index.size, b"", dtype="S1")
+    texcoords = _obj_layer(path, data, b"vt", 2, vt_refs, f_lines, counts, line_number, line_text)
+    normals = _obj_layer(path, data, b"vn", 3, vn_refs, f_lines, counts, line_number, line_text)
     materials, polygon_material, libraries = _obj_materials(path, data, f_lines, line_number)
     source = SourceFile(".obj", original)
-    source.cache["obj"] = ObjSource(original, vertices, None if normals is None else normals.values)
+    source.cache["rest"] = (vertices, None if normals is None else normals.values)  # ObjSource.of uses them
     return vertices, MeshAttributes(counts, index, texcoords=texcoords, normals=normals,
                                     polygon_material=polygon_material, materials=materials,
                                     material_libraries=libraries, source=source)
 
 
-def _obj_layer(path, data, keyword, width, bodies, f_lines, counts, slot, line_number, line_text):
-    """The ``vt`` (slot 1) or ``vn`` (slot 2) table and each corner's row in it, or ``None`` if there is none."""
+def _obj_layer(path, data, keyword, width, refs, f_lines, counts, line_number, line_text):
+    """The ``vt`` or ``vn`` table and each corner's row in it (``refs``: the corners' fields), or ``None``."""
     pattern = re.compile(rb"^" + keyword + rb"[ \t]+([^\n#]*)", re.MULTILINE)
     found = list(pattern.finditer(data))
     if not found:
         return None
-    rows = [m.group(1).split()[:width] for m in found]
-    lines = line_number([m.start() for m in found])
-    if keyword == b"vt":  # "vt u" alone means v = 0
-        rows = [row + [b"0"] * (width - len(row)) if row else row for row in rows]
-    for k, row in enumerate(rows):
-        if len(row) < width or not _all_floats(row):
-            n = int(lines[k])
-            raise MeshError(f"{path}: line {n}: '{keyword.decode()}' needs {width} numbers: {line_text(n)!r}")
-    values = np.array(rows, dtype=np.float64).reshape(-1, width)
+    bodies = [m.group(1) for m in found]
+    values = None
+    tokens = b" ".join(bodies).split()
+    for per_line in (width, width + 1):  # the common cases: exactly "u v" ("u v w"), "x y z"
+        if len(tokens) == per_line * len(bodies):
+            try:
+                values = np.array(tokens, dtype=np.float64).reshape(-1, per_line)[:, :width]
+            except ValueError:
+                pass
+            break
+    if values is None:
+        lines = line_number([m.start() for m in found])
+        rows = [body.split()[:width] for body in bodies]
+        if keyword == b"vt":  # "vt u" alone means v = 0
+            rows = [row + [b"0"] * (width - len(row)) if row else row for row in rows]
+        for k, row in enumerate(rows):
+            if len(row) < width or not _all_floats(row):
+                n = int(lines[k])
+                raise MeshError(f"{path}: line {n}: '{keyword.decode()}' needs {width} numbers: {line_text(n)!r}")
+        values = np.array(rows, dtype=np.float64).reshape(-1, width)
     if not np.isfinite(values).all():
+        lines = line_number([m.start() for m in found])
         n = int(lines[np.flatnonzero(~np.isfinite(values).all(axis=1))[0]])
         raise MeshError(f"{path}: line {n}: non-finite values {line_text(n)!r}")
-    refs = []
-    for body in bodies:
-        for token in body.split():
-            parts = token.split(b"/")
-            refs.append(parts[slot] if len(parts) > slot else b"")
-    present = np.array([bool(r) for r in refs])
+    present = refs != b""
+    raw = np.zeros(refs.size, dtype=np.int64)
     try:
-        raw = np.array([int(r) if r else 0 for r in refs], dtype=np.int64)
+        raw[present] = np.array(refs[present].tolist(), dtype=np.int64) if present.any() else 0
     except (ValueError, OverflowError):
-        k = next(k for k, r in enumerate(refs) if r and not _all_ints([r]))
+        k = next(k for k, r in enumerate(refs.tolist()) if r and not _all_ints([r]))
         n = int(f_lines[np.searchsorted(np.cumsum(counts), k, side="right")])
         raise MeshError(f"{path}: line {n}: face corners' {keyword.decode()} indices must be integers: "
                         f"{line_text(n)!r}") from None
+    lines = line_number([m.start() for m in found])
     seen = np.repeat(np.searchsorted(lines, f_lines), counts)
     index = np.where(raw < 0, seen + raw, raw - 1)
     bad = present & ((raw == 0) | (index < 0) | (index >= len(values)))
@@ -213,6 +228,18 @@ def _obj_layer(path, data, keyword, width, bodies, f_lines, counts, slot, line_n
                         f"(the file has {len(values)} '{keyword.decode()}' lines, numbered from 1): {line_text(n)!r}")
     index[~present] = -1
     return Layer(values, index)
+
+
+_CORNER_FIELDS = re.compile(rb"(?<!\S)[^\s/]+(?:/([^\s/]*))?(?:/([^\s/]*))?")
+
+
+def _corner_fields(bodies: list) -> tuple[np.ndarray, np.ndarray]:
+    """The ``vt`` and ``vn`` fields of every face corner (b"" where absent), as byte-string arrays."""
+    found = _CORNER_FIELDS.findall(b" ".join(bodies))
+    if not found:
+        return np.zeros(0, dtype="S1"), np.zeros(0, dtype="S1")
+    fields = np.array(found, dtype=bytes)
+    return fields[:, 0], fields[:, 1]
 
 
 def _obj_materials(path, data, f_lines, line_number):
@@ -301,7 +328,7 @@ class ObjSource:
     @classmethod
     def of(cls, source: SourceFile) -> "ObjSource":
         if "obj" not in source.cache:
-            source.cache["obj"] = cls(source.data)
+            source.cache["obj"] = cls(source.data, *source.cache.get("rest", (None, None)))
         return source.cache["obj"]
 
     def _numbers(self, rows) -> np.ndarray:
@@ -550,7 +577,7 @@ def write_obj(tmp: str, mesh: Mesh) -> None:
     n = mesh.n_vertices
     parts = [f"# sdeform\n# {n} vertices, {att.n_polygons} polygons\n".encode(),
              (("v %r %r %r\n" * n) % tuple(mesh.vertices.ravel().tolist())).encode()]
-    refs = [(att.corners + 1).astype(str)]
+    refs = [(att.corners + 1).tolist()]
     for prefix, layer in (("vt", att.texcoords), ("vn", att.normals)):
         if layer is None:
             refs.append(None)
@@ -558,17 +585,23 @@ def write_obj(tmp: str, mesh: Mesh) -> None:
         rows = att.corners if layer.index is None else layer.index
         parts.append(((f"{prefix}" + " %r" * layer.values.shape[1] + "\n") * len(layer.values)
                       % tuple(layer.values.ravel().tolist())).encode())
-        refs.append(np.where(rows >= 0, (rows + 1).astype(str), ""))
-    tex, nor = refs[1], refs[2]
-    corner = refs[0]
-    if tex is not None or nor is not None:
-        slash = np.full(corner.size, "/", dtype=object)
-        corner = corner.astype(object) + slash + (tex.astype(object) if tex is not None else "") + \
-            ((slash + nor.astype(object)) if nor is not None else "")
-    ends = np.cumsum(att.counts)
-    tokens = corner.tolist()
-    starts = ends - att.counts
-    parts.append("".join("f " + " ".join(tokens[a:b]) + "\n" for a, b in zip(starts.tolist(), ends.tolist())).encode())
+        refs.append((rows + 1).tolist())  # 0: the corner has none
+    v, t, n = refs
+    if t is None and n is None:
+        tokens = list(map(str, v))
+    elif n is None:
+        tokens = [f"{a}/{b}" if b else str(a) for a, b in zip(v, t)]
+    elif t is None:
+        tokens = [f"{a}//{c}" if c else str(a) for a, c in zip(v, n)]
+    else:
+        tokens = [f"{a}/{b or ''}/{c}" if c else (f"{a}/{b}" if b else str(a)) for a, b, c in zip(v, t, n)]
+    if (att.counts == att.counts[0]).all():
+        k = int(att.counts[0])
+        parts.append((("f" + " %s" * k + "\n") * att.n_polygons % tuple(tokens)).encode())
+    else:
+        ends = np.cumsum(att.counts).tolist()
+        parts.append("".join("f " + " ".join(tokens[a:b]) + "\n"
+                             for a, b in zip([0] + ends[:-1], ends)).encode())
     _write_bytes(tmp, parts)
 
 
