@@ -636,14 +636,18 @@ def gltf_builder(mesh: Mesh) -> GltfBuilder:
 
 
 def gltf_normals(mesh: Mesh, layout) -> np.ndarray:
-    """(w, 3) normals per glTF vertex: the mesh's own where it has them, else recomputed from its polygons."""
+    """(w, 3) unit normals per glTF vertex (glTF requires unit NORMAL): the mesh's own, normalised, where it
+    has them; recomputed from its polygons where it has none or one of no length."""
     att = _polygons(mesh)
     smooth = polygon_vertex_normals(mesh.vertices, att.counts, att.corners)[layout.vertex]
     if layout.normals is None:
-        return smooth
-    out = np.array(layout.normals)
-    missing = layout.normal_rows < 0
-    out[missing] = smooth[missing]
+        out = smooth
+    else:
+        length = np.linalg.norm(layout.normals, axis=1, keepdims=True)
+        usable = (layout.normal_rows >= 0) & (length[:, 0] > 1e-12)
+        out = np.where(usable[:, None], layout.normals / np.where(usable[:, None], length, 1.0), smooth)
+    bad = np.linalg.norm(out, axis=1) < 0.5  # a vertex no face uses, or of no area: any unit vector
+    out[bad] = (0.0, 0.0, 1.0)
     return out
 
 

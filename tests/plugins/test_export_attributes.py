@@ -278,6 +278,23 @@ def test_spot_as_glb_has_normals_uvs_and_the_obj_corners(tmp_path):
                                expected[src.triangle_corners].reshape(-1, 3), atol=1e-6)
 
 
+def test_ply_colours_and_normals_reach_the_glb(tmp_path):
+    coloured_ply(tmp_path / "c.ply")
+    mesh = sdeform.load_mesh(tmp_path / "c.ply")
+    doc = sdeform.Document(mesh)
+    cid = doc.add_handle("polyline", points=[(-0.5, 1, 0), (1.5, 1, 0), (3.5, 1, 0)])[0]
+    doc.move_control_points(cid, {2: (3.0, 2.5, 0.5)})
+    doc.export_mesh(tmp_path / "c.glb")
+    back = sdeform.load_mesh(tmp_path / "c.glb")
+    att, src = back.attributes, mesh.attributes
+    # per-vertex colours and normals stay per vertex: one glTF vertex per PLY vertex, in order
+    np.testing.assert_array_equal(att.colors.values, src.colors.values.astype(np.float32))
+    np.testing.assert_array_equal(att.colors.index, att.corners)
+    posed = posed_mesh(mesh, doc.positions, doc.carried_directions).attributes.normals.values
+    np.testing.assert_allclose(att.normals.values, posed, atol=1e-6)
+    assert not np.allclose(posed, src.normals.values, atol=1e-3)
+
+
 def test_beast_exports_keep_quads_in_obj_ply_off(tmp_path):
     mesh = sdeform.load_mesh(model_path("beast.obj"))
     doc = bent(mesh, 30)

@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -20,8 +19,7 @@ import pytest
 import sdeform
 from sdeform_test_support import model_path
 
-sys.path.insert(0, os.path.dirname(__file__))
-from test_export_attributes import PNG, bent, textured_obj  # noqa: E402
+from test_export_attributes import bent, textured_obj
 
 BLENDER = os.environ.get("SDEFORM_BLENDER_PYTHON")
 
