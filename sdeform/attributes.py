@@ -218,6 +218,19 @@ def carry_normals(values: np.ndarray, vertex: np.ndarray, cofactors: np.ndarray,
     return out
 
 
+def turned_onto(a: np.ndarray, b: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Each row of ``x`` turned by the smallest rotation taking unit ``a`` onto unit ``b`` (row by row).
+
+    Rows where ``a`` or ``b`` is zero, or they are opposite, are left as they are.
+    """
+    v = np.cross(a, b)
+    c = np.einsum("ij,ij->i", a, b)
+    ok = (np.einsum("ij,ij->i", a, a) > 0.25) & (np.einsum("ij,ij->i", b, b) > 0.25) & (c > -1 + 1e-9)
+    k = np.where(ok, 1.0 / np.where(ok, 1.0 + c, 1.0), 0.0)
+    turned = x * c[:, None] + np.cross(v, x) + v * (np.einsum("ij,ij->i", v, x) * k)[:, None]
+    return np.where(ok[:, None], turned, x)
+
+
 def polygon_vertex_normals(positions: np.ndarray, counts: np.ndarray, corners: np.ndarray) -> np.ndarray:
     """(n, 3) area-weighted unit vertex normals of the polygons (through their fan triangles)."""
     from .mesh import vertex_normals
@@ -230,8 +243,6 @@ def polygon_vertex_normals(positions: np.ndarray, counts: np.ndarray, corners: n
 
 def encode_attributes(att: MeshAttributes) -> dict:
     """The attributes as a session's plain data (docs/session-format.md, ``mesh.attributes``)."""
-    import zlib
-
     from .serial import encode_array
 
     def layer(value):
@@ -251,9 +262,17 @@ def encode_attributes(att: MeshAttributes) -> dict:
                        "texture_bytes": blob(m.texture_bytes), "texture_mime": m.texture_mime}
                       for m in att.materials],
         "material_libraries": list(att.material_libraries),
-        "source": None if att.source is None else {"suffix": att.source.suffix,
-                                                   "zlib": blob(zlib.compress(att.source.data, 6))},
+        "source": None if att.source is None else {"suffix": att.source.suffix, "zlib": blob(_compressed(att.source))},
     }
+
+
+def _compressed(source: SourceFile) -> bytes:
+    """The source file zlib-compressed, once per source (every save of a session stores it)."""
+    import zlib
+
+    if "zlib" not in source.cache:
+        source.cache["zlib"] = zlib.compress(source.data, 6)
+    return source.cache["zlib"]
 
 
 _ATTRIBUTE_KEYS = {"counts", "corners", "texcoords", "normals", "colors", "polygon_material", "materials",
@@ -312,7 +331,9 @@ def decode_attributes(data, n_vertices: int, name: str) -> MeshAttributes:
             raise SessionError(f"mesh source file: cannot be decompressed ({exc})") from None
         if len(raw) > MAX_FILE_BYTES or inflate.unconsumed_tail or not inflate.eof:
             raise SessionError("mesh source file: larger than a mesh file may be, or its compressed data is cut short")
+        packed = blob(source["zlib"], "mesh source file")
         source = SourceFile(text(source["suffix"], "source suffix", False), raw)
+        source.cache["zlib"] = packed
     material = data["polygon_material"]
     att = MeshAttributes(decode_array(data["counts"], "mesh polygon counts", "<i8", 1),
                          decode_array(data["corners"], "mesh polygon corners", "<i8", 1),

@@ -8,10 +8,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .attributes import carry_normals, normal_transforms, polygon_vertex_normals
+from .attributes import carry_normals, normal_transforms, turned_onto
 from .errors import MeshError
 from .fileio import checked_regular_file, file_path
-from .mesh import Mesh
+from .mesh import Mesh, normalised, vertex_normals
 from .pluginmanager import default_plugin_manager
 
 log = logging.getLogger(__name__)
@@ -101,15 +101,20 @@ def _call_writer(impl, args: dict, path: str):
 
 
 def posed_mesh(mesh: Mesh, positions: np.ndarray, carried_directions=None) -> Mesh:
-    """The mesh at ``positions`` with its normals posed, for an export.
+    """The mesh at ``positions`` with its normals posed, for an export (docs/mesh-formats.md, "Posed normals").
 
     Positions identical to the rest give ``mesh`` itself (an unedited export
     writes every attribute unchanged). Otherwise the file's own normals are
-    carried through the deformation: ``carried_directions(d)`` gives J d at
-    every vertex (``Document.carried_directions``), a normal becomes
-    cof(J) n, renormalised, and a normal at a vertex the pose leaves in place
-    (J = I) keeps its bits. Without ``carried_directions`` or where a carried
-    normal vanishes they are recomputed from the posed polygons.
+    carried through the deformation and then turned with the surface:
+    ``carried_directions(d)`` gives J d at every vertex
+    (``Document.carried_directions``); a normal n becomes cof(J) n (which
+    follows the pose's rotations and twists exactly), and is then turned by the
+    smallest rotation that takes the carried rest surface normal onto the posed
+    surface's (which adds what the frames' derivative leaves out, such as the
+    tilt of a tapered cross-section). Each keeps its length (unit normals stay
+    unit), and a normal at a vertex whose Jacobian is the identity and whose
+    surface normal is unchanged keeps its bits. Without ``carried_directions``
+    only the surface's turn is applied.
     """
     positions = np.asarray(positions, dtype=np.float64)
     if positions is mesh.vertices or np.array_equal(positions, mesh.vertices):
@@ -125,28 +130,26 @@ def posed_mesh(mesh: Mesh, positions: np.ndarray, carried_directions=None) -> Me
     else:  # per corner: each normal row is carried at the vertices of the corners that use it
         used = layer.index >= 0
         rows, vertex = layer.index[used], att.corners[used]
-    smooth = polygon_vertex_normals(positions, att.counts, att.corners)
-    if carried_directions is None:
-        cof = None
-    else:
+    rest_surface = mesh.vertex_normals[vertex]
+    surface = vertex_normals(positions, mesh.faces, mesh.vertex_faces)[vertex]
+    normals = normalised(layer.values[rows])
+    still = (surface == rest_surface).all(axis=1)
+    if carried_directions is not None:
         basis = [np.tile(np.asarray(e, dtype=np.float32), (mesh.n_vertices, 1)) for e in np.eye(3)]
         J = np.stack([np.asarray(carried_directions(d), dtype=np.float64) for d in basis], axis=2)
         cof = normal_transforms(J)
+        normals = carry_normals(normals, vertex, cof, surface)
+        rest_surface = carry_normals(rest_surface, vertex, cof, surface)
+        still &= np.all(cof[vertex] == np.eye(3), axis=(1, 2))
+    carried = turned_onto(rest_surface, surface, normals)
+    # A row used at several vertices (a shared OBJ "vn") takes the mean of its posed directions.
     values = np.array(layer.values, dtype=np.float64)
-    if cof is None:
-        carried = smooth[vertex]
-    else:
-        carried = carry_normals(layer.values[rows], vertex, cof, smooth[vertex])
-    # A row used at several vertices (a shared OBJ "vn") takes the mean of its carried directions.
     total = np.zeros_like(values)
     np.add.at(total, rows, carried)
     moved = np.zeros(len(values), dtype=bool)
-    if cof is None:
-        moved[rows] = True
-    else:
-        still = np.all(cof[vertex] == np.eye(3), axis=(1, 2))
-        moved[rows[~still]] = True
+    moved[rows[~still]] = True
     length = np.linalg.norm(total, axis=1)
-    update = moved & (length > 0)
-    values[update] = total[update] / length[update, None]
+    source_length = np.linalg.norm(values, axis=1)  # a file's normals need not be unit: their length is kept
+    update = moved & (length > 0) & (source_length > 0)
+    values[update] = total[update] * (source_length[update] / length[update])[:, None]
     return posed.with_attributes(att.replace(normals=layer.with_values(values)))

@@ -338,6 +338,37 @@ def test_posed_normals_follow_a_rigid_turn_exactly():
     np.testing.assert_allclose(posed.attributes.normals.values[moved], normals[moved] @ R.T, atol=1e-5)
 
 
+def test_posed_normals_of_a_tapered_tube_tilt_like_the_surface():
+    """Scaling a tube's cross-section tapers it into a cone, whose normals tilt towards the axis: the
+    cofactor of the Jacobian gets that tilt (the posed surface's own normals agree), the Jacobian
+    itself (transporting normals like tangents) would leave them radial."""
+    tube = sdeform.shapes.cylinder(radius=0.5, length=4.0, segments=48, rings=96, caps=False)
+    radial = tube.vertices * [0.0, 1.0, 1.0]
+    radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+    mesh = tube.with_attributes(MeshAttributes(np.full(tube.n_faces, 3), tube.faces.ravel(), normals=Layer(radial)))
+    doc = sdeform.Document(mesh)
+    cid = doc.add_handle("polyline", points=[(x, 0.0, 0.0) for x in np.linspace(-2.2, 2.2, 5)])[0]
+    doc.set_scale(cid, 4, 2.0, spread=2)
+    posed = posed_mesh(mesh, doc.positions, doc.carried_directions).attributes.normals.values
+    surface = sdeform.mesh.vertex_normals(doc.positions, mesh.faces)
+    middle = np.abs(mesh.vertices[:, 0]) < 1.0  # inside the taper, away from the open ends
+    tilt = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", surface, radial), -1, 1)))[middle]
+    assert tilt.mean() > 5  # the taper is real
+    error = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", posed, surface), -1, 1)))[middle]
+    assert error.max() < 0.2 * tilt.mean()
+    np.testing.assert_allclose(np.linalg.norm(posed, axis=1), 1.0, atol=1e-12)
+
+
+def test_non_unit_normals_keep_their_lengths_when_posed():
+    mesh = sdeform.load_mesh(model_path("horse.ply"))
+    doc = bent(mesh, 30)
+    before = mesh.attributes.normals.values
+    after = posed_mesh(mesh, doc.positions, doc.carried_directions).attributes.normals.values
+    assert not np.allclose(np.linalg.norm(before, axis=1), 1.0, atol=0.1)  # horse.ply's are not unit
+    np.testing.assert_allclose(np.linalg.norm(after, axis=1), np.linalg.norm(before, axis=1), rtol=1e-9)
+    assert (np.abs(after - before).max(axis=1) > 1e-3).sum() > 1000
+
+
 def test_unedited_document_exports_the_mesh_itself():
     mesh = sdeform.load_mesh(model_path("spot.obj"))
     doc = sdeform.Document(mesh)
