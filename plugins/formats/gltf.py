@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sdeform import MeshError
-from sdeform.attributes import Layer, Material, MeshAttributes
+from sdeform.attributes import Layer, Material, MeshAttributes, normal_transforms
 from sdeform.fileio import read_regular_file
 
 ARRAY_BUFFER = 34962
@@ -313,6 +313,11 @@ class _Reader:
             raise self.fail(f"glTF '{key}' must be a list of objects")
         return value
 
+    def mapping(self, value, what: str) -> dict:
+        if not isinstance(value, dict):
+            raise self.fail(f"{what} must be an object")
+        return value
+
     def item(self, key: str, index, what: str) -> dict:
         items = self._list(key)
         if type(index) is not int or not 0 <= index < len(items):
@@ -380,7 +385,8 @@ class _Reader:
         accessor = self.item("accessors", index, what)
         where = f"accessor {index} ({what})"
         kind, code, count = accessor.get("type"), accessor.get("componentType"), accessor.get("count")
-        if kind not in _WIDTH or code not in _DTYPE or type(count) is not int or count < 0:
+        if not isinstance(kind, str) or kind not in _WIDTH or type(code) is not int or code not in _DTYPE \
+                or type(count) is not int or count < 0:
             raise self.fail(f"{where} has an invalid type, componentType or count")
         if "sparse" in accessor:
             raise self.fail(f"{where} is sparse, which sdeform does not read")
@@ -449,16 +455,20 @@ def _sniff_mime(head: bytes) -> str | None:
 
 
 def _node_matrix(node: dict, reader: _Reader, k: int) -> np.ndarray:
+    def numbers(key, default, size):
+        value = node.get(key, default)
+        if not isinstance(value, list) or len(value) != size or not all(type(x) in (int, float) for x in value):
+            raise reader.fail(f"node {k} has an invalid {key} ({size} numbers)")
+        array = np.array(value, dtype=np.float64)
+        if not np.isfinite(array).all():
+            raise reader.fail(f"node {k} has a non-finite {key}")
+        return array
+
     if "matrix" in node:
-        m = np.asarray(node["matrix"], dtype=np.float64)
-        if m.shape != (16,) or not np.isfinite(m).all():
-            raise reader.fail(f"node {k} has an invalid matrix")
-        return m.reshape(4, 4).T  # column-major
-    t = np.asarray(node.get("translation", [0, 0, 0]), dtype=np.float64)
-    q = np.asarray(node.get("rotation", [0, 0, 0, 1]), dtype=np.float64)
-    s = np.asarray(node.get("scale", [1, 1, 1]), dtype=np.float64)
-    if t.shape != (3,) or q.shape != (4,) or s.shape != (3,) or not np.isfinite(np.concatenate([t, q, s])).all():
-        raise reader.fail(f"node {k} has an invalid translation, rotation or scale")
+        return numbers("matrix", None, 16).reshape(4, 4).T  # column-major
+    t = numbers("translation", [0, 0, 0], 3)
+    q = numbers("rotation", [0, 0, 0, 1], 4)
+    s = numbers("scale", [1, 1, 1], 3)
     x, y, z, w = q / (np.linalg.norm(q) or 1.0)
     R = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
                   [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
@@ -491,7 +501,10 @@ def _mesh_instances(reader: _Reader) -> list:
         matrix = parent @ _node_matrix(node, reader, k)
         if "mesh" in node:
             out.append((node["mesh"], matrix))
-        stack.extend((c, matrix) for c in reversed(node.get("children", [])))
+        children = node.get("children", [])
+        if not isinstance(children, list):
+            raise reader.fail(f"node {k} children must be a list")
+        stack.extend((c, matrix) for c in reversed(children))
     return out
 
 
@@ -561,8 +574,9 @@ def read_gltf(data: bytes, path: str) -> tuple[np.ndarray, np.ndarray, MeshAttri
                 got[key] = values
                 has[key] = True
             normal = got.get("NORMAL", np.zeros((n, 3)))
-            if "NORMAL" in got and not identity:
-                normal = normal @ np.linalg.inv(linear)
+            if "NORMAL" in got and not identity:  # by the cofactor, det(L) L^-T: no inverse of a singular L
+                cofactor = normal_transforms(linear[None])[0] * (-1.0 if np.linalg.det(linear) < 0 else 1.0)
+                normal = normal @ cofactor.T
                 normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-300)
             normals.append(normal)
             uv = got.get("TEXCOORD_0", np.zeros((n, 2))).copy()
@@ -609,6 +623,8 @@ def _primitive_material(reader: _Reader, primitive: dict, materials: list, mater
     m = primitive.get("material")
     if m is None:
         return np.full(n_triangles, -1)
+    if type(m) is not int:
+        raise reader.fail(f"a primitive's material must be an index, got {str(m)[:40]!r}")
     if m not in material_index:
         material_index[m] = len(materials)
         materials.append(_material(reader, m))
@@ -617,17 +633,17 @@ def _primitive_material(reader: _Reader, primitive: dict, materials: list, mater
 
 def _material(reader: _Reader, index: int) -> Material:
     material = reader.item("materials", index, "a primitive")
-    pbr = material.get("pbrMetallicRoughness", {})
+    pbr = reader.mapping(material.get("pbrMetallicRoughness", {}), f"material {index} pbrMetallicRoughness")
     factor = pbr.get("baseColorFactor", [1.0, 1.0, 1.0, 1.0])
-    try:
-        color = tuple(float(x) for x in factor)
-    except (TypeError, ValueError):
-        color = ()
-    if len(color) != 4:
-        raise reader.fail(f"material {index} has an invalid baseColorFactor")
+    if not isinstance(factor, list) or len(factor) != 4 or not all(
+            type(x) in (int, float) and np.isfinite(x) for x in factor):
+        raise reader.fail(f"material {index} has an invalid baseColorFactor (4 finite numbers)")
+    color = tuple(float(x) for x in factor)
     name = material.get("name") if isinstance(material.get("name"), str) else f"material{index}"
     texture = pbr.get("baseColorTexture")
-    if isinstance(texture, dict) and "index" in texture:
+    if texture is not None:
+        texture = reader.mapping(texture, f"material {index} baseColorTexture")
+    if texture is not None and "index" in texture:
         source = reader.item("textures", texture["index"], f"material {index}").get("source")
         if source is not None:
             file, data, mime = reader.image(source, f"texture {texture['index']}")

@@ -3,6 +3,7 @@ unedited and posed documents, sessions, the write hook's versions, the CLI."""
 
 from __future__ import annotations
 
+import copy
 import json
 import logging
 import os
@@ -15,6 +16,7 @@ import pytest
 import sdeform
 import sdeform.shapes
 from sdeform.attributes import Layer, Material, MeshAttributes, fan_triangulate
+from sdeform import MeshError
 from sdeform.io import posed_mesh, write_mesh
 from sdeform_apps import demo
 from sdeform_apps.cli import main
@@ -476,3 +478,86 @@ def test_old_style_writers_still_work_and_warn_that_attributes_are_dropped(tmp_p
     assert np.loadtxt(tmp_path / "a.uvs").shape == (3225, 2)
     doc.export_mesh(tmp_path / "a.obj")  # the built-in writer still answers its formats
     assert sdeform.load_mesh(tmp_path / "a.obj").attributes.texcoords.values.shape == (3225, 2)
+
+
+# --------------------------------------------------------------------------- a hostile glTF
+
+
+def _leaves(node, path=()):
+    if isinstance(node, dict):
+        for key, value in node.items():
+            yield path + (key,)
+            yield from _leaves(value, path + (key,))
+    elif isinstance(node, list):
+        for k, value in enumerate(node):
+            yield path + (k,)
+            yield from _leaves(value, path + (k,))
+
+
+@pytest.mark.parametrize("container", [".glb", ".gltf"])
+def test_random_damage_to_a_gltf_is_a_mesh_error_or_a_valid_mesh(tmp_path, container):
+    """Seeded changes to the JSON (hostile values, missing keys) and to the bytes: nothing escapes but
+    MeshError, and what loads is a valid mesh with attributes that fit it."""
+    from sdeform_builtins.formats.mesh_files import gltf_builder
+
+    builder = gltf_builder(bent(sdeform.load_mesh(textured_obj(tmp_path)), 20).mesh)
+    good = builder.json
+    rng = np.random.default_rng(16)
+    hostile = [-1, 0, 1, 3, 2**31, 10**12, -2**63, 1.5, float("nan"), "x", None, True, [], {}, [0] * 16]
+    path = tmp_path / f"damaged{container}"
+    outcomes = {"MeshError": 0, "loaded": 0}
+    for trial in range(300):
+        document = json.loads(json.dumps(good))
+        for _ in range(int(rng.integers(1, 3))):
+            leaves = list(_leaves(document))
+            where = leaves[int(rng.integers(0, len(leaves)))]
+            parent = document
+            for key in where[:-1]:
+                parent = parent[key]
+            if isinstance(parent, dict) and rng.random() < 0.3:
+                del parent[where[-1]]
+            else:
+                parent[where[-1]] = copy.deepcopy(hostile[int(rng.integers(0, len(hostile)))])
+        builder.json = document
+        try:
+            data = builder.glb() if container == ".glb" else builder.gltf()
+        except (TypeError, ValueError, KeyError, IndexError, AttributeError):
+            continue  # the damage broke our own writer's input (say, the buffers list): not a file
+        if trial % 3 == 0:  # and some byte damage too
+            data = bytearray(data)
+            at = int(rng.integers(0, len(data)))
+            data[at] = int(rng.integers(0, 256))
+            data = bytes(data)
+        path.write_bytes(data)
+        try:
+            mesh = sdeform.load_mesh(path)
+        except MeshError as exc:
+            assert str(exc).startswith(str(path)) and "\n" not in str(exc), exc
+            outcomes["MeshError"] += 1
+        else:
+            assert mesh.faces.max() < mesh.n_vertices
+            mesh.attributes.check(mesh.n_vertices, "loaded")
+            outcomes["loaded"] += 1
+    assert outcomes["MeshError"] > 50 and outcomes["loaded"] > 20, outcomes
+
+
+def test_gltf_node_transforms_are_applied_to_positions_and_normals(tmp_path):
+    from sdeform_builtins.formats.mesh_files import gltf_builder
+
+    mesh = sdeform.load_mesh(textured_obj(tmp_path))
+    builder = gltf_builder(mesh)
+    plain = tmp_path / "plain.glb"
+    plain.write_bytes(builder.glb())
+    builder.json["nodes"] = [{"children": [1], "translation": [1.0, 2.0, 3.0]},
+                             {"mesh": 0, "scale": [2.0, 1.0, 1.0], "rotation": [0.0, 0.0, np.sqrt(0.5), np.sqrt(0.5)]}]
+    builder.json["scenes"][0]["nodes"] = [0]
+    moved = tmp_path / "moved.glb"
+    moved.write_bytes(builder.glb())
+    a, b = sdeform.load_mesh(plain), sdeform.load_mesh(moved)
+    R = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])  # a quarter turn about z
+    L = R @ np.diag([2.0, 1.0, 1.0])
+    np.testing.assert_allclose(b.vertices, a.vertices @ L.T + [1, 2, 3], atol=1e-12)
+    n = a.attributes.normals.values @ np.linalg.inv(L)  # normals by the inverse transpose
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    np.testing.assert_allclose(b.attributes.normals.values, n, atol=1e-12)
+    assert_same_attributes(a, b)

@@ -129,3 +129,50 @@ def test_blender_reads_our_glb_and_gltf_with_normals_uvs_and_the_textured_materi
         np.testing.assert_allclose(normals, z_up(att.normals.values[att.normals.index]), atol=1e-4)
         names = {m["name"]: m["images"] for m in got["materials"]}
         assert names.keys() == {"skin", "plain"} and names["skin"] == [[2, 2]] and names["plain"] == []
+
+
+EXPORT_SCRIPT = r"""
+import json, sys
+import bpy
+import numpy as np
+
+bpy.ops.wm.read_factory_settings(use_empty=True)
+bpy.ops.mesh.primitive_uv_sphere_add(segments=24, ring_count=12)
+obj = bpy.context.active_object
+bpy.ops.object.shade_smooth()
+m = obj.data
+uv = np.empty(len(m.loops) * 2); m.uv_layers.active.data.foreach_get("uv", uv)
+loops = np.empty(len(m.loops), dtype=np.int64); m.loops.foreach_get("vertex_index", loops)
+co = np.empty(len(m.vertices) * 3); m.vertices.foreach_get("co", co)
+bpy.ops.export_scene.gltf(filepath=sys.argv[1], export_format="GLB", export_normals=True, export_texcoords=True)
+print("RESULT " + json.dumps({"vertices": co.tolist(), "loops": loops.tolist(), "uv": uv.tolist(),
+                              "polygons": len(m.polygons)}))
+"""
+
+
+def test_we_read_a_glb_that_blender_writes(tmp_path):
+    """Blender's own glTF export of a UV sphere (quads, triangles at the poles, a UV seam): our reader welds
+    it back to Blender's vertices and keeps every corner's UV."""
+    out = tmp_path / "sphere.glb"
+    done = subprocess.run([BLENDER, "-c", EXPORT_SCRIPT, str(out)], capture_output=True, text=True, timeout=600)
+    lines = [line for line in done.stdout.splitlines() if line.startswith("RESULT ")]
+    assert done.returncode == 0 and lines, done.stderr[-2000:]
+    blender = json.loads(lines[-1][7:])
+    mesh = sdeform.load_mesh(out)
+    # Blender writes Y-up: (x, y, z) in Blender is (x, z, -y) in the file
+    ours = np.array(blender["vertices"]).reshape(-1, 3)
+    ours = np.stack([ours[:, 0], ours[:, 2], -ours[:, 1]], 1).astype(np.float32).astype(np.float64)
+    assert mesh.n_vertices == len(ours)
+    # the same points (in another order): match each of ours to Blender's
+    order = np.lexsort(mesh.vertices.T)
+    np.testing.assert_array_equal(mesh.vertices[order], ours[np.lexsort(ours.T)])
+    assert mesh.attributes.normals is not None and mesh.attributes.texcoords is not None
+    # every corner's UV is one of Blender's UVs at that vertex
+    uv = np.array(blender["uv"]).reshape(-1, 2)
+    at_vertex = {}
+    for v, (a, b) in zip(blender["loops"], uv.astype(np.float32).tolist()):
+        at_vertex.setdefault(tuple(ours[v]), set()).add((a, b))
+    att = mesh.attributes
+    corner_uv = att.texcoords.values[att.texcoords.index]
+    for c, v in enumerate(att.corners.tolist()):
+        assert tuple(np.float32(corner_uv[c]).tolist()) in at_vertex[tuple(mesh.vertices[v])]
