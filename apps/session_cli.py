@@ -82,6 +82,8 @@ def cmd_info(args) -> int:
     print(f"session   {printable(args.session, limit=4096)} ({_size(info.n_bytes)}, format version {info.format_version}, "
           f"written by {printable(info.writer['name'])} {printable(info.writer['version'])})")
     print(f"mesh      {printable(mesh.name)}: {mesh.n_vertices:,} vertices, {mesh.n_faces:,} faces")
+    if mesh.attributes is not None:
+        print(f"          {printable(mesh.attributes.describe(), limit=400)}")
     print(f"curves    {len(curves)}")
     for c in curves:
         constraints = ", ".join(printable(name) for name, _ in c.constraints) or "none"

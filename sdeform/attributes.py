@@ -156,6 +156,23 @@ class MeshAttributes:
                     layer.index.min() < -1 or layer.index.max() >= len(layer.values))):
                 raise MeshError(f"{name}: {what} index does not match the corners or is out of range")
 
+    def describe(self) -> str:
+        """One line of what the attributes hold, for ``sdeform info``."""
+        sizes = np.bincount(np.minimum(self.counts, 5))
+        kinds = [f"{int(sizes[k]):,} {name}" for k, name in ((3, "triangles"), (4, "quads"), (5, "larger polygons"))
+                 if k < sizes.size and sizes[k]]
+        parts = [f"{self.n_polygons:,} polygons ({', '.join(kinds)})"]
+        for name, layer in (("texture coordinates", self.texcoords), ("normals", self.normals),
+                            ("colours", self.colors)):
+            if layer is not None:
+                parts.append(f"{len(layer.values):,} {name} " + ("per vertex" if layer.per_vertex else "on corners"))
+        if self.materials:
+            textured = sum(m.texture_bytes is not None for m in self.materials)
+            parts.append(f"{len(self.materials)} materials ({textured} textured)")
+        if self.source is not None:
+            parts.append(f"source {self.source.suffix} file kept ({len(self.source.data):,} bytes)")
+        return "; ".join(parts)
+
     def replace(self, **changes) -> "MeshAttributes":
         return replace(self, **changes)
 

@@ -397,6 +397,11 @@ def test_sessions_keep_the_attributes_and_the_cli_exports_them(tmp_path, capsys)
         doc.export_mesh(direct)
         assert out.read_bytes() == direct.read_bytes()
         assert back.vertices.shape == mesh.vertices.shape
+    capsys.readouterr()
+    assert main(["info", str(session)]) == 0
+    info = capsys.readouterr().out
+    assert "4 polygons (4 quads); 12 texture coordinates on corners; 2 normals on corners; " \
+           "2 materials (1 textured); source .obj file kept" in info
     assert main(["export", str(session), str(tmp_path / "x.fbx")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and ".gltf" in err[0] and "'.fbx'" in err[0]
