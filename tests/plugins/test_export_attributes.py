@@ -6,7 +6,6 @@ from __future__ import annotations
 import copy
 import json
 import logging
-import os
 import struct
 import zlib
 
@@ -15,9 +14,9 @@ import pytest
 
 import sdeform
 import sdeform.shapes
-from sdeform.attributes import Layer, Material, MeshAttributes, fan_triangulate
+from sdeform.attributes import Layer, MeshAttributes, fan_triangulate
 from sdeform import MeshError
-from sdeform.io import posed_mesh, write_mesh
+from sdeform.io import posed_mesh
 from sdeform_apps import demo
 from sdeform_apps.cli import main
 from sdeform_builtins.formats import gltf as gltf_format
