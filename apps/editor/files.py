@@ -12,6 +12,7 @@ from typing import Callable
 import open3d.visualization.gui as gui
 
 import sdeform
+from sdeform.io import mesh_formats
 
 from .dialogs import Dialogs
 from .jobs import Jobs
@@ -19,7 +20,13 @@ from .recent import RecentFiles
 from .state import MESH_FILTER, SESSION_SUFFIX, EditorState, OpenDocument, load_document
 from .trace import Trace
 
-EXPORT_FILTERS = [(".ply", "PLY"), (".obj", "OBJ"), (".off", "OFF"), (".stl", "STL"), (".glb", "glTF binary")]
+def export_filters(plugin_manager=None) -> list[tuple[str, str]]:
+    """(suffix, description) of every format a plugin declares writing: what Export offers."""
+    found = {}
+    for fmt, _ in mesh_formats(plugin_manager):
+        if fmt.write:
+            found.setdefault(fmt.suffix.lower(), fmt.description or fmt.suffix[1:].upper())
+    return list(found.items())
 
 
 def suggested_session_path(document: OpenDocument | None) -> str:
@@ -163,4 +170,4 @@ class FileActions:
 
         source = self.state.document.session_path or self.state.document.source_path or "posed.ply"
         initial = os.path.splitext(source)[0] + "-posed.ply"
-        self.dialogs.choose_path(gui.FileDialog.SAVE, "Export posed mesh", EXPORT_FILTERS, export, initial=initial)
+        self.dialogs.choose_path(gui.FileDialog.SAVE, "Export posed mesh", export_filters(), export, initial=initial)

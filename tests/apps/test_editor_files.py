@@ -72,3 +72,12 @@ def test_progress_text_names_the_running_job_and_its_time():
         threading.Event().wait(0.01)
     waiting.pop()()  # the GUI thread runs the result
     assert not jobs.active
+
+
+def test_export_offers_every_declared_writer():
+    """The Export dialog's filters are the formats the plugins declare writing, glTF text included."""
+    from sdeform_apps.editor.files import export_filters
+    from sdeform_apps.session_cli import export_suffixes
+
+    suffixes = [suffix for suffix, _ in export_filters()]
+    assert suffixes == export_suffixes() and ".gltf" in suffixes and ".glb" in suffixes
