@@ -12,11 +12,12 @@ The public API (docs/user-guide.md, Python API quick start)::
 from .camera import Camera, CameraError
 from .curves import catmull_rom, catmull_rom_tangents, hermite_curve
 from .document import Document
-from .errors import (CommandError, ConstraintViolation, CurveError, HandleError, MeshError, PluginError,
-                     SdeformError, SessionError)
+from .errors import (CommandError, ConstraintViolation, CurveError, HandleError, KeyframeError, MeshError,
+                     PluginError, SdeformError, SessionError)
 from .frames import FrameField
 from .history import Command, CommandStack
 from .io import load_mesh
+from .keyframes import CurvePose, Pose
 from .mesh import Mesh
 from .pluginmanager import default_plugin_manager, get_plugin_manager, hookimpl
 from .protocols import END, ROI, START, HandleSpec, Parameter, check_parameters
@@ -27,8 +28,8 @@ from .version import __version__
 
 __all__ = [
     "Camera", "CameraError", "Command", "CommandError", "CommandStack", "ConstraintViolation", "Curve",
-    "CurveError", "Document", "DocumentState", "END", "FrameField", "HandleError", "HandleSpec", "Mesh",
-    "MeshError", "Parameter", "PluginError", "ROI", "START", "SdeformError", "SessionError", "catmull_rom",
+    "CurveError", "CurvePose", "Document", "DocumentState", "END", "FrameField", "HandleError", "HandleSpec",
+    "KeyframeError", "Mesh", "MeshError", "Pose", "Parameter", "PluginError", "ROI", "START", "SdeformError", "SessionError", "catmull_rom",
     "catmull_rom_tangents", "check_parameters", "default_plugin_manager", "get_plugin_manager", "hermite_curve",
     "hookimpl", "load_mesh", "open_session",
 ]

@@ -1,4 +1,4 @@
-"""The core's commands: add handle, delete curve, and edits of a curve's fields."""
+"""The core's commands: add handle, delete curve, edits of a curve's fields, links, and keys."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import numpy as np
 
 from .errors import CommandError, SessionError
 from .history import Command
+from .keyframes import CURVE_POSE_FIELDS, CurvePose, Pose
 from .serial import decode_array, encode_array
 from .skeleton import Curve
 
@@ -55,6 +56,19 @@ def decode_value(value) -> Any:
     if isinstance(value, list):
         return tuple(decode_value(v) for v in value)
     return value
+
+
+def decode_settings(value, field: str, what: str):
+    """A curve's ``blend`` (one (name, parameters) pair) or ``constraints`` (a tuple of them) from a
+    session; SessionError if it is not of that shape (the names are looked up before the values are
+    checked)."""
+    decoded = decode_value(value)
+    settings = [decoded] if field == "blend" else decoded
+    if not (isinstance(decoded, tuple) and all(isinstance(s, tuple) and len(s) == 2 and type(s[0]) is str
+                                               for s in settings)):
+        raise SessionError(f"{what} must be " + ("a (name, parameters) pair" if field == "blend"
+                                                 else "(name, parameters) pairs"))
+    return decoded
 
 
 def encode_curve(curve: Curve) -> dict:
@@ -176,8 +190,9 @@ def decode_curve(data: dict, n_vertices: int) -> Curve:
         posed_at = _decode_sparse(data["posed_at"], "pose", n_vertices)
         held = _decode_sparse(data["held"], "held offsets", n_vertices)
         return Curve(id=cid, kind=kind, region=region, roll=roll, n_frames=n_frames, influence=influence,
-                     posed_at=posed_at, held=held, source=source, blend=decode_value(data["blend"]),
-                     constraints=decode_value(data["constraints"]), **arrays)
+                     posed_at=posed_at, held=held, source=source,
+                     blend=decode_settings(data["blend"], "blend", "curve blend"),
+                     constraints=decode_settings(data["constraints"], "constraints", "curve constraints"), **arrays)
     except (KeyError, TypeError, ValueError) as exc:
         raise SessionError(f"curve record is malformed: {type(exc).__name__}: {exc}") from None
 
@@ -250,7 +265,7 @@ def _decode_field(key, value):
     if key in _PLAIN_FIELDS:
         if not isinstance(value, dict) or set(value) != {"tuple"}:
             raise SessionError(f"edited {key} must be a tuple")
-        return decode_value(value)
+        return decode_settings(value, key, f"edited {key}")
     if key == "held":
         if value is None:
             return None
@@ -451,5 +466,168 @@ def sum_offsets(x, y, n_vertices: int):
     return indices, dense[indices]
 
 
+# --------------------------------------------------------------------------- keys
+
+
+def encode_pose(pose: Pose) -> list:
+    """A key's pose as msgpack-ready curve records ``{"id", control_points, twist, ..., roll}``, in id order."""
+    return [{"id": int(cid), **{name: encode_array(value) if name != "roll" else float(value)
+                                for name, value in pose[cid].fields().items()}} for cid in pose]
+
+
+_POSE_SHAPES = {"control_points": (3,), "twist": (), "twist_spread": (), "scale": (2,), "scale_spread": ()}
+
+
+def decode_pose(data, what: str) -> Pose:
+    """The Pose in curve records; SessionError on a malformed one (values are checked by validation)."""
+    if type(data) is not list:
+        raise SessionError(f"{what} must be a list of curve records")
+    curves = {}
+    for record in data:
+        exact_keys(record, {"id", *CURVE_POSE_FIELDS}, f"a curve record of {what}")
+        cid, roll = record["id"], record["roll"]
+        if type(cid) is not int or type(roll) is not float:
+            raise SessionError(f"{what}: a curve record needs an integer id and a float roll")
+        if cid in curves:
+            raise SessionError(f"{what}: curve {cid} appears twice")
+        arrays = {name: decode_array(record[name], f"{what} curve {cid} {name}", dtype="<f8",
+                                     ndim=1 + len(tail), max_items=1 << 24) for name, tail in _POSE_SHAPES.items()}
+        k = arrays["control_points"].shape[0]
+        for name, tail in _POSE_SHAPES.items():
+            if arrays[name].shape != (k, *tail):
+                raise SessionError(f"{what} curve {cid} {name} has shape {arrays[name].shape}, expected {(k, *tail)}")
+        curves[cid] = CurvePose(roll=roll, **arrays)
+    if list(curves) != sorted(curves):
+        raise SessionError(f"{what}: curve records must be in id order")
+    return Pose(curves)
+
+
+def _key_time(value, what: str) -> float:
+    if type(value) is not float:
+        raise SessionError(f"{what} must be a float number of seconds, got {type(value).__name__}")
+    return value
+
+
+def _differs_from(state, time: float, pose: Pose | None) -> bool:
+    """True if the key at ``time`` is not ``pose`` (None: there is no key there)."""
+    held = state.keys.get(time)
+    return (held is not None) if pose is None else not pose.same_as(held)
+
+
+class SetKey(Command):
+    """Sets the key at a time to the curves' pose (a new key, or one replaced); undo puts back the old one."""
+
+    name = "set-key"
+
+    def __init__(self, time: float, old: Pose | None, new: Pose):
+        self.time, self.old, self.new = float(time), old, new
+        self.label = f"{'Replace' if old is not None else 'Set'} key at {self.time:g} s"
+
+    def apply(self, state):
+        return state.with_key(self.time, self.new)
+
+    def revert(self, state):
+        return state.with_key(self.time, self.old)
+
+    def is_noop(self) -> bool:
+        return self.new.same_as(self.old)
+
+    def mismatch(self, state, forward: bool) -> str | None:
+        """Why ``state`` is not the one this command meets (replay checks it), or None."""
+        if _differs_from(state, self.time, self.old if forward else self.new):
+            return f"expects another key at {self.time!r} s than there is"
+        return None
+
+    def to_dict(self):
+        return {"time": self.time, "old": None if self.old is None else encode_pose(self.old),
+                "new": encode_pose(self.new)}
+
+    @classmethod
+    def from_dict(cls, data, n_vertices: int = 0):
+        exact_keys(data, {"time", "old", "new"}, "set-key data")
+        old = None if data["old"] is None else decode_pose(data["old"], "set-key old pose")
+        return cls(_key_time(data["time"], "set-key time"), old, decode_pose(data["new"], "set-key new pose"))
+
+
+class DeleteKey(Command):
+    """Removes the key at a time; undo puts the very same key back."""
+
+    name = "delete-key"
+
+    def __init__(self, time: float, pose: Pose):
+        self.time, self.pose = float(time), pose
+        self.label = f"Delete key at {self.time:g} s"
+
+    def apply(self, state):
+        return state.with_key(self.time, None)
+
+    def revert(self, state):
+        return state.with_key(self.time, self.pose)
+
+    def mismatch(self, state, forward: bool) -> str | None:
+        if _differs_from(state, self.time, self.pose if forward else None):
+            return f"expects {'the deleted' if forward else 'no'} key at {self.time!r} s"
+        return None
+
+    def to_dict(self):
+        return {"time": self.time, "pose": encode_pose(self.pose)}
+
+    @classmethod
+    def from_dict(cls, data, n_vertices: int = 0):
+        exact_keys(data, {"time", "pose"}, "delete-key data")
+        return cls(_key_time(data["time"], "delete-key time"), decode_pose(data["pose"], "delete-key pose"))
+
+
+class MoveKey(Command):
+    """Moves a key to another time (where there is no key). Moves with the same drag token merge."""
+
+    name = "move-key"
+
+    def __init__(self, old_time: float, new_time: float, pose: Pose, drag: Any = None):
+        self.old_time, self.new_time, self.pose, self.drag = float(old_time), float(new_time), pose, drag
+        self.label = f"Move key at {self.old_time:g} s to {self.new_time:g} s"
+
+    def apply(self, state):
+        return state.with_key(self.old_time, None).with_key(self.new_time, self.pose)
+
+    def revert(self, state):
+        return state.with_key(self.new_time, None).with_key(self.old_time, self.pose)
+
+    def is_noop(self) -> bool:
+        return self.old_time == self.new_time
+
+    def merge_key(self):
+        return None if self.drag is None else ("move-key", self.drag)
+
+    def merge(self, other: Command) -> bool:
+        if not isinstance(other, MoveKey) or other.old_time != self.new_time:
+            return False
+        self.new_time = other.new_time
+        self.label = f"Move key at {self.old_time:g} s to {self.new_time:g} s"
+        return True
+
+    def mismatch(self, state, forward: bool) -> str | None:
+        here, there = (self.old_time, self.new_time) if forward else (self.new_time, self.old_time)
+        if _differs_from(state, here, self.pose) or (here != there and there in state.keys):
+            return f"expects the moved key at {here!r} s and none at {there!r} s"
+        return None
+
+    def to_dict(self):
+        drag = self.drag if isinstance(self.drag, (str, int)) or self.drag is None else repr(self.drag)
+        return {"from": self.old_time, "to": self.new_time, "pose": encode_pose(self.pose), "drag": drag}
+
+    @classmethod
+    def from_dict(cls, data, n_vertices: int = 0):
+        exact_keys(data, {"from", "to", "pose", "drag"}, "move-key data")
+        drag = data["drag"]
+        if not (drag is None or type(drag) in (str, int)):
+            raise SessionError("move-key drag token must be text, an integer or nil")
+        return cls(_key_time(data["from"], "move-key from"), _key_time(data["to"], "move-key to"),
+                   decode_pose(data["pose"], "move-key pose"), drag)
+
+
+#: Commands on keys: each says why a state is not the one it meets (``mismatch``).
+KEY_COMMANDS = (SetKey, DeleteKey, MoveKey)
+
 #: The commands the core itself defines, by name.
-CORE_COMMANDS = {cls.name: cls for cls in (AddHandle, DeleteCurve, EditCurve, SetLinks)}
+CORE_COMMANDS = {cls.name: cls for cls in (AddHandle, DeleteCurve, EditCurve, SetLinks, *KEY_COMMANDS)}

@@ -9,23 +9,25 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from .commands import (AddHandle, DeleteCurve, EditCurve, SetLinks, freeze_params, merge_curve_data,
-                       sum_offsets)
+from .animation import export_animation
+from .commands import (AddHandle, DeleteCurve, DeleteKey, EditCurve, MoveKey, SetKey, SetLinks, freeze_params,
+                       merge_curve_data, sum_offsets)
 from .deformer import Deformer
-from .errors import CommandError, HandleError, MeshError, PluginError, SdeformError
+from .errors import CommandError, HandleError, KeyframeError, MeshError, PluginError, SdeformError
 from .frames import DEFAULT_FRAMES, FrameField, rotate_onto, sample_curve
 from .blending import frame_index
 from .history import Command, CommandStack
 from .io import write_mesh
+from .keyframes import Pose, pose_at
 from .mesh import Mesh
 from .pluginmanager import call_observers, components_of, default_plugin_manager, get_plugin_manager
 from .session_writer import save_session
 from .skeleton import Curve, attachments, normalise_link
 from .state import DocumentState
 from .protocols import HandleSpec
-from .validation import (MAX_ID, check_drag, check_id, check_label, check_mesh_scale, check_n_frames,
-                         check_number, check_state, check_transition, component_culprit,
-                         plugin_failure)
+from .validation import (LIMITS, MAX_ID, MIN_KEY_GAP, check_drag, check_id, check_label, check_mesh_scale,
+                         check_n_frames, check_number, check_state, check_time, check_transition,
+                         component_culprit, plugin_failure)
 
 log = logging.getLogger(__name__)
 
@@ -652,6 +654,105 @@ class Document:
         if not isinstance(checked, dict):
             raise PluginError(f"{component.name!r} validate returned {type(checked).__name__}, not a dict")
         return checked
+
+    # -- keys: poses as time (docs/animation.md) ---------------------------------
+
+    @property
+    def keys(self) -> Mapping[float, Pose]:
+        """Keyframes: time in seconds -> :class:`~sdeform.keyframes.Pose`, in time order (read-only)."""
+        return self._state.keys
+
+    def _key_near(self, time: float) -> float | None:
+        """The time of the key within MIN_KEY_GAP of ``time``, or None."""
+        for t in self._state.keys:
+            if abs(t - time) < MIN_KEY_GAP:
+                return t
+        return None
+
+    def _existing_key(self, time) -> float:
+        t = check_time(time)
+        found = self._key_near(t)
+        if found is None:
+            known = ", ".join(f"{k:g}" for k in self._state.keys) or "none"
+            raise KeyframeError(f"no key at {t:g} s (keys at: {known})")
+        return found
+
+    def set_key(self, time) -> bool:
+        """Key the curves' current pose at ``time`` seconds (undoable; False if that key is already this pose).
+
+        Every curve's control points, twist, scale, their spreads and roll are
+        stored, never the vertices. A key already at ``time`` (within 1e-6 s)
+        is replaced.
+        """
+        t = check_time(time)
+        if not self._state.curves:
+            raise KeyframeError("nothing to key: the document has no curves")
+        t = self._key_near(t) if self._key_near(t) is not None else t
+        return self.push(SetKey(t, self._state.keys.get(t), Pose.of(self._state.curves.values())))
+
+    def delete_key(self, time) -> None:
+        """Remove the key at ``time`` seconds (undoable); KeyframeError listing the keys if there is none."""
+        t = self._existing_key(time)
+        self.push(DeleteKey(t, self._state.keys[t]))
+
+    def move_key(self, time, new_time, drag: Any = None) -> bool:
+        """Move the key at ``time`` to ``new_time`` seconds (undoable; moves with one ``drag`` token merge).
+
+        Refused if another key is at ``new_time``: delete it first.
+        """
+        t, new, drag = self._existing_key(time), check_time(new_time, "new key time"), check_drag(drag)
+        other = self._key_near(new)
+        if other is not None and other != t:
+            raise KeyframeError(f"there is already a key at {other:g} s: delete it before moving the key at "
+                                f"{t:g} s there")
+        return self.push(MoveKey(t, new, self._state.keys[t], drag))
+
+    def pose_at(self, time) -> Pose:
+        """The curves' pose at ``time`` seconds: the keys' spline (docs/animation.md); the current pose
+        for the curves no key holds (with no keys at all, the current pose)."""
+        t = check_time(time)
+        return pose_at(self._state.keys, self._state.curves, t, LIMITS)
+
+    def positions_at(self, time) -> np.ndarray:
+        """(n, 3) float64 positions of the mesh deformed by :meth:`pose_at` (a new array, the document
+        unchanged)."""
+        return np.array(self._posed_positions(self.pose_at(time), f"at {float(time):g} s"))
+
+    def _posed_positions(self, pose: Pose, where: str) -> np.ndarray:
+        curves = [pose[cid].on(c) if cid in pose else c for cid, c in self._state.curves.items()]
+        try:
+            positions = self.deformer.positions(curves, self._state.links)
+        except Exception as exc:
+            if isinstance(exc, SdeformError):
+                raise type(exc)(f"{where}: {exc}") from None
+            self._reraise(exc)
+        if not np.isfinite(positions).all():
+            raise KeyframeError(f"the pose {where} moves vertices to non-finite positions")
+        return positions
+
+    def apply_pose(self, time) -> bool:
+        """Set the curves to their pose at ``time`` (one undo step): to edit a keyed pose, go to its
+        time, edit, and :meth:`set_key` again. False if they are already in that pose."""
+        pose = self.pose_at(time)
+        with self.macro(f"Go to the pose at {float(time):g} s"):
+            changed = False
+            for cid in pose:
+                fields = pose[cid].fields()
+                changed |= self._edit(cid, f"Pose curve {cid} at {float(time):g} s", **fields)
+        return changed
+
+    def export_animation(self, path, fps: float = 24, start=None, end=None, baked: bool = False,
+                         rest_path=None, progress=None) -> list[str]:
+        """Write the keyed animation, sampled at ``fps`` from ``start`` to ``end`` seconds (docs/animation.md).
+
+        The format comes from the suffix: ``.glb``/``.gltf`` (one morph target per key with an animation
+        of their weights, or with ``baked`` one per frame), ``.pc2`` (a point cache, with its rest mesh
+        at ``rest_path``, by default beside it as OBJ), or a mesh suffix such as ``.obj`` or ``.ply`` (a
+        numbered sequence: ``pose_####.obj`` or ``pose.obj`` -> ``pose_0000.obj``, ...). ``progress``
+        is called as ``progress(done, total)``. Returns the paths written.
+        """
+        return export_animation(self, path, fps=fps, start=start, end=end, baked=baked, rest_path=rest_path,
+                                progress=progress)
 
     # -- files -----------------------------------------------------------------
 

@@ -31,6 +31,10 @@ class PluginError(SdeformError):
     """A plugin failed to load, clashed with another, or a component is unknown."""
 
 
+class KeyframeError(CommandError):
+    """A key or an animation was asked for something impossible (a bad time, no key there, no keys)."""
+
+
 class ConstraintViolation(CommandError):
     """A constraint refused an edit; the message gives its reason."""
 

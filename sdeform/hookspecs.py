@@ -16,6 +16,7 @@ import pluggy
 if TYPE_CHECKING:  # pragma: no cover - typing only
     import argparse
 
+    from .animation import Animation
     from .document import Document
     from .history import Command
     from .mesh import Mesh
@@ -122,4 +123,20 @@ def sdeform_cli_subcommands(subparsers: "argparse._SubParsersAction") -> None:
     arguments and returns an exit code.
 
     :param subparsers: the CLI's ``argparse`` subparsers object.
+    """
+
+
+@hookspec(firstresult=True)
+def sdeform_write_animation(path: str, animation: "Animation") -> "bool | None":
+    """Write a keyed animation to ``path``, or return ``None`` if this plugin cannot.
+
+    Called by ``Document.export_animation``; the first plugin returning
+    ``True`` wins. When none does, a mesh suffix becomes a numbered sequence
+    through ``sdeform_write_mesh``. Write atomically (``sdeform.fileio.write_atomically``);
+    raise :class:`sdeform.MeshError` for a file that cannot be written.
+
+    :param path: destination path; its suffix names the format.
+    :param animation: a :class:`sdeform.animation.Animation`: the rest mesh, the frames and their
+        times, the key times, and iterators of the deformed positions at each frame and each key.
+    :return: ``True`` once written, ``None`` for a format it does not know.
     """

@@ -20,7 +20,8 @@ from typing import TYPE_CHECKING, Any, Iterable
 
 import numpy as np
 
-from .commands import CORE_COMMANDS, AddHandle, DeleteCurve, EditCurve, SetLinks, decode_curve, decode_links
+from .commands import (CORE_COMMANDS, KEY_COMMANDS, AddHandle, DeleteCurve, EditCurve, SetLinks, decode_curve,
+                       decode_links, decode_pose)
 from .document import Document
 from .errors import SdeformError, SessionError
 from .history import Command, Macro
@@ -56,6 +57,7 @@ def build_document(session: SessionFile, plugins: Iterable[Any] = (), plugin_man
         bounds = session.mesh.bounding_sphere
         state_curves = _decode_state_curves(session.state, n, bounds, components)
         state_links = _checked_links(session.state["links"], "state links")
+        state_keys = _decode_state_keys(session.state["keys"])
         commands = [_decode_command(c, components, n, f"history step {i + 1}", 0, bounds)
                     for i, c in enumerate(session.history["commands"])]
         next_id = session.state["next_id"]
@@ -65,7 +67,7 @@ def build_document(session: SessionFile, plugins: Iterable[Any] = (), plugin_man
             if (kind, name) not in recorded and name not in getattr(components, KINDS[kind]):
                 raise SessionError(f"the session uses {kind} {name!r}, which no installed plugin provides")
         index = session.history["index"]
-        state = _replay(n, commands, index, state_curves, state_links, next_id, bounds, components)
+        state = _replay(n, commands, index, state_curves, state_links, next_id, bounds, components, state_keys)
         del state_curves  # the replayed curves are the history's: share their regions, drop these
         if session.format_version < 2 and (state_links or any(isinstance(c, SetLinks) for c in commands_in(commands))):
             warnings.warn(f"{session.name} was saved with session format version {session.format_version}, before "
@@ -139,6 +141,18 @@ def _check_curve(curve: Curve, where: str, bounds, n_vertices: int, components=N
         check_curve(curve, n_vertices, bounds, components)
     except SdeformError as exc:
         raise SessionError(f"{where}: {exc}") from None
+
+
+def _decode_state_keys(records: list) -> dict:
+    """time -> Pose of the state's key records (their values are checked when the replay reaches them)."""
+    keys = {}
+    for i, record in enumerate(records):
+        if not isinstance(record, dict) or set(record) != {"time", "curves"} or type(record["time"]) is not float:
+            raise SessionError(f"state key {i + 1} must hold exactly a float time and its curves")
+        if keys and record["time"] <= max(keys):
+            raise SessionError(f"state key times must increase, {record['time']!r} follows {max(keys)!r}")
+        keys[record["time"]] = decode_pose(record["curves"], f"state key {i + 1}")
+    return keys
 
 
 def _checked_links(records, where: str) -> frozenset:
@@ -258,6 +272,10 @@ def _check_before(state: DocumentState, command: Command, forward: bool, where: 
     elif isinstance(command, SetLinks):
         if state.links != (command.old if forward else command.new):
             raise SessionError(f"{where} expects other links than there are: the history is inconsistent")
+    elif isinstance(command, KEY_COMMANDS):
+        problem = command.mismatch(state, forward)
+        if problem:
+            raise SessionError(f"{where} {problem}: the history is inconsistent")
 
 
 def _run(state: DocumentState, command: Command, forward: bool, where: str, bounds=None,
@@ -287,7 +305,8 @@ def _run(state: DocumentState, command: Command, forward: bool, where: str, boun
 
 
 def _replay(n_vertices: int, commands: list[Command], index: int, state_curves: list[Curve],
-            state_links: frozenset, next_id: int, bounds=None, components=None) -> DocumentState:
+            state_links: frozenset, next_id: int, bounds=None, components=None,
+            state_keys: dict | None = None) -> DocumentState:
     """The state after commands[:index], checked against the saved one; the redo tail must replay too.
 
     Every core command is checked against the state it meets (an edit's old
@@ -314,6 +333,11 @@ def _replay(n_vertices: int, commands: list[Command], index: int, state_curves: 
     if at_index.links != state_links:
         raise SessionError(f"replaying the history gives links {sorted(at_index.links)}, the saved state has "
                            f"{sorted(state_links)}")
+    saved_keys = state_keys or {}
+    if list(at_index.keys) != list(saved_keys) or not all(
+            at_index.keys[t].same_as(saved_keys[t]) for t in saved_keys):
+        raise SessionError(f"replaying the history gives keys at {list(at_index.keys)} s, the saved state has "
+                           f"other keys (at {list(saved_keys)} s)")
     if next_id < highest:
         raise SessionError(f"state next_id {next_id} is below ids the history uses (up to {highest - 1})")
     return at_index.with_next_id(next_id)

@@ -32,7 +32,7 @@ __all__ = ["FORMAT_VERSION", "MIGRATIONS", "SessionFile", "SessionWarning", "dum
 
 _CONTAINER_KEYS = ("magic", "format_version", "sha256", "payload")
 _PAYLOAD_KEYS = {"writer", "components", "mesh", "state", "history"}
-_STATE_KEYS = {"next_id", "settings", "curves", "links"}
+_STATE_KEYS = {"next_id", "settings", "curves", "links", "keys"}
 _COMPONENT_KEYS = {"kind", "name", "plugin", "version", "distribution", "distribution_version"}
 
 
@@ -239,6 +239,7 @@ def _check_state_keys(state: dict) -> None:
     _field(state, "next_id", int, "state")
     _field(state, "curves", list, "state")
     _field(state, "links", list, "state")
+    _field(state, "keys", list, "state")
     settings = _field(state, "settings", dict, "state")
     if set(settings) != {"n_frames"}:
         raise SessionError("the state settings must hold exactly n_frames")

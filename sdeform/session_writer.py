@@ -23,7 +23,7 @@ from typing import Callable, Iterable, Iterator
 
 import msgpack
 
-from .commands import CORE_COMMANDS, AddHandle, DeleteCurve, EditCurve, encode_curve, encode_links
+from .commands import CORE_COMMANDS, AddHandle, DeleteCurve, EditCurve, encode_curve, encode_links, encode_pose
 from .errors import SessionError
 from .fileio import write_bytes_atomically
 from .history import Command, Macro
@@ -44,7 +44,9 @@ MAGIC = "sdeform-session"
 #: parent's joint frame carries (docs/skeletons.md); the fields are those of version 1.
 #: Version 3: a curve made on a posed figure records the pose it was bound on (``posed_at``) and
 #: the offsets that keep what it took over in place (``held``); both None otherwise.
-FORMAT_VERSION = 3
+#: Version 4: keyframes (docs/animation.md): the state holds ``keys`` and the history may hold
+#: set-key, delete-key and move-key commands.
+FORMAT_VERSION = 4
 
 
 def _from_version_1(payload: dict) -> dict:
@@ -85,8 +87,16 @@ def _from_version_2(payload: dict) -> dict:
     return payload
 
 
+def _from_version_3(payload: dict) -> dict:
+    """Version 3 to 4: files before keyframes had none; the state gains an empty ``keys`` list."""
+    state = payload.get("state")
+    if isinstance(state, dict):
+        state.setdefault("keys", [])
+    return payload
+
+
 #: MIGRATIONS[v] turns the payload map of format version v into one of version v + 1.
-MIGRATIONS: dict[int, Callable[[dict], dict]] = {1: _from_version_1, 2: _from_version_2}
+MIGRATIONS: dict[int, Callable[[dict], dict]] = {1: _from_version_1, 2: _from_version_2, 3: _from_version_3}
 
 #: Arrays of at least this many bytes are stored once in the blob table and referenced.
 BLOB_MIN_BYTES = 128
@@ -198,7 +208,8 @@ def encode_state(doc) -> dict:
     """The document state map. A new kind of state (links, ...) is a new key and a new format version."""
     state = doc.state
     return {"next_id": int(state.next_id), "settings": {"n_frames": int(doc.n_frames)},
-            "curves": [encode_curve(c) for c in state.curves.values()], "links": encode_links(state.links)}
+            "curves": [encode_curve(c) for c in state.curves.values()], "links": encode_links(state.links),
+            "keys": [{"time": float(t), "curves": encode_pose(pose)} for t, pose in state.keys.items()]}
 
 
 def _encode_mesh(mesh: Mesh) -> dict:

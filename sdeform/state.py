@@ -1,4 +1,4 @@
-"""A document's state: its curves, the links between their control points and the next curve id.
+"""A document's state: its curves, the links between their control points, the next curve id and the keys.
 
 A :class:`DocumentState` never changes: each edit makes a new one, so a
 command is a pair of functions from state to state (``apply`` and
@@ -15,6 +15,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from .errors import CommandError
+from .keyframes import Pose
 from .skeleton import Curve, normalise_link
 
 __all__ = ["DocumentState", "Link"]
@@ -23,8 +24,12 @@ __all__ = ["DocumentState", "Link"]
 Link = tuple[tuple[int, int], tuple[int, int]]
 
 
+_NO_KEYS: Mapping[float, Pose] = MappingProxyType({})
+
+
 class DocumentState:
-    """Curves by id (in id order), the links between their control points, and the next free curve id.
+    """Curves by id (in id order), the links between their control points, the next free curve id, and
+    the keyframes (time in seconds -> :class:`~sdeform.keyframes.Pose`, in time order).
 
     Parameters
     ----------
@@ -32,12 +37,13 @@ class DocumentState:
     curves : the curves; ids must be unique.
     links : pairs of joints, each ((curve id, index), (curve id, index)).
     next_id : the id the next new curve gets; raised past every curve's id.
+    keys : time -> Pose (docs/animation.md); their values are checked by :mod:`sdeform.validation`.
     """
 
-    __slots__ = ("_n_vertices", "_curves", "_links", "_next_id")
+    __slots__ = ("_n_vertices", "_curves", "_links", "_next_id", "_keys")
 
     def __init__(self, n_vertices: int, curves: Iterable[Curve] = (), links: Iterable[Link] = frozenset(),
-                 next_id: int = 1):
+                 next_id: int = 1, keys: Mapping[float, Pose] | None = None):
         by_id: dict[int, Curve] = {}
         for curve in curves:
             if not isinstance(curve, Curve):
@@ -52,6 +58,7 @@ class DocumentState:
         self._curves = MappingProxyType(dict(sorted(by_id.items())))
         self._links = _checked_links(self._curves, links)
         self._next_id = max([int(next_id)] + [cid + 1 for cid in self._curves])
+        self._keys = _checked_keys(keys)
 
     # -- reading ---------------------------------------------------------------
 
@@ -73,6 +80,11 @@ class DocumentState:
     def next_id(self) -> int:
         return self._next_id
 
+    @property
+    def keys(self) -> Mapping[float, Pose]:
+        """Keyframes: time (seconds) -> Pose, in time order (read-only)."""
+        return self._keys
+
     def curve(self, curve_id) -> Curve:
         """The curve with this id; CommandError listing the ids there are."""
         try:
@@ -89,10 +101,11 @@ class DocumentState:
 
     # -- new states ------------------------------------------------------------
 
-    def _with(self, curves=None, links=None, next_id=None) -> "DocumentState":
+    def _with(self, curves=None, links=None, next_id=None, keys=None) -> "DocumentState":
         return DocumentState(self._n_vertices, self._curves.values() if curves is None else curves,
                              self._links if links is None else links,
-                             self._next_id if next_id is None else next_id)
+                             self._next_id if next_id is None else next_id,
+                             self._keys if keys is None else keys)
 
     def _extended(self, by_id: dict, added: list) -> "DocumentState":
         """This state's links with the curves ``by_id``: this state's (checked) and ``added``, checked here.
@@ -116,7 +129,7 @@ class DocumentState:
             by_id = dict(sorted(by_id.items()))
         state = DocumentState.__new__(DocumentState)
         state._n_vertices, state._curves = self._n_vertices, MappingProxyType(by_id)
-        state._links, state._next_id = self._links, top
+        state._links, state._next_id, state._keys = self._links, top, self._keys
         return state
 
     def with_curves(self, curves: Iterable[Curve]) -> "DocumentState":
@@ -147,9 +160,31 @@ class DocumentState:
         """This state with another next curve id (never below an id in use)."""
         return self._with(next_id=next_id)
 
+    def with_key(self, time: float, pose: Pose | None) -> "DocumentState":
+        """This state with the key at ``time`` set to ``pose`` (None: without a key there)."""
+        keys = {t: p for t, p in self._keys.items() if t != time}
+        if pose is not None:
+            keys[float(time)] = pose
+        return self._with(keys=MappingProxyType(dict(sorted(keys.items()))))
+
     def __repr__(self) -> str:
         return (f"DocumentState({len(self._curves)} curves {list(self._curves)}, {len(self._links)} links, "
-                f"next id {self._next_id})")
+                f"next id {self._next_id}, {len(self._keys)} keys)")
+
+
+def _checked_keys(keys) -> Mapping[float, Pose]:
+    """Keys as a read-only time -> Pose map in time order (their values are checked by validation)."""
+    if keys is None or keys is _NO_KEYS:
+        return _NO_KEYS
+    if isinstance(keys, MappingProxyType) and list(keys) == sorted(keys) and all(
+            type(t) is float and isinstance(p, Pose) for t, p in keys.items()):
+        return keys
+    out = {}
+    for t, pose in dict(keys).items():
+        if not isinstance(pose, Pose):
+            raise CommandError(f"a key holds a Pose, got {type(pose).__name__}")
+        out[float(t)] = pose
+    return MappingProxyType(dict(sorted(out.items())))
 
 
 def _checked_links(curves: Mapping[int, Curve], links: Iterable[Link]) -> frozenset:

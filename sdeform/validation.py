@@ -20,14 +20,15 @@ from typing import Any
 
 import numpy as np
 
-from .errors import CommandError, PluginError, SdeformError, first_frame_in
+from .errors import CommandError, KeyframeError, PluginError, SdeformError, first_frame_in
+from .keyframes import CurvePose, Pose
 from .protocols import END, FIXED, ROI, START
 from .skeleton import Curve
 from .state import DocumentState
 
 __all__ = ["LIMITS", "MAX_DOCUMENT_BYTES", "MAX_ID", "check_curve", "check_drag", "check_index", "check_id",
-           "check_label", "check_mesh_scale", "check_n_frames", "check_number", "check_state",
-           "check_transition", "document_bytes", "plugin_failure"]
+           "check_keys", "check_label", "check_mesh_scale", "check_n_frames", "check_number", "check_state",
+           "check_time", "check_transition", "document_bytes", "plugin_failure"]
 
 #: Largest curve id (and next id - 1): exact in a float64, so every JSON or msgpack reader keeps it.
 MAX_ID = 2**53 - 1
@@ -48,6 +49,12 @@ MAX_DOCUMENT_BYTES = 4 << 30
 #: Bytes per mesh vertex of one curve's region, and of one posed curve's set-up (binding
 #: features, sort order, group of each vertex, displacements).
 REGION_BYTES_PER_VERTEX, SETUP_BYTES_PER_VERTEX = 1, 80
+
+#: Key times are seconds in [0, MAX_TIME]; two keys are at least MIN_KEY_GAP apart (closer keys would
+#: make the spline between them arbitrarily steep).
+MAX_TIME, MIN_KEY_GAP = 1e6, 1e-6
+#: Most keys a document holds.
+MAX_KEYS = 100_000
 
 _KINDS = ("surface", "skeleton")
 _SCALARS = (bool, int, float, str, type(None))
@@ -90,6 +97,16 @@ def check_n_frames(value, what: str = "n_frames") -> int:
     if not MIN_FRAMES <= int(value) <= MAX_FRAMES:
         raise CommandError(f"{what} must be in [{MIN_FRAMES}, {MAX_FRAMES}], got {int(value)}")
     return int(value)
+
+
+def check_time(value, what: str = "key time") -> float:
+    """A time in seconds: a finite real number in [0, MAX_TIME] (KeyframeError otherwise)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, Real):
+        raise KeyframeError(f"{what} must be a number of seconds, got {value!r}")
+    t = float(value)
+    if not (math.isfinite(t) and 0.0 <= t <= MAX_TIME):
+        raise KeyframeError(f"{what} must be a finite number of seconds in [0, {MAX_TIME:g}], got {t}")
+    return t
 
 
 def check_label(value, what: str = "label") -> str:
@@ -280,6 +297,53 @@ def _check_sparse(value, name: str, n_vertices: int, where: str, bounds) -> None
         _check_points(values, name, indices.size, where, bounds)
 
 
+def check_keys(state: DocumentState, bounds) -> None:
+    """Every key of ``state``: times in range and MIN_KEY_GAP apart, each curve's pose of its type,
+    shape and range, and of the curve's number of control points while the curve exists."""
+    keys = state.keys
+    if len(keys) > MAX_KEYS:
+        raise KeyframeError(f"a document holds at most {MAX_KEYS} keys, this one would hold {len(keys)}")
+    times = list(keys)
+    for t in times:
+        if type(t) is not float:
+            raise KeyframeError(f"key time {t!r} must be a float")
+        check_time(t)
+    if len(times) > 1:
+        gaps = np.diff(times)
+        if not (gaps >= MIN_KEY_GAP).all():
+            i = int(np.argmin(gaps))
+            raise KeyframeError(f"keys at {times[i]!r} and {times[i + 1]!r} s are closer than {MIN_KEY_GAP:g} s")
+    for t, pose in keys.items():
+        if not isinstance(pose, Pose):
+            raise KeyframeError(f"the key at {t!r} s must hold a Pose, got {type(pose).__name__}")
+        for cid in pose:
+            _check_curve_pose(pose[cid], cid, f"the key at {t!r} s, curve {cid}", bounds,
+                              state.curves.get(cid))
+
+
+def _check_curve_pose(pose, cid, where: str, bounds, curve: Curve | None) -> None:
+    if isinstance(cid, bool) or not isinstance(cid, int) or not 1 <= cid <= MAX_ID:
+        raise KeyframeError(f"{where}: curve id must be an integer in [1, {MAX_ID}]")
+    if not isinstance(pose, CurvePose):
+        raise KeyframeError(f"{where}: must be a CurvePose, got {type(pose).__name__}")
+    k = pose.control_points.shape[0] if pose.control_points.ndim == 2 else -1
+    if k < 2:
+        raise KeyframeError(f"{where}: needs at least 2 control points")
+    if curve is not None and curve.n_points != k:
+        raise KeyframeError(f"{where}: has {k} control points, the curve has {curve.n_points}")
+    try:
+        _check_points(pose.control_points, "control_points", k, where, bounds)
+        for name, shape in (("twist", (k,)), ("twist_spread", (k,)), ("scale", (k, 2)), ("scale_spread", (k,))):
+            _in_range(_array(getattr(pose, name), name, shape, where), name, where)
+        if not math.isfinite(pose.roll):
+            raise CommandError(f"{where}: roll must be a finite number")
+        _in_range(pose.roll, "roll", where)
+    except KeyframeError:
+        raise
+    except CommandError as exc:
+        raise KeyframeError(str(exc)) from None
+
+
 def check_state(state: DocumentState, bounds, components=None) -> None:
     """Every curve of a state, and its next id (see :func:`check_transition`)."""
     check_transition(None, state, bounds, components)
@@ -308,6 +372,8 @@ def check_transition(before: DocumentState | None, after: DocumentState, bounds,
     elif len(old) + added > len(after.curves):  # some curves were removed
         posed -= sum(_posed(c) for cid, c in old.items() if cid not in after.curves)
     _LAST_COUNT[:] = [after, posed]
+    if before is None or after.keys is not before.keys or (added and after.keys):
+        check_keys(after, bounds)
     estimate = document_bytes(after, posed)
     if estimate > MAX_DOCUMENT_BYTES:
         raise CommandError(f"the document would need about {estimate / 2**30:.1f} GiB "
