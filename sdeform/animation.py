@@ -79,12 +79,21 @@ class Animation:
             yield self._doc.positions_at(float(t))
             self._report(i + 1, total)
 
-    def key_positions(self) -> Iterator[np.ndarray]:
-        """(n, 3) float64 deformed positions at each key in turn (progress reported per key)."""
+    def frame_meshes(self) -> Iterator:
+        """The posed :class:`sdeform.Mesh` of each frame in turn, attributes kept and normals carried
+        through the pose (progress reported per frame)."""
+        total = len(self.times)
+        self._report(0, total)
+        for i, t in enumerate(self.times):
+            yield self._doc.mesh_at(float(t))
+            self._report(i + 1, total)
+
+    def key_meshes(self) -> Iterator:
+        """The posed :class:`sdeform.Mesh` at each key in turn (progress reported per key)."""
         total = len(self.key_times)
         self._report(0, total)
         for i, t in enumerate(self.key_times):
-            yield self._doc.positions_at(float(t))
+            yield self._doc.mesh_at(float(t))
             self._report(i + 1, total)
 
     def key_weights(self, times=None) -> np.ndarray:
@@ -164,9 +173,9 @@ def export_animation(doc, path, fps=24, start=None, end=None, baked: bool = Fals
         raise MeshError(f"{path}: the animation writer failed: {type(exc).__name__}: {exc}") from exc
     if done:
         if suffix == ".pc2":
-            write_mesh(pm, written[1], doc.mesh.vertices, doc.mesh.faces)
+            write_mesh(pm, written[1], doc.mesh)
         return written
     paths = sequence_paths(path, frames)
-    for target, positions in zip(paths, animation.frame_positions()):
-        write_mesh(pm, target, positions, doc.mesh.faces)
+    for target, mesh in zip(paths, animation.frame_meshes()):
+        write_mesh(pm, target, mesh)
     return paths

@@ -17,7 +17,7 @@ from .errors import CommandError, HandleError, KeyframeError, MeshError, PluginE
 from .frames import DEFAULT_FRAMES, FrameField, rotate_onto, sample_curve
 from .blending import frame_index
 from .history import Command, CommandStack
-from .io import write_mesh
+from .io import posed_mesh, write_mesh
 from .keyframes import Pose, pose_at
 from .mesh import Mesh
 from .pluginmanager import call_observers, components_of, default_plugin_manager, get_plugin_manager
@@ -716,18 +716,29 @@ class Document:
     def positions_at(self, time) -> np.ndarray:
         """(n, 3) float64 positions of the mesh deformed by :meth:`pose_at` (a new array, the document
         unchanged)."""
-        return np.array(self._posed_positions(self.pose_at(time), f"at {float(time):g} s"))
+        return np.array(self._posed_positions(self._curves_at(time), time))
 
-    def _posed_positions(self, pose: Pose, where: str) -> np.ndarray:
-        curves = [pose[cid].on(c) if cid in pose else c for cid, c in self._state.curves.items()]
+    def mesh_at(self, time) -> Mesh:
+        """The mesh posed at ``time`` with its attributes, normals carried through that pose (what an
+        export of that frame writes; :func:`sdeform.io.posed_mesh`)."""
+        curves = self._curves_at(time)
+        positions = np.array(self._posed_positions(curves, time))
+        links = self._state.links
+        return posed_mesh(self.mesh, positions, lambda d: self.deformer.directions(curves, d, links))
+
+    def _curves_at(self, time) -> list[Curve]:
+        pose = self.pose_at(time)
+        return [pose[cid].on(c) if cid in pose else c for cid, c in self._state.curves.items()]
+
+    def _posed_positions(self, curves: list[Curve], time) -> np.ndarray:
         try:
             positions = self.deformer.positions(curves, self._state.links)
         except Exception as exc:
             if isinstance(exc, SdeformError):
-                raise type(exc)(f"{where}: {exc}") from None
+                raise type(exc)(f"the pose at {float(time):g} s: {exc}") from None
             self._reraise(exc)
         if not np.isfinite(positions).all():
-            raise KeyframeError(f"the pose {where} moves vertices to non-finite positions")
+            raise KeyframeError(f"the pose at {float(time):g} s moves vertices to non-finite positions")
         return positions
 
     def apply_pose(self, time) -> bool:
@@ -764,8 +775,11 @@ class Document:
         save_session(self, path)
 
     def export_mesh(self, path) -> None:
-        """Write the posed mesh to ``path`` (format from the suffix)."""
-        write_mesh(self.plugin_manager, path, self.positions, self.mesh.faces)
+        """Write the posed mesh with the attributes it was read with to ``path`` (format from the suffix).
+
+        Normals are carried through the pose (:func:`sdeform.io.posed_mesh`); docs/mesh-formats.md.
+        """
+        write_mesh(self.plugin_manager, path, posed_mesh(self.mesh, self.positions, self.carried_directions))
 
 
 def _rotation(rotation) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""PC2 point caches (``.pc2``): the ``sdeform_write_animation`` writer and a reader.
+"""PC2 point caches (``.pc2``): the writer (through ``animation_files``) and a reader.
 
 PC2 (3ds Max's Point Cache 2, read by Blender's Mesh Cache modifier, Maya
 and Houdini) is a 32-byte little-endian header and then every frame's vertex
@@ -20,9 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-import sdeform
 from sdeform import MeshError
-from sdeform.fileio import read_regular_file, write_atomically
+from sdeform.fileio import read_regular_file
 
 MAGIC = b"POINTCACHE2\0"
 HEADER = np.dtype([("magic", "S12"), ("version", "<i4"), ("points", "<i4"), ("start", "<f4"),
@@ -49,6 +48,8 @@ class PointCache:
 def write_pc2(tmp: str, animation) -> None:
     """Stream the animation's frames into a PC2 file at ``tmp``."""
     n = animation.mesh.n_vertices
+    if n >= 2**31:
+        raise MeshError(f"{tmp}: PC2 holds at most 2^31 - 1 points, the mesh has {n}")
     header = np.zeros((), dtype=HEADER)
     header["magic"], header["version"], header["points"] = MAGIC, 1, n
     header["start"], header["rate"], header["samples"] = float(animation.frames[0]), 1.0, len(animation.frames)
@@ -79,15 +80,3 @@ def read_pc2(path) -> PointCache:
         raise MeshError(f"{name}: {samples} samples of {points} points need {need} bytes; the file has {len(data)}")
     positions = np.frombuffer(data, dtype="<f4", offset=HEADER.itemsize).reshape(samples, points, 3)
     return PointCache(start, rate, positions.astype(np.float32))
-
-
-@sdeform.hookimpl
-def sdeform_write_animation(path, animation):
-    """Write a ``.pc2`` point cache; ``None`` for other suffixes."""
-    path = os.fspath(path)
-    if os.path.splitext(path)[1].lower() != ".pc2":
-        return None
-    if animation.mesh.n_vertices >= 2**31:
-        raise MeshError(f"{path}: PC2 holds at most 2^31 - 1 points")
-    write_atomically(path, lambda tmp: write_pc2(tmp, animation), MeshError)
-    return True
