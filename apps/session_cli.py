@@ -1,8 +1,9 @@
-"""CLI verbs on session files: ``sdeform info``, ``sdeform export``, ``sdeform render``.
+"""CLI verbs on session files: ``sdeform info``, ``export``, ``export-animation``, ``render``.
 
 ``info`` reads and checks the file without replaying it, so it also works
 (and says what is missing) when a plugin the session needs is not installed;
-``export`` and ``render`` reopen the session and use its saved pose.
+``export`` and ``render`` reopen the session and use its saved pose,
+``export-animation`` its keys.
 """
 
 from __future__ import annotations
@@ -31,6 +32,17 @@ def add_subcommands(subparsers) -> None:
     p.add_argument("out", help="output mesh: OUT.obj, .ply, .glb, .gltf, .off, .stl "
                                "or another format a plugin writes (sdeform plugins lists them)")
     p.set_defaults(func=cmd_export)
+    p = subparsers.add_parser("export-animation", help="write the keyed animation of a session (docs/animation.md)")
+    p.add_argument("session", help="a .sdeform session file with keys")
+    p.add_argument("out", help="OUT.glb or .gltf (morph targets), OUT.pc2 (point cache and its rest mesh), or a "
+                               "mesh suffix for a numbered sequence: OUT_####.obj, .ply, ...")
+    p.add_argument("--fps", type=float, default=24.0, help="frames per second (default 24); frame k is at k/fps s")
+    p.add_argument("--start", type=float, default=None, help="first time in seconds (default 0)")
+    p.add_argument("--end", type=float, default=None, help="last time in seconds (default: the last key)")
+    p.add_argument("--baked", action="store_true", help="glTF: one morph target per frame (exact in-betweens) "
+                                                        "instead of one per key")
+    p.add_argument("--rest", default=None, help="PC2: where to write the rest mesh (default OUT.obj)")
+    p.set_defaults(func=cmd_export_animation)
     p = subparsers.add_parser("render", help="render the posed mesh of a session to a PNG picture")
     p.add_argument("session", help="a .sdeform session file")
     p.add_argument("out", help="output picture, OUT.png")
@@ -92,6 +104,9 @@ def cmd_info(args) -> int:
     for a_curve, a_index, b_curve, b_index in links:
         print(f"        curve {a_curve} point {a_index}  <->  curve {b_curve} point {b_index}")
     n, index = len(history["commands"]), history["index"]
+    times = [record.get("time") for record in state["keys"] if isinstance(record, dict)]
+    print(f"keys      {len(times)}" + (f" at {', '.join(f'{t:g}' for t in times if isinstance(t, float))} s"
+                                       if times else ""))
     print(f"history   {n:,} steps, at step {index:,} ({n - index:,} to redo)")
     components, problem = _installed()
     print(f"plugins   {len(info.components)} components used"
@@ -125,6 +140,26 @@ def cmd_export(args) -> int:
     doc = sdeform.open_session(args.session)
     doc.export_mesh(args.out)
     print(f"wrote {printable(args.out, limit=4096)} ({doc.mesh.n_vertices:,} vertices, {doc.mesh.n_faces:,} faces)")
+    return 0
+
+
+def cmd_export_animation(args) -> int:
+    """Write the session's keyed animation, with a progress bar on stderr (when it is a terminal)."""
+    from tqdm import tqdm
+
+    doc = sdeform.open_session(args.session)
+    with tqdm(desc="export", unit="frame", disable=None if not args.quiet else True, leave=False) as bar:
+        def progress(done: int, total: int) -> None:
+            bar.total = total
+            bar.n = done
+            bar.refresh()
+
+        written = doc.export_animation(args.out, fps=args.fps, start=args.start, end=args.end, baked=args.baked,
+                                       rest_path=args.rest, progress=progress)
+    keys = ", ".join(f"{t:g}" for t in doc.keys)
+    shown = printable(written[0], limit=4096) + (f" ... {printable(written[-1], limit=4096)}" if len(written) > 2
+                                                 else "".join(f", {printable(w, limit=4096)}" for w in written[1:]))
+    print(f"wrote {shown} ({doc.mesh.n_vertices:,} vertices; keys at {keys} s; {args.fps:g} fps)")
     return 0
 
 

@@ -22,7 +22,7 @@ import numpy as np
 
 from .errors import KeyframeError, MeshError, SdeformError
 from .fileio import file_path
-from .io import write_mesh
+from .io import mesh_formats, write_mesh
 from .keyframes import track_weights
 from .validation import check_time
 
@@ -175,6 +175,11 @@ def export_animation(doc, path, fps=24, start=None, end=None, baked: bool = Fals
         if suffix == ".pc2":
             write_mesh(pm, written[1], doc.mesh)
         return written
+    sequences = [fmt.suffix.lower() for fmt, _ in mesh_formats(pm) if fmt.write]
+    if suffix not in sequences:
+        raise MeshError(f"{path}: export_animation writes an animation (.glb, .gltf, .pc2 with the built-in "
+                        f"plugins) or a numbered sequence of {', '.join(sorted(set(sequences)))} meshes, not "
+                        f"{suffix or 'no suffix'!r}")
     paths = sequence_paths(path, frames)
     for target, mesh in zip(paths, animation.frame_meshes()):
         write_mesh(pm, target, mesh)
