@@ -119,13 +119,19 @@ def curve_values(state) -> list:
             for name in c.__dataclass_fields__]
 
 
+def key_values(state) -> list:
+    """The keys of a state (or a document) by value: time, then each curve's pose fields' bytes."""
+    return [(value_key(t), [(cid, [(name, value_key(v)) for name, v in pose[cid].fields().items()])
+                            for cid in pose]) for t, pose in state.keys.items()]
+
+
 def snapshot(doc) -> tuple:
-    """Everything a refused call must leave as it was: curves by value, links, next id, positions'
-    bytes, the history (commands, index, clean index) and, last, the document's version."""
+    """Everything a refused call must leave as it was: curves and keys by value, links, next id,
+    positions' bytes, the history (commands, index, clean index) and, last, the document's version."""
     h = doc.history
     state = doc.state
-    return (curve_values(state), state.links, state.next_id, doc.positions.tobytes(), list(h.commands), h.index,
-            h.clean_index, doc.version)
+    return (curve_values(state), key_values(state), state.links, state.next_id, doc.positions.tobytes(),
+            list(h.commands), h.index, h.clean_index, doc.version)
 
 
 @pytest.fixture

@@ -17,7 +17,7 @@ import sdeform
 import sdeform.shapes
 from sdeform import session
 from sdeform.errors import SdeformError
-from sdeform_test_support import snapshot
+from sdeform_test_support import key_values, snapshot
 
 N_CALLS = 10_000
 BAD = [float("nan"), float("inf"), -float("inf"), 1e300, -1.0, 0.0, 1e-300, "a", None, True, 3.5, [1, 2],
@@ -71,6 +71,16 @@ class Fuzzer:
         K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
         return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
 
+    def time(self):
+        """A key time: often one of the document's keys, else a round or random time, or a bad value."""
+        keys = list(self.doc.keys)
+        roll = self.rng.random()
+        if keys and roll < 0.4:
+            return keys[int(self.rng.integers(len(keys)))]
+        if roll < 0.85:
+            return float(self.rng.choice([0.0, 0.5, 1.0, 2.0])) if self.chance(0.5) else float(self.rng.uniform(0, 3))
+        return self.bad()
+
     def drag(self):
         roll = self.rng.random()
         if roll < 0.5:
@@ -84,7 +94,7 @@ class Fuzzer:
     def call(self):
         """A random API call as (name, thunk)."""
         d, r = self.doc, self.rng
-        kind = int(r.integers(15))
+        kind = int(r.integers(17))
         if kind == 0 and len(d.curves) >= 5:
             kind = 1  # a few curves at a time keep each call cheap
         if kind == 0 or not d.curves:
@@ -139,6 +149,18 @@ class Fuzzer:
             return "set_constraint", lambda: d.set_constraint(cid, "rigid-segments", enabled, **params)
         if kind in (12, 13):
             return ("undo", d.undo) if r.random() < 0.6 else ("redo", d.redo)
+        if kind == 14:
+            t, u, which = self.time(), self.time(), int(r.integers(4))
+            if which == 0:
+                return "set_key", lambda: d.set_key(t)
+            if which == 1:
+                return "delete_key", lambda: d.delete_key(t)
+            if which == 2:
+                return "move_key", lambda: d.move_key(t, u, drag=self.drag())
+            return "apply_pose", lambda: d.apply_pose(t)
+        if kind == 15:
+            t = self.time()
+            return ("pose_at", lambda: d.pose_at(t)) if r.random() < 0.5 else ("positions_at", lambda: d.positions_at(t))
         inner = [self.call() for _ in range(int(r.integers(1, 3)))]
         fail = self.chance(0.3)
 
@@ -158,19 +180,20 @@ def test_ten_thousand_random_calls_raise_only_sdeform_errors_and_refusals_change
     refused, kinds = 0, {}
     for step in range(N_CALLS):
         name, thunk = fuzz.call()
-        before = snapshot(doc)[:7]
+        before = snapshot(doc)[:-1]
         try:
             thunk()
         except SdeformError:
             refused += 1
             kinds[name] = kinds.get(name, 0) + 1
-            assert snapshot(doc)[:7] == before, f"call {step} ({name}) was refused but changed the document"
+            assert snapshot(doc)[:-1] == before, f"call {step} ({name}) was refused but changed the document"
         except Exception as exc:  # pragma: no cover - what the test is for
             pytest.fail(f"call {step} ({name}) raised {type(exc).__name__}: {exc}")
         if step % 1000 == 999:
             reopened = session.loads_session(session.dumps_session(doc))
             assert np.array_equal(reopened.positions, doc.positions)
             assert list(reopened.curves) == list(doc.curves) and reopened.links == doc.links
+            assert key_values(reopened) == key_values(doc)
     assert np.isfinite(doc.positions).all()
     assert 0.2 * N_CALLS < refused < 0.8 * N_CALLS, (refused, kinds)  # a mix of both
     while doc.can_undo:

@@ -168,7 +168,7 @@ def test_an_observer_failure_inside_a_grouped_edit_rolls_the_whole_group_back():
     observer.after = observer.calls + 1  # the unlink passes, the delete fails
     with pytest.raises(PluginError):
         doc.delete_curve(other)
-    assert snapshot(doc)[:7] == before[:7]
+    assert snapshot(doc)[:-1] == before[:-1]
 
 
 def test_an_observer_that_calls_undo_is_refused_and_nothing_changes():
