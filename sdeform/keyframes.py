@@ -18,9 +18,12 @@ its curve:
   channel never overshoots the extreme it turns at;
 * before the first key and after the last one the pose is held.
 
-Control points, twist and roll are interpolated as they are stored (twist
-and roll are angles in radians, additive: a 350 degree turn stays a turn,
-never folded to -10); scales and spreads, which are positive factors, are
+Control points are interpolated as bones: the first point, each bone's
+direction (the vector to the next point) and each bone's length in log
+space, so a bone turned between keys swings round its joint at its length
+instead of cutting the corner. Twist and roll are interpolated as they are
+stored (angles in radians, additive: a 350 degree turn stays a turn, never
+folded to -10); scales and spreads, which are positive factors, are
 interpolated in log space (halfway between 1 and 4 is 2), so they stay
 positive. A child curve's control points are in its own space (its
 parent's joint frame), so a limb's pose is interpolated relative to its
@@ -208,6 +211,34 @@ def _field_track(poses: list[CurvePose], name: str) -> np.ndarray:
     return np.log(values) if name in LOG_FIELDS else values
 
 
+def _points_at(times: np.ndarray, points: np.ndarray, t: float) -> np.ndarray:
+    """(m, 3) control points at t from their keys ``points`` (k, m, 3), as bones: the first point and
+    each bone's direction follow the spline, each bone's length its spline in log space.
+
+    A bone turned between two keys swings round its joint at its length (a limb bent by 90 degrees
+    is as long half-way), where a spline of the points alone would cut the corner and shorten it by
+    up to cos(angle / 2). Written as the segment's first key plus offsets, so equal keys give their
+    points exactly. A bone of zero length at some key follows the spline of its vector alone.
+    """
+    i, first = hermite_offset(times, points[:, 0], t)
+    base = points[i]
+    bones = np.diff(points, axis=1)  # (k, m - 1, 3)
+    _, vector = hermite_offset(times, bones, t)
+    vector = bones[i] + vector
+    lengths = np.linalg.norm(bones, axis=2)  # (k, m - 1)
+    sized = (lengths > 0).all(axis=0)
+    if sized.any():
+        _, log_offset = hermite_offset(times, np.log(np.where(sized, lengths, 1.0)), t)
+        target = lengths[i] * np.exp(log_offset)
+        now = np.linalg.norm(vector, axis=1)
+        sized &= now > 1e-12 * np.maximum(target, 1e-300)
+        factor = np.where(sized, target / np.where(sized, now, 1.0), 1.0)
+        vector = vector * factor[:, None]
+    moved = np.concatenate([first[None], np.cumsum(vector - bones[i], axis=0)]) if len(vector) else first[None]
+    moved[1:] += first
+    return base + moved
+
+
 def pose_at(keys: Mapping[float, Pose], curves: Mapping[int, Curve], t: float,
             limits: Mapping[str, tuple[float, float]] | None = None) -> Pose:
     """The pose of ``curves`` at time t under ``keys`` (time -> Pose, in time order).
@@ -233,8 +264,8 @@ def pose_at(keys: Mapping[float, Pose], curves: Mapping[int, Curve], t: float,
         if at is not None:
             out[cid] = track[at]
             continue
-        fields = {}
-        for name in CURVE_POSE_FIELDS:
+        fields = {"control_points": _points_at(times, np.stack([p.control_points for p in track]), t)}
+        for name in CURVE_POSE_FIELDS[1:]:
             values = _field_track(track, name)
             j, offset = hermite_offset(times, values, t)
             base = np.asarray(getattr(track[j], name), dtype=np.float64)

@@ -132,6 +132,24 @@ def test_track_weights_sum_to_one_and_are_one_hot_at_keys(keys, u):
         assert np.array_equal(track_weights(times, t), np.eye(len(times))[i])
 
 
+def test_control_points_are_c1_in_time_and_keys_that_agree_give_their_points_exactly():
+    doc, cid = keyed_doc()
+    points = lambda t: doc.pose_at(t)[cid].control_points  # noqa: E731
+    h = 1e-6
+    left = (points(1.0) - points(1.0 - h)) / h
+    right = (points(1.0 + h) - points(1.0)) / h
+    assert np.abs(left - right).max() < 1e-4 and np.abs(left).max() > 0.1  # moving, without a corner
+    still = sdeform.Document(MESH)
+    other = still.add_handle("polyline", points=AXIS)[0]
+    still.move_control_points(other, {4: (2.0, 0.7, 0.1), 2: (0.1, 0.2, 0.0)})
+    keyed = still.curves[other].control_points
+    for t in (0.0, 1.0, 3.0):
+        still.set_key(t)
+        still.set_twist(other, 1, t)  # only the twist changes between keys
+    for t in np.linspace(0, 3, 31):
+        assert still.pose_at(t)[other].control_points.tobytes() == keyed.tobytes()
+
+
 def test_scale_is_interpolated_in_log_space_and_twist_additively():
     doc = sdeform.Document(MESH)
     cid = doc.add_handle("polyline", points=AXIS)[0]
@@ -311,6 +329,8 @@ def test_an_in_between_of_a_bent_limb_is_a_bend_not_a_vertex_blend():
         centred = points - points.mean(axis=0)
         return np.sqrt(2 * np.linalg.svd(centred, compute_uv=False)[:2] ** 2 / len(points))
 
+    bones = lambda p: np.linalg.norm(np.diff(p, axis=0), axis=1)  # noqa: E731
+    np.testing.assert_allclose(bones(doc.pose_at(0.5)[cid].control_points), 1.0, rtol=1e-12)  # it swings, at length
     ours = doc.positions_at(0.5)
     blend = 0.5 * (doc.positions_at(0.0) + doc.positions_at(1.0))
     for r in distal:
