@@ -18,6 +18,7 @@ import sys
 import traceback
 
 import sdeform
+from sdeform.animation import animation_formats
 from sdeform.io import mesh_formats, old_style_writers
 from sdeform.pluginmanager import components_of, skip_broken_plugins
 
@@ -50,6 +51,9 @@ def cmd_plugins(args) -> int:
         does = " and ".join(k for k, on in (("reads", fmt.read), ("writes", fmt.write)) if on)
         print(printable(f"{'mesh format':<14} {fmt.suffix:<{width}} {plugin:<30} {versions.get(plugin, '-')}", limit=400))
         print(printable(f"{'':<14}   {does}: {fmt.description}", limit=400))
+    for fmt, plugin in animation_formats(pm):
+        print(printable(f"{'animation':<14} {fmt.suffix:<{width}} {plugin:<30} {versions.get(plugin, '-')}", limit=400))
+        print(printable(f"{'':<14}   writes: {fmt.description}", limit=400))
     for plugin in readers:
         print(f"{'mesh reader':<14} {'-':<{width}} {printable(plugin):<30} -")
     for plugin in old_style_writers(pm):

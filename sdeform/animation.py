@@ -22,16 +22,28 @@ import numpy as np
 
 from .errors import KeyframeError, MeshError, SdeformError
 from .fileio import file_path
-from .io import mesh_formats, write_mesh
+from .io import MeshFormat, mesh_formats, write_mesh
+from .pluginmanager import default_plugin_manager
 from .keyframes import track_weights
 from .validation import check_time
 
-__all__ = ["Animation", "MAX_FPS", "MAX_EXPORT_FRAMES", "export_animation", "frame_numbers", "sequence_paths"]
+__all__ = ["Animation", "MAX_FPS", "MAX_EXPORT_FRAMES", "animation_formats", "export_animation", "frame_numbers",
+           "sequence_paths"]
 
 #: Highest frame rate an export takes, and most frames it writes.
 MAX_FPS, MAX_EXPORT_FRAMES = 1000.0, 100_000
 
 Progress = Callable[[int, int], None]
+
+
+def animation_formats(plugin_manager=None) -> list[tuple[MeshFormat, str]]:
+    """Every (format, plugin name) the plugins declare writing as an animation (``sdeform_animation_formats``)."""
+    pm = plugin_manager or default_plugin_manager()
+    out = []
+    for impl in pm.hook.sdeform_animation_formats.get_hookimpls()[::-1]:
+        for fmt in impl.function() or ():
+            out.append((MeshFormat(*fmt), impl.plugin_name))
+    return out
 
 
 def frame_numbers(fps: float, start: float, end: float) -> np.ndarray:
@@ -177,9 +189,10 @@ def export_animation(doc, path, fps=24, start=None, end=None, baked: bool = Fals
         return written
     sequences = [fmt.suffix.lower() for fmt, _ in mesh_formats(pm) if fmt.write]
     if suffix not in sequences:
-        raise MeshError(f"{path}: export_animation writes an animation (.glb, .gltf, .pc2 with the built-in "
-                        f"plugins) or a numbered sequence of {', '.join(sorted(set(sequences)))} meshes, not "
-                        f"{suffix or 'no suffix'!r}")
+        animations = sorted({fmt.suffix.lower() for fmt, _ in animation_formats(pm)})
+        raise MeshError(f"{path}: export_animation writes an animation ({', '.join(animations) or 'none installed'}) "
+                        f"or a numbered sequence of {', '.join(sorted(set(sequences) - set(animations)))} meshes, "
+                        f"not {suffix or 'no suffix'!r}")
     paths = sequence_paths(path, frames)
     for target, mesh in zip(paths, animation.frame_meshes()):
         write_mesh(pm, target, mesh)

@@ -165,3 +165,13 @@ def sdeform_write_animation(path: str, animation: "Animation") -> "bool | None":
         frame and each key.
     :return: ``True`` once written, ``None`` for a format it does not know.
     """
+
+
+@hookspec
+def sdeform_animation_formats() -> "list[MeshFormat]":
+    """Declare the animation formats this plugin writes through ``sdeform_write_animation``.
+
+    ``sdeform plugins`` lists them; ``Document.export_animation`` names them when it refuses a suffix.
+
+    :return: a list of :class:`sdeform.io.MeshFormat` (suffix, read, write, description).
+    """

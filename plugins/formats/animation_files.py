@@ -23,6 +23,7 @@ import numpy as np
 import sdeform
 from sdeform import MeshError
 from sdeform.fileio import write_atomically
+from sdeform.io import MeshFormat
 
 from .gltf import add_morph_animation, gltf_layout, mesh_gltf
 from .mesh_files import gltf_normals
@@ -75,6 +76,21 @@ _WRITERS = {
     ".glb": lambda tmp, animation: _write_gltf(tmp, animation, True),
     ".gltf": lambda tmp, animation: _write_gltf(tmp, animation, False),
 }
+
+
+#: What ``sdeform plugins`` lists (through ``sdeform_animation_formats``).
+FORMATS = [
+    MeshFormat(".glb", read=False, write=True, description="binary glTF 2.0: a morph target per key (or per frame, "
+                                                           "baked) and an animation of their weights"),
+    MeshFormat(".gltf", read=False, write=True, description="glTF 2.0 text, the same, buffer embedded"),
+    MeshFormat(".pc2", read=False, write=True, description="PC2 point cache of every frame (Blender's Mesh Cache), "
+                                                           "with its rest mesh"),
+]
+
+
+@sdeform.hookimpl
+def sdeform_animation_formats():
+    return list(FORMATS)
 
 
 @sdeform.hookimpl

@@ -256,3 +256,8 @@ def test_the_cli_exports_an_animation_and_refuses_bad_requests(tmp_path, capsys)
     assert "keys      3 at 0, 0.5, 1.25 s" in capsys.readouterr().out
     assert main(["export-animation", str(tmp_path / "walk.sdeform"), str(tmp_path / "w.glb"), "--fps", "-1"]) == 1
     assert "sdeform: error: fps must be" in capsys.readouterr().err
+    assert main(["export-animation", str(tmp_path / "walk.sdeform"), str(tmp_path / "w.abc")]) == 1
+    assert "an animation (.glb, .gltf, .pc2) or a numbered sequence of .obj, .off, .ply, .stl" in capsys.readouterr().err
+    assert main(["plugins"]) == 0
+    listed = [line.split()[:3] for line in capsys.readouterr().out.splitlines() if line.startswith("animation")]
+    assert listed == [["animation", s, "io_animation"] for s in (".glb", ".gltf", ".pc2")]
