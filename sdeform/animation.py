@@ -22,8 +22,7 @@ import numpy as np
 
 from .errors import KeyframeError, MeshError, SdeformError
 from .fileio import file_path
-from .io import MeshFormat, mesh_formats, write_mesh
-from .pluginmanager import default_plugin_manager
+from .io import MeshFormat, declared_formats, mesh_formats, write_mesh
 from .keyframes import track_weights
 from .validation import check_time
 
@@ -38,12 +37,7 @@ Progress = Callable[[int, int], None]
 
 def animation_formats(plugin_manager=None) -> list[tuple[MeshFormat, str]]:
     """Every (format, plugin name) the plugins declare writing as an animation (``sdeform_animation_formats``)."""
-    pm = plugin_manager or default_plugin_manager()
-    out = []
-    for impl in pm.hook.sdeform_animation_formats.get_hookimpls()[::-1]:
-        for fmt in impl.function() or ():
-            out.append((MeshFormat(*fmt), impl.plugin_name))
-    return out
+    return declared_formats("sdeform_animation_formats", plugin_manager)
 
 
 def frame_numbers(fps: float, start: float, end: float) -> np.ndarray:
@@ -79,34 +73,27 @@ class Animation:
         self.baked = bool(baked)
         self._progress = progress
 
-    def _report(self, done: int, total: int) -> None:
-        if self._progress is not None:
-            self._progress(done, total)
-
     def frame_positions(self) -> Iterator[np.ndarray]:
         """(n, 3) float64 deformed positions of each frame in turn (progress reported per frame)."""
-        total = len(self.times)
-        self._report(0, total)
-        for i, t in enumerate(self.times):
-            yield self._doc.positions_at(float(t))
-            self._report(i + 1, total)
+        return self._each(self.times, self._doc.positions_at)
 
     def frame_meshes(self) -> Iterator:
         """The posed :class:`sdeform.Mesh` of each frame in turn, attributes kept and normals carried
         through the pose (progress reported per frame)."""
-        total = len(self.times)
-        self._report(0, total)
-        for i, t in enumerate(self.times):
-            yield self._doc.mesh_at(float(t))
-            self._report(i + 1, total)
+        return self._each(self.times, self._doc.mesh_at)
 
     def key_meshes(self) -> Iterator:
         """The posed :class:`sdeform.Mesh` at each key in turn (progress reported per key)."""
-        total = len(self.key_times)
-        self._report(0, total)
-        for i, t in enumerate(self.key_times):
-            yield self._doc.mesh_at(float(t))
-            self._report(i + 1, total)
+        return self._each(self.key_times, self._doc.mesh_at)
+
+    def _each(self, times: np.ndarray, evaluate) -> Iterator:
+        total = len(times)
+        if self._progress is not None:
+            self._progress(0, total)
+        for i, t in enumerate(times):
+            yield evaluate(float(t))
+            if self._progress is not None:
+                self._progress(i + 1, total)
 
     def key_weights(self, times=None) -> np.ndarray:
         """(len(times), k) each key's share in the spline at ``times`` (default: the frames): the weights

@@ -47,9 +47,14 @@ def load_mesh(path, plugin_manager=None) -> Mesh:
 
 def mesh_formats(plugin_manager=None) -> list[tuple[MeshFormat, str]]:
     """Every (format, plugin name) the plugins declare, in the order they are tried."""
+    return declared_formats("sdeform_mesh_formats", plugin_manager)
+
+
+def declared_formats(hook: str, plugin_manager=None) -> list[tuple[MeshFormat, str]]:
+    """Every (format, plugin name) the plugins return from the declaring ``hook``, in the order they are tried."""
     pm = plugin_manager or default_plugin_manager()
     out = []
-    for impl in pm.hook.sdeform_mesh_formats.get_hookimpls()[::-1]:
+    for impl in getattr(pm.hook, hook).get_hookimpls()[::-1]:
         for fmt in impl.function() or ():
             out.append((MeshFormat(*fmt), impl.plugin_name))
     return out

@@ -17,8 +17,7 @@ import pytest
 
 import sdeform
 from sdeform_builtins.formats import gltf as gltf_format
-from sdeform_test_support import model_path
-from test_animation_export import animated
+from test_animation_export import animated, animated_spot
 from test_export_blender import BLENDER, z_up
 
 pytestmark = pytest.mark.skipif(
@@ -131,12 +130,8 @@ def test_blender_mesh_cache_plays_our_pc2_on_the_rest_mesh(tmp_path, start):
 
 
 def test_blender_mesh_cache_plays_spot_with_its_uv_seams(tmp_path):
-    mesh = sdeform.load_mesh(model_path("spot.obj"))
-    v = mesh.vertices
-    ax = int(np.argmax(np.ptp(v, axis=0)))
-    axis = np.tile((v.min(0) + v.max(0)) / 2, (4, 1))
-    axis[:, ax] = np.linspace(v[:, ax].min() - 1e-3, v[:, ax].max() + 1e-3, 4)
-    doc = animated(mesh, axis.tolist())
+    doc = animated_spot()
+    mesh = doc.mesh
     written = doc.export_animation(tmp_path / "spot.pc2", fps=FPS)
     frames = [0, 12, 30]
     got = run_blender("pc2", written[0], FPS, json.dumps(frames), written[1], 0)

@@ -203,13 +203,18 @@ def test_key_morph_targets_carry_normals_too(tmp_path):
     assert np.abs(bent - normals).max() > 0.1  # the bend turns them
 
 
-def test_spot_keeps_its_seams_and_uvs_in_an_animated_glb(tmp_path):
+def animated_spot():
+    """spot.obj (UV seams) keyed like :func:`animated`, along its longest side (skips without the models)."""
     mesh = sdeform.load_mesh(model_path("spot.obj"))
     v = mesh.vertices
     ax = int(np.argmax(np.ptp(v, axis=0)))
     axis = np.tile((v.min(0) + v.max(0)) / 2, (4, 1))
     axis[:, ax] = np.linspace(v[:, ax].min() - 1e-3, v[:, ax].max() + 1e-3, 4)
-    doc = animated(mesh, axis.tolist())
+    return animated(mesh, axis.tolist())
+
+
+def test_spot_keeps_its_seams_and_uvs_in_an_animated_glb(tmp_path):
+    doc = animated_spot()
     doc.export_animation(tmp_path / "spot.glb", fps=8)
     document = check_morph_targets(doc, tmp_path / "spot.glb", baked=False)
     assert "TEXCOORD_0" in document["meshes"][0]["primitives"][0]["attributes"]
