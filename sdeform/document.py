@@ -687,7 +687,8 @@ class Document:
         t = check_time(time)
         if not self._state.curves:
             raise KeyframeError("nothing to key: the document has no curves")
-        t = self._key_near(t) if self._key_near(t) is not None else t
+        near = self._key_near(t)
+        t = t if near is None else near
         return self.push(SetKey(t, self._state.keys.get(t), Pose.of(self._state.curves.values())))
 
     def delete_key(self, time) -> None:
