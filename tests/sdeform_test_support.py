@@ -126,12 +126,13 @@ def key_values(state) -> list:
 
 
 def snapshot(doc) -> tuple:
-    """Everything a refused call must leave as it was: curves and keys by value, links, next id,
-    positions' bytes, the history (commands, index, clean index) and, last, the document's version."""
+    """Everything a refused call must leave as it was: curves by value, links, next id, positions'
+    bytes, the history (commands, index, clean index), the keys by value and, last, the document's
+    version."""
     h = doc.history
     state = doc.state
-    return (curve_values(state), key_values(state), state.links, state.next_id, doc.positions.tobytes(),
-            list(h.commands), h.index, h.clean_index, doc.version)
+    return (curve_values(state), state.links, state.next_id, doc.positions.tobytes(), list(h.commands), h.index,
+            h.clean_index, key_values(state), doc.version)
 
 
 @pytest.fixture

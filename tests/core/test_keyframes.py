@@ -202,11 +202,11 @@ def test_each_key_command_undoes_and_redoes_bit_for_bit():
         before, index = snapshot(doc), doc.history.index
         edit()
         after = snapshot(doc)
-        assert after[1] != before[1] or after[0] != before[0]
+        assert after[7] != before[7] or after[0] != before[0]  # keys or curves changed
         steps = doc.history.index - index
         for _ in range(steps):
             doc.undo()
-        assert snapshot(doc)[:5] == before[:5]  # curves, keys, links, next id, positions' bytes
+        assert snapshot(doc)[:4] + snapshot(doc)[7:8] == before[:4] + before[7:8]  # state, positions, keys
         for _ in range(steps):
             doc.redo()
         assert snapshot(doc)[:-1] == after[:-1]

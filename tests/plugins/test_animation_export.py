@@ -235,9 +235,12 @@ def test_a_baked_gltf_is_limited_to_what_it_can_hold(tmp_path):
 def test_animated_gltf_passes_the_khronos_validator(tmp_path, baked):
     script = tmp_path / "validate.js"
     script.write_text(NODE_SCRIPT)
-    for suffix in (".glb", ".gltf"):
-        path = tmp_path / f"a{suffix}"
-        animated().export_animation(path, fps=8, baked=baked)
+    cases = [("block", animated(), suffix) for suffix in (".glb", ".gltf")]
+    if os.path.exists(os.path.join(os.environ.get("SDEFORM_MODELS", ""), "spot.obj")):
+        cases.append(("spot", animated_spot(), ".glb"))  # UV seams, a material
+    for name, doc, suffix in cases:
+        path = tmp_path / f"{name}{suffix}"
+        doc.export_animation(path, fps=8, baked=baked)
         done = subprocess.run(["node", str(script), VALIDATOR, str(path)], capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, done.stderr
         report = json.loads(done.stdout)
