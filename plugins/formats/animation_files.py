@@ -46,6 +46,8 @@ def gltf_animation(animation):
         if len(animation.frames) > MAX_BAKED_FRAMES:
             raise MeshError(f"a baked glTF holds at most {MAX_BAKED_FRAMES} frames, this animation has "
                             f"{len(animation.frames)}: export fewer frames, key morph targets, or a .pc2 cache")
+        # positions only: normals per frame would double the file and, recomputed from the polygons,
+        # cost more than the deformation (docs/animation.md)
         targets = [{"POSITION": positions[layout.vertex] - base} for positions in animation.frame_positions()]
         names = [f"frame {int(f)}" for f in animation.frames]
         times = animation.times
@@ -53,8 +55,8 @@ def gltf_animation(animation):
     else:
         targets = []
         for posed in animation.key_meshes():
-            normals = gltf_normals(posed, gltf_layout(posed))
-            targets.append({"POSITION": posed.vertices[layout.vertex] - base, "NORMAL": normals - rest_normals})
+            targets.append({"POSITION": posed.vertices[layout.vertex] - base,
+                            "NORMAL": gltf_normals(posed, layout) - rest_normals})
         names = [f"key {t:g} s" for t in animation.key_times]
         inside = animation.key_times[(animation.key_times >= animation.times[0])
                                      & (animation.key_times <= animation.times[-1])]

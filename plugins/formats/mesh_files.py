@@ -637,15 +637,18 @@ def gltf_builder(mesh: Mesh) -> GltfBuilder:
 
 def gltf_normals(mesh: Mesh, layout) -> np.ndarray:
     """(w, 3) unit normals per glTF vertex (glTF requires unit NORMAL): the mesh's own, normalised, where it
-    has them; recomputed from its polygons where it has none or one of no length."""
+    has them; recomputed from its polygons where it has none or one of no length. ``layout`` may be that of
+    another pose of the mesh (the same polygons and layers: an animation's frames share the rest layout);
+    the normals are this mesh's."""
     att = _polygons(mesh)
     smooth = polygon_vertex_normals(mesh.vertices, att.counts, att.corners)[layout.vertex]
     if layout.normals is None:
         out = smooth
     else:
-        length = np.linalg.norm(layout.normals, axis=1, keepdims=True)
+        own = mesh.attributes.normals.values[np.maximum(layout.normal_rows, 0)]
+        length = np.linalg.norm(own, axis=1, keepdims=True)
         usable = (layout.normal_rows >= 0) & (length[:, 0] > 1e-12)
-        out = np.where(usable[:, None], layout.normals / np.where(usable[:, None], length, 1.0), smooth)
+        out = np.where(usable[:, None], own / np.where(usable[:, None], length, 1.0), smooth)
     bad = np.linalg.norm(out, axis=1) < 0.5  # a vertex no face uses, or of no area: any unit vector
     out[bad] = (0.0, 0.0, 1.0)
     return out

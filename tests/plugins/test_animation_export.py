@@ -17,6 +17,7 @@ import sdeform
 from sdeform.errors import KeyframeError, MeshError
 from sdeform.shapes import block
 from sdeform_builtins.formats import gltf as gltf_format
+from sdeform_builtins.formats.mesh_files import gltf_normals
 from sdeform_builtins.formats.point_cache import read_pc2
 from sdeform_test_support import model_path
 from test_export_gltf_valid import NODE_SCRIPT, VALIDATOR, structural_problems
@@ -192,7 +193,7 @@ def test_gltf_morph_targets_plus_the_base_are_each_key_or_frame(tmp_path, suffix
     assert sdeform.load_mesh(path).n_vertices == MESH.n_vertices  # our reader reads the base mesh
 
 
-def test_key_morph_targets_carry_normals_too(tmp_path):
+def test_key_morph_targets_carry_the_posed_normals_too(tmp_path):
     doc = animated()
     doc.export_animation(tmp_path / "a.glb", fps=8)
     document, binary = read_glb(tmp_path / "a.glb")
@@ -201,11 +202,14 @@ def test_key_morph_targets_carry_normals_too(tmp_path):
     bent = normals + read_accessor(document, binary, primitive["targets"][1]["NORMAL"])
     np.testing.assert_allclose(np.linalg.norm(bent, axis=1), 1.0, atol=1e-5)
     assert np.abs(bent - normals).max() > 0.1  # the bend turns them
+    posed = doc.mesh_at(0.5)  # key 1: the normals of the posed mesh
+    carried = gltf_normals(posed, gltf_format.gltf_layout(posed))
+    np.testing.assert_allclose(bent, carried, atol=1e-6)
 
 
-def animated_spot():
+def animated_spot(name: str = "spot.obj"):
     """spot.obj (UV seams) keyed like :func:`animated`, along its longest side (skips without the models)."""
-    mesh = sdeform.load_mesh(model_path("spot.obj"))
+    mesh = sdeform.load_mesh(model_path(name))
     v = mesh.vertices
     ax = int(np.argmax(np.ptp(v, axis=0)))
     axis = np.tile((v.min(0) + v.max(0)) / 2, (4, 1))
@@ -219,6 +223,19 @@ def test_spot_keeps_its_seams_and_uvs_in_an_animated_glb(tmp_path):
     document = check_morph_targets(doc, tmp_path / "spot.glb", baked=False)
     assert "TEXCOORD_0" in document["meshes"][0]["primitives"][0]["attributes"]
     assert structural_problems(tmp_path / "spot.glb") == []
+
+
+def test_the_file_normals_of_horse_are_carried_into_the_key_targets(tmp_path):
+    doc = animated_spot("horse.ply")
+    assert doc.mesh.attributes.normals is not None  # horse.ply has its own per-vertex normals
+    doc.export_animation(tmp_path / "horse.glb", fps=8)
+    document, binary = read_glb(tmp_path / "horse.glb")
+    primitive = document["meshes"][0]["primitives"][0]
+    bent = read_accessor(document, binary, primitive["attributes"]["NORMAL"]).astype(np.float64) + \
+        read_accessor(document, binary, primitive["targets"][1]["NORMAL"])
+    posed = doc.mesh_at(0.5)
+    np.testing.assert_allclose(bent, gltf_normals(posed, gltf_format.gltf_layout(posed)), atol=1e-6)
+    assert np.abs(bent - gltf_normals(doc.mesh, gltf_format.gltf_layout(doc.mesh))).max() > 0.1
 
 
 def test_a_baked_gltf_is_limited_to_what_it_can_hold(tmp_path):
