@@ -3,9 +3,9 @@ unedited and posed documents, sessions, the write hook's versions, the CLI."""
 
 from __future__ import annotations
 
+import copy
 import json
 import logging
-import os
 import struct
 import zlib
 
@@ -14,8 +14,9 @@ import pytest
 
 import sdeform
 import sdeform.shapes
-from sdeform.attributes import Layer, Material, MeshAttributes, fan_triangulate
-from sdeform.io import posed_mesh, write_mesh
+from sdeform.attributes import Layer, MeshAttributes, fan_triangulate
+from sdeform import MeshError
+from sdeform.io import posed_mesh
 from sdeform_apps import demo
 from sdeform_apps.cli import main
 from sdeform_builtins.formats import gltf as gltf_format
@@ -338,6 +339,37 @@ def test_posed_normals_follow_a_rigid_turn_exactly():
     np.testing.assert_allclose(posed.attributes.normals.values[moved], normals[moved] @ R.T, atol=1e-5)
 
 
+def test_posed_normals_of_a_tapered_tube_tilt_like_the_surface():
+    """Scaling a tube's cross-section tapers it into a cone, whose normals tilt towards the axis: the
+    cofactor of the Jacobian gets that tilt (the posed surface's own normals agree), the Jacobian
+    itself (transporting normals like tangents) would leave them radial."""
+    tube = sdeform.shapes.cylinder(radius=0.5, length=4.0, segments=48, rings=96, caps=False)
+    radial = tube.vertices * [0.0, 1.0, 1.0]
+    radial /= np.linalg.norm(radial, axis=1, keepdims=True)
+    mesh = tube.with_attributes(MeshAttributes(np.full(tube.n_faces, 3), tube.faces.ravel(), normals=Layer(radial)))
+    doc = sdeform.Document(mesh)
+    cid = doc.add_handle("polyline", points=[(x, 0.0, 0.0) for x in np.linspace(-2.2, 2.2, 5)])[0]
+    doc.set_scale(cid, 4, 2.0, spread=2)
+    posed = posed_mesh(mesh, doc.positions, doc.carried_directions).attributes.normals.values
+    surface = sdeform.mesh.vertex_normals(doc.positions, mesh.faces)
+    middle = np.abs(mesh.vertices[:, 0]) < 1.0  # inside the taper, away from the open ends
+    tilt = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", surface, radial), -1, 1)))[middle]
+    assert tilt.mean() > 5  # the taper is real
+    error = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", posed, surface), -1, 1)))[middle]
+    assert error.max() < 0.2 * tilt.mean()
+    np.testing.assert_allclose(np.linalg.norm(posed, axis=1), 1.0, atol=1e-12)
+
+
+def test_non_unit_normals_keep_their_lengths_when_posed():
+    mesh = sdeform.load_mesh(model_path("horse.ply"))
+    doc = bent(mesh, 30)
+    before = mesh.attributes.normals.values
+    after = posed_mesh(mesh, doc.positions, doc.carried_directions).attributes.normals.values
+    assert not np.allclose(np.linalg.norm(before, axis=1), 1.0, atol=0.1)  # horse.ply's are not unit
+    np.testing.assert_allclose(np.linalg.norm(after, axis=1), np.linalg.norm(before, axis=1), rtol=1e-9)
+    assert (np.abs(after - before).max(axis=1) > 1e-3).sum() > 1000
+
+
 def test_unedited_document_exports_the_mesh_itself():
     mesh = sdeform.load_mesh(model_path("spot.obj"))
     doc = sdeform.Document(mesh)
@@ -364,6 +396,11 @@ def test_sessions_keep_the_attributes_and_the_cli_exports_them(tmp_path, capsys)
         doc.export_mesh(direct)
         assert out.read_bytes() == direct.read_bytes()
         assert back.vertices.shape == mesh.vertices.shape
+    capsys.readouterr()
+    assert main(["info", str(session)]) == 0
+    info = capsys.readouterr().out
+    assert "4 polygons (4 quads); 12 texture coordinates on corners; 2 normals on corners; " \
+           "2 materials (1 textured); source .obj file kept" in info
     assert main(["export", str(session), str(tmp_path / "x.fbx")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and ".gltf" in err[0] and "'.fbx'" in err[0]
@@ -445,3 +482,86 @@ def test_old_style_writers_still_work_and_warn_that_attributes_are_dropped(tmp_p
     assert np.loadtxt(tmp_path / "a.uvs").shape == (3225, 2)
     doc.export_mesh(tmp_path / "a.obj")  # the built-in writer still answers its formats
     assert sdeform.load_mesh(tmp_path / "a.obj").attributes.texcoords.values.shape == (3225, 2)
+
+
+# --------------------------------------------------------------------------- a hostile glTF
+
+
+def _leaves(node, path=()):
+    if isinstance(node, dict):
+        for key, value in node.items():
+            yield path + (key,)
+            yield from _leaves(value, path + (key,))
+    elif isinstance(node, list):
+        for k, value in enumerate(node):
+            yield path + (k,)
+            yield from _leaves(value, path + (k,))
+
+
+@pytest.mark.parametrize("container", [".glb", ".gltf"])
+def test_random_damage_to_a_gltf_is_a_mesh_error_or_a_valid_mesh(tmp_path, container):
+    """Seeded changes to the JSON (hostile values, missing keys) and to the bytes: nothing escapes but
+    MeshError, and what loads is a valid mesh with attributes that fit it."""
+    from sdeform_builtins.formats.mesh_files import gltf_builder
+
+    builder = gltf_builder(bent(sdeform.load_mesh(textured_obj(tmp_path)), 20).mesh)
+    good = builder.json
+    rng = np.random.default_rng(16)
+    hostile = [-1, 0, 1, 3, 2**31, 10**12, -2**63, 1.5, float("nan"), "x", None, True, [], {}, [0] * 16]
+    path = tmp_path / f"damaged{container}"
+    outcomes = {"MeshError": 0, "loaded": 0}
+    for trial in range(300):
+        document = json.loads(json.dumps(good))
+        for _ in range(int(rng.integers(1, 3))):
+            leaves = list(_leaves(document))
+            where = leaves[int(rng.integers(0, len(leaves)))]
+            parent = document
+            for key in where[:-1]:
+                parent = parent[key]
+            if isinstance(parent, dict) and rng.random() < 0.3:
+                del parent[where[-1]]
+            else:
+                parent[where[-1]] = copy.deepcopy(hostile[int(rng.integers(0, len(hostile)))])
+        builder.json = document
+        try:
+            data = builder.glb() if container == ".glb" else builder.gltf()
+        except (TypeError, ValueError, KeyError, IndexError, AttributeError):
+            continue  # the damage broke our own writer's input (say, the buffers list): not a file
+        if trial % 3 == 0:  # and some byte damage too
+            data = bytearray(data)
+            at = int(rng.integers(0, len(data)))
+            data[at] = int(rng.integers(0, 256))
+            data = bytes(data)
+        path.write_bytes(data)
+        try:
+            mesh = sdeform.load_mesh(path)
+        except MeshError as exc:
+            assert str(exc).startswith(str(path)) and "\n" not in str(exc), exc
+            outcomes["MeshError"] += 1
+        else:
+            assert mesh.faces.max() < mesh.n_vertices
+            mesh.attributes.check(mesh.n_vertices, "loaded")
+            outcomes["loaded"] += 1
+    assert outcomes["MeshError"] > 50 and outcomes["loaded"] > 20, outcomes
+
+
+def test_gltf_node_transforms_are_applied_to_positions_and_normals(tmp_path):
+    from sdeform_builtins.formats.mesh_files import gltf_builder
+
+    mesh = sdeform.load_mesh(textured_obj(tmp_path))
+    builder = gltf_builder(mesh)
+    plain = tmp_path / "plain.glb"
+    plain.write_bytes(builder.glb())
+    builder.json["nodes"] = [{"children": [1], "translation": [1.0, 2.0, 3.0]},
+                             {"mesh": 0, "scale": [2.0, 1.0, 1.0], "rotation": [0.0, 0.0, np.sqrt(0.5), np.sqrt(0.5)]}]
+    builder.json["scenes"][0]["nodes"] = [0]
+    moved = tmp_path / "moved.glb"
+    moved.write_bytes(builder.glb())
+    a, b = sdeform.load_mesh(plain), sdeform.load_mesh(moved)
+    R = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])  # a quarter turn about z
+    L = R @ np.diag([2.0, 1.0, 1.0])
+    np.testing.assert_allclose(b.vertices, a.vertices @ L.T + [1, 2, 3], atol=1e-12)
+    n = a.attributes.normals.values @ np.linalg.inv(L)  # normals by the inverse transpose
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    np.testing.assert_allclose(b.attributes.normals.values, n, atol=1e-12)
+    assert_same_attributes(a, b)
