@@ -23,6 +23,8 @@ import numpy as np
 import sdeform
 
 from .keys import KEYMAP, Chord, action_for, shortcut_of  # noqa: F401  (re-exported)
+from .gizmo import (SCALE_AXES, SCALE_LIMITS, Gizmo, axis_angle, bone_rotation, gizmo_for, pick_gizmo, scale_ratio,
+                    screen_angle, twist_angle, unwrap, view_rotation)
 from .picking import (PICK_TOLERANCE_PX, camera_from_matrices, clean_stroke, drag_target,  # noqa: F401
                       pick_sphere, pixel_radius)
 
@@ -94,8 +96,9 @@ def capabilities(doc: sdeform.Document) -> frozenset[str]:
 # -- the controller ------------------------------------------------------------
 
 
-def run_now(job: Callable[[], object], done: Callable[[object, BaseException | None], None]) -> None:
-    """Run a job synchronously (tests, and the default without a window)."""
+def run_now(job: Callable[[], object], done: Callable[[object, BaseException | None], None],
+            what: str = "") -> None:
+    """Run a job synchronously (tests, and the default without a window); ``what`` names it."""
     try:
         result = job()
     except BaseException as exc:  # the window shows it; the document is unchanged
@@ -123,10 +126,10 @@ class Changes:
 
 
 @dataclass
-class _PendingMove:
-    curve: int
-    point: int
-    target: np.ndarray
+class _Pending:
+    """The newest step of a drag, not applied yet: ``apply()`` makes the Document command."""
+
+    apply: Callable[[], bool]
     token: str
 
 
@@ -138,7 +141,7 @@ class Controller:
     ----------
     doc : the Document being edited.
     point_radius : world radius of the drawn control-point spheres (picking uses it).
-    run_job : ``run_job(job, done)`` runs ``job()`` and calls ``done(result, error)``;
+    run_job : ``run_job(job, done, what=...)`` runs ``job()`` and calls ``done(result, error)``;
         the window passes one that runs jobs on a worker thread.
     """
 
@@ -148,7 +151,7 @@ class Controller:
     mode: Mode = Mode.SKETCH
     skeleton: bool = False
     n_points: int = 6
-    n_frames: int = 200
+    n_frames: int = 0  # frames per new curve; 0: derived from the triangles under it (the library's default)
     spread: float = 1.0
     show_roi: bool = False
     selection: Selection | None = None
@@ -163,9 +166,9 @@ class Controller:
     after_add: Callable[[sdeform.Document], None] | None = None  # runs in the job (e.g. bind caches)
     _gesture: Iterator | None = None
     _event: Pointer | None = None
-    _pending: _PendingMove | None = None
+    _pending: _Pending | None = None
+    active_part: str | None = None  # the gizmo part being dragged
     _tokens: Iterator[int] = field(default_factory=lambda: itertools.count(1))
-    _slider_token: tuple | None = None
     _applied_drag: str | None = None  # token of the drag in progress once a move of it was applied
 
     # -- state queries ---------------------------------------------------------
@@ -203,11 +206,11 @@ class Controller:
                           + " curve (Shift+drag: " + ("surface" if skeleton else "skeleton") + ")"
                           if "skeleton" in self.features else
                           "Sketch: drag over the model to draw a surface curve"),
-            Mode.EDIT: "Edit: click a control point, drag it in the view plane; click empty space to deselect",
+            Mode.EDIT: "Edit: drag a point to turn its bone (Shift: stretch); white ring turns, yellow twists, dots scale",
             Mode.LINK: ("Link: click a control point, then one on another curve"
                         if self.link_first is None else
                         f"Link: now click the control point to link with curve {self.link_first[0]} "
-                        f"point {self.link_first[1] + 1}"),
+                        f"point {self.link_first[1]}"),
         }[self.mode]
 
     # -- mode and selection ----------------------------------------------------
@@ -228,7 +231,6 @@ class Controller:
         if selection == self.selection:
             return Changes()
         self.selection = selection
-        self._slider_token = None
         return Changes(curves=True, panel=True, mesh=self.show_roi)
 
     def _validate_selection(self) -> None:
@@ -311,7 +313,7 @@ class Controller:
 
     def add_handle(self, source: str, **params) -> None:
         """Create curves with a handle source (as a job) and select the first one."""
-        doc, n_frames = self.doc, int(self.n_frames)
+        doc, n_frames = self.doc, (int(self.n_frames) or None)
         self.busy = True
         self.message = f"Creating {source} curve..."
 
@@ -334,10 +336,21 @@ class Controller:
             if self.on_changes is not None:
                 self.on_changes(changes)
 
-        self.run_job(job, done)
+        self.run_job(job, done, what=f"Creating {source} curve")
+
+    def gizmo(self, camera: sdeform.Camera) -> Gizmo | None:
+        """The gizmos of the selected control point in ``camera`` (None outside Edit mode or without one)."""
+        sel = self.selection
+        if self.mode is not Mode.EDIT or sel is None or sel.point is None or sel.curve not in self.doc.curves:
+            return None
+        return gizmo_for(self.doc, sel.curve, sel.point, camera)
 
     def _edit_gesture(self):
         event = self._event
+        gizmo = self.gizmo(event.camera)
+        part = None if gizmo is None else pick_gizmo(gizmo, event.camera, event.pixel)
+        if part is not None:
+            return (yield from self._gizmo_drag(gizmo, part))
         hit = self.pick(event.camera, event.pixel)
         if hit is None:
             changes = self.select(None)
@@ -353,23 +366,100 @@ class Controller:
         offset = anchor_pixel - event.pixel
         token = f"drag-{next(self._tokens)}"
         camera = event.camera
+        # A bone's end point turns about its joint (length kept); Shift, or the first
+        # point (no joint before it), stretches: the point moves freely.
+        stretch = event.shift or index == 0
+        doc = self.doc
+
+        def pending_for(target):
+            if stretch:
+                return lambda: doc.move_control_points(curve_id, {index: target}, drag=token)
+
+            def turn():
+                posed = doc.posed_control_points(curve_id)
+                rotation = bone_rotation(posed[index - 1], posed[index], target)
+                if np.allclose(rotation, np.eye(3), atol=1e-12):
+                    return False
+                return doc.rotate_joint(curve_id, index - 1, rotation, drag=token)
+            return turn
+
         yield changes
         moved = False
         while self._event.kind == "move":
-            target = drag_target(camera, anchor, self._event.pixel + offset)
-            self._pending = _PendingMove(curve_id, index, target, token)
+            self._pending = _Pending(pending_for(drag_target(camera, anchor, self._event.pixel + offset)), token)
             moved = True
             yield Changes()
         if moved:
-            target = drag_target(camera, anchor, self._event.pixel + offset)
-            self._pending = _PendingMove(curve_id, index, target, token)
+            self._pending = _Pending(pending_for(drag_target(camera, anchor, self._event.pixel + offset)), token)
+        return self._end_drag(moved)
+
+    def _gizmo_drag(self, gizmo: Gizmo, part: str):
+        """A drag of a gizmo part: the rotate ring, the twist ring or a scale handle."""
+        sel = self.selection
+        cid, index = sel.curve, sel.point
+        camera, press = self._event.camera, self._event.pixel
+        token = f"{part}-{next(self._tokens)}"
+        doc, spread = self.doc, self.spread
+        curve = doc.curves[cid]
+        self.active_part = part
+        if part == "rotate":
+            start = screen_angle(camera, gizmo.center, press)
+            state = {"applied": 0.0, "last": start}
+
+            def pending_for(pixel):
+                def turn():
+                    angle = unwrap(screen_angle(camera, gizmo.center, pixel), state["last"])
+                    state["last"] = angle
+                    step = (angle - start) - state["applied"]
+                    if abs(step) < 1e-12:
+                        return False
+                    state["applied"] += step
+                    return doc.rotate_joint(cid, index, view_rotation(camera, step), drag=token)
+                return turn
+        elif part == "twist":
+            start_twist = float(curve.twist[index])
+
+            def pending_for(pixel):
+                angle = start_twist + twist_angle(gizmo, camera, pixel, press)
+                return lambda: doc.set_twist(cid, index, angle, spread=spread, drag=token)
+        else:
+            axis = SCALE_AXES[part]
+            start_v, start_w = (float(x) for x in curve.scale[index])
+
+            def pending_for(pixel):
+                ratio = float(np.clip(scale_ratio(gizmo, part, camera, pixel, press), *SCALE_LIMITS))
+
+                def scale():
+                    lo, hi = SCALE_LIMITS
+                    if axis == "both" and start_v != start_w:
+                        a = doc.set_scale(cid, index, float(np.clip(start_v * ratio, lo, hi)), spread=spread,
+                                          axis="v", drag=token)
+                        b = doc.set_scale(cid, index, float(np.clip(start_w * ratio, lo, hi)), spread=spread,
+                                          axis="w", drag=token)
+                        return a or b
+                    start = start_v if axis in ("both", "v") else start_w
+                    return doc.set_scale(cid, index, float(np.clip(start * ratio, lo, hi)), spread=spread,
+                                         axis=axis, drag=token)
+                return scale
+        yield Changes(curves=True)
+        moved = False
+        while self._event.kind == "move":
+            self._pending = _Pending(pending_for(self._event.pixel), token)
+            moved = True
+            yield Changes()
+        if moved:
+            self._pending = _Pending(pending_for(self._event.pixel), token)
+        self.active_part = None
+        return self._end_drag(moved)
+
+    def _end_drag(self, moved: bool) -> Changes:
         changes = self.flush() | Changes(mesh=moved, curves=True, panel=True)
         self._applied_drag = None
         changes.dragging = False  # the drag is over: the view may take the exact path now
         return changes
 
     def flush(self) -> Changes:
-        """Apply the latest pending drag move (the window calls this once per frame).
+        """Apply the latest pending drag step (the window calls this once per frame).
 
         Moves arriving faster than the display are coalesced: only the
         newest target is applied, with the drag's token, so the undo step is
@@ -379,8 +469,7 @@ class Controller:
         if pending is None:
             return Changes()
         try:
-            changed = self.doc.move_control_points(pending.curve, {pending.point: pending.target},
-                                                   drag=pending.token)
+            changed = pending.apply()
         except sdeform.SdeformError as exc:
             return self._report(exc)
         if changed and self._gesture is not None:
@@ -408,7 +497,7 @@ class Controller:
         except sdeform.SdeformError as exc:
             return self._report(exc)
         self.last_link = (first, hit)
-        self.message = f"Linked curve {first[0]} point {first[1] + 1} with curve {hit[0]} point {hit[1] + 1}"
+        self.message = f"Linked curve {first[0]} point {first[1]} with curve {hit[0]} point {hit[1]}"
         return self.select(Selection(*hit)) | Changes(mesh=True, curves=True, panel=True)
 
     def cancel(self) -> Changes:
@@ -422,6 +511,7 @@ class Controller:
             self._gesture.close()
             self._gesture = None
             self._pending = None
+            self.active_part = None
             if self.stroke:
                 self.stroke = []
                 changes = changes | Changes(overlay=True)
@@ -435,14 +525,6 @@ class Controller:
 
     # -- panel edits (sliders and buttons) -------------------------------------
 
-    def _slider_drag(self, what: str) -> str:
-        """One undo step per slider gesture: the token lives until the selection or kind changes."""
-        sel = self.selection
-        key = (what, sel.curve, sel.point)
-        if self._slider_token is None or self._slider_token[0] != key:
-            self._slider_token = (key, f"{what}-{next(self._tokens)}")
-        return self._slider_token[1]
-
     def _needs_point(self) -> Selection | None:
         sel = self.selection
         if sel is None or sel.point is None:
@@ -450,39 +532,75 @@ class Controller:
             return None
         return sel
 
-    def end_slider(self) -> None:
-        """Finish the current slider gesture: the next slider change is a new undo step."""
-        self._slider_token = None
+    def _command(self, run: Callable[[Selection], bool]) -> Changes:
+        """Run one Document command on the selected point (one undo step); report a refusal."""
+        sel = self._needs_point()
+        if sel is None:
+            return Changes(panel=True)
+        try:
+            changed = run(sel)
+        except sdeform.SdeformError as exc:
+            return self._report(exc)
+        return Changes(mesh=changed, curves=changed, panel=True)
+
+    def set_position(self, axis: int, value: float) -> Changes:
+        """Put the selected control point's posed coordinate ``axis`` (0 x, 1 y, 2 z) at ``value``."""
+        def run(sel):
+            target = np.array(self.doc.posed_control_points(sel.curve)[sel.point])
+            target[axis] = value
+            return self.doc.move_control_points(sel.curve, {sel.point: target})
+        return self._command(run)
 
     def set_twist(self, degrees: float) -> Changes:
-        sel = self._needs_point()
-        if sel is None:
-            return Changes(panel=True)
-        try:
-            changed = self.doc.set_twist(sel.curve, sel.point, np.radians(degrees), spread=self.spread,
-                                         drag=self._slider_drag("twist"))
-        except sdeform.SdeformError as exc:
-            return self._report(exc)
-        return Changes(mesh=changed, curves=changed, dragging=changed, panel=changed)
+        """Twist at the selected control point, in degrees."""
+        return self._command(lambda sel: self.doc.set_twist(sel.curve, sel.point, np.radians(degrees),
+                                                            spread=self.spread))
 
-    def set_scale(self, factor: float) -> Changes:
-        sel = self._needs_point()
-        if sel is None:
-            return Changes(panel=True)
-        try:
-            changed = self.doc.set_scale(sel.curve, sel.point, factor, spread=self.spread,
-                                         drag=self._slider_drag("scale"))
-        except sdeform.SdeformError as exc:
-            return self._report(exc)
-        return Changes(mesh=changed, curves=changed, dragging=changed, panel=changed)
+    def set_scale(self, factor: float, axis: str = "both") -> Changes:
+        """Scale of the cross-section at the selected control point along ``axis`` (both, v or w)."""
+        return self._command(lambda sel: self.doc.set_scale(sel.curve, sel.point, factor, spread=self.spread,
+                                                            axis=axis))
 
-    def selected_twist_scale(self) -> tuple[float, float]:
-        """Twist (degrees) and scale at the selected control point, (0, 1) if none."""
+    def turn(self, axis, degrees: float) -> Changes:
+        """Turn the curve beyond the selected point about it by ``degrees`` about ``axis`` (a 3-vector)."""
+        if not np.isfinite(degrees) or degrees == 0:
+            return Changes()
+        return self._command(lambda sel: self.doc.rotate_joint(sel.curve, sel.point,
+                                                               axis_angle(axis, np.radians(degrees))))
+
+    def selected_values(self) -> dict | None:
+        """The selected control point's values as the Document holds them now (None without one).
+
+        ``position`` (posed), ``twist`` (degrees), ``scale_v``, ``scale_w``.
+        """
         sel = self.selection
-        if sel is None or sel.point is None:
-            return 0.0, 1.0
+        if sel is None or sel.point is None or sel.curve not in self.doc.curves:
+            return None
         curve = self.doc.curves[sel.curve]
-        return float(np.degrees(curve.twist[sel.point])), float(curve.scale[sel.point].mean())
+        return {"position": np.array(self.doc.posed_control_points(sel.curve)[sel.point]),
+                "twist": float(np.degrees(curve.twist[sel.point])),
+                "scale_v": float(curve.scale[sel.point, 0]), "scale_w": float(curve.scale[sel.point, 1])}
+
+    # -- history -----------------------------------------------------------------
+
+    def history_entries(self) -> list[str]:
+        """One line per history step, numbered as everywhere in the editor: step n is the state after
+        n commands ("0  Original mesh", "1  Add sketch handle", ...); :meth:`jump_to` goes to one."""
+        hist = self.doc.history
+        return ["0  Original mesh"] + [f"{n}  {command.label}" for n, command in enumerate(hist.commands, start=1)]
+
+    def jump_to(self, step: int) -> Changes:
+        """Undo or redo until ``step`` commands are applied (a click in the history panel)."""
+        hist = self.doc.history
+        if self.dragging or not 0 <= step <= len(hist.commands) or step == hist.index:
+            return Changes()
+        while hist.index > step and self.doc.undo() is not None:
+            pass
+        while hist.index < step and self.doc.redo() is not None:
+            pass
+        self._validate_selection()
+        self.message = f"History: step {hist.index} of {len(hist.commands)}"
+        return Changes(mesh=True, curves=True, panel=True)
 
     def set_constraint(self, name: str, enabled: bool, **params) -> Changes:
         """Switch a constraint on the selected curve on (with ``params``, else its defaults) or off."""
@@ -527,9 +645,8 @@ class Controller:
         if command is None:
             self.message = f"Nothing to {step}"
             return Changes(panel=True)
-        self._slider_token = None
         self._validate_selection()
-        self.message = f"{step.capitalize()}: {command.label}"
+        self.message = f"{step.capitalize()}: {command.label} (now at step {self.doc.history.index})"
         return Changes(mesh=True, curves=True, panel=True)
 
     def undo(self) -> Changes:
