@@ -4,9 +4,9 @@ Writing: :func:`gltf_layout` splits a mesh's vertices where its attributes
 have seams (glTF has one set of attributes per vertex), :func:`mesh_gltf`
 builds the document of one mesh (POSITION, NORMAL, TEXCOORD_0, COLOR_0,
 indices, one primitive per material, the base-colour texture embedded) on a
-:class:`GltfBuilder`, whose ``glb()``/``gltf()`` give the file's bytes. An
-animation writer adds morph targets and animations on the same builder
-(docs/mesh-formats.md, "glTF").
+:class:`GltfBuilder`, whose ``glb()``/``gltf()`` give the file's bytes.
+:func:`add_morph_animation` adds morph targets and an animation of their
+weights on the same builder (docs/mesh-formats.md, "glTF"; docs/animation.md).
 
 Reading: :func:`read_gltf` reads the default scene's triangle primitives (node
 transforms applied), welds exactly coincident positions into one vertex
@@ -253,6 +253,37 @@ def mesh_gltf(layout: GltfLayout, positions: np.ndarray, normals: np.ndarray | N
     builder.json["nodes"].append({"mesh": 0, "name": name})
     builder.json["scenes"][0]["nodes"].append(0)
     return builder
+
+
+def add_morph_animation(builder: GltfBuilder, targets: list[dict], names: list[str], times: np.ndarray,
+                        weights: np.ndarray, name: str = "animation") -> None:
+    """Give the builder's mesh morph targets and one animation of their weights.
+
+    ``targets``: one map per target of attribute name (``"POSITION"``, ``"NORMAL"``) -> (w, 3)
+    displacement per glTF vertex; ``names`` their names (the mesh's ``extras.targetNames``, which
+    Blender names its shape keys by); ``weights`` (len(times), targets) each target's weight at
+    ``times`` (seconds), interpolated linearly between them.
+    """
+    if not targets or len(names) != len(targets) or weights.shape != (len(times), len(targets)):
+        raise ValueError("one name per morph target and one weight per target and time are needed")
+    records = []
+    for target in targets:
+        record = {}
+        for attribute, displacement in target.items():
+            record[attribute] = builder.add_accessor(np.asarray(displacement, dtype=np.float32),
+                                                     bounds=attribute == "POSITION")
+        records.append(record)
+    mesh = builder.json["meshes"][0]
+    for primitive in mesh["primitives"]:
+        primitive["targets"] = [dict(r) for r in records]
+    mesh["weights"] = [0.0] * len(targets)
+    mesh.setdefault("extras", {})["targetNames"] = list(names)
+    node = next(i for i, n in enumerate(builder.json["nodes"]) if n.get("mesh") == 0)
+    sampler = {"input": builder.add_accessor(np.asarray(times, dtype=np.float32), target=None, bounds=True),
+               "output": builder.add_accessor(np.asarray(weights, dtype=np.float32).ravel(), target=None),
+               "interpolation": "LINEAR"}
+    builder.json.setdefault("animations", []).append(
+        {"name": name, "samplers": [sampler], "channels": [{"sampler": 0, "target": {"node": node, "path": "weights"}}]})
 
 
 # --------------------------------------------------------------------------- reading
