@@ -45,7 +45,8 @@ class GaussianBlend:
         where = np.flatnonzero(context.allowed)
         d2 = ((context.mesh.vertices[where] - context.joint) ** 2).sum(axis=1)
         weights = np.zeros(context.mesh.n_vertices)
-        weights[where] = np.exp(-d2 / (2 * sigma * sigma))
+        q = np.sqrt(d2) / sigma  # not d2 / sigma^2: on a tiny mesh sigma^2 underflows to 0 (0 / 0 at the joint)
+        weights[where] = np.exp(-0.5 * q * q)
         return weights
 
 
