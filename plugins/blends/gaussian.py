@@ -45,7 +45,9 @@ class GaussianBlend:
         where = np.flatnonzero(context.allowed)
         d2 = ((context.mesh.vertices[where] - context.joint) ** 2).sum(axis=1)
         weights = np.zeros(context.mesh.n_vertices)
-        q = np.sqrt(d2) / sigma  # not d2 / sigma^2: on a tiny mesh sigma^2 underflows to 0 (0 / 0 at the joint)
+        # d / sigma, not d2 / sigma^2: on a tiny mesh sigma^2 underflows to 0 (0 / 0 at the joint); past
+        # 40 sigma the weight is 0 in float64 anyway (exp(-800)), and q * q stays finite
+        q = np.minimum(np.sqrt(d2) / sigma, 40.0)
         weights[where] = np.exp(-0.5 * q * q)
         return weights
 
