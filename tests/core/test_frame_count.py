@@ -50,7 +50,7 @@ def test_a_long_thin_tube_gets_enough_frames_to_lose_the_steps(snake):
     assert 900 < K < 1100  # 100 / 0.1
     _, _, reference = wavy_bend(snake, 2000)
     _, _, fixed = wavy_bend(snake, DEFAULT_FRAMES)
-    assert abs(adaptive / reference - 1) < 0.1
+    assert abs(adaptive / reference - 1) < 0.01  # the issue asks 10%; 0.2% measured
     assert abs(fixed / reference - 1) > 0.1  # what the fixed count gave: the steps of figure 5.5
 
 

@@ -48,9 +48,12 @@ def test_the_bunny_ear_twists_by_the_angle_and_grows_by_the_factor(bunny):
 
 
 def test_the_bunny_ear_twist_follows_its_sign_and_undo_restores_the_ear(bunny):
+    turned, _, _ = tip_turn_and_growth(*bunny_ear(bunny))
     doc, cid = bunny_ear(bunny, twist_degrees=-40.0, scale=0.8)
     angle, growth, _ = tip_turn_and_growth(doc, cid)
-    assert np.abs(np.abs(angle) - 40.0).max() < 1.0 and np.abs(growth - 0.8).max() < 0.02 * 0.8
+    # the opposite twist turns the other way: -40 where +90 turned by +90 (the sign of the measure is fixed)
+    expected = -40.0 * np.sign(np.median(turned))
+    assert np.abs(angle - expected).max() < 1.0 and np.abs(growth - 0.8).max() < 0.02 * 0.8
     doc.undo()
     doc.undo()
     assert np.array_equal(doc.positions, bunny.vertices)
