@@ -205,57 +205,85 @@ def nearest_origin(points, origins_by_coordinate, block, out):
 
 
 @njit(cache=True)
-def seed_components(indptr, indices, allowed, seeds):
-    """(n,) int32 which search reached each vertex (-1: none): from each allowed seed not reached
-    yet, in order, a breadth-first search through ``allowed`` vertices. Vertices share a number
-    exactly when they are connected through allowed vertices to the same seeds."""
-    n = allowed.shape[0]
-    comp = np.full(n, -1, dtype=np.int32)
-    queue = np.empty(n, dtype=np.int32)
-    label = 0
+def _rings_from(indptr, indices, outside, seeds, dist, queue):
+    """Fill ``dist`` (-1 on entry) with the rings from ``seeds`` through ``outside`` vertices: a
+    breadth-first search, first in first out."""
+    tail = 0
     for i in range(seeds.shape[0]):
         s = seeds[i]
-        if not allowed[s] or comp[s] >= 0:
-            continue
-        comp[s] = label
-        queue[0] = s
-        head, tail = 0, 1
-        while head < tail:
-            v = queue[head]
-            head += 1
-            for j in range(indptr[v], indptr[v + 1]):
-                w = indices[j]
-                if comp[w] < 0 and allowed[w]:
-                    comp[w] = label
-                    queue[tail] = w
-                    tail += 1
-        label += 1
-    return comp
+        if dist[s] < 0:
+            dist[s] = 0
+            queue[tail] = s
+            tail += 1
+    head = 0
+    while head < tail:
+        v = queue[head]
+        head += 1
+        ring = dist[v] + 1
+        for j in range(indptr[v], indptr[v + 1]):
+            w = indices[j]
+            if dist[w] < 0 and outside[w]:
+                dist[w] = ring
+                queue[tail] = w
+                tail += 1
 
 
 @njit(cache=True)
-def restricted_rows(indptr, indices, mask):
-    """(indptr, indices) of the CSR graph keeping, in the rows of ``mask`` vertices, their edges to
-    other ``mask`` vertices in their order (rows outside the mask are empty)."""
-    n = mask.shape[0]
-    out_ptr = np.zeros(n + 1, dtype=indptr.dtype)
-    count = 0
+def side_labels(indptr, indices, roi, start_value, end_value, roi_label, start_label, end_label):
+    """(region (n,) int8, unreached (n,) bool) of :func:`sdeform.regions.label_sides` before its
+    unreached components are labelled: the border (outside vertices with a ROI neighbour) seeds
+    START where ``start_value < end_value``, else END; an outside vertex takes the side whose seeds
+    are fewer rings away through outside vertices, and where both are as near, START where
+    ``start_value < end_value``, else END (the seeds' rule); vertices no seed reaches are END
+    and marked unreached."""
+    n = roi.shape[0]
+    outside = np.empty(n, dtype=np.bool_)
     for v in range(n):
-        if mask[v]:
-            for j in range(indptr[v], indptr[v + 1]):
-                if mask[indices[j]]:
-                    count += 1
-        out_ptr[v + 1] = count
-    out = np.empty(count, dtype=indices.dtype)
-    k = 0
+        outside[v] = not roi[v]
+    n_start = 0
+    n_end = 0
+    seed = np.zeros(n, dtype=np.int8)  # 1: START seed, 2: END seed
     for v in range(n):
-        if mask[v]:
+        if outside[v]:
             for j in range(indptr[v], indptr[v + 1]):
-                w = indices[j]
-                if mask[w]:
-                    out[k] = w
-                    k += 1
-    return out_ptr, out
+                if roi[indices[j]]:
+                    if start_value[v] < end_value[v]:
+                        seed[v] = 1
+                        n_start += 1
+                    else:
+                        seed[v] = 2
+                        n_end += 1
+                    break
+    starts = np.empty(n_start, dtype=np.int64)
+    ends = np.empty(n_end, dtype=np.int64)
+    a = 0
+    b = 0
+    for v in range(n):
+        if seed[v] == 1:
+            starts[a] = v
+            a += 1
+        elif seed[v] == 2:
+            ends[b] = v
+            b += 1
+    queue = np.empty(n, dtype=np.int64)
+    d_start = np.full(n, -1, dtype=np.int32)
+    _rings_from(indptr, indices, outside, starts, d_start, queue)
+    d_end = np.full(n, -1, dtype=np.int32)
+    _rings_from(indptr, indices, outside, ends, d_end, queue)
+    region = np.empty(n, dtype=np.int8)
+    unreached = np.zeros(n, dtype=np.bool_)
+    for v in range(n):
+        ds, de = d_start[v], d_end[v]
+        if roi[v]:
+            region[v] = roi_label
+        elif ds < 0 and de < 0:
+            region[v] = end_label
+            unreached[v] = True
+        elif de < 0 or (0 <= ds < de) or (ds == de and start_value[v] < end_value[v]):
+            region[v] = start_label
+        else:
+            region[v] = end_label
+    return region, unreached
 
 
 @njit(cache=True)

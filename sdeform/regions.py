@@ -147,19 +147,6 @@ def _restricted_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
     return sp.csr_matrix((mesh.adjacency_ones[:indices.size], indices, indptr), shape=(n, n))
 
 
-def _mixed_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
-    """The vertex graph restricted to ``mask`` for a search from mask vertices: compiled, only the
-    mask's rows (the others are never reached from it), else :func:`_restricted_graph`. Either
-    way the mask's rows hold exactly their edges inside it, in the same order."""
-    kernel = setup_kernel("restricted_rows", mesh.n_vertices)
-    if kernel is None:
-        return _restricted_graph(mesh, mask)
-    adj = mesh.vertex_adjacency
-    indptr, indices = kernel(adj.indptr, adj.indices, np.asarray(mask, dtype=bool))
-    n = mesh.n_vertices
-    return sp.csr_matrix((mesh.adjacency_ones[:indices.size], indices, indptr), shape=(n, n))
-
-
 def _outgoing_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
     """(n, n) adjacency keeping every edge of the mask's vertices and none of the others'.
 
@@ -183,66 +170,63 @@ def _outgoing_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
     return sp.csr_matrix((mesh.adjacency_ones[:indices.size], indices, indptr), shape=(n, n))
 
 
-def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value: np.ndarray) -> np.ndarray:
+def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value: np.ndarray,
+                compiled: bool | None = None) -> np.ndarray:
     """(n,) int8 region labels: ROI, or START / END by which side each vertex is reached from.
 
     Vertices outside the ROI are flooded over the topology from the ROI's
     border (algorithm 3): a border vertex behind the first plane
     (``start_value < end_value``) seeds START, else END; every other vertex
-    takes the label of the nearest seed in rings. Components the flood
-    never reaches are labelled per component by which plane they lie
-    farther behind on average.
+    takes the side whose seeds are fewer rings away through outside
+    vertices, and where both sides' seeds are as near, the seeds' rule
+    decides (START where ``start_value < end_value``): the labels depend on
+    the mesh's shape and topology, never on its vertex order (docs/math.md,
+    Segmentation). Components the flood never reaches are labelled per
+    component by which plane they lie farther behind on average. Compiled
+    (two breadth-first searches), else scipy's shortest paths from each
+    side's seeds: the same labels (``compiled`` forces one or the other).
     """
     n = mesh.n_vertices
     roi = np.asarray(roi, dtype=bool)
-    region = np.full(n, END, dtype=np.int8)
-    region[roi] = ROI
-    outside = ~roi
-    if not outside.any():
+    start_value = np.ascontiguousarray(start_value, dtype=np.float64)
+    end_value = np.ascontiguousarray(end_value, dtype=np.float64)
+    if roi.all():
+        region = np.full(n, ROI, dtype=np.int8)
         return region
-    # the border: outside vertices with an edge to the ROI
-    border = outside & (np.asarray(mesh.vertex_adjacency @ roi.astype(np.int32)).ravel() > 0)
-    seed_start = border & (start_value < end_value)
-    seed_end = border & ~seed_start
-    idx = np.flatnonzero(outside)
-    # What each side's seeds reach over the outside: most vertices are reached
-    # from one side only and take its label at once; the flood (one search from
-    # all seeds, each vertex taking its nearest seed's side) runs only where
-    # both sides reach.
-    components = setup_kernel("seed_components", n)
-    if components is not None:  # one compiled search per piece of the outside the seeds reach
-        adj = mesh.vertex_adjacency
-        seeds = np.flatnonzero(border)
-        comp = components(adj.indptr, adj.indices, outside, seeds)
-        pieces = np.zeros(int(comp.max(initial=-1)) + 2, dtype=bool)  # by piece + 1: unreached at 0
-        pieces[comp[seeds[seed_start[seeds]]] + 1] = True
-        from_start = pieces[comp + 1]
-        pieces[:] = False
-        pieces[comp[seeds[seed_end[seeds]]] + 1] = True
-        from_end = pieces[comp + 1]
+    adj = mesh.vertex_adjacency
+    kernel = setup_kernel("side_labels", n, compiled)
+    if kernel is not None:
+        region, unreached = kernel(adj.indptr, adj.indices, roi, start_value, end_value, ROI, START, END)
     else:
+        region = np.full(n, END, dtype=np.int8)
+        region[roi] = ROI
+        outside = ~roi
+        # the border: outside vertices with an edge to the ROI
+        border = outside & (np.asarray(adj @ roi.astype(np.int32)).ravel() > 0)
+        behind_start = start_value < end_value
+        seed_start = border & behind_start
+        seed_end = border & ~behind_start
         graph = _restricted_graph(mesh, outside)
-        from_start = _reach(graph, np.flatnonzero(seed_start))
-        from_end = _reach(graph, np.flatnonzero(seed_end))
-    label = np.where(from_start[idx], START, END).astype(np.int8)
-    mixed = from_start & from_end
-    if mixed.any():
-        # (the nearest seed's side where both are as near is the search's order: scipy's, kept as it
-        # was; what both sides reach is whole components of the outside, the same graph there)
-        seeds = np.flatnonzero(border & mixed)
-        _, _, source = csgraph.dijkstra(_mixed_graph(mesh, mixed), directed=True, indices=seeds,
-                                        unweighted=True, min_only=True, return_predecessors=True)
-        m = mixed[idx]
-        label[m] = np.where(seed_start[source[idx[m]]], START, END)
-    unreached = ~(from_start | from_end)[idx]
+        d_start = _rings_of(graph, np.flatnonzero(seed_start))
+        d_end = _rings_of(graph, np.flatnonzero(seed_end))
+        take_start = outside & (d_start < np.inf) & ((d_start < d_end) | ((d_start == d_end) & behind_start))
+        region[take_start] = START
+        unreached = outside & (d_start == np.inf) & (d_end == np.inf)
     if unreached.any():
-        comps = mesh.components[idx[unreached]]
-        behind = (start_value - end_value)[idx[unreached]]
+        idx = np.flatnonzero(unreached)
+        comps = mesh.components[idx]
+        behind = (start_value - end_value)[idx]
         uniq, inv = np.unique(comps, return_inverse=True)
         mean = np.bincount(inv, weights=behind) / np.bincount(inv)
-        label[unreached] = np.where(mean[inv] < 0, START, END)
-    region[idx] = label
+        region[idx] = np.where(mean[inv] < 0, START, END)
     return region
+
+
+def _rings_of(graph: sp.csr_matrix, seeds: np.ndarray) -> np.ndarray:
+    """(n,) float64 rings from the nearest of ``seeds`` along out-edges of ``graph`` (inf where none reaches)."""
+    if seeds.size == 0:
+        return np.full(graph.shape[0], np.inf)
+    return csgraph.dijkstra(graph, directed=True, indices=seeds, unweighted=True, min_only=True)
 
 
 def segment_between_planes(mesh: Mesh, origin0, normal0, origin1, normal1, seeds,

@@ -128,7 +128,8 @@ def test_reach_matches_component_labels(n_seeds):
 
 
 def label_sides_reference(mesh, roi, start_value, end_value):
-    """Algorithm 3 the plain way: the exact outside graph, one multi-source flood from all border seeds."""
+    """Algorithm 3 the plain way: the exact outside graph, each side's rings from its border seeds;
+    the nearer side wins, and where both are as near, the side the seeds' rule gives the vertex."""
     from sdeform.protocols import END, ROI, START
 
     outside = ~roi
@@ -138,13 +139,18 @@ def label_sides_reference(mesh, roi, start_value, end_value):
     near_roi = np.zeros(mesh.n_vertices, dtype=bool)
     near_roi[coo.row[roi[coo.col]]] = True
     border = outside & near_roi
-    seed_start = border & (start_value < end_value)
-    _, _, source = csgraph.dijkstra(graph, directed=False, indices=np.flatnonzero(border), unweighted=True,
-                                    min_only=True, return_predecessors=True)
+    behind_start = start_value < end_value
+
+    def rings(seeds):
+        if not seeds.any():
+            return np.full(mesh.n_vertices, np.inf)
+        return csgraph.dijkstra(graph, directed=False, indices=np.flatnonzero(seeds), unweighted=True, min_only=True)
+
+    d_start, d_end = rings(border & behind_start), rings(border & ~behind_start)
     region = np.full(mesh.n_vertices, END, dtype=np.int8)
     region[roi] = ROI
-    reached = outside & (source >= 0)
-    region[reached] = np.where(seed_start[source[reached]], START, END)
+    reached = outside & (np.minimum(d_start, d_end) < np.inf)
+    region[reached & ((d_start < d_end) | ((d_start == d_end) & behind_start))] = START
     for comp in np.unique(mesh.components[outside & ~reached]):
         sel = outside & ~reached & (mesh.components == comp)
         region[sel] = START if (start_value - end_value)[sel].mean() < 0 else END
@@ -153,7 +159,7 @@ def label_sides_reference(mesh, roi, start_value, end_value):
 
 @pytest.mark.parametrize("cut", ["half a band", "both arms", "base"])
 def test_label_sides_matches_one_flood_from_every_border_seed(cut, monkeypatch):
-    """Bands across a U; half a band leaves the outside reached from both sides (the flood decides)."""
+    """Bands across a U; half a band leaves the outside reached from both sides (the nearer side decides)."""
     from sdeform.shapes import u_shape
 
     mesh = u_shape()
@@ -184,6 +190,45 @@ def test_label_sides_matches_one_flood_from_every_border_seed(cut, monkeypatch):
         back = (v[:, 0] < 0) & (np.abs(v[:, 1] - 1.75) < 0.2) & (v[:, 2] < -0.1)
         assert set(np.unique(got[back]).tolist()) == {START, END}  # split where the two floods meet
     assert len(np.unique(got)) == 3
+
+
+def half_band():
+    """The U with the front half of a band across one arm as the ROI: its outside is one piece
+    reached from both sides' borders."""
+    from sdeform.shapes import u_shape
+
+    mesh = u_shape()
+    v = mesh.vertices
+    roi = (v[:, 0] < 0) & (v[:, 1] > 1.5) & (v[:, 1] < 2.0) & (v[:, 2] > 0)
+    return mesh, roi, v[:, 1] - 1.5, 2.0 - v[:, 1]
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_label_sides_breaks_ties_by_the_planes_not_by_the_order_of_the_vertices(compiled):
+    """A vertex as many rings from both sides' borders takes the side whose plane it lies farther
+    behind (the seeds' rule): the labels follow the mesh's shape and topology, so numbering its
+    vertices another way labels every vertex the same."""
+    from sdeform.protocols import END, START
+
+    mesh, roi, s0, s1 = half_band()
+    got = regions.label_sides(mesh, roi, s0, s1, compiled=compiled)
+    # the ties: both sides' rings through the outside as near
+    outside = ~roi
+    graph = regions._restricted_graph(mesh, outside)
+    border = outside & (np.asarray(mesh.vertex_adjacency @ roi.astype(np.int32)).ravel() > 0)
+    d0 = regions._rings_of(graph, np.flatnonzero(border & (s0 < s1)))
+    d1 = regions._rings_of(graph, np.flatnonzero(border & ~(s0 < s1)))
+    tie = outside & (d0 == d1) & np.isfinite(d0)
+    assert tie.sum() > 30 and (tie & (s0 < s1)).any() and (tie & ~(s0 < s1)).any()
+    assert np.array_equal(got[tie], np.where(s0[tie] < s1[tie], START, END))
+    assert (got[outside & (d0 < d1)] == START).all() and (got[outside & (d1 < d0)] == END).all()
+    # the same mesh with its vertices numbered in a random order
+    perm = np.random.default_rng(3).permutation(mesh.n_vertices)  # new vertex i is old vertex perm[i]
+    where = np.empty_like(perm)
+    where[perm] = np.arange(perm.size)
+    shuffled = sdeform.Mesh(mesh.vertices[perm], where[mesh.faces])
+    relabelled = regions.label_sides(shuffled, roi[perm], s0[perm], s1[perm], compiled=compiled)
+    assert np.array_equal(relabelled, got[perm])
 
 
 @pytest.mark.parametrize("frac", [0.03, 0.6])
