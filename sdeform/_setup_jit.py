@@ -205,84 +205,75 @@ def nearest_origin(points, origins_by_coordinate, block, out):
 
 
 @njit(cache=True)
-def _rings_from(indptr, indices, outside, seeds, dist, queue):
-    """Fill ``dist`` (-1 on entry) with the rings from ``seeds`` through ``outside`` vertices: a
-    breadth-first search, first in first out."""
-    tail = 0
-    for i in range(seeds.shape[0]):
-        s = seeds[i]
-        if dist[s] < 0:
-            dist[s] = 0
-            queue[tail] = s
-            tail += 1
-    head = 0
-    while head < tail:
-        v = queue[head]
-        head += 1
-        ring = dist[v] + 1
-        for j in range(indptr[v], indptr[v + 1]):
-            w = indices[j]
-            if dist[w] < 0 and outside[w]:
-                dist[w] = ring
-                queue[tail] = w
-                tail += 1
-
-
-@njit(cache=True)
 def side_labels(indptr, indices, roi, start_value, end_value, roi_label, start_label, end_label):
     """(region (n,) int8, unreached (n,) bool) of :func:`sdeform.regions.label_sides` before its
     unreached components are labelled: the border (outside vertices with a ROI neighbour) seeds
     START where ``start_value < end_value``, else END; an outside vertex takes the side whose seeds
     are fewer rings away through outside vertices, and where both are as near, START where
     ``start_value < end_value``, else END (the seeds' rule); vertices no seed reaches are END
-    and marked unreached."""
+    and marked unreached.
+
+    One breadth-first search from both sides' seeds: each vertex keeps its ring and the sides
+    (bits 1: START, 2: END) whose seeds are that near, the union of those of its neighbours one
+    ring nearer (all of them are expanded before it is). The border is found from the smaller of
+    the ROI and the outside."""
     n = roi.shape[0]
-    outside = np.empty(n, dtype=np.bool_)
+    n_roi = 0
     for v in range(n):
-        outside[v] = not roi[v]
-    n_start = 0
-    n_end = 0
-    seed = np.zeros(n, dtype=np.int8)  # 1: START seed, 2: END seed
-    for v in range(n):
-        if outside[v]:
-            for j in range(indptr[v], indptr[v + 1]):
-                if roi[indices[j]]:
-                    if start_value[v] < end_value[v]:
-                        seed[v] = 1
-                        n_start += 1
-                    else:
-                        seed[v] = 2
-                        n_end += 1
-                    break
-    starts = np.empty(n_start, dtype=np.int64)
-    ends = np.empty(n_end, dtype=np.int64)
-    a = 0
-    b = 0
-    for v in range(n):
-        if seed[v] == 1:
-            starts[a] = v
-            a += 1
-        elif seed[v] == 2:
-            ends[b] = v
-            b += 1
-    queue = np.empty(n, dtype=np.int64)
-    d_start = np.full(n, -1, dtype=np.int32)
-    _rings_from(indptr, indices, outside, starts, d_start, queue)
-    d_end = np.full(n, -1, dtype=np.int32)
-    _rings_from(indptr, indices, outside, ends, d_end, queue)
+        if roi[v]:
+            n_roi += 1
+    sides = np.zeros(n, dtype=np.int8)
+    ring = np.full(n, -1, dtype=np.int32)
+    queue = np.empty(n - n_roi, dtype=np.int64)
+    tail = 0
+    if n_roi <= n - n_roi:  # the outside neighbours of ROI vertices
+        for v in range(n):
+            if roi[v]:
+                for j in range(indptr[v], indptr[v + 1]):
+                    w = indices[j]
+                    if not roi[w] and ring[w] < 0:
+                        ring[w] = 0
+                        queue[tail] = w
+                        tail += 1
+    else:  # the outside vertices with a ROI neighbour
+        for v in range(n):
+            if not roi[v]:
+                for j in range(indptr[v], indptr[v + 1]):
+                    if roi[indices[j]]:
+                        ring[v] = 0
+                        queue[tail] = v
+                        tail += 1
+                        break
+    for i in range(tail):
+        v = queue[i]
+        sides[v] = 1 if start_value[v] < end_value[v] else 2
+    head = 0
+    while head < tail:
+        v = queue[head]
+        head += 1
+        nxt = ring[v] + 1
+        for j in range(indptr[v], indptr[v + 1]):
+            w = indices[j]
+            if roi[w]:
+                continue
+            if ring[w] < 0:
+                ring[w] = nxt
+                sides[w] = sides[v]
+                queue[tail] = w
+                tail += 1
+            elif ring[w] == nxt:
+                sides[w] |= sides[v]
     region = np.empty(n, dtype=np.int8)
     unreached = np.zeros(n, dtype=np.bool_)
     for v in range(n):
-        ds, de = d_start[v], d_end[v]
         if roi[v]:
             region[v] = roi_label
-        elif ds < 0 and de < 0:
-            region[v] = end_label
-            unreached[v] = True
-        elif de < 0 or (0 <= ds < de) or (ds == de and start_value[v] < end_value[v]):
+        elif sides[v] == 1 or (sides[v] == 3 and start_value[v] < end_value[v]):
             region[v] = start_label
         else:
             region[v] = end_label
+            if sides[v] == 0:
+                unreached[v] = True
     return region, unreached
 
 
