@@ -98,6 +98,72 @@ def ring_distances(indptr, indices, allowed, seeds):
 
 
 @njit(cache=True)
+def _root(parent, v):
+    """The root of ``v`` in the union-find forest ``parent``, halving the path on the way."""
+    while parent[v] != v:
+        parent[v] = parent[parent[v]]
+        v = parent[v]
+    return v
+
+
+@njit(cache=True)
+def seeded_components(indptr, indices, allowed, seeds):
+    """(n,) bool: the ``allowed`` vertices connected to an allowed seed through allowed vertices.
+
+    One sweep over the vertices in index order, joining each allowed vertex with its allowed
+    neighbours of lower index (union-find, the lowest index the root): the graph is read in
+    sequence, where a breadth-first search reads it in the order it reaches the vertices. Its
+    cost is the allowed vertices, where the search's is what it reaches: the caller picks."""
+    n = allowed.shape[0]
+    parent = np.empty(n, dtype=np.int32)
+    for v in range(n):
+        parent[v] = v
+    for v in range(n):
+        if allowed[v]:
+            rv = _root(parent, v)
+            for j in range(indptr[v], indptr[v + 1]):
+                w = indices[j]
+                if w < v and allowed[w]:
+                    rw = _root(parent, w)
+                    if rw < rv:
+                        parent[rv] = rw
+                        rv = rw
+                    elif rv < rw:
+                        parent[rw] = rv
+    hit = np.zeros(n, dtype=np.bool_)
+    for i in range(seeds.shape[0]):
+        s = seeds[i]
+        if allowed[s]:
+            hit[_root(parent, s)] = True
+    out = np.zeros(n, dtype=np.bool_)
+    for v in range(n):
+        if allowed[v]:
+            out[v] = hit[_root(parent, v)]
+    return out
+
+
+@njit(cache=True)
+def between_planes(vertices, origin0, normal0, origin1, normal1, tol, referenced):
+    """(s0, s1, inside) of :func:`sdeform.regions.segment_between_planes`: each vertex's signed
+    distances to the two planes (``x.n - o.n``, summed by coordinates in order) and whether it is
+    referenced and on the positive side of both within ``tol``; one pass."""
+    n = vertices.shape[0]
+    s0 = np.empty(n)
+    s1 = np.empty(n)
+    inside = np.empty(n, dtype=np.bool_)
+    c0 = origin0[0] * normal0[0] + origin0[1] * normal0[1] + origin0[2] * normal0[2]
+    c1 = origin1[0] * normal1[0] + origin1[1] * normal1[1] + origin1[2] * normal1[2]
+    for i in range(n):
+        x0, x1, x2 = vertices[i, 0], vertices[i, 1], vertices[i, 2]
+        a = x0 * normal0[0] + x1 * normal0[1] + x2 * normal0[2] - c0
+        b = x0 * normal1[0] + x1 * normal1[1] + x2 * normal1[2] - c1
+        s0[i] = a
+        s1[i] = b
+        inside[i] = a >= -tol and b >= -tol and referenced[i]
+    return s0, s1, inside
+
+
+@njit(cache=True)
 def binding_features(vertices, order, groups, T, frame_of, threshold, n_frames, out):
     """Fill ``out`` (n, 7) float32 with :func:`sdeform.binding.bind_vertices`' sorted features: row i is
     vertex ``order[i]`` of group ``groups[i]``, in the local coordinates of frame ``frame_of[group]``

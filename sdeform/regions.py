@@ -13,11 +13,19 @@ from .protocols import END, ROI, START
 
 
 def plane_values(points: np.ndarray, origin, normal) -> np.ndarray:
-    """(n,) signed distances of points to the plane through ``origin`` with unit ``normal``."""
+    """(n,) signed distances of points to the plane through ``origin`` with unit ``normal``:
+    ``x.n - o.n``, summed by coordinates in order (the same bits as the compiled pass)."""
     normal = np.asarray(normal, dtype=np.float64)
     normal = normal / np.linalg.norm(normal)
-    # x.n - o.n: one matrix-vector product, no (n, 3) temporary
-    return np.asarray(points, dtype=np.float64) @ normal - float(np.dot(np.asarray(origin, dtype=np.float64), normal))
+    origin = np.asarray(origin, dtype=np.float64)
+    points = np.asarray(points, dtype=np.float64)
+    # by coordinates, no (n, 3) temporary; not a matrix-vector product, whose threads cost more
+    # than the product on a loaded machine and whose rounding is the library's
+    out = points[:, 0] * normal[0]
+    out += points[:, 1] * normal[1]
+    out += points[:, 2] * normal[2]
+    out -= origin[0] * normal[0] + origin[1] * normal[1] + origin[2] * normal[2]
+    return out
 
 
 def grow_region(mesh: Mesh, inside: np.ndarray, seeds) -> np.ndarray:
@@ -33,7 +41,13 @@ def grow_region(mesh: Mesh, inside: np.ndarray, seeds) -> np.ndarray:
     seeds = seeds[inside[seeds]]
     if seeds.size == 0:
         return np.zeros(mesh.n_vertices, dtype=bool)
-    if setup_kernel("ring_distances", mesh.n_vertices) is not None:
+    n = mesh.n_vertices
+    if 3 * np.count_nonzero(inside) > n:  # most of the mesh: a sweep in index order is cheaper
+        sweep = setup_kernel("seeded_components", n)
+        if sweep is not None:
+            adj = mesh.vertex_adjacency
+            return sweep(adj.indptr, adj.indices, inside, seeds)
+    if setup_kernel("ring_distances", n) is not None:  # a search costs what it reaches
         return ring_distances(mesh, inside, seeds) >= 0
     # the search only expands inside vertices; the outside neighbours it
     # touches on the way are dropped by the mask
@@ -238,10 +252,17 @@ def segment_between_planes(mesh: Mesh, origin0, normal0, origin1, normal1, seeds
     bounding radius), the rest labelled by flooding.
     """
     v = mesh.vertices
-    s0 = plane_values(v, origin0, normal0)
-    s1 = plane_values(v, origin1, normal1)
     tol = tolerance * mesh.radius
-    inside = (s0 >= -tol) & (s1 >= -tol) & mesh.referenced
+    planes = setup_kernel("between_planes", mesh.n_vertices)
+    if planes is not None:  # one pass: the same values as plane_values'
+        o0, o1 = (np.asarray(o, dtype=np.float64) for o in (origin0, origin1))
+        n0, n1 = (np.asarray(m, dtype=np.float64) / np.linalg.norm(np.asarray(m, dtype=np.float64))
+                  for m in (normal0, normal1))
+        s0, s1, inside = planes(np.ascontiguousarray(v, dtype=np.float64), o0, n0, o1, n1, tol, mesh.referenced)
+    else:
+        s0 = plane_values(v, origin0, normal0)
+        s1 = plane_values(v, origin1, normal1)
+        inside = (s0 >= -tol) & (s1 >= -tol) & mesh.referenced
     roi = grow_region(mesh, inside, seeds)
     return label_sides(mesh, roi, s0, s1)
 

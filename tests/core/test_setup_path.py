@@ -127,6 +127,39 @@ def test_reach_matches_component_labels(n_seeds):
     assert np.array_equal(regions.grow_region(mesh, inside, seeds), ref & inside)
 
 
+@pytest.mark.parametrize("frac", [0.2, 0.8])
+def test_grow_region_compiled_sweep_and_search_match_scipy(frac, monkeypatch):
+    """Compiled, a sweep in index order where most vertices are inside, a breadth-first search
+    where few are: the seeds' components either way, as scipy's searches give them."""
+    mesh = pieces(n_pieces=60)
+    inside = np.random.default_rng(int(frac * 10)).random(mesh.n_vertices) < frac
+    seeds = np.random.default_rng(5).choice(np.flatnonzero(inside), 12, replace=False)
+    want = regions.grow_region(mesh, inside, seeds)
+    assert want.sum() > 12
+    with monkeypatch.context() as m:
+        m.setattr(sdeform.compiled, "COMPILED_FROM", 0)
+        assert np.array_equal(regions.grow_region(mesh, inside, seeds), want)
+        for name in ("seeded_components", "ring_distances"):
+            kernel = sdeform.compiled.setup_kernel(name)
+            got = kernel(mesh.vertex_adjacency.indptr, mesh.vertex_adjacency.indices, inside, seeds.astype(np.int64))
+            assert np.array_equal(got if got.dtype == bool else got >= 0, want), name
+
+
+def test_plane_values_compiled_pass_is_numpy_bits():
+    """The cutting planes' distances and the between-planes mask in one compiled pass: the same
+    bits as plane_values."""
+    from sdeform._setup_jit import between_planes
+
+    v = np.random.default_rng(2).normal(size=(5000, 3))
+    o0, o1 = np.array([0.1, -0.2, 0.3]), np.array([-0.4, 0.5, 0.0])
+    n0, n1 = np.array([0.6, 0.0, 0.8]), np.array([0.0, -1.0, 0.0])
+    referenced = np.random.default_rng(3).random(5000) < 0.9
+    s0, s1, inside = between_planes(v, o0, n0, o1, n1, 1e-3, referenced)
+    assert np.array_equal(s0, regions.plane_values(v, o0, n0))
+    assert np.array_equal(s1, regions.plane_values(v, o1, n1))
+    assert np.array_equal(inside, (s0 >= -1e-3) & (s1 >= -1e-3) & referenced)
+
+
 def label_sides_reference(mesh, roi, start_value, end_value):
     """Algorithm 3 the plain way: the exact outside graph, each side's rings from its border seeds;
     the nearer side wins, and where both are as near, the side the seeds' rule gives the vertex."""
