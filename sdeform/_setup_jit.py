@@ -98,6 +98,19 @@ def ring_distances(indptr, indices, allowed, seeds):
 
 
 @njit(cache=True)
+def touching(indptr, indices, mask):
+    """(n,) bool: the vertices with a neighbour in ``mask`` (the graph is symmetric: the
+    neighbours of the mask's vertices), from the mask's rows only."""
+    n = mask.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    for v in range(n):
+        if mask[v]:
+            for j in range(indptr[v], indptr[v + 1]):
+                out[indices[j]] = True
+    return out
+
+
+@njit(cache=True)
 def _root(parent, v):
     """The root of ``v`` in the union-find forest ``parent``, halving the path on the way."""
     while parent[v] != v:

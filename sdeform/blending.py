@@ -33,7 +33,7 @@ import numpy as np
 from .errors import PluginError
 from .mesh import Mesh, unique_ints
 from .protocols import END, ROI, START, BlendContext
-from .regions import grow_region
+from .regions import grow_region, touching
 from .skeleton import attachments, linked_ends
 
 
@@ -130,7 +130,7 @@ def border_plane(mesh: Mesh, curve, end: str, axis: np.ndarray, radius: float):
     its ``end`` side, or None when that border is missing or not close to a plane."""
     roi = curve.region == ROI
     side = curve.region == (START if end == "start" else END)
-    touches = np.asarray(mesh.vertex_adjacency @ side.astype(np.int8)).ravel() > 0
+    touches = touching(mesh, side)
     border = mesh.vertices[roi & touches]
     if len(border) < 3:
         return None
@@ -510,14 +510,13 @@ def end_factors(mesh: Mesh, shape: Mesh, curves: dict, cid: int, end: str, other
     side = c.region == (START if end == "start" else END)
     blocked = _blocking(owner, related)
     roi = c.region == ROI
-    adj = mesh.vertex_adjacency
-    seeds = side & (np.asarray(adj @ roi.astype(np.int8)).ravel() > 0)
+    seeds = side & touching(mesh, roi)
     # Only what the joint reaches over the surface without crossing an
     # unrelated curve's ROI: a foot beyond a leg's ROI is the leg's business.
     allowed = grow_region(mesh, side & ~blocked & ~carried, np.flatnonzero(seeds))
     # That reach is the same while the owners of these are (the components of the allowed
     # vertices holding seeds, found again if nothing next to them or at a seed changes).
-    watch = allowed | (np.asarray(adj @ allowed.astype(np.int8)).ravel() > 0) | seeds
+    watch = allowed | touching(mesh, allowed) | seeds
     index = 0 if end == "start" else c.n_points - 1
     name, params = c.blend
     scheme = scheme_lookup(name)

@@ -28,6 +28,17 @@ def plane_values(points: np.ndarray, origin, normal) -> np.ndarray:
     return out
 
 
+def touching(mesh: Mesh, mask: np.ndarray) -> np.ndarray:
+    """(n,) bool: the vertices with an edge to a ``mask`` vertex (compiled from the mask's rows,
+    else one sparse product: the same set)."""
+    mask = np.asarray(mask, dtype=bool)
+    adj = mesh.vertex_adjacency
+    kernel = setup_kernel("touching", mesh.n_vertices)
+    if kernel is not None:
+        return kernel(adj.indptr, adj.indices, mask)
+    return np.asarray(adj @ mask.astype(np.int8)).ravel() > 0
+
+
 def grow_region(mesh: Mesh, inside: np.ndarray, seeds) -> np.ndarray:
     """(n,) bool: the vertices ``inside`` connected to a seed through inside vertices.
 
@@ -216,7 +227,7 @@ def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value:
         region[roi] = ROI
         outside = ~roi
         # the border: outside vertices with an edge to the ROI
-        border = outside & (np.asarray(adj @ roi.astype(np.int32)).ravel() > 0)
+        border = outside & touching(mesh, roi)
         behind_start = start_value < end_value
         seed_start = border & behind_start
         seed_end = border & ~behind_start

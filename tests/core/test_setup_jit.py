@@ -166,3 +166,17 @@ def test_owners_of_added_curves_are_those_of_a_fresh_deformer():
     doc.undo()  # fewer curves: counted again
     assert np.array_equal(doc.deformer.owners(list(doc.curves.values())),
                           Deformer(mesh).owners(list(doc.curves.values())))
+
+
+@pytest.mark.parametrize("frac", [0.01, 0.5])
+def test_touching_is_the_sparse_product(frac, monkeypatch):
+    """The vertices with an edge into a mask: compiled from the mask's rows, the sparse product's set."""
+    from sdeform import regions
+    from sdeform.shapes import u_shape
+
+    mesh = u_shape()
+    mask = np.random.default_rng(int(100 * frac)).random(mesh.n_vertices) < frac
+    want = np.asarray(mesh.vertex_adjacency @ mask.astype(np.int8)).ravel() > 0
+    assert np.array_equal(regions.touching(mesh, mask), want)  # numpy below COMPILED_FROM
+    monkeypatch.setattr(sdeform.compiled, "COMPILED_FROM", 0)
+    assert np.array_equal(regions.touching(mesh, mask), want)
