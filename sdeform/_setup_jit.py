@@ -289,3 +289,95 @@ def gather_rows(features, rows, out):
         r = rows[i]
         for c in range(features.shape[1]):
             out[i, c] = features[r, c]
+
+
+@njit(cache=True)
+def window_reach(indptr, indices, allowed, window, seeds):
+    """(n,) bool: the ``allowed`` vertices a breadth-first search from ``seeds`` reaches along edges
+    whose two ends are allowed and share a ``window`` number (regions.keep_along_path)."""
+    n = allowed.shape[0]
+    reached = np.zeros(n, dtype=np.bool_)
+    queue = np.empty(n, dtype=np.int64)
+    tail = 0
+    for i in range(seeds.shape[0]):
+        s = seeds[i]
+        if allowed[s] and not reached[s]:
+            reached[s] = True
+            queue[tail] = s
+            tail += 1
+    head = 0
+    while head < tail:
+        v = queue[head]
+        head += 1
+        for j in range(indptr[v], indptr[v + 1]):
+            w = indices[j]
+            if not reached[w] and allowed[w] and window[w] == window[v]:
+                reached[w] = True
+                queue[tail] = w
+                tail += 1
+    return reached
+
+
+@njit(cache=True)
+def nearest_targets(indptr, indices, allowed, sources, target):
+    """(t,) int64 the ``target`` vertices nearest in rings to ``sources`` through ``allowed`` vertices,
+    in ascending order (empty if none is reached): a breadth-first search, level by level, that
+    stops with the first level holding a target (regions.cut_along_path)."""
+    n = allowed.shape[0]
+    seen = np.zeros(n, dtype=np.bool_)
+    frontier = np.empty(n, dtype=np.int64)
+    following = np.empty(n, dtype=np.int64)
+    size = 0
+    for i in range(sources.shape[0]):
+        s = sources[i]
+        if allowed[s] and not seen[s]:
+            seen[s] = True
+            frontier[size] = s
+            size += 1
+    while size > 0:
+        found = 0
+        for i in range(size):
+            if target[frontier[i]]:
+                found += 1
+        if found > 0:
+            out = np.empty(found, dtype=np.int64)
+            k = 0
+            for i in range(size):
+                if target[frontier[i]]:
+                    out[k] = frontier[i]
+                    k += 1
+            return np.sort(out)
+        count = 0
+        for i in range(size):
+            v = frontier[i]
+            for j in range(indptr[v], indptr[v + 1]):
+                w = indices[j]
+                if not seen[w] and allowed[w]:
+                    seen[w] = True
+                    following[count] = w
+                    count += 1
+        frontier, following = following, frontier
+        size = count
+    return np.empty(0, dtype=np.int64)
+
+
+@njit(cache=True)
+def nearest_sample(points, samples):
+    """(a,) int64 index of the nearest of ``samples`` (k, d) to each of ``points`` (a, d), the first
+    of equals (regions.path_bands)."""
+    a, d = points.shape
+    k = samples.shape[0]
+    out = np.empty(a, dtype=np.int64)
+    for i in range(a):
+        best = np.inf
+        arg = 0
+        for j in range(k):
+            s = 0.0
+            for c in range(d):
+                t = points[i, c] - samples[j, c]
+                s += t * t
+            if s < best:
+                best = s
+                arg = j
+        out[i] = arg
+    return out

@@ -16,7 +16,11 @@ From pixels to a bound curve (thesis 3.1 and 4.1, docs/sketching.md):
    planes and under the stroke but is hidden behind the part the user drew
    on (the far leg of the horse). Every connected component hit by those
    rays is grown, so a stroke over a mesh in several pieces binds all the
-   pieces it crosses and none it does not.
+   pieces it crosses and none it does not. The region is then cut along the
+   stroke (:func:`sdeform.regions.cut_along_path`, bands across it on the
+   screen): a part joined to the drawn one only at an end of the stroke,
+   through the space between the planes (the far fore leg through the chest
+   when the view tilts the planes), is left out and goes with that end.
 5. The rest of the mesh is labelled start or end by flooding from the ROI's
    border (algorithm 3), unreached components by plane side.
 6. Control points: ``n_points`` samples at equal arc length along the
@@ -246,7 +250,8 @@ def select_from_stroke(mesh, stroke, camera, n_points: int = DEFAULT_POINTS, del
 
     tri = hits.triangle[hits.hit]
     seeds = np.unique(mesh.faces[tri].ravel())
-    region = segment_between_planes(mesh, i0, n0, i1, n1, seeds)
+    region = segment_between_planes(mesh, i0, n0, i1, n1, seeds, path=seed_px[hits.hit],
+                                    to_path_space=lambda p: camera.project(p)[0])
     if not (region == ROI).any():
         raise HandleError(f"{source} stroke selects no vertex between its cutting planes (from "
                           f"{_describe(filtered[0])} to {_describe(filtered[-1])}): draw along the part to bind, "

@@ -231,6 +231,54 @@ def test_horse_stroke_down_the_near_hind_leg_leaves_the_far_leg_out(horse):
     assert (between & far).sum() > 200
 
 
+# The fore legs: below the chest (z < -0.02), in front of the middle (y > 0), told apart by x:
+# the right one (seen from +x) at x ~ 0.03, the left one at x ~ 0.
+def fore_legs(mesh):
+    v = mesh.vertices
+    low = (v[:, 2] < -0.02) & (v[:, 1] > 0.0)
+    return low & (v[:, 0] > 0.015), low & (v[:, 0] < 0.01)
+
+
+@pytest.mark.parametrize("source", ["sketch", "skeleton"])
+def test_horse_stroke_down_the_near_fore_leg_from_above_leaves_the_far_one_out(horse, source):
+    """The editor's opening view (from the horse's right, 20 degrees round to the front, 15 above),
+    a stroke from the chest down the near fore leg: the planes through the stroke's ends tilt with
+    the view, so the region between them joins both fore legs through the chest (before the
+    region was cut along the stroke, 1,173 vertices of the far leg below its top third came
+    along); only the near one lies along the stroke."""
+    near, far = fore_legs(horse)
+    cam = sdeform.Camera.look_at(0.335 * np.array([0.908, 0.330, 0.259]), (0, 0, 0), up=(0, 0, 1),
+                                 fov_y=45, width=960, height=800)
+    leg, _ = cam.project(leg_axis(horse, near, z_top=-0.02, z_bottom=-0.066))
+    stroke = np.vstack([leg[:1] - (0.0, 40.0), leg])  # from the chest, 40 pixels above the leg
+    doc = sdeform.Document(horse)
+    cid = doc.add_handle(source, stroke=resample_polyline(stroke, 120), camera=cam)[0]
+    roi = doc.curves[cid].roi
+    # Between the cutting planes the far leg is there, all the way down ...
+    o0, n0, o1, n1 = select_from_stroke(horse, stroke, cam).planes
+    v = horse.vertices
+    between = ((v - o0) @ n0 >= 0) & ((v - o1) @ n1 >= 0)
+    assert (between & far & (v[:, 2] < -0.04)).sum() > 300
+    # ... but the region takes the near leg only: none of the far one below its top third.
+    assert (near & between)[roi].sum() > 0.9 * (near & between).sum()
+    assert not (far & (v[:, 2] < -0.035))[roi].any()
+    assert connected_pieces(horse, roi) == 1
+    # Bent below the hip, the near hoof swings, the far leg below its top stays where it was (it
+    # goes with the start of the curve, the chest, where it joins: no longer with the hoof).
+    still = far & (v[:, 2] < -0.035)
+    assert (doc.curves[cid].region[still] == sdeform.START).all()
+    doc.rotate_joint(cid, 1, turn_about_x(30.0))
+    p = doc.positions
+    assert np.abs(p[still] - v[still]).max() < 1e-9 * horse.radius
+    hoof = near & (v[:, 2] < -0.06)
+    assert np.linalg.norm(p[hoof] - v[hoof], axis=1).min() > 0.01
+
+
+def turn_about_x(degrees):
+    a = np.radians(degrees)
+    return np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
+
+
 def test_horse_leg_drag_moves_the_hoof_not_the_body_and_undo_is_exact(horse):
     cam, stroke = hind_leg_view(horse)
     doc = sdeform.Document(horse)

@@ -1,0 +1,123 @@
+"""Cutting a stroke's region along its path (sdeform.regions.cut_along_path): what lies beside the
+path and joins it at one end is left out and goes with that end; what joins it along the middle
+stays; nothing of a region that follows the path is lost, around a bend either."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sdeform
+from sdeform import regions
+from sdeform.compiled import setup_kernel
+from sdeform.shapes import l_shape, u_shape, voxel_surface
+
+
+def seeds_along(mesh, path, reach):
+    """Vertices within ``reach`` of the polyline ``path`` (what a stroke's rays would hit)."""
+    v = mesh.vertices
+    near = np.zeros(mesh.n_vertices, dtype=bool)
+    for a, b in zip(path[:-1], path[1:]):
+        d = b - a
+        t = np.clip((v - a) @ d / (d @ d), 0.0, 1.0)
+        near |= np.linalg.norm(v - (a + t[:, None] * d), axis=1) < reach
+    return np.flatnonzero(near)
+
+
+def test_the_other_arm_of_a_u_is_left_out_on_the_side_of_the_end():
+    mesh = u_shape()  # arms along y at x ~ -0.25 and 0.25, joined by the base at y < 0.4
+    v = mesh.vertices
+    path = np.array([[-0.25, 3.35, 0.2], [-0.25, 0.15, 0.2]])  # down the front of the left arm
+    seeds = seeds_along(mesh, path, 0.03)
+    region = regions.segment_between_planes(mesh, path[0], (0, -1, 0), path[1], (0, 1, 0), seeds)
+    # Between the planes, over the topology, both arms are one piece (through the base) ...
+    roi = region == sdeform.ROI
+    right = (v[:, 0] > 0) & (v[:, 1] > 0.8) & (v[:, 1] < 3.3)
+    assert roi[right].all()
+    cut = regions.segment_between_planes(mesh, path[0], (0, -1, 0), path[1], (0, 1, 0), seeds, path=path)
+    left = (v[:, 0] < 0) & (v[:, 1] > 0.2) & (v[:, 1] < 3.35)
+    assert (cut[left] == sdeform.ROI).all()
+    # ... cut along the path, the right arm above the base is out, on the side of the path's end.
+    assert (cut[right] == sdeform.END).all()
+    assert np.array_equal(regions.cut_along_path(mesh, roi, seeds, path)[0], cut == sdeform.ROI)
+
+
+def test_drawn_the_other_way_the_left_out_arm_is_on_the_side_of_the_start():
+    mesh = u_shape()
+    v = mesh.vertices
+    path = np.array([[-0.25, 0.15, 0.2], [-0.25, 3.35, 0.2]])  # up the left arm from the base
+    seeds = seeds_along(mesh, path, 0.03)
+    cut = regions.segment_between_planes(mesh, path[0], (0, 1, 0), path[1], (0, -1, 0), seeds, path=path)
+    assert (cut[(v[:, 0] > 0) & (v[:, 1] > 0.8)] == sdeform.START).all()
+
+
+def test_an_arm_raised_beside_the_path_from_its_middle_stays_in():
+    """A column with an arm out of its middle, raised parallel to it (the armadillo's hands beside a
+    stroke from the head to a foot): the raised part lies beside the path, in bands the column's
+    seeds do not reach, but it joins the region along the middle of the path: it stays."""
+    s = 0.05
+    occ = np.zeros((24, 60, 8), dtype=bool)
+    occ[0:8, :, :] = True  # the column, x 0 .. 0.4, y 0 .. 3
+    occ[8:24, 28:36, :] = True  # the arm out of it, y 1.4 .. 1.8
+    occ[16:24, 28:56, :] = True  # raised, x 0.8 .. 1.2, up to y 2.8
+    mesh = voxel_surface(occ, s)
+    v = mesh.vertices
+    path = np.array([[0.2, 2.95, 0.4], [0.2, 0.05, 0.4]])  # down the front of the column
+    seeds = seeds_along(mesh, path, 0.03)
+    roi = regions.grow_region(mesh, (v[:, 1] <= 2.95) & (v[:, 1] >= 0.05), seeds)
+    raised = (v[:, 0] > 0.75) & (v[:, 1] > 1.9)
+    assert roi[raised].all() and raised.sum() > 100
+    # the windows alone leave the raised part out (it lies beside the path) ...
+    window = (regions.path_bands(v, path, 3.0 / regions.PATH_BANDS) // 2).astype(np.int64)
+    assert not regions.reach_within_windows(mesh, roi, window, seeds)[raised].any()
+    # ... but it joins the middle of the path: it stays, with everything else
+    kept, side = regions.cut_along_path(mesh, roi, seeds, path)
+    assert np.array_equal(kept, roi) and (side == -1).all()
+
+
+def test_a_region_that_follows_a_bent_path_loses_nothing():
+    mesh = l_shape()  # trunk along x at y = 0, branch up y at x = 0
+    # along the top of the trunk, then up the inner side of the branch: a right-angle bend
+    path = np.array([[-1.9, 0.3, 0.0], [-0.3, 0.3, 0.0], [-0.3, 2.2, 0.0]])
+    seeds = seeds_along(mesh, path, 0.03)
+    roi = mesh.referenced.copy()
+    assert np.array_equal(regions.cut_along_path(mesh, roi, seeds, path)[0], roi)
+
+
+def test_a_path_too_short_for_two_bands_keeps_the_region():
+    mesh = u_shape()
+    path = np.array([[-0.25, 1.0, 0.2], [-0.25, 1.05, 0.2]])
+    roi = mesh.referenced.copy()
+    assert np.array_equal(regions.cut_along_path(mesh, roi, seeds_along(mesh, path, 0.03), path)[0], roi)
+
+
+@pytest.mark.skipif(setup_kernel("window_reach") is None, reason="numba is not installed")
+@pytest.mark.parametrize("seed", range(3))
+def test_compiled_window_search_reaches_what_the_components_do(seed):
+    mesh = u_shape()
+    rng = np.random.default_rng(seed)
+    allowed = rng.random(mesh.n_vertices) < 0.9
+    window = (mesh.vertices[:, 1] // 0.3).astype(np.int64) + rng.integers(0, 2, mesh.n_vertices)
+    seeds = rng.choice(mesh.n_vertices, 20, replace=False)
+    compiled = regions.reach_within_windows(mesh, allowed, window, seeds, compiled=True)
+    reference = regions.reach_within_windows(mesh, allowed, window, seeds, compiled=False)
+    assert np.array_equal(compiled, reference) and compiled.any() and not compiled.all()
+
+
+@pytest.mark.skipif(setup_kernel("nearest_sample") is None, reason="numba is not installed")
+@pytest.mark.parametrize("seed", range(3))
+def test_compiled_nearest_sample_and_nearest_targets_are_the_numpy_answers(seed):
+    rng = np.random.default_rng(seed)
+    points = rng.normal(size=(5000, 2))
+    samples = np.round(rng.normal(size=(17, 2)), 1)
+    points[:50] = samples[rng.integers(0, 17, 50)]  # on a sample ...
+    samples = np.concatenate([samples, samples[:3]])  # ... which may come twice: the first is taken
+    compiled = regions.nearest_sample(points, samples, compiled=True)
+    assert np.array_equal(compiled, regions.nearest_sample(points, samples, compiled=False))
+    assert compiled.max() < 17
+    mesh = u_shape()
+    allowed = rng.random(mesh.n_vertices) < 0.95
+    target = rng.random(mesh.n_vertices) < 0.01
+    sources = rng.choice(mesh.n_vertices, 5, replace=False)
+    got = regions.nearest_targets(mesh, allowed, sources, target, compiled=True)
+    assert got.size and np.array_equal(got, regions.nearest_targets(mesh, allowed, sources, target, compiled=False))
