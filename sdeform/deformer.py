@@ -270,7 +270,10 @@ class Deformer:
         rest = self.mesh.vertices
         if curve.posed_at is None:
             return rest
-        vertices = np.array(self.geometry(curve).vertices)  # the rest mesh with posed_at put in
+        vertices = self.geometry(curve).vertices  # the rest mesh with posed_at put in (read-only)
+        if not carried:
+            return vertices
+        vertices = np.array(vertices)
         for _, idx in carried:
             vertices[idx] = rest[idx]
         vertices.flags.writeable = False

@@ -63,7 +63,7 @@ class Support:
     ascending: tuple | None = None
 
     def slot_map(self, n: int) -> np.ndarray:
-        if self.slots is None:
+        if self.slots is None or self.slots.shape[0] != n:  # (given: a binding's inverse, if of the mesh)
             slots = np.full(n, -1, dtype=np.int64)
             slots[self.vertices] = self.rows
             self.slots = slots
@@ -87,15 +87,16 @@ def restrict(binding: Binding, weights: np.ndarray | None, influence: np.ndarray
     if influence is not None:
         keep &= influence[binding.order] != 0
     rows = np.flatnonzero(keep)
-    vertices = binding.order[rows]
+    every = rows.size == keep.size  # (a binding over the whole mesh, unweighted: its own arrays, no copies)
+    vertices = binding.order if every else binding.order[rows]
     bounds = np.searchsorted(rows, binding.bounds)
     chunks = [(g, lo, min(lo + CHUNK, e)) for g, (s, e) in enumerate(zip(bounds[:-1].tolist(), bounds[1:].tolist()))
               for lo in range(s, e, CHUNK)]
     scale = None if influence is None else influence[vertices].astype(np.float32)
-    return Support(vertices, np.ascontiguousarray(binding.features[rows].T), binding.groups[rows],
+    return Support(vertices, np.ascontiguousarray(binding.features[rows].T), binding.groups if every else binding.groups[rows],
                    np.array(chunks, dtype=np.int64).reshape(-1, 3), scale,
                    None if weights is None else np.ascontiguousarray(weights[vertices], dtype=np.float32),
-                   np.arange(vertices.size))
+                   rows if every else np.arange(vertices.size), binding.inverse if every else None)
 
 
 def matrix_change(binding: Binding, matrices: np.ndarray) -> np.ndarray:
