@@ -120,12 +120,13 @@ def _root(parent, v):
 
 
 @njit(cache=True)
-def seeded_components(indptr, indices, allowed, seeds):
-    """(n,) bool: the ``allowed`` vertices connected to an allowed seed through allowed vertices.
+def seeded_components(indptr, indices, allowed, window, seeds):
+    """(n,) bool: the ``allowed`` vertices connected to an allowed seed by edges whose two ends are
+    allowed and share a ``window`` number (all one number: connected through allowed vertices).
 
-    One sweep over the vertices in index order, joining each allowed vertex with its allowed
-    neighbours of lower index (union-find, the lowest index the root): the graph is read in
-    sequence, where a breadth-first search reads it in the order it reaches the vertices. Its
+    One sweep over the vertices in index order, joining each allowed vertex with its neighbours
+    of lower index across such edges (union-find, the lowest index the root): the graph is read
+    in sequence, where a breadth-first search reads it in the order it reaches the vertices. Its
     cost is the allowed vertices, where the search's is what it reaches: the caller picks."""
     n = allowed.shape[0]
     parent = np.empty(n, dtype=np.int32)
@@ -136,7 +137,7 @@ def seeded_components(indptr, indices, allowed, seeds):
             rv = _root(parent, v)
             for j in range(indptr[v], indptr[v + 1]):
                 w = indices[j]
-                if w < v and allowed[w]:
+                if w < v and allowed[w] and window[w] == window[v]:
                     rw = _root(parent, w)
                     if rw < rv:
                         parent[rv] = rw

@@ -57,7 +57,7 @@ def grow_region(mesh: Mesh, inside: np.ndarray, seeds) -> np.ndarray:
         sweep = setup_kernel("seeded_components", n)
         if sweep is not None:
             adj = mesh.vertex_adjacency
-            return sweep(adj.indptr, adj.indices, inside, seeds)
+            return sweep(adj.indptr, adj.indices, inside, np.broadcast_to(np.int8(0), n), seeds)
     if setup_kernel("ring_distances", n) is not None:  # a search costs what it reaches
         return ring_distances(mesh, inside, seeds) >= 0
     # the search only expands inside vertices; the outside neighbours it
@@ -464,11 +464,16 @@ def _long_edge_length(mesh: Mesh, rows: np.ndarray, space) -> float:
 def reach_within_windows(mesh: Mesh, allowed: np.ndarray, window: np.ndarray, seeds: np.ndarray,
                          compiled: bool | None = None) -> np.ndarray:
     """(n,) bool: the ``allowed`` vertices connected to a seed by edges whose two ends share a
-    ``window`` number. Compiled, one breadth-first search; else scipy's components of that graph:
-    the same vertices (``compiled`` forces one or the other)."""
-    kernel = setup_kernel("window_reach", mesh.n_vertices, compiled)
+    ``window`` number. Compiled, one breadth-first search, or where most of the mesh is allowed one
+    sweep in index order (as :func:`grow_region`); else scipy's components of that graph: the same
+    vertices (``compiled`` forces one or the other)."""
+    n = mesh.n_vertices
+    kernel = setup_kernel("window_reach", n, compiled)
     adj = mesh.vertex_adjacency
     if kernel is not None:
+        if 3 * np.count_nonzero(allowed) > n:
+            sweep = setup_kernel("seeded_components", n, compiled)
+            return sweep(adj.indptr, adj.indices, allowed, window, np.asarray(seeds, dtype=np.int64))
         return kernel(adj.indptr, adj.indices, allowed, window, seeds)
     rows = np.flatnonzero(allowed)
     pos, _, length = _row_entries(adj, rows)

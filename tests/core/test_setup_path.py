@@ -139,10 +139,12 @@ def test_grow_region_compiled_sweep_and_search_match_scipy(frac, monkeypatch):
     with monkeypatch.context() as m:
         m.setattr(sdeform.compiled, "COMPILED_FROM", 0)
         assert np.array_equal(regions.grow_region(mesh, inside, seeds), want)
-        for name in ("seeded_components", "ring_distances"):
-            kernel = sdeform.compiled.setup_kernel(name)
-            got = kernel(mesh.vertex_adjacency.indptr, mesh.vertex_adjacency.indices, inside, seeds.astype(np.int64))
-            assert np.array_equal(got if got.dtype == bool else got >= 0, want), name
+        adj = mesh.vertex_adjacency
+        got = sdeform.compiled.setup_kernel("seeded_components")(adj.indptr, adj.indices, inside,
+                                                                 np.zeros(mesh.n_vertices, np.int8), seeds)
+        assert np.array_equal(got, want)
+        got = sdeform.compiled.setup_kernel("ring_distances")(adj.indptr, adj.indices, inside, seeds.astype(np.int64))
+        assert np.array_equal(got >= 0, want)
 
 
 def test_plane_values_compiled_pass_is_numpy_bits():
@@ -273,3 +275,21 @@ def test_outgoing_graph_keeps_whole_rows_of_the_mask(frac):
     ref = sp.diags(mask.astype(float)) @ adj.astype(float)  # the mask's rows, all their edges
     assert (g != ref).nnz == 0
     assert g.dtype == np.float64
+
+
+@pytest.mark.parametrize("frac", [0.2, 0.9])
+def test_window_reach_sweep_and_search_agree(frac):
+    """Connected within windows: the compiled sweep and the compiled search give the same vertices."""
+    from sdeform.compiled import setup_kernel
+    from sdeform.shapes import u_shape
+
+    mesh = u_shape()
+    rng = np.random.default_rng(int(frac * 10))
+    allowed = rng.random(mesh.n_vertices) < frac
+    window = (mesh.vertices[:, 1] // 0.3).astype(np.int64) + rng.integers(0, 2, mesh.n_vertices)
+    seeds = rng.choice(mesh.n_vertices, 40, replace=False).astype(np.int64)
+    adj = mesh.vertex_adjacency
+    sweep = setup_kernel("seeded_components")(adj.indptr, adj.indices, allowed, window, seeds)
+    search = setup_kernel("window_reach")(adj.indptr, adj.indices, allowed, window, seeds)
+    assert np.array_equal(sweep, search) and sweep.any() and not sweep[allowed].all()
+    assert np.array_equal(regions.reach_within_windows(mesh, allowed, window, seeds, compiled=False), sweep)
