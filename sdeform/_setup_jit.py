@@ -218,6 +218,17 @@ def binding_features(vertices, order, groups, T, frame_of, threshold, n_frames, 
             out[i, 6] = alpha
 
 
+@njit(cache=True, fastmath={"nnan", "ninf", "nsz"})
+def _smallest(values, m):
+    """The smallest of ``values[:m]`` (m >= 1), all finite: a reduction the compiler vectorises
+    (the flags say no NaN, infinity or sign of zero to keep; a minimum of finite numbers is exact
+    in any order)."""
+    low = values[0]
+    for k in range(1, m):
+        low = min(low, values[k])
+    return low
+
+
 @njit(cache=True)
 def nearest_origin(points, origins_by_coordinate, block, out):
     """Fill ``out`` (n,) with the index of the origin nearest each point: the smallest squared
@@ -278,9 +289,13 @@ def nearest_origin(points, origins_by_coordinate, block, out):
             for k in range(m):  # (vectorised)
                 a, c, d = x0 - ox[s + k], x1 - oy[s + k], x2 - oz[s + k]
                 dist[k] = a * a + c * c + d * d
-            for k in range(m):
-                if dist[k] < best or (dist[k] == best and s + k < best_j):
-                    best, best_j = dist[k], s + k
+            low = _smallest(dist, m)
+            if low <= best:  # the run's first origin that near; the lowest index among equal ones
+                k = 0
+                while dist[k] != low:
+                    k += 1
+                if low < best or s + k < best_j:
+                    best, best_j = low, s + k
         out[i] = best_j
 
 

@@ -208,8 +208,9 @@ def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value:
     the mesh's shape and topology, never on its vertex order (docs/math.md,
     Segmentation). Components the flood never reaches are labelled per
     component by which plane they lie farther behind on average. Compiled
-    (two breadth-first searches), else scipy's shortest paths from each
-    side's seeds: the same labels (``compiled`` forces one or the other).
+    (one breadth-first search from both sides' seeds), else scipy's shortest
+    paths from each side's seeds: the same labels (``compiled`` forces one or
+    the other).
     """
     n = mesh.n_vertices
     roi = np.asarray(roi, dtype=bool)
