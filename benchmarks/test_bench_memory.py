@@ -55,7 +55,7 @@ def test_memory_one_curve(benchmark, armadillo_mesh, level):
 
 
 @pytest.mark.skipif("SDEFORM_BENCH_10M" not in os.environ,
-                    reason="minutes and about 6 GB: set SDEFORM_BENCH_10M=1 to run the 10M-vertex tube")
+                    reason="minutes and over 11 GB: set SDEFORM_BENCH_10M=1 to run the 10M-vertex tube")
 def test_memory_ten_million_vertices_five_curves(benchmark):
     found = benchmark.pedantic(probe, args=("tube", TUBE_VERTICES), rounds=1, iterations=1)
     record(benchmark, found)
