@@ -292,16 +292,16 @@ def gather_rows(features, rows, out):
 
 
 @njit(cache=True)
-def window_reach(indptr, indices, allowed, window, seeds):
-    """(n,) bool: the ``allowed`` vertices a breadth-first search from ``seeds`` reaches along edges
-    whose two ends are allowed and share a ``window`` number (regions.keep_along_path)."""
-    n = allowed.shape[0]
+def window_reach(indptr, indices, window, seeds):
+    """(n,) bool: the vertices a breadth-first search from ``seeds`` reaches along edges whose two
+    ends share a ``window`` number (int32; negative: not to be entered) (regions.cut_along_path)."""
+    n = window.shape[0]
     reached = np.zeros(n, dtype=np.bool_)
-    queue = np.empty(n, dtype=np.int64)
+    queue = np.empty(n, dtype=np.int32)
     tail = 0
     for i in range(seeds.shape[0]):
         s = seeds[i]
-        if allowed[s] and not reached[s]:
+        if window[s] >= 0 and not reached[s]:
             reached[s] = True
             queue[tail] = s
             tail += 1
@@ -309,56 +309,14 @@ def window_reach(indptr, indices, allowed, window, seeds):
     while head < tail:
         v = queue[head]
         head += 1
+        wv = window[v]
         for j in range(indptr[v], indptr[v + 1]):
             w = indices[j]
-            if not reached[w] and allowed[w] and window[w] == window[v]:
+            if window[w] == wv and not reached[w]:
                 reached[w] = True
                 queue[tail] = w
                 tail += 1
     return reached
-
-
-@njit(cache=True)
-def nearest_targets(indptr, indices, allowed, sources, target):
-    """(t,) int64 the ``target`` vertices nearest in rings to ``sources`` through ``allowed`` vertices,
-    in ascending order (empty if none is reached): a breadth-first search, level by level, that
-    stops with the first level holding a target (regions.cut_along_path)."""
-    n = allowed.shape[0]
-    seen = np.zeros(n, dtype=np.bool_)
-    frontier = np.empty(n, dtype=np.int64)
-    following = np.empty(n, dtype=np.int64)
-    size = 0
-    for i in range(sources.shape[0]):
-        s = sources[i]
-        if allowed[s] and not seen[s]:
-            seen[s] = True
-            frontier[size] = s
-            size += 1
-    while size > 0:
-        found = 0
-        for i in range(size):
-            if target[frontier[i]]:
-                found += 1
-        if found > 0:
-            out = np.empty(found, dtype=np.int64)
-            k = 0
-            for i in range(size):
-                if target[frontier[i]]:
-                    out[k] = frontier[i]
-                    k += 1
-            return np.sort(out)
-        count = 0
-        for i in range(size):
-            v = frontier[i]
-            for j in range(indptr[v], indptr[v + 1]):
-                w = indices[j]
-                if not seen[w] and allowed[w]:
-                    seen[w] = True
-                    following[count] = w
-                    count += 1
-        frontier, following = following, frontier
-        size = count
-    return np.empty(0, dtype=np.int64)
 
 
 @njit(cache=True)

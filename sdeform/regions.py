@@ -264,10 +264,7 @@ def segment_between_planes(mesh: Mesh, origin0, normal0, origin1, normal1, seeds
     inside = (s0 >= -tol) & (s1 >= -tol) & mesh.referenced
     roi = grow_region(mesh, inside, seeds)
     if path is not None:
-        roi, side = cut_along_path(mesh, roi, seeds, path, to_path_space)
-        # a part left out goes with the end of the curve where it joins: its border seeds that side
-        s0[side == START], s1[side == START] = -1.0, 1.0
-        s0[side == END], s1[side == END] = 1.0, -1.0
+        roi = cut_along_path(mesh, roi, seeds, path, to_path_space)
     return label_sides(mesh, roi, s0, s1)
 
 
@@ -275,11 +272,8 @@ def segment_between_planes(mesh: Mesh, origin0, normal0, origin1, normal1, seeds
 PATH_BANDS = 32
 #: ... each at least this many of the ROI's long edges (95th percentile) long.
 MIN_BAND_EDGES = 3.0
-#: A piece left out is put back when this share of its vertices border kept ones (a sliver) ...
+#: A piece left out is put back when this share of its vertices border kept ones (a sliver).
 THIN_SHARE = 0.25
-#: ... or when it joins the kept region nearest to a stretch of the path farther than this share
-#: of its length from both ends.
-END_SHARE = 0.2
 
 
 def path_bands(points: np.ndarray, path: np.ndarray, width: float, compiled: bool | None = None) -> np.ndarray:
@@ -311,119 +305,62 @@ def nearest_sample(points: np.ndarray, samples: np.ndarray, compiled: bool | Non
     return out
 
 
-def nearest_targets(mesh: Mesh, allowed: np.ndarray, sources: np.ndarray, target: np.ndarray,
-                    compiled: bool | None = None) -> np.ndarray:
-    """(t,) int64 the ``target`` vertices nearest in rings to ``sources`` through ``allowed``
-    vertices, ascending (empty if none is reached). Compiled, a search that stops at the first
-    level holding a target; else :func:`ring_distances`: the same vertices."""
-    kernel = setup_kernel("nearest_targets", mesh.n_vertices, compiled)
-    sources = np.asarray(sources, dtype=np.int64)
-    if kernel is not None:
-        adj = mesh.vertex_adjacency
-        return kernel(adj.indptr, adj.indices, np.asarray(allowed, dtype=bool), sources, np.asarray(target, dtype=bool))
-    rings = ring_distances(mesh, allowed, sources, compiled=False)
-    reached = np.flatnonzero((rings >= 0) & target)
-    return reached[rings[reached] == rings[reached].min()] if reached.size else reached
-
-
 def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndarray,
-                   to_path_space=None) -> tuple[np.ndarray, np.ndarray]:
-    """The part of ``roi`` that lies along ``path``: (n,) bool, and (n,) int8, START or END for
-    the vertices left out (the end of the path where each piece joins), -1 elsewhere.
+                   to_path_space=None) -> np.ndarray:
+    """(n,) bool: the part of ``roi`` that lies along ``path``, not beside it.
 
     A region grown over the topology between two cutting planes also takes
-    in a part that joins the drawn one only at one end of it: the far fore
-    leg of a horse seen from the side, reached from the near leg through the
-    chest, lies between the same planes; so does the other leg of a stroke
-    down one leg from the hip. So the ROI is cut into bands across the path
-    (``path``: (p, d) points the stroke was drawn along, in the coordinates
-    ``to_path_space`` maps (a, 3) points to, e.g. pixels; None: model
-    coordinates): about ``PATH_BANDS`` bands, each at least
-    ``MIN_BAND_EDGES`` long edges of the ROI long, so that a ring around a
-    limb stays connected inside one. A vertex is kept when, within a window
-    of two neighbouring bands around it, it is connected to a seed: every
-    band of the near leg is (its ring holds seeds), the far leg's are not.
-    Windows of two bands, in two staggered series, keep a piece cut off
-    inside one band whenever the next band joins it to a seed.
-
-    Each connected piece left out is then judged. A sliver (at least
-    ``THIN_SHARE`` of its vertices next to kept ones: bands narrow on the
-    concave side of a curved path, far from it) is put back. A piece that
-    joins the kept region nearest (over the surface) to the first or last
-    ``END_SHARE`` of the path stays out and goes with that end; one that
-    joins it along the middle (the hands of a stroke from the head to a
-    foot) is put back: the curve carries it as the thesis does.
+    in a part that joins the drawn one only outside the stretch where it
+    lies: the far fore leg of a horse seen from the side, reached from the
+    near leg through the chest, lies between the same planes; so does the
+    other leg of a stroke down one leg from the hip. So the ROI is cut into
+    bands across the path (``path``: (p, d) points the stroke was drawn
+    along, in the coordinates ``to_path_space`` maps (a, 3) points to, e.g.
+    pixels; None: model coordinates): about ``PATH_BANDS`` bands, each at
+    least ``MIN_BAND_EDGES`` long edges of the ROI long, so that a ring
+    around a limb stays connected inside one. A vertex is kept when, within
+    a window of two neighbouring bands around it, it is connected to a seed:
+    every band of the near leg is (its ring holds seeds), the far leg's are
+    not. Windows of two bands, in two staggered series, keep a piece cut off
+    inside one band whenever the next band joins it to a seed. A piece left
+    out that is a sliver (at least ``THIN_SHARE`` of its vertices next to
+    kept ones: bands narrow on the concave side of a curved path, far from
+    it) is put back. The rest lie outside the ROI, and algorithm 3 gives
+    them their side like any other vertex there (:func:`label_sides`).
     """
     roi = np.asarray(roi, dtype=bool)
     seeds = np.asarray(seeds, dtype=np.int64)
     seeds = seeds[roi[seeds]]
-    side = np.full(mesh.n_vertices, -1, dtype=np.int8)
     idx = np.flatnonzero(roi)
     path = np.asarray(path, dtype=np.float64)
     if idx.size == 0 or seeds.size == 0 or len(path) < 2:
-        return roi, side
+        return roi
     space = (lambda p: p) if to_path_space is None else to_path_space
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     width = max(length / PATH_BANDS, MIN_BAND_EDGES * _long_edge_length(mesh, idx, space))
     if not width > 0 or length < 2 * width:
-        return roi, side  # too short a path for two bands: nothing lies beside it
+        return roi  # too short a path for two bands: nothing lies beside it
     coords = space(mesh.vertices[idx])
     placed = np.isfinite(coords).all(axis=1)  # (a point behind a camera has no pixel: it stays)
-    band = np.full(mesh.n_vertices, -1, dtype=np.int64)
-    band[idx[placed]] = path_bands(coords[placed], path, width)
+    band = np.zeros(idx.size, dtype=np.int64)
+    band[placed] = path_bands(coords[placed], path, width)
     kept = np.zeros(mesh.n_vertices, dtype=bool)
     kept[idx[~placed]] = True
+    window = np.full(mesh.n_vertices, -1, dtype=np.int32)
     for shift in (0, 1):
-        window = np.where(roi, (band + shift) // 2, -1)
-        kept |= reach_within_windows(mesh, roi, window, seeds)
+        window[idx] = np.where(placed, (band + shift) // 2, -1)
+        kept |= reach_within_windows(mesh, window, seeds)
         if kept[idx].all():
-            return kept, side
-    dropped = roi & ~kept
-    if not dropped.any():
-        return kept, side
+            return kept
+    rows = np.flatnonzero(roi & ~kept)
     adj = mesh.vertex_adjacency
-    touching = dropped & (np.asarray(adj @ kept.astype(np.int32)).ravel() > 0)
-    _, labels = csgraph.connected_components(_restricted_graph(mesh, dropped), directed=True, connection="weak")
-    rows = np.flatnonzero(dropped)
-    pieces, piece_of = np.unique(labels[rows], return_inverse=True)
-    share = np.bincount(piece_of, weights=touching[rows]) / np.bincount(piece_of)
-    seed_along = np.full(mesh.n_vertices, np.nan)
-    seed_along[seeds] = _along_path(space(mesh.vertices[seeds]), path)
-    is_seed = np.zeros(mesh.n_vertices, dtype=bool)
-    is_seed[seeds] = True
-    for p in range(pieces.size):
-        members = rows[piece_of == p]
-        if share[p] >= THIN_SHARE:
-            kept[members] = True
-            continue
-        # the kept vertices next to the piece, and the seeds nearest to them over the kept region
-        pos, _, _ = _row_entries(adj, members[touching[members]])
-        junction = np.unique(adj.indices[pos])
-        nearest = nearest_targets(mesh, kept, junction[kept[junction]], is_seed)
-        at = seed_along[nearest].min() if nearest.size else 0.5
-        if at <= END_SHARE:
-            side[members] = START
-        elif at >= 1.0 - END_SHARE:
-            side[members] = END
-        else:
-            kept[members] = True
-    return kept, side
-
-
-#: :func:`_along_path` places each point at the nearest of this many samples along the path.
-ALONG_SAMPLES = 1024
-
-
-def _along_path(points: np.ndarray, path: np.ndarray) -> np.ndarray:
-    """(a,) how far along ``path`` (0 to 1, by arc length, to 1 / ``ALONG_SAMPLES``) the path point
-    nearest to each point lies."""
-    from scipy.spatial import cKDTree
-
-    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-    at = np.linspace(0.0, along[-1], ALONG_SAMPLES)
-    samples = np.stack([np.interp(at, along, path[:, i]) for i in range(path.shape[1])], axis=1)
-    points = np.where(np.isfinite(points), points, 0.0)
-    return cKDTree(samples).query(points)[1] / (ALONG_SAMPLES - 1)
+    pos, _, count = _row_entries(adj, rows)
+    touching = np.bincount(np.repeat(np.arange(rows.size), count), weights=kept[adj.indices[pos]],
+                           minlength=rows.size) > 0
+    piece_of = _pieces(mesh, roi & ~kept, rows)
+    share = np.bincount(piece_of, weights=touching) / np.bincount(piece_of)
+    kept[rows[share[piece_of] >= THIN_SHARE]] = True
+    return kept
 
 
 #: Edges of at most this many ROI vertices (evenly spread) measure the ROI's edge length.
@@ -445,15 +382,32 @@ def _long_edge_length(mesh: Mesh, rows: np.ndarray, space) -> float:
     return float(np.percentile(lengths, 95)) if lengths.size else 0.0
 
 
-def reach_within_windows(mesh: Mesh, allowed: np.ndarray, window: np.ndarray, seeds: np.ndarray,
+def _pieces(mesh: Mesh, mask: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """(r,) int64 the connected piece of ``mask`` each of its vertices ``rows`` (ascending) lies in,
+    numbered 0, 1, ... in the order of their first vertex."""
+    kernel = setup_kernel("seed_components", mesh.n_vertices)
+    if kernel is not None:
+        adj = mesh.vertex_adjacency
+        labels = kernel(adj.indptr, adj.indices, mask, rows)[rows]
+    else:
+        labels = csgraph.connected_components(_restricted_graph(mesh, mask), directed=True,
+                                              connection="weak")[1][rows]
+    _, first, piece_of = np.unique(labels, return_index=True, return_inverse=True)
+    return np.argsort(np.argsort(first))[piece_of]
+
+
+def reach_within_windows(mesh: Mesh, window: np.ndarray, seeds: np.ndarray,
                          compiled: bool | None = None) -> np.ndarray:
-    """(n,) bool: the ``allowed`` vertices connected to a seed by edges whose two ends share a
-    ``window`` number. Compiled, one breadth-first search; else scipy's components of that graph:
-    the same vertices (``compiled`` forces one or the other)."""
+    """(n,) bool: the vertices connected to a seed by edges whose two ends share a ``window`` number
+    ((n,) int32; negative: never entered). Compiled, one breadth-first search; else scipy's
+    components of that graph: the same vertices (``compiled`` forces one or the other)."""
+    window = np.asarray(window, dtype=np.int32)
+    seeds = np.asarray(seeds, dtype=np.int64)
     kernel = setup_kernel("window_reach", mesh.n_vertices, compiled)
     adj = mesh.vertex_adjacency
     if kernel is not None:
-        return kernel(adj.indptr, adj.indices, allowed, window, seeds)
+        return kernel(adj.indptr, adj.indices, window, seeds)
+    allowed = window >= 0
     rows = np.flatnonzero(allowed)
     pos, _, length = _row_entries(adj, rows)
     cols = adj.indices[pos]

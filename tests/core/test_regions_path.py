@@ -1,6 +1,6 @@
 """Cutting a stroke's region along its path (sdeform.regions.cut_along_path): what lies beside the
-path and joins it at one end is left out and goes with that end; what joins it along the middle
-stays; nothing of a region that follows the path is lost, around a bend either."""
+path is left out and takes the side algorithm 3 gives it; nothing of a region that follows the
+path is lost, around a bend or where bands narrow either."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 import sdeform
 from sdeform import regions
 from sdeform.compiled import setup_kernel
-from sdeform.shapes import l_shape, u_shape, voxel_surface
+from sdeform.shapes import l_shape, u_shape
 
 
 def seeds_along(mesh, path, reach):
@@ -39,7 +39,7 @@ def test_the_other_arm_of_a_u_is_left_out_on_the_side_of_the_end():
     assert (cut[left] == sdeform.ROI).all()
     # ... cut along the path, the right arm above the base is out, on the side of the path's end.
     assert (cut[right] == sdeform.END).all()
-    assert np.array_equal(regions.cut_along_path(mesh, roi, seeds, path)[0], cut == sdeform.ROI)
+    assert np.array_equal(regions.cut_along_path(mesh, roi, seeds, path), cut == sdeform.ROI)
 
 
 def test_drawn_the_other_way_the_left_out_arm_is_on_the_side_of_the_start():
@@ -51,44 +51,20 @@ def test_drawn_the_other_way_the_left_out_arm_is_on_the_side_of_the_start():
     assert (cut[(v[:, 0] > 0) & (v[:, 1] > 0.8)] == sdeform.START).all()
 
 
-def test_an_arm_raised_beside_the_path_from_its_middle_stays_in():
-    """A column with an arm out of its middle, raised parallel to it (the armadillo's hands beside a
-    stroke from the head to a foot): the raised part lies beside the path, in bands the column's
-    seeds do not reach, but it joins the region along the middle of the path: it stays."""
-    s = 0.05
-    occ = np.zeros((24, 60, 8), dtype=bool)
-    occ[0:8, :, :] = True  # the column, x 0 .. 0.4, y 0 .. 3
-    occ[8:24, 28:36, :] = True  # the arm out of it, y 1.4 .. 1.8
-    occ[16:24, 28:56, :] = True  # raised, x 0.8 .. 1.2, up to y 2.8
-    mesh = voxel_surface(occ, s)
-    v = mesh.vertices
-    path = np.array([[0.2, 2.95, 0.4], [0.2, 0.05, 0.4]])  # down the front of the column
-    seeds = seeds_along(mesh, path, 0.03)
-    roi = regions.grow_region(mesh, (v[:, 1] <= 2.95) & (v[:, 1] >= 0.05), seeds)
-    raised = (v[:, 0] > 0.75) & (v[:, 1] > 1.9)
-    assert roi[raised].all() and raised.sum() > 100
-    # the windows alone leave the raised part out (it lies beside the path) ...
-    window = (regions.path_bands(v, path, 3.0 / regions.PATH_BANDS) // 2).astype(np.int64)
-    assert not regions.reach_within_windows(mesh, roi, window, seeds)[raised].any()
-    # ... but it joins the middle of the path: it stays, with everything else
-    kept, side = regions.cut_along_path(mesh, roi, seeds, path)
-    assert np.array_equal(kept, roi) and (side == -1).all()
-
-
 def test_a_region_that_follows_a_bent_path_loses_nothing():
     mesh = l_shape()  # trunk along x at y = 0, branch up y at x = 0
     # along the top of the trunk, then up the inner side of the branch: a right-angle bend
     path = np.array([[-1.9, 0.3, 0.0], [-0.3, 0.3, 0.0], [-0.3, 2.2, 0.0]])
     seeds = seeds_along(mesh, path, 0.03)
     roi = mesh.referenced.copy()
-    assert np.array_equal(regions.cut_along_path(mesh, roi, seeds, path)[0], roi)
+    assert np.array_equal(regions.cut_along_path(mesh, roi, seeds, path), roi)
 
 
 def test_a_path_too_short_for_two_bands_keeps_the_region():
     mesh = u_shape()
     path = np.array([[-0.25, 1.0, 0.2], [-0.25, 1.05, 0.2]])
     roi = mesh.referenced.copy()
-    assert np.array_equal(regions.cut_along_path(mesh, roi, seeds_along(mesh, path, 0.03), path)[0], roi)
+    assert np.array_equal(regions.cut_along_path(mesh, roi, seeds_along(mesh, path, 0.03), path), roi)
 
 
 @pytest.mark.skipif(setup_kernel("window_reach") is None, reason="numba is not installed")
@@ -98,15 +74,16 @@ def test_compiled_window_search_reaches_what_the_components_do(seed):
     rng = np.random.default_rng(seed)
     allowed = rng.random(mesh.n_vertices) < 0.9
     window = (mesh.vertices[:, 1] // 0.3).astype(np.int64) + rng.integers(0, 2, mesh.n_vertices)
+    window[~allowed] = -1
     seeds = rng.choice(mesh.n_vertices, 20, replace=False)
-    compiled = regions.reach_within_windows(mesh, allowed, window, seeds, compiled=True)
-    reference = regions.reach_within_windows(mesh, allowed, window, seeds, compiled=False)
+    compiled = regions.reach_within_windows(mesh, window, seeds, compiled=True)
+    reference = regions.reach_within_windows(mesh, window, seeds, compiled=False)
     assert np.array_equal(compiled, reference) and compiled.any() and not compiled.all()
 
 
 @pytest.mark.skipif(setup_kernel("nearest_sample") is None, reason="numba is not installed")
 @pytest.mark.parametrize("seed", range(3))
-def test_compiled_nearest_sample_and_nearest_targets_are_the_numpy_answers(seed):
+def test_compiled_nearest_sample_is_the_numpy_answer(seed):
     rng = np.random.default_rng(seed)
     points = rng.normal(size=(5000, 2))
     samples = np.round(rng.normal(size=(17, 2)), 1)
@@ -115,9 +92,3 @@ def test_compiled_nearest_sample_and_nearest_targets_are_the_numpy_answers(seed)
     compiled = regions.nearest_sample(points, samples, compiled=True)
     assert np.array_equal(compiled, regions.nearest_sample(points, samples, compiled=False))
     assert compiled.max() < 17
-    mesh = u_shape()
-    allowed = rng.random(mesh.n_vertices) < 0.95
-    target = rng.random(mesh.n_vertices) < 0.01
-    sources = rng.choice(mesh.n_vertices, 5, replace=False)
-    got = regions.nearest_targets(mesh, allowed, sources, target, compiled=True)
-    assert got.size and np.array_equal(got, regions.nearest_targets(mesh, allowed, sources, target, compiled=False))

@@ -263,8 +263,8 @@ def test_horse_stroke_down_the_near_fore_leg_from_above_leaves_the_far_one_out(h
     assert (near & between)[roi].sum() > 0.9 * (near & between).sum()
     assert not (far & (v[:, 2] < -0.035))[roi].any()
     assert connected_pieces(horse, roi) == 1
-    # Bent below the hip, the near hoof swings, the far leg below its top stays where it was (it
-    # goes with the start of the curve, the chest, where it joins: no longer with the hoof).
+    # Bent below the hip, the near hoof swings, the far leg below its top stays where it was (out
+    # of the region, it is on the start's side, the chest's: it no longer bends with the near leg).
     still = far & (v[:, 2] < -0.035)
     assert (doc.curves[cid].region[still] == sdeform.START).all()
     doc.rotate_joint(cid, 1, turn_about_x(30.0))
