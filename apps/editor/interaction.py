@@ -22,6 +22,7 @@ import numpy as np
 
 import sdeform
 
+from .contours import ContourPreview, find_lines
 from .keys import KEYMAP, Chord, action_for, shortcut_of  # noqa: F401  (re-exported)
 from .gizmo import (SCALE_AXES, SCALE_LIMITS, Gizmo, axis_angle, bone_rotation, gizmo_for, pick_gizmo, scale_ratio,
                     screen_angle, twist_angle, unwrap, view_rotation)
@@ -168,6 +169,7 @@ class Controller:
     _event: Pointer | None = None
     _pending: _Pending | None = None
     active_part: str | None = None  # the gizmo part being dragged
+    contours: ContourPreview | None = None  # suggestive-contour lines shown, not curves yet
     _tokens: Iterator[int] = field(default_factory=lambda: itertools.count(1))
     _applied_drag: str | None = None  # token of the drag in progress once a move of it was applied
 
@@ -199,6 +201,9 @@ class Controller:
 
     def hint(self) -> str:
         """One line telling the user what the current mode does."""
+        if self.contours is not None:
+            return ("Lines: click a line to drop it (grey) or bring it back; then Make curves from lines, "
+                    "or Discard lines")
         skeleton = "skeleton" in self.features and self.skeleton
         return {
             Mode.CAMERA: "Camera: drag or middle-drag to orbit, Shift+drag or right-drag to pan, wheel to zoom",
@@ -254,6 +259,8 @@ class Controller:
         if event.kind == "press":
             if self.busy or event.alt or self.mode is Mode.CAMERA:
                 return False, Changes()
+            if self.contours is not None:  # while lines are shown, a click drops one or brings it back
+                return True, self._toggle_line(event)
             gesture = {Mode.SKETCH: self._sketch_gesture, Mode.EDIT: self._edit_gesture,
                        Mode.LINK: self._link_gesture}[self.mode]()
             self._event, self._gesture = event, gesture
@@ -337,6 +344,61 @@ class Controller:
                 self.on_changes(changes)
 
         self.run_job(job, done, what=f"Creating {source} curve")
+
+    # -- suggestive-contour lines before they are curves ------------------------
+
+    def find_contours(self, camera: sdeform.Camera) -> None:
+        """Find the suggestive-contour lines seen in ``camera`` (a job) and show them."""
+        if "suggestive-contours" not in self.features:
+            self.message = "No suggestive-contours handle source is installed"
+            return
+        doc = self.doc
+        self.busy = True
+        self.message = "Finding suggestive contours..."
+
+        def done(preview, error):
+            self.busy = False
+            if error is not None:
+                changes = self._report(error)
+            else:
+                self.contours = preview
+                self.message = (f"{len(preview.lines)} lines: click a line to drop it or bring it back, then "
+                                "make curves from the rest")
+                changes = Changes(curves=True, panel=True)
+            if self.on_changes is not None:
+                self.on_changes(changes)
+
+        self.run_job(lambda: find_lines(doc, camera), done, what="Finding suggestive contours")
+
+    def _toggle_line(self, event: Pointer) -> Changes:
+        index = self.contours.line_at(event.camera, event.pixel)
+        if index is None:
+            self.message = "Click on a line to drop it or bring it back"
+            return Changes(panel=True)
+        self.contours.toggle(index)
+        kept = len(self.contours.kept)
+        self.message = f"Line {index} {'dropped' if index in self.contours.dropped else 'back'}: {kept} kept"
+        return Changes(curves=True, panel=True)
+
+    def make_contour_curves(self) -> Changes:
+        """One curve per shown line not dropped, from the camera the lines were found in (one undo step)."""
+        preview = self.contours
+        if preview is None:
+            return Changes()
+        if not preview.kept:
+            self.message = "Every line is dropped: bring one back, or discard the lines"
+            return Changes(panel=True)
+        self.contours = None
+        self.add_handle("suggestive-contours", camera=preview.camera, exclude=sorted(preview.dropped))
+        return Changes(curves=True, panel=True)
+
+    def discard_contours(self) -> Changes:
+        """Hide the shown lines without making curves."""
+        if self.contours is None:
+            return Changes()
+        self.contours = None
+        self.message = "Lines discarded"
+        return Changes(curves=True, panel=True)
 
     def gizmo(self, camera: sdeform.Camera) -> Gizmo | None:
         """The gizmos of the selected control point in ``camera`` (None outside Edit mode or without one)."""

@@ -119,7 +119,11 @@ class Panel:
         self.delete_button = _button(row, "Delete curve", lambda: self.perform("delete_curve"))
         self.merge_button = _button(row, "Merge", lambda: self.perform("merge_curves"))
         panel.add_child(row)
-        self.contours_button = _button(panel, "Suggestive contours from this view", self._on_contours)
+        self.contours_button = _button(panel, "Find suggestive contours in this view", self._on_contours)
+        row = gui.Horiz(int(0.3 * em))
+        self.make_lines_button = _button(row, "Make curves from lines", self._on_make_lines)
+        self.discard_lines_button = _button(row, "Discard lines", self._on_discard_lines)
+        panel.add_child(row)
 
         panel.add_fixed(int(0.5 * em))
         row = gui.Horiz(int(0.3 * em))
@@ -179,6 +183,11 @@ class Panel:
             self.merge_button.visible = "merge_curves" in features
             self.merge_button.enabled = ctl.last_link is not None
             self.contours_button.visible = "suggestive-contours" in features
+            shown = ctl.contours is not None
+            self.contours_button.enabled = not shown
+            self.make_lines_button.visible = self.discard_lines_button.visible = shown
+            if shown:
+                self.make_lines_button.text = f"Make curves from {len(ctl.contours.kept)} lines"
             self.constraints.refresh()
             self.blend.refresh()
             hist = ctl.doc.history
@@ -244,8 +253,18 @@ class Panel:
 
     def _on_contours(self) -> None:
         ctl = self._controller()
-        if ctl is not None and "suggestive-contours" in ctl.features:
-            ctl.add_handle("suggestive-contours", camera=self.camera())
+        if ctl is not None:
+            ctl.find_contours(self.camera())
+
+    def _on_make_lines(self) -> None:
+        ctl = self._controller()
+        if ctl is not None:
+            self.apply(ctl.make_contour_curves())
+
+    def _on_discard_lines(self) -> None:
+        ctl = self._controller()
+        if ctl is not None:
+            self.apply(ctl.discard_contours())
 
 
 class BlendControls:

@@ -33,6 +33,9 @@ SKELETON_COLOUR = (0.55, 0.20, 0.85)
 POINT_COLOUR = np.array([0.12, 0.50, 0.95])
 SELECTED_COLOUR = np.array([1.00, 0.55, 0.05])
 LINK_COLOUR = np.array([0.10, 0.80, 0.30])
+#: Suggestive-contour lines shown before they are curves: kept, and dropped by a click.
+CONTOUR_COLOUR = np.array([1.00, 0.85, 0.10])
+CONTOUR_DROPPED_COLOUR = np.array([0.55, 0.55, 0.55])
 STROKE_COLOUR = (0.95, 0.20, 0.20)
 BACKGROUND = np.array([0.16, 0.17, 0.19])
 #: Gizmo colours, Blender's: the view ring white, the twist ring yellow, v red, w green, both white.
@@ -160,7 +163,7 @@ class SceneView:
 
     def set_curves(self, doc: sdeform.Document, selection=None, link_first=None, point_radius: float = 0.01,
                    camera: sdeform.Camera | None = None, gizmo: Gizmo | None = None,
-                   active_part: str | None = None) -> None:
+                   active_part: str | None = None, contours=None) -> None:
         """Redraw the x-ray overlay: every curve (its K frame origins), control point and link.
 
         Everything is drawn on top of the model (slid along its rays into a shell in
@@ -251,9 +254,27 @@ class SceneView:
             links.colors = o3d.utility.Vector3dVector(seg_colours)
             self._replace("links", links, self.line_material)
             keep.add("links")
+        if contours is not None and contours.lines:
+            # the suggestive-contour lines not yet curves (contours.py): kept yellow, dropped grey
+            ends, colours = [], []
+            for i, (points, closed) in enumerate(zip(contours.lines, contours.closed)):
+                path = np.vstack([points, points[:1]]) if closed else points
+                colour = CONTOUR_DROPPED_COLOUR if i in contours.dropped else CONTOUR_COLOUR
+                seg_colours = np.tile(colour, (len(path) - 1, 1))
+                if xray is not None:
+                    hide, path, _ = xray(path)
+                    seg_colours[hide[:-1] & hide[1:]] = dimmed(colour)
+                ends.append(np.stack([path[:-1], path[1:]], axis=1).reshape(-1, 3))
+                colours.append(seg_colours)
+            ends = np.concatenate(ends)
+            lines = o3d.geometry.LineSet(o3d.utility.Vector3dVector(ends),
+                                         o3d.utility.Vector2iVector(np.arange(len(ends)).reshape(-1, 2)))
+            lines.colors = o3d.utility.Vector3dVector(np.concatenate(colours))
+            self._replace("contours", lines, self.line_material)
+            keep.add("contours")
         if gizmo is not None and in_front is not None:
             keep |= self._set_gizmo(gizmo, active_part, in_front, ball_v, ball_f, ball_n)
-        for key in [k for k in self._shown if k.startswith(("curve-", "points-", "links", "gizmo-"))
+        for key in [k for k in self._shown if k.startswith(("curve-", "points-", "links", "gizmo-", "contours"))
                     and k not in keep]:
             self._drop(key)
 

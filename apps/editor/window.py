@@ -231,7 +231,7 @@ class EditorWindow:
         camera = self.viewport.camera()
         gizmo = ctl.gizmo(camera)
         self.viewport.view.set_curves(ctl.doc, ctl.selection, ctl.link_first, ctl.point_radius, camera,
-                                      gizmo=gizmo, active_part=ctl.active_part)
+                                      gizmo=gizmo, active_part=ctl.active_part, contours=ctl.contours)
         if gizmo is not None and self.trace.enabled and not ctl.dragging:
             # Where the gizmo parts are on screen (view pixels): scripts and tests grab them there.
             def px(points):

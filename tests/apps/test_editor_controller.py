@@ -464,3 +464,70 @@ def test_headlight_is_brightest_facing_the_eye_and_two_sided():
     colours = headlight(normals, (0.0, 0.0, -1.0), np.array([0.5, 0.5, 0.5]))
     assert colours[0, 0] == pytest.approx(colours[1, 0])
     assert colours[0, 0] > colours[2, 0] > 0
+
+
+# -- suggestive-contour lines shown before they are curves -----------------------------------------
+
+
+def _bumpy_sphere():
+    sphere = sdeform.Mesh(*_icosphere(4))
+    v = sphere.vertices
+    return sphere.with_vertices(v * (1 + 0.12 * np.sin(6 * v[:, :1]) * np.cos(6 * v[:, 1:2]) * np.sin(6 * v[:, 2:])))
+
+
+def _icosphere(subdivisions):
+    import open3d as o3d
+
+    ico = o3d.geometry.TriangleMesh.create_icosahedron(1.0).subdivide_loop(subdivisions)
+    v = np.asarray(ico.vertices)
+    return v / np.linalg.norm(v, axis=1, keepdims=True), np.asarray(ico.triangles)
+
+
+def test_contour_lines_are_shown_dropped_by_a_click_and_made_into_curves_from_their_view():
+    pytest.importorskip("open3d")
+    doc = sdeform.Document(_bumpy_sphere())
+    ctl = Controller(doc)
+    if "suggestive-contours" not in ctl.features:
+        pytest.skip("the suggestive-contours source is not installed")
+    found_in = sdeform.Camera.look_at((0.3, 0.4, 4.0), (0, 0, 0))
+    ctl.find_contours(found_in)
+    preview = ctl.contours
+    assert preview is not None and len(preview.lines) >= 3 and not doc.curves  # shown, nothing made yet
+    assert ctl.hint().startswith("Lines:")
+    # a click on line 1 drops it, a second click brings it back, a click on nothing changes nothing
+    target = preview.lines[1][len(preview.lines[1]) // 2]
+    click = _px(target, found_in)
+    assert preview.line_at(found_in, click) == 1
+    _events(ctl, [("press", click), ("release", click)], camera=found_in)
+    assert preview.dropped == {1} and not doc.curves
+    _events(ctl, [("press", click), ("release", click)], camera=found_in)
+    assert preview.dropped == set()
+    _events(ctl, [("press", (2, 2)), ("release", (2, 2))], camera=found_in)
+    assert preview.dropped == set() and doc.history.index == 0
+    _events(ctl, [("press", click), ("release", click)], camera=found_in)
+    # the view moves on; the curves still come from the view the lines were found in, line 1 left out
+    ctl.make_contour_curves()
+    assert ctl.contours is None
+    made = sorted(doc.curves)
+    assert len(made) == len(preview.lines) - 1 and doc.history.undo_label.startswith("Add suggestive")
+    reference = sdeform.Document(_bumpy_sphere())
+    ids = reference.add_handle("suggestive-contours", camera=found_in, exclude=[1])
+    for a, b in zip(made, ids):
+        assert np.array_equal(doc.curves[a].control_points, reference.curves[b].control_points)
+    doc.undo()
+    assert not doc.curves  # one undo step
+
+
+def test_discarding_the_lines_makes_nothing_and_dropping_every_line_is_refused():
+    pytest.importorskip("open3d")
+    doc = sdeform.Document(_bumpy_sphere())
+    ctl = Controller(doc)
+    if "suggestive-contours" not in ctl.features:
+        pytest.skip("the suggestive-contours source is not installed")
+    ctl.find_contours(sdeform.Camera.look_at((0.3, 0.4, 4.0), (0, 0, 0)))
+    for i in range(len(ctl.contours.lines)):
+        ctl.contours.toggle(i)
+    ctl.make_contour_curves()
+    assert ctl.contours is not None and not doc.curves and "Every line is dropped" in ctl.message
+    ctl.discard_contours()
+    assert ctl.contours is None and not doc.curves and doc.history.index == 0
