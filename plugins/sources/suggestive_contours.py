@@ -7,7 +7,10 @@ user can see that are at least ``min_length`` long (default a quarter of the
 bounding radius R), drops the ones listed in ``exclude`` and makes one
 surface curve per remaining line, all in one undo step:
 
-* control points: ``n_points`` at equal arc length along the 3D polyline;
+* control points: at equal arc length along the 3D polyline, as many as the
+  curve through them needs to follow the line (thesis 6.1: curves *fitted*
+  to the lines): the fewest of ``FIT_COUNTS`` (6 to 48) whose Catmull-Rom curve stays within ``FIT_TOLERANCE`` bounding radii of
+  the line both ways (:func:`fitted_points`), or exactly ``n_points`` if given;
 * region: the ring-geodesic neighbourhood of the triangles the line
   crosses (:mod:`.rings`), at most ``max_rings`` rings, never entering
   another kept line's triangles. With ``region="rings"`` (the default)
@@ -51,6 +54,10 @@ NAME = "suggestive-contours"
 
 #: Defaults: control points per curve, rings of influence, minimum line length as a fraction of R.
 DEFAULT_POINTS = 6
+#: A fitted curve strays at most this many bounding radii from its line ...
+FIT_TOLERANCE = 0.02
+#: ... with the first of these point counts that does (the last if none does).
+FIT_COUNTS = (DEFAULT_POINTS, 8, 10, 12, 16, 20, 24, 32, 40, 48)
 DEFAULT_RINGS = 10
 DEFAULT_MIN_LENGTH = 0.25
 #: How a line's region and influence are made, the defaults first (docs/math.md, chapter 6).
@@ -160,6 +167,26 @@ def control_points(line: Polyline, n_points: int) -> np.ndarray:
     return resample_polyline(line.points, n_points)
 
 
+def fitted_points(line: Polyline, tolerance: float) -> np.ndarray:
+    """(n, 3) the fewest control points of ``FIT_COUNTS`` (:func:`control_points`) whose Catmull-Rom
+    curve and the line are within ``tolerance`` of each other, both ways, between dense samples of
+    both (a loop's closing stretch, which the opened curve does not cover, left out); the most if
+    none is."""
+    from scipy.spatial import cKDTree
+
+    dense = max(8 * len(line.points), 200)
+    along = resample_polyline(line.points, dense)  # the line, between its vertices too
+    line_tree = cKDTree(along)
+    t = np.linspace(0.0, 1.0, dense)
+    for n in FIT_COUNTS:
+        points = control_points(line, n)
+        samples, _ = catmull_rom(points, t)
+        if line_tree.query(samples)[0].max() <= tolerance and cKDTree(samples).query(
+                along[:dense - dense // (n + 1)] if line.closed else along)[0].max() <= tolerance:
+            return points
+    return points
+
+
 def line_region(mesh, line: Polyline, others, max_rings: int, sigma: float | None = None, region: str = "rings",
                 falloff: str = "thesis", points: np.ndarray | None = None):
     """(region (n,) int8, influence (n,) float64) of a curve on ``line``, the other lines' triangles as barriers.
@@ -194,7 +221,9 @@ class SuggestiveContourSource:
         Parameter("max_rings", int, DEFAULT_RINGS, minimum=0, help="rings of triangles each line's region reaches"),
         Parameter("threshold", float, DEFAULT_THRESHOLD, minimum=0.0,
                   help="suggestive-contour threshold, scaled by the feature size (docs/suggestive-contours.md)"),
-        Parameter("n_points", int, DEFAULT_POINTS, minimum=2, help="control points of each curve"),
+        Parameter("n_points", int, None, minimum=2,
+                  help=f"control points of each curve (default: the fewest, from {DEFAULT_POINTS}, whose curve "
+                       f"follows its line within {FIT_TOLERANCE:g} bounding radii)"),
         Parameter("sigma", float, None, minimum=0.0, above_minimum=True,
                   help="width of the 'gaussian' falloff in rings (default (max_rings + 1) / 2)"),
         Parameter("visible_only", bool, True, help="keep only the lines seen from the camera"),
@@ -206,7 +235,7 @@ class SuggestiveContourSource:
     )
 
     def create(self, mesh, camera=None, min_length: float | None = None, max_rings: int = DEFAULT_RINGS,
-               threshold: float = DEFAULT_THRESHOLD, n_points: int = DEFAULT_POINTS, exclude=(),
+               threshold: float = DEFAULT_THRESHOLD, n_points: int | None = None, exclude=(),
                kinds=KINDS, sigma: float | None = None, visible_only: bool = True, region: str = REGIONS[0],
                falloff: str | None = None, **extra):
         if extra:
@@ -223,7 +252,8 @@ class SuggestiveContourSource:
                               "sigma = sqrt(ring distance): leave sigma out or use falloff='gaussian'")
         camera = _check_camera(camera)
         max_rings = _number(max_rings, "max_rings", 0, integer=True)
-        n_points = _number(n_points, "n_points", 2, integer=True)
+        if n_points is not None:
+            n_points = _number(n_points, "n_points", 2, integer=True)
         if sigma is not None:
             sigma = _number(sigma, "sigma (rings)", 0.0, strict=True)
         check_view(mesh, camera)
@@ -244,7 +274,8 @@ class SuggestiveContourSource:
             raise HandleError(f"{NAME}: every line of this view is excluded; nothing to make a curve from")
         specs = []
         for i, line in enumerate(kept):  # one curve per line
-            points = control_points(line, n_points)
+            points = fitted_points(line, FIT_TOLERANCE * mesh.radius) if n_points is None else \
+                control_points(line, n_points)
             labels, influence = line_region(mesh, line, kept[:i] + kept[i + 1:], max_rings, sigma, region, falloff,
                                             points)
             if not (labels == ROI).any():

@@ -434,3 +434,35 @@ def test_line_picture_shades_the_disc_and_inks_the_visible_contour(tmp_path):
     r = np.hypot(cols + 0.5 - 100, rows + 0.5 - 100)
     assert red.sum() > 2 * np.pi * rho  # a whole ring ...
     assert np.abs(r - rho).max() < 3.0  # ... on the silhouette
+
+
+def test_curves_are_fitted_to_their_lines_unless_a_count_is_given():
+    """Thesis 6.1 fits the curves to the lines: by default each curve has the fewest points (of
+    FIT_COUNTS) whose Catmull-Rom curve stays within FIT_TOLERANCE R of its line both ways; six
+    points on the bumpy sphere's silhouette loop (7 R long) strayed 0.62 R from it."""
+    from scipy.spatial import cKDTree
+
+    from sdeform.curves import catmull_rom, resample_polyline
+    from sdeform_builtins.sources import suggestive_contours as sc
+
+    mesh = bumpy_sphere()
+    cam = sdeform.Camera.look_at((0.3, 0.4, 4.0), (0, 0, 0))
+    found = suggestive_lines(mesh, cam)
+    doc = sdeform.Document(mesh)
+    ids = doc.add_handle("suggestive-contours", camera=cam, max_rings=3)
+    counts = [doc.curves[cid].n_points for cid in ids]
+    assert counts[0] > 20 and min(counts) == sc.DEFAULT_POINTS and set(counts) <= set(sc.FIT_COUNTS)
+    tolerance = sc.FIT_TOLERANCE * mesh.radius
+    for cid, line in zip(ids, found):
+        if line.closed:
+            continue
+        samples, _ = catmull_rom(doc.curves[cid].control_points, np.linspace(0, 1, 2000))
+        along = resample_polyline(line.points, 2000)
+        gap = max(cKDTree(along).query(samples)[0].max(), cKDTree(samples).query(along)[0].max())
+        fewer = sc.FIT_COUNTS.index(doc.curves[cid].n_points)
+        assert gap <= tolerance * 1.05 or fewer == len(sc.FIT_COUNTS) - 1
+        if fewer:  # the count before did not fit
+            coarse, _ = catmull_rom(sc.control_points(line, sc.FIT_COUNTS[fewer - 1]), np.linspace(0, 1, 2000))
+            assert max(cKDTree(along).query(coarse)[0].max(), cKDTree(coarse).query(along)[0].max()) > tolerance
+    given = sdeform.Document(mesh).add_handle("suggestive-contours", camera=cam, max_rings=3, n_points=5)
+    assert len(given) == len(ids)
