@@ -483,13 +483,24 @@ def _icosphere(subdivisions):
     return v / np.linalg.norm(v, axis=1, keepdims=True), np.asarray(ico.triangles)
 
 
-def test_contour_lines_are_shown_dropped_by_a_click_and_made_into_curves_from_their_view():
+#: The view the bumpy sphere's lines are found from (eight lines, the silhouette loop first).
+LINES_VIEW = sdeform.Camera.look_at((0.3, 0.4, 4.0), (0, 0, 0))
+
+
+@pytest.fixture
+def lines_controller():
+    """A controller on a bumpy sphere, with the suggestive-contours source (skips without it)."""
     pytest.importorskip("open3d")
-    doc = sdeform.Document(_bumpy_sphere())
-    ctl = Controller(doc)
+    ctl = Controller(sdeform.Document(_bumpy_sphere()))
     if "suggestive-contours" not in ctl.features:
         pytest.skip("the suggestive-contours source is not installed")
-    found_in = sdeform.Camera.look_at((0.3, 0.4, 4.0), (0, 0, 0))
+    return ctl
+
+
+def test_contour_lines_are_shown_dropped_by_a_click_and_made_into_curves_from_their_view(lines_controller):
+    ctl = lines_controller
+    doc = ctl.doc
+    found_in = LINES_VIEW
     ctl.find_contours(found_in)
     preview = ctl.contours
     assert preview is not None and len(preview.lines) >= 3 and not doc.curves  # shown, nothing made yet
@@ -518,13 +529,10 @@ def test_contour_lines_are_shown_dropped_by_a_click_and_made_into_curves_from_th
     assert not doc.curves  # one undo step
 
 
-def test_discarding_the_lines_makes_nothing_and_dropping_every_line_is_refused():
-    pytest.importorskip("open3d")
-    doc = sdeform.Document(_bumpy_sphere())
-    ctl = Controller(doc)
-    if "suggestive-contours" not in ctl.features:
-        pytest.skip("the suggestive-contours source is not installed")
-    ctl.find_contours(sdeform.Camera.look_at((0.3, 0.4, 4.0), (0, 0, 0)))
+def test_discarding_the_lines_makes_nothing_and_dropping_every_line_is_refused(lines_controller):
+    ctl = lines_controller
+    doc = ctl.doc
+    ctl.find_contours(LINES_VIEW)
     for i in range(len(ctl.contours.lines)):
         ctl.contours.toggle(i)
     ctl.make_contour_curves()
