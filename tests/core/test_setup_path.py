@@ -286,10 +286,12 @@ def test_window_reach_sweep_and_search_agree(frac):
     mesh = u_shape()
     rng = np.random.default_rng(int(frac * 10))
     allowed = rng.random(mesh.n_vertices) < frac
-    window = (mesh.vertices[:, 1] // 0.3).astype(np.int64) + rng.integers(0, 2, mesh.n_vertices)
+    window = np.where(allowed, (mesh.vertices[:, 1] // 0.3).astype(np.int32) + rng.integers(0, 2, mesh.n_vertices), -1)
+    window = window.astype(np.int32)
     seeds = rng.choice(mesh.n_vertices, 40, replace=False).astype(np.int64)
     adj = mesh.vertex_adjacency
     sweep = setup_kernel("seeded_components")(adj.indptr, adj.indices, allowed, window, seeds)
-    search = setup_kernel("window_reach")(adj.indptr, adj.indices, allowed, window, seeds)
+    search = setup_kernel("window_reach")(adj.indptr, adj.indices, window, seeds)
     assert np.array_equal(sweep, search) and sweep.any() and not sweep[allowed].all()
-    assert np.array_equal(regions.reach_within_windows(mesh, allowed, window, seeds, compiled=False), sweep)
+    assert np.array_equal(regions.reach_within_windows(mesh, window, seeds, compiled=False), sweep)
+    assert np.array_equal(regions.reach_within_windows(mesh, window, seeds, compiled=True), sweep)
