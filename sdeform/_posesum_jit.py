@@ -5,7 +5,10 @@ A term of the sum is added in two passes. ``displace_chunks`` computes its
 its group's 7 x 3 matrix change, equation 5.5 of the thesis through
 ``binding.group_matrices``) times its influence and blend weight, in runs of
 rows of one group, so the group's 21 numbers stay in registers and the
-products vectorise over rows (features stored by column). ``add_own`` then
+products vectorise over rows (features stored by column), and stores each
+row's three coordinates together ((m, 3): a sum gathers one row per vertex,
+one cache line where three separate coordinate arrays cost three; at 691,858
+vertices that halved ``set_own``). ``add_own`` then
 adds it, turned by a child's world map or not, to the running float64 sum
 at its vertices, walking them in ascending order (sequential writes, the
 rows read where they lie); ``set_own`` does the same for the first term of
@@ -24,20 +27,23 @@ change the result either. Compiled on first use and cached on disk
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 
 @njit(cache=True)
-def _displace_chunk(g, s, e, features, delta, scale, weights, use_scale, use_weights, scratch):
-    """``scratch[:, s:e]`` = the displacements of rows s..e-1 (all of group g), weighted."""
+def _displace_chunk(g, s, e, features, delta, scale, weights, use_scale, use_weights, scratch, out):
+    """``out[s:e]`` = the displacements of rows s..e-1 (all of group g), weighted: computed by
+    coordinate in ``scratch`` (3, >= e - s), then stored a row's three together."""
     # 1-D slices: LLVM vectorises the products over them (indexing the 2-D arrays it does not)
     f0, f1, f2, f3 = features[0, s:e], features[1, s:e], features[2, s:e], features[3, s:e]
     f4, f5, f6 = features[4, s:e], features[5, s:e], features[6, s:e]
+    m = e - s
     for k in range(3):
         d0, d1, d2, d3 = delta[g, 0, k], delta[g, 1, k], delta[g, 2, k], delta[g, 3, k]
         d4, d5, d6 = delta[g, 4, k], delta[g, 5, k], delta[g, 6, k]
-        column = scratch[k, s:e]
-        for r in range(e - s):
+        column = scratch[k, :m]
+        for r in range(m):
             d = f0[r] * d0
             d = d + f1[r] * d1
             d = d + f2[r] * d2
@@ -50,23 +56,31 @@ def _displace_chunk(g, s, e, features, delta, scale, weights, use_scale, use_wei
             column *= scale[s:e]
         if use_weights:
             column *= weights[s:e]
+    for r in range(m):
+        out[s + r, 0] = scratch[0, r]
+        out[s + r, 1] = scratch[1, r]
+        out[s + r, 2] = scratch[2, r]
 
 
 @njit(cache=True)
 def displace_chunks(chunks, features, delta, scale, weights, use_scale, use_weights, out):
-    """``out[:, r]`` = the displacement of row r, for the rows of every chunk ((3, m) float32)."""
+    """``out[r]`` = the displacement of row r, for the rows of every chunk ((m, 3) float32)."""
+    longest = 0
+    for c in range(chunks.shape[0]):
+        longest = max(longest, chunks[c, 2] - chunks[c, 1])
+    scratch = np.empty((3, longest), dtype=np.float32)
     for c in range(chunks.shape[0]):
         _displace_chunk(chunks[c, 0], chunks[c, 1], chunks[c, 2], features, delta, scale, weights,
-                        use_scale, use_weights, out)
+                        use_scale, use_weights, scratch, out)
 
 
 @njit(cache=True)
 def add_own(out, targets, rows, own, turn, use_turn):
-    """``out[targets[i]] += own[:, rows[i]]``, turned by ``turn`` (3, 3) if ``use_turn``."""
+    """``out[targets[i]] += own[rows[i]]``, turned by ``turn`` (3, 3) if ``use_turn``."""
     for i in range(targets.shape[0]):
         r = rows[i]
         t = targets[i]
-        o0, o1, o2 = float(own[0, r]), float(own[1, r]), float(own[2, r])
+        o0, o1, o2 = float(own[r, 0]), float(own[r, 1]), float(own[r, 2])
         if use_turn:
             out[t, 0] += turn[0, 0] * o0 + turn[0, 1] * o1 + turn[0, 2] * o2
             out[t, 1] += turn[1, 0] * o0 + turn[1, 1] * o1 + turn[1, 2] * o2
@@ -79,7 +93,7 @@ def add_own(out, targets, rows, own, turn, use_turn):
 
 @njit(cache=True)
 def set_own(out, start, slots, own, turn, use_turn):
-    """``out[v] = start[v] + own[:, slots[v]]`` (turned if ``use_turn``) where ``slots[v] >= 0``,
+    """``out[v] = start[v] + own[slots[v]]`` (turned if ``use_turn``) where ``slots[v] >= 0``,
     ``start[v]`` elsewhere: ``add_own`` on a copy of ``start``, in one pass."""
     for v in range(out.shape[0]):
         r = slots[v]
@@ -88,7 +102,7 @@ def set_own(out, start, slots, own, turn, use_turn):
             out[v, 1] = start[v, 1]
             out[v, 2] = start[v, 2]
             continue
-        o0, o1, o2 = float(own[0, r]), float(own[1, r]), float(own[2, r])
+        o0, o1, o2 = float(own[r, 0]), float(own[r, 1]), float(own[r, 2])
         if use_turn:
             out[v, 0] = start[v, 0] + (turn[0, 0] * o0 + turn[0, 1] * o1 + turn[0, 2] * o2)
             out[v, 1] = start[v, 1] + (turn[1, 0] * o0 + turn[1, 1] * o1 + turn[1, 2] * o2)

@@ -106,7 +106,7 @@ def matrix_change(binding: Binding, matrices: np.ndarray) -> np.ndarray:
 # -- the numpy reference: the compiled kernels' arithmetic, operation for operation --------------
 
 def displacement_numpy(support: Support, delta: np.ndarray) -> np.ndarray:
-    """(3, m) float32 weighted displacement of every row of the support."""
+    """(m, 3) float32 weighted displacement of every row of the support."""
     f = support.features
     D = delta[support.groups]
     d = f[0, :, None] * D[:, 0]
@@ -116,23 +116,23 @@ def displacement_numpy(support: Support, delta: np.ndarray) -> np.ndarray:
         d *= support.scale[:, None]
     if support.weights is not None:
         d *= support.weights[:, None]
-    return np.ascontiguousarray(d.T)
+    return np.ascontiguousarray(d)
 
 
 def _turned_numpy(own: np.ndarray, rows: np.ndarray, turn: np.ndarray | None) -> np.ndarray:
-    o = own[:, rows].astype(np.float64)
+    o = own[rows].astype(np.float64)
     if turn is None:
-        return o.T
-    return np.stack([turn[i, 0] * o[0] + turn[i, 1] * o[1] + turn[i, 2] * o[2] for i in range(3)], axis=1)
+        return o
+    return np.stack([turn[i, 0] * o[:, 0] + turn[i, 1] * o[:, 1] + turn[i, 2] * o[:, 2] for i in range(3)], axis=1)
 
 
 def add_own_numpy(out, targets, rows, own, turn) -> None:
-    """``out[targets[i]] += turn @ own[:, rows[i]]`` (no turn when None)."""
+    """``out[targets[i]] += turn @ own[rows[i]]`` (no turn when None)."""
     out[targets] += _turned_numpy(own, rows, turn)
 
 
 def set_own_numpy(out, start, slots, own, turn) -> None:
-    """``out = start``, then ``out[v] += turn @ own[:, slots[v]]`` where ``slots[v] >= 0``."""
+    """``out = start``, then ``out[v] += turn @ own[slots[v]]`` where ``slots[v] >= 0``."""
     out[:] = start
     at = np.flatnonzero(slots >= 0)
     out[at] += _turned_numpy(own, slots[at], turn)
@@ -171,12 +171,13 @@ def _turn_arguments(turn: np.ndarray | None) -> tuple:
 
 
 def displacement(support: Support, delta: np.ndarray, compiled: bool | None = None) -> np.ndarray:
-    """(3, m) float32 the weighted displacement of every row of the support."""
+    """(m, 3) float32 the weighted displacement of every row of the support (a row's three together:
+    the sums gather one row per vertex)."""
     kernels = _compiled(compiled)
     if kernels is None:
         return displacement_numpy(support, delta)
     empty = np.zeros(0, dtype=np.float32)
-    out = np.empty((3, support.vertices.size), dtype=np.float32)
+    out = np.empty((support.vertices.size, 3), dtype=np.float32)
     kernels[0](support.chunks, support.features, delta, empty if support.scale is None else support.scale,
                empty if support.weights is None else support.weights, support.scale is not None,
                support.weights is not None, out)
@@ -185,7 +186,7 @@ def displacement(support: Support, delta: np.ndarray, compiled: bool | None = No
 
 def add_own(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
             compiled: bool | None = None) -> None:
-    """``out[targets[i]] += turn @ own[:, rows[i]]`` (out (p, 3) float64, own (3, m) float32, turn (3, 3)
+    """``out[targets[i]] += turn @ own[rows[i]]`` (out (p, 3) float64, own (m, 3) float32, turn (3, 3)
     float64 or None for none)."""
     kernels = _compiled(compiled)
     if kernels is None:
@@ -196,7 +197,7 @@ def add_own(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, own: np.ndar
 
 def set_own(out: np.ndarray, start: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
             compiled: bool | None = None) -> None:
-    """``out = start`` plus ``turn @ own[:, slots[v]]`` at every vertex v with ``slots[v] >= 0``."""
+    """``out = start`` plus ``turn @ own[slots[v]]`` at every vertex v with ``slots[v] >= 0``."""
     kernels = _compiled(compiled)
     if kernels is None:
         set_own_numpy(out, start, slots, own, turn)
@@ -209,7 +210,7 @@ class Term:
     """One term of the sum: a curve's own (or its share on its children's joint seams): its support,
     its (G, 7, 3) float32 matrix changes and, for a child curve, the turn (3, 3) of its world map.
 
-    The term adds ``turn @ (its own displacement)``: the own displacement, one (3, m) float32 pass
+    The term adds ``turn @ (its own displacement)``: the own displacement, one (m, 3) float32 pass
     over the features, is kept while the matrices do not change (a parent's drag moves its children
     by their turns alone), and the turn costs one small product per row."""
 
@@ -242,7 +243,7 @@ class PoseSum:
         self._dirty_sets: dict = {}
         self._plans: dict = {}
         self._flats: dict = {}
-        self._owns: dict = {}  # id(support) -> (support, delta, (3, m) float32 own displacement)
+        self._owns: dict = {}  # id(support) -> (support, delta, (m, 3) float32 own displacement)
 
     def positions(self, terms: list[Term], additions: list) -> np.ndarray:
         """(n, 3) float64 read-only positions for ``terms`` (in order) and ``additions`` ((vertices (s,),
@@ -327,7 +328,7 @@ class PoseSum:
         add_own(out, targets, rows, self._own(term), term.turn, compiled=self.compiled)
 
     def _own(self, term: Term) -> np.ndarray:
-        """(3, m) the term's own displacement, recomputed only when its delta changes."""
+        """(m, 3) the term's own displacement, recomputed only when its delta changes."""
         found = self._owns.get(id(term.support))
         if found is None or found[0] is not term.support or found[1] is not term.delta:
             found = (term.support, term.delta, displacement(term.support, term.delta, compiled=self.compiled))
