@@ -48,7 +48,7 @@ class Support:
     scale : (m,) float32 influence, or None.
     weights : (m,) float32 blend weights, or None.
     rows : (m,) int64 ``arange(m)``.
-    slots : (n,) int64 row of each vertex, -1 outside (built on first use).
+    slots : (n,) int32 row of each vertex, -1 outside (built on first use; 4 bytes a vertex).
     ascending : ((m,) vertices ascending, (m,) their rows), built on first use: the order sums walk.
     """
 
@@ -64,7 +64,7 @@ class Support:
 
     def slot_map(self, n: int) -> np.ndarray:
         if self.slots is None:
-            slots = np.full(n, -1, dtype=np.int64)
+            slots = np.full(n, -1, dtype=np.int32)
             slots[self.vertices] = self.rows
             self.slots = slots
         return self.slots
