@@ -4,8 +4,9 @@ process of its own (``benchmarks/memory_probe.py``).
 * the armadillo Loop-subdivided once, twice and three times (172,966 / 691,858 / 2,767,426
   vertices), one polyline curve binding every vertex, edited once and dragged once;
 * a finely gridded tube of 10 million vertices with five curves along it, each edited: the whole
-  process must stay under 8 GB. It takes minutes (topology, five bindings of 2 million vertices,
-  their sum), so it runs only when asked for: ``SDEFORM_BENCH_10M=1``.
+  process must stay under 8 GB. It takes about ten minutes (topology, five curves each binding
+  every vertex, their sums), so it runs only when asked for: ``SDEFORM_BENCH_10M=1``. It does
+  not pass yet: 11.3 GB (docs/benchmarks.md, Set-up at scale).
 
 Each step's peak (``VmHWM``) and what stays resident after it are in ``extra_info`` with the
 peak over the run's start (bytes per vertex).
