@@ -482,3 +482,34 @@ def nearest_sample(points, samples):
                 arg = j
         out[i] = arg
     return out
+
+
+@njit(cache=True)
+def pixel_bands(vertices, rows, view, samples):
+    """(r,) int64 the nearest of ``samples`` (k, 2 pixels; the first of equals) to each vertex of
+    ``rows`` seen through ``view`` (eye 3, right 3, up 3, forward 3, focal, half width, half height),
+    -1 for a vertex not in front of the eye: the projection summed coordinate by coordinate, as
+    regions.pixel_bands does with numpy."""
+    out = np.empty(rows.shape[0], dtype=np.int64)
+    k = samples.shape[0]
+    e0, e1, e2 = view[0], view[1], view[2]
+    for i in range(rows.shape[0]):
+        v = rows[i]
+        p0, p1, p2 = vertices[v, 0] - e0, vertices[v, 1] - e1, vertices[v, 2] - e2
+        depth = p0 * view[9] + p1 * view[10] + p2 * view[11]
+        if not depth > 0.0:
+            out[i] = -1
+            continue
+        x = view[12] * (p0 * view[3] + p1 * view[4] + p2 * view[5]) / depth + view[13]
+        y = -view[12] * (p0 * view[6] + p1 * view[7] + p2 * view[8]) / depth + view[14]
+        best = np.inf
+        arg = 0
+        for j in range(k):
+            dx = x - samples[j, 0]
+            dy = y - samples[j, 1]
+            s = dx * dx + dy * dy
+            if s < best:
+                best = s
+                arg = j
+        out[i] = arg
+    return out

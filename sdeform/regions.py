@@ -257,15 +257,15 @@ def _rings_of(graph: sp.csr_matrix, seeds: np.ndarray) -> np.ndarray:
 
 def segment_between_planes(mesh: Mesh, origin0, normal0, origin1, normal1, seeds,
                            tolerance: float = 1e-9, path: np.ndarray | None = None,
-                           to_path_space=None) -> np.ndarray:
+                           camera=None) -> np.ndarray:
     """(n,) int8 START / ROI / END labels for a handle between two cutting planes.
 
     Both normals face the ROI. The ROI is grown from ``seeds`` over vertices
     on the positive side of both planes (within ``tolerance`` times the
     bounding radius), the rest labelled by flooding. With ``path`` (the
-    stroke the ROI was drawn along, in order, in the coordinates
-    ``to_path_space`` maps points to), the ROI keeps only what lies along the
-    path (:func:`cut_along_path`).
+    stroke the ROI was drawn along, in order: pixels of ``camera``, or model
+    coordinates without one), the ROI keeps only what lies along the path
+    (:func:`cut_along_path`).
     """
     v = mesh.vertices
     tol = tolerance * mesh.radius
@@ -281,7 +281,7 @@ def segment_between_planes(mesh: Mesh, origin0, normal0, origin1, normal1, seeds
         inside = (s0 >= -tol) & (s1 >= -tol) & mesh.referenced
     roi = grow_region(mesh, inside, seeds)
     if path is not None:
-        roi = cut_along_path(mesh, roi, seeds, path, to_path_space)
+        roi = cut_along_path(mesh, roi, seeds, path, camera)
     return label_sides(mesh, roi, s0, s1)
 
 
@@ -297,11 +297,50 @@ def path_bands(points: np.ndarray, path: np.ndarray, width: float, compiled: boo
     """(a,) int64 band of each of ``points`` along ``path`` (both (., d)): the index of the nearest of
     the samples placed every ``width`` along it (arc length; the first of equals), so band k lies
     about k * width along it."""
+    return nearest_sample(np.asarray(points, dtype=np.float64), _path_samples(path, width), compiled)
+
+
+def _path_samples(path: np.ndarray, width: float) -> np.ndarray:
+    """(k, d) points every ``width`` along ``path`` (arc length), its ends included."""
     path = np.asarray(path, dtype=np.float64)
     along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
     at = np.linspace(0.0, along[-1], max(int(np.ceil(along[-1] / width)) + 1, 1))
-    samples = np.stack([np.interp(at, along, path[:, i]) for i in range(path.shape[1])], axis=1)
-    return nearest_sample(np.asarray(points, dtype=np.float64), samples, compiled)
+    return np.stack([np.interp(at, along, path[:, i]) for i in range(path.shape[1])], axis=1)
+
+
+def _view(camera) -> np.ndarray:
+    """(15,) eye, right, up, forward, focal, half width, half height: a camera as :func:`pixel_bands` takes it."""
+    right, up, forward = (np.asarray(b, dtype=np.float64) for b in camera.basis)
+    return np.concatenate([np.asarray(camera.eye, dtype=np.float64), right, up, forward,
+                           [camera.focal, 0.5 * camera.width, 0.5 * camera.height]])
+
+
+def _pixels(view: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(a, 2) pixels and (a,) depths of ``points`` through ``view`` (:func:`_view`), summed coordinate by
+    coordinate (the compiled ``pixel_bands`` sums the same way, so both give the same bits;
+    Camera.project's matrix products may differ from them in the last bit)."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    p0, p1, p2 = p[:, 0] - view[0], p[:, 1] - view[1], p[:, 2] - view[2]
+    depth = p0 * view[9] + p1 * view[10] + p2 * view[11]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = view[12] * (p0 * view[3] + p1 * view[4] + p2 * view[5]) / depth + view[13]
+        y = -view[12] * (p0 * view[6] + p1 * view[7] + p2 * view[8]) / depth + view[14]
+    return np.stack([x, y], axis=1), depth
+
+
+def pixel_bands(vertices: np.ndarray, rows: np.ndarray, view: np.ndarray, samples: np.ndarray,
+                compiled: bool | None = None) -> np.ndarray:
+    """(r,) int64 the nearest of ``samples`` ((k, 2) pixels, the first of equals) to each vertex of
+    ``rows`` seen through ``view`` (:func:`_view`); -1 for a vertex not in front of the eye.
+    Compiled in one pass, or numpy (:func:`_pixels`, :func:`nearest_sample`): the same bands."""
+    kernel = setup_kernel("pixel_bands", len(rows), compiled)
+    if kernel is not None:
+        return kernel(vertices, np.asarray(rows, dtype=np.int64), view, np.ascontiguousarray(samples))
+    pixels, depth = _pixels(view, vertices[rows])
+    band = np.full(len(rows), -1, dtype=np.int64)
+    ahead = depth > 0
+    band[ahead] = nearest_sample(pixels[ahead], samples, compiled=False)
+    return band
 
 
 #: Points per block of the numpy nearest-sample search (a block's distances to every sample at once).
@@ -323,7 +362,7 @@ def nearest_sample(points: np.ndarray, samples: np.ndarray, compiled: bool | Non
 
 
 def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndarray,
-                   to_path_space=None) -> np.ndarray:
+                   camera=None) -> np.ndarray:
     """(n,) bool: the part of ``roi`` that lies along ``path``, not beside it.
 
     A region grown over the topology between two cutting planes also takes
@@ -331,9 +370,9 @@ def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndar
     lies: the far fore leg of a horse seen from the side, reached from the
     near leg through the chest, lies between the same planes; so does the
     other leg of a stroke down one leg from the hip. So the ROI is cut into
-    bands across the path (``path``: (p, d) points the stroke was drawn
-    along, in the coordinates ``to_path_space`` maps (a, 3) points to, e.g.
-    pixels; None: model coordinates): about ``PATH_BANDS`` bands, each at
+    bands across the path (``path``: (p, 2) pixels of ``camera`` the stroke
+    was drawn along, or (p, 3) model coordinates without a camera): about
+    ``PATH_BANDS`` bands, each at
     least ``MIN_BAND_EDGES`` long edges of the ROI long, so that a ring
     around a limb stays connected inside one. A vertex is kept when, within
     a window of two neighbouring bands around it, it is connected to a seed:
@@ -352,15 +391,17 @@ def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndar
     path = np.asarray(path, dtype=np.float64)
     if idx.size == 0 or seeds.size == 0 or len(path) < 2:
         return roi
-    space = (lambda p: p) if to_path_space is None else to_path_space
+    space = (lambda p: p) if camera is None else (lambda p: _pixels(_view(camera), p)[0])
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     width = max(length / PATH_BANDS, MIN_BAND_EDGES * _long_edge_length(mesh, idx, space))
     if not width > 0 or length < 2 * width:
         return roi  # too short a path for two bands: nothing lies beside it
-    coords = space(mesh.vertices[idx])
-    placed = np.isfinite(coords).all(axis=1)  # (a point behind a camera has no pixel: it stays)
-    band = np.zeros(idx.size, dtype=np.int64)
-    band[placed] = path_bands(coords[placed], path, width)
+    samples = _path_samples(path, width)
+    if camera is None:
+        band = nearest_sample(mesh.vertices[idx], samples)
+    else:  # (a vertex behind the eye has no pixel, -1: it stays)
+        band = pixel_bands(mesh.vertices, idx, _view(camera), samples)
+    placed = band >= 0
     kept = np.zeros(mesh.n_vertices, dtype=bool)
     kept[idx[~placed]] = True
     window = np.full(mesh.n_vertices, -1, dtype=np.int32)

@@ -250,8 +250,7 @@ def select_from_stroke(mesh, stroke, camera, n_points: int = DEFAULT_POINTS, del
 
     tri = hits.triangle[hits.hit]
     seeds = np.unique(mesh.faces[tri].ravel())
-    region = segment_between_planes(mesh, i0, n0, i1, n1, seeds, path=seed_px[hits.hit],
-                                    to_path_space=lambda p: camera.project(p)[0])
+    region = segment_between_planes(mesh, i0, n0, i1, n1, seeds, path=seed_px[hits.hit], camera=camera)
     if not (region == ROI).any():
         raise HandleError(f"{source} stroke selects no vertex between its cutting planes (from "
                           f"{_describe(filtered[0])} to {_describe(filtered[-1])}): draw along the part to bind, "

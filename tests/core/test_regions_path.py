@@ -92,3 +92,17 @@ def test_compiled_nearest_sample_is_the_numpy_answer(seed):
     compiled = regions.nearest_sample(points, samples, compiled=True)
     assert np.array_equal(compiled, regions.nearest_sample(points, samples, compiled=False))
     assert compiled.max() < 17
+
+
+@pytest.mark.skipif(setup_kernel("pixel_bands") is None, reason="numba is not installed")
+def test_compiled_pixel_bands_are_the_numpy_bands_and_skip_what_is_behind_the_eye():
+    mesh = u_shape()
+    camera = sdeform.Camera.look_at((-0.25, 1.7, 0.0), (-0.25, 3.0, 0.0), up=(0, 0, 1), fov_y=90)  # inside an arm
+    rows = np.arange(mesh.n_vertices)
+    samples = np.stack([np.full(12, 400.0), np.linspace(50, 550, 12)], axis=1)
+    view = regions._view(camera)
+    compiled = regions.pixel_bands(mesh.vertices, rows, view, samples, compiled=True)
+    assert np.array_equal(compiled, regions.pixel_bands(mesh.vertices, rows, view, samples, compiled=False))
+    behind = (mesh.vertices - camera.eye) @ np.asarray(camera.basis[2]) <= 0
+    assert behind.any() and (compiled[behind] == -1).all() and (compiled[~behind] >= 0).all()
+    assert len(np.unique(compiled[~behind])) > 6
