@@ -358,7 +358,7 @@ def group_matrices(frames: FrameField, carried_frames=()) -> np.ndarray:
     M = np.zeros((K + 2 + len(carried_frames), N_FEATURES, 3), dtype=np.float64)
     rigid = np.concatenate([[0, K, ], K + 2 + np.arange(len(carried_frames))]).astype(np.int64)
     frame = np.concatenate([[0, K - 1], carried_frames]).astype(np.int64)
-    M[rigid, 0], M[rigid, 1], M[rigid, 2], M[rigid, 6] = p[frame], v[frame], w[frame], u[frame]
+    M[rigid, 0], M[rigid, 1], M[rigid, 2], M[rigid, 6] = p[frame], v[frame], w[frame], frames.u_axis[frame]
     A, B, C, D = slab_terms(frames)
     M[1:K, 0] = p[:-1]
     M[1:K, 1] = v[:-1]

@@ -11,7 +11,7 @@ from .errors import CommandError, SessionError
 from .history import Command
 from .keyframes import CURVE_POSE_FIELDS, CurvePose, Pose
 from .serial import decode_array, encode_array
-from .skeleton import Curve
+from .skeleton import SCALE_AXES, Curve
 
 #: Curve fields an EditCurve may change, with how they are stored.
 _ARRAY_FIELDS = {"control_points": "<f8", "twist": "<f8", "twist_spread": "<f8",
@@ -156,7 +156,7 @@ def decode_curve(data: dict, n_vertices: int) -> Curve:
             arrays[name] = decode_array(data[name], f"curve {name}", dtype="<f8")
         k = arrays["rest_control_points"].shape[0] if arrays["rest_control_points"].ndim else 0
         shapes = {"rest_control_points": (k, 3), "control_points": (k, 3), "twist": (k,),
-                  "twist_spread": (k,), "scale": (k, 2), "scale_spread": (k,)}
+                  "twist_spread": (k,), "scale": (k, len(SCALE_AXES)), "scale_spread": (k,)}
         for name, shape in shapes.items():
             if arrays[name].shape != shape:
                 raise SessionError(f"curve {name} has shape {arrays[name].shape}, expected {shape}")
@@ -475,7 +475,7 @@ def encode_pose(pose: Pose) -> list:
                                 for name, value in pose[cid].fields().items()}} for cid in pose]
 
 
-_POSE_SHAPES = {"control_points": (3,), "twist": (), "twist_spread": (), "scale": (2,), "scale_spread": ()}
+_POSE_SHAPES = {"control_points": (3,), "twist": (), "twist_spread": (), "scale": (len(SCALE_AXES),), "scale_spread": ()}
 
 
 def decode_pose(data, what: str) -> Pose:

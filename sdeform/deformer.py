@@ -27,7 +27,7 @@ import numpy as np
 from .blending import CurveBlend, compute_blends, frame_index
 from .binding import Binding, bind_vertices, direction_features, displace_sorted, group_matrices
 from .curves import catmull_rom_tangents
-from .frames import FrameField, interpolate_values, rest_frames, transported_frames, twist_and_scale
+from .frames import FrameField, interpolate_values, rest_frames, scale_along, transported_frames, twist_and_scale
 from .mesh import Mesh, fitted_rotations
 from .posesum import PoseSum, Term, matrix_change, restrict
 from .protocols import PosedCurve
@@ -52,6 +52,7 @@ class _Pose:
     curve: Curve
     setup: _Setup
     frames: FrameField
+    anchor_end: bool = False  # scaled along about its last frame (it hangs from its parent by its end)
     turn: bytes | None = None  # the turn (world map's L) of the curve's last term
     weights: np.ndarray | None = None  # the blend weights of the curve's last term
     carried: tuple | None = None  # (rest directions, weights, (n, 3) float32 J d - d), see Deformer.directions
@@ -84,6 +85,16 @@ def _weighted(sorted_displacement: np.ndarray, binding: Binding, curve: Curve, w
     if weights is not None:
         disp *= weights[:, None]
     return disp
+
+
+def hanging_by_end(curves: list[Curve], links) -> set[int]:
+    """Ids of the curves scaled along the curve that hang from a parent by their last control point:
+    they scale along about that joint, not about their start (docs/math.md, Scale)."""
+    along = {c.id: c for c in curves if (c.scale[:, 2] != 1).any()}
+    if not along or not links:
+        return set()
+    return {a.child for a in attachments({c.id: c for c in curves}, links)
+            if a.child in along and a.child_end == "end"}
 
 
 class Deformer:
@@ -278,8 +289,9 @@ class Deformer:
 
     # -- per frame -----------------------------------------------------------
 
-    def frames(self, curve: Curve, rest: FrameField) -> FrameField:
-        """Current frames of ``curve``: transported, rolled, twisted, scaled, constrained."""
+    def frames(self, curve: Curve, rest: FrameField, anchor_end: bool = False) -> FrameField:
+        """Current frames of ``curve``: transported, rolled, twisted, scaled (across, then along about
+        its first frame, or its last with ``anchor_end``), constrained."""
         pts = curve.control_points
         if pts is curve.rest_control_points or np.array_equal(pts, curve.rest_control_points):
             frames = rest  # exactly: an unedited curve displaces by exactly zero
@@ -291,6 +303,9 @@ class Deformer:
         sv = np.exp(interpolate_values(log_scale[:, 0], curve.scale_spread, n, frames.t))
         sw = np.exp(interpolate_values(log_scale[:, 1], curve.scale_spread, n, frames.t))
         frames = twist_and_scale(frames, angles, sv, sw)
+        if (curve.scale[:, 2] != 1).any():
+            su = np.exp(interpolate_values(log_scale[:, 2], curve.scale_spread, n, frames.t))
+            frames = scale_along(frames, su, anchor_end)
         for constraint, params in self._constraints(curve):
             adjust = getattr(constraint, "adjust_frames", None)
             if adjust is not None:
@@ -313,12 +328,13 @@ class Deformer:
         setup.radii = radii
         return radii
 
-    def pose(self, curve: Curve, setup: _Setup) -> _Pose:
+    def pose(self, curve: Curve, setup: _Setup, anchor_end: bool = False) -> _Pose:
         """Current frames of ``curve`` (cached); its term of the sum comes with :meth:`positions`."""
         cached = self._poses.get(curve.id)
-        if cached is not None and cached.curve is curve and cached.setup is setup:
+        if cached is not None and cached.curve is curve and cached.setup is setup \
+                and cached.anchor_end == anchor_end:
             return cached
-        pose = _Pose(curve, setup, self.frames(curve, setup.rest))
+        pose = _Pose(curve, setup, self.frames(curve, setup.rest, anchor_end), anchor_end)
         self._poses[curve.id] = pose
         return pose
 
@@ -344,7 +360,8 @@ class Deformer:
         # A curve at rest, unlinked and unconstrained displaces nothing: its set-up (a binding over
         # every vertex, 52 bytes each) waits until it is edited or asked for (_bound).
         linked = {j[0] for link in links for j in link}
-        poses = [self.pose(c, self.setup(c, owner, blends.get(c.id, none).carried))
+        by_end = hanging_by_end(curves, links)
+        poses = [self.pose(c, self.setup(c, owner, blends.get(c.id, none).carried), c.id in by_end)
                  if c.id in self._setups or c.id in linked or c.constraints or c.is_edited else None
                  for c in curves]
         weights = [blends.get(c.id, none).weights for c in curves]
@@ -572,7 +589,7 @@ class Deformer:
                 L, t = np.eye(3), np.zeros(3)
             else:
                 before = np.stack([rest.u[k], rest.v[k], rest.w[k]], axis=1)
-                after = np.stack([now.u[k], now.v[k], now.w[k]], axis=1)
+                after = np.stack([now.u_axis[k], now.v[k], now.w[k]], axis=1)
                 L = after @ before.T
                 t = now.positions[k] - L @ rest.positions[k]
             up = resolve(a.parent, depth + 1)

@@ -23,7 +23,7 @@ from .keyframes import Pose, pose_at
 from .mesh import Mesh
 from .pluginmanager import call_observers, components_of, default_plugin_manager, get_plugin_manager
 from .session_writer import save_session
-from .skeleton import Curve, attachments, normalise_link
+from .skeleton import SCALE_COLUMNS, Curve, attachments, normalise_link
 from .state import DocumentState
 from .protocols import ROI, HandleSpec
 from .validation import (LIMITS, MAX_ID, MIN_KEY_GAP, check_drag, check_id, check_label, check_mesh_scale,
@@ -622,7 +622,11 @@ class Document:
 
     def set_scale(self, curve_id: int, index: int, factor, spread: float = 1, axis: str = "both",
                   drag: Any = None) -> bool:
-        """Scale the cross-section at a control point (``axis`` "both", "v" or "w")."""
+        """Scale the frames at a control point, spread over neighbours (undoable).
+
+        ``axis``: "both" (the cross-section, v and w), "v", "w", "u" (along the curve: the
+        limb gets longer, about the curve's start, or the joint it hangs from by its end) or
+        "all" (u, v and w: a similarity; docs/math.md, Scale)."""
         curve = self.curve(curve_id)
         i = self._index(curve, index)
         factor, spread = check_number(factor, "scale factor"), check_number(spread, "scale spread")
@@ -630,9 +634,9 @@ class Document:
             raise CommandError(f"scale factor must be a positive number, got {factor}")
         if not spread > 0:
             raise CommandError(f"scale spread must be a positive number of control points, got {spread}")
-        columns = {"both": [0, 1], "v": [0], "w": [1]}.get(axis) if isinstance(axis, str) else None
+        columns = SCALE_COLUMNS.get(axis) if isinstance(axis, str) else None
         if columns is None:
-            raise CommandError(f"scale axis must be 'both', 'v' or 'w', got {axis!r}")
+            raise CommandError(f"scale axis must be one of {', '.join(map(repr, SCALE_COLUMNS))}, got {axis!r}")
         scale, spreads = np.array(curve.scale), np.array(curve.scale_spread)
         scale[i, columns] = factor
         spreads[i] = spread

@@ -51,6 +51,9 @@ class FrameField:
     positions : (K, 3) float64 curve points p_k.
     u, v, w : (K, 3) float64 frame axes; u is the unit tangent. v and w may
         be scaled (non-unit) after :func:`twist_and_scale`.
+    along : (K,) float64 scale of the u axis after :func:`scale_along`, or None (1): frame k maps
+        local (a, b, c) to ``positions[k] + a along[k] u[k] + b v[k] + c w[k]``. u itself stays the
+        unit tangent (the normal of plane k).
     """
 
     t: np.ndarray
@@ -58,6 +61,12 @@ class FrameField:
     u: np.ndarray
     v: np.ndarray
     w: np.ndarray
+    along: np.ndarray | None = None
+
+    @property
+    def u_axis(self) -> np.ndarray:
+        """(K, 3) the frames' first axis as their linear maps have it: u times ``along``."""
+        return self.u if self.along is None else self.u * self.along[:, None]
 
     @property
     def n_frames(self) -> int:
@@ -262,4 +271,28 @@ def twist_and_scale(frames: FrameField, angles, scale_v, scale_w) -> FrameField:
     s = np.sin(angles)[:, None]
     v = (c * frames.v + s * frames.w) * np.asarray(scale_v)[:, None]
     w = (c * frames.w - s * frames.v) * np.asarray(scale_w)[:, None]
-    return FrameField(frames.t, frames.positions, frames.u, v, w)
+    return FrameField(frames.t, frames.positions, frames.u, v, w, frames.along)
+
+
+def scale_along(frames: FrameField, scale_u, anchor_end: bool = False) -> FrameField:
+    """Frames scaled along the curve by (K,) factors ``scale_u`` (docs/math.md, Scale).
+
+    Each step between frames k and k+1 grows by the mean of their factors
+    (``p''_{k+1} - p''_k = (s_k + s_{k+1}) / 2 (p_{k+1} - p_k)``), about the
+    curve's first frame, or its last with ``anchor_end`` (a curve that hangs
+    from its parent by its end), which stays where it is; and each frame's u
+    axis is scaled by its own factor (``along``), which the rigid end groups
+    and the children a frame carries take. All factors 1 give ``frames``
+    itself.
+    """
+    scale_u = np.asarray(scale_u, dtype=np.float64)
+    if np.all(scale_u == 1):
+        return frames
+    steps = (0.5 * (scale_u[:-1] + scale_u[1:]) - 1.0)[:, None] * np.diff(frames.positions, axis=0)
+    shift = np.zeros_like(frames.positions)
+    if anchor_end:  # p''_k = p_k - sum_{j >= k} (s_j - 1) (p_{j+1} - p_j): exactly p_k past the last change
+        shift[:-1] = -np.cumsum(steps[::-1], axis=0)[::-1]
+    else:
+        shift[1:] = np.cumsum(steps, axis=0)
+    along = scale_u if frames.along is None else frames.along * scale_u
+    return FrameField(frames.t, frames.positions + shift, frames.u, frames.v, frames.w, along)

@@ -65,7 +65,7 @@ class CurvePose:
     """One curve's editable parameters at a key: what :meth:`Curve.replace` takes back.
 
     Arrays are read-only float64: control_points (k, 3), twist (k,),
-    twist_spread (k,), scale (k, 2), scale_spread (k,); roll is a float.
+    twist_spread (k,), scale (k, 3), scale_spread (k,); roll is a float.
     """
 
     control_points: np.ndarray

@@ -22,6 +22,7 @@ from importlib import metadata
 from typing import Callable, Iterable, Iterator
 
 import msgpack
+import numpy as np
 
 from .commands import CORE_COMMANDS, AddHandle, DeleteCurve, EditCurve, encode_curve, encode_links, encode_pose
 from .attributes import encode_attributes
@@ -47,7 +48,8 @@ MAGIC = "sdeform-session"
 #: the offsets that keep what it took over in place (``held``); both None otherwise.
 #: Version 4: keyframes (docs/animation.md): the state holds ``keys`` and the history may hold
 #: set-key, delete-key and move-key commands.
-FORMAT_VERSION = 4
+#: Version 5: a curve's scale is (k, 3), the factors of v, w and u (along the curve; docs/math.md, Scale).
+FORMAT_VERSION = 5
 
 
 def _from_version_1(payload: dict) -> dict:
@@ -96,8 +98,55 @@ def _from_version_3(payload: dict) -> dict:
     return payload
 
 
+def _from_version_4(payload: dict) -> dict:
+    """Version 4 to 5: a curve's ``scale`` gains its u column (along the curve, docs/math.md, Scale).
+    Every (k, 2) scale array of the state (curve and key records) and of the core commands of the
+    history gets a column of ones: unscaled along, so a version-4 file deforms exactly as before."""
+    def pad(value):
+        if isinstance(value, dict) and set(value) == {"dtype", "shape", "data"} and value["dtype"] == "<f8" \
+                and isinstance(value["shape"], list) and len(value["shape"]) == 2 and value["shape"][1] == 2 \
+                and type(value["shape"][0]) is int and isinstance(value["data"], bytes) \
+                and len(value["data"]) == 16 * value["shape"][0]:
+            k = value["shape"][0]
+            old = np.frombuffer(value["data"], dtype="<f8").reshape(k, 2)
+            value["data"] = np.concatenate([old, np.ones((k, 1), dtype="<f8")], axis=1).astype("<f8").tobytes()
+            value["shape"] = [k, 3]
+
+    def walk(node, depth=0):
+        if depth > MAX_DEPTH:
+            return
+        if isinstance(node, dict):
+            if "scale" in node:
+                pad(node["scale"])
+            for key, value in node.items():
+                if key != "scale":
+                    walk(value, depth + 1)
+        elif isinstance(node, list):
+            for value in node:
+                walk(value, depth + 1)
+
+    def command(entry, depth=0):
+        if not (isinstance(entry, dict) and isinstance(entry.get("data"), dict)) or depth > MAX_DEPTH:
+            return
+        if entry.get("name") == "macro" and isinstance(entry["data"].get("children"), list):
+            for child in entry["data"]["children"]:
+                command(child, depth + 1)
+        elif entry.get("name") in CORE_COMMANDS:  # a plugin's command data is its own business
+            walk(entry["data"])
+
+    state, history = payload.get("state"), payload.get("history")
+    if isinstance(state, dict):
+        walk(state.get("curves"))
+        walk(state.get("keys"))
+    if isinstance(history, dict) and isinstance(history.get("commands"), list):
+        for entry in history["commands"]:
+            command(entry)
+    return payload
+
+
 #: MIGRATIONS[v] turns the payload map of format version v into one of version v + 1.
-MIGRATIONS: dict[int, Callable[[dict], dict]] = {1: _from_version_1, 2: _from_version_2, 3: _from_version_3}
+MIGRATIONS: dict[int, Callable[[dict], dict]] = {1: _from_version_1, 2: _from_version_2, 3: _from_version_3,
+                                                 4: _from_version_4}
 
 #: Arrays of at least this many bytes are stored once in the blob table and referenced.
 BLOB_MIN_BYTES = 128

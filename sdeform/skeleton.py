@@ -10,6 +10,12 @@ import numpy as np
 from .errors import CurveError
 from .protocols import END, ROI, START
 
+#: The frame axes a curve's ``scale`` columns scale, in column order: the cross-section's v and w,
+#: then u, along the curve (docs/math.md, Scale).
+SCALE_AXES = ("v", "w", "u")
+#: The ``axis`` names of ``Document.set_scale`` -> the scale columns they set.
+SCALE_COLUMNS = {"both": [0, 1], "v": [0], "w": [1], "u": [2], "all": [0, 1, 2]}
+
 
 def _frozen(a, dtype) -> np.ndarray:
     arr = np.array(a, dtype=dtype, copy=True)
@@ -52,7 +58,8 @@ class Curve:
     rest_control_points, control_points : (k, 3) float64.
     twist : (k,) float64 angles in radians at each control point.
     twist_spread : (k,) float64, how many control points each angle spreads over.
-    scale : (k, 2) float64 factors of the v and w axes at each control point.
+    scale : (k, 3) float64 factors of the v, w and u axes at each control point: columns
+        :data:`SCALE_AXES` (v and w scale the cross-section, u along the curve; docs/math.md, Scale).
     scale_spread : (k,) float64.
     roll : float, a uniform twist offset (set by ``transform_curve``).
     region : (n,) int8, START / ROI / END label of every mesh vertex.
@@ -101,7 +108,7 @@ class Curve:
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, _sparse(value, self.region.shape[0], f"curve {self.id} {name}"))
-        if self.control_points.shape != (k, 3) or self.scale.shape != (k, 2) or self.twist.shape != (k,):
+        if self.control_points.shape != (k, 3) or self.scale.shape != (k, len(SCALE_AXES)) or self.twist.shape != (k,):
             raise CurveError(f"curve {self.id}: control point arrays disagree in length")
         object.__setattr__(self, "roll", float(self.roll))
         object.__setattr__(self, "n_frames", int(self.n_frames))
@@ -114,7 +121,7 @@ class Curve:
         k = cp.shape[0]
         return cls(
             id=int(curve_id), kind=kind, rest_control_points=cp, control_points=cp,
-            twist=np.zeros(k), twist_spread=np.ones(k), scale=np.ones((k, 2)),
+            twist=np.zeros(k), twist_spread=np.ones(k), scale=np.ones((k, len(SCALE_AXES))),
             scale_spread=np.ones(k), region=region, n_frames=n_frames, source=source, **settings,
         )
 

@@ -23,7 +23,7 @@ import numpy as np
 from .errors import CommandError, KeyframeError, PluginError, SdeformError, first_frame_in
 from .keyframes import CurvePose, Pose
 from .protocols import END, FIXED, ROI, START
-from .skeleton import Curve
+from .skeleton import SCALE_AXES, Curve
 from .state import DocumentState
 
 __all__ = ["LIMITS", "MAX_DOCUMENT_BYTES", "MAX_ID", "check_curve", "check_drag", "check_index", "check_id",
@@ -244,7 +244,7 @@ def check_curve(curve: Curve, n_vertices: int, bounds, components=None, previous
         _check_points(curve.rest_control_points, "rest_control_points", k, where, bounds)
     if fresh("control_points"):
         _check_points(curve.control_points, "control_points", k, where, bounds)
-    for name, shape in (("twist", (k,)), ("twist_spread", (k,)), ("scale", (k, 2)), ("scale_spread", (k,))):
+    for name, shape in (("twist", (k,)), ("twist_spread", (k,)), ("scale", (k, len(SCALE_AXES))), ("scale_spread", (k,))):
         if fresh(name) or getattr(curve, name).shape != shape:
             _in_range(_array(getattr(curve, name), name, shape, where), name, where)
     if type(curve.roll) is not float or not math.isfinite(curve.roll):
@@ -341,7 +341,7 @@ def _check_curve_pose(pose, cid, where: str, bounds, curve: Curve | None) -> Non
         raise KeyframeError(f"{where}: has {k} control points, the curve has {curve.n_points}")
     try:
         _check_points(pose.control_points, "control_points", k, where, bounds)
-        for name, shape in (("twist", (k,)), ("twist_spread", (k,)), ("scale", (k, 2)), ("scale_spread", (k,))):
+        for name, shape in (("twist", (k,)), ("twist_spread", (k,)), ("scale", (k, len(SCALE_AXES))), ("scale_spread", (k,))):
             _in_range(_array(getattr(pose, name), name, shape, where), name, where)
         if not math.isfinite(pose.roll):
             raise CommandError(f"{where}: roll must be a finite number")

@@ -9,8 +9,9 @@ Three gizmos, Blender's shapes:
 * the **twist ring**, a circle round the curve at the point, in the plane of the
   frame's v and w axes: dragging it twists the frames there (``Document.set_twist``) by
   the angle the cursor sweeps in that plane;
-* **scale handles** at the ends of the frame's v and w axes and on their diagonal:
-  dragging one scales the cross-section along v, w or both (``Document.set_scale``) by
+* **scale handles** at the ends of the frame's v and w axes, on their diagonal and on the
+  tangent u: dragging one scales the cross-section along v, w or both, or the curve along
+  itself (u: the limb gets longer; ``Document.set_scale``) by
   how far the cursor is from the point along the handle's direction on screen, relative
   to where the drag began.
 
@@ -44,8 +45,8 @@ SCALE_LIMITS = (0.05, 20.0)
 EDGE_ON_COS = 0.2
 
 #: Gizmo parts in picking order (the small handles first, the big ring last).
-PARTS = ("scale_v", "scale_w", "scale_both", "twist", "rotate")
-SCALE_AXES = {"scale_v": "v", "scale_w": "w", "scale_both": "both"}
+PARTS = ("scale_v", "scale_w", "scale_both", "scale_u", "twist", "rotate")
+SCALE_AXES = {"scale_v": "v", "scale_w": "w", "scale_both": "both", "scale_u": "u"}
 
 
 def axis_angle(axis, angle: float) -> np.ndarray:
@@ -121,6 +122,8 @@ class Gizmo:
             return self.v
         if part == "scale_w":
             return self.w
+        if part == "scale_u":
+            return self.u
         d = self.v + self.w
         return d / np.linalg.norm(d)
 
@@ -160,7 +163,7 @@ def _distance_to_loop(pixel: np.ndarray, loop: np.ndarray) -> float:
 def pick_gizmo(gizmo: Gizmo, camera: sdeform.Camera, pixel, tolerance_px: float = GIZMO_TOLERANCE_PX) -> str | None:
     """The gizmo part under ``pixel`` (one of :data:`PARTS`), or None."""
     pixel = np.asarray(pixel, dtype=np.float64).reshape(2)
-    for part in PARTS[:3]:
+    for part in SCALE_AXES:
         at, depth = camera.project(gizmo.handle(part)[None])
         if depth[0] > 0 and np.linalg.norm(at[0] - pixel) <= HANDLE_PX + tolerance_px:
             return part

@@ -21,6 +21,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 import sdeform
+from sdeform.skeleton import SCALE_AXES as FRAME_AXES
 
 from .keys import KEYMAP, Chord, action_for, shortcut_of  # noqa: F401  (re-exported)
 from .gizmo import (SCALE_AXES, SCALE_LIMITS, Gizmo, axis_angle, bone_rotation, gizmo_for, pick_gizmo, scale_ratio,
@@ -424,7 +425,7 @@ class Controller:
                 return lambda: doc.set_twist(cid, index, angle, spread=spread, drag=token)
         else:
             axis = SCALE_AXES[part]
-            start_v, start_w = (float(x) for x in curve.scale[index])
+            start_v, start_w, start_u = (float(x) for x in curve.scale[index])
 
             def pending_for(pixel):
                 ratio = float(np.clip(scale_ratio(gizmo, part, camera, pixel, press), *SCALE_LIMITS))
@@ -437,7 +438,7 @@ class Controller:
                         b = doc.set_scale(cid, index, float(np.clip(start_w * ratio, lo, hi)), spread=spread,
                                           axis="w", drag=token)
                         return a or b
-                    start = start_v if axis in ("both", "v") else start_w
+                    start = {"both": start_v, "v": start_v, "w": start_w, "u": start_u}[axis]
                     return doc.set_scale(cid, index, float(np.clip(start * ratio, lo, hi)), spread=spread,
                                          axis=axis, drag=token)
                 return scale
@@ -557,7 +558,8 @@ class Controller:
                                                             spread=self.spread))
 
     def set_scale(self, factor: float, axis: str = "both") -> Changes:
-        """Scale of the cross-section at the selected control point along ``axis`` (both, v or w)."""
+        """Scale at the selected control point along ``axis``: the cross-section (both, v or w) or
+        along the curve (u)."""
         return self._command(lambda sel: self.doc.set_scale(sel.curve, sel.point, factor, spread=self.spread,
                                                             axis=axis))
 
@@ -571,7 +573,7 @@ class Controller:
     def selected_values(self) -> dict | None:
         """The selected control point's values as the Document holds them now (None without one).
 
-        ``position`` (posed), ``twist`` (degrees), ``scale_v``, ``scale_w``.
+        ``position`` (posed), ``twist`` (degrees), ``scale_v``, ``scale_w``, ``scale_u`` (along).
         """
         sel = self.selection
         if sel is None or sel.point is None or sel.curve not in self.doc.curves:
@@ -579,7 +581,7 @@ class Controller:
         curve = self.doc.curves[sel.curve]
         return {"position": np.array(self.doc.posed_control_points(sel.curve)[sel.point]),
                 "twist": float(np.degrees(curve.twist[sel.point])),
-                "scale_v": float(curve.scale[sel.point, 0]), "scale_w": float(curve.scale[sel.point, 1])}
+                **{f"scale_{axis}": float(curve.scale[sel.point, column]) for column, axis in enumerate(FRAME_AXES)}}
 
     # -- history -----------------------------------------------------------------
 

@@ -16,6 +16,7 @@ import numpy as np
 import open3d.visualization.gui as gui
 
 import sdeform
+from sdeform.skeleton import SCALE_AXES
 
 from .gizmo import SCALE_LIMITS
 from .interaction import Changes, Mode, shortcut_of
@@ -84,9 +85,9 @@ class Panel:
         self.twist_edit = _row(grid, "Twist (deg)", gui.NumberEdit(gui.NumberEdit.DOUBLE), (-3600.0, 3600.0),
                                lambda value: self._on_value(lambda ctl: ctl.set_twist(float(value))))
         self.scale_edits = {
-            axis: _row(grid, f"Scale {axis}", gui.NumberEdit(gui.NumberEdit.DOUBLE), SCALE_LIMITS,
-                       lambda value, a=axis: self._on_value(lambda ctl: ctl.set_scale(float(value), axis=a)))
-            for axis in ("v", "w")}
+            axis: _row(grid, f"Scale {axis}" + (" (along)" if axis == "u" else ""), gui.NumberEdit(gui.NumberEdit.DOUBLE),
+                       SCALE_LIMITS, lambda value, a=axis: self._on_value(lambda ctl: ctl.set_scale(float(value), axis=a)))
+            for axis in SCALE_AXES}
         self.spread_edit = _row(grid, "Spread (points)", gui.NumberEdit(gui.NumberEdit.DOUBLE), (0.25, 32.0),
                                 lambda value: self._set_tool("spread", float(value)))
         for edit in self.position_edits + [self.twist_edit, *self.scale_edits.values()]:
@@ -158,12 +159,12 @@ class Panel:
             values = ctl.selected_values()
             has_point = values is not None
             if not has_point:  # disabled fields show the neutral values, not the last point's
-                values = {"position": (0.0, 0.0, 0.0), "twist": 0.0, "scale_v": 1.0, "scale_w": 1.0}
+                values = {"position": (0.0, 0.0, 0.0), "twist": 0.0, **{f"scale_{a}": 1.0 for a in SCALE_AXES}}
             for edit, value in zip(self.position_edits, values["position"]):
                 edit.double_value = float(value)
             self.twist_edit.double_value = values["twist"]
-            self.scale_edits["v"].double_value = values["scale_v"]
-            self.scale_edits["w"].double_value = values["scale_w"]
+            for axis, edit in self.scale_edits.items():
+                edit.double_value = values[f"scale_{axis}"]
             for edit in self.position_edits + [self.twist_edit, *self.scale_edits.values()]:
                 edit.enabled = has_point
             self.turn_button.enabled = has_point

@@ -38,7 +38,7 @@ BACKGROUND = np.array([0.16, 0.17, 0.19])
 #: Gizmo colours, Blender's: the view ring white, the twist ring yellow, v red, w green, both white.
 GIZMO_COLOURS = {"rotate": np.array([0.92, 0.92, 0.92]), "twist": np.array([1.00, 0.80, 0.10]),
                  "scale_v": np.array([0.95, 0.25, 0.25]), "scale_w": np.array([0.35, 0.85, 0.30]),
-                 "scale_both": np.array([0.92, 0.92, 0.92])}
+                 "scale_both": np.array([0.92, 0.92, 0.92]), "scale_u": np.array([0.30, 0.45, 0.95])}
 #: The part being dragged.
 ACTIVE_GIZMO_COLOUR = np.array([1.00, 0.55, 0.05])
 #: How much of its colour a hidden overlay item keeps (the rest is the background's).

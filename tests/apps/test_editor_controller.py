@@ -325,7 +325,7 @@ def test_numeric_entry_sets_the_documents_values_one_step_each_and_needs_a_point
     assert len(doc.history.commands) == 5  # one step per value typed
     curve = doc.curves[cid]
     assert curve.twist[3] == pytest.approx(np.radians(45.0))
-    assert curve.scale[3].tolist() == [1.5, 0.5] and curve.scale_spread[3] == 2.0
+    assert curve.scale[3].tolist() == [1.5, 0.5, 1.0] and curve.scale_spread[3] == 2.0
     values = ctl.selected_values()
     assert values["twist"] == pytest.approx(45.0) and (values["scale_v"], values["scale_w"]) == (1.5, 0.5)
     np.testing.assert_allclose(values["position"], [1.5, 0.25, 0.0], atol=1e-12)
@@ -370,7 +370,7 @@ def test_history_lists_every_step_numbered_and_jumps_there():
     ctl.jump_to(0)
     assert not doc.curves and ctl.selection is None
     ctl.jump_to(3)
-    assert doc.history.index == 3 and doc.curves[cid].scale[2].tolist() == [2.0, 2.0]
+    assert doc.history.index == 3 and doc.curves[cid].scale[2].tolist() == [2.0, 2.0, 1.0]
     assert ctl.jump_to(7) == Changes() and ctl.jump_to(3) == Changes()
     ctl.undo()
     assert ctl.message == "Undo: Scale curve 1 (now at step 2)"  # the history panel's numbering

@@ -80,6 +80,8 @@ def test_picking_finds_each_part_and_nothing_away_from_them():
     c = _px(g.center, ALONG)
     for part in ("scale_v", "scale_w", "scale_both"):
         assert gz.pick_gizmo(g, ALONG, _px(g.handle(part), ALONG) + [2, -1]) == part
+    side = gz.gizmo_for(doc, cid, 1, SIDE)
+    assert gz.pick_gizmo(side, SIDE, _px(side.handle("scale_u"), SIDE) + [2, -1]) == "scale_u"
     assert gz.pick_gizmo(g, ALONG, _px(g.twist_ring()[40], ALONG)) == "twist"
     assert gz.pick_gizmo(g, ALONG, _px(g.rotate_ring()[10], ALONG) + [1, 1]) == "rotate"
     assert gz.pick_gizmo(g, ALONG, c + [0.3 * gz.RING_PX, 0.1 * gz.RING_PX]) is None
@@ -161,14 +163,16 @@ def test_twist_ring_seen_edge_on_still_twists_along_its_tangent():
     assert abs(doc.curves[cid].twist[1]) > np.radians(5)
 
 
-@pytest.mark.parametrize("part, expected", [("scale_v", (2.0, 1.0)), ("scale_w", (1.0, 2.0)), ("scale_both", (2.0, 2.0))])
+@pytest.mark.parametrize("part, expected", [("scale_v", (2.0, 1.0, 1.0)), ("scale_w", (1.0, 2.0, 1.0)),
+                                            ("scale_both", (2.0, 2.0, 1.0)), ("scale_u", (1.0, 1.0, 2.0))])
 def test_scale_handles_scale_their_axes(part, expected):
     doc, cid = _doc()
     ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
     ctl.select(Selection(cid, 1))
-    g = ctl.gizmo(ALONG)
-    c, h = _px(g.center, ALONG), _px(g.handle(part), ALONG)
-    _drag(ctl, [h, c + 1.5 * (h - c), c + 2.0 * (h - c)], camera=ALONG)
+    camera = SIDE if part == "scale_u" else ALONG  # the u handle points along the curve: seen from the side
+    g = ctl.gizmo(camera)
+    c, h = _px(g.center, camera), _px(g.handle(part), camera)
+    _drag(ctl, [h, c + 1.5 * (h - c), c + 2.0 * (h - c)], camera=camera)
     np.testing.assert_allclose(doc.curves[cid].scale[1], expected, atol=1e-9)
     assert len(doc.history.commands) == 2
 
@@ -181,7 +185,7 @@ def test_both_handle_keeps_unequal_axes_in_proportion_in_one_step():
     g = ctl.gizmo(ALONG)
     c, h = _px(g.center, ALONG), _px(g.handle("scale_both"), ALONG)
     _drag(ctl, [h, c + 2.0 * (h - c)], camera=ALONG)
-    np.testing.assert_allclose(doc.curves[cid].scale[1], (3.0, 2.0), atol=1e-9)
+    np.testing.assert_allclose(doc.curves[cid].scale[1], (3.0, 2.0, 1.0), atol=1e-9)
     assert len(doc.history.commands) == 3
 
 

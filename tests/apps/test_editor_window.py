@@ -310,6 +310,6 @@ def test_sketch_drag_undo_redo_save_quit(display, tmp_path):
     ratio = gz.scale_ratio(g, "scale_v", camera, [scale_release["x"], scale_release["y"]],
                            [scale_press["x"], scale_press["y"]])
     assert ratio == pytest.approx(2.0, abs=0.15)
-    np.testing.assert_allclose(curve.scale[2], [twisted_curve.scale[2, 0] * ratio, twisted_curve.scale[2, 1]],
+    np.testing.assert_allclose(curve.scale[2], [twisted_curve.scale[2, 0] * ratio, *twisted_curve.scale[2, 1:]],
                                rtol=1e-3)  # the gizmo rebuilt from the reopened session
     np.testing.assert_array_equal(final, twisted)  # scaling moves no control point

@@ -158,7 +158,7 @@ def test_scale_is_interpolated_in_log_space_and_twist_additively():
     doc.set_twist(cid, 1, 2 * np.pi * 0.9)  # almost a whole turn: stays a turn, not -0.1 turn
     doc.set_key(2)
     mid = doc.pose_at(1.0)[cid]  # half-way in time, half-way in the ease
-    np.testing.assert_allclose(mid.scale[2], [2.0, 2.0], rtol=1e-12)  # sqrt(1 * 4), not 2.5
+    np.testing.assert_allclose(mid.scale[2], [2.0, 2.0, 1.0], rtol=1e-12)  # sqrt(1 * 4), not 2.5
     assert mid.twist[1] == pytest.approx(np.pi * 0.9, rel=1e-12)
 
 
@@ -269,7 +269,7 @@ def test_a_document_without_curves_has_nothing_to_key():
 def test_keys_with_out_of_range_values_are_refused_by_the_state_check():
     doc, cid = keyed_doc()
     pose = doc.keys[1.0]
-    bad = sdeform.Pose({cid: sdeform.CurvePose(**{**pose[cid].fields(), "scale": np.zeros((5, 2))})})
+    bad = sdeform.Pose({cid: sdeform.CurvePose(**{**pose[cid].fields(), "scale": np.zeros((5, 3))})})
     from sdeform.commands import SetKey
     before = snapshot(doc)
     with pytest.raises(KeyframeError, match="scale must lie in"):
@@ -388,7 +388,7 @@ def test_a_version_3_session_opens_through_the_migration_and_replays_identically
     assert again.positions.tobytes() == doc.positions.tobytes() and not again.keys
     again.undo()
     assert again.positions.tobytes() == MESH.vertices.tobytes()
-    assert session.parse_session(session.dumps_session(again)).format_version == session.FORMAT_VERSION == 4
+    assert session.parse_session(session.dumps_session(again)).format_version == session.FORMAT_VERSION == 5
 
 
 @pytest.mark.parametrize("damage, message", [

@@ -443,7 +443,7 @@ def test_a_version_1_file_opens_and_warns_only_when_it_links_curves(saved, tmp_p
         again = session.loads_session(resign(dict(outer, format_version=1), outer["payload"]))
     assert again.positions.tobytes() == linked.positions.tobytes()
     again.save(tmp_path / "new.sdeform")
-    assert session.read_session(tmp_path / "new.sdeform").format_version == session.FORMAT_VERSION == 4
+    assert session.read_session(tmp_path / "new.sdeform").format_version == session.FORMAT_VERSION == 5
 
 
 @pytest.mark.parametrize("version", [0, -1, "1", 1.0, True, None])

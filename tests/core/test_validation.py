@@ -73,7 +73,7 @@ def resign(outer: dict, payload: dict) -> bytes:
 
 
 @pytest.mark.parametrize("new, message", [
-    (lambda c: {"scale": np.full((3, 2), 1e7)}, r"scale must lie in \[1e-06, 1e\+06\]"),
+    (lambda c: {"scale": np.full((3, 3), 1e7)}, r"scale must lie in \[1e-06, 1e\+06\]"),
     (lambda c: {"twist_spread": np.full(3, 1e-7)}, "twist_spread must lie in"),
     (lambda c: {"scale_spread": np.full(3, 1e7)}, "scale_spread must lie in"),
     (lambda c: {"twist": np.array([0.0, 2e6, 0.0])}, "twist must lie in"),
@@ -441,7 +441,7 @@ def test_a_vertex_in_both_roi_and_end_side_is_refused_in_a_file():
 
 def test_a_restored_state_is_validated():
     doc, cid = one_curve()
-    bad = doc.state.with_curve_fields(cid, scale=np.full((3, 2), 1e9))
+    bad = doc.state.with_curve_fields(cid, scale=np.full((3, 3), 1e9))
     with pytest.raises(CommandError, match="scale must lie in"):
         doc.restore(bad)
 
