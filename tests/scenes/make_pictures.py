@@ -7,7 +7,7 @@ of two views, the rest figure with its curves where they were sketched, and
 the posed figure with the curves where they are posed. Both panels of a view
 share one camera, so sizes compare. Needs the shared models (SDEFORM_MODELS).
 ``make_pictures.py thesis`` draws only the thesis-results scenes (thesis_scenes.py):
-docs/images/thesis-bunny-ear.png and docs/images/thesis-horse-leg.png.
+docs/images/thesis-bunny-ear.png, docs/images/thesis-horse-leg.png and docs/images/thesis-armadillo-elbow.png.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from sdeform_apps import pictures  # noqa: E402
 
 from armadillo_pose import armadillo_pose  # noqa: E402
 from horse_walk import horse_walk  # noqa: E402
-from thesis_scenes import BUNNY, bunny_ear, horse_leg  # noqa: E402
+from thesis_scenes import BUNNY, arm_bend, bunny_ear, horse_leg  # noqa: E402
 
 PANEL = (640, 520)
 
@@ -77,6 +77,11 @@ def thesis_figures(models: Path, images: Path):
     figure(Posed(doc), [("side", (-1.0, 0.0, 0.0), (0.0, 0.0, 1.0))],
            [("rest, left side", "hock bent 60, rigid segments")],
            images / "thesis-horse-leg.png", margin=0.8)
+    armadillo = sdeform.load_mesh(models / "armadillo.obj")
+    scene, _ = arm_bend(armadillo, 90.0)
+    figure(scene, [("side", (-1.0, 0.2, 0.3), (0.0, 1.0, 0.0)), ("side", (-0.3, 1.0, 0.2), (0.0, 0.0, -1.0))],
+           [("rest, left side", "elbow bent 90"), ("rest, from above", "elbow bent 90")],
+           images / "thesis-armadillo-elbow.png", margin=0.9)
 
 
 def main():

@@ -1,7 +1,7 @@
 """Issue 18: the thesis' figure scenarios on the shared models (scenes in thesis_scenes.py).
 
 Figures measured when this was written are in the comments (stanford-bunny.obj: 35,947 vertices;
-horse.ply: 48,485; R the bounding radius).
+horse.ply: 48,485; armadillo.obj: 43,243; R the bounding radius).
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import sdeform
-from thesis_scenes import BUNNY, bone_residuals, bunny_ear, horse_leg, tip_turn_and_growth
+from thesis_scenes import BUNNY, arm_bend, bone_residuals, bunny_ear, detail_change, horse_leg, tip_turn_and_growth
 
 pytestmark = pytest.mark.models
 pytest.importorskip("open3d")
@@ -77,3 +77,22 @@ def test_rigid_segments_keep_the_bones_straighter_than_the_plain_curve(horse):
     rigid = bone_residuals(*horse_leg(horse, "hind_left", 60.0, rigid=True))
     plain = bone_residuals(*horse_leg(horse, "hind_left", 60.0, rigid=False))
     assert all(r < 0.5 * p for r, p in zip(rigid, plain)), (rigid, plain)
+
+
+@pytest.fixture(scope="module")
+def armadillo():
+    from sdeform_test_support import model_path
+
+    return sdeform.load_mesh(model_path("armadillo.obj"))
+
+
+def test_a_90_degree_elbow_keeps_the_armadillos_surface_detail(armadillo):
+    """Section 7.6: the detail's height over the smoothed surface, the smoothed surface bent by the
+    same curve (docs/math.md, Feature preservation), changes by 6.0% RMS over the arm's ROI (3,699
+    vertices) without the inner side of the elbow (848), where the slabs' planes cross (thesis 5.5);
+    with it, 38%. Figure 5.5's 12 frames give 17%: the measure sees steps."""
+    scene, turn = arm_bend(armadillo, 90.0)
+    assert detail_change(scene, turn) < 0.10
+    assert detail_change(scene, turn, n_frames=12) > 0.10
+    scene.doc.undo()
+    assert scene.doc.positions.tobytes() == armadillo.vertices.tobytes()

@@ -3,6 +3,8 @@
 * Figure 5.7: the Stanford bunny's ear twisted and scaled (a sketch stroke along the ear).
 * Figure 7.4: a horse leg with rigid segments bent at the knee (each leg's skeleton stroke of
   horse_walk.py, with three control points: hip, knee, fetlock).
+* Section 7.6: the armadillo's arm bent 90 degrees at the elbow keeps its surface detail
+  (:func:`arm_bend`, :func:`detail_change`; docs/math.md, Feature preservation).
 
 The measures read the curve's rest frames and ROI through the Document and its deformer.
 """
@@ -15,7 +17,10 @@ import sdeform
 from horse_walk import STROKES as HORSE_STROKES
 from horse_walk import X
 from horse_walk import cameras as horse_cameras
-from scene_kit import polyline, rigid_residual, rotation, tube_radius
+from armadillo_pose import JOINT as ELBOW
+from armadillo_pose import STROKES as ARMADILLO_STROKES
+from armadillo_pose import cameras as armadillo_cameras
+from scene_kit import Turn, build, inner_side, polyline, rigid_residual, rotation, tube_radius
 
 BUNNY = "stanford-bunny.obj"
 BUNNY_SIZE = 500
@@ -90,3 +95,58 @@ def bone_residuals(doc: sdeform.Document, cid: int) -> list[float]:
         length = float(np.linalg.norm(points[i + 1] - points[i]))
         out.append(rigid_residual(mesh.vertices[bone], doc.positions[bone]) / length)
     return out
+
+
+#: The armadillo's left arm (the viewer's) turned at the elbow about x, the arm pose's axis.
+ARM = "left_arm"
+#: Uniform-Laplacian smoothing steps (lambda 1/2) of the base surface the detail stands on: about
+#: 5 edge lengths (0.6 arm radii on armadillo.obj), wider than its bumps, narrower than the arm.
+DETAIL_SMOOTHING = 30
+
+
+def arm_bend(mesh, degrees: float = 90.0):
+    """(scene, turn): the armadillo's left arm alone (its sketch stroke of armadillo_pose.py),
+    bent ``degrees`` at the elbow."""
+    turn = Turn(ARM, ELBOW, -degrees, (1.0, 0.0, 0.0))
+    return build(mesh, armadillo_cameras(mesh), {ARM: ARMADILLO_STROKES[ARM]}, [], turns=[turn]), turn
+
+
+def smoothed(mesh, steps: int = DETAIL_SMOOTHING, vertices=None) -> np.ndarray:
+    """(n, 3) ``vertices`` (the mesh's by default) after ``steps`` of x <- (x + mean of the ring) / 2."""
+    import scipy.sparse as sp
+
+    adjacency = mesh.vertex_adjacency.astype(np.float64)
+    mean = sp.diags(1.0 / np.maximum(np.asarray(adjacency.sum(axis=1)).ravel(), 1.0)) @ adjacency
+    x = np.array(mesh.vertices if vertices is None else vertices, dtype=np.float64)
+    for _ in range(steps):
+        x = 0.5 * (x + mean @ x)
+    return x
+
+
+def detail_change(scene, turn, n_frames: int | None = None, steps: int = DETAIL_SMOOTHING,
+                  inner: bool = False) -> float:
+    """The RMS change of the surface detail's height over the arm's ROI (without the inner side of
+    the elbow unless ``inner``), over the RMS height at rest (docs/math.md, Feature preservation).
+
+    The detail is each vertex's offset from the smoothed surface, its height the offset along the
+    smoothed surface's normal there. At rest the smoothed rest mesh is the base; posed, the base is
+    that same smoothed mesh deformed by the same curves (bound to them as the mesh is), so the bend's
+    own shape is in the base and only what the deformation does to the detail is measured.
+    ``n_frames`` rebinds the curves with that many frames (figure 5.5's steps).
+    """
+    from sdeform.deformer import Deformer
+    from sdeform.mesh import vertex_normals
+
+    mesh, doc = scene.mesh, scene.doc
+    curves = list(doc.curves.values())
+    if n_frames is not None:
+        curves = [c.replace(n_frames=n_frames) for c in curves]
+    posed = doc.positions if n_frames is None else Deformer(mesh).positions(curves, doc.links)
+    base = smoothed(mesh, steps)
+    base_posed = Deformer(mesh.with_vertices(base)).positions(curves, doc.links)
+    h0 = np.einsum("ij,ij->i", mesh.vertices - base, vertex_normals(base, mesh.faces))
+    h1 = np.einsum("ij,ij->i", posed - base_posed, vertex_normals(base_posed, mesh.faces))
+    region = doc.curves[scene.ids[turn.curve]].region == sdeform.ROI
+    if not inner:
+        region[mesh.faces[inner_side(scene, turn)].ravel()] = False
+    return float(np.sqrt(np.mean((h1[region] - h0[region]) ** 2) / np.mean(h0[region] ** 2)))
