@@ -366,7 +366,7 @@ def group_matrices(frames: FrameField, carried_frames=()) -> np.ndarray:
     M[1:K, 3] = (A / D)[:, None] * u[:-1]
     M[1:K, 4] = -(B / D)[:, None] * u[:-1]
     M[1:K, 5] = -(C / D)[:, None] * u[:-1]
-    M[1:K, 6] = u[:-1]
+    M[1:K, 6] = frames.u_axis[:-1]  # alpha_fixed: scaled along like the slab's stretch
     return M  # the identity group K+1 stays zero
 
 

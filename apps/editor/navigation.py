@@ -319,4 +319,5 @@ MOUSE_BINDINGS = (
     ("Edit: drag the white ring", "turn the curve beyond the selected point about the view axis", "R (view ring)"),
     ("Edit: drag the yellow ring", "twist the frames at the selected point", "R Y Y (about the bone)"),
     ("Edit: drag a red/green/white dot", "scale the cross-section along v / w / both", "S with axis"),
+    ("Edit: drag the blue dot", "scale along the curve (u): the limb gets longer", "S Y Y (along the bone)"),
 )

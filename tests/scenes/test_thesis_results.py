@@ -88,7 +88,7 @@ def armadillo():
 
 def test_a_90_degree_elbow_keeps_the_armadillos_surface_detail(armadillo):
     """Section 7.6: the detail's height over the smoothed surface, the smoothed surface bent by the
-    same curve (docs/math.md, Feature preservation), changes by 6.0% RMS over the arm's ROI (3,699
+    same curve (docs/math.md, Feature preservation), changes by 6.05% RMS over the arm's ROI (3,699
     vertices) without the inner side of the elbow (848), where the slabs' planes cross (thesis 5.5);
     with it, 38%. Figure 5.5's 12 frames give 17%: the measure sees steps."""
     scene, turn = arm_bend(armadillo, 90.0)
