@@ -148,7 +148,7 @@ class Document:
         L, t = self.deformer.world_map(curve.id)
         if np.array_equal(L, np.eye(3)) and not t.any():
             return own
-        return FrameField(own.t, own.positions @ L.T + t, own.u @ L.T, own.v @ L.T, own.w @ L.T)
+        return FrameField(own.t, own.positions @ L.T + t, own.u @ L.T, own.v @ L.T, own.w @ L.T, own.along)
 
     def world_map(self, curve_id: int) -> tuple[np.ndarray, np.ndarray]:
         """(L (3, 3), t (3,)): where a curve's own space is in the world, ``world = L @ own + t``.

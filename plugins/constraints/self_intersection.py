@@ -410,7 +410,7 @@ def turn_apart(frames: FrameField, rho, rest_pairs=None, compiled: bool | None =
         LX, LY, limit_j = pairs.pair_limits()
         pairs.turned = int(_compiled_pass()(pairs.P, pairs.U, V, W, pairs.PU, pairs.CPU, pairs.rho2, LX, LY,
                                             limit_j, depth, dirty, _MAX_TURNS, _PARALLEL))
-        return FrameField(frames.t, frames.positions, pairs.U, V, W), pairs
+        return FrameField(frames.t, frames.positions, pairs.U, V, W, frames.along), pairs
     for k in range(max(1, int(np.argmax(dirty))), len(dirty)):
         if not dirty[k]:
             continue
@@ -422,7 +422,7 @@ def turn_apart(frames: FrameField, rho, rest_pairs=None, compiled: bool | None =
             pairs.refresh(k, depth, dirty)
             moved = True
         pairs.turned += moved
-    return FrameField(frames.t, frames.positions, pairs.U, V, W), pairs
+    return FrameField(frames.t, frames.positions, pairs.U, V, W, frames.along), pairs
 
 
 class SelfIntersection:
