@@ -185,7 +185,7 @@ def cmd_render(args) -> int:
         for cid in doc.curves:
             field = doc.frame_field(cid)
             items.append(pictures.LineItem(pictures.polyline_segments(field.positions)))
-            items.append(pictures.MarkerItem(doc.curves[cid].control_points))
+            items.append(pictures.MarkerItem(doc.posed_control_points(cid)))
     camera = pictures.camera_for(positions, view=args.view, width=args.width, height=args.height)
     pictures.render_meshes(items, camera, path=args.out)
     print(f"wrote {printable(args.out, limit=4096)} ({args.width}x{args.height}, {args.view} view)")

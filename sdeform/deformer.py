@@ -27,7 +27,8 @@ import numpy as np
 from .blending import CurveBlend, compute_blends, frame_index
 from .binding import Binding, bind_vertices, direction_features, displace_sorted, group_matrices
 from .curves import catmull_rom_tangents
-from .frames import FrameField, interpolate_values, rest_frames, scale_along, transported_frames, twist_and_scale
+from .frames import (FrameField, interpolate_values, rest_frames, segment_means, stretch_polygon, transported_frames,
+                     twist_and_scale)
 from .mesh import Mesh, fitted_rotations
 from .posesum import PoseSum, Term, matrix_change, restrict
 from .protocols import PosedCurve
@@ -87,9 +88,20 @@ def _weighted(sorted_displacement: np.ndarray, binding: Binding, curve: Curve, w
     return disp
 
 
+def along_stretch(curve: Curve) -> tuple[np.ndarray, np.ndarray] | None:
+    """How ``curve``'s scale along itself stretches it, or None where it has none: (k-1,) the factor
+    of each segment (the mean of the spread factor over it) and (k,) the factor at each control
+    point (docs/math.md, Scale along the curve)."""
+    if not (curve.scale[:, 2] != 1).any():
+        return None
+    log_u, n = np.log(curve.scale[:, 2]), curve.n_points
+    at_points = np.exp(interpolate_values(log_u, curve.scale_spread, n, np.arange(n) / (n - 1)))
+    return segment_means(log_u, curve.scale_spread, n), at_points
+
+
 def hanging_by_end(curves: list[Curve], links) -> set[int]:
     """Ids of the curves scaled along the curve that hang from a parent by their last control point:
-    they scale along about that joint, not about their start (docs/math.md, Scale)."""
+    they scale along about that joint, not about their start (docs/math.md, Scale along the curve)."""
     along = {c.id: c for c in curves if (c.scale[:, 2] != 1).any()}
     if not along or not links:
         return set()
@@ -290,22 +302,27 @@ class Deformer:
     # -- per frame -----------------------------------------------------------
 
     def frames(self, curve: Curve, rest: FrameField, anchor_end: bool = False) -> FrameField:
-        """Current frames of ``curve``: transported, rolled, twisted, scaled (across, then along about
-        its first frame, or its last with ``anchor_end``), constrained."""
+        """Current frames of ``curve``: through its control points stretched along the curve (about
+        its first point, or its last with ``anchor_end``), transported, rolled, twisted, scaled
+        (across, and along: ``FrameField.along``), constrained."""
         pts = curve.control_points
-        if pts is curve.rest_control_points or np.array_equal(pts, curve.rest_control_points):
+        stretch = along_stretch(curve)
+        if stretch is None and (pts is curve.rest_control_points or np.array_equal(pts, curve.rest_control_points)):
             frames = rest  # exactly: an unedited curve displaces by exactly zero
-        else:
+        elif stretch is None:
             frames = transported_frames(pts, self.tangents(curve, pts), rest)
+        else:  # each segment's chord times its factor, each tangent times its point's: a segment whose
+            # factors are all 1 keeps its shape, bit for bit
+            tangents = self.tangents(curve, pts) * stretch[1][:, None]
+            frames = transported_frames(stretch_polygon(pts, stretch[0], anchor_end), tangents, rest)
         n = curve.n_points
         angles = curve.roll + interpolate_values(curve.twist, curve.twist_spread, n, frames.t)
         log_scale = np.log(curve.scale)
         sv = np.exp(interpolate_values(log_scale[:, 0], curve.scale_spread, n, frames.t))
         sw = np.exp(interpolate_values(log_scale[:, 1], curve.scale_spread, n, frames.t))
         frames = twist_and_scale(frames, angles, sv, sw)
-        if (curve.scale[:, 2] != 1).any():
-            su = np.exp(interpolate_values(log_scale[:, 2], curve.scale_spread, n, frames.t))
-            frames = scale_along(frames, su, anchor_end)
+        if stretch is not None:
+            frames = replace(frames, along=np.exp(interpolate_values(log_scale[:, 2], curve.scale_spread, n, frames.t)))
         for constraint, params in self._constraints(curve):
             adjust = getattr(constraint, "adjust_frames", None)
             if adjust is not None:

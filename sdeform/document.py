@@ -12,10 +12,11 @@ import numpy as np
 from .animation import export_animation
 from .commands import (AddHandle, DeleteCurve, DeleteKey, EditCurve, MoveKey, SetKey, SetLinks, freeze_params,
                        merge_curve_data, sum_offsets)
-from .deformer import Deformer
+from .deformer import Deformer, along_stretch, hanging_by_end
 from .errors import CommandError, HandleError, KeyframeError, MeshError, PluginError, SdeformError
 from .curves import catmull_rom_tangents
-from .frames import DEFAULT_FRAMES, FrameField, adaptive_frame_count, rotate_onto, sample_curve
+from .frames import (DEFAULT_FRAMES, FrameField, adaptive_frame_count, rotate_onto, sample_curve, stretch_polygon,
+                     unstretch_polygon)
 from .blending import frame_index
 from .history import Command, CommandStack
 from .io import posed_mesh, write_mesh
@@ -199,16 +200,38 @@ class Document:
 
     def posed_control_points(self, curve_id: int) -> np.ndarray:
         """(k, 3) where a curve's control points are in the posed figure: drawn, picked and
-        dragged there. A child's own control points carried by its parents (:meth:`world_map`)."""
+        dragged there. A child's own control points carried by its parents (:meth:`world_map`),
+        stretched by the curve's scale along itself (docs/math.md, Scale along the curve)."""
+        curve = self.curve(curve_id)
         L, t = self.world_map(curve_id)
-        return self.curve(curve_id).control_points @ L.T + t
+        points, stretch = curve.control_points, along_stretch(curve)
+        if stretch is not None:
+            points = stretch_polygon(points, stretch[0], self._anchored_at_end(curve))
+        return points @ L.T + t
 
-    def _own_points(self, curve: Curve, posed_points: np.ndarray) -> np.ndarray:
-        """Posed (world) points in the curve's own space (the inverse of :meth:`world_map`)."""
+    def _anchored_at_end(self, curve: Curve) -> bool:
+        return curve.id in hanging_by_end(list(self._state.curves.values()), self._state.links)
+
+    def _own_points(self, curve: Curve, posed_points: np.ndarray, indices) -> np.ndarray:
+        """(k, 3) the curve's own control points that put ``indices`` at ``posed_points`` in the posed
+        figure and leave its other control points where they are seen (the inverse of
+        :meth:`posed_control_points`)."""
         L, t = self.world_map(curve.id)
-        if np.array_equal(L, np.eye(3)) and not t.any():
-            return posed_points
-        return np.linalg.solve(L, (posed_points - t).T).T
+        identity = np.array_equal(L, np.eye(3)) and not t.any()
+        points, stretch = np.array(curve.control_points), along_stretch(curve)
+        if stretch is None:
+            points[indices] = posed_points if identity else np.linalg.solve(L, (posed_points - t).T).T
+            return points
+        posed = self.posed_control_points(curve.id)
+        posed[indices] = posed_points
+        own = posed if identity else np.linalg.solve(L, (posed - t).T).T
+        at_end = self._anchored_at_end(curve)
+        own = unstretch_polygon(own, stretch[0], at_end)
+        moved = np.asarray(indices, dtype=np.int64).reshape(-1)
+        if moved.size:  # the points on the anchor's side of every moved one keep their bits
+            keep = slice(moved.max() + 1, None) if at_end else slice(0, moved.min())
+            own[keep] = curve.control_points[keep]
+        return own
 
     def curve(self, curve_id) -> Curve:
         """The curve with this id; CommandError listing the ids there are."""
@@ -560,7 +583,10 @@ class Document:
         if targets:
             indices = list(targets)
             given = np.array([targets[i] for i in indices])
-            points[indices] = self._own_points(curve, given) if posed else given
+            if posed:
+                points = self._own_points(curve, given, indices)
+            else:
+                points[indices] = given
         return self._edit(curve.id, f"Move curve {curve.id}", drag, control_points=points)
 
     def transform_curve(self, curve_id: int, rotation, translation=(0.0, 0.0, 0.0), drag: Any = None) -> bool:
@@ -604,8 +630,7 @@ class Document:
             return self.transform_curve(curve.id, R, pivot - R @ pivot, drag=drag)
         turned = posed.copy()
         turned[i + 1:] = (posed[i + 1:] - pivot) @ R.T + pivot
-        points = np.array(curve.control_points)
-        points[i + 1:] = self._own_points(curve, turned[i + 1:])
+        points = self._own_points(curve, turned[i + 1:], np.arange(i + 1, curve.n_points))
         twist = _twist_to_follow(self, curve, i, points, R)
         return self._edit(curve.id, f"Turn curve {curve.id} at point {i}", drag, control_points=points, twist=twist)
 

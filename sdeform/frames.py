@@ -51,7 +51,7 @@ class FrameField:
     positions : (K, 3) float64 curve points p_k.
     u, v, w : (K, 3) float64 frame axes; u is the unit tangent. v and w may
         be scaled (non-unit) after :func:`twist_and_scale`.
-    along : (K,) float64 scale of the u axis after :func:`scale_along`, or None (1): frame k maps
+    along : (K,) float64 scale of the u axis (scale along the curve), or None (1): frame k maps
         local (a, b, c) to ``positions[k] + a along[k] u[k] + b v[k] + c w[k]``. u itself stays the
         unit tangent (the normal of plane k).
     """
@@ -274,25 +274,41 @@ def twist_and_scale(frames: FrameField, angles, scale_v, scale_w) -> FrameField:
     return FrameField(frames.t, frames.positions, frames.u, v, w, frames.along)
 
 
-def scale_along(frames: FrameField, scale_u, anchor_end: bool = False) -> FrameField:
-    """Frames scaled along the curve by (K,) factors ``scale_u`` (docs/math.md, Scale).
+#: Samples per segment for the mean of a factor spread along the curve (midpoint rule: the mean
+#: of 2^t over a segment to 1e-6).
+ALONG_SAMPLES = 256
 
-    Each step between frames k and k+1 grows by the mean of their factors
-    (``p''_{k+1} - p''_k = (s_k + s_{k+1}) / 2 (p_{k+1} - p_k)``), about the
-    curve's first frame, or its last with ``anchor_end`` (a curve that hangs
-    from its parent by its end), which stays where it is; and each frame's u
-    axis is scaled by its own factor (``along``), which the rigid end groups
-    and the children a frame carries take. All factors 1 give ``frames``
-    itself.
-    """
-    scale_u = np.asarray(scale_u, dtype=np.float64)
-    if np.all(scale_u == 1):
-        return frames
-    steps = (0.5 * (scale_u[:-1] + scale_u[1:]) - 1.0)[:, None] * np.diff(frames.positions, axis=0)
-    shift = np.zeros_like(frames.positions)
-    if anchor_end:  # p''_k = p_k - sum_{j >= k} (s_j - 1) (p_{j+1} - p_j): exactly p_k past the last change
+
+def segment_means(log_values, spreads, n_points: int) -> np.ndarray:
+    """(k-1,) the mean over each segment between control points of exp(the log values spread along
+    the curve as :func:`interpolate_values` spreads them)."""
+    offsets = (np.arange(ALONG_SAMPLES) + 0.5) / ALONG_SAMPLES
+    t = (np.arange(n_points - 1)[:, None] + offsets[None, :]).ravel() / (n_points - 1)
+    values = np.exp(interpolate_values(log_values, spreads, n_points, t))
+    return values.reshape(n_points - 1, ALONG_SAMPLES).mean(axis=1)
+
+
+def stretch_polygon(points, factors, anchor_end: bool = False) -> np.ndarray:
+    """(k, 3) control points with each segment j grown by ``factors[j]``, about the first point, or
+    the last with ``anchor_end`` (docs/math.md, Scale along the curve). Points before the first
+    factor that is not 1 (after the last, with ``anchor_end``) keep their bits."""
+    points = np.asarray(points, dtype=np.float64)
+    steps = (np.asarray(factors) - 1.0)[:, None] * np.diff(points, axis=0)
+    return points + _cumulative(steps, anchor_end)
+
+
+def unstretch_polygon(stretched, factors, anchor_end: bool = False) -> np.ndarray:
+    """The inverse of :func:`stretch_polygon`: the points that ``factors`` stretch to ``stretched``."""
+    stretched = np.asarray(stretched, dtype=np.float64)
+    steps = (1.0 / np.asarray(factors) - 1.0)[:, None] * np.diff(stretched, axis=0)
+    return stretched + _cumulative(steps, anchor_end)
+
+
+def _cumulative(steps: np.ndarray, anchor_end: bool) -> np.ndarray:
+    """(k, 3) shift of each point: the steps before it, or minus those after it with ``anchor_end``."""
+    shift = np.zeros((steps.shape[0] + 1, 3))
+    if anchor_end:
         shift[:-1] = -np.cumsum(steps[::-1], axis=0)[::-1]
     else:
         shift[1:] = np.cumsum(steps, axis=0)
-    along = scale_u if frames.along is None else frames.along * scale_u
-    return FrameField(frames.t, frames.positions + shift, frames.u, frames.v, frames.w, along)
+    return shift

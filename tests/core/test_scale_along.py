@@ -12,7 +12,8 @@ import pytest
 import sdeform
 from sdeform import session
 from sdeform.errors import CommandError
-from sdeform.frames import scale_along
+from sdeform.blending import frame_index
+from sdeform.frames import stretch_polygon, unstretch_polygon
 from sdeform.shapes import cylinder
 from sdeform_test_support import snapshot
 
@@ -20,11 +21,11 @@ TUBE = cylinder(radius=0.5, length=4.0, segments=24, rings=64, caps=False)
 RADIUS = 0.5
 
 
-def _tube(points=None):
+def _tube(points=None, n_frames=None):
     doc = sdeform.Document(TUBE)
     if points is None:  # the axis, beyond both ends of the tube: every vertex in the ROI
         points = np.stack([np.linspace(-2.5, 2.5, 5), np.zeros(5), np.zeros(5)], 1)
-    (cid,) = doc.add_handle("polyline", points=points)
+    (cid,) = doc.add_handle("polyline", points=points, n_frames=n_frames)
     return doc, cid
 
 
@@ -43,8 +44,8 @@ def test_factors_of_one_along_change_no_bit():
     doc, cid = _tube()
     _bent(doc, cid)
     before = doc.positions.copy()
-    frames = doc.frame_field(cid)
-    assert scale_along(frames, np.ones(frames.n_frames)) is frames
+    points = doc.curves[cid].control_points
+    assert stretch_polygon(points, np.ones(4)).tobytes() == points.tobytes()
     doc.set_scale(cid, 3, 1.7, axis="u", spread=2)
     assert not np.array_equal(doc.positions, before)
     doc.set_scale(cid, 3, 1.0, axis="u", spread=3)  # back to 1 by a new edit (not undo), another spread
@@ -86,7 +87,7 @@ def test_a_middle_section_scaled_along_moves_nothing_before_it_and_shifts_what_i
     # the section [-1.25, 1.25] grows by the mean factor over it: the factor is 2^h for a hat h from 0
     # to 1 and back (interpolated in log space), whose mean is 1 / ln 2; what lies after it shifts by
     # that growth, unscaled (factor 1 there)
-    np.testing.assert_allclose(p[after, 0] - rest[after, 0], 2.5 * (1 / np.log(2) - 1), atol=1e-4)
+    np.testing.assert_allclose(p[after, 0] - rest[after, 0], 2.5 * (1 / np.log(2) - 1), atol=1e-5)
     np.testing.assert_allclose(p[:, 1:], rest[:, 1:], atol=1e-6)
     assert np.all(np.diff(p[np.argsort(rest[:, 0]), 0]) >= -1e-6)  # still in order along the axis: no fold
 
@@ -132,8 +133,45 @@ def test_a_child_hanging_by_its_end_scales_about_that_joint_and_a_parent_carries
         doc.set_scale(child, i, 1.0, axis="u")
         doc.set_scale(parent, i, 1.5, axis="u")
     # the parent grows away from its start: its end, and the child hanging there, move 1.25 along x
+    np.testing.assert_allclose(doc.posed_control_points(parent)[3], joint + [1.25, 0, 0], atol=1e-9)
     np.testing.assert_allclose(doc.posed_control_points(child)[3], joint + [1.25, 0, 0], atol=1e-9)
     assert doc.positions[tip, 0] > TUBE.vertices[tip, 0] + 1.0
+
+
+def test_the_stretch_of_the_control_polygon_inverts():
+    rng = np.random.default_rng(5)
+    points, factors = rng.normal(size=(6, 3)), rng.uniform(0.3, 3.0, size=5)
+    for at_end in (False, True):
+        stretched = stretch_polygon(points, factors, at_end)
+        np.testing.assert_allclose(np.diff(stretched, axis=0), factors[:, None] * np.diff(points, axis=0), atol=1e-12)
+        fixed = -1 if at_end else 0
+        assert stretched[fixed].tobytes() == points[fixed].tobytes()
+        np.testing.assert_allclose(unstretch_polygon(stretched, factors, at_end), points, atol=1e-12)
+
+
+def test_control_points_are_seen_on_the_stretched_curve_and_drags_land_under_the_cursor():
+    doc, cid = _tube(n_frames=201)  # a frame on every control point
+    _bent(doc, cid)
+    doc.set_scale(cid, 2, 1.8, axis="u", spread=2)
+    curve = doc.curves[cid]
+    posed = doc.posed_control_points(cid)
+    frames = doc.frame_field(cid)
+    on_curve = frames.positions[[frame_index(curve, i) for i in range(curve.n_points)]]
+    np.testing.assert_allclose(posed, on_curve, atol=1e-12)  # drawn and picked where the curve passes
+    assert posed[:1].tobytes() == curve.control_points[:1].tobytes()  # the start is the fixed point
+    target = posed[3] + [0.1, -0.2, 0.05]
+    doc.move_control_points(cid, {3: target})
+    after = doc.posed_control_points(cid)
+    np.testing.assert_allclose(after[3], target, atol=1e-12)
+    np.testing.assert_allclose(np.delete(after, 3, axis=0), np.delete(posed, 3, axis=0), atol=1e-12)
+    assert doc.curves[cid].control_points[:3].tobytes() == curve.control_points[:3].tobytes()
+    R = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    before = doc.posed_control_points(cid)
+    doc.rotate_joint(cid, 1, R)  # bone lengths, as seen, are kept
+    turned = doc.posed_control_points(cid)
+    np.testing.assert_allclose(np.linalg.norm(np.diff(turned, axis=0), axis=1),
+                               np.linalg.norm(np.diff(before, axis=0), axis=1), rtol=1e-12)
+    np.testing.assert_allclose(turned[2:] - turned[1], (before[2:] - before[1]) @ R.T, atol=1e-12)
 
 
 def test_undo_and_redo_of_scale_along_are_bit_exact():
