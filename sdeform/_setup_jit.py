@@ -98,6 +98,86 @@ def ring_distances(indptr, indices, allowed, seeds):
 
 
 @njit(cache=True)
+def touching(indptr, indices, mask):
+    """(n,) bool: the vertices with a neighbour in ``mask`` (the graph is symmetric: the
+    neighbours of the mask's vertices), from the mask's rows only."""
+    n = mask.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    for v in range(n):
+        if mask[v]:
+            for j in range(indptr[v], indptr[v + 1]):
+                out[indices[j]] = True
+    return out
+
+
+@njit(cache=True)
+def _root(parent, v):
+    """The root of ``v`` in the union-find forest ``parent``, halving the path on the way."""
+    while parent[v] != v:
+        parent[v] = parent[parent[v]]
+        v = parent[v]
+    return v
+
+
+@njit(cache=True)
+def seeded_components(indptr, indices, allowed, window, seeds):
+    """(n,) bool: the ``allowed`` vertices connected to an allowed seed by edges whose two ends are
+    allowed and share a ``window`` number (all one number: connected through allowed vertices).
+
+    One sweep over the vertices in index order, joining each allowed vertex with its neighbours
+    of lower index across such edges (union-find, the lowest index the root): the graph is read
+    in sequence, where a breadth-first search reads it in the order it reaches the vertices. Its
+    cost is the allowed vertices, where the search's is what it reaches: the caller picks."""
+    n = allowed.shape[0]
+    parent = np.empty(n, dtype=np.int32)
+    for v in range(n):
+        parent[v] = v
+    for v in range(n):
+        if allowed[v]:
+            rv = _root(parent, v)
+            for j in range(indptr[v], indptr[v + 1]):
+                w = indices[j]
+                if w < v and allowed[w] and window[w] == window[v]:
+                    rw = _root(parent, w)
+                    if rw < rv:
+                        parent[rv] = rw
+                        rv = rw
+                    elif rv < rw:
+                        parent[rw] = rv
+    hit = np.zeros(n, dtype=np.bool_)
+    for i in range(seeds.shape[0]):
+        s = seeds[i]
+        if allowed[s]:
+            hit[_root(parent, s)] = True
+    out = np.zeros(n, dtype=np.bool_)
+    for v in range(n):
+        if allowed[v]:
+            out[v] = hit[_root(parent, v)]
+    return out
+
+
+@njit(cache=True)
+def between_planes(vertices, origin0, normal0, origin1, normal1, tol, referenced):
+    """(s0, s1, inside) of :func:`sdeform.regions.segment_between_planes`: each vertex's signed
+    distances to the two planes (``x.n - o.n``, summed by coordinates in order) and whether it is
+    referenced and on the positive side of both within ``tol``; one pass."""
+    n = vertices.shape[0]
+    s0 = np.empty(n)
+    s1 = np.empty(n)
+    inside = np.empty(n, dtype=np.bool_)
+    c0 = origin0[0] * normal0[0] + origin0[1] * normal0[1] + origin0[2] * normal0[2]
+    c1 = origin1[0] * normal1[0] + origin1[1] * normal1[1] + origin1[2] * normal1[2]
+    for i in range(n):
+        x0, x1, x2 = vertices[i, 0], vertices[i, 1], vertices[i, 2]
+        a = x0 * normal0[0] + x1 * normal0[1] + x2 * normal0[2] - c0
+        b = x0 * normal1[0] + x1 * normal1[1] + x2 * normal1[2] - c1
+        s0[i] = a
+        s1[i] = b
+        inside[i] = a >= -tol and b >= -tol and referenced[i]
+    return s0, s1, inside
+
+
+@njit(cache=True)
 def binding_features(vertices, order, groups, T, frame_of, threshold, n_frames, out):
     """Fill ``out`` (n, 7) float32 with :func:`sdeform.binding.bind_vertices`' sorted features: row i is
     vertex ``order[i]`` of group ``groups[i]``, in the local coordinates of frame ``frame_of[group]``
@@ -136,6 +216,17 @@ def binding_features(vertices, order, groups, T, frame_of, threshold, n_frames, 
             out[i, 4] = 0.0
             out[i, 5] = 0.0
             out[i, 6] = alpha
+
+
+@njit(cache=True, fastmath={"nnan", "ninf", "nsz"})
+def _smallest(values, m):
+    """The smallest of ``values[:m]`` (m >= 1), all finite: a reduction the compiler vectorises
+    (the flags say no NaN, infinity or sign of zero to keep; a minimum of finite numbers is exact
+    in any order)."""
+    low = values[0]
+    for k in range(1, m):
+        low = min(low, values[k])
+    return low
 
 
 @njit(cache=True)
@@ -198,10 +289,87 @@ def nearest_origin(points, origins_by_coordinate, block, out):
             for k in range(m):  # (vectorised)
                 a, c, d = x0 - ox[s + k], x1 - oy[s + k], x2 - oz[s + k]
                 dist[k] = a * a + c * c + d * d
-            for k in range(m):
-                if dist[k] < best or (dist[k] == best and s + k < best_j):
-                    best, best_j = dist[k], s + k
+            low = _smallest(dist, m)
+            if low <= best:  # the run's first origin that near; the lowest index among equal ones
+                k = 0
+                while dist[k] != low:
+                    k += 1
+                if low < best or s + k < best_j:
+                    best, best_j = low, s + k
         out[i] = best_j
+
+
+@njit(cache=True)
+def side_labels(indptr, indices, roi, start_value, end_value, roi_label, start_label, end_label):
+    """(region (n,) int8, unreached (n,) bool) of :func:`sdeform.regions.label_sides` before its
+    unreached components are labelled: the border (outside vertices with a ROI neighbour) seeds
+    START where ``start_value < end_value``, else END; an outside vertex takes the side whose seeds
+    are fewer rings away through outside vertices, and where both are as near, START where
+    ``start_value < end_value``, else END (the seeds' rule); vertices no seed reaches are END
+    and marked unreached.
+
+    One breadth-first search from both sides' seeds: each vertex keeps its ring and the sides
+    (bits 1: START, 2: END) whose seeds are that near, the union of those of its neighbours one
+    ring nearer (all of them are expanded before it is). The border is found from the smaller of
+    the ROI and the outside."""
+    n = roi.shape[0]
+    n_roi = 0
+    for v in range(n):
+        if roi[v]:
+            n_roi += 1
+    sides = np.zeros(n, dtype=np.int8)
+    ring = np.full(n, -1, dtype=np.int32)
+    queue = np.empty(n - n_roi, dtype=np.int64)
+    tail = 0
+    if n_roi <= n - n_roi:  # the outside neighbours of ROI vertices
+        for v in range(n):
+            if roi[v]:
+                for j in range(indptr[v], indptr[v + 1]):
+                    w = indices[j]
+                    if not roi[w] and ring[w] < 0:
+                        ring[w] = 0
+                        queue[tail] = w
+                        tail += 1
+    else:  # the outside vertices with a ROI neighbour
+        for v in range(n):
+            if not roi[v]:
+                for j in range(indptr[v], indptr[v + 1]):
+                    if roi[indices[j]]:
+                        ring[v] = 0
+                        queue[tail] = v
+                        tail += 1
+                        break
+    for i in range(tail):
+        v = queue[i]
+        sides[v] = 1 if start_value[v] < end_value[v] else 2
+    head = 0
+    while head < tail:
+        v = queue[head]
+        head += 1
+        nxt = ring[v] + 1
+        for j in range(indptr[v], indptr[v + 1]):
+            w = indices[j]
+            if roi[w]:
+                continue
+            if ring[w] < 0:
+                ring[w] = nxt
+                sides[w] = sides[v]
+                queue[tail] = w
+                tail += 1
+            elif ring[w] == nxt:
+                sides[w] |= sides[v]
+    region = np.empty(n, dtype=np.int8)
+    unreached = np.zeros(n, dtype=np.bool_)
+    for v in range(n):
+        if roi[v]:
+            region[v] = roi_label
+        elif sides[v] == 1 or (sides[v] == 3 and start_value[v] < end_value[v]):
+            region[v] = start_label
+        else:
+            region[v] = end_label
+            if sides[v] == 0:
+                unreached[v] = True
+    return region, unreached
 
 
 @njit(cache=True)
@@ -231,31 +399,6 @@ def seed_components(indptr, indices, allowed, seeds):
                     tail += 1
         label += 1
     return comp
-
-
-@njit(cache=True)
-def restricted_rows(indptr, indices, mask):
-    """(indptr, indices) of the CSR graph keeping, in the rows of ``mask`` vertices, their edges to
-    other ``mask`` vertices in their order (rows outside the mask are empty)."""
-    n = mask.shape[0]
-    out_ptr = np.zeros(n + 1, dtype=indptr.dtype)
-    count = 0
-    for v in range(n):
-        if mask[v]:
-            for j in range(indptr[v], indptr[v + 1]):
-                if mask[indices[j]]:
-                    count += 1
-        out_ptr[v + 1] = count
-    out = np.empty(count, dtype=indices.dtype)
-    k = 0
-    for v in range(n):
-        if mask[v]:
-            for j in range(indptr[v], indptr[v + 1]):
-                w = indices[j]
-                if mask[w]:
-                    out[k] = w
-                    k += 1
-    return out_ptr, out
 
 
 @njit(cache=True)
@@ -334,6 +477,37 @@ def nearest_sample(points, samples):
             for c in range(d):
                 t = points[i, c] - samples[j, c]
                 s += t * t
+            if s < best:
+                best = s
+                arg = j
+        out[i] = arg
+    return out
+
+
+@njit(cache=True)
+def pixel_bands(vertices, rows, view, samples):
+    """(r,) int64 the nearest of ``samples`` (k, 2 pixels; the first of equals) to each vertex of
+    ``rows`` seen through ``view`` (eye 3, right 3, up 3, forward 3, focal, half width, half height),
+    -1 for a vertex not in front of the eye: the projection summed coordinate by coordinate, as
+    regions.pixel_bands does with numpy."""
+    out = np.empty(rows.shape[0], dtype=np.int64)
+    k = samples.shape[0]
+    e0, e1, e2 = view[0], view[1], view[2]
+    for i in range(rows.shape[0]):
+        v = rows[i]
+        p0, p1, p2 = vertices[v, 0] - e0, vertices[v, 1] - e1, vertices[v, 2] - e2
+        depth = p0 * view[9] + p1 * view[10] + p2 * view[11]
+        if not depth > 0.0:
+            out[i] = -1
+            continue
+        x = view[12] * (p0 * view[3] + p1 * view[4] + p2 * view[5]) / depth + view[13]
+        y = -view[12] * (p0 * view[6] + p1 * view[7] + p2 * view[8]) / depth + view[14]
+        best = np.inf
+        arg = 0
+        for j in range(k):
+            dx = x - samples[j, 0]
+            dy = y - samples[j, 1]
+            s = dx * dx + dy * dy
             if s < best:
                 best = s
                 arg = j

@@ -13,11 +13,30 @@ from .protocols import END, ROI, START
 
 
 def plane_values(points: np.ndarray, origin, normal) -> np.ndarray:
-    """(n,) signed distances of points to the plane through ``origin`` with unit ``normal``."""
+    """(n,) signed distances of points to the plane through ``origin`` with unit ``normal``:
+    ``x.n - o.n``, summed by coordinates in order (the same bits as the compiled pass)."""
     normal = np.asarray(normal, dtype=np.float64)
     normal = normal / np.linalg.norm(normal)
-    # x.n - o.n: one matrix-vector product, no (n, 3) temporary
-    return np.asarray(points, dtype=np.float64) @ normal - float(np.dot(np.asarray(origin, dtype=np.float64), normal))
+    origin = np.asarray(origin, dtype=np.float64)
+    points = np.asarray(points, dtype=np.float64)
+    # by coordinates, no (n, 3) temporary; not a matrix-vector product, whose threads cost more
+    # than the product on a loaded machine and whose rounding is the library's
+    out = points[:, 0] * normal[0]
+    out += points[:, 1] * normal[1]
+    out += points[:, 2] * normal[2]
+    out -= origin[0] * normal[0] + origin[1] * normal[1] + origin[2] * normal[2]
+    return out
+
+
+def touching(mesh: Mesh, mask: np.ndarray) -> np.ndarray:
+    """(n,) bool: the vertices with an edge to a ``mask`` vertex (compiled from the mask's rows,
+    else one sparse product: the same set)."""
+    mask = np.asarray(mask, dtype=bool)
+    adj = mesh.vertex_adjacency
+    kernel = setup_kernel("touching", mesh.n_vertices)
+    if kernel is not None:
+        return kernel(adj.indptr, adj.indices, mask)
+    return np.asarray(adj @ mask.astype(np.int8)).ravel() > 0
 
 
 def grow_region(mesh: Mesh, inside: np.ndarray, seeds) -> np.ndarray:
@@ -33,7 +52,13 @@ def grow_region(mesh: Mesh, inside: np.ndarray, seeds) -> np.ndarray:
     seeds = seeds[inside[seeds]]
     if seeds.size == 0:
         return np.zeros(mesh.n_vertices, dtype=bool)
-    if setup_kernel("ring_distances", mesh.n_vertices) is not None:
+    n = mesh.n_vertices
+    if 3 * np.count_nonzero(inside) > n:  # most of the mesh: a sweep in index order is cheaper
+        sweep = setup_kernel("seeded_components", n)
+        if sweep is not None:
+            adj = mesh.vertex_adjacency
+            return sweep(adj.indptr, adj.indices, inside, np.broadcast_to(np.int8(0), n), seeds)
+    if setup_kernel("ring_distances", n) is not None:  # a search costs what it reaches
         return ring_distances(mesh, inside, seeds) >= 0
     # the search only expands inside vertices; the outside neighbours it
     # touches on the way are dropped by the mask
@@ -147,19 +172,6 @@ def _restricted_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
     return sp.csr_matrix((mesh.adjacency_ones[:indices.size], indices, indptr), shape=(n, n))
 
 
-def _mixed_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
-    """The vertex graph restricted to ``mask`` for a search from mask vertices: compiled, only the
-    mask's rows (the others are never reached from it), else :func:`_restricted_graph`. Either
-    way the mask's rows hold exactly their edges inside it, in the same order."""
-    kernel = setup_kernel("restricted_rows", mesh.n_vertices)
-    if kernel is None:
-        return _restricted_graph(mesh, mask)
-    adj = mesh.vertex_adjacency
-    indptr, indices = kernel(adj.indptr, adj.indices, np.asarray(mask, dtype=bool))
-    n = mesh.n_vertices
-    return sp.csr_matrix((mesh.adjacency_ones[:indices.size], indices, indptr), shape=(n, n))
-
-
 def _outgoing_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
     """(n, n) adjacency keeping every edge of the mask's vertices and none of the others'.
 
@@ -183,88 +195,93 @@ def _outgoing_graph(mesh: Mesh, mask: np.ndarray) -> sp.csr_matrix:
     return sp.csr_matrix((mesh.adjacency_ones[:indices.size], indices, indptr), shape=(n, n))
 
 
-def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value: np.ndarray) -> np.ndarray:
+def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value: np.ndarray,
+                compiled: bool | None = None) -> np.ndarray:
     """(n,) int8 region labels: ROI, or START / END by which side each vertex is reached from.
 
     Vertices outside the ROI are flooded over the topology from the ROI's
     border (algorithm 3): a border vertex behind the first plane
     (``start_value < end_value``) seeds START, else END; every other vertex
-    takes the label of the nearest seed in rings. Components the flood
-    never reaches are labelled per component by which plane they lie
-    farther behind on average.
+    takes the side whose seeds are fewer rings away through outside
+    vertices, and where both sides' seeds are as near, the seeds' rule
+    decides (START where ``start_value < end_value``): the labels depend on
+    the mesh's shape and topology, never on its vertex order (docs/math.md,
+    Segmentation). Components the flood never reaches are labelled per
+    component by which plane they lie farther behind on average. Compiled
+    (one breadth-first search from both sides' seeds), else scipy's shortest
+    paths from each side's seeds: the same labels (``compiled`` forces one or
+    the other).
     """
     n = mesh.n_vertices
     roi = np.asarray(roi, dtype=bool)
-    region = np.full(n, END, dtype=np.int8)
-    region[roi] = ROI
-    outside = ~roi
-    if not outside.any():
+    start_value = np.ascontiguousarray(start_value, dtype=np.float64)
+    end_value = np.ascontiguousarray(end_value, dtype=np.float64)
+    if roi.all():
+        region = np.full(n, ROI, dtype=np.int8)
         return region
-    # the border: outside vertices with an edge to the ROI
-    border = outside & (np.asarray(mesh.vertex_adjacency @ roi.astype(np.int32)).ravel() > 0)
-    seed_start = border & (start_value < end_value)
-    seed_end = border & ~seed_start
-    idx = np.flatnonzero(outside)
-    # What each side's seeds reach over the outside: most vertices are reached
-    # from one side only and take its label at once; the flood (one search from
-    # all seeds, each vertex taking its nearest seed's side) runs only where
-    # both sides reach.
-    components = setup_kernel("seed_components", n)
-    if components is not None:  # one compiled search per piece of the outside the seeds reach
-        adj = mesh.vertex_adjacency
-        seeds = np.flatnonzero(border)
-        comp = components(adj.indptr, adj.indices, outside, seeds)
-        pieces = np.zeros(int(comp.max(initial=-1)) + 2, dtype=bool)  # by piece + 1: unreached at 0
-        pieces[comp[seeds[seed_start[seeds]]] + 1] = True
-        from_start = pieces[comp + 1]
-        pieces[:] = False
-        pieces[comp[seeds[seed_end[seeds]]] + 1] = True
-        from_end = pieces[comp + 1]
+    adj = mesh.vertex_adjacency
+    kernel = setup_kernel("side_labels", n, compiled)
+    if kernel is not None:
+        region, unreached = kernel(adj.indptr, adj.indices, roi, start_value, end_value, ROI, START, END)
     else:
+        region = np.full(n, END, dtype=np.int8)
+        region[roi] = ROI
+        outside = ~roi
+        # the border: outside vertices with an edge to the ROI
+        border = outside & touching(mesh, roi)
+        behind_start = start_value < end_value
+        seed_start = border & behind_start
+        seed_end = border & ~behind_start
         graph = _restricted_graph(mesh, outside)
-        from_start = _reach(graph, np.flatnonzero(seed_start))
-        from_end = _reach(graph, np.flatnonzero(seed_end))
-    label = np.where(from_start[idx], START, END).astype(np.int8)
-    mixed = from_start & from_end
-    if mixed.any():
-        # (the nearest seed's side where both are as near is the search's order: scipy's, kept as it
-        # was; what both sides reach is whole components of the outside, the same graph there)
-        seeds = np.flatnonzero(border & mixed)
-        _, _, source = csgraph.dijkstra(_mixed_graph(mesh, mixed), directed=True, indices=seeds,
-                                        unweighted=True, min_only=True, return_predecessors=True)
-        m = mixed[idx]
-        label[m] = np.where(seed_start[source[idx[m]]], START, END)
-    unreached = ~(from_start | from_end)[idx]
+        d_start = _rings_of(graph, np.flatnonzero(seed_start))
+        d_end = _rings_of(graph, np.flatnonzero(seed_end))
+        take_start = outside & (d_start < np.inf) & ((d_start < d_end) | ((d_start == d_end) & behind_start))
+        region[take_start] = START
+        unreached = outside & (d_start == np.inf) & (d_end == np.inf)
     if unreached.any():
-        comps = mesh.components[idx[unreached]]
-        behind = (start_value - end_value)[idx[unreached]]
+        idx = np.flatnonzero(unreached)
+        comps = mesh.components[idx]
+        behind = (start_value - end_value)[idx]
         uniq, inv = np.unique(comps, return_inverse=True)
         mean = np.bincount(inv, weights=behind) / np.bincount(inv)
-        label[unreached] = np.where(mean[inv] < 0, START, END)
-    region[idx] = label
+        region[idx] = np.where(mean[inv] < 0, START, END)
     return region
+
+
+def _rings_of(graph: sp.csr_matrix, seeds: np.ndarray) -> np.ndarray:
+    """(n,) float64 rings from the nearest of ``seeds`` along out-edges of ``graph`` (inf where none reaches)."""
+    if seeds.size == 0:
+        return np.full(graph.shape[0], np.inf)
+    return csgraph.dijkstra(graph, directed=True, indices=seeds, unweighted=True, min_only=True)
 
 
 def segment_between_planes(mesh: Mesh, origin0, normal0, origin1, normal1, seeds,
                            tolerance: float = 1e-9, path: np.ndarray | None = None,
-                           to_path_space=None) -> np.ndarray:
+                           camera=None) -> np.ndarray:
     """(n,) int8 START / ROI / END labels for a handle between two cutting planes.
 
     Both normals face the ROI. The ROI is grown from ``seeds`` over vertices
     on the positive side of both planes (within ``tolerance`` times the
     bounding radius), the rest labelled by flooding. With ``path`` (the
-    stroke the ROI was drawn along, in order, in the coordinates
-    ``to_path_space`` maps points to), the ROI keeps only what lies along the
-    path (:func:`cut_along_path`).
+    stroke the ROI was drawn along, in order: pixels of ``camera``, or model
+    coordinates without one), the ROI keeps only what lies along the path
+    (:func:`cut_along_path`).
     """
     v = mesh.vertices
-    s0 = plane_values(v, origin0, normal0)
-    s1 = plane_values(v, origin1, normal1)
     tol = tolerance * mesh.radius
-    inside = (s0 >= -tol) & (s1 >= -tol) & mesh.referenced
+    planes = setup_kernel("between_planes", mesh.n_vertices)
+    if planes is not None:  # one pass: the same values as plane_values'
+        o0, o1 = (np.asarray(o, dtype=np.float64) for o in (origin0, origin1))
+        n0, n1 = (np.asarray(m, dtype=np.float64) / np.linalg.norm(np.asarray(m, dtype=np.float64))
+                  for m in (normal0, normal1))
+        s0, s1, inside = planes(np.ascontiguousarray(v, dtype=np.float64), o0, n0, o1, n1, tol, mesh.referenced)
+    else:
+        s0 = plane_values(v, origin0, normal0)
+        s1 = plane_values(v, origin1, normal1)
+        inside = (s0 >= -tol) & (s1 >= -tol) & mesh.referenced
     roi = grow_region(mesh, inside, seeds)
     if path is not None:
-        roi = cut_along_path(mesh, roi, seeds, path, to_path_space)
+        roi = cut_along_path(mesh, roi, seeds, path, camera)
     return label_sides(mesh, roi, s0, s1)
 
 
@@ -280,11 +297,50 @@ def path_bands(points: np.ndarray, path: np.ndarray, width: float, compiled: boo
     """(a,) int64 band of each of ``points`` along ``path`` (both (., d)): the index of the nearest of
     the samples placed every ``width`` along it (arc length; the first of equals), so band k lies
     about k * width along it."""
+    return nearest_sample(np.asarray(points, dtype=np.float64), _path_samples(path, width), compiled)
+
+
+def _path_samples(path: np.ndarray, width: float) -> np.ndarray:
+    """(k, d) points every ``width`` along ``path`` (arc length), its ends included."""
     path = np.asarray(path, dtype=np.float64)
     along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
     at = np.linspace(0.0, along[-1], max(int(np.ceil(along[-1] / width)) + 1, 1))
-    samples = np.stack([np.interp(at, along, path[:, i]) for i in range(path.shape[1])], axis=1)
-    return nearest_sample(np.asarray(points, dtype=np.float64), samples, compiled)
+    return np.stack([np.interp(at, along, path[:, i]) for i in range(path.shape[1])], axis=1)
+
+
+def _view(camera) -> np.ndarray:
+    """(15,) eye, right, up, forward, focal, half width, half height: a camera as :func:`pixel_bands` takes it."""
+    right, up, forward = (np.asarray(b, dtype=np.float64) for b in camera.basis)
+    return np.concatenate([np.asarray(camera.eye, dtype=np.float64), right, up, forward,
+                           [camera.focal, 0.5 * camera.width, 0.5 * camera.height]])
+
+
+def _pixels(view: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(a, 2) pixels and (a,) depths of ``points`` through ``view`` (:func:`_view`), summed coordinate by
+    coordinate (the compiled ``pixel_bands`` sums the same way, so both give the same bits;
+    Camera.project's matrix products may differ from them in the last bit)."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    p0, p1, p2 = p[:, 0] - view[0], p[:, 1] - view[1], p[:, 2] - view[2]
+    depth = p0 * view[9] + p1 * view[10] + p2 * view[11]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = view[12] * (p0 * view[3] + p1 * view[4] + p2 * view[5]) / depth + view[13]
+        y = -view[12] * (p0 * view[6] + p1 * view[7] + p2 * view[8]) / depth + view[14]
+    return np.stack([x, y], axis=1), depth
+
+
+def pixel_bands(vertices: np.ndarray, rows: np.ndarray, view: np.ndarray, samples: np.ndarray,
+                compiled: bool | None = None) -> np.ndarray:
+    """(r,) int64 the nearest of ``samples`` ((k, 2) pixels, the first of equals) to each vertex of
+    ``rows`` seen through ``view`` (:func:`_view`); -1 for a vertex not in front of the eye.
+    Compiled in one pass, or numpy (:func:`_pixels`, :func:`nearest_sample`): the same bands."""
+    kernel = setup_kernel("pixel_bands", len(rows), compiled)
+    if kernel is not None:
+        return kernel(vertices, np.asarray(rows, dtype=np.int64), view, np.ascontiguousarray(samples))
+    pixels, depth = _pixels(view, vertices[rows])
+    band = np.full(len(rows), -1, dtype=np.int64)
+    ahead = depth > 0
+    band[ahead] = nearest_sample(pixels[ahead], samples, compiled=False)
+    return band
 
 
 #: Points per block of the numpy nearest-sample search (a block's distances to every sample at once).
@@ -306,7 +362,7 @@ def nearest_sample(points: np.ndarray, samples: np.ndarray, compiled: bool | Non
 
 
 def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndarray,
-                   to_path_space=None) -> np.ndarray:
+                   camera=None) -> np.ndarray:
     """(n,) bool: the part of ``roi`` that lies along ``path``, not beside it.
 
     A region grown over the topology between two cutting planes also takes
@@ -314,9 +370,9 @@ def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndar
     lies: the far fore leg of a horse seen from the side, reached from the
     near leg through the chest, lies between the same planes; so does the
     other leg of a stroke down one leg from the hip. So the ROI is cut into
-    bands across the path (``path``: (p, d) points the stroke was drawn
-    along, in the coordinates ``to_path_space`` maps (a, 3) points to, e.g.
-    pixels; None: model coordinates): about ``PATH_BANDS`` bands, each at
+    bands across the path (``path``: (p, 2) pixels of ``camera`` the stroke
+    was drawn along, or (p, 3) model coordinates without a camera): about
+    ``PATH_BANDS`` bands, each at
     least ``MIN_BAND_EDGES`` long edges of the ROI long, so that a ring
     around a limb stays connected inside one. A vertex is kept when, within
     a window of two neighbouring bands around it, it is connected to a seed:
@@ -335,15 +391,17 @@ def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndar
     path = np.asarray(path, dtype=np.float64)
     if idx.size == 0 or seeds.size == 0 or len(path) < 2:
         return roi
-    space = (lambda p: p) if to_path_space is None else to_path_space
+    space = (lambda p: p) if camera is None else (lambda p: _pixels(_view(camera), p)[0])
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
     width = max(length / PATH_BANDS, MIN_BAND_EDGES * _long_edge_length(mesh, idx, space))
     if not width > 0 or length < 2 * width:
         return roi  # too short a path for two bands: nothing lies beside it
-    coords = space(mesh.vertices[idx])
-    placed = np.isfinite(coords).all(axis=1)  # (a point behind a camera has no pixel: it stays)
-    band = np.zeros(idx.size, dtype=np.int64)
-    band[placed] = path_bands(coords[placed], path, width)
+    samples = _path_samples(path, width)
+    if camera is None:
+        band = nearest_sample(mesh.vertices[idx], samples)
+    else:  # (a vertex behind the eye has no pixel, -1: it stays)
+        band = pixel_bands(mesh.vertices, idx, _view(camera), samples)
+    placed = band >= 0
     kept = np.zeros(mesh.n_vertices, dtype=bool)
     kept[idx[~placed]] = True
     window = np.full(mesh.n_vertices, -1, dtype=np.int32)
@@ -399,15 +457,19 @@ def _pieces(mesh: Mesh, mask: np.ndarray, rows: np.ndarray) -> np.ndarray:
 def reach_within_windows(mesh: Mesh, window: np.ndarray, seeds: np.ndarray,
                          compiled: bool | None = None) -> np.ndarray:
     """(n,) bool: the vertices connected to a seed by edges whose two ends share a ``window`` number
-    ((n,) int32; negative: never entered). Compiled, one breadth-first search; else scipy's
-    components of that graph: the same vertices (``compiled`` forces one or the other)."""
+    ((n,) int32; negative: never entered). Compiled, one breadth-first search, or where most of the
+    mesh is in a window one sweep in index order (as :func:`grow_region`); else scipy's components
+    of that graph: the same vertices (``compiled`` forces one or the other)."""
     window = np.asarray(window, dtype=np.int32)
     seeds = np.asarray(seeds, dtype=np.int64)
-    kernel = setup_kernel("window_reach", mesh.n_vertices, compiled)
+    n = mesh.n_vertices
+    kernel = setup_kernel("window_reach", n, compiled)
     adj = mesh.vertex_adjacency
-    if kernel is not None:
-        return kernel(adj.indptr, adj.indices, window, seeds)
     allowed = window >= 0
+    if kernel is not None:
+        if 3 * np.count_nonzero(allowed) > n:
+            return setup_kernel("seeded_components", n, compiled)(adj.indptr, adj.indices, allowed, window, seeds)
+        return kernel(adj.indptr, adj.indices, window, seeds)
     rows = np.flatnonzero(allowed)
     pos, _, length = _row_entries(adj, rows)
     cols = adj.indices[pos]
