@@ -358,7 +358,7 @@ def group_matrices(frames: FrameField, carried_frames=()) -> np.ndarray:
     M = np.zeros((K + 2 + len(carried_frames), N_FEATURES, 3), dtype=np.float64)
     rigid = np.concatenate([[0, K, ], K + 2 + np.arange(len(carried_frames))]).astype(np.int64)
     frame = np.concatenate([[0, K - 1], carried_frames]).astype(np.int64)
-    M[rigid, 0], M[rigid, 1], M[rigid, 2], M[rigid, 6] = p[frame], v[frame], w[frame], u[frame]
+    M[rigid, 0], M[rigid, 1], M[rigid, 2], M[rigid, 6] = p[frame], v[frame], w[frame], frames.u_axis[frame]
     A, B, C, D = slab_terms(frames)
     M[1:K, 0] = p[:-1]
     M[1:K, 1] = v[:-1]
@@ -366,7 +366,7 @@ def group_matrices(frames: FrameField, carried_frames=()) -> np.ndarray:
     M[1:K, 3] = (A / D)[:, None] * u[:-1]
     M[1:K, 4] = -(B / D)[:, None] * u[:-1]
     M[1:K, 5] = -(C / D)[:, None] * u[:-1]
-    M[1:K, 6] = u[:-1]
+    M[1:K, 6] = frames.u_axis[:-1]  # alpha_fixed: scaled along like the slab's stretch
     return M  # the identity group K+1 stays zero
 
 

@@ -51,6 +51,9 @@ class FrameField:
     positions : (K, 3) float64 curve points p_k.
     u, v, w : (K, 3) float64 frame axes; u is the unit tangent. v and w may
         be scaled (non-unit) after :func:`twist_and_scale`.
+    along : (K,) float64 scale of the u axis (scale along the curve), or None (1): frame k maps
+        local (a, b, c) to ``positions[k] + a along[k] u[k] + b v[k] + c w[k]``. u itself stays the
+        unit tangent (the normal of plane k).
     """
 
     t: np.ndarray
@@ -58,6 +61,12 @@ class FrameField:
     u: np.ndarray
     v: np.ndarray
     w: np.ndarray
+    along: np.ndarray | None = None
+
+    @property
+    def u_axis(self) -> np.ndarray:
+        """(K, 3) the frames' first axis as their linear maps have it: u times ``along``."""
+        return self.u if self.along is None else self.u * self.along[:, None]
 
     @property
     def n_frames(self) -> int:
@@ -262,4 +271,44 @@ def twist_and_scale(frames: FrameField, angles, scale_v, scale_w) -> FrameField:
     s = np.sin(angles)[:, None]
     v = (c * frames.v + s * frames.w) * np.asarray(scale_v)[:, None]
     w = (c * frames.w - s * frames.v) * np.asarray(scale_w)[:, None]
-    return FrameField(frames.t, frames.positions, frames.u, v, w)
+    return FrameField(frames.t, frames.positions, frames.u, v, w, frames.along)
+
+
+#: Samples per segment for the mean of a factor spread along the curve (midpoint rule: the mean
+#: of 2^t over a segment to 1e-6).
+ALONG_SAMPLES = 256
+
+
+def segment_means(log_values, spreads, n_points: int) -> np.ndarray:
+    """(k-1,) the mean over each segment between control points of exp(the log values spread along
+    the curve as :func:`interpolate_values` spreads them)."""
+    offsets = (np.arange(ALONG_SAMPLES) + 0.5) / ALONG_SAMPLES
+    t = (np.arange(n_points - 1)[:, None] + offsets[None, :]).ravel() / (n_points - 1)
+    values = np.exp(interpolate_values(log_values, spreads, n_points, t))
+    return values.reshape(n_points - 1, ALONG_SAMPLES).mean(axis=1)
+
+
+def stretch_polygon(points, factors, anchor_end: bool = False) -> np.ndarray:
+    """(k, 3) control points with each segment j grown by ``factors[j]``, about the first point, or
+    the last with ``anchor_end`` (docs/math.md, Scale along the curve). Points before the first
+    factor that is not 1 (after the last, with ``anchor_end``) keep their bits."""
+    points = np.asarray(points, dtype=np.float64)
+    steps = (np.asarray(factors) - 1.0)[:, None] * np.diff(points, axis=0)
+    return points + _cumulative(steps, anchor_end)
+
+
+def unstretch_polygon(stretched, factors, anchor_end: bool = False) -> np.ndarray:
+    """The inverse of :func:`stretch_polygon`: the points that ``factors`` stretch to ``stretched``."""
+    stretched = np.asarray(stretched, dtype=np.float64)
+    steps = (1.0 / np.asarray(factors) - 1.0)[:, None] * np.diff(stretched, axis=0)
+    return stretched + _cumulative(steps, anchor_end)
+
+
+def _cumulative(steps: np.ndarray, anchor_end: bool) -> np.ndarray:
+    """(k, 3) shift of each point: the steps before it, or minus those after it with ``anchor_end``."""
+    shift = np.zeros((steps.shape[0] + 1, 3))
+    if anchor_end:
+        shift[:-1] = -np.cumsum(steps[::-1], axis=0)[::-1]
+    else:
+        shift[1:] = np.cumsum(steps, axis=0)
+    return shift
