@@ -14,6 +14,7 @@ one drag token, so the whole drag is one undo step.
 from __future__ import annotations
 
 import itertools
+import secrets
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Callable, Iterator
@@ -169,6 +170,10 @@ class Controller:
     _pending: _Pending | None = None
     active_part: str | None = None  # the gizmo part being dragged
     _tokens: Iterator[int] = field(default_factory=lambda: itertools.count(1))
+    # Drag tokens are saved with the session: a new run's tokens must never equal an earlier
+    # run's, or its first drag would merge into a saved drag of the same point left on top.
+    _token_run: str = field(default_factory=lambda: secrets.token_hex(4))
+    _history_before: tuple | None = None  # (commands, index, clean index) when the gesture began
     _applied_drag: str | None = None  # token of the drag in progress once a move of it was applied
 
     # -- state queries ---------------------------------------------------------
@@ -256,6 +261,8 @@ class Controller:
                 return False, Changes()
             gesture = {Mode.SKETCH: self._sketch_gesture, Mode.EDIT: self._edit_gesture,
                        Mode.LINK: self._link_gesture}[self.mode]()
+            hist = self.doc.history
+            self._history_before = (list(hist.commands), hist.index, hist.clean_index)
             self._event, self._gesture = event, gesture
             return True, self._step()
         if self._gesture is None:
@@ -306,10 +313,10 @@ class Controller:
         if source not in self.features:
             self.message = "No sketch handle source is installed"
             return
-        params = dict(stroke=np.asarray(stroke, dtype=np.float64), camera=camera)
-        if source == "sketch":
-            params["n_points"] = int(self.n_points)
-        self.add_handle(source, **params)
+        # Both stroke sources take the panel's control-point count (a skeleton curve may get
+        # fewer: a slab with no vertex of the region gives no point).
+        self.add_handle(source, stroke=np.asarray(stroke, dtype=np.float64), camera=camera,
+                        n_points=int(self.n_points))
 
     def add_handle(self, source: str, **params) -> None:
         """Create curves with a handle source (as a job) and select the first one."""
@@ -364,7 +371,7 @@ class Controller:
         # Keep the grab offset: the point does not jump to the cursor on the first move.
         anchor_pixel = event.camera.project(anchor[None])[0][0]
         offset = anchor_pixel - event.pixel
-        token = f"drag-{next(self._tokens)}"
+        token = self._token("drag")
         camera = event.camera
         # A bone's end point turns about its joint (length kept); Shift, or the first
         # point (no joint before it), stretches: the point moves freely.
@@ -393,12 +400,16 @@ class Controller:
             self._pending = _Pending(pending_for(drag_target(camera, anchor, self._event.pixel + offset)), token)
         return self._end_drag(moved)
 
+    def _token(self, kind: str) -> str:
+        """A drag token no other drag of this or any earlier run has used."""
+        return f"{kind}-{self._token_run}-{next(self._tokens)}"
+
     def _gizmo_drag(self, gizmo: Gizmo, part: str):
         """A drag of a gizmo part: the rotate ring, the twist ring or a scale handle."""
         sel = self.selection
         cid, index = sel.curve, sel.point
         camera, press = self._event.camera, self._event.pixel
-        token = f"{part}-{next(self._tokens)}"
+        token = self._token(part)
         doc, spread = self.doc, self.spread
         curve = doc.curves[cid]
         self.active_part = part
@@ -504,7 +515,10 @@ class Controller:
         """Abandon the current gesture (Escape): a stroke is dropped, a drag is undone.
 
         A drag's applied moves are one merged undo step, so undoing it once puts the
-        document back where the drag started.
+        document back where the drag started (positions bit-identical); then the history
+        is put back as it was, as Blender cancels a transform: no redo step of the
+        abandoned drag, and the redo steps and the saved mark the drag's first move had
+        dropped are back.
         """
         changes = Changes()
         if self._gesture is not None:
@@ -517,6 +531,7 @@ class Controller:
                 changes = changes | Changes(overlay=True)
             if self._applied_drag is not None:
                 self.doc.undo()
+                self.doc.history.reset(*self._history_before)
                 self._validate_selection()
                 changes = changes | Changes(mesh=True, curves=True, panel=True)
         self._applied_drag = None

@@ -233,7 +233,7 @@ def test_escape_after_applied_moves_puts_the_document_back_where_the_drag_starte
     changes = ctl.perform("cancel")
     assert changes.mesh and not ctl.dragging
     np.testing.assert_array_equal(doc.positions, before)
-    assert doc.history.undo_label != "" and doc.history.redo_label  # the drag is redoable, nothing else moved
+    assert len(doc.history.commands) == doc.history.index == 1 and not doc.history.redo_label  # no trace left
     # A finished drag is not undone by a later Escape.
     _events(ctl, [("press", start), ("move", start + [30, 0])])
     ctl.flush()
@@ -241,6 +241,48 @@ def test_escape_after_applied_moves_puts_the_document_back_where_the_drag_starte
     moved = doc.positions.copy()
     ctl.perform("cancel")
     np.testing.assert_array_equal(doc.positions, moved)
+
+
+def test_escape_puts_back_the_redo_steps_and_the_saved_mark_the_drag_had_dropped(tmp_path):
+    """As Blender cancels a transform: the history is exactly as before the drag, not one redo step more."""
+    doc, cid = _doc_with_curve()
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
+    start = _px(doc.curves[cid].control_points[1])
+    _events(ctl, [("press", start), ("move", start + [30, 0]), ("release", start + [30, 0])])
+    doc.save(tmp_path / "a.sdeform")
+    doc.undo()  # the drag is a redo step now, and the saved state is one step ahead
+    before, commands = doc.positions.copy(), list(doc.history.commands)
+    ctl.select(None)  # no gizmo in the way: the press grabs the point
+    _events(ctl, [("press", start), ("move", start + [0, 40])])
+    ctl.flush()
+    assert doc.history.redo_label == "" and doc.is_dirty  # the drag's first move dropped them
+    ctl.perform("cancel")
+    np.testing.assert_array_equal(doc.positions, before)
+    assert doc.history.commands == commands and doc.history.index == 1
+    doc.redo()
+    assert not doc.is_dirty  # the saved state is reachable again
+
+
+def test_a_new_controller_on_a_document_never_merges_into_an_earlier_drag():
+    """Drag tokens are saved with sessions: a reopened document's first drag is a step of its own."""
+    doc, cid = _doc_with_curve()
+    start = _px(doc.curves[cid].control_points[1])
+    for _ in range(2):  # two editor runs on one history (a session saved and reopened)
+        ctl = Controller(doc, point_radius=0.05, mode=Mode.EDIT)
+        _events(ctl, [("press", start), ("move", start + [30, 0]), ("release", start + [30, 0])])
+    assert len(doc.history.commands) == 3  # the curve and two drags
+
+
+def test_skeleton_strokes_take_the_panels_control_point_count():
+    doc = sdeform.Document(block())
+    if "skeleton" not in ia.capabilities(doc):
+        pytest.skip("the skeleton handle source is not installed")
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.SKETCH, n_points=4, skeleton=True)
+    xs = np.linspace(-1.6, 1.6, 30)
+    stroke = [_px((x, 0.0, 0.5)) for x in xs]
+    _events(ctl, [("press", stroke[0])] + [("move", p) for p in stroke[1:-1]] + [("release", stroke[-1])])
+    (curve,) = doc.curves.values()
+    assert curve.source == "skeleton" and curve.n_points == 4
 
 
 def test_sketch_stroke_becomes_a_curve_through_the_handle_source():
