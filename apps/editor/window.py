@@ -15,6 +15,7 @@ drawn in docs/editor.md).
 from __future__ import annotations
 
 import collections
+import hashlib
 import time
 
 import numpy as np
@@ -45,8 +46,10 @@ STATUS_PERIOD = 0.5
 SLOW_TICK = 0.15
 #: Seconds between refreshes of the status line's progress text while a job runs.
 PROGRESS_PERIOD = 0.2
-#: Seconds after an Escape during which a window close request is refused: Open3D closes
-#: the window on Escape in some states (mid-drag); Escape only ever abandons a gesture.
+#: A window close request this close (seconds, either side) to an Escape key press is
+#: dropped: Open3D 0.20 asks to close the window on Escape, *before* the key reaches the
+#: editor's key callback (measured: the close request, then the key, in one turn of the
+#: loop); Escape only ever abandons a gesture.
 ESCAPE_GUARD = 1.0
 #: Open3D's wheel_dy for one step of the wheel turned forward (away from the user).
 WHEEL_FORWARD_DY = 1.0
@@ -110,6 +113,7 @@ class EditorWindow:
         self._widget_frames = 0  # window frames still to draw after a key went to a widget
         self._escape_at = -1e9
         self._closing = False
+        self._close_requested_at: float | None = None  # a close request waiting for the next loop step
         self._view_size = None
         self._last_status = 0.0
         self._stroke_dirty = False
@@ -297,6 +301,7 @@ class EditorWindow:
                 x, y = where or (event.x, event.y)
                 self.nav.move(float(x), float(y), now)
                 self.nav.release()
+                self.trace("navigate_end", kind=self.nav.kind, x=x, y=y)
             return consumed
         kind = None
         if t == gui.MouseEvent.Type.BUTTON_DOWN and event.is_button_down(gui.MouseButton.LEFT):
@@ -365,6 +370,8 @@ class EditorWindow:
             self.trace("slow_tick", ms=round(tick_seconds * 1e3, 1))
         while self._soon:
             self._soon.popleft()()
+        if self._close_requested_at is not None:
+            self._settle_close_request()
         if self._tick(time.perf_counter()) or self._widget_frames > 0:
             # A widget that took a key redraws itself once; Filament presents that frame
             # only after later ones, so a few more are asked for (FLUSH_FRAMES).
@@ -421,7 +428,8 @@ class EditorWindow:
         if self.nav.pending and self.viewport.orbit is not None:
             events, first = self.nav.apply(self.viewport.orbit, self.viewport.frame()[3])
             self.viewport.apply_camera()
-            self.trace("camera_step", events=events, wait_ms=round((now - first) * 1e3, 1) if first else None)
+            self.trace("camera_step", events=events, wait_ms=round((now - first) * 1e3, 1) if first else None,
+                       camera=self.viewport.camera().to_dict())
             handed = True
         if self._stroke_dirty:
             self._stroke_dirty = False
@@ -450,13 +458,23 @@ class EditorWindow:
         return False
 
     def _on_close(self) -> bool:
-        if not self._closing and time.perf_counter() - self._escape_at < ESCAPE_GUARD:
-            self.trace("close_refused", reason="escape")
-            return False
-        if self._closing or not self.state.dirty:
+        """The window's close button (or Open3D's Escape): decided at the next loop step.
+
+        The Escape key event that made Open3D ask comes after this call, in the same
+        turn of the loop, so the request is only noted here (see ESCAPE_GUARD).
+        """
+        if self._closing:
             return True
-        self.files.ask_unsaved(self.close_now)
+        self._close_requested_at = time.perf_counter()
         return False
+
+    def _settle_close_request(self) -> None:
+        """A close request from the last turn of the loop: dropped if an Escape made it, else Quit."""
+        at, self._close_requested_at = self._close_requested_at, None
+        if abs(at - self._escape_at) < ESCAPE_GUARD:
+            self.trace("close_refused", reason="escape")
+            return
+        self.quit()
 
     # -- applying changes ------------------------------------------------------------
 
@@ -487,6 +505,8 @@ class EditorWindow:
                        undo=hist.undo_label, redo=hist.redo_label, dirty=ctl.doc.is_dirty, busy=ctl.busy,
                        selection=None if sel is None else [sel.curve, sel.point],
                        curves={cid: c.control_points for cid, c in ctl.doc.curves.items()},
+                       posed={cid: ctl.doc.posed_control_points(cid) for cid in ctl.doc.curves},
+                       positions=hashlib.sha1(np.ascontiguousarray(ctl.doc.positions).tobytes()).hexdigest(),
                        camera=self.viewport.camera().to_dict())
         self.viewport.changed(time.perf_counter())
         self.window.post_redraw()
