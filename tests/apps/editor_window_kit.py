@@ -274,6 +274,49 @@ class Editor:
         self.log.close()
 
 
+#: The editor's numpad views (Alt+digit, Ctrl: the other side) by name: chord and action.
+VIEW_KEYS = {"front": ("alt+1", "view_front"), "back": ("ctrl+alt+1", "view_back"),
+             "right": ("alt+3", "view_right"), "left": ("ctrl+alt+3", "view_left"),
+             "top": ("alt+7", "view_top"), "bottom": ("ctrl+alt+7", "view_bottom")}
+
+
+def set_view(editor: Editor, view: str) -> sdeform.Camera:
+    """Put the editor in the numpad view ``view`` (a key of VIEW_KEYS); its camera."""
+    chord, action = VIEW_KEYS[view]
+    editor.action(chord, action)
+    return camera_of(editor.wait_for(lambda e: e["event"] == "camera", f"the {view} view"))
+
+
+def ray_hits(mesh, camera: sdeform.Camera, pixels) -> np.ndarray:
+    """(n, 3) where the camera rays through ``pixels`` first meet the mesh (NaN for a miss)."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
+                        o3d.core.Tensor(mesh.faces.astype(np.uint32)))
+    origins, directions = camera.rays(np.asarray(pixels, dtype=np.float64))
+    rays = np.concatenate([origins, directions], axis=1).astype(np.float32)
+    t = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().astype(np.float64)
+    return origins + np.where(np.isfinite(t), t, np.nan)[:, None] * directions
+
+
+def carried_stroke(mesh, stroke_pixels, scene_camera, editor_camera) -> np.ndarray:
+    """Stroke pixels drawn in ``scene_camera`` (an API scene's) where ``editor_camera`` sees the
+    same points of the mesh.
+
+    With both cameras looking along one axis, a pixel's first hit on the mesh projects
+    onto the same part in the editor's view; a pixel that misses the mesh is carried
+    through the plane facing the view at the mean depth of the hits."""
+    hits = ray_hits(mesh, scene_camera, stroke_pixels)
+    missed = np.isnan(hits).any(axis=1)
+    if missed.any():
+        forward = scene_camera.basis[2]
+        depth = float(np.nanmean((hits[~missed] - scene_camera.eye) @ forward))
+        origins, directions = scene_camera.rays(np.asarray(stroke_pixels, dtype=np.float64)[missed])
+        hits[missed] = origins + (depth / (directions @ forward))[:, None] * directions
+    return editor_camera.project(hits)[0]
+
+
 def ring_sweep(center, radius: float, avoid, degrees: float, n: int = 14, margin=None) -> np.ndarray:
     """Pixels round ``center`` at ``radius`` sweeping ``degrees`` (screen angles: x right, y down),
     starting where the ring is farthest from the pixels ``avoid`` (the other gizmo parts, which

@@ -243,3 +243,46 @@ def test_escape_mid_stroke_mid_drag_mid_gizmo_and_mid_orbit_changes_nothing(disp
     doc = sdeform.open_session(session)
     assert len(doc.history.commands) == doc.history.index == 1
     assert positions_digest(doc.positions) == made["positions"]
+
+
+def test_after_the_parent_turns_a_click_where_the_childs_point_is_drawn_selects_it(display, tmp_path):
+    """Two curves along the block's front face, the second linked to the first's end; the first
+    turned with its rotate ring carries the second; its points are drawn, and picked, where they are posed."""
+    editor, _ = _block_editor(display, tmp_path)
+    try:
+        camera = camera_of(editor.wait_ready())
+        editor.drag(_front_stroke(camera, -1.8, -0.3))
+        editor.state("the parent curve", n_commands=1)
+        editor.drag(_front_stroke(camera, 0.3, 1.8))
+        state = editor.state("the child curve", n_commands=2)
+        parent, child = sorted(state["posed"], key=int)
+        posed = {cid: np.asarray(p) for cid, p in state["posed"].items()}
+        px = lambda point: camera.project(np.asarray(point)[None])[0][0]  # noqa: E731
+
+        editor.key("4")
+        editor.state("Link mode", mode="link")
+        editor.click(px(posed[child][0]), release_event=None)
+        editor.state("the child's first point picked", selection=[int(child), 0])
+        editor.click(px(posed[parent][-1]), release_event=None)
+        state = editor.state("the link", n_commands=3)
+
+        editor.key("3")
+        editor.state("Edit mode", mode="edit")
+        editor.click(px(posed[parent][3]), release_event=None)
+        gizmo = editor.wait_for(lambda e: e["event"] == "gizmo" and e["selection"] == [int(parent), 3], "the gizmo")
+        avoid = np.concatenate([list(gizmo["handles"].values()), gizmo["twist_ring"]])
+        editor.drag(ring_sweep(gizmo["center"], gz.RING_PX, avoid, -35.0, margin=(camera.width, camera.height)))
+        state = editor.state("the parent turned", n_commands=4)
+        assert state["undo"] == f"Turn curve {parent} at point 3", state
+        drawn = np.asarray(state["posed"][child])  # where the child's points are drawn now
+        own = np.asarray(state["curves"][child])  # its own points, where they were before the turn
+        moved = np.linalg.norm(camera.project(drawn)[0] - camera.project(own)[0], axis=1)
+        assert moved[3] > 30, moved  # the child went with its parent, far enough to tell the two apart
+
+        editor.click([12.0, 12.0], release_event=None)  # deselect: no gizmo in the way
+        editor.state("nothing selected", selection=None)
+        editor.click(px(drawn[3]), release_event=None)
+        editor.state("the child's point picked where it is drawn", selection=[int(child), 3])
+        assert editor.proc.poll() is None
+    finally:
+        editor.close()

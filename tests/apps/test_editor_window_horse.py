@@ -18,8 +18,8 @@ import numpy as np
 import pytest
 
 import sdeform
-from editor_window_kit import (Editor, camera_of, display, positions_digest, require_window_tools,  # noqa: F401
-                               ring_sweep)  # (display: a fixture)
+from editor_window_kit import (Editor, camera_of, carried_stroke, display, positions_digest,  # noqa: F401
+                               require_window_tools, ring_sweep, set_view)  # (display: a fixture)
 from sdeform_test_support import model_path
 
 require_window_tools()
@@ -31,50 +31,14 @@ import horse_walk as hw  # noqa: E402  (the API scene's strokes, views and walk)
 
 pytestmark = [pytest.mark.gui, pytest.mark.models]
 
-#: Editor actions that put the camera in the API scene's side views (``horse_walk.VIEWS``),
-#: the top view, and their chords.
-VIEW_KEYS = {"right": ("alt+3", "view_right"), "left": ("ctrl+alt+3", "view_left"), "top": ("alt+7", "view_top"),
-             "front": ("alt+1", "view_front"), "back": ("ctrl+alt+1", "view_back")}
-
-
 @pytest.fixture(scope="module")
 def horse():
     return sdeform.load_mesh(model_path(hw.MODEL))
 
 
-def _set_view(editor: Editor, view: str) -> sdeform.Camera:
-    chord, action = VIEW_KEYS[view]
-    editor.action(chord, action)
-    return camera_of(editor.wait_for(lambda e: e["event"] == "camera", f"the {view} view"))
-
-
-def _hits(mesh, camera: sdeform.Camera, pixels) -> np.ndarray:
-    """(n, 3) where the camera rays through ``pixels`` first meet the mesh (NaN for a miss)."""
-    import open3d as o3d
-
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(o3d.core.Tensor(mesh.vertices.astype(np.float32)),
-                        o3d.core.Tensor(mesh.faces.astype(np.uint32)))
-    origins, directions = camera.rays(np.asarray(pixels, dtype=np.float64))
-    rays = np.concatenate([origins, directions], axis=1).astype(np.float32)
-    t = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().astype(np.float64)
-    return origins + np.where(np.isfinite(t), t, np.nan)[:, None] * directions
-
-
-def _carried(mesh, stroke_pixels, scene_camera, editor_camera) -> np.ndarray:
-    """The API scene's stroke pixels as the editor's camera sees the same points of the horse.
-
-    Both cameras look along the same axis, so a stroke pixel's first hit on the horse
-    projects onto the same part in the editor's view; a pixel that misses the horse is
-    carried through the plane facing the view at the mean depth of the hits."""
-    hits = _hits(mesh, scene_camera, stroke_pixels)
-    missed = np.isnan(hits).any(axis=1)
-    if missed.any():
-        forward = scene_camera.basis[2]
-        depth = float(np.nanmean((hits[~missed] - scene_camera.eye) @ forward))
-        origins, directions = scene_camera.rays(np.asarray(stroke_pixels, dtype=np.float64)[missed])
-        hits[missed] = origins + (depth / (directions @ forward))[:, None] * directions
-    return editor_camera.project(hits)[0]
+def _view_radius(mesh) -> float:
+    """The radius the editor sizes its spheres and frames by: the farthest vertex from the mean."""
+    return float(np.linalg.norm(mesh.vertices - mesh.vertices.mean(axis=0), axis=1).max())
 
 
 def _picks(camera, state, radius, target) -> np.ndarray | None:
@@ -95,7 +59,7 @@ def _click_point(editor, state, radius, target, views, camera, view):
     ``views`` where nothing is in front of it; returns (camera, view)."""
     for name in [view] + [v for v in views if v != view]:
         if name != view:
-            camera, view = _set_view(editor, name), name
+            camera, view = set_view(editor, name), name
         px = _picks(camera, state, radius, target)
         if px is not None:
             editor.click(px, press_event="press", release_event=None)
@@ -107,8 +71,7 @@ def test_the_walking_horse_by_gestures_saved_reopened_and_undone_to_rest(display
     session = tmp_path / "walk.sdeform"
     editor = Editor(display, tmp_path, str(model_path(hw.MODEL)), "--save-as", str(session))
     scene_cameras = hw.cameras(horse)
-    centre = 0.5 * (horse.vertices.min(axis=0) + horse.vertices.max(axis=0))
-    radius = 0.015 * float(np.linalg.norm(horse.vertices - centre, axis=1).max())  # the editor's spheres
+    radius = 0.015 * _view_radius(horse)  # the editor's control-point spheres
     names, turns, steps = {}, [], 0
     try:
         editor.wait_ready()
@@ -119,8 +82,8 @@ def test_the_walking_horse_by_gestures_saved_reopened_and_undone_to_rest(display
         view, camera = None, None
         for name, stroke in hw.STROKES.items():
             if stroke.view != view:
-                camera, view = _set_view(editor, stroke.view), stroke.view
-            pixels = _carried(horse, stroke.pixels, scene_cameras[stroke.view], camera)
+                camera, view = set_view(editor, stroke.view), stroke.view
+            pixels = carried_stroke(horse, stroke.pixels, scene_cameras[stroke.view], camera)
             editor.drag(pixels, modifiers=("shift",) if stroke.source == "sketch" else ())
             steps += 1
             state = editor.state(f"the {name} curve", n_commands=steps)
@@ -154,7 +117,7 @@ def test_the_walking_horse_by_gestures_saved_reopened_and_undone_to_rest(display
                                                                     len(points) - 2)))
             ring_view = "top" if np.allclose(t.axis, hw.Z) else hw.STROKES[t.curve].view
             if ring_view != view:
-                camera, view = _set_view(editor, ring_view), ring_view
+                camera, view = set_view(editor, ring_view), ring_view
             if state["selection"] is not None:  # nothing selected: no gizmo in the way of the click
                 editor.click([12.0, 12.0], release_event=None)
                 state = editor.state("nothing selected", selection=None)
@@ -218,3 +181,130 @@ def test_the_walking_horse_by_gestures_saved_reopened_and_undone_to_rest(display
         R = gz.axis_angle(camera.basis[2], swept)
         np.testing.assert_allclose(after[index + 1:], (before[index + 1:] - pivot) @ R.T + pivot,
                                    atol=1e-6 * scale)
+
+
+def _camera_now(editor: Editor) -> sdeform.Camera:
+    """The camera as last drawn (after the navigation's last step)."""
+    editor.quiet("camera_step")
+    return camera_of([e for e in editor.events() if e["event"] in ("camera", "camera_step")][-1])
+
+
+def _navigate(editor: Editor, start, delta, button: int, modifiers=()) -> tuple[sdeform.Camera, np.ndarray]:
+    """A navigation drag of ``delta`` view pixels from ``start``; the camera after it and the pixels moved."""
+    points = np.round(np.asarray(start, dtype=float) + np.linspace(0, 1, 12)[:, None] * np.asarray(delta, dtype=float))
+    editor.drag(points, button=button, modifiers=modifiers, press_event="navigate", release_event="navigate_end")
+    return _camera_now(editor), points[-1] - points[0]
+
+
+def _turned_about(axis, degrees, point, centre):
+    R = gz.axis_angle(axis, np.radians(degrees))
+    return (np.asarray(point) - centre) @ R.T + centre
+
+
+def test_navigation_bindings_move_the_camera_as_documented_and_the_horse_opens_upright(display, tmp_path, horse):
+    """Blender's bindings through the real window, each checked against what docs/editor.md says it does."""
+    from sdeform_apps.editor import navigation as nav
+
+    editor = Editor(display, tmp_path, str(model_path(hw.MODEL)))
+    up = np.array([0.0, 0.0, 1.0])  # horse.ply stands on +z (tests/scenes/test_horse_walk.py)
+    centre = 0.5 * (horse.vertices.min(axis=0) + horse.vertices.max(axis=0))
+    R = float(np.linalg.norm(horse.vertices - centre, axis=1).max())
+    half = np.tan(np.radians(nav.FOV_Y) / 2)
+    try:
+        cam = camera_of(editor.wait_ready())
+        # Upright and framed: screen up is the horse's up tilted 15 degrees, the centre in the middle.
+        assert cam.basis[1] @ up == pytest.approx(np.cos(np.radians(15)), abs=1e-9)
+        np.testing.assert_allclose(cam.project(centre[None])[0][0], [cam.width / 2, cam.height / 2], atol=1e-6)
+        distance = np.linalg.norm(np.subtract(cam.eye, centre))
+        assert distance == pytest.approx(R / np.sin(np.radians(nav.FOV_Y) / 2) * 1.1, rel=1e-9)
+        middle = np.array([cam.width / 2, cam.height / 2])
+
+        # Middle-drag orbits: a turntable about the up axis through the centre, 0.4 degrees a pixel.
+        for button, modifiers, mode in ((2, (), None), (1, ("alt",), "sketch")):
+            new, (dx, dy) = _navigate(editor, middle, [-90.0, 0.0], button, modifiers)
+            assert dy == 0
+            np.testing.assert_allclose(new.eye, _turned_about(up, -nav.ORBIT_DEG_PER_PX * dx, cam.eye, centre),
+                                       atol=1e-9 * R)
+            np.testing.assert_allclose(new.basis[2], _turned_about(up, -nav.ORBIT_DEG_PER_PX * dx,
+                                                                   cam.basis[2], 0.0), atol=1e-9)
+            cam = new
+        new, (_, dy) = _navigate(editor, middle, [0.0, 50.0], 2)  # down tilts the top towards the eye
+        assert np.degrees(np.arcsin(-new.basis[2] @ up) - np.arcsin(-cam.basis[2] @ up)) == \
+            pytest.approx(nav.ORBIT_DEG_PER_PX * dy, abs=1e-6)
+        assert np.linalg.norm(np.subtract(new.eye, centre)) == pytest.approx(distance, rel=1e-9)
+        cam = new
+        editor.key("3")  # no stroke was drawn by the Alt+left orbit in Sketch mode
+        assert editor.state("Edit mode", mode="edit")["n_commands"] == 0
+
+        # Ctrl+middle-drag zooms, dragging up comes closer; the wheel turned forward comes closer.
+        new, (_, dy) = _navigate(editor, middle, [0.0, -60.0], 2, ("ctrl",))
+        assert dy < 0
+        d = np.linalg.norm(np.subtract(new.eye, centre))
+        assert d == pytest.approx(distance * nav.ZOOM_PER_PX ** dy, rel=1e-9) and d < distance
+        np.testing.assert_allclose(new.basis[2], cam.basis[2], atol=1e-12)
+        distance, cam = d, new
+        editor.move_to(middle)
+        for _ in range(3):
+            editor.xdo("click", 4)  # X button 4: the wheel turned forward (away from the user)
+        editor.wait_for(lambda e: e["event"] == "camera_step", "the wheel zoom")
+        cam = _camera_now(editor)
+        d = np.linalg.norm(np.subtract(cam.eye, centre))
+        assert d == pytest.approx(distance * nav.ZOOM_PER_STEP ** 3, rel=1e-9)
+        distance = d
+
+        # Shift+middle-drag pans: the point under the cursor follows it.
+        new, delta = _navigate(editor, middle, [70.0, 40.0], 2, ("shift",))
+        np.testing.assert_allclose(new.project(centre[None])[0][0], middle + delta, atol=1e-6)
+        np.testing.assert_allclose(new.basis[2], cam.basis[2], atol=1e-12)
+        target = centre + np.subtract(new.eye, cam.eye)  # the point orbited about moved with the eye
+        cam = new
+
+        # Numpad 1 / 3 / 7 (Alt+digit: Open3D 0.20 delivers no keypad keys) and Ctrl for the other side.
+        for chord, action, forward, screen_up in (("alt+1", "view_front", (0, 1, 0), (0, 0, 1)),
+                                                   ("alt+3", "view_right", (-1, 0, 0), (0, 0, 1)),
+                                                   ("alt+7", "view_top", (0, 0, -1), (0, 1, 0)),
+                                                   ("ctrl+alt+1", "view_back", (0, -1, 0), (0, 0, 1)),
+                                                   ("ctrl+alt+3", "view_left", (1, 0, 0), (0, 0, 1)),
+                                                   ("ctrl+alt+7", "view_bottom", (0, 0, 1), (0, 1, 0))):
+            editor.action(chord, action)
+            cam = camera_of(editor.wait_for(lambda e: e["event"] == "camera", action))
+            np.testing.assert_allclose(cam.basis[2], forward, atol=1e-12)
+            np.testing.assert_allclose(cam.basis[1], screen_up, atol=1e-12)
+            np.testing.assert_allclose(cam.project(target[None])[0][0], middle, atol=1e-6)
+        # Numpad 5 (Alt+5): orthographic (a perspective 60 times farther), the size at the target kept.
+        editor.action("alt+1", "view_front")
+        persp = camera_of(editor.wait_for(lambda e: e["event"] == "camera", "front"))
+        editor.action("alt+5", "toggle_ortho")
+        ortho = camera_of(editor.wait_for(lambda e: e["event"] == "camera", "orthographic"))
+        far = np.linalg.norm(np.subtract(ortho.eye, target))
+        assert far == pytest.approx(nav.ORTHO_DISTANCE_FACTOR * distance, rel=1e-9) and ortho.fov_y < 1.0
+        assert far * np.tan(np.radians(ortho.fov_y) / 2) == pytest.approx(distance * half, rel=1e-9)
+        editor.action("alt+5", "toggle_ortho")
+        back = camera_of(editor.wait_for(lambda e: e["event"] == "camera", "perspective"))
+        np.testing.assert_allclose(back.eye, persp.eye, atol=1e-9 * R)
+        assert back.fov_y == nav.FOV_Y
+
+        # Frame selected (F, numpad . as period): a skeleton stroke down the near foreleg, its knee clicked.
+        cam = set_view(editor, "right")
+        editor.key("2")
+        editor.state("Sketch mode", mode="sketch")
+        stroke = hw.STROKES["fore_right"]
+        editor.drag(carried_stroke(horse, stroke.pixels, hw.cameras(horse)["right"], cam), modifiers=("shift",))
+        state = editor.state("the foreleg's curve", n_commands=1)
+        (cid, points), = state["posed"].items()
+        points = np.asarray(points)
+        editor.key("3")
+        editor.state("Edit mode", mode="edit")
+        editor.click(cam.project(points[2][None])[0][0], release_event=None)
+        editor.state("point 2 selected", selection=[int(cid), 2])
+        for chord, action in (("f", "frame_selected"), ("Home", "frame_all"), ("period", "frame_selected")):
+            editor.action(chord, action)
+            cam = camera_of(editor.wait_for(lambda e: e["event"] == "camera", action))
+            aim, reach = (points[2], 0.15 * _view_radius(horse)) if action == "frame_selected" else \
+                (centre, _view_radius(horse))
+            np.testing.assert_allclose(cam.project(aim[None])[0][0], middle, atol=1e-6)
+            assert np.linalg.norm(np.subtract(cam.eye, aim)) == pytest.approx(reach / np.sin(np.radians(22.5)) * 1.1,
+                                                                              rel=1e-9)
+        assert editor.proc.poll() is None
+    finally:
+        editor.close()
