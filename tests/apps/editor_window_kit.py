@@ -29,9 +29,10 @@ TOOLS = ("Xvfb", "xdotool", "import")
 EDITOR = Path(sys.executable).with_name("sdeform-editor")
 SCREEN = (1400, 900)
 WINDOW = (1200, 760)
-#: Seconds any one step may take before the test gives up (a stalled software renderer
-#: was seen to come back after 70 s; a healthy step takes 0.1-5 s).
-STEP_TIMEOUT = 120.0
+#: Seconds any one step may take before the test gives up: a healthy step takes 0.1-5 s,
+#: but at load average 5-9 on this 2-core machine the software renderer held the editor
+#: for 30-60 s at a time, sometimes twice in one step (press and release).
+STEP_TIMEOUT = 300.0
 
 
 def require_window_tools() -> None:
@@ -234,7 +235,7 @@ class Editor:
 
     # -- the screen -----------------------------------------------------------------
 
-    def screenshot(self, path: Path, until=None, timeout: float = 60.0) -> np.ndarray:
+    def screenshot(self, path: Path, until=None, timeout: float = STEP_TIMEOUT) -> np.ndarray:
         """The screen once it has stopped changing and ``until(image)`` holds, or at the timeout.
 
         A software renderer presents late (seconds, on a loaded machine), so the
@@ -264,7 +265,7 @@ class Editor:
     def quit(self) -> int:
         """Ctrl+Q (nothing unsaved, or the prompt would stay open) and the exit status."""
         self.key("ctrl+q")
-        self.proc.wait(60)
+        self.proc.wait(STEP_TIMEOUT)
         return self.proc.returncode
 
     def close(self) -> None:

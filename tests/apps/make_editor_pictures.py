@@ -5,8 +5,10 @@
 Drives the editor on horse.ply under a private Xvfb with xdotool (the window tests'
 kit, editor_window_kit.py) and writes, cropped and small:
 
-* docs/images/editor-camera.png, -sketch.png, -edit.png, -link.png: one per mode, the
-  3D view and the status line with the mode's hint;
+* docs/images/editor-camera.png, -sketch.png, -edit.png, -link.png: one per mode (an
+  orbited view; a skeleton stroke being drawn down the near foreleg; the leg linked to
+  a body curve, bent at the knee; the first point of a link picked), the model cropped,
+  and docs/images/editor-roi.png (R: the regions of interest);
 * docs/images/editor-gizmo-rotate.png, -twist.png, -scale.png: each gizmo part while
   it is dragged (the dragged part orange).
 """
@@ -36,16 +38,29 @@ from editor_window_kit import carried_stroke as _carried, set_view as _set_view 
 OUT = REPO / "docs" / "images"
 
 
-def _shoot(editor: Editor, work: Path, name: str, box, scale: float = 1.0) -> None:
-    """Crop ``box`` = (x, y, w, h) screen pixels of the settled screen into docs/images/``name``."""
+def _shoot(editor: Editor, work: Path, name: str, box, width: int | None = None) -> None:
+    """Crop ``box`` = (x, y, w, h) screen pixels of the settled screen into docs/images/``name``
+    (scaled down to ``width`` pixels if given)."""
     shot = work / f"{name}.full.png"
     editor.screenshot(shot)
     x, y, w, h = (int(round(v)) for v in box)
     args = ["convert", str(shot), "-crop", f"{w}x{h}+{x}+{y}", "+repage"]
-    if scale != 1.0:
-        args += ["-resize", f"{int(scale * 100)}%"]
-    subprocess.run(args + ["-colors", "192", str(OUT / name)], check=True)
+    if width is not None and width < w:
+        args += ["-resize", f"{width}x"]
+    subprocess.run(args + ["-strip", str(OUT / name)], check=True)
     print("wrote", OUT / name)
+
+
+def _model_box(editor: Editor, mesh, margin: float = 30.0):
+    """Screen box round the model as the editor's current camera shows it, inside the view."""
+    events = [e for e in editor.events() if e["event"] in ("camera", "camera_step")]
+    camera = camera_of(events[-1])
+    lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+    corners = np.array([[a, b, c] for a in (lo[0], hi[0]) for b in (lo[1], hi[1]) for c in (lo[2], hi[2])])
+    px = camera.project(corners)[0]
+    x0, y0 = np.maximum(px.min(axis=0) - margin, 0)
+    x1, y1 = np.minimum(px.max(axis=0) + margin, [camera.width, camera.height])
+    return editor.origin[0] + x0, editor.origin[1] + y0, x1 - x0, y1 - y0
 
 
 def main() -> None:
@@ -57,25 +72,22 @@ def main() -> None:
     time.sleep(1.0)
     editor = Editor(f":{n}", work, str(model_path(hw.MODEL)))
     try:
-        layout = editor.wait_ready()
-        wx, wy = editor.window_origin()
-        fx, fy, fw, fh = layout["frame"]
-        # The view and the status line under it (the mode's hint), halved.
-        mode_box = (wx + fx, wy + fy, fw, fh + 30)
+        editor.wait_ready()
+        shot = lambda name: _shoot(editor, work, name, _model_box(editor, horse), 420)  # noqa: E731
 
         camera = _set_view(editor, "right")
         editor.key("1")
         editor.state("Camera mode", mode="camera")
-        editor.drag(np.array([[440.0, 350.0], [520.0, 330.0]]), press_event="navigate", release_event="navigate_end")
+        editor.drag(np.array([[440.0, 350.0], [490.0, 365.0]]), press_event="navigate", release_event="navigate_end")
         editor.quiet("camera_step")
-        _shoot(editor, work, "editor-camera.png", mode_box, 0.5)
+        shot("editor-camera.png")
 
         camera = _set_view(editor, "right")
         editor.key("2")
         editor.state("Sketch mode", mode="sketch")
         editor.action("k", "toggle_skeleton")
         stroke = _carried(horse, hw.STROKES["fore_right"].pixels, hw.cameras(horse)["right"], camera)
-        editor.drag(stroke, before_release=lambda: _shoot(editor, work, "editor-sketch.png", mode_box, 0.5))
+        editor.drag(stroke, before_release=lambda: shot("editor-sketch.png"))
         state = editor.state("the foreleg", n_commands=1)
         stroke = _carried(horse, hw.STROKES["body"].pixels, hw.cameras(horse)["right"], camera)
         editor.drag(stroke)
@@ -87,7 +99,7 @@ def main() -> None:
         editor.state("Link mode", mode="link")
         editor.click(px(leg[0]), release_event=None)
         editor.state("the leg's first point", selection=[1, 0])
-        _shoot(editor, work, "editor-link.png", mode_box, 0.5)
+        shot("editor-link.png")
         editor.click(px(body[-1]), release_event=None)
         editor.state("the link", n_commands=3)
 
@@ -101,7 +113,12 @@ def main() -> None:
         editor.drag(ring_sweep(centre, gz.RING_PX, avoid, 60.0, margin=(camera.width, camera.height)),
                     before_release=lambda: _shoot(editor, work, "editor-gizmo-rotate.png", gizmo_box))
         editor.state("the knee bent", n_commands=4)
-        _shoot(editor, work, "editor-edit.png", mode_box, 0.5)
+        shot("editor-edit.png")
+        editor.action("r", "toggle_roi")
+        editor.state("the regions of interest shown")
+        shot("editor-roi.png")
+        editor.action("r", "toggle_roi")
+        editor.state("the regions of interest hidden")
 
         gizmo = editor.last("gizmo")
         handles = np.asarray(list(gizmo["handles"].values()))

@@ -92,11 +92,19 @@ def test_sketch_drag_undo_redo_save_quit(display, tmp_path):
         scale_press, scale_release = editor.drag(handle + np.linspace(0, 1, 8)[:, None] * (handle - center))
         state = editor.state("the scale handle's step", n_commands=5)
         assert state["undo"] == "Scale curve 1", state
+        # The w handle out to 1.5 times its distance, then the white (both) handle in to 0.7 times.
+        drags = {}
+        for n, (part, reach) in enumerate((("scale_w", 1.5), ("scale_both", 0.7)), start=6):
+            gizmo = editor.last("gizmo")
+            center, handle = np.asarray(gizmo["center"]), np.asarray(gizmo["handles"][part])
+            drags[part] = editor.drag(handle + np.linspace(0, reach - 1, 8)[:, None] * (handle - center))
+            state = editor.state(f"the {part} handle's step", n_commands=n)
+            assert state["undo"] == "Scale curve 1", state
 
         editor.key("ctrl+z")
-        editor.state("undo", index=4)
+        editor.state("undo", index=6)
         editor.key("ctrl+shift+z")
-        editor.state("redo", index=5)
+        editor.state("redo", index=7)
         editor.key("ctrl+s")
         editor.wait_for(lambda e: e["event"] == "saved", "the save")
         editor.wait_title("pose.sdeform - sdeform editor")
@@ -105,20 +113,26 @@ def test_sketch_drag_undo_redo_save_quit(display, tmp_path):
         editor.close()
 
     doc = sdeform.open_session(session)
-    assert len(doc.curves) == 1 and len(doc.history.commands) == 5 and doc.history.index == 5
+    assert len(doc.curves) == 1 and len(doc.history.commands) == 7 and doc.history.index == 7
     assert not doc.is_dirty
     cid = next(iter(doc.curves))
     rest = doc.curves[cid].rest_control_points
 
     def points_at(step):
+        """The posed points, the curve and its point 2's gizmo (as it was pressed) after ``step`` commands."""
         while doc.history.index > step:
             doc.undo()
-        return doc.posed_control_points(cid), doc.curves[cid]
+        return doc.posed_control_points(cid), doc.curves[cid], gz.gizmo_for(doc, cid, 2, camera)
 
-    final, curve = points_at(5)
-    twisted, twisted_curve = points_at(4)
-    turned, _ = points_at(3)
-    bent, _ = points_at(2)
+    def ratio(gizmo, part, press, release):
+        return gz.scale_ratio(gizmo, part, camera, [release["x"], release["y"]], [press["x"], press["y"]])
+
+    final, curve, _ = points_at(7)
+    _, w_curve, g6 = points_at(6)
+    _, v_curve, g5 = points_at(5)
+    twisted, twisted_curve, g4 = points_at(4)
+    turned, _, _ = points_at(3)
+    bent, _, _ = points_at(2)
     lengths = np.linalg.norm(np.diff(rest, axis=0), axis=1)
     # The bone turn: the joints before the end stay, the last bone keeps its length and points at the cursor.
     np.testing.assert_array_equal(bent[:5], rest[:5])
@@ -134,14 +148,17 @@ def test_sketch_drag_undo_redo_save_quit(display, tmp_path):
     R = gz.axis_angle(camera.basis[2], swept)
     np.testing.assert_allclose(turned[3:], (bent[3:] - bent[2]) @ R.T + bent[2], atol=1e-6)
     np.testing.assert_allclose(np.linalg.norm(np.diff(turned, axis=0), axis=1), lengths, atol=1e-6)
-    # The twist ring twisted at point 2; the scale handle scaled v only, by the ratio its drag made.
+    # The twist ring twisted at point 2; each scale handle scaled its axes by the ratio its drag made
+    # (the gizmo rebuilt from the reopened session as it was when the handle was pressed).
     assert abs(twisted_curve.twist[2]) > np.radians(5)
-    g = gz.gizmo_for(doc, cid, 2, camera)
-    ratio = gz.scale_ratio(g, "scale_v", camera, [scale_release["x"], scale_release["y"]],
-                           [scale_press["x"], scale_press["y"]])
-    assert ratio == pytest.approx(2.0, abs=0.15)
-    np.testing.assert_allclose(curve.scale[2], [twisted_curve.scale[2, 0] * ratio, twisted_curve.scale[2, 1]],
-                               rtol=1e-3)  # the gizmo rebuilt from the reopened session
+    v = ratio(g4, "scale_v", scale_press, scale_release)
+    w = ratio(g5, "scale_w", *drags["scale_w"])
+    both = ratio(g6, "scale_both", *drags["scale_both"])
+    assert (v, w, both) == (pytest.approx(2.0, abs=0.15), pytest.approx(1.5, abs=0.15), pytest.approx(0.7, abs=0.1))
+    v0, w0 = twisted_curve.scale[2]
+    np.testing.assert_allclose(v_curve.scale[2], [v0 * v, w0], rtol=1e-9)
+    np.testing.assert_allclose(w_curve.scale[2], [v0 * v, w0 * w], rtol=1e-9)
+    np.testing.assert_allclose(curve.scale[2], [v0 * v * both, w0 * w * both], rtol=1e-9)
     np.testing.assert_array_equal(final, twisted)  # scaling moves no control point
 
 
