@@ -289,3 +289,53 @@ def gather_rows(features, rows, out):
         r = rows[i]
         for c in range(features.shape[1]):
             out[i, c] = features[r, c]
+
+
+@njit(cache=True)
+def window_reach(indptr, indices, window, seeds):
+    """(n,) bool: the vertices a breadth-first search from ``seeds`` reaches along edges whose two
+    ends share a ``window`` number (int32; negative: not to be entered) (regions.cut_along_path)."""
+    n = window.shape[0]
+    reached = np.zeros(n, dtype=np.bool_)
+    queue = np.empty(n, dtype=np.int32)
+    tail = 0
+    for i in range(seeds.shape[0]):
+        s = seeds[i]
+        if window[s] >= 0 and not reached[s]:
+            reached[s] = True
+            queue[tail] = s
+            tail += 1
+    head = 0
+    while head < tail:
+        v = queue[head]
+        head += 1
+        wv = window[v]
+        for j in range(indptr[v], indptr[v + 1]):
+            w = indices[j]
+            if window[w] == wv and not reached[w]:
+                reached[w] = True
+                queue[tail] = w
+                tail += 1
+    return reached
+
+
+@njit(cache=True)
+def nearest_sample(points, samples):
+    """(a,) int64 index of the nearest of ``samples`` (k, d) to each of ``points`` (a, d), the first
+    of equals (regions.path_bands)."""
+    a, d = points.shape
+    k = samples.shape[0]
+    out = np.empty(a, dtype=np.int64)
+    for i in range(a):
+        best = np.inf
+        arg = 0
+        for j in range(k):
+            s = 0.0
+            for c in range(d):
+                t = points[i, c] - samples[j, c]
+                s += t * t
+            if s < best:
+                best = s
+                arg = j
+        out[i] = arg
+    return out

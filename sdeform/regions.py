@@ -246,12 +246,16 @@ def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value:
 
 
 def segment_between_planes(mesh: Mesh, origin0, normal0, origin1, normal1, seeds,
-                           tolerance: float = 1e-9) -> np.ndarray:
+                           tolerance: float = 1e-9, path: np.ndarray | None = None,
+                           to_path_space=None) -> np.ndarray:
     """(n,) int8 START / ROI / END labels for a handle between two cutting planes.
 
     Both normals face the ROI. The ROI is grown from ``seeds`` over vertices
     on the positive side of both planes (within ``tolerance`` times the
-    bounding radius), the rest labelled by flooding.
+    bounding radius), the rest labelled by flooding. With ``path`` (the
+    stroke the ROI was drawn along, in order, in the coordinates
+    ``to_path_space`` maps points to), the ROI keeps only what lies along the
+    path (:func:`cut_along_path`).
     """
     v = mesh.vertices
     s0 = plane_values(v, origin0, normal0)
@@ -259,7 +263,162 @@ def segment_between_planes(mesh: Mesh, origin0, normal0, origin1, normal1, seeds
     tol = tolerance * mesh.radius
     inside = (s0 >= -tol) & (s1 >= -tol) & mesh.referenced
     roi = grow_region(mesh, inside, seeds)
+    if path is not None:
+        roi = cut_along_path(mesh, roi, seeds, path, to_path_space)
     return label_sides(mesh, roi, s0, s1)
+
+
+#: The path of :func:`cut_along_path` is cut into this many bands ...
+PATH_BANDS = 32
+#: ... each at least this many of the ROI's long edges (95th percentile) long.
+MIN_BAND_EDGES = 3.0
+#: A piece left out is put back when this share of its vertices border kept ones (a sliver).
+THIN_SHARE = 0.25
+
+
+def path_bands(points: np.ndarray, path: np.ndarray, width: float, compiled: bool | None = None) -> np.ndarray:
+    """(a,) int64 band of each of ``points`` along ``path`` (both (., d)): the index of the nearest of
+    the samples placed every ``width`` along it (arc length; the first of equals), so band k lies
+    about k * width along it."""
+    path = np.asarray(path, dtype=np.float64)
+    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    at = np.linspace(0.0, along[-1], max(int(np.ceil(along[-1] / width)) + 1, 1))
+    samples = np.stack([np.interp(at, along, path[:, i]) for i in range(path.shape[1])], axis=1)
+    return nearest_sample(np.asarray(points, dtype=np.float64), samples, compiled)
+
+
+#: Points per block of the numpy nearest-sample search (a block's distances to every sample at once).
+_NEAREST_BLOCK = 16_384
+
+
+def nearest_sample(points: np.ndarray, samples: np.ndarray, compiled: bool | None = None) -> np.ndarray:
+    """(a,) int64 index of the nearest of a few ``samples`` (k, d) to each of ``points`` (a, d), the
+    first of equals. Compiled, or numpy by blocks: the same indices."""
+    kernel = setup_kernel("nearest_sample", len(points), compiled)
+    if kernel is not None:
+        return kernel(np.ascontiguousarray(points), np.ascontiguousarray(samples))
+    out = np.empty(len(points), dtype=np.int64)
+    for start in range(0, len(points), _NEAREST_BLOCK):
+        block = points[start:start + _NEAREST_BLOCK]
+        squared = ((block[:, None, :] - samples[None, :, :]) ** 2).sum(axis=2)
+        out[start:start + len(block)] = np.argmin(squared, axis=1)
+    return out
+
+
+def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndarray,
+                   to_path_space=None) -> np.ndarray:
+    """(n,) bool: the part of ``roi`` that lies along ``path``, not beside it.
+
+    A region grown over the topology between two cutting planes also takes
+    in a part that joins the drawn one only outside the stretch where it
+    lies: the far fore leg of a horse seen from the side, reached from the
+    near leg through the chest, lies between the same planes; so does the
+    other leg of a stroke down one leg from the hip. So the ROI is cut into
+    bands across the path (``path``: (p, d) points the stroke was drawn
+    along, in the coordinates ``to_path_space`` maps (a, 3) points to, e.g.
+    pixels; None: model coordinates): about ``PATH_BANDS`` bands, each at
+    least ``MIN_BAND_EDGES`` long edges of the ROI long, so that a ring
+    around a limb stays connected inside one. A vertex is kept when, within
+    a window of two neighbouring bands around it, it is connected to a seed:
+    every band of the near leg is (its ring holds seeds), the far leg's are
+    not. Windows of two bands, in two staggered series, keep a piece cut off
+    inside one band whenever the next band joins it to a seed. A piece left
+    out that is a sliver (at least ``THIN_SHARE`` of its vertices next to
+    kept ones: bands narrow on the concave side of a curved path, far from
+    it) is put back. The rest lie outside the ROI, and algorithm 3 gives
+    them their side like any other vertex there (:func:`label_sides`).
+    """
+    roi = np.asarray(roi, dtype=bool)
+    seeds = np.asarray(seeds, dtype=np.int64)
+    seeds = seeds[roi[seeds]]
+    idx = np.flatnonzero(roi)
+    path = np.asarray(path, dtype=np.float64)
+    if idx.size == 0 or seeds.size == 0 or len(path) < 2:
+        return roi
+    space = (lambda p: p) if to_path_space is None else to_path_space
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
+    width = max(length / PATH_BANDS, MIN_BAND_EDGES * _long_edge_length(mesh, idx, space))
+    if not width > 0 or length < 2 * width:
+        return roi  # too short a path for two bands: nothing lies beside it
+    coords = space(mesh.vertices[idx])
+    placed = np.isfinite(coords).all(axis=1)  # (a point behind a camera has no pixel: it stays)
+    band = np.zeros(idx.size, dtype=np.int64)
+    band[placed] = path_bands(coords[placed], path, width)
+    kept = np.zeros(mesh.n_vertices, dtype=bool)
+    kept[idx[~placed]] = True
+    window = np.full(mesh.n_vertices, -1, dtype=np.int32)
+    for shift in (0, 1):
+        window[idx] = np.where(placed, (band + shift) // 2, -1)
+        kept |= reach_within_windows(mesh, window, seeds)
+        if kept[idx].all():
+            return kept
+    rows = np.flatnonzero(roi & ~kept)
+    adj = mesh.vertex_adjacency
+    pos, _, count = _row_entries(adj, rows)
+    touching = np.bincount(np.repeat(np.arange(rows.size), count), weights=kept[adj.indices[pos]],
+                           minlength=rows.size) > 0
+    piece_of = _pieces(mesh, roi & ~kept, rows)
+    share = np.bincount(piece_of, weights=touching) / np.bincount(piece_of)
+    kept[rows[share[piece_of] >= THIN_SHARE]] = True
+    return kept
+
+
+#: Edges of at most this many ROI vertices (evenly spread) measure the ROI's edge length.
+EDGE_SAMPLE = 2_000
+
+
+def _long_edge_length(mesh: Mesh, rows: np.ndarray, space) -> float:
+    """The 95th percentile length, in the coordinates ``space`` maps points to, of the edges
+    from ``rows`` (at most ``EDGE_SAMPLE`` of them, evenly spread)."""
+    rows = rows[::max(1, rows.size // EDGE_SAMPLE)]
+    adj = mesh.vertex_adjacency
+    pos, _, length = _row_entries(adj, rows)
+    if pos.size == 0:
+        return 0.0
+    v = mesh.vertices
+    ends = space(np.concatenate([v[np.repeat(rows, length)], v[adj.indices[pos]]]))
+    lengths = np.linalg.norm(ends[:pos.size] - ends[pos.size:], axis=1)
+    lengths = lengths[np.isfinite(lengths)]
+    return float(np.percentile(lengths, 95)) if lengths.size else 0.0
+
+
+def _pieces(mesh: Mesh, mask: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """(r,) int64 the connected piece of ``mask`` each of its vertices ``rows`` (ascending) lies in,
+    numbered 0, 1, ... in the order of their first vertex."""
+    kernel = setup_kernel("seed_components", mesh.n_vertices)
+    if kernel is not None:
+        adj = mesh.vertex_adjacency
+        labels = kernel(adj.indptr, adj.indices, mask, rows)[rows]
+    else:
+        labels = csgraph.connected_components(_restricted_graph(mesh, mask), directed=True,
+                                              connection="weak")[1][rows]
+    _, first, piece_of = np.unique(labels, return_index=True, return_inverse=True)
+    return np.argsort(np.argsort(first))[piece_of]
+
+
+def reach_within_windows(mesh: Mesh, window: np.ndarray, seeds: np.ndarray,
+                         compiled: bool | None = None) -> np.ndarray:
+    """(n,) bool: the vertices connected to a seed by edges whose two ends share a ``window`` number
+    ((n,) int32; negative: never entered). Compiled, one breadth-first search; else scipy's
+    components of that graph: the same vertices (``compiled`` forces one or the other)."""
+    window = np.asarray(window, dtype=np.int32)
+    seeds = np.asarray(seeds, dtype=np.int64)
+    kernel = setup_kernel("window_reach", mesh.n_vertices, compiled)
+    adj = mesh.vertex_adjacency
+    if kernel is not None:
+        return kernel(adj.indptr, adj.indices, window, seeds)
+    allowed = window >= 0
+    rows = np.flatnonzero(allowed)
+    pos, _, length = _row_entries(adj, rows)
+    cols = adj.indices[pos]
+    src = np.repeat(rows, length)
+    keep = allowed[cols] & (window[cols] == window[src])
+    n = mesh.n_vertices
+    graph = sp.csr_matrix((np.ones(int(keep.sum()), dtype=np.int8), (src[keep], cols[keep])), shape=(n, n))
+    _, labels = csgraph.connected_components(graph, directed=False)
+    hit = np.zeros(labels.max() + 1, dtype=bool)
+    hit[labels[seeds]] = True
+    return hit[labels] & allowed
 
 
 def vertex_rings(mesh: Mesh, seeds: np.ndarray, allowed: np.ndarray, max_rings: int) -> np.ndarray:
