@@ -38,12 +38,41 @@ from editor_window_kit import carried_stroke as _carried, set_view as _set_view 
 OUT = REPO / "docs" / "images"
 
 
-def _shoot(editor: Editor, work: Path, name: str, box, width: int | None = None) -> None:
+_LAST: dict = {}  # the screen before the change being photographed
+
+
+def _mark(editor: Editor, work: Path) -> None:
+    """Remember the settled screen now, before an action: its picture must differ from this one
+    (the window presents seconds late under load, so a settled screen can still be the old one)."""
+    _LAST["image"] = editor.screenshot(work / "before.png")
+
+
+def _count(image, colour: str) -> int:
+    """Pixels of a colour family in an (h, w, 3) 0-255 image: "green" (links), "orange" (the part
+    in hand, the selected point), "yellow" (the twist ring)."""
+    r, g, b = (image[..., i].astype(int) for i in range(3))
+    mask = {"green": (g > 140) & (g > r + 60) & (g > b + 50),
+            "orange": (r > 200) & (g > 70) & (g < 170) & (b < 80),
+            "yellow": (r > 200) & (g > 180) & (b < 90)}[colour]
+    return int(mask.sum())
+
+
+def _shoot(editor: Editor, work: Path, name: str, box, width: int | None = None, shows=None) -> None:
     """Crop ``box`` = (x, y, w, h) screen pixels of the settled screen into docs/images/``name``
-    (scaled down to ``width`` pixels if given)."""
+    (scaled down to ``width`` pixels if given), once it differs from the screen before the
+    action and ``shows(crop)`` holds (the window presents seconds late under load)."""
     shot = work / f"{name}.full.png"
-    editor.screenshot(shot)
     x, y, w, h = (int(round(v)) for v in box)
+    previous = _LAST.get("image")
+
+    def changed(image):
+        moved = previous is None or int((np.abs(image - previous).max(axis=2) > 30).sum()) > 300
+        return moved and (shows is None or shows(image[y:y + h, x:x + w]))
+
+    image = editor.screenshot(shot, until=changed)
+    if not changed(image):
+        raise SystemExit(f"{name}: the window shows no change since the last picture (it stopped presenting)")
+    _LAST["image"] = image
     args = ["convert", str(shot), "-crop", f"{w}x{h}+{x}+{y}", "+repage"]
     if width is not None and width < w:
         args += ["-resize", f"{width}x"]
@@ -73,7 +102,8 @@ def main() -> None:
     editor = Editor(f":{n}", work, str(model_path(hw.MODEL)))
     try:
         editor.wait_ready()
-        shot = lambda name: _shoot(editor, work, name, _model_box(editor, horse), 420)  # noqa: E731
+        def shot(name, shows=None):
+            _shoot(editor, work, name, _model_box(editor, horse), 420, shows)
 
         camera = _set_view(editor, "right")
         editor.key("1")
@@ -87,6 +117,7 @@ def main() -> None:
         editor.state("Sketch mode", mode="sketch")
         editor.action("k", "toggle_skeleton")
         stroke = _carried(horse, hw.STROKES["fore_right"].pixels, hw.cameras(horse)["right"], camera)
+        _mark(editor, work)
         editor.drag(stroke, before_release=lambda: shot("editor-sketch.png"))
         state = editor.state("the foreleg", n_commands=1)
         stroke = _carried(horse, hw.STROKES["body"].pixels, hw.cameras(horse)["right"], camera)
@@ -97,9 +128,10 @@ def main() -> None:
 
         editor.key("4")
         editor.state("Link mode", mode="link")
+        _mark(editor, work)
         editor.click(px(leg[0]), release_event=None)
         editor.state("the leg's first point", selection=[1, 0])
-        shot("editor-link.png")
+        shot("editor-link.png", shows=lambda crop: _count(crop, "green") > 20)
         editor.click(px(body[-1]), release_event=None)
         editor.state("the link", n_commands=3)
 
@@ -110,8 +142,10 @@ def main() -> None:
         centre = np.asarray(gizmo["center"])
         gizmo_box = (editor.origin[0] + centre[0] - 95, editor.origin[1] + centre[1] - 95, 190, 190)
         avoid = np.concatenate([list(gizmo["handles"].values()), gizmo["twist_ring"]])
+        _mark(editor, work)
         editor.drag(ring_sweep(centre, gz.RING_PX, avoid, 60.0, margin=(camera.width, camera.height)),
-                    before_release=lambda: _shoot(editor, work, "editor-gizmo-rotate.png", gizmo_box))
+                    before_release=lambda: _shoot(editor, work, "editor-gizmo-rotate.png", gizmo_box,
+                                                   shows=lambda crop: _count(crop, "orange") > 500))
         editor.state("the knee bent", n_commands=4)
         shot("editor-edit.png")
         editor.action("r", "toggle_roi")
@@ -126,12 +160,15 @@ def main() -> None:
         i = int(np.argmax(np.min(np.linalg.norm(ring[:, None] - handles[None], axis=2), axis=1)))
         along = ring[(i + 1) % len(ring)] - ring[i - 1]
         along = 30.0 * along / max(np.linalg.norm(along), 1e-9)
+        _mark(editor, work)
         editor.drag(ring[i] + np.linspace(0, 1, 8)[:, None] * along,
-                    before_release=lambda: _shoot(editor, work, "editor-gizmo-twist.png", gizmo_box))
+                    before_release=lambda: _shoot(editor, work, "editor-gizmo-twist.png", gizmo_box,
+                                                   shows=lambda crop: _count(crop, "yellow") < 40))
         editor.state("the twist", n_commands=5)
 
         gizmo = editor.last("gizmo")
         handle = np.asarray(gizmo["handles"]["scale_both"])
+        _mark(editor, work)
         editor.drag(handle + np.linspace(0, 0.6, 8)[:, None] * (handle - np.asarray(gizmo["center"])),
                     before_release=lambda: _shoot(editor, work, "editor-gizmo-scale.png", gizmo_box))
         editor.state("the scale", n_commands=6)
