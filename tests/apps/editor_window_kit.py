@@ -271,7 +271,7 @@ class Editor:
     def close(self) -> None:
         if self.proc.poll() is None:
             self.proc.kill()
-            self.proc.wait(10)
+            self.proc.wait(STEP_TIMEOUT)  # a killed editor took over 10 s to go at load average 10
         self.log.close()
 
 

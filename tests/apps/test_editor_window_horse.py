@@ -285,7 +285,9 @@ def test_navigation_bindings_move_the_camera_as_documented_and_the_horse_opens_u
         np.testing.assert_allclose(back.eye, persp.eye, atol=1e-9 * R)
         assert back.fov_y == nav.FOV_Y
 
-        # Frame selected (F, numpad . as period): a skeleton stroke down the near foreleg, its knee clicked.
+        # Frame selected (F, numpad . as period): a skeleton stroke down the near foreleg, its knee clicked,
+        # drawn with the whole horse in view (Home: it is checked below too).
+        editor.action("Home", "frame_all")
         cam = set_view(editor, "right")
         editor.key("2")
         editor.state("Sketch mode", mode="sketch")
