@@ -1,17 +1,20 @@
-"""Input-to-frame latency: from the oldest input a frame shows to the frames that flush it drawn.
+"""Input-to-picture latency: from the oldest input a picture shows to that picture on the screen.
 
-This is what the editor can measure from inside, not the whole way to the eye:
-it starts when Open3D hands the event to the editor (a late X event delivery
-before that is not seen) and ends when the editor's third frame after the change
-was drawn (when Filament actually presents the image is not reported). The status
-line calls it "input to frame"; docs/editor.md has the screenshot measurements of
-the rest.
+The window hands the renderer numbered frames. Each frame carries a *frame
+marker*: a 3x3-pixel square in the top-left corner of the 3D view whose colour
+codes the frame's number (:func:`marker_colour`). The window reads that pixel
+back from the X server (:class:`~.pointer.PointerQuery`) and decodes it
+(:func:`marker_code`): once the screen shows the code of the newest frame,
+that frame is what the user sees, and its latency is the time from the oldest
+input it shows (when Open3D handed the event to the editor) to that moment.
+Nothing here guesses when Filament presents.
 
-Pure Python (no Open3D). The window tells the meter when input arrives, when a
-frame with the newest state was handed to the renderer, and when each frame
-was drawn; a picture counts as seen once ``FLUSH_FRAMES`` more frames were drawn
-after it, because Filament keeps that many images in flight (the swapchain
-holds four) and only presents one when later ones are rendered.
+Where the screen cannot be read (no X server, the corner covered), the meter
+falls back to counting frames: a picture counts as shown once
+``FLUSH_FRAMES`` more frames were drawn after it, and the status line says
+"input to frame" instead of "input to picture".
+
+Pure Python (no Open3D).
 """
 
 from __future__ import annotations
@@ -20,50 +23,80 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-#: Frames drawn after a change before its picture is on screen (see the module docstring).
+#: Frames drawn after a change before its picture counts as shown, without the marker.
 FLUSH_FRAMES = 3
+
+#: The marker's colours, one per frame number modulo their count: each channel fully on
+#: or off, so the code survives any transfer curve between the colour and the screen.
+MARKER_COLOURS = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [0, 1, 1], [1, 0, 1]], dtype=np.float32)
+
+
+def marker_colour(serial: int) -> np.ndarray:
+    """(3,) float32 colour of the marker of frame ``serial``."""
+    return MARKER_COLOURS[serial % len(MARKER_COLOURS)]
+
+
+def marker_code(rgb) -> int | None:
+    """The frame number modulo ``len(MARKER_COLOURS)`` a screen pixel (0-255 RGB) shows, or None if no code."""
+    on = tuple(int(c) > 127 for c in np.asarray(rgb).reshape(-1)[:3])
+    off = all(int(c) < 64 or int(c) > 127 for c in np.asarray(rgb).reshape(-1)[:3])
+    for code, colour in enumerate(MARKER_COLOURS):
+        if off and on == tuple(bool(c) for c in colour):
+            return code
+    return None
 
 
 @dataclass
 class LatencyMeter:
-    """Latencies of the last 60 shown frames, and whether input is waiting behind a frame."""
+    """Latencies of the last 60 shown pictures, and the frames handed but not yet shown."""
 
     flush_frames: int = FLUSH_FRAMES
     _waiting: float | None = None   # oldest input not yet handed to the renderer
-    _shown: list = field(default_factory=list)  # [input time, frames still to draw]
+    _shown: list = field(default_factory=list)  # [input time, frames still to draw, frame number]
     _latencies: list = field(default_factory=list)
+    measured: bool = False  # True once a picture was confirmed on screen by its marker
 
     def input(self, now: float) -> None:
         """Input arrived at ``now`` (only the oldest since the last frame counts)."""
         if self._waiting is None:
             self._waiting = now
 
-    def handed(self, input_time: float | None = None) -> None:
-        """A frame with the newest state was handed to the renderer (``input_time``: its oldest input)."""
+    def handed(self, serial: int | None = None, input_time: float | None = None) -> None:
+        """Frame ``serial`` with the newest state was handed to the renderer (``input_time``: its oldest input)."""
         t = self._waiting if input_time is None else min(input_time, self._waiting or input_time)
         self._waiting = None
         if t is not None:
-            self._shown.append([t, self.flush_frames])
+            self._shown.append([t, self.flush_frames, serial])
 
     def discard(self) -> None:
         """Forget input waiting for a picture: it changed nothing (a click on empty space, a hover)."""
         self._waiting = None
 
+    def presented(self, serial: int, now: float) -> list[float]:
+        """The screen shows frame ``serial`` at ``now``: the latencies (ms) of the inputs it (and older frames) showed."""
+        self.measured = True
+        done = [(now - e[0]) * 1e3 for e in self._shown if e[2] is not None and e[2] <= serial]
+        self._shown = [e for e in self._shown if e[2] is None or e[2] > serial]
+        return self._record(done)
+
     def drawn(self, now: float) -> list[float]:
-        """A frame was drawn at ``now``; return the latencies (ms) of inputs whose picture is now on screen."""
+        """A frame was drawn at ``now`` (no marker read back): the latencies (ms) of inputs now counted as shown."""
         done = []
         for entry in self._shown:
             entry[1] -= 1
             if entry[1] <= 0:
                 done.append((now - entry[0]) * 1e3)
         self._shown = [e for e in self._shown if e[1] > 0]
+        return self._record(done)
+
+    def _record(self, done: list[float]) -> list[float]:
         self._latencies.extend(done)
         del self._latencies[:-60]
         return done
 
     @property
     def flushing(self) -> bool:
-        """True while a handed frame still needs frames drawn after it to reach the screen."""
+        """True while a handed frame is not yet shown."""
         return bool(self._shown)
 
     @property
@@ -72,5 +105,5 @@ class LatencyMeter:
         return len(self._shown)
 
     def median_ms(self) -> float | None:
-        """Median input-to-frame latency of the recent frames (None before the first)."""
+        """Median latency of the recent pictures (None before the first)."""
         return float(np.median(self._latencies)) if self._latencies else None

@@ -22,12 +22,16 @@ import open3d.visualization.rendering as rendering
 import sdeform
 from sdeform.mesh import normalised
 
+from .latency import marker_colour
 from .gizmo import HANDLE_PX, RING_PX, SCALE_AXES, Gizmo
 from .overlay import depth_buffer, hidden, link_segments, to_front
 from .shading import BASE_COLOUR, CarriedNormals, headlight, region_albedo
 
 MESH = "model"
 STROKE = "stroke"
+MARKER = "frame-marker"
+#: The frame marker's square, view pixels [0, MARKER_PX) in x and y from the top-left corner.
+MARKER_PX = 4
 CURVE_COLOUR = (0.10, 0.45, 0.90)
 SKELETON_COLOUR = (0.55, 0.20, 0.85)
 POINT_COLOUR = np.array([0.12, 0.50, 0.95])
@@ -154,7 +158,41 @@ class SceneView:
         # Filament uploads from this memory later, on its render thread, without
         # copying it: the cloud must outlive the next few frames.
         self._in_flight.append(cloud)
-        del self._in_flight[:-8]
+        del self._in_flight[:-16]
+
+    # -- the frame marker --------------------------------------------------------
+
+    def set_marker(self, camera: sdeform.Camera, serial: int, depth: float) -> None:
+        """Colour the frame marker for frame ``serial`` and keep it in the view's corner (see :mod:`~.latency`).
+
+        A square of MARKER_PX pixels at ``depth`` (just beyond the near plane, in front of
+        everything), added once and then rewritten in place like the model.
+        """
+        corners = np.array([[0.0, 0.0], [MARKER_PX, 0.0], [MARKER_PX, MARKER_PX], [0.0, MARKER_PX]])
+        # A little beyond the square's pixels, so the sampled centre is covered whatever the rounding.
+        square = camera.unproject(corners * 1.25 - 0.5, depth)
+        # Filament culls by the bounding box of the geometry as it was added (an in-place update
+        # keeps it): two far points, drawn by no triangle, make a box that holds any view.
+        reach = 100.0 * self.radius
+        points = np.vstack([square, self.center - reach, self.center + reach]).astype(np.float32)
+        colours = np.tile(marker_colour(serial), (len(points), 1)).astype(np.float32)
+        if not self.scene.has_geometry(MARKER):
+            marker = o3d.t.geometry.TriangleMesh()
+            marker.vertex.positions = o3d.core.Tensor(points)
+            marker.vertex.colors = o3d.core.Tensor(colours)
+            marker.vertex.normals = o3d.core.Tensor(np.tile(np.float32([0, 0, 1]), (len(points), 1)))
+            # Both windings (the square is seen from either side); the far points only in a
+            # zero-area triangle, which draws nothing.
+            marker.triangle.indices = o3d.core.Tensor(np.array([[0, 1, 2], [0, 2, 3], [0, 2, 1], [0, 3, 2],
+                                                                [4, 5, 4]], dtype=np.int32))
+            self.scene.add_geometry(MARKER, marker, self.mesh_material)
+            return
+        cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(points))
+        cloud.point.colors = o3d.core.Tensor(colours)
+        self.scene.scene.update_geometry(MARKER, cloud, rendering.Scene.UPDATE_POINTS_FLAG
+                                         | rendering.Scene.UPDATE_COLORS_FLAG)
+        self._in_flight.append(cloud)
+        del self._in_flight[:-16]
 
     # -- curves and control points ---------------------------------------------
 

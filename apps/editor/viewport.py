@@ -10,7 +10,7 @@ import sdeform
 
 from .interaction import Pointer
 from .navigation import OrbitView, opening_view
-from .render import SceneView
+from .render import MARKER_PX, SceneView
 
 #: Seconds after a change at which the scene is drawn again, and the idle refresh period.
 #: Filament skips frames while the (software) GPU is behind and keeps images in flight, so
@@ -101,19 +101,34 @@ class Viewport:
     # -- redrawing ---------------------------------------------------------------
 
     def changed(self, now: float) -> None:
-        """The scene changed at ``now``: draw it now and a few times after (see REDRAW_AFTER_CHANGE)."""
+        """The scene changed at ``now``: draw it now and a few times after (see REDRAW_AFTER_CHANGE).
+
+        For when the screen cannot be read back; otherwise the window asks for frames
+        until the frame marker shows the newest one (:mod:`~.latency`)."""
         self._redraw_at = [now + delay for delay in REDRAW_AFTER_CHANGE]
         self.widget.force_redraw()
+
+    def mark(self, serial: int) -> None:
+        """Give the next frame the marker of frame ``serial`` (in the view's top-left corner, in front)."""
+        if self.orbit is None:
+            return
+        near, _ = self.orbit.near_far()
+        self.view.set_marker(self.camera(), serial, 1.02 * near)
+
+    def marker_pixel(self, window: gui.Window) -> tuple[int, int]:
+        """Where on the screen the frame marker's centre is (X root window pixels)."""
+        origin, f = window.os_frame, self.widget.frame
+        return origin.x + f.x + MARKER_PX // 2, origin.y + f.y + MARKER_PX // 2
 
     def redraw(self) -> None:
         """Draw the scene on the next frame."""
         self.widget.force_redraw()
 
-    def tick(self, now: float) -> bool:
-        """Once per GUI tick: redraw if one is due (or the idle period passed); True if it did."""
+    def tick(self, now: float, idle_redraw: bool = True) -> bool:
+        """Once per GUI tick: redraw if one is due (or the idle period passed and ``idle_redraw``); True if it did."""
         due = any(t <= now for t in self._redraw_at)
         self._redraw_at = [t for t in self._redraw_at if t > now]
-        if not (due or now - self._last_redraw > IDLE_REDRAW_PERIOD):
+        if not (due or idle_redraw and now - self._last_redraw > IDLE_REDRAW_PERIOD):
             return False
         # Re-render the scene too, not only the widgets, so the swapchain flushes.
         self._last_redraw = now

@@ -25,7 +25,7 @@ from .files import FileActions
 from .gizmo import SCALE_AXES
 from .interaction import KEYMAP, Changes, Chord, Controller, action_for
 from .jobs import Jobs
-from .latency import FLUSH_FRAMES, LatencyMeter
+from .latency import FLUSH_FRAMES, MARKER_COLOURS, LatencyMeter, marker_code
 from .menus import Menus
 from .navigation import MOUSE_BINDINGS, NavigationInput, drag_navigation, up_axis_from_name
 from .panel import Panel
@@ -48,6 +48,19 @@ PROGRESS_PERIOD = 0.2
 #: Seconds after an Escape during which a window close request is refused: Open3D closes
 #: the window on Escape in some states (mid-drag); Escape only ever abandons a gesture.
 ESCAPE_GUARD = 1.0
+#: A frame asked for is asked for again when its marker is not on screen after twice the recent
+#: median time from an ask to the screen, within these bounds (seconds): Filament drops frames
+#: asked for while the (software) GPU is behind, and a dropped last frame would leave the
+#: screen stale until the next input.
+PRESENT_RETRY = 1.0
+#: Seconds between the window frames that push a handed frame out to the screen.
+FLUSH_GAP = 0.1
+#: Asks for one frame after which the editor stops waiting for its marker (a menu or dialog over the
+#: view's corner).
+PRESENT_GIVE_UP = 3
+#: Asks for the first frames without the marker ever seen, after which the screen is taken as
+#: unreadable (another window system, a remote display) and frames are counted instead (latency.py).
+PRESENT_UNREADABLE = 10
 #: Open3D's wheel_dy for one step of the wheel turned forward (away from the user).
 WHEEL_FORWARD_DY = 1.0
 
@@ -106,7 +119,13 @@ class EditorWindow:
         self.nav = NavigationInput()
         self.latency = LatencyMeter()
         self._drew = False
-        self._applied = False  # apply() ran since the last frame step
+        self._applied = False  # apply() changed the scene since the last frame was handed
+        self._serial = 0  # number of the last frame handed to the renderer (its marker codes it)
+        self._awaiting: float | None = None  # when that frame was asked for, while it is not yet on screen
+        self._asks = 0  # times it was asked for
+        self._read_back = True  # the screen can be read (False once the marker was never seen)
+        self._marker_seen = False
+        self._last_flush = 0.0
         self._widget_frames = 0  # window frames still to draw after a key went to a widget
         self._escape_at = -1e9
         self._closing = False
@@ -216,14 +235,14 @@ class EditorWindow:
         self._camera_moved()
 
     def _camera_moved(self) -> None:
-        """The camera changed: relight, redraw the overlay, draw."""
+        """The camera changed: relight, redraw the overlay; the next frame step hands a frame."""
         ctl = self.state.controller
         view = self.viewport.view
         if ctl is not None:
             view.set_view_direction(self.viewport.camera().basis[2])
             self._show_curves()
         self._trace_camera()
-        self.viewport.redraw()
+        self._applied = True
 
     def _show_curves(self) -> None:
         """Redraw the x-ray overlay and the selected point's gizmos for the current camera."""
@@ -386,7 +405,7 @@ class EditorWindow:
                 self.panel.show_info("")
                 self.window.set_needs_layout()
             return True
-        redraw = self.viewport.tick(now)
+        redraw = self.viewport.tick(now, idle_redraw=not self._read_back)
         self.viewport.view.tick()
         ctl = self.state.controller
         if ctl is None:
@@ -401,12 +420,14 @@ class EditorWindow:
         return redraw
 
     def _frame_step(self) -> bool:
-        """Apply the newest input once and hand one frame to the renderer; True if more frames are wanted.
+        """Apply the newest input once and hand one frame to the renderer; True if a frame was asked for.
 
-        Runs once per turn of the app loop (and on Open3D's ticks when they come). However
-        many events came in since the last step, the camera turns once and a drag
-        is deformed once (coalescing); a frame is only asked for when the last one
-        has been drawn, so frames never queue up behind the renderer.
+        Runs once per turn of the app loop. However many events came in since the
+        last step, the camera turns once and a drag is deformed once (coalescing).
+        A new frame is handed only when the screen shows the last one (its marker,
+        :mod:`~.latency`): input arriving meanwhile waits, summed, for the next frame,
+        so frames never queue up behind the software renderer and the picture is at
+        most one frame behind the input.
         """
         now = time.perf_counter()
         ctl = self.state.controller
@@ -414,14 +435,17 @@ class EditorWindow:
             return False
         if self._drew:  # the frame asked for in the last step has been drawn since
             self._drew = False
-            for ms in self.latency.drawn(now):
-                self.trace("latency", ms=round(ms, 1), backlog=self.latency.backlog)
+            if not self._read_back:
+                for ms in self.latency.drawn(now):
+                    self.trace("latency", ms=round(ms, 1), backlog=self.latency.backlog, seen=False)
+        self._in_flight(now)
         view = self.viewport.view
         handed, self._applied = self._applied, False  # edits applied by event handlers or job results
         if self.nav.pending and self.viewport.orbit is not None:
             events, first = self.nav.apply(self.viewport.orbit, self.viewport.frame()[3])
             self.viewport.apply_camera()
             self.trace("camera_step", events=events, wait_ms=round((now - first) * 1e3, 1) if first else None)
+            self._trace_camera()
             handed = True
         if self._stroke_dirty:
             self._stroke_dirty = False
@@ -431,23 +455,75 @@ class EditorWindow:
             changes = ctl.flush()
             if changes.any:
                 self.apply(changes)
+                self._applied = False
                 handed = True
         camera = self.viewport.camera()
         if view.set_view_direction(camera.basis[2]):
             self._show_curves()
             handed = True
         if handed:
-            self.latency.handed()
-        elif not (self.latency.flushing or ctl.dragging or ctl.busy or self.nav.held):
+            self._hand_frame(now)
+            return True
+        if not (self.latency.flushing or ctl.dragging or ctl.busy or self.nav.held):
             self.latency.discard()  # input that changed nothing has no picture to wait for
-        if handed or self.latency.flushing:
-            # Filament presents a frame only after later ones are drawn: a few more
-            # frames after a change bring the newest picture to the screen.
-            self.viewport.redraw()
-            self.window.post_redraw()
-            self._drew = True
+        if not self._read_back and self.latency.flushing:
+            # Without the marker: Filament presents a frame only after later ones are
+            # drawn, so a few more frames after a change bring it to the screen.
+            self._draw()
             return True
         return False
+
+    def _hand_frame(self, now: float) -> None:
+        """Hand the renderer a frame with the newest state, numbered by its marker."""
+        self._serial += 1
+        self.viewport.mark(self._serial)
+        self.latency.handed(self._serial)
+        self.trace("frame", serial=self._serial)
+        if self._read_back:
+            self._awaiting, self._asks = now, 1
+            self.viewport.redraw()
+        else:
+            self.viewport.changed(now)
+        self._draw()
+
+    def _draw(self) -> None:
+        self.viewport.redraw()
+        self.window.post_redraw()
+        self._drew = True
+
+    def _in_flight(self, now: float) -> bool:
+        """True while the last handed frame is not yet on screen (its marker read back from the X server)."""
+        if self._awaiting is None:
+            return False
+        rgb = self.pointer_query.pixel(*self.viewport.marker_pixel(self.window))
+        if rgb is not None and marker_code(rgb) == self._serial % len(MARKER_COLOURS):
+            self._marker_seen = True
+            self.trace("presented", serial=self._serial, asks=self._asks)
+            for ms in self.latency.presented(self._serial, now):
+                self.trace("latency", ms=round(ms, 1), backlog=self.latency.backlog, seen=True,
+                           asks=self._asks)
+            self._awaiting = None
+            return False
+        if now - self._last_flush >= FLUSH_GAP:
+            # The X server shows the image Filament drew a few frames ago (the swapchain's
+            # images in flight), and Filament drops frames asked for while the renderer is
+            # behind: frames are drawn until the marker shows the newest one.
+            self._last_flush = now
+            self._draw()
+        if now - self._awaiting < PRESENT_RETRY:
+            return True
+        if self._asks >= (PRESENT_GIVE_UP if self._marker_seen else PRESENT_UNREADABLE):
+            # Covered (a menu, a dialog) or never readable: stop waiting for this frame.
+            self.trace("present_unconfirmed", serial=self._serial, rgb=None if rgb is None else list(rgb),
+                       ever_seen=self._marker_seen)
+            self._awaiting = None
+            if not self._marker_seen:
+                self._read_back = False
+            return False
+        self._awaiting, self._asks = now, self._asks + 1
+        self.trace("present_retry", serial=self._serial, rgb=None if rgb is None else list(rgb))
+        self._draw()
+        return True
 
     def _on_close(self) -> bool:
         if not self._closing and time.perf_counter() - self._escape_at < ESCAPE_GUARD:
@@ -488,9 +564,7 @@ class EditorWindow:
                        selection=None if sel is None else [sel.curve, sel.point],
                        curves={cid: c.control_points for cid, c in ctl.doc.curves.items()},
                        camera=self.viewport.camera().to_dict())
-        self.viewport.changed(time.perf_counter())
-        self.window.post_redraw()
-        self._applied = True
+        self._applied = True  # the next frame step hands a frame (when the last one is on screen)
 
     def refresh(self) -> None:
         """Redraw the panel, the title, the menus and the status line from the state."""
@@ -536,7 +610,6 @@ class EditorWindow:
         self.viewport.apply_camera()
         self.latency.input(time.perf_counter())
         self._camera_moved()
-        self.latency.handed()
 
     def set_view(self, name: str) -> None:
         """Numpad views: front (1), right (3), top (7); Ctrl for the opposite side."""
