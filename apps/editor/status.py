@@ -68,6 +68,9 @@ class StatusLine:
             return message or "Open a mesh or a session (Ctrl+O)"
         mesh = ctl.doc.mesh
         shown = self.latency.median_ms() if self.latency is not None else None
-        frame = f"input to frame {shown:.0f} ms" if shown is not None else "input to frame -"
+        # "picture" once the frame marker was read back from the screen (latency.py): the time
+        # to what the user sees; else the time to the frames that should bring it out.
+        what = "input to picture" if self.latency is not None and self.latency.measured else "input to frame"
+        frame = f"{what} {shown:.0f} ms" if shown is not None else f"{what} -"
         return (f"{os.path.basename(mesh.name)}: {mesh.n_vertices:,} vertices, {mesh.n_faces:,} faces  |  "
                 f"update {self.view.last_update_ms:.1f} ms  |  {frame}  |  {message or ctl.hint()}")

@@ -57,10 +57,10 @@ PRESENT_RETRY = 1.0
 FLUSH_GAP = 0.1
 #: Asks for one frame after which the editor stops waiting for its marker (a menu or dialog over the
 #: view's corner).
-PRESENT_GIVE_UP = 3
+PRESENT_GIVE_UP = 10
 #: Asks for the first frames without the marker ever seen, after which the screen is taken as
 #: unreadable (another window system, a remote display) and frames are counted instead (latency.py).
-PRESENT_UNREADABLE = 10
+PRESENT_UNREADABLE = 15
 #: Open3D's wheel_dy for one step of the wheel turned forward (away from the user).
 WHEEL_FORWARD_DY = 1.0
 
@@ -126,6 +126,7 @@ class EditorWindow:
         self._read_back = True  # the screen can be read (False once the marker was never seen)
         self._marker_seen = False
         self._last_flush = 0.0
+        self._flushes = 0  # frames drawn after the last handed one to push it out
         self._widget_frames = 0  # window frames still to draw after a key went to a widget
         self._escape_at = -1e9
         self._closing = False
@@ -480,7 +481,7 @@ class EditorWindow:
         self.latency.handed(self._serial)
         self.trace("frame", serial=self._serial)
         if self._read_back:
-            self._awaiting, self._asks = now, 1
+            self._awaiting, self._asks, self._flushes = now, 1, 0
             self.viewport.redraw()
         else:
             self.viewport.changed(now)
@@ -504,11 +505,12 @@ class EditorWindow:
                            asks=self._asks)
             self._awaiting = None
             return False
-        if now - self._last_flush >= FLUSH_GAP:
+        if self._flushes < FLUSH_FRAMES and now - self._last_flush >= FLUSH_GAP:
             # The X server shows the image Filament drew a few frames ago (the swapchain's
             # images in flight), and Filament drops frames asked for while the renderer is
-            # behind: frames are drawn until the marker shows the newest one.
-            self._last_flush = now
+            # behind: a few more frames bring the newest one out. Not more: frames drawn back
+            # to back under load were seen to stall the renderer for 10-16 s.
+            self._last_flush, self._flushes = now, self._flushes + 1
             self._draw()
         if now - self._awaiting < PRESENT_RETRY:
             return True

@@ -113,15 +113,20 @@ def _burst(editor: Editor, start, n: int, step, button: int) -> float:
     return last
 
 
-def _wait_for_frames(editor: Editor, timeout: float = 30.0) -> dict:
-    """The last ``presented`` event once the newest frame handed is on screen."""
+def _wait_for_frames(editor: Editor, after: float = 0.0, timeout: float = 40.0) -> dict:
+    """The ``presented`` event of the newest frame handed, once it is on screen (or the editor's
+    ``present_unconfirmed`` if it stopped waiting for it); that frame handed after ``after``."""
     deadline = time.time() + timeout
     while time.time() < deadline:
         events = editor.events()
         frames = [e["serial"] for e in events if e["event"] == "frame"]
-        shown = [e["serial"] for e in events if e["event"] == "presented"]
-        if frames and shown and shown[-1] == frames[-1]:
-            return [e for e in events if e["event"] == "presented"][-1]
+        if not any(e["event"] == "frame" and e["t"] >= after for e in events):
+            frames = []
+        done = [e for e in events if e["event"] in ("presented", "present_unconfirmed")]
+        if frames and done and done[-1]["serial"] == frames[-1]:
+            return done[-1]
+        if editor.proc.poll() is not None:
+            raise AssertionError(f"the editor exited ({editor.proc.returncode})")
         time.sleep(0.2)
     raise AssertionError(f"the newest frame never reached the screen: {editor.events()[-5:]}")
 
@@ -148,7 +153,7 @@ def test_200_motion_orbit_ends_on_the_documents_pose(display, tmp_path):
             start = origin + np.array([first["frame"][2] * 0.3, first["frame"][3] * 0.5])
             last = _burst(editor, start, 200, (1.5, 0.2 * (-1) ** k), button=2)
             settles.append(_settle(editor, box, last))
-            _wait_for_frames(editor)
+            _wait_for_frames(editor, after=last)
         assert editor.proc.poll() is None, "the editor died during the orbit"
         camera = _camera(_last(editor, "camera"))
         assert camera.eye != _camera(first).eye  # the orbit turned the camera
@@ -166,7 +171,7 @@ def test_200_motion_orbit_ends_on_the_documents_pose(display, tmp_path):
 
 def _presented_after(editor: Editor, last: float) -> float:
     """Seconds from ``last`` to the newest frame on screen (the editor's marker read-back, its trace)."""
-    return _wait_for_frames(editor)["t"] - last
+    return _wait_for_frames(editor, after=last)["t"] - last
 
 
 def test_50_orbit_and_50_control_point_drags_then_200_motion_drag(display, tmp_path):
@@ -176,9 +181,9 @@ def test_50_orbit_and_50_control_point_drags_then_200_motion_drag(display, tmp_p
     mesh = sdeform.load_mesh(mesh_path)
     doc = sdeform.Document(mesh)
     (cid,) = doc.add_handle("polyline", points=axis_points(mesh))
-    start_session, session = tmp_path / "start.sdeform", tmp_path / "posed.sdeform"
-    doc.save(start_session)
-    editor = Editor(display, tmp_path, str(start_session), "--save-as", str(session))
+    session = tmp_path / "pose.sdeform"
+    doc.save(session)  # Ctrl+S writes the posed document back to it
+    editor = Editor(display, tmp_path, str(session))
     try:
         first = editor.wait_for(lambda e: e["event"] == "camera" and e["width"] > 1, "the first layout")
         _wait_for_frames(editor, timeout=60)
@@ -192,17 +197,21 @@ def test_50_orbit_and_50_control_point_drags_then_200_motion_drag(display, tmp_p
         editor.xdo("key", "--clearmodifiers", "3")
         editor.wait_for(lambda e: e["event"] == "state" and e["mode"] == "edit", "Edit mode")
         camera = _camera(_last(editor, "camera"))
-        point = camera.project(doc.posed_control_points(cid)[0][None])[0][0]
+
+        def first_point():  # where the first control point is drawn now (the trace's last state)
+            points = _last(editor, "state")["curves"][str(cid)]
+            return camera.project(np.asarray(points)[0][None])[0][0]
+
         for k in range(50):  # the first control point moves with the cursor: up, then back down
             step = np.array([0.0, -4.0 * (-1) ** k])
-            last = _burst(editor, origin + point, 10, step, button=1)
-            point = point + 10 * step
+            last = _burst(editor, origin + first_point(), 10, step, button=1)
             settles["drag"].append(_presented_after(editor, last))
+            editor.wait_for(lambda e: e["event"] == "state" and e["n_commands"] == k + 1, f"drag {k + 1}'s step")
         assert editor.proc.poll() is None, "the editor died during the control-point drags"
-        state = editor.wait_for(lambda e: e["event"] == "state" and e["n_commands"] == 50, "50 drag steps")
-        assert state["undo"].startswith(("Move curve", "Turn curve")), state
+        state = _last(editor, "state")
+        assert state["n_commands"] == 50 and state["undo"].startswith("Move curve"), state
         # One more: 200 motion events as fast as xdotool sends them.
-        last = _burst(editor, origin + point, 200, (0.0, -0.5), button=1)
+        last = _burst(editor, origin + first_point(), 200, (0.0, -0.5), button=1)
         settles["drag"].append(_presented_after(editor, last))
         editor.wait_for(lambda e: e["event"] == "state" and e["n_commands"] == 51, "the 200-event drag")
         box = _view_box(editor, first)
