@@ -113,9 +113,13 @@ def _burst(editor: Editor, start, n: int, step, button: int) -> float:
     return last
 
 
-def _wait_for_frames(editor: Editor, after: float = 0.0, timeout: float = 40.0) -> dict:
+def _wait_for_frames(editor: Editor, after: float = 0.0, timeout: float = 150.0) -> dict:
     """The ``presented`` event of the newest frame handed, once it is on screen (or the editor's
-    ``present_unconfirmed`` if it stopped waiting for it); that frame handed after ``after``."""
+    ``present_unconfirmed`` if it stopped waiting for it); that frame handed after ``after``.
+
+    The timeout is long: under load Filament was seen to hold one turn of Open3D's loop for
+    10-35 s (docs/editor.md, *Known limits*); the editor comes back, and the time counts.
+    """
     deadline = time.time() + timeout
     while time.time() < deadline:
         events = editor.events()
