@@ -406,7 +406,7 @@ class EditorWindow:
                 self.panel.show_info("")
                 self.window.set_needs_layout()
             return True
-        redraw = self.viewport.tick(now, idle_redraw=not self._read_back)
+        redraw = self.viewport.tick(now)
         self.viewport.view.tick()
         ctl = self.state.controller
         if ctl is None:
@@ -482,9 +482,9 @@ class EditorWindow:
         self.trace("frame", serial=self._serial)
         if self._read_back:
             self._awaiting, self._asks, self._flushes = now, 1, 0
-            self.viewport.redraw()
-        else:
-            self.viewport.changed(now)
+        # The spaced redraws too: with the marker they were seen to be needed still (a frame
+        # left one behind on the screen while the asks for it were dropped).
+        self.viewport.changed(now)
         self._draw()
 
     def _draw(self) -> None:
