@@ -32,7 +32,7 @@ import pytest
 
 import sdeform
 
-from test_editor_window import Editor, _window_origin, display  # noqa: F401 (the fixture)
+from editor_window_kit import Editor, display  # noqa: F401 (the fixture)
 
 pytestmark = pytest.mark.gui
 
@@ -92,7 +92,7 @@ def _last(editor: Editor, name: str) -> dict:
 
 
 def _view_box(editor: Editor, camera_event: dict) -> tuple:
-    wx, wy = _window_origin(editor)
+    wx, wy = editor.window_origin()
     fx, fy, fw, fh = camera_event["frame"]
     # Leave out the frame marker's corner and a border.
     return (wx + fx + 8, wy + fy + 8, fw - 16, fh - 16)
@@ -150,7 +150,7 @@ def test_200_motion_orbit_ends_on_the_documents_pose(display, tmp_path):
         first = editor.wait_for(lambda e: e["event"] == "camera" and e["width"] > 1, "the first layout")
         _wait_for_frames(editor, timeout=60)
         box = _view_box(editor, first)
-        origin = _window_origin(editor) + np.array(first["frame"][:2], dtype=float)
+        origin = editor.window_origin() + np.array(first["frame"][:2], dtype=float)
         mesh = sdeform.load_mesh(mesh_path)
         settles = []
         for k in range(2):
@@ -191,7 +191,7 @@ def test_50_orbit_and_50_control_point_drags_then_200_motion_drag(display, tmp_p
     try:
         first = editor.wait_for(lambda e: e["event"] == "camera" and e["width"] > 1, "the first layout")
         _wait_for_frames(editor, timeout=60)
-        origin = _window_origin(editor) + np.array(first["frame"][:2], dtype=float)
+        origin = editor.window_origin() + np.array(first["frame"][:2], dtype=float)
         fw, fh = first["frame"][2:]
         settles = {"orbit": [], "drag": []}
         for k in range(50):  # orbit drags, back and forth
