@@ -335,3 +335,14 @@ def ring_sweep(center, radius: float, avoid, degrees: float, n: int = 14, margin
         if score > best_score:
             best, best_score = path, score
     return best
+
+
+def twist_ring_grab(gizmo: dict) -> np.ndarray:
+    """(8, 2) view pixels of a short drag along the twist ring (a ``gizmo`` trace event), from where
+    the ring is farthest from the scale handles (so the press grabs the ring, not a handle)."""
+    handles = np.asarray(list(gizmo["handles"].values()))
+    ring = np.asarray(gizmo["twist_ring"])
+    i = int(np.argmax(np.min(np.linalg.norm(ring[:, None] - handles[None], axis=2), axis=1)))
+    along = ring[(i + 1) % len(ring)] - ring[i - 1]
+    along = 30.0 * along / max(np.linalg.norm(along), 1e-9)
+    return ring[i] + np.linspace(0, 1, 8)[:, None] * along

@@ -28,7 +28,7 @@ REPO = HERE.parent.parent
 sys.path[:0] = [str(HERE), str(REPO / "tests"), str(REPO / "tests" / "scenes")]
 
 import sdeform  # noqa: E402
-from editor_window_kit import SCREEN, Editor, camera_of, ring_sweep  # noqa: E402
+from editor_window_kit import SCREEN, Editor, camera_of, ring_sweep, twist_ring_grab  # noqa: E402
 from sdeform_apps.editor import gizmo as gz  # noqa: E402
 from sdeform_test_support import model_path  # noqa: E402
 
@@ -155,13 +155,8 @@ def main() -> None:
         editor.state("the regions of interest hidden")
 
         gizmo = editor.last("gizmo")
-        handles = np.asarray(list(gizmo["handles"].values()))
-        ring = np.asarray(gizmo["twist_ring"])
-        i = int(np.argmax(np.min(np.linalg.norm(ring[:, None] - handles[None], axis=2), axis=1)))
-        along = ring[(i + 1) % len(ring)] - ring[i - 1]
-        along = 30.0 * along / max(np.linalg.norm(along), 1e-9)
         _mark(editor, work)
-        editor.drag(ring[i] + np.linspace(0, 1, 8)[:, None] * along,
+        editor.drag(twist_ring_grab(gizmo),
                     before_release=lambda: _shoot(editor, work, "editor-gizmo-twist.png", gizmo_box,
                                                    shows=lambda crop: _count(crop, "yellow") < 40))
         editor.state("the twist", n_commands=5)

@@ -15,7 +15,7 @@ import pytest
 
 import sdeform
 from editor_window_kit import (Editor, camera_of, display, positions_digest, require_window_tools,  # noqa: F401
-                               ring_sweep)  # (display: a fixture)
+                               ring_sweep, twist_ring_grab)  # (display: a fixture)
 
 require_window_tools()
 from sdeform_apps.editor import gizmo as gz  # noqa: E402  (after the Open3D check)
@@ -76,13 +76,7 @@ def test_sketch_drag_undo_redo_save_quit(display, tmp_path):
         assert editor.last("state")["undo"].startswith("Turn")
 
         # The twist ring (the gizmo as drawn now): grab it where it is farthest from the handles.
-        gizmo = editor.last("gizmo")
-        handles = np.asarray(list(gizmo["handles"].values()))
-        ring = np.asarray(gizmo["twist_ring"])
-        i = int(np.argmax(np.min(np.linalg.norm(ring[:, None] - handles[None], axis=2), axis=1)))
-        along = ring[(i + 1) % len(ring)] - ring[i - 1]
-        along = 30.0 * along / max(np.linalg.norm(along), 1e-9)
-        editor.drag(ring[i] + np.linspace(0, 1, 8)[:, None] * along)
+        editor.drag(twist_ring_grab(editor.last("gizmo")))
         state = editor.state("the twist ring's step", n_commands=4)
         assert state["undo"] == "Twist curve 1", state
 
