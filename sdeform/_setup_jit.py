@@ -465,7 +465,7 @@ def window_reach(indptr, indices, window, seeds):
 @njit(cache=True)
 def nearest_sample(points, samples):
     """(a,) int64 index of the nearest of ``samples`` (k, d) to each of ``points`` (a, d), the first
-    of equals (regions.path_bands)."""
+    of equals (regions.nearest_sample)."""
     a, d = points.shape
     k = samples.shape[0]
     out = np.empty(a, dtype=np.int64)

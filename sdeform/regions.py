@@ -293,13 +293,6 @@ MIN_BAND_EDGES = 3.0
 THIN_SHARE = 0.25
 
 
-def path_bands(points: np.ndarray, path: np.ndarray, width: float, compiled: bool | None = None) -> np.ndarray:
-    """(a,) int64 band of each of ``points`` along ``path`` (both (., d)): the index of the nearest of
-    the samples placed every ``width`` along it (arc length; the first of equals), so band k lies
-    about k * width along it."""
-    return nearest_sample(np.asarray(points, dtype=np.float64), _path_samples(path, width), compiled)
-
-
 def _path_samples(path: np.ndarray, width: float) -> np.ndarray:
     """(k, d) points every ``width`` along ``path`` (arc length), its ends included."""
     path = np.asarray(path, dtype=np.float64)
