@@ -30,11 +30,16 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+#: The exponent field of a float32: all ones in an infinity or a NaN, and only there.
+EXPONENT = 0x7F800000
+
 
 @njit(cache=True)
-def _displace_chunk(g, s, e, features, delta, scale, weights, use_scale, use_weights, scratch, out):
+def _displace_chunk(g, s, e, features, delta, scale, weights, use_scale, use_weights, scratch, bits, out):
     """``out[s:e]`` = the displacements of rows s..e-1 (all of group g), weighted: computed by
-    coordinate in ``scratch`` (3, >= e - s), then stored a row's three together."""
+    coordinate in ``scratch`` (3, >= e - s), then stored a row's three together. Returns the
+    largest exponent field (``bits``: ``scratch`` viewed as int32) of them: ``EXPONENT`` when
+    one is infinite or NaN."""
     # 1-D slices: LLVM vectorises the products over them (indexing the 2-D arrays it does not)
     f0, f1, f2, f3 = features[0, s:e], features[1, s:e], features[2, s:e], features[3, s:e]
     f4, f5, f6 = features[4, s:e], features[5, s:e], features[6, s:e]
@@ -56,22 +61,32 @@ def _displace_chunk(g, s, e, features, delta, scale, weights, use_scale, use_wei
             column *= scale[s:e]
         if use_weights:
             column *= weights[s:e]
+    widest = 0
+    for k in range(3):
+        row = bits[k, :m]
+        for r in range(m):  # an integer max: vectorised without reassociating any float
+            widest = max(widest, row[r] & EXPONENT)
     for r in range(m):
         out[s + r, 0] = scratch[0, r]
         out[s + r, 1] = scratch[1, r]
         out[s + r, 2] = scratch[2, r]
+    return widest
 
 
 @njit(cache=True)
 def displace_chunks(chunks, features, delta, scale, weights, use_scale, use_weights, out):
-    """``out[r]`` = the displacement of row r, for the rows of every chunk ((m, 3) float32)."""
+    """``out[r]`` = the displacement of row r, for the rows of every chunk ((m, 3) float32). Returns
+    whether every one is finite."""
     longest = 0
     for c in range(chunks.shape[0]):
         longest = max(longest, chunks[c, 2] - chunks[c, 1])
     scratch = np.empty((3, longest), dtype=np.float32)
+    bits = scratch.view(np.int32)
+    widest = 0
     for c in range(chunks.shape[0]):
-        _displace_chunk(chunks[c, 0], chunks[c, 1], chunks[c, 2], features, delta, scale, weights,
-                        use_scale, use_weights, scratch, out)
+        widest = max(widest, _displace_chunk(chunks[c, 0], chunks[c, 1], chunks[c, 2], features, delta, scale,
+                                             weights, use_scale, use_weights, scratch, bits, out))
+    return widest != EXPONENT
 
 
 @njit(cache=True)

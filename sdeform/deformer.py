@@ -142,6 +142,7 @@ class Deformer:
         self._sum: PoseSum | None = None
         self._world_key = None
         self._last_call = None  # ((curves, links), result) of the last call
+        self._finite = None  # (a result, whether every coordinate of it is finite) when known from its inputs
 
     # -- setup ---------------------------------------------------------------
 
@@ -408,15 +409,25 @@ class Deformer:
         additions = [(c.held[0], c.held[1] if L is None else c.held[1] @ L.T)  # what curves made on a posed
                      for c, L in zip(curves, turns) if c.held is not None]   # figure keep of that pose
         if not terms and not additions:
-            result = rest
+            summed, finite = rest, True  # a mesh's vertices are finite (Mesh checks them)
         else:
             if self._sum is None:
                 self._sum = PoseSum(rest)
-            result = self._sum.positions(terms, additions)
-        result = self._adjust_positions(curves, poses, result)
+            summed = self._sum.positions(terms, additions)
+            finite = self._sum.finite
+        result = self._adjust_positions(curves, poses, summed)
+        self._finite = (result, finite) if result is summed else None  # a constraint's result: checked on demand
         self._result_key, self._result = key, result
         self._last_call = (call, result)
         return result
+
+    def is_finite(self, positions: np.ndarray) -> bool:
+        """Whether every coordinate of ``positions`` is finite: known from the sum's inputs for the
+        array :meth:`positions` last returned (no pass over the mesh per event), checked otherwise."""
+        known = self._finite
+        if known is not None and positions is known[0]:
+            return known[1]
+        return bool(np.isfinite(positions).all())
 
     def _adjust_positions(self, curves: list[Curve], poses: list[_Pose], result: np.ndarray) -> np.ndarray:
         """``result`` after the ``adjust_positions`` of every posed curve's constraints, in curve-id order

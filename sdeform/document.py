@@ -284,7 +284,7 @@ class Document:
                 positions = self.positions  # constraints may veto here; bindings are built here
             except Exception as exc:
                 self._reraise(exc)
-            if not np.isfinite(positions).all():
+            if not self.deformer.is_finite(positions):
                 raise CommandError(f"{command.label or name} would move vertices to non-finite positions")
             self.version += 1
             try:
@@ -788,7 +788,7 @@ class Document:
             if isinstance(exc, SdeformError):
                 raise type(exc)(f"the pose at {float(time):g} s: {exc}") from None
             self._reraise(exc)
-        if not np.isfinite(positions).all():
+        if not self.deformer.is_finite(positions):
             raise KeyframeError(f"the pose at {float(time):g} s moves vertices to non-finite positions")
         return positions
 

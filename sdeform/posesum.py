@@ -31,6 +31,9 @@ from .binding import Binding
 
 #: A partial update recomputes at most this fraction of the vertices; beyond it one full pass is cheaper.
 PARTIAL_LIMIT = 0.5
+#: A turn (a child's world map) whose entries are all below this keeps a sum of finite float32
+#: displacements finite in float64 (3.4e38 * 3 * 1e200 terms' worth of headroom).
+TURN_LIMIT = 1e100
 #: Rows per chunk of the compiled pass (a run of one group's rows: the unit a parallel pass would share out).
 CHUNK = 2048
 
@@ -100,8 +103,10 @@ def restrict(binding: Binding, weights: np.ndarray | None, influence: np.ndarray
 
 
 def matrix_change(binding: Binding, matrices: np.ndarray) -> np.ndarray:
-    """(G, 7, 3) float32 change of every group's matrix from rest, as ``displace_sorted`` forms it."""
-    return np.ascontiguousarray(matrices - binding.rest_matrices, dtype=np.float32)
+    """(G, 7, 3) float32 change of every group's matrix from rest, as ``displace_sorted`` forms it (a
+    change beyond float32 becomes infinite, and the sum says so: ``PoseSum.finite``)."""
+    with np.errstate(over="ignore"):
+        return np.ascontiguousarray(matrices - binding.rest_matrices, dtype=np.float32)
 
 
 # -- the numpy reference: the compiled kernels' arithmetic, operation for operation --------------
@@ -171,18 +176,19 @@ def _turn_arguments(turn: np.ndarray | None) -> tuple:
     return (_NO_TURN, False) if turn is None else (np.ascontiguousarray(turn, dtype=np.float64), True)
 
 
-def displacement(support: Support, delta: np.ndarray, compiled: bool | None = None) -> np.ndarray:
-    """(m, 3) float32 the weighted displacement of every row of the support (a row's three together:
-    the sums gather one row per vertex)."""
+def displacement(support: Support, delta: np.ndarray, compiled: bool | None = None) -> tuple[np.ndarray, bool]:
+    """((m, 3) float32 the weighted displacement of every row of the support (a row's three together:
+    the sums gather one row per vertex), whether every one is finite)."""
     kernels = _compiled(compiled)
     if kernels is None:
-        return displacement_numpy(support, delta)
+        own = displacement_numpy(support, delta)
+        return own, bool(np.isfinite(own).all())
     empty = np.zeros(0, dtype=np.float32)
     out = np.empty((support.vertices.size, 3), dtype=np.float32)
-    kernels[0](support.chunks, support.features, delta, empty if support.scale is None else support.scale,
-               empty if support.weights is None else support.weights, support.scale is not None,
-               support.weights is not None, out)
-    return out
+    finite = kernels[0](support.chunks, support.features, delta, empty if support.scale is None else support.scale,
+                        empty if support.weights is None else support.weights, support.scale is not None,
+                        support.weights is not None, out)
+    return out, bool(finite)
 
 
 def add_own(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
@@ -244,7 +250,9 @@ class PoseSum:
         self._dirty_sets: dict = {}
         self._plans: dict = {}
         self._flats: dict = {}
-        self._owns: dict = {}  # id(support) -> (support, delta, (m, 3) float32 own displacement)
+        self._owns: dict = {}  # id(support) -> (support, delta, (m, 3) float32 own displacement, finite)
+        self._finite_additions: dict = {}  # id(displacement) -> (displacement, every value finite)
+        self.finite = True
 
     def positions(self, terms: list[Term], additions: list) -> np.ndarray:
         """(n, 3) float64 read-only positions for ``terms`` (in order) and ``additions`` ((vertices (s,),
@@ -260,11 +268,32 @@ class PoseSum:
         for idx, disp in additions:
             flat[self._flat(idx)] += disp.reshape(-1)
         result.flags.writeable = False
+        self.finite = self._all_finite(terms, additions)
         self._terms, self._additions, self._result = tuple(terms), tuple(additions), result
         if len(self._owns) > len(terms):  # keep only the current terms' own displacements
             current = {id(t.support) for t in terms}
             self._owns = {k: v for k, v in self._owns.items() if k in current}
         return result
+
+    def _all_finite(self, terms: list[Term], additions: list) -> bool:
+        """Whether every coordinate of the sum is finite, from its inputs alone: the start is (a mesh's
+        vertices are checked), so the float64 sum is when every own displacement (float32, at most
+        3.4e38) is and every turn is finite and below ``TURN_LIMIT``, and every addition is finite."""
+        for t in terms:
+            if not self._owns[id(t.support)][3]:
+                return False
+            if t.turn is not None and not np.abs(t.turn).max() < TURN_LIMIT:
+                return False
+        found = {}
+        for _, disp in additions:
+            known = self._finite_additions.get(id(disp))
+            if known is None or known[0] is not disp:
+                known = (disp, bool(np.isfinite(disp).all()))
+            found[id(disp)] = known
+            if not known[1]:
+                return False
+        self._finite_additions = found
+        return True
 
     def _changed(self, terms: list[Term]) -> list[Term] | None:
         """The terms that differ from the last call's (same curves, same supports), or None if a full
@@ -332,7 +361,7 @@ class PoseSum:
         """(m, 3) the term's own displacement, recomputed only when its delta changes."""
         found = self._owns.get(id(term.support))
         if found is None or found[0] is not term.support or found[1] is not term.delta:
-            found = (term.support, term.delta, displacement(term.support, term.delta, compiled=self.compiled))
+            found = (term.support, term.delta, *displacement(term.support, term.delta, compiled=self.compiled))
             self._owns[id(term.support)] = found
         return found[2]
 

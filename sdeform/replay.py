@@ -85,7 +85,7 @@ def build_document(session: SessionFile, plugins: Iterable[Any] = (), plugin_man
                 positions = doc.positions
             except Exception as exc:  # a deformer or constraint failure on a checked state
                 raise SessionError(f"the saved pose cannot be deformed: {type(exc).__name__}: {exc}") from None
-            if not np.isfinite(positions).all():
+            if not doc.deformer.is_finite(positions):
                 raise SessionError("the saved pose deforms to non-finite positions")
     except SessionError as exc:
         raise SessionError(f"{session.name}: {exc}") from None

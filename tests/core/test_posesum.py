@@ -47,6 +47,25 @@ def test_the_compiled_pass_equals_the_numpy_pass_to_the_bit():
     assert np.array_equal(compiled, doc.positions)
 
 
+@pytest.mark.parametrize("bad", [np.inf, np.nan, 3e38])
+def test_both_passes_tell_a_non_finite_displacement(bad):
+    """The sum's finiteness comes from each own displacement's flag (docs/reliability.md): an infinite
+    or NaN matrix change, and a finite one whose products overflow float32, are flagged; the rest not."""
+    pytest.importorskip("numba")
+    from sdeform.posesum import displacement
+    _, doc, _, _ = posed_t()
+    term = terms_and_additions(doc)[0][0]
+    for compiled in (True, False):
+        own, finite = displacement(term.support, term.delta, compiled=compiled)
+        assert finite and np.isfinite(own).all()
+        delta = term.delta.copy()
+        group = term.support.groups[term.support.groups.size // 2]  # a group the support has rows of
+        delta[group, :3, 0] = bad  # 3e38 (1 + beta + gamma) overflows float32 where beta + gamma > 0.14
+        with np.errstate(over="ignore", invalid="ignore"):
+            own, finite = displacement(term.support, delta, compiled=compiled)
+        assert not np.isfinite(own).all() and not finite
+
+
 @pytest.mark.filterwarnings("ignore:The TBB threading layer")  # numba's optional layer; the default one runs
 def test_one_and_two_threads_give_the_same_bits():
     """The kernels are serial today; this holds the result when the pass is shared out between threads."""

@@ -257,6 +257,42 @@ def test_a_constraint_returning_nan_tangents_is_refused():
     assert snapshot(doc) == before and np.isfinite(doc.positions).all()
 
 
+class FarFrames:
+    """Adds ``offset`` to every frame's origin and v axis: finite in float64; 1e39 overflows the float32
+    matrix changes, 3e38 stays finite there and overflows in a vertex's sum of its products
+    (``3e38 + beta 3e38`` for beta above 0.14)."""
+    name, version = "far-frames", "1"
+    parameters = (sdeform.Parameter("offset", float, 1.0),)
+
+    def validate(self, offset: float = 1.0):
+        return {"offset": float(offset)}
+
+    def adjust_frames(self, frames, rest_frames, radii, offset: float = 1.0):
+        from dataclasses import replace
+        return replace(frames, positions=frames.positions + offset, v=frames.v + offset)
+
+
+class FarPlugin:
+    @sdeform.hookimpl
+    def sdeform_constraints(self):
+        return [FarFrames()]
+
+
+@pytest.mark.parametrize("offset", [1e39, 3e38])
+def test_a_pose_that_overflows_the_float32_sum_is_refused(offset):
+    """The document's finiteness check comes from the sum's inputs (no pass over the positions per
+    event): an overflow inside the per-vertex products must still be caught."""
+    doc, cid = one_curve(plugins=[FarPlugin()])
+    doc.set_constraint(cid, "far-frames", offset=1.0)  # a finite pose first: the check passes
+    assert np.isfinite(doc.positions).all() and doc.deformer.is_finite(doc.positions)
+    before = snapshot(doc)
+    with pytest.raises(CommandError, match="non-finite"):
+        doc.set_constraint(cid, "far-frames", offset=offset)
+    assert snapshot(doc) == before and np.isfinite(doc.positions).all()
+    doc.set_constraint(cid, "far-frames", offset=1e30)  # far, and finite: accepted
+    assert np.isfinite(doc.positions).all() and np.abs(doc.positions).max() > 1e29
+
+
 @pytest.mark.parametrize("scale", [1e-12, 2.0**-40, 1e20, 2.0**60])
 def test_the_same_edit_on_a_scaled_block_gives_the_scaled_pose(scale):
     def pose(s):
