@@ -107,6 +107,25 @@ def add_own(out, targets, rows, own, turn, use_turn):
 
 
 @njit(cache=True)
+def add_own_at_slots(out, slots, own, turn, use_turn):
+    """``out[v] += own[slots[v]]`` (turned if ``use_turn``) where ``slots[v] >= 0``: ``add_own`` over
+    a support that covers most of the mesh, without its (m,) vertex and row lists (12 bytes a row)."""
+    for v in range(out.shape[0]):
+        r = slots[v]
+        if r < 0:
+            continue
+        o0, o1, o2 = float(own[r, 0]), float(own[r, 1]), float(own[r, 2])
+        if use_turn:
+            out[v, 0] += turn[0, 0] * o0 + turn[0, 1] * o1 + turn[0, 2] * o2
+            out[v, 1] += turn[1, 0] * o0 + turn[1, 1] * o1 + turn[1, 2] * o2
+            out[v, 2] += turn[2, 0] * o0 + turn[2, 1] * o1 + turn[2, 2] * o2
+        else:
+            out[v, 0] += o0
+            out[v, 1] += o1
+            out[v, 2] += o2
+
+
+@njit(cache=True)
 def set_own(out, start, slots, own, turn, use_turn):
     """``out[v] = start[v] + own[slots[v]]`` (turned if ``use_turn``) where ``slots[v] >= 0``,
     ``start[v]`` elsewhere: ``add_own`` on a copy of ``start``, in one pass."""

@@ -404,7 +404,8 @@ def seed_components(indptr, indices, allowed, seeds):
 @njit(cache=True)
 def sort_by_group(group, n_groups):
     """(order, inverse, groups, bounds) of a stable sort of the vertices by ``group`` (n,) in
-    [0, n_groups): a counting sort, the same as ``np.argsort(group, kind="stable")``."""
+    [0, n_groups): a counting sort, the same as ``np.argsort(group, kind="stable")`` (groups int32:
+    4 bytes a vertex of every binding)."""
     n = group.shape[0]
     bounds = np.zeros(n_groups + 1, dtype=np.int64)
     for v in range(n):
@@ -414,7 +415,7 @@ def sort_by_group(group, n_groups):
     fill = bounds[:-1].copy()
     order = np.empty(n, dtype=np.intp)
     inverse = np.empty(n, dtype=np.intp)
-    groups = np.empty(n, dtype=np.int64)
+    groups = np.empty(n, dtype=np.int32)
     for v in range(n):
         g = group[v]
         i = fill[g]

@@ -46,8 +46,9 @@ class Binding:
     order : (n,) int64 vertex index at each sorted position.
     inverse : (n,) intp sorted position of each vertex (``order[inverse] == arange(n)``).
     bounds : (K+3,) int64 group start offsets into the sorted arrays.
-    groups : (n,) int64 group of each sorted position.
-    features : (n, 7) float32 sorted features.
+    groups : (n,) int32 group of each sorted position.
+    features : (n, 7) float32 sorted features, stored by column (Fortran order): the per-frame sum
+        reads them by column (``posesum.Support``), over the whole binding without a copy.
     rest_matrices : (G, 7, 3) float64 group matrices of the rest frames.
     n_frames : K.
     carried_frames : (c,) int64 frame index of each carried group.
@@ -189,10 +190,10 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
         source = np.take(old.inverse, order)
         gather = setup_kernel("gather_rows", n, compiled)
         if gather is not None:
-            feats = np.empty((n, N_FEATURES), dtype=np.float32)
+            feats = np.empty((n, N_FEATURES), dtype=np.float32, order="F")
             gather(old.features, source, feats)
         else:
-            feats = np.take(old.features, source, axis=0)
+            feats = np.asfortranarray(np.take(old.features, source, axis=0))
         if rows.size:
             feats[inverse[rows]] = features.of_rows(rows, group[rows])
     # The identity group keeps zero features: it never moves.
@@ -212,7 +213,7 @@ def _sort_by_group(group: np.ndarray, n_groups: int, compiled) -> tuple:
     # faster than sorting int64.
     key = group.astype(np.int16) if n_groups < 2**15 else group
     order = np.argsort(key, kind="stable")
-    groups = group[order]
+    groups = group[order].astype(np.int32)
     bounds = np.searchsorted(groups, np.arange(n_groups + 1)).astype(np.int64)
     inverse = np.empty(group.shape[0], dtype=np.intp)  # np.take converts any other index type per call
     inverse[order] = np.arange(group.shape[0])
@@ -243,8 +244,9 @@ class _FeatureMaker:
         self.kernel = setup_kernel("binding_features", self.vertices.shape[0], compiled)
 
     def __call__(self, order: np.ndarray, groups: np.ndarray, bounds: np.ndarray) -> np.ndarray:
-        """(r, 7) float32 features of vertices ``order`` whose ``groups`` are sorted (``bounds``)."""
-        out = np.empty((order.shape[0], N_FEATURES), dtype=np.float32)
+        """(r, 7) float32 features of vertices ``order`` whose ``groups`` are sorted (``bounds``), stored
+        by column (``Binding.features``)."""
+        out = np.empty((order.shape[0], N_FEATURES), dtype=np.float32, order="F")
         if self.kernel is not None:
             self.kernel(self.vertices, order, groups, self.T, _frame_of(self.K, self.carried_frames),
                         self.threshold, self.K, out)

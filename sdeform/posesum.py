@@ -46,11 +46,10 @@ class Support:
     ----------
     vertices : (m,) int64 vertex of each row.
     features : (7, m) float32 their binding features, by column (the compiled pass vectorises over rows).
-    groups : (m,) int64 their groups.
+    groups : (m,) int32 their groups.
     chunks : (c, 3) int64 (group, first row, end row) runs of at most ``CHUNK`` rows of one group.
     scale : (m,) float32 influence, or None.
     weights : (m,) float32 blend weights, or None.
-    rows : (m,) int64 ``arange(m)``.
     slots : (n,) int32 row of each vertex, -1 outside (built on first use; 4 bytes a vertex).
     ascending : ((m,) vertices ascending, (m,) their rows), built on first use: the order sums walk.
     """
@@ -61,14 +60,13 @@ class Support:
     chunks: np.ndarray
     scale: np.ndarray | None
     weights: np.ndarray | None
-    rows: np.ndarray
     slots: np.ndarray | None = None
     ascending: tuple | None = None
 
     def slot_map(self, n: int) -> np.ndarray:
         if self.slots is None:
             slots = np.full(n, -1, dtype=np.int32)
-            slots[self.vertices] = self.rows
+            slots[self.vertices] = np.arange(self.vertices.size, dtype=np.int32)
             self.slots = slots
         return self.slots
 
@@ -92,14 +90,15 @@ def restrict(binding: Binding, weights: np.ndarray | None, influence: np.ndarray
     rows = np.flatnonzero(keep)
     every = rows.size == keep.size  # (a binding over the whole mesh, unweighted: its own arrays, no copies)
     vertices = binding.order if every else binding.order[rows]
+    by_column = binding.features.T  # (7, n), C-contiguous: the binding stores its features by column
     bounds = np.searchsorted(rows, binding.bounds)
     chunks = [(g, lo, min(lo + CHUNK, e)) for g, (s, e) in enumerate(zip(bounds[:-1].tolist(), bounds[1:].tolist()))
               for lo in range(s, e, CHUNK)]
     scale = None if influence is None else influence[vertices].astype(np.float32)
-    return Support(vertices, np.ascontiguousarray(binding.features[rows].T), binding.groups if every else binding.groups[rows],
+    return Support(vertices, np.ascontiguousarray(by_column if every else by_column[:, rows]),
+                   binding.groups if every else binding.groups[rows],
                    np.array(chunks, dtype=np.int64).reshape(-1, 3), scale,
-                   None if weights is None else np.ascontiguousarray(weights[vertices], dtype=np.float32),
-                   rows if every else np.arange(vertices.size))
+                   None if weights is None else np.ascontiguousarray(weights[vertices], dtype=np.float32))
 
 
 def matrix_change(binding: Binding, matrices: np.ndarray) -> np.ndarray:
@@ -137,6 +136,12 @@ def add_own_numpy(out, targets, rows, own, turn) -> None:
     out[targets] += _turned_numpy(own, rows, turn)
 
 
+def add_own_at_slots_numpy(out, slots, own, turn) -> None:
+    """``out[v] += turn @ own[slots[v]]`` where ``slots[v] >= 0``."""
+    at = np.flatnonzero(slots >= 0)
+    out[at] += _turned_numpy(own, slots[at], turn)
+
+
 def set_own_numpy(out, start, slots, own, turn) -> None:
     """``out = start``, then ``out[v] += turn @ own[slots[v]]`` where ``slots[v] >= 0``."""
     out[:] = start
@@ -150,12 +155,12 @@ _KERNELS = []
 
 
 def _kernels():
-    """The compiled kernels (displace_chunks, add_own, set_own), or None without numba (imported on
-    first use)."""
+    """The compiled kernels (displace_chunks, add_own, set_own, add_own_at_slots), or None without
+    numba (imported on first use)."""
     if not _KERNELS:
         try:
-            from ._posesum_jit import add_own, displace_chunks, set_own
-            _KERNELS.append((displace_chunks, add_own, set_own))
+            from ._posesum_jit import add_own, add_own_at_slots, displace_chunks, set_own
+            _KERNELS.append((displace_chunks, add_own, set_own, add_own_at_slots))
         except ImportError:  # numba missing: the numpy passes give the same bits, slower
             _KERNELS.append(None)
     return _KERNELS[0]
@@ -200,6 +205,16 @@ def add_own(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, own: np.ndar
         add_own_numpy(out, targets, rows, own, turn)
     else:
         kernels[1](out, targets, rows, own, *_turn_arguments(turn))
+
+
+def add_own_at_slots(out: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
+                     compiled: bool | None = None) -> None:
+    """``out[v] += turn @ own[slots[v]]`` at every vertex v with ``slots[v] >= 0`` (out (n, 3) float64)."""
+    kernels = _compiled(compiled)
+    if kernels is None:
+        add_own_at_slots_numpy(out, slots, own, turn)
+    else:
+        kernels[3](out, slots, own, *_turn_arguments(turn))
 
 
 def set_own(out: np.ndarray, start: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
@@ -320,9 +335,16 @@ class PoseSum:
             return found[1]
         parts = [t.support.vertices for t in changed] + [idx for idx, _ in additions] + \
                 [idx for idx, _ in self._additions]
-        vertices = np.unique(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.int64)
-        if vertices.size > PARTIAL_LIMIT * self.rest.shape[0]:
-            vertices = None
+        n = self.rest.shape[0]
+        if any(p.size > PARTIAL_LIMIT * n for p in parts):
+            vertices = None  # the union is larger still
+        else:  # the union by a mask: numpy's unique (a hash table in numpy 2) took 1.2 s for 10^6
+            union = np.zeros(n, dtype=bool)
+            for p in parts:
+                union[p] = True
+            vertices = np.flatnonzero(union)
+            if vertices.size > PARTIAL_LIMIT * n:
+                vertices = None
         if len(self._dirty_sets) > 64:
             self._dirty_sets.clear()
             self._plans.clear()
@@ -353,8 +375,12 @@ class PoseSum:
              rows: np.ndarray | None = None) -> None:
         """``out[targets[i]] +=`` the term's displacement of support row ``rows[i]`` (every row into
         its vertex when ``targets`` is None)."""
+        n = self.rest.shape[0]
+        if targets is None and 2 * term.support.vertices.size > n:  # most of the mesh: walk the slot map
+            add_own_at_slots(out, term.support.slot_map(n), self._own(term), term.turn, compiled=self.compiled)
+            return
         if targets is None:
-            targets, rows = term.support.vertex_order(self.rest.shape[0])
+            targets, rows = term.support.vertex_order(n)
         add_own(out, targets, rows, self._own(term), term.turn, compiled=self.compiled)
 
     def _own(self, term: Term) -> np.ndarray:

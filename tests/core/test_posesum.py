@@ -47,6 +47,26 @@ def test_the_compiled_pass_equals_the_numpy_pass_to_the_bit():
     assert np.array_equal(compiled, doc.positions)
 
 
+def test_adding_by_the_slot_map_equals_adding_by_the_vertex_list():
+    """A support over most of the mesh is added by walking its slot map (no (m,) vertex and row lists):
+    the same additions, so the same bits, compiled or not, turned or not."""
+    pytest.importorskip("numba")
+    from sdeform.posesum import add_own, add_own_at_slots, displacement
+    mesh, doc, _, _ = posed_t()
+    term = terms_and_additions(doc)[0][0]
+    n = mesh.n_vertices
+    own = displacement(term.support, term.delta)[0]
+    base = np.random.default_rng(0).normal(size=(n, 3))
+    for turn in (None, rot(33)):
+        expected = base.copy()
+        add_own(expected, *term.support.vertex_order(n), own, turn, compiled=False)
+        assert not np.array_equal(expected, base)
+        for compiled in (True, False):
+            out = base.copy()
+            add_own_at_slots(out, term.support.slot_map(n), own, turn, compiled=compiled)
+            assert np.array_equal(out, expected)
+
+
 @pytest.mark.parametrize("bad", [np.inf, np.nan, 3e38])
 def test_both_passes_tell_a_non_finite_displacement(bad):
     """The sum's finiteness comes from each own displacement's flag (docs/reliability.md): an infinite
