@@ -84,7 +84,7 @@ def warm_up() -> None:
     import sdeform
 
     mesh = tube(30_000)
-    mesh.vertex_adjacency, mesh.components, mesh.referenced, mesh.radius, mesh.vertex_tree
+    mesh.vertex_adjacency, mesh.components, mesh.referenced, mesh.radius
     doc = sdeform.Document(mesh)
     cid = doc.add_handle("polyline", points=[(-2.001, 0, 0), (-1, 0, 0), (0, 0, 0), (1, 0, 0), (2.001, 0, 0)])[0]
     edit(doc, cid, mesh)
@@ -113,8 +113,7 @@ def main(kind: str, size: int) -> dict:
         curves[-1][-1, 0] += 1e-3
     else:
         raise SystemExit(f"unknown mesh kind {kind!r}: armadillo or tube")
-    steps("topology", lambda: (mesh.vertex_adjacency, mesh.components, mesh.referenced, mesh.radius,
-                               mesh.vertex_tree))
+    steps("topology", lambda: (mesh.vertex_adjacency, mesh.components, mesh.referenced, mesh.radius))
     doc = steps("document", lambda: sdeform.Document(mesh))
     ids = []
     for i, pts in enumerate(curves):

@@ -62,7 +62,7 @@ def figure(armadillo_mesh):
     """(mesh, cameras, ids, posed state with all ten curves, the same without the last link,
     the same without the last curve)."""
     mesh = armadillo_mesh(1)
-    mesh.vertex_adjacency, mesh.vertex_tree, mesh.radius  # per-mesh caches, built once per session
+    mesh.vertex_adjacency, mesh.referenced, mesh.radius  # per-mesh caches, built once per session
     cams = figure_cameras(mesh)
     strokes = {k: s for k, s in FIGURE.items() if k != LAST}
     links = [link for link in FIGURE_LINKS if link[0][0] != LAST]

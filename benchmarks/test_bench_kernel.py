@@ -60,7 +60,7 @@ def test_binding(benchmark, armadillo_mesh, level):
     """Setup of a polyline handle over the whole mesh: segmentation + binding
     (mesh topology caches built beforehand: they are per mesh, not per handle)."""
     mesh = armadillo_mesh(level)
-    mesh.vertex_adjacency, mesh.vertex_tree, mesh.radius
+    mesh.vertex_adjacency, mesh.referenced, mesh.radius
     pts = axis_points(mesh)
 
     def setup():

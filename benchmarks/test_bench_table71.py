@@ -32,7 +32,7 @@ MODELS = [pytest.param("horse.ply", id="horse"), pytest.param("stanford-bunny.ob
 
 def load(which) -> sdeform.Mesh:
     mesh = armadillo(which) if isinstance(which, int) else sdeform.load_mesh(model_path(which))
-    mesh.vertex_adjacency, mesh.vertex_tree, mesh.radius, mesh.edges  # per-mesh caches
+    mesh.vertex_adjacency, mesh.referenced, mesh.radius, mesh.edges  # per-mesh caches
     return mesh
 
 

@@ -514,3 +514,26 @@ def pixel_bands(vertices, rows, view, samples):
                 arg = j
         out[i] = arg
     return out
+
+
+@njit(cache=True)
+def nearest_vertices(vertices, referenced, points):
+    """(p,) the referenced vertex nearest to each point: the smallest ``d0^2 + d1^2 + d2^2``, the lowest
+    index among equal ones (``Mesh.nearest_vertices``). Every vertex against every point, the points
+    innermost (independent: the compiler vectorises them); -1 for a point when no vertex is referenced."""
+    p = points.shape[0]
+    best = np.full(p, np.inf)
+    found = np.full(p, -1, dtype=np.int64)
+    for v in range(vertices.shape[0]):
+        if not referenced[v]:
+            continue
+        x0, x1, x2 = vertices[v, 0], vertices[v, 1], vertices[v, 2]
+        for j in range(p):
+            d0 = x0 - points[j, 0]
+            d1 = x1 - points[j, 1]
+            d2 = x2 - points[j, 2]
+            d = d0 * d0 + d1 * d1 + d2 * d2
+            if d < best[j]:
+                best[j] = d
+                found[j] = v
+    return found

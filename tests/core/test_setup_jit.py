@@ -180,3 +180,27 @@ def test_touching_is_the_sparse_product(frac, monkeypatch):
     assert np.array_equal(regions.touching(mesh, mask), want)  # numpy below COMPILED_FROM
     monkeypatch.setattr(sdeform.compiled, "COMPILED_FROM", 0)
     assert np.array_equal(regions.touching(mesh, mask), want)
+
+
+def test_the_nearest_vertex_search_compiled_and_in_numpy_agree_and_are_exact():
+    """Mesh.nearest_vertices: every referenced vertex against every point (the KD-tree it replaces cost
+    40 bytes a vertex): the compiled pass and numpy's blocks find the same vertex, the nearest, the
+    lowest index among equally near ones, never an unreferenced one."""
+    pytest.importorskip("numba")
+    import sdeform.mesh
+    rng = np.random.default_rng(3)
+    v = rng.normal(size=(3 * sdeform.mesh.NEAREST_CHUNK + 17, 3))
+    v[-1] = v[5]  # a duplicate of vertex 5: 5 wins the tie
+    faces = rng.integers(0, len(v) - 2, size=(4000, 3))
+    faces = np.vstack([faces, [[len(v) - 1, 5, 6]]])
+    unused = np.setdiff1d(np.arange(len(v)), faces.ravel())
+    assert unused.size  # some vertices are in no face
+    mesh = sdeform.Mesh(v, faces)
+    points = np.vstack([rng.normal(size=(64, 3)), v[5] + 1e-12, v[unused[:3]]])
+    compiled = mesh.nearest_vertices(points, compiled=True)
+    reference = mesh.nearest_vertices(points, compiled=False)
+    assert np.array_equal(compiled, reference)
+    used = np.flatnonzero(mesh.referenced)
+    d = ((v[used][:, None, :] - points[None]) ** 2).sum(-1)
+    assert np.array_equal(compiled, used[np.argmin(d, axis=0)])
+    assert compiled[64] == 5 and not np.isin(compiled, unused).any()
