@@ -5,8 +5,9 @@ process of its own (``benchmarks/memory_probe.py``).
   vertices), one polyline curve binding every vertex, edited once and dragged once;
 * a finely gridded tube of 10 million vertices with five curves along it, each edited: the whole
   process must stay under 8 GB. It takes about ten minutes (topology, five curves each binding
-  every vertex, their sums), so it runs only when asked for: ``SDEFORM_BENCH_10M=1``. It does
-  not pass yet: 11.3 GB (docs/benchmarks.md, Set-up at scale).
+  every vertex, their sums; about a minute and 7.4 GiB since the seventh session, 10.5 GiB
+  before), so it runs only when asked for: ``SDEFORM_BENCH_10M=1`` (docs/benchmarks.md, Memory
+  at ten million vertices).
 
 Each step's peak (``VmHWM``) and what stays resident after it are in ``extra_info`` with the
 peak over the run's start (bytes per vertex).
@@ -56,7 +57,7 @@ def test_memory_one_curve(benchmark, armadillo_mesh, level):
 
 
 @pytest.mark.skipif("SDEFORM_BENCH_10M" not in os.environ,
-                    reason="minutes and over 11 GB: set SDEFORM_BENCH_10M=1 to run the 10M-vertex tube")
+                    reason="7.4 GiB of memory: set SDEFORM_BENCH_10M=1 to run the 10M-vertex tube")
 def test_memory_ten_million_vertices_five_curves(benchmark):
     found = benchmark.pedantic(probe, args=("tube", TUBE_VERTICES), rounds=1, iterations=1)
     record(benchmark, found)
