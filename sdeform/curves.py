@@ -44,6 +44,33 @@ def segment_parameters(n_points: int, t) -> tuple[np.ndarray, np.ndarray]:
     return seg, scaled - seg
 
 
+def hermite_basis(n_points: int, t) -> tuple:
+    """(segment (m,), position weights (4, m, 1), derivative weights (4, m, 1)) of a Hermite spline
+    through ``n_points`` points at global parameters t (m,): what :func:`hermite_evaluate` needs,
+    the same for every curve with this many points and parameters (a frame field caches it)."""
+    seg, s = segment_parameters(n_points, t)
+    s = s[:, None]
+    s2, s3 = s * s, s * s * s
+    d00 = 6 * s2 - 6 * s
+    weights = np.stack([2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, -2 * s3 + 3 * s2, s3 - s2])
+    derivatives = np.stack([d00, 3 * s2 - 4 * s + 1, -d00, 3 * s2 - 2 * s])
+    for a in (seg, weights, derivatives):
+        a.flags.writeable = False
+    return seg, weights, derivatives
+
+
+def hermite_evaluate(basis: tuple, points, tangents) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (m, 3) and derivatives d/dt (m, 3) of the Hermite spline with this ``basis``
+    (:func:`hermite_basis`) through ``points`` (k, 3) with ``tangents`` (k, 3)."""
+    p = np.asarray(points, dtype=np.float64)
+    m = np.asarray(tangents, dtype=np.float64)
+    seg, (h00, h10, h01, h11), (d00, d10, d01, d11) = basis
+    p0, p1, m0, m1 = p[seg], p[seg + 1], m[seg], m[seg + 1]
+    pos = h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
+    der = (d00 * p0 + d10 * m0 + d01 * p1 + d11 * m1) * (p.shape[0] - 1)
+    return pos, der
+
+
 def hermite_curve(points, tangents, t) -> tuple[np.ndarray, np.ndarray]:
     """Positions (m, 3) and derivatives d/dt (m, 3) of a C1 Hermite spline.
 
@@ -56,24 +83,7 @@ def hermite_curve(points, tangents, t) -> tuple[np.ndarray, np.ndarray]:
     t : (m,) float
         Global parameters in [0, 1].
     """
-    p = np.asarray(points, dtype=np.float64)
-    m = np.asarray(tangents, dtype=np.float64)
-    n = p.shape[0]
-    seg, s = segment_parameters(n, t)
-    s = s[:, None]
-    s2, s3 = s * s, s * s * s
-    h00 = 2 * s3 - 3 * s2 + 1
-    h10 = s3 - 2 * s2 + s
-    h01 = -2 * s3 + 3 * s2
-    h11 = s3 - s2
-    d00 = 6 * s2 - 6 * s
-    d10 = 3 * s2 - 4 * s + 1
-    d01 = -d00
-    d11 = 3 * s2 - 2 * s
-    p0, p1, m0, m1 = p[seg], p[seg + 1], m[seg], m[seg + 1]
-    pos = h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
-    der = (d00 * p0 + d10 * m0 + d01 * p1 + d11 * m1) * (n - 1)
-    return pos, der
+    return hermite_evaluate(hermite_basis(np.asarray(points).shape[0], t), points, tangents)
 
 
 def catmull_rom(points, t) -> tuple[np.ndarray, np.ndarray]:

@@ -19,10 +19,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
-from .curves import hermite_curve
+from .curves import hermite_basis, hermite_evaluate
 
 #: Frames per curve where no count is given and none is derived (the thesis uses 200), and the
 #: fewest the adaptive count gives.
@@ -79,8 +80,8 @@ def sample_curve(control_points, tangents, n_frames: int = DEFAULT_FRAMES):
     Where the derivative vanishes (coincident control points) the previous
     sample's tangent is kept, or the chord direction at the start.
     """
-    t = np.linspace(0.0, 1.0, int(n_frames))
-    pos, der = hermite_curve(control_points, tangents, t)
+    t, basis = _frame_basis(np.asarray(control_points).shape[0], int(n_frames))
+    pos, der = hermite_evaluate(basis, control_points, tangents)
     length = np.linalg.norm(der, axis=1)
     scale = np.abs(pos).max() + 1.0
     good = length > 1e-12 * scale
@@ -98,6 +99,15 @@ def sample_curve(control_points, tangents, n_frames: int = DEFAULT_FRAMES):
             idx[: first] = first
             der, length = der[idx], length[idx]
     return t, pos, der / length[:, None]
+
+
+@lru_cache(maxsize=64)
+def _frame_basis(n_points: int, n_frames: int) -> tuple:
+    """(t (K,), the Hermite basis at t) of K evenly spaced frames on a curve of ``n_points`` points:
+    the same for every drag event of a curve (read-only arrays)."""
+    t = np.linspace(0.0, 1.0, n_frames)
+    t.flags.writeable = False
+    return t, hermite_basis(n_points, t)
 
 
 def first_frame_v(u0) -> np.ndarray:
