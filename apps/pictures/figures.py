@@ -59,22 +59,25 @@ def draw_stroke(image: np.ndarray, stroke, color=(0.1, 0.1, 0.1), width: float =
 
 
 def render_segmentation(mesh, curve, camera, path=None, stroke=None, positions=None,
-                        show_curve: bool = True) -> np.ndarray:
+                        show_curve: bool = True, control_points=None) -> np.ndarray:
     """(H, W, 3) uint8 picture of a handle's segmentation seen through ``camera``.
 
     The mesh (at ``positions``, default the rest vertices) is coloured by
-    :func:`region_colors`; the curve (its current control points) is drawn
-    in orange with its control points as red balls, visible through the
-    mesh; ``stroke`` pixels, if given, are drawn over the picture. Written
-    to ``path`` as PNG if given.
+    :func:`region_colors`; the curve is drawn in orange with its control
+    points as red balls, visible through the mesh, at ``control_points``
+    (default the curve's own: pass ``doc.posed_control_points(id)`` with
+    posed ``positions``, or a linked child is drawn where its parent does not
+    carry it); ``stroke`` pixels, if given, are drawn over the picture.
+    Written to ``path`` as PNG if given.
     """
     vertices = mesh.vertices if positions is None else np.asarray(positions)
+    points = curve.control_points if control_points is None else np.asarray(control_points, dtype=np.float64)
     items = [MeshItem(vertices, mesh.faces, colors=region_colors(mesh, curve))]
     if show_curve:
-        samples, _ = catmull_rom(curve.control_points, np.linspace(0.0, 1.0, 200))
+        samples, _ = catmull_rom(points, np.linspace(0.0, 1.0, 200))
         radius = 0.006 * mesh.radius
         items.append(LineItem(polyline_segments(samples), radius=radius))
-        items.append(MarkerItem(curve.control_points, radius=2.5 * radius))
+        items.append(MarkerItem(points, radius=2.5 * radius))
     image = render_meshes(items, camera)
     if stroke is not None:
         draw_stroke(image, stroke)

@@ -280,3 +280,32 @@ print('open3d' in sys.modules)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip().splitlines()[-1] == "False"
     assert (tmp_path / "a.png").exists()
+
+
+def test_a_segmentation_picture_draws_a_childs_control_points_where_its_parent_carries_them():
+    """render_segmentation with posed positions takes the posed control points (doc.posed_control_points):
+    the markers are drawn there, not where the child's own points would be."""
+    from sdeform.shapes import t_shape
+    from sdeform_apps.pictures import figures
+    from sdeform_apps.pictures.items import POINT_COLOR
+    from sdeform_test_support import project_point
+    mesh = t_shape()
+    doc = sdeform.Document(mesh)
+    trunk = doc.add_handle("polyline", points=[[-2, 0, 0], [-1, 0, 0], [0, 0, 0], [1, 0, 0], [2, 0, 0]])[0]
+    branch = doc.add_handle("polyline", points=[[0, 0.35, 0], [0, 1.0, 0], [0, 1.65, 0], [0, 2.3, 0]])[0]
+    doc.link((branch, 0), (trunk, 2))
+    c, s = np.cos(np.radians(60)), np.sin(np.radians(60))
+    doc.rotate_joint(trunk, 2, np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]]))
+    posed = doc.posed_control_points(branch)
+    own = doc.curves[branch].control_points
+    cam = render.camera_for(doc.positions, "front", 240, 240)
+    image = figures.render_segmentation(mesh, doc.curves[branch], cam, positions=doc.positions,
+                                        control_points=posed).astype(int)
+    assert POINT_COLOR[0] > 5 * max(POINT_COLOR[1:3])  # red: drawn through the tube faded, still red
+    marker = image[..., 0] - image[..., 1:].max(axis=2) > 25
+
+    def marked(point) -> bool:
+        x, y = np.round(project_point(cam, point)).astype(int)
+        return bool(marker[max(0, y - 2):y + 3, max(0, x - 2):x + 3].any())
+
+    assert all(marked(p) for p in posed[1:]) and not marked(own[-1])
