@@ -373,35 +373,6 @@ def side_labels(indptr, indices, roi, start_value, end_value, roi_label, start_l
 
 
 @njit(cache=True)
-def seed_components(indptr, indices, allowed, seeds):
-    """(n,) int32 which search reached each vertex (-1: none): from each allowed seed not reached
-    yet, in order, a breadth-first search through ``allowed`` vertices. Vertices share a number
-    exactly when they are connected through allowed vertices to the same seeds."""
-    n = allowed.shape[0]
-    comp = np.full(n, -1, dtype=np.int32)
-    queue = np.empty(n, dtype=np.int32)
-    label = 0
-    for i in range(seeds.shape[0]):
-        s = seeds[i]
-        if not allowed[s] or comp[s] >= 0:
-            continue
-        comp[s] = label
-        queue[0] = s
-        head, tail = 0, 1
-        while head < tail:
-            v = queue[head]
-            head += 1
-            for j in range(indptr[v], indptr[v + 1]):
-                w = indices[j]
-                if comp[w] < 0 and allowed[w]:
-                    comp[w] = label
-                    queue[tail] = w
-                    tail += 1
-        label += 1
-    return comp
-
-
-@njit(cache=True)
 def sort_by_group(group, n_groups):
     """(order, inverse, groups, bounds) of a stable sort of the vertices by ``group`` (n,) in
     [0, n_groups): a counting sort, the same as ``np.argsort(group, kind="stable")``."""
@@ -512,4 +483,154 @@ def pixel_bands(vertices, rows, view, samples):
                 best = s
                 arg = j
         out[i] = arg
+    return out
+
+
+@njit(cache=True)
+def _grown(a, size):
+    """``a`` copied into an array twice as long (its first ``size`` entries kept)."""
+    b = np.empty(2 * a.shape[0], dtype=a.dtype)
+    b[:size] = a[:size]
+    return b
+
+
+@njit(cache=True)
+def band_cut(indptr, indices, rows, band, seeds, band_code, thin_share):
+    """(n,) bool: :func:`sdeform.regions.cut_along_path` from each ROI vertex's band, in one sweep.
+
+    ``rows`` (r,) the ROI's vertices, ascending; ``band`` (r,) their bands (-1: unplaced, kept);
+    ``seeds`` ROI vertices; ``band_code`` an empty (n,) integer array wide enough for the bands
+    (written here: -2 outside the ROI). A vertex is kept when it is unplaced, or connected to a
+    seed by edges whose two ends lie in one window of two bands, ``(band + shift) // 2`` for shift
+    0 or 1; of the rest, a piece (connected through left-out vertices) with at least ``thin_share``
+    of its vertices next to kept ones is kept too.
+
+    Windows are unions of whole bands, so a vertex's fate is its band piece's (its component
+    through edges within its band): one union-find sweep over the ROI finds the band pieces and
+    records the edges between bands (few: the bands' borders); both window series and the pieces
+    left out are then components of the small graph of band pieces."""
+    n = band_code.shape[0]
+    r = rows.shape[0]
+    outside = band_code.dtype.type(-2)
+    for v in range(n):
+        band_code[v] = outside
+    for i in range(r):
+        band_code[rows[i]] = band[i]
+    parent = np.empty(n, dtype=np.int32)
+    cap = 1024
+    ea = np.empty(cap, dtype=np.int32)
+    eb = np.empty(cap, dtype=np.int32)
+    m = 0
+    for i in range(r):
+        v = rows[i]
+        bv = band_code[v]
+        parent[v] = v
+        rv = v
+        for j in range(indptr[v], indptr[v + 1]):
+            w = indices[j]
+            if w >= v:
+                continue
+            bw = band_code[w]
+            if bw == bv:
+                if bv < 0:
+                    continue  # both unplaced
+                rw = _root(parent, w)
+                if rw < rv:
+                    parent[rv] = rw
+                    rv = rw
+                elif rv < rw:
+                    parent[rw] = rv
+            elif bw != outside:  # an edge between bands (or to an unplaced vertex)
+                if m == ea.shape[0]:
+                    ea = _grown(ea, m)
+                    eb = _grown(eb, m)
+                ea[m] = v
+                eb[m] = w
+                m += 1
+    # band pieces: parent[v] <= v, so in ascending order each vertex's parent already holds its
+    # piece, coded ~piece (negative); a root opens a new piece
+    k = 0
+    for i in range(r):
+        v = rows[i]
+        if band_code[v] < 0:
+            parent[v] = 0
+            continue
+        p = parent[v]
+        if p == v:
+            parent[v] = ~k
+            k += 1
+        else:
+            parent[v] = parent[p]
+    size = np.zeros(k, dtype=np.int64)
+    piece_band = np.empty(k, dtype=np.int64)
+    for i in range(r):
+        v = rows[i]
+        if band_code[v] >= 0:
+            c = ~parent[v]
+            size[c] += 1
+            piece_band[c] = band_code[v]
+    # the edges between band pieces (-1: an unplaced end)
+    pa = np.empty(m, dtype=np.int32)
+    pb = np.empty(m, dtype=np.int32)
+    for e in range(m):
+        pa[e] = ~parent[ea[e]] if band_code[ea[e]] >= 0 else -1
+        pb[e] = ~parent[eb[e]] if band_code[eb[e]] >= 0 else -1
+    kept = np.zeros(k, dtype=np.bool_)
+    forest = np.empty(k, dtype=np.int32)
+    hit = np.zeros(k, dtype=np.bool_)
+    for shift in range(2):
+        for c in range(k):
+            forest[c] = c
+            hit[c] = False
+        for e in range(m):
+            a, b = pa[e], pb[e]
+            if a >= 0 and b >= 0 and (piece_band[a] + shift) // 2 == (piece_band[b] + shift) // 2:
+                ra, rb = _root(forest, a), _root(forest, b)
+                if ra != rb:
+                    forest[max(ra, rb)] = min(ra, rb)
+        for i in range(seeds.shape[0]):
+            s = seeds[i]
+            if band_code[s] >= 0:
+                hit[_root(forest, ~parent[s])] = True
+        for c in range(k):
+            if hit[_root(forest, c)]:
+                kept[c] = True
+    out = np.zeros(n, dtype=np.bool_)
+    left = 0
+    for c in range(k):
+        if not kept[c]:
+            left += 1
+    if left:
+        # the pieces left out: band pieces joined by edges between two left-out ones
+        for c in range(k):
+            forest[c] = c
+        for e in range(m):
+            a, b = pa[e], pb[e]
+            if a >= 0 and b >= 0 and not kept[a] and not kept[b]:
+                ra, rb = _root(forest, a), _root(forest, b)
+                if ra != rb:
+                    forest[max(ra, rb)] = min(ra, rb)
+        # the left-out vertices next to a kept one (unplaced or of a kept band piece), each once
+        touching = np.zeros(k, dtype=np.int64)
+        marked = np.zeros(n, dtype=np.bool_)
+        for e in range(m):
+            a, b = pa[e], pb[e]
+            if a >= 0 and not kept[a] and (b < 0 or kept[b]) and not marked[ea[e]]:
+                marked[ea[e]] = True
+                touching[_root(forest, a)] += 1
+            if b >= 0 and not kept[b] and (a < 0 or kept[a]) and not marked[eb[e]]:
+                marked[eb[e]] = True
+                touching[_root(forest, b)] += 1
+        total = np.zeros(k, dtype=np.int64)
+        for c in range(k):
+            if not kept[c]:
+                total[_root(forest, c)] += size[c]
+        for c in range(k):
+            if not kept[c]:
+                root = _root(forest, c)
+                if touching[root] / total[root] >= thin_share:
+                    kept[c] = True
+    for i in range(r):
+        v = rows[i]
+        out[v] = band_code[v] < 0 or kept[~parent[v]]
     return out

@@ -355,7 +355,7 @@ def nearest_sample(points: np.ndarray, samples: np.ndarray, compiled: bool | Non
 
 
 def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndarray,
-                   camera=None) -> np.ndarray:
+                   camera=None, compiled: bool | None = None) -> np.ndarray:
     """(n,) bool: the part of ``roi`` that lies along ``path``, not beside it.
 
     A region grown over the topology between two cutting planes also takes
@@ -376,6 +376,9 @@ def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndar
     kept ones: bands narrow on the concave side of a curved path, far from
     it) is put back. The rest lie outside the ROI, and algorithm 3 gives
     them their side like any other vertex there (:func:`label_sides`).
+
+    Compiled (the bands in one pass, then one sweep over the ROI: :func:`sdeform._setup_jit.band_cut`),
+    else numpy and scipy window by window: the same vertices (``compiled`` forces one or the other).
     """
     roi = np.asarray(roi, dtype=bool)
     seeds = np.asarray(seeds, dtype=np.int64)
@@ -391,16 +394,21 @@ def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndar
         return roi  # too short a path for two bands: nothing lies beside it
     samples = _path_samples(path, width)
     if camera is None:
-        band = nearest_sample(mesh.vertices[idx], samples)
+        band = nearest_sample(mesh.vertices[idx], samples, compiled)
     else:  # (a vertex behind the eye has no pixel, -1: it stays)
-        band = pixel_bands(mesh.vertices, idx, _view(camera), samples)
+        band = pixel_bands(mesh.vertices, idx, _view(camera), samples, compiled)
+    kernel = setup_kernel("band_cut", idx.size, compiled)
+    if kernel is not None:
+        adj = mesh.vertex_adjacency
+        code = np.empty(mesh.n_vertices, dtype=np.int8 if len(samples) < 127 else np.int32)
+        return kernel(adj.indptr, adj.indices, idx, band, seeds, code, THIN_SHARE)
     placed = band >= 0
     kept = np.zeros(mesh.n_vertices, dtype=bool)
     kept[idx[~placed]] = True
     window = np.full(mesh.n_vertices, -1, dtype=np.int32)
     for shift in (0, 1):
         window[idx] = np.where(placed, (band + shift) // 2, -1)
-        kept |= reach_within_windows(mesh, window, seeds)
+        kept |= reach_within_windows(mesh, window, seeds, compiled=False)
         if kept[idx].all():
             return kept
     rows = np.flatnonzero(roi & ~kept)
@@ -434,17 +442,10 @@ def _long_edge_length(mesh: Mesh, rows: np.ndarray, space) -> float:
 
 
 def _pieces(mesh: Mesh, mask: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """(r,) int64 the connected piece of ``mask`` each of its vertices ``rows`` (ascending) lies in,
-    numbered 0, 1, ... in the order of their first vertex."""
-    kernel = setup_kernel("seed_components", mesh.n_vertices)
-    if kernel is not None:
-        adj = mesh.vertex_adjacency
-        labels = kernel(adj.indptr, adj.indices, mask, rows)[rows]
-    else:
-        labels = csgraph.connected_components(_restricted_graph(mesh, mask), directed=True,
-                                              connection="weak")[1][rows]
-    _, first, piece_of = np.unique(labels, return_index=True, return_inverse=True)
-    return np.argsort(np.argsort(first))[piece_of]
+    """(r,) int64 the connected piece of ``mask`` each of its vertices ``rows`` lies in, numbered 0, 1, ..."""
+    labels = csgraph.connected_components(_restricted_graph(mesh, mask), directed=True,
+                                          connection="weak")[1][rows]
+    return np.unique(labels, return_inverse=True)[1]
 
 
 def reach_within_windows(mesh: Mesh, window: np.ndarray, seeds: np.ndarray,
