@@ -455,35 +455,151 @@ def nearest_sample(points, samples):
     return out
 
 
+#: Cells of the grid of :func:`_pixel_bands_into` at most this many a side.
+_GRID_SIDE = 512
+#: Slack of :func:`_cell_candidates`' test, relative to the squared distances it compares: far
+#: above their rounding (and the pixels'), so a sample it leaves out is farther than another for
+#: every point of the cell, after rounding too.
+_GRID_SLACK = 1e-7
+
+
+@njit(cache=True)
+def _cell_candidates(samples, bx0, by0, bx1, by1, out):
+    """Write to ``out`` the samples, ascending, that may be the nearest to a point of the box
+    [bx0, bx1] x [by0, by1], and return how many: every sample but those farther than the sample
+    ``i`` nearest the box's centre at all four corners (by more than the slack). ``|p - s_j|^2 -
+    |p - s_i|^2`` is affine in p, so positive at the corners means positive over the box: ``j``
+    is never the nearest there."""
+    k = samples.shape[0]
+    cx, cy = 0.5 * (bx0 + bx1), 0.5 * (by0 + by1)
+    i = 0
+    best = np.inf
+    for j in range(k):
+        dx, dy = cx - samples[j, 0], cy - samples[j, 1]
+        d = dx * dx + dy * dy
+        if d < best:
+            best, i = d, j
+    m = 0
+    for j in range(k):
+        keep = j == i
+        if not keep:
+            for corner in range(4):
+                px = bx0 if corner & 1 == 0 else bx1
+                py = by0 if corner & 2 == 0 else by1
+                ax, ay = px - samples[j, 0], py - samples[j, 1]
+                bx, by = px - samples[i, 0], py - samples[i, 1]
+                dj, di = ax * ax + ay * ay, bx * bx + by * by
+                if not dj - di > _GRID_SLACK * (dj + di + 1.0):
+                    keep = True
+                    break
+        if keep:
+            out[m] = j
+            m += 1
+    return m
+
+
+#: Vertices per block of :func:`_pixel_bands_into` (their pixels first, a loop the compiler vectorises).
+_PIXEL_BLOCK = 256
+
+
+@njit(cache=True, error_model="numpy")
+def _pixel_bands_into(vertices, rows, view, samples, out, by_vertex):
+    """Write the band of each vertex of ``rows`` (:func:`pixel_bands`) to ``out[i]``, or with
+    ``by_vertex`` to ``out[rows[i]]``. The screen (and the samples) are cut into square cells about
+    the samples' spacing wide; a vertex's pixel is measured only against its cell's candidates
+    (:func:`_cell_candidates`, found when a pixel first lands in the cell), in ascending order: the
+    nearest sample, the first of equals, as a search over all samples finds it. A pixel off the
+    grid (or not finite) is measured against all. The pixels are computed by blocks
+    (``error_model="numpy"``: no check for a division by zero, which cannot happen, the depth of
+    a vertex behind the eye being replaced by 1)."""
+    k = samples.shape[0]
+    lo_x, hi_x, lo_y, hi_y = 0.0, 2.0 * view[13], 0.0, 2.0 * view[14]
+    for j in range(k):
+        lo_x, hi_x = min(lo_x, samples[j, 0]), max(hi_x, samples[j, 0])
+        lo_y, hi_y = min(lo_y, samples[j, 1]), max(hi_y, samples[j, 1])
+    spacing = 0.0 if k < 2 else math.sqrt((samples[1, 0] - samples[0, 0]) ** 2 + (samples[1, 1] - samples[0, 1]) ** 2)
+    cell = max(spacing, (hi_x - lo_x) / (_GRID_SIDE - 2), (hi_y - lo_y) / (_GRID_SIDE - 2), 1e-9)
+    x0, y0 = lo_x - cell, lo_y - cell
+    nx = min(int((hi_x - x0) / cell) + 2, _GRID_SIDE)
+    ny = min(int((hi_y - y0) / cell) + 2, _GRID_SIDE)
+    first = np.full(nx * ny, -1, dtype=np.int64)  # a cell's candidates: cand[first[c]:first[c] + count[c]]
+    count = np.zeros(nx * ny, dtype=np.int64)
+    cand = np.empty(max(64, 4 * k), dtype=np.int32)
+    used = 0
+    pad = 1e-6 * cell  # far above the rounding of a pixel's cell
+    e0, e1, e2 = view[0], view[1], view[2]
+    xs = np.empty(_PIXEL_BLOCK)
+    ys = np.empty(_PIXEL_BLOCK)
+    ahead = np.empty(_PIXEL_BLOCK, dtype=np.bool_)
+    for begin in range(0, rows.shape[0], _PIXEL_BLOCK):
+        size = min(_PIXEL_BLOCK, rows.shape[0] - begin)
+        for t in range(size):  # (vectorised)
+            v = rows[begin + t]
+            p0, p1, p2 = vertices[v, 0] - e0, vertices[v, 1] - e1, vertices[v, 2] - e2
+            depth = p0 * view[9] + p1 * view[10] + p2 * view[11]
+            front = depth > 0.0
+            ahead[t] = front
+            depth = depth if front else 1.0
+            xs[t] = view[12] * (p0 * view[3] + p1 * view[4] + p2 * view[5]) / depth + view[13]
+            ys[t] = -view[12] * (p0 * view[6] + p1 * view[7] + p2 * view[8]) / depth + view[14]
+        for t in range(size):
+            i = begin + t
+            at = rows[i] if by_vertex else i
+            if not ahead[t]:
+                out[at] = -1
+                continue
+            x, y = xs[t], ys[t]
+            gx = (x - x0) / cell
+            gy = (y - y0) / cell
+            best = np.inf
+            arg = 0
+            if 0.0 <= gx < nx and 0.0 <= gy < ny:
+                ix, iy = int(gx), int(gy)
+                c = iy * nx + ix
+                if first[c] < 0:
+                    if used + k > cand.shape[0]:
+                        cand = _grown(cand, used)
+                    first[c] = used
+                    count[c] = _cell_candidates(samples, x0 + ix * cell - pad, y0 + iy * cell - pad,
+                                                x0 + (ix + 1) * cell + pad, y0 + (iy + 1) * cell + pad, cand[used:])
+                    used += count[c]
+                for q in range(first[c], first[c] + count[c]):
+                    j = cand[q]
+                    dx = x - samples[j, 0]
+                    dy = y - samples[j, 1]
+                    s = dx * dx + dy * dy
+                    nearer = s < best
+                    best = s if nearer else best
+                    arg = j if nearer else arg
+            else:
+                for j in range(k):
+                    dx = x - samples[j, 0]
+                    dy = y - samples[j, 1]
+                    s = dx * dx + dy * dy
+                    if s < best:
+                        best = s
+                        arg = j
+            out[at] = arg
+
+
 @njit(cache=True)
 def pixel_bands(vertices, rows, view, samples):
-    """(r,) int64 the nearest of ``samples`` (k, 2 pixels; the first of equals) to each vertex of
-    ``rows`` seen through ``view`` (eye 3, right 3, up 3, forward 3, focal, half width, half height),
-    -1 for a vertex not in front of the eye: the projection summed coordinate by coordinate, as
-    regions.pixel_bands does with numpy."""
+    """(r,) int64 the nearest of ``samples`` (k >= 2, 2 pixels; the first of equals) to each vertex
+    of ``rows`` seen through ``view`` (eye 3, right 3, up 3, forward 3, focal, half width, half
+    height), -1 for a vertex not in front of the eye: the projection summed coordinate by
+    coordinate, as regions.pixel_bands does with numpy (:func:`_pixel_bands_into`)."""
     out = np.empty(rows.shape[0], dtype=np.int64)
-    k = samples.shape[0]
-    e0, e1, e2 = view[0], view[1], view[2]
-    for i in range(rows.shape[0]):
-        v = rows[i]
-        p0, p1, p2 = vertices[v, 0] - e0, vertices[v, 1] - e1, vertices[v, 2] - e2
-        depth = p0 * view[9] + p1 * view[10] + p2 * view[11]
-        if not depth > 0.0:
-            out[i] = -1
-            continue
-        x = view[12] * (p0 * view[3] + p1 * view[4] + p2 * view[5]) / depth + view[13]
-        y = -view[12] * (p0 * view[6] + p1 * view[7] + p2 * view[8]) / depth + view[14]
-        best = np.inf
-        arg = 0
-        for j in range(k):
-            dx = x - samples[j, 0]
-            dy = y - samples[j, 1]
-            s = dx * dx + dy * dy
-            if s < best:
-                best = s
-                arg = j
-        out[i] = arg
+    _pixel_bands_into(vertices, rows, view, samples, out, False)
     return out
+
+
+@njit(cache=True)
+def pixel_band_codes(vertices, rows, view, samples, code):
+    """Fill ``code`` (n,) with each vertex's band (:func:`pixel_bands`) for ``rows``, -2 elsewhere:
+    the input of :func:`band_cut`."""
+    for v in range(code.shape[0]):
+        code[v] = -2
+    _pixel_bands_into(vertices, rows, view, samples, code, True)
 
 
 @njit(cache=True)
@@ -494,90 +610,146 @@ def _grown(a, size):
     return b
 
 
-@njit(cache=True)
-def band_cut(indptr, indices, rows, band, seeds, band_code, thin_share):
-    """(n,) bool: :func:`sdeform.regions.cut_along_path` from each ROI vertex's band, in one sweep.
+@njit(cache=True, error_model="numpy")
+def _pixel(vertices, u, view):
+    """(x, y) the pixel of vertex ``u`` through ``view``, as :func:`pixel_bands` projects (not finite
+    for a vertex not in front of the eye; ``error_model="numpy"``: no error for a zero depth)."""
+    p0, p1, p2 = vertices[u, 0] - view[0], vertices[u, 1] - view[1], vertices[u, 2] - view[2]
+    depth = p0 * view[9] + p1 * view[10] + p2 * view[11]
+    x = view[12] * (p0 * view[3] + p1 * view[4] + p2 * view[5]) / depth + view[13]
+    y = -view[12] * (p0 * view[6] + p1 * view[7] + p2 * view[8]) / depth + view[14]
+    return x, y
 
-    ``rows`` (r,) the ROI's vertices, ascending; ``band`` (r,) their bands (-1: unplaced, kept);
-    ``seeds`` ROI vertices; ``band_code`` an empty (n,) integer array wide enough for the bands
-    (written here: -2 outside the ROI). A vertex is kept when it is unplaced, or connected to a
-    seed by edges whose two ends lie in one window of two bands, ``(band + shift) // 2`` for shift
-    0 or 1; of the rest, a piece (connected through left-out vertices) with at least ``thin_share``
-    of its vertices next to kept ones is kept too.
+
+@njit(cache=True)
+def edge_lengths(vertices, indptr, indices, rows, view, on_screen):
+    """The lengths of the edges from each of ``rows`` to its neighbours, row after row: between
+    the ends' pixels through ``view`` (:func:`_pixel`) when ``on_screen``, else in model space;
+    the sums of numpy's norm, in its order (regions._long_edge_length)."""
+    total = 0
+    for i in range(rows.shape[0]):
+        total += indptr[rows[i] + 1] - indptr[rows[i]]
+    out = np.empty(total)
+    q = 0
+    for i in range(rows.shape[0]):
+        v = rows[i]
+        if on_screen:
+            x, y = _pixel(vertices, v, view)
+        for j in range(indptr[v], indptr[v + 1]):
+            w = indices[j]
+            if on_screen:
+                xw, yw = _pixel(vertices, w, view)
+                dx, dy = x - xw, y - yw
+                out[q] = math.sqrt(dx * dx + dy * dy)
+            else:
+                dx = vertices[v, 0] - vertices[w, 0]
+                dy = vertices[v, 1] - vertices[w, 1]
+                dz = vertices[v, 2] - vertices[w, 2]
+                out[q] = math.sqrt(dx * dx + dy * dy + dz * dz)
+            q += 1
+    return out
+
+
+@njit(cache=True)
+def _join(forest, a, b):
+    """Join the trees of ``a`` and ``b`` in the union-find ``forest`` (the lower root the root)."""
+    ra, rb = _root(forest, a), _root(forest, b)
+    if ra != rb:
+        forest[max(ra, rb)] = min(ra, rb)
+
+
+@njit(cache=True)
+def band_cut(indptr, indices, code, seeds, sorted_rows, thin_share):
+    """(n,) bool: :func:`sdeform.regions.cut_along_path` from each vertex's band ``code`` (n,)
+    (-2 outside the ROI, -1 a ROI vertex without a band, kept, else its band).
+
+    A vertex is kept when it is unplaced, or connected to a ``seeds`` vertex by edges whose two
+    ends lie in one window of two bands, ``(band + shift) // 2`` for shift 0 or 1; of the rest, a
+    piece (connected through left-out vertices) with at least ``thin_share`` of its vertices next
+    to kept ones is kept too. ``sorted_rows``: each CSR row lists its neighbours in ascending order.
 
     Windows are unions of whole bands, so a vertex's fate is its band piece's (its component
-    through edges within its band): one union-find sweep over the ROI finds the band pieces and
-    records the edges between bands (few: the bands' borders); both window series and the pieces
-    left out are then components of the small graph of band pieces."""
-    n = band_code.shape[0]
-    r = rows.shape[0]
-    outside = band_code.dtype.type(-2)
-    for v in range(n):
-        band_code[v] = outside
-    for i in range(r):
-        band_code[rows[i]] = band[i]
+    through edges within its band). One union-find sweep over the ROI in index order finds the
+    band pieces (joining each vertex with its lower neighbours of its band, the lowest index the
+    root, so no vertex hangs from a higher one) and notes the edges between bands (few: the
+    bands' borders); a pass in index order numbers the pieces (a vertex's parent has its number
+    already); both window series and the pieces left out are then components of the small graph
+    of band pieces; a last pass writes each vertex's fate."""
+    n = code.shape[0]
+    outside = code.dtype.type(-2)
     parent = np.empty(n, dtype=np.int32)
-    cap = 1024
-    ea = np.empty(cap, dtype=np.int32)
-    eb = np.empty(cap, dtype=np.int32)
-    m = 0
-    for i in range(r):
-        v = rows[i]
-        bv = band_code[v]
+    across = np.empty(indptr[n], dtype=np.int64)  # positions in ``indices`` of edges between bands
+    m = 0  # (or between a band and an unplaced vertex), each once, from its higher end
+    for v in range(n):
+        bv = code[v]
+        if bv == outside:
+            continue
         parent[v] = v
         rv = v
         for j in range(indptr[v], indptr[v + 1]):
             w = indices[j]
             if w >= v:
+                if sorted_rows:
+                    break
                 continue
-            bw = band_code[w]
+            bw = code[w]
             if bw == bv:
                 if bv < 0:
                     continue  # both unplaced
-                rw = _root(parent, w)
+                pw = parent[w]
+                if pw == rv:  # (the usual case: w hangs from v's root already)
+                    continue
+                rw = _root(parent, pw)
                 if rw < rv:
                     parent[rv] = rw
                     rv = rw
                 elif rv < rw:
                     parent[rw] = rv
-            elif bw != outside:  # an edge between bands (or to an unplaced vertex)
-                if m == ea.shape[0]:
-                    ea = _grown(ea, m)
-                    eb = _grown(eb, m)
-                ea[m] = v
-                eb[m] = w
+            elif bw != outside:
+                across[m] = j
                 m += 1
-    # band pieces: parent[v] <= v, so in ascending order each vertex's parent already holds its
-    # piece, coded ~piece (negative); a root opens a new piece
+    # number the band pieces in the order of their roots: parent[v] becomes ~(v's piece)
     k = 0
-    for i in range(r):
-        v = rows[i]
-        if band_code[v] < 0:
-            parent[v] = 0
+    piece_band = np.empty(1024, dtype=np.int64)
+    size = np.empty(1024, dtype=np.int64)
+    for v in range(n):
+        bv = code[v]
+        if bv < 0:
             continue
         p = parent[v]
         if p == v:
+            if k == size.shape[0]:
+                piece_band = _grown(piece_band, k)
+                size = _grown(size, k)
+            piece_band[k] = bv
+            size[k] = 1
             parent[v] = ~k
             k += 1
         else:
-            parent[v] = parent[p]
-    size = np.zeros(k, dtype=np.int64)
-    piece_band = np.empty(k, dtype=np.int64)
-    for i in range(r):
-        v = rows[i]
-        if band_code[v] >= 0:
-            c = ~parent[v]
-            size[c] += 1
-            piece_band[c] = band_code[v]
-    # the edges between band pieces (-1: an unplaced end)
-    pa = np.empty(m, dtype=np.int32)
-    pb = np.empty(m, dtype=np.int32)
+            c = parent[p]  # (p < v: numbered already)
+            parent[v] = c
+            size[~c] += 1
+    # the edges' ends and their band pieces (-1: unplaced)
+    ea = np.empty(m, dtype=np.int64)
+    eb = np.empty(m, dtype=np.int64)
+    pa = np.empty(m, dtype=np.int64)
+    pb = np.empty(m, dtype=np.int64)
+    v = 0
     for e in range(m):
-        pa[e] = ~parent[ea[e]] if band_code[ea[e]] >= 0 else -1
-        pb[e] = ~parent[eb[e]] if band_code[eb[e]] >= 0 else -1
+        j = across[e]
+        while indptr[v + 1] <= j:  # (the row holding j: the positions ascend)
+            v += 1
+        w = indices[j]
+        ea[e], eb[e] = v, w
+        pa[e] = ~parent[v] if code[v] >= 0 else -1
+        pb[e] = ~parent[w] if code[w] >= 0 else -1
+    seeded = np.zeros(k, dtype=np.bool_)
+    for i in range(seeds.shape[0]):
+        if code[seeds[i]] >= 0:
+            seeded[~parent[seeds[i]]] = True
     kept = np.zeros(k, dtype=np.bool_)
-    forest = np.empty(k, dtype=np.int32)
-    hit = np.zeros(k, dtype=np.bool_)
+    forest = np.empty(k, dtype=np.int64)
+    hit = np.empty(k, dtype=np.bool_)
     for shift in range(2):
         for c in range(k):
             forest[c] = c
@@ -585,17 +757,13 @@ def band_cut(indptr, indices, rows, band, seeds, band_code, thin_share):
         for e in range(m):
             a, b = pa[e], pb[e]
             if a >= 0 and b >= 0 and (piece_band[a] + shift) // 2 == (piece_band[b] + shift) // 2:
-                ra, rb = _root(forest, a), _root(forest, b)
-                if ra != rb:
-                    forest[max(ra, rb)] = min(ra, rb)
-        for i in range(seeds.shape[0]):
-            s = seeds[i]
-            if band_code[s] >= 0:
-                hit[_root(forest, ~parent[s])] = True
+                _join(forest, a, b)
+        for c in range(k):
+            if seeded[c]:
+                hit[_root(forest, c)] = True
         for c in range(k):
             if hit[_root(forest, c)]:
                 kept[c] = True
-    out = np.zeros(n, dtype=np.bool_)
     left = 0
     for c in range(k):
         if not kept[c]:
@@ -607,10 +775,8 @@ def band_cut(indptr, indices, rows, band, seeds, band_code, thin_share):
         for e in range(m):
             a, b = pa[e], pb[e]
             if a >= 0 and b >= 0 and not kept[a] and not kept[b]:
-                ra, rb = _root(forest, a), _root(forest, b)
-                if ra != rb:
-                    forest[max(ra, rb)] = min(ra, rb)
-        # the left-out vertices next to a kept one (unplaced or of a kept band piece), each once
+                _join(forest, a, b)
+        # their vertices next to a kept one (unplaced or of a kept band piece), each counted once
         touching = np.zeros(k, dtype=np.int64)
         marked = np.zeros(n, dtype=np.bool_)
         for e in range(m):
@@ -625,12 +791,15 @@ def band_cut(indptr, indices, rows, band, seeds, band_code, thin_share):
         for c in range(k):
             if not kept[c]:
                 total[_root(forest, c)] += size[c]
+        sliver = np.zeros(k, dtype=np.bool_)
         for c in range(k):
             if not kept[c]:
                 root = _root(forest, c)
-                if touching[root] / total[root] >= thin_share:
-                    kept[c] = True
-    for i in range(r):
-        v = rows[i]
-        out[v] = band_code[v] < 0 or kept[~parent[v]]
+                sliver[c] = touching[root] / total[root] >= thin_share
+        for c in range(k):
+            kept[c] = kept[c] or sliver[c]
+    out = np.empty(n, dtype=np.bool_)
+    for v in range(n):
+        bv = code[v]
+        out[v] = bv == -1 or (bv >= 0 and kept[~parent[v]])
     return out

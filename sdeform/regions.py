@@ -387,21 +387,26 @@ def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndar
     path = np.asarray(path, dtype=np.float64)
     if idx.size == 0 or seeds.size == 0 or len(path) < 2:
         return roi
-    space = (lambda p: p) if camera is None else (lambda p: _pixels(_view(camera), p)[0])
+    view = None if camera is None else _view(camera)
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-    width = max(length / PATH_BANDS, MIN_BAND_EDGES * _long_edge_length(mesh, idx, space))
+    width = max(length / PATH_BANDS, MIN_BAND_EDGES * _long_edge_length(mesh, idx, view, compiled))
     if not width > 0 or length < 2 * width:
         return roi  # too short a path for two bands: nothing lies beside it
     samples = _path_samples(path, width)
+    kernel = setup_kernel("band_cut", idx.size, compiled)
+    if kernel is not None:  # each vertex's band code: -2 outside the ROI, -1 without a band
+        code = np.empty(mesh.n_vertices, dtype=np.int8 if len(samples) < 127 else np.int32)
+        if camera is None:
+            code.fill(-2)
+            code[idx] = nearest_sample(mesh.vertices[idx], samples, compiled)
+        else:
+            setup_kernel("pixel_band_codes")(mesh.vertices, idx, view, samples, code)
+        adj = mesh.vertex_adjacency
+        return kernel(adj.indptr, adj.indices, code, seeds, adj.has_sorted_indices, THIN_SHARE)
     if camera is None:
         band = nearest_sample(mesh.vertices[idx], samples, compiled)
     else:  # (a vertex behind the eye has no pixel, -1: it stays)
-        band = pixel_bands(mesh.vertices, idx, _view(camera), samples, compiled)
-    kernel = setup_kernel("band_cut", idx.size, compiled)
-    if kernel is not None:
-        adj = mesh.vertex_adjacency
-        code = np.empty(mesh.n_vertices, dtype=np.int8 if len(samples) < 127 else np.int32)
-        return kernel(adj.indptr, adj.indices, idx, band, seeds, code, THIN_SHARE)
+        band = pixel_bands(mesh.vertices, idx, view, samples, compiled)
     placed = band >= 0
     kept = np.zeros(mesh.n_vertices, dtype=bool)
     kept[idx[~placed]] = True
@@ -426,17 +431,24 @@ def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndar
 EDGE_SAMPLE = 2_000
 
 
-def _long_edge_length(mesh: Mesh, rows: np.ndarray, space) -> float:
-    """The 95th percentile length, in the coordinates ``space`` maps points to, of the edges
-    from ``rows`` (at most ``EDGE_SAMPLE`` of them, evenly spread)."""
+def _long_edge_length(mesh: Mesh, rows: np.ndarray, view: np.ndarray | None = None,
+                      compiled: bool | None = None) -> float:
+    """The 95th percentile length of the edges from ``rows`` (at most ``EDGE_SAMPLE`` of them,
+    evenly spread): between their ends' pixels through ``view`` (:func:`_view`), or in model
+    space without one. Compiled, or numpy: the same lengths."""
+    kernel = setup_kernel("edge_lengths", rows.size, compiled)
     rows = rows[::max(1, rows.size // EDGE_SAMPLE)]
     adj = mesh.vertex_adjacency
-    pos, _, length = _row_entries(adj, rows)
-    if pos.size == 0:
-        return 0.0
     v = mesh.vertices
-    ends = space(np.concatenate([v[np.repeat(rows, length)], v[adj.indices[pos]]]))
-    lengths = np.linalg.norm(ends[:pos.size] - ends[pos.size:], axis=1)
+    if kernel is not None:
+        lengths = kernel(v, adj.indptr, adj.indices, np.ascontiguousarray(rows, dtype=np.int64),
+                         np.zeros(15) if view is None else view, view is not None)
+    else:
+        pos, _, length = _row_entries(adj, rows)
+        ends = np.concatenate([v[np.repeat(rows, length)], v[adj.indices[pos]]])
+        if view is not None:
+            ends = _pixels(view, ends)[0]
+        lengths = np.linalg.norm(ends[:pos.size] - ends[pos.size:], axis=1)
     lengths = lengths[np.isfinite(lengths)]
     return float(np.percentile(lengths, 95)) if lengths.size else 0.0
 
