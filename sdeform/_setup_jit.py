@@ -479,6 +479,7 @@ def _cell_candidates(samples, bx0, by0, bx1, by1, out):
         d = dx * dx + dy * dy
         if d < best:
             best, i = d, j
+    size = (bx1 - bx0) ** 2 + (by1 - by0) ** 2  # (the squared distances vary by about this over the box)
     m = 0
     for j in range(k):
         keep = j == i
@@ -489,7 +490,7 @@ def _cell_candidates(samples, bx0, by0, bx1, by1, out):
                 ax, ay = px - samples[j, 0], py - samples[j, 1]
                 bx, by = px - samples[i, 0], py - samples[i, 1]
                 dj, di = ax * ax + ay * ay, bx * bx + by * by
-                if not dj - di > _GRID_SLACK * (dj + di + 1.0):
+                if not dj - di > _GRID_SLACK * (dj + di + size):
                     keep = True
                     break
         if keep:
@@ -498,8 +499,8 @@ def _cell_candidates(samples, bx0, by0, bx1, by1, out):
     return m
 
 
-#: Vertices per block of :func:`_pixel_bands_into` (their pixels first, a loop the compiler vectorises).
-_PIXEL_BLOCK = 256
+#: Candidates a cell of :func:`_pixel_bands_into` holds in place (measured without a branch).
+_CELL_SLOTS = 4
 
 
 @njit(cache=True, error_model="numpy")
@@ -508,10 +509,10 @@ def _pixel_bands_into(vertices, rows, view, samples, out, by_vertex):
     ``by_vertex`` to ``out[rows[i]]``. The screen (and the samples) are cut into square cells about
     the samples' spacing wide; a vertex's pixel is measured only against its cell's candidates
     (:func:`_cell_candidates`, found when a pixel first lands in the cell), in ascending order: the
-    nearest sample, the first of equals, as a search over all samples finds it. A pixel off the
-    grid (or not finite) is measured against all. The pixels are computed by blocks
-    (``error_model="numpy"``: no check for a division by zero, which cannot happen, the depth of
-    a vertex behind the eye being replaced by 1)."""
+    nearest sample, the first of equals, as a search over all samples finds it. A cell holds up to
+    ``_CELL_SLOTS`` of them in place, the last repeated (measured again, it changes nothing); a cell
+    with more, a pixel off the grid or not finite are measured against all samples.
+    (``error_model="numpy"``: no check for a division by zero, which the depth test excludes.)"""
     k = samples.shape[0]
     lo_x, hi_x, lo_y, hi_y = 0.0, 2.0 * view[13], 0.0, 2.0 * view[14]
     for j in range(k):
@@ -519,67 +520,62 @@ def _pixel_bands_into(vertices, rows, view, samples, out, by_vertex):
         lo_y, hi_y = min(lo_y, samples[j, 1]), max(hi_y, samples[j, 1])
     spacing = 0.0 if k < 2 else math.sqrt((samples[1, 0] - samples[0, 0]) ** 2 + (samples[1, 1] - samples[0, 1]) ** 2)
     cell = max(spacing, (hi_x - lo_x) / (_GRID_SIDE - 2), (hi_y - lo_y) / (_GRID_SIDE - 2), 1e-9)
+    per_cell = 1.0 / cell
     x0, y0 = lo_x - cell, lo_y - cell
     nx = min(int((hi_x - x0) / cell) + 2, _GRID_SIDE)
     ny = min(int((hi_y - y0) / cell) + 2, _GRID_SIDE)
-    first = np.full(nx * ny, -1, dtype=np.int64)  # a cell's candidates: cand[first[c]:first[c] + count[c]]
-    count = np.zeros(nx * ny, dtype=np.int64)
-    cand = np.empty(max(64, 4 * k), dtype=np.int32)
-    used = 0
-    pad = 1e-6 * cell  # far above the rounding of a pixel's cell
+    wide, high = float(nx), float(ny)
+    count = np.full(nx * ny, -1, dtype=np.int32)  # a cell's candidates (-1: not found yet) ...
+    slots = np.empty((nx * ny, _CELL_SLOTS), dtype=np.int32)  # ... held in place when few
+    found = np.empty(k, dtype=np.int32)
+    pad = 1e-6 * cell  # far above the rounding of a pixel's place in the grid
+    sx = np.ascontiguousarray(samples[:, 0])
+    sy = np.ascontiguousarray(samples[:, 1])
     e0, e1, e2 = view[0], view[1], view[2]
-    xs = np.empty(_PIXEL_BLOCK)
-    ys = np.empty(_PIXEL_BLOCK)
-    ahead = np.empty(_PIXEL_BLOCK, dtype=np.bool_)
-    for begin in range(0, rows.shape[0], _PIXEL_BLOCK):
-        size = min(_PIXEL_BLOCK, rows.shape[0] - begin)
-        for t in range(size):  # (vectorised)
-            v = rows[begin + t]
-            p0, p1, p2 = vertices[v, 0] - e0, vertices[v, 1] - e1, vertices[v, 2] - e2
-            depth = p0 * view[9] + p1 * view[10] + p2 * view[11]
-            front = depth > 0.0
-            ahead[t] = front
-            depth = depth if front else 1.0
-            xs[t] = view[12] * (p0 * view[3] + p1 * view[4] + p2 * view[5]) / depth + view[13]
-            ys[t] = -view[12] * (p0 * view[6] + p1 * view[7] + p2 * view[8]) / depth + view[14]
-        for t in range(size):
-            i = begin + t
-            at = rows[i] if by_vertex else i
-            if not ahead[t]:
-                out[at] = -1
-                continue
-            x, y = xs[t], ys[t]
-            gx = (x - x0) / cell
-            gy = (y - y0) / cell
-            best = np.inf
-            arg = 0
-            if 0.0 <= gx < nx and 0.0 <= gy < ny:
-                ix, iy = int(gx), int(gy)
-                c = iy * nx + ix
-                if first[c] < 0:
-                    if used + k > cand.shape[0]:
-                        cand = _grown(cand, used)
-                    first[c] = used
-                    count[c] = _cell_candidates(samples, x0 + ix * cell - pad, y0 + iy * cell - pad,
-                                                x0 + (ix + 1) * cell + pad, y0 + (iy + 1) * cell + pad, cand[used:])
-                    used += count[c]
-                for q in range(first[c], first[c] + count[c]):
-                    j = cand[q]
-                    dx = x - samples[j, 0]
-                    dy = y - samples[j, 1]
-                    s = dx * dx + dy * dy
-                    nearer = s < best
-                    best = s if nearer else best
-                    arg = j if nearer else arg
-            else:
-                for j in range(k):
-                    dx = x - samples[j, 0]
-                    dy = y - samples[j, 1]
-                    s = dx * dx + dy * dy
-                    if s < best:
-                        best = s
-                        arg = j
-            out[at] = arg
+    for i in range(rows.shape[0]):
+        v = rows[i]
+        at = v if by_vertex else i
+        p0, p1, p2 = vertices[v, 0] - e0, vertices[v, 1] - e1, vertices[v, 2] - e2
+        depth = p0 * view[9] + p1 * view[10] + p2 * view[11]
+        if not depth > 0.0:
+            out[at] = -1
+            continue
+        x = view[12] * (p0 * view[3] + p1 * view[4] + p2 * view[5]) / depth + view[13]
+        y = -view[12] * (p0 * view[6] + p1 * view[7] + p2 * view[8]) / depth + view[14]
+        gx = (x - x0) * per_cell
+        gy = (y - y0) * per_cell
+        c = -1
+        if 0.0 <= gx < wide and 0.0 <= gy < high:
+            ix, iy = int(gx), int(gy)
+            c = iy * nx + ix
+            if count[c] < 0:
+                m = _cell_candidates(samples, x0 + ix * cell - pad, y0 + iy * cell - pad,
+                                     x0 + (ix + 1) * cell + pad, y0 + (iy + 1) * cell + pad, found)
+                count[c] = m
+                for t in range(_CELL_SLOTS):
+                    slots[c, t] = found[min(t, m - 1)]
+            if count[c] > _CELL_SLOTS:
+                c = -1
+        best = np.inf
+        arg = 0
+        if c >= 0:
+            for t in range(_CELL_SLOTS):
+                j = slots[c, t]
+                dx = x - sx[j]
+                dy = y - sy[j]
+                s = dx * dx + dy * dy
+                nearer = s < best
+                best = s if nearer else best
+                arg = j if nearer else arg
+        else:
+            for j in range(k):
+                dx = x - sx[j]
+                dy = y - sy[j]
+                s = dx * dx + dy * dy
+                if s < best:
+                    best = s
+                    arg = j
+        out[at] = arg
 
 
 @njit(cache=True)

@@ -377,8 +377,8 @@ def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndar
     it) is put back. The rest lie outside the ROI, and algorithm 3 gives
     them their side like any other vertex there (:func:`label_sides`).
 
-    Compiled (the bands in one pass, then one sweep over the ROI: :func:`sdeform._setup_jit.band_cut`),
-    else numpy and scipy window by window: the same vertices (``compiled`` forces one or the other).
+    Compiled (the bands in one pass, then :func:`keep_along_bands` in one sweep), else numpy and
+    scipy: the same vertices (``compiled`` forces one or the other).
     """
     roi = np.asarray(roi, dtype=bool)
     seeds = np.asarray(seeds, dtype=np.int64)
@@ -393,20 +393,38 @@ def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndar
     if not width > 0 or length < 2 * width:
         return roi  # too short a path for two bands: nothing lies beside it
     samples = _path_samples(path, width)
-    kernel = setup_kernel("band_cut", idx.size, compiled)
-    if kernel is not None:  # each vertex's band code: -2 outside the ROI, -1 without a band
-        code = np.empty(mesh.n_vertices, dtype=np.int8 if len(samples) < 127 else np.int32)
-        if camera is None:
-            code.fill(-2)
-            code[idx] = nearest_sample(mesh.vertices[idx], samples, compiled)
-        else:
-            setup_kernel("pixel_band_codes")(mesh.vertices, idx, view, samples, code)
+    compiled = setup_kernel("band_cut", idx.size, compiled) is not None
+    # each vertex's band: -2 outside the ROI, -1 for a vertex behind the eye (no pixel: it stays)
+    code = np.empty(mesh.n_vertices, dtype=np.int8 if len(samples) < 127 else np.int32)
+    if camera is not None and compiled:
+        setup_kernel("pixel_band_codes")(mesh.vertices, idx, view, samples, code)
+    else:
+        code.fill(-2)
+        code[idx] = (nearest_sample(mesh.vertices[idx], samples, compiled) if camera is None
+                     else pixel_bands(mesh.vertices, idx, view, samples, compiled))
+    return keep_along_bands(mesh, code, seeds, compiled)
+
+
+def keep_along_bands(mesh: Mesh, code: np.ndarray, seeds: np.ndarray, compiled: bool | None = None) -> np.ndarray:
+    """(n,) bool: what :func:`cut_along_path` keeps of a ROI cut into bands: ``code`` (n,) integers,
+    -2 outside the ROI, -1 a ROI vertex without a band (kept), else its band (0, 1, ... along the
+    path); ``seeds`` the ROI's seed vertices.
+
+    A vertex is kept when it is connected to a seed by edges whose two ends lie in one window of
+    two bands, ``(band + shift) // 2`` for shift 0 or 1; a piece of the rest (connected through
+    left-out vertices) with at least ``THIN_SHARE`` of its vertices next to kept ones is kept too.
+    Compiled, one sweep over the mesh (:func:`sdeform._setup_jit.band_cut`), or numpy and scipy,
+    window by window: the same vertices (``compiled`` forces one or the other)."""
+    code = np.asarray(code)
+    seeds = np.asarray(seeds, dtype=np.int64)
+    roi = code != -2
+    seeds = seeds[roi[seeds]]
+    kernel = setup_kernel("band_cut", mesh.n_vertices, compiled)
+    if kernel is not None:
         adj = mesh.vertex_adjacency
         return kernel(adj.indptr, adj.indices, code, seeds, adj.has_sorted_indices, THIN_SHARE)
-    if camera is None:
-        band = nearest_sample(mesh.vertices[idx], samples, compiled)
-    else:  # (a vertex behind the eye has no pixel, -1: it stays)
-        band = pixel_bands(mesh.vertices, idx, view, samples, compiled)
+    idx = np.flatnonzero(roi)
+    band = code[idx].astype(np.int64)
     placed = band >= 0
     kept = np.zeros(mesh.n_vertices, dtype=bool)
     kept[idx[~placed]] = True
@@ -454,9 +472,11 @@ def _long_edge_length(mesh: Mesh, rows: np.ndarray, view: np.ndarray | None = No
 
 
 def _pieces(mesh: Mesh, mask: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """(r,) int64 the connected piece of ``mask`` each of its vertices ``rows`` lies in, numbered 0, 1, ..."""
+    """(r,) int64 the piece of ``mask`` (connected through ``mask`` vertices) each of its vertices
+    ``rows`` lies in, numbered 0, 1, ...: the strong components of the restricted graph, whose
+    outside rows (edges into the mask only, none back) are components of their own."""
     labels = csgraph.connected_components(_restricted_graph(mesh, mask), directed=True,
-                                          connection="weak")[1][rows]
+                                          connection="strong")[1][rows]
     return np.unique(labels, return_inverse=True)[1]
 
 
