@@ -455,6 +455,19 @@ def nearest_sample(points, samples):
     return out
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _pixel(vertices, u, view):
+    """(x, y, depth): the pixel of vertex ``u`` through ``view`` (eye 3, right 3, up 3, forward 3,
+    focal, half width, half height), summed coordinate by coordinate as regions._pixels does with
+    numpy (not finite, or meaningless, for a vertex not in front of the eye: ``error_model="numpy"``,
+    no error for a zero depth)."""
+    p0, p1, p2 = vertices[u, 0] - view[0], vertices[u, 1] - view[1], vertices[u, 2] - view[2]
+    depth = p0 * view[9] + p1 * view[10] + p2 * view[11]
+    x = view[12] * (p0 * view[3] + p1 * view[4] + p2 * view[5]) / depth + view[13]
+    y = -view[12] * (p0 * view[6] + p1 * view[7] + p2 * view[8]) / depth + view[14]
+    return x, y, depth
+
+
 #: Cells of the grid of :func:`_pixel_bands_into` at most this many a side.
 _GRID_SIDE = 512
 #: Slack of :func:`_cell_candidates`' test, relative to the squared distances it compares: far
@@ -512,7 +525,7 @@ def _pixel_bands_into(vertices, rows, view, samples, out, by_vertex):
     nearest sample, the first of equals, as a search over all samples finds it. A cell holds up to
     ``_CELL_SLOTS`` of them in place, the last repeated (measured again, it changes nothing); a cell
     with more, a pixel off the grid or not finite are measured against all samples.
-    (``error_model="numpy"``: no check for a division by zero, which the depth test excludes.)"""
+    (``error_model="numpy"``: a zero depth divides without an error, and is excluded after.)"""
     k = samples.shape[0]
     lo_x, hi_x, lo_y, hi_y = 0.0, 2.0 * view[13], 0.0, 2.0 * view[14]
     for j in range(k):
@@ -531,17 +544,13 @@ def _pixel_bands_into(vertices, rows, view, samples, out, by_vertex):
     pad = 1e-6 * cell  # far above the rounding of a pixel's place in the grid
     sx = np.ascontiguousarray(samples[:, 0])
     sy = np.ascontiguousarray(samples[:, 1])
-    e0, e1, e2 = view[0], view[1], view[2]
     for i in range(rows.shape[0]):
         v = rows[i]
         at = v if by_vertex else i
-        p0, p1, p2 = vertices[v, 0] - e0, vertices[v, 1] - e1, vertices[v, 2] - e2
-        depth = p0 * view[9] + p1 * view[10] + p2 * view[11]
+        x, y, depth = _pixel(vertices, v, view)
         if not depth > 0.0:
             out[at] = -1
             continue
-        x = view[12] * (p0 * view[3] + p1 * view[4] + p2 * view[5]) / depth + view[13]
-        y = -view[12] * (p0 * view[6] + p1 * view[7] + p2 * view[8]) / depth + view[14]
         gx = (x - x0) * per_cell
         gy = (y - y0) * per_cell
         c = -1
@@ -607,17 +616,6 @@ def _grown(a, size):
 
 
 @njit(cache=True, error_model="numpy")
-def _pixel(vertices, u, view):
-    """(x, y) the pixel of vertex ``u`` through ``view``, as :func:`pixel_bands` projects (not finite
-    for a vertex not in front of the eye; ``error_model="numpy"``: no error for a zero depth)."""
-    p0, p1, p2 = vertices[u, 0] - view[0], vertices[u, 1] - view[1], vertices[u, 2] - view[2]
-    depth = p0 * view[9] + p1 * view[10] + p2 * view[11]
-    x = view[12] * (p0 * view[3] + p1 * view[4] + p2 * view[5]) / depth + view[13]
-    y = -view[12] * (p0 * view[6] + p1 * view[7] + p2 * view[8]) / depth + view[14]
-    return x, y
-
-
-@njit(cache=True)
 def edge_lengths(vertices, indptr, indices, rows, view, on_screen):
     """The lengths of the edges from each of ``rows`` to its neighbours, row after row: between
     the ends' pixels through ``view`` (:func:`_pixel`) when ``on_screen``, else in model space;
@@ -630,11 +628,11 @@ def edge_lengths(vertices, indptr, indices, rows, view, on_screen):
     for i in range(rows.shape[0]):
         v = rows[i]
         if on_screen:
-            x, y = _pixel(vertices, v, view)
+            x, y, _ = _pixel(vertices, v, view)
         for j in range(indptr[v], indptr[v + 1]):
             w = indices[j]
             if on_screen:
-                xw, yw = _pixel(vertices, w, view)
+                xw, yw, _ = _pixel(vertices, w, view)
                 dx, dy = x - xw, y - yw
                 out[q] = math.sqrt(dx * dx + dy * dy)
             else:
