@@ -373,35 +373,6 @@ def side_labels(indptr, indices, roi, start_value, end_value, roi_label, start_l
 
 
 @njit(cache=True)
-def seed_components(indptr, indices, allowed, seeds):
-    """(n,) int32 which search reached each vertex (-1: none): from each allowed seed not reached
-    yet, in order, a breadth-first search through ``allowed`` vertices. Vertices share a number
-    exactly when they are connected through allowed vertices to the same seeds."""
-    n = allowed.shape[0]
-    comp = np.full(n, -1, dtype=np.int32)
-    queue = np.empty(n, dtype=np.int32)
-    label = 0
-    for i in range(seeds.shape[0]):
-        s = seeds[i]
-        if not allowed[s] or comp[s] >= 0:
-            continue
-        comp[s] = label
-        queue[0] = s
-        head, tail = 0, 1
-        while head < tail:
-            v = queue[head]
-            head += 1
-            for j in range(indptr[v], indptr[v + 1]):
-                w = indices[j]
-                if comp[w] < 0 and allowed[w]:
-                    comp[w] = label
-                    queue[tail] = w
-                    tail += 1
-        label += 1
-    return comp
-
-
-@njit(cache=True)
 def sort_by_group(group, n_groups):
     """(order, inverse, groups, bounds) of a stable sort of the vertices by ``group`` (n,) in
     [0, n_groups): a counting sort, the same as ``np.argsort(group, kind="stable")`` (groups int32:
@@ -485,34 +456,347 @@ def nearest_sample(points, samples):
     return out
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _pixel(vertices, u, view):
+    """(x, y, depth): the pixel of vertex ``u`` through ``view`` (eye 3, right 3, up 3, forward 3,
+    focal, half width, half height), summed coordinate by coordinate as regions._pixels does with
+    numpy (not finite, or meaningless, for a vertex not in front of the eye: ``error_model="numpy"``,
+    no error for a zero depth)."""
+    p0, p1, p2 = vertices[u, 0] - view[0], vertices[u, 1] - view[1], vertices[u, 2] - view[2]
+    depth = p0 * view[9] + p1 * view[10] + p2 * view[11]
+    x = view[12] * (p0 * view[3] + p1 * view[4] + p2 * view[5]) / depth + view[13]
+    y = -view[12] * (p0 * view[6] + p1 * view[7] + p2 * view[8]) / depth + view[14]
+    return x, y, depth
+
+
+#: Cells of the grid of :func:`_pixel_bands_into` at most this many a side.
+_GRID_SIDE = 512
+#: Slack of :func:`_cell_candidates`' test, relative to the squared distances it compares: far
+#: above their rounding (and the pixels'), so a sample it leaves out is farther than another for
+#: every point of the cell, after rounding too.
+_GRID_SLACK = 1e-7
+
+
 @njit(cache=True)
-def pixel_bands(vertices, rows, view, samples):
-    """(r,) int64 the nearest of ``samples`` (k, 2 pixels; the first of equals) to each vertex of
-    ``rows`` seen through ``view`` (eye 3, right 3, up 3, forward 3, focal, half width, half height),
-    -1 for a vertex not in front of the eye: the projection summed coordinate by coordinate, as
-    regions.pixel_bands does with numpy."""
-    out = np.empty(rows.shape[0], dtype=np.int64)
+def _cell_candidates(samples, bx0, by0, bx1, by1, out):
+    """Write to ``out`` the samples, ascending, that may be the nearest to a point of the box
+    [bx0, bx1] x [by0, by1], and return how many: every sample but those farther than the sample
+    ``i`` nearest the box's centre at all four corners (by more than the slack). ``|p - s_j|^2 -
+    |p - s_i|^2`` is affine in p, so positive at the corners means positive over the box: ``j``
+    is never the nearest there."""
     k = samples.shape[0]
-    e0, e1, e2 = view[0], view[1], view[2]
+    cx, cy = 0.5 * (bx0 + bx1), 0.5 * (by0 + by1)
+    i = 0
+    best = np.inf
+    for j in range(k):
+        dx, dy = cx - samples[j, 0], cy - samples[j, 1]
+        d = dx * dx + dy * dy
+        if d < best:
+            best, i = d, j
+    size = (bx1 - bx0) ** 2 + (by1 - by0) ** 2  # (the squared distances vary by about this over the box)
+    m = 0
+    for j in range(k):
+        keep = j == i
+        if not keep:
+            for corner in range(4):
+                px = bx0 if corner & 1 == 0 else bx1
+                py = by0 if corner & 2 == 0 else by1
+                ax, ay = px - samples[j, 0], py - samples[j, 1]
+                bx, by = px - samples[i, 0], py - samples[i, 1]
+                dj, di = ax * ax + ay * ay, bx * bx + by * by
+                if not dj - di > _GRID_SLACK * (dj + di + size):
+                    keep = True
+                    break
+        if keep:
+            out[m] = j
+            m += 1
+    return m
+
+
+#: Candidates a cell of :func:`_pixel_bands_into` holds in place (measured without a branch).
+_CELL_SLOTS = 4
+
+
+@njit(cache=True, error_model="numpy")
+def _pixel_bands_into(vertices, rows, view, samples, out, by_vertex):
+    """Write the band of each vertex of ``rows`` (:func:`pixel_bands`) to ``out[i]``, or with
+    ``by_vertex`` to ``out[rows[i]]``. The screen (and the samples) are cut into square cells about
+    the samples' spacing wide; a vertex's pixel is measured only against its cell's candidates
+    (:func:`_cell_candidates`, found when a pixel first lands in the cell), in ascending order: the
+    nearest sample, the first of equals, as a search over all samples finds it. A cell holds up to
+    ``_CELL_SLOTS`` of them in place, the last repeated (measured again, it changes nothing); a cell
+    with more, a pixel off the grid or not finite are measured against all samples.
+    (``error_model="numpy"``: a zero depth divides without an error, and is excluded after.)"""
+    k = samples.shape[0]
+    lo_x, hi_x, lo_y, hi_y = 0.0, 2.0 * view[13], 0.0, 2.0 * view[14]
+    for j in range(k):
+        lo_x, hi_x = min(lo_x, samples[j, 0]), max(hi_x, samples[j, 0])
+        lo_y, hi_y = min(lo_y, samples[j, 1]), max(hi_y, samples[j, 1])
+    spacing = 0.0 if k < 2 else math.sqrt((samples[1, 0] - samples[0, 0]) ** 2 + (samples[1, 1] - samples[0, 1]) ** 2)
+    cell = max(spacing, (hi_x - lo_x) / (_GRID_SIDE - 2), (hi_y - lo_y) / (_GRID_SIDE - 2), 1e-9)
+    per_cell = 1.0 / cell
+    x0, y0 = lo_x - cell, lo_y - cell
+    nx = min(int((hi_x - x0) / cell) + 2, _GRID_SIDE)
+    ny = min(int((hi_y - y0) / cell) + 2, _GRID_SIDE)
+    wide, high = float(nx), float(ny)
+    count = np.full(nx * ny, -1, dtype=np.int32)  # a cell's candidates (-1: not found yet) ...
+    slots = np.empty((nx * ny, _CELL_SLOTS), dtype=np.int32)  # ... held in place when few
+    found = np.empty(k, dtype=np.int32)
+    pad = 1e-6 * cell  # far above the rounding of a pixel's place in the grid
+    sx = np.ascontiguousarray(samples[:, 0])
+    sy = np.ascontiguousarray(samples[:, 1])
     for i in range(rows.shape[0]):
         v = rows[i]
-        p0, p1, p2 = vertices[v, 0] - e0, vertices[v, 1] - e1, vertices[v, 2] - e2
-        depth = p0 * view[9] + p1 * view[10] + p2 * view[11]
+        at = v if by_vertex else i
+        x, y, depth = _pixel(vertices, v, view)
         if not depth > 0.0:
-            out[i] = -1
+            out[at] = -1
             continue
-        x = view[12] * (p0 * view[3] + p1 * view[4] + p2 * view[5]) / depth + view[13]
-        y = -view[12] * (p0 * view[6] + p1 * view[7] + p2 * view[8]) / depth + view[14]
+        gx = (x - x0) * per_cell
+        gy = (y - y0) * per_cell
+        c = -1
+        if 0.0 <= gx < wide and 0.0 <= gy < high:
+            ix, iy = int(gx), int(gy)
+            c = iy * nx + ix
+            if count[c] < 0:
+                m = _cell_candidates(samples, x0 + ix * cell - pad, y0 + iy * cell - pad,
+                                     x0 + (ix + 1) * cell + pad, y0 + (iy + 1) * cell + pad, found)
+                count[c] = m
+                for t in range(_CELL_SLOTS):
+                    slots[c, t] = found[min(t, m - 1)]
+            if count[c] > _CELL_SLOTS:
+                c = -1
         best = np.inf
         arg = 0
-        for j in range(k):
-            dx = x - samples[j, 0]
-            dy = y - samples[j, 1]
-            s = dx * dx + dy * dy
-            if s < best:
-                best = s
-                arg = j
-        out[i] = arg
+        if c >= 0:
+            for t in range(_CELL_SLOTS):
+                j = slots[c, t]
+                dx = x - sx[j]
+                dy = y - sy[j]
+                s = dx * dx + dy * dy
+                nearer = s < best
+                best = s if nearer else best
+                arg = j if nearer else arg
+        else:
+            for j in range(k):
+                dx = x - sx[j]
+                dy = y - sy[j]
+                s = dx * dx + dy * dy
+                if s < best:
+                    best = s
+                    arg = j
+        out[at] = arg
+
+
+@njit(cache=True)
+def pixel_bands(vertices, rows, view, samples):
+    """(r,) int64 the nearest of ``samples`` (k >= 2, 2 pixels; the first of equals) to each vertex
+    of ``rows`` seen through ``view`` (eye 3, right 3, up 3, forward 3, focal, half width, half
+    height), -1 for a vertex not in front of the eye: the projection summed coordinate by
+    coordinate, as regions.pixel_bands does with numpy (:func:`_pixel_bands_into`)."""
+    out = np.empty(rows.shape[0], dtype=np.int64)
+    _pixel_bands_into(vertices, rows, view, samples, out, False)
+    return out
+
+
+@njit(cache=True)
+def pixel_band_codes(vertices, rows, view, samples, code):
+    """Fill ``code`` (n,) with each vertex's band (:func:`pixel_bands`) for ``rows``, -2 elsewhere:
+    the input of :func:`band_cut`."""
+    for v in range(code.shape[0]):
+        code[v] = -2
+    _pixel_bands_into(vertices, rows, view, samples, code, True)
+
+
+@njit(cache=True)
+def _grown(a, size):
+    """``a`` copied into an array twice as long (its first ``size`` entries kept)."""
+    b = np.empty(2 * a.shape[0], dtype=a.dtype)
+    b[:size] = a[:size]
+    return b
+
+
+@njit(cache=True, error_model="numpy")
+def edge_lengths(vertices, indptr, indices, rows, view, on_screen):
+    """The lengths of the edges from each of ``rows`` to its neighbours, row after row: between
+    the ends' pixels through ``view`` (:func:`_pixel`) when ``on_screen``, else in model space;
+    the sums of numpy's norm, in its order (regions._long_edge_length)."""
+    total = 0
+    for i in range(rows.shape[0]):
+        total += indptr[rows[i] + 1] - indptr[rows[i]]
+    out = np.empty(total)
+    q = 0
+    for i in range(rows.shape[0]):
+        v = rows[i]
+        if on_screen:
+            x, y, _ = _pixel(vertices, v, view)
+        for j in range(indptr[v], indptr[v + 1]):
+            w = indices[j]
+            if on_screen:
+                xw, yw, _ = _pixel(vertices, w, view)
+                dx, dy = x - xw, y - yw
+                out[q] = math.sqrt(dx * dx + dy * dy)
+            else:
+                dx = vertices[v, 0] - vertices[w, 0]
+                dy = vertices[v, 1] - vertices[w, 1]
+                dz = vertices[v, 2] - vertices[w, 2]
+                out[q] = math.sqrt(dx * dx + dy * dy + dz * dz)
+            q += 1
+    return out
+
+
+@njit(cache=True)
+def _join(forest, a, b):
+    """Join the trees of ``a`` and ``b`` in the union-find ``forest`` (the lower root the root)."""
+    ra, rb = _root(forest, a), _root(forest, b)
+    if ra != rb:
+        forest[max(ra, rb)] = min(ra, rb)
+
+
+@njit(cache=True)
+def band_cut(indptr, indices, code, seeds, sorted_rows, thin_share):
+    """(n,) bool: :func:`sdeform.regions.cut_along_path` from each vertex's band ``code`` (n,)
+    (-2 outside the ROI, -1 a ROI vertex without a band, kept, else its band).
+
+    A vertex is kept when it is unplaced, or connected to a ``seeds`` vertex by edges whose two
+    ends lie in one window of two bands, ``(band + shift) // 2`` for shift 0 or 1; of the rest, a
+    piece (connected through left-out vertices) with at least ``thin_share`` of its vertices next
+    to kept ones is kept too. ``sorted_rows``: each CSR row lists its neighbours in ascending order.
+
+    Windows are unions of whole bands, so a vertex's fate is its band piece's (its component
+    through edges within its band). One union-find sweep over the ROI in index order finds the
+    band pieces (joining each vertex with its lower neighbours of its band, the lowest index the
+    root, so no vertex hangs from a higher one) and notes the edges between bands (few: the
+    bands' borders); a pass in index order numbers the pieces (a vertex's parent has its number
+    already); both window series and the pieces left out are then components of the small graph
+    of band pieces; a last pass writes each vertex's fate."""
+    n = code.shape[0]
+    outside = code.dtype.type(-2)
+    parent = np.empty(n, dtype=np.int32)
+    across = np.empty(indptr[n], dtype=np.int64)  # positions in ``indices`` of edges between bands
+    m = 0  # (or between a band and an unplaced vertex), each once, from its higher end
+    for v in range(n):
+        bv = code[v]
+        if bv == outside:
+            continue
+        parent[v] = v
+        rv = v
+        for j in range(indptr[v], indptr[v + 1]):
+            w = indices[j]
+            if w >= v:
+                if sorted_rows:
+                    break
+                continue
+            bw = code[w]
+            if bw == bv:
+                if bv < 0:
+                    continue  # both unplaced
+                pw = parent[w]
+                if pw == rv:  # (the usual case: w hangs from v's root already)
+                    continue
+                rw = _root(parent, pw)
+                if rw < rv:
+                    parent[rv] = rw
+                    rv = rw
+                elif rv < rw:
+                    parent[rw] = rv
+            elif bw != outside:
+                across[m] = j
+                m += 1
+    # number the band pieces in the order of their roots: parent[v] becomes ~(v's piece)
+    k = 0
+    piece_band = np.empty(1024, dtype=np.int64)
+    size = np.empty(1024, dtype=np.int64)
+    for v in range(n):
+        bv = code[v]
+        if bv < 0:
+            continue
+        p = parent[v]
+        if p == v:
+            if k == size.shape[0]:
+                piece_band = _grown(piece_band, k)
+                size = _grown(size, k)
+            piece_band[k] = bv
+            size[k] = 1
+            parent[v] = ~k
+            k += 1
+        else:
+            c = parent[p]  # (p < v: numbered already)
+            parent[v] = c
+            size[~c] += 1
+    # the edges' ends and their band pieces (-1: unplaced)
+    ea = np.empty(m, dtype=np.int64)
+    eb = np.empty(m, dtype=np.int64)
+    pa = np.empty(m, dtype=np.int64)
+    pb = np.empty(m, dtype=np.int64)
+    v = 0
+    for e in range(m):
+        j = across[e]
+        while indptr[v + 1] <= j:  # (the row holding j: the positions ascend)
+            v += 1
+        w = indices[j]
+        ea[e], eb[e] = v, w
+        pa[e] = ~parent[v] if code[v] >= 0 else -1
+        pb[e] = ~parent[w] if code[w] >= 0 else -1
+    seeded = np.zeros(k, dtype=np.bool_)
+    for i in range(seeds.shape[0]):
+        if code[seeds[i]] >= 0:
+            seeded[~parent[seeds[i]]] = True
+    kept = np.zeros(k, dtype=np.bool_)
+    forest = np.empty(k, dtype=np.int64)
+    hit = np.empty(k, dtype=np.bool_)
+    for shift in range(2):
+        for c in range(k):
+            forest[c] = c
+            hit[c] = False
+        for e in range(m):
+            a, b = pa[e], pb[e]
+            if a >= 0 and b >= 0 and (piece_band[a] + shift) // 2 == (piece_band[b] + shift) // 2:
+                _join(forest, a, b)
+        for c in range(k):
+            if seeded[c]:
+                hit[_root(forest, c)] = True
+        for c in range(k):
+            if hit[_root(forest, c)]:
+                kept[c] = True
+    left = 0
+    for c in range(k):
+        if not kept[c]:
+            left += 1
+    if left:
+        # the pieces left out: band pieces joined by edges between two left-out ones
+        for c in range(k):
+            forest[c] = c
+        for e in range(m):
+            a, b = pa[e], pb[e]
+            if a >= 0 and b >= 0 and not kept[a] and not kept[b]:
+                _join(forest, a, b)
+        # their vertices next to a kept one (unplaced or of a kept band piece), each counted once
+        touching = np.zeros(k, dtype=np.int64)
+        marked = np.zeros(n, dtype=np.bool_)
+        for e in range(m):
+            a, b = pa[e], pb[e]
+            if a >= 0 and not kept[a] and (b < 0 or kept[b]) and not marked[ea[e]]:
+                marked[ea[e]] = True
+                touching[_root(forest, a)] += 1
+            if b >= 0 and not kept[b] and (a < 0 or kept[a]) and not marked[eb[e]]:
+                marked[eb[e]] = True
+                touching[_root(forest, b)] += 1
+        total = np.zeros(k, dtype=np.int64)
+        for c in range(k):
+            if not kept[c]:
+                total[_root(forest, c)] += size[c]
+        sliver = np.zeros(k, dtype=np.bool_)
+        for c in range(k):
+            if not kept[c]:
+                root = _root(forest, c)
+                sliver[c] = touching[root] / total[root] >= thin_share
+        for c in range(k):
+            kept[c] = kept[c] or sliver[c]
+    out = np.empty(n, dtype=np.bool_)
+    for v in range(n):
+        bv = code[v]
+        out[v] = bv == -1 or (bv >= 0 and kept[~parent[v]])
     return out
 
 

@@ -355,7 +355,7 @@ def nearest_sample(points: np.ndarray, samples: np.ndarray, compiled: bool | Non
 
 
 def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndarray,
-                   camera=None) -> np.ndarray:
+                   camera=None, compiled: bool | None = None) -> np.ndarray:
     """(n,) bool: the part of ``roi`` that lies along ``path``, not beside it.
 
     A region grown over the topology between two cutting planes also takes
@@ -376,6 +376,9 @@ def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndar
     kept ones: bands narrow on the concave side of a curved path, far from
     it) is put back. The rest lie outside the ROI, and algorithm 3 gives
     them their side like any other vertex there (:func:`label_sides`).
+
+    Compiled (the bands in one pass, then :func:`keep_along_bands` in one sweep), else numpy and
+    scipy: the same vertices (``compiled`` forces one or the other).
     """
     roi = np.asarray(roi, dtype=bool)
     seeds = np.asarray(seeds, dtype=np.int64)
@@ -384,23 +387,51 @@ def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndar
     path = np.asarray(path, dtype=np.float64)
     if idx.size == 0 or seeds.size == 0 or len(path) < 2:
         return roi
-    space = (lambda p: p) if camera is None else (lambda p: _pixels(_view(camera), p)[0])
+    view = None if camera is None else _view(camera)
     length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
-    width = max(length / PATH_BANDS, MIN_BAND_EDGES * _long_edge_length(mesh, idx, space))
+    width = max(length / PATH_BANDS, MIN_BAND_EDGES * _long_edge_length(mesh, idx, view, compiled))
     if not width > 0 or length < 2 * width:
         return roi  # too short a path for two bands: nothing lies beside it
     samples = _path_samples(path, width)
-    if camera is None:
-        band = nearest_sample(mesh.vertices[idx], samples)
-    else:  # (a vertex behind the eye has no pixel, -1: it stays)
-        band = pixel_bands(mesh.vertices, idx, _view(camera), samples)
+    compiled = setup_kernel("band_cut", idx.size, compiled) is not None
+    # each vertex's band: -2 outside the ROI, -1 for a vertex behind the eye (no pixel: it stays)
+    code = np.empty(mesh.n_vertices, dtype=np.int8 if len(samples) < 127 else np.int32)
+    if camera is not None and compiled:
+        setup_kernel("pixel_band_codes")(mesh.vertices, idx, view, samples, code)
+    else:
+        code.fill(-2)
+        code[idx] = (nearest_sample(mesh.vertices[idx], samples, compiled) if camera is None
+                     else pixel_bands(mesh.vertices, idx, view, samples, compiled))
+    return keep_along_bands(mesh, code, seeds, compiled)
+
+
+def keep_along_bands(mesh: Mesh, code: np.ndarray, seeds: np.ndarray, compiled: bool | None = None) -> np.ndarray:
+    """(n,) bool: what :func:`cut_along_path` keeps of a ROI cut into bands: ``code`` (n,) integers,
+    -2 outside the ROI, -1 a ROI vertex without a band (kept), else its band (0, 1, ... along the
+    path); ``seeds`` the ROI's seed vertices.
+
+    A vertex is kept when it is connected to a seed by edges whose two ends lie in one window of
+    two bands, ``(band + shift) // 2`` for shift 0 or 1; a piece of the rest (connected through
+    left-out vertices) with at least ``THIN_SHARE`` of its vertices next to kept ones is kept too.
+    Compiled, one sweep over the mesh (:func:`sdeform._setup_jit.band_cut`), or numpy and scipy,
+    window by window: the same vertices (``compiled`` forces one or the other)."""
+    code = np.asarray(code)
+    seeds = np.asarray(seeds, dtype=np.int64)
+    roi = code != -2
+    seeds = seeds[roi[seeds]]
+    kernel = setup_kernel("band_cut", mesh.n_vertices, compiled)
+    if kernel is not None:
+        adj = mesh.vertex_adjacency
+        return kernel(adj.indptr, adj.indices, code, seeds, adj.has_sorted_indices, THIN_SHARE)
+    idx = np.flatnonzero(roi)
+    band = code[idx].astype(np.int64)
     placed = band >= 0
     kept = np.zeros(mesh.n_vertices, dtype=bool)
     kept[idx[~placed]] = True
     window = np.full(mesh.n_vertices, -1, dtype=np.int32)
     for shift in (0, 1):
         window[idx] = np.where(placed, (band + shift) // 2, -1)
-        kept |= reach_within_windows(mesh, window, seeds)
+        kept |= reach_within_windows(mesh, window, seeds, compiled=False)
         if kept[idx].all():
             return kept
     rows = np.flatnonzero(roi & ~kept)
@@ -418,33 +449,35 @@ def cut_along_path(mesh: Mesh, roi: np.ndarray, seeds: np.ndarray, path: np.ndar
 EDGE_SAMPLE = 2_000
 
 
-def _long_edge_length(mesh: Mesh, rows: np.ndarray, space) -> float:
-    """The 95th percentile length, in the coordinates ``space`` maps points to, of the edges
-    from ``rows`` (at most ``EDGE_SAMPLE`` of them, evenly spread)."""
+def _long_edge_length(mesh: Mesh, rows: np.ndarray, view: np.ndarray | None = None,
+                      compiled: bool | None = None) -> float:
+    """The 95th percentile length of the edges from ``rows`` (at most ``EDGE_SAMPLE`` of them,
+    evenly spread): between their ends' pixels through ``view`` (:func:`_view`), or in model
+    space without one. Compiled, or numpy: the same lengths."""
+    kernel = setup_kernel("edge_lengths", rows.size, compiled)
     rows = rows[::max(1, rows.size // EDGE_SAMPLE)]
     adj = mesh.vertex_adjacency
-    pos, _, length = _row_entries(adj, rows)
-    if pos.size == 0:
-        return 0.0
     v = mesh.vertices
-    ends = space(np.concatenate([v[np.repeat(rows, length)], v[adj.indices[pos]]]))
-    lengths = np.linalg.norm(ends[:pos.size] - ends[pos.size:], axis=1)
+    if kernel is not None:
+        lengths = kernel(v, adj.indptr, adj.indices, np.ascontiguousarray(rows, dtype=np.int64),
+                         np.zeros(15) if view is None else view, view is not None)
+    else:
+        pos, _, length = _row_entries(adj, rows)
+        ends = np.concatenate([v[np.repeat(rows, length)], v[adj.indices[pos]]])
+        if view is not None:
+            ends = _pixels(view, ends)[0]
+        lengths = np.linalg.norm(ends[:pos.size] - ends[pos.size:], axis=1)
     lengths = lengths[np.isfinite(lengths)]
     return float(np.percentile(lengths, 95)) if lengths.size else 0.0
 
 
 def _pieces(mesh: Mesh, mask: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """(r,) int64 the connected piece of ``mask`` each of its vertices ``rows`` (ascending) lies in,
-    numbered 0, 1, ... in the order of their first vertex."""
-    kernel = setup_kernel("seed_components", mesh.n_vertices)
-    if kernel is not None:
-        adj = mesh.vertex_adjacency
-        labels = kernel(adj.indptr, adj.indices, mask, rows)[rows]
-    else:
-        labels = csgraph.connected_components(_restricted_graph(mesh, mask), directed=True,
-                                              connection="weak")[1][rows]
-    _, first, piece_of = np.unique(labels, return_index=True, return_inverse=True)
-    return np.argsort(np.argsort(first))[piece_of]
+    """(r,) int64 the piece of ``mask`` (connected through ``mask`` vertices) each of its vertices
+    ``rows`` lies in, numbered 0, 1, ...: the strong components of the restricted graph, whose
+    outside rows (edges into the mask only, none back) are components of their own."""
+    labels = csgraph.connected_components(_restricted_graph(mesh, mask), directed=True,
+                                          connection="strong")[1][rows]
+    return np.unique(labels, return_inverse=True)[1]
 
 
 def reach_within_windows(mesh: Mesh, window: np.ndarray, seeds: np.ndarray,
