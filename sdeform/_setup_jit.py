@@ -157,6 +157,70 @@ def seeded_components(indptr, indices, allowed, window, seeds):
 
 
 @njit(cache=True)
+def nearest_distances(points, near, lo, cell, dims):
+    """(p,) the distance from each of ``points`` (p, 3) to the nearest of ``near`` (b, 3) among those
+    in its own or a neighbouring cube of a grid of side ``cell`` from ``lo`` (``dims`` cubes a side,
+    covering both sets; inf if none): every one of ``near`` within ``cell`` of a point is among them.
+    The distance is scipy's cKDTree's to the bit: sqrt((d0 * d0 + d1 * d1) + d2 * d2) of the nearest
+    (blending.clearance)."""
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    m = near.shape[0]
+    key = np.empty(m, dtype=np.int64)
+    start = np.zeros(nx * ny * nz + 1, dtype=np.int64)
+    for j in range(m):
+        ix = min(max(int(math.floor((near[j, 0] - lo[0]) / cell)), 0), nx - 1)
+        iy = min(max(int(math.floor((near[j, 1] - lo[1]) / cell)), 0), ny - 1)
+        iz = min(max(int(math.floor((near[j, 2] - lo[2]) / cell)), 0), nz - 1)
+        key[j] = (ix * ny + iy) * nz + iz
+        start[key[j] + 1] += 1
+    for k in range(nx * ny * nz):
+        start[k + 1] += start[k]
+    fill = start[:-1].copy()
+    by_cell = np.empty((m, 3))
+    for j in range(m):
+        i = fill[key[j]]
+        fill[key[j]] = i + 1
+        for c in range(3):
+            by_cell[i, c] = near[j, c]
+    out = np.empty(points.shape[0])
+    for i in range(points.shape[0]):
+        q0, q1, q2 = points[i, 0], points[i, 1], points[i, 2]
+        ix = min(max(int(math.floor((q0 - lo[0]) / cell)), 0), nx - 1)
+        iy = min(max(int(math.floor((q1 - lo[1]) / cell)), 0), ny - 1)
+        iz = min(max(int(math.floor((q2 - lo[2]) / cell)), 0), nz - 1)
+        best = np.inf
+        for x in range(max(ix - 1, 0), min(ix + 2, nx)):
+            for y in range(max(iy - 1, 0), min(iy + 2, ny)):
+                k = (x * ny + y) * nz
+                for t in range(start[k + max(iz - 1, 0)], start[k + min(iz + 2, nz)]):
+                    d0 = q0 - by_cell[t, 0]
+                    d1 = q1 - by_cell[t, 1]
+                    d2 = q2 - by_cell[t, 2]
+                    s = d0 * d0 + d1 * d1 + d2 * d2
+                    if s < best:
+                        best = s
+        out[i] = math.sqrt(best)
+    return out
+
+
+@njit(cache=True)
+def codes_match(owner, carried, watch, cid, related, codes):
+    """True if ``blending._owner_codes(owner, carried, watch, cid, related)`` equals ``codes``
+    (stopping at the first difference)."""
+    for i in range(watch.shape[0]):
+        v = watch[i]
+        o = owner[v]
+        blocked = o != -1
+        for r in range(related.shape[0]):
+            if o == related[r]:
+                blocked = False
+        code = (1 if blocked else 0) | (2 if carried[v] else 0) | (4 if o == cid else 0)
+        if code != codes[i]:
+            return False
+    return True
+
+
+@njit(cache=True)
 def between_planes(vertices, origin0, normal0, origin1, normal1, tol, referenced):
     """(s0, s1, inside) of :func:`sdeform.regions.segment_between_planes`: each vertex's signed
     distances to the two planes (``x.n - o.n``, summed by coordinates in order) and whether it is

@@ -26,10 +26,11 @@ those change, never per frame.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from .compiled import setup_kernel
 from .errors import PluginError
 from .mesh import Mesh, unique_ints
 from .protocols import END, ROI, START, BlendContext
@@ -185,8 +186,6 @@ def clearance(mesh: Mesh, blocked: np.ndarray, where: np.ndarray, in_box: np.nda
     out = np.ones(mesh.n_vertices)
     if not blocked.any() or not where.any():
         return out
-    from scipy.spatial import cKDTree
-
     reach = CLEARANCE * mesh.radius
     queries = mesh.vertices[where]
     # Only blocked vertices within ``reach`` of the queries' bounding box can be within reach of a
@@ -207,9 +206,31 @@ def clearance(mesh: Mesh, blocked: np.ndarray, where: np.ndarray, in_box: np.nda
         near = near[_in_box(near, *_box_of(points, reach))]
         if not len(near):
             return out
-        d, _ = cKDTree(near).query(points, distance_upper_bound=reach)
-        out[close] = smoothstep(np.minimum(d, reach) / reach)
+        out[close] = smoothstep(np.minimum(nearest_distances(points, near, reach, mesh.n_vertices), reach) / reach)
     return out
+
+
+def nearest_distances(points: np.ndarray, near: np.ndarray, reach: float, size: int | None = None,
+                      compiled: bool | None = None) -> np.ndarray:
+    """(p,) the distance from each of ``points`` (p, 3) to the nearest of ``near`` (b, 3) where it is
+    below ``reach`` (at least ``reach`` elsewhere, inf if none is within it): a compiled search of the
+    cubes one ``reach`` wide around each point, or scipy's KD-tree, the same bits (a distance is
+    sqrt((d0 * d0 + d1 * d1) + d2 * d2) in both, and the smallest is the smallest). ``size``: the
+    mesh's vertices (compiled from ``COMPILED_FROM``); ``compiled`` forces one or the other."""
+    cell = 1.001 * reach  # wider than reach: rounding of the cells cannot drop a point within reach
+    lo = np.minimum(np.minimum.reduce(points, axis=0), np.minimum.reduce(near, axis=0))
+    hi = np.maximum(np.maximum.reduce(points, axis=0), np.maximum.reduce(near, axis=0))
+    dims = (np.floor((hi - lo) / cell).astype(np.int64) + 1) if reach > 0 else None
+    kernel = setup_kernel("nearest_distances", size, compiled)
+    if kernel is not None and dims is not None and np.prod(dims.astype(np.float64)) <= _MAX_CELLS:
+        return kernel(np.ascontiguousarray(points), np.ascontiguousarray(near), lo, cell, dims)
+    from scipy.spatial import cKDTree
+
+    return cKDTree(near).query(points, distance_upper_bound=reach)[0]
+
+
+#: The most cubes :func:`nearest_distances`' compiled search lays out (else the KD-tree).
+_MAX_CELLS = 1 << 22
 
 
 def _near_cells(queries: np.ndarray, points: np.ndarray, lo: np.ndarray, cell: float) -> np.ndarray:
@@ -410,6 +431,11 @@ class EndFactors:
     other vertices within the clearance's box, where only being owned by an unrelated curve counts
     (``blocked``, (b,) bool), and only within the clearance of a vertex that took it (``queries``,
     (q, 3) those vertices, or None; their KD-tree is built the first time it is needed).
+
+    Where only that last part changed, only the clearance is computed again (:meth:`refreshed`),
+    from what the rest left: ``support`` (s,) the vertices where the factor before the clearance
+    and the transition are not zero, ``factor`` and ``across`` (s,) those two there, ``where`` the
+    vertices the clearance is computed at and ``in_box`` (n,) bool the box around them.
     """
 
     region: np.ndarray  # the curve's region and rest control points they were made for (identity)
@@ -422,19 +448,25 @@ class EndFactors:
     box: np.ndarray
     blocked: np.ndarray
     queries: np.ndarray | None
+    support: np.ndarray
+    factor: np.ndarray
+    across: np.ndarray
+    where: np.ndarray
+    in_box: np.ndarray | None
     tree: object = None
 
-    def holds(self, shape: Mesh, owner: np.ndarray, carried: np.ndarray, cid: int, related) -> bool:
-        """True if these factors are those of the same curve and links under ``owner`` and ``carried``
-        (``shape``: the mesh as the curve was bound)."""
-        if not np.array_equal(_owner_codes(owner, carried, self.watch, cid, related), self.codes):
-            return False
+    def status(self, shape: Mesh, owner: np.ndarray, carried: np.ndarray, cid: int, related) -> str:
+        """``HOLDS`` if these factors are those of the same curve and links under ``owner`` and
+        ``carried`` (``shape``: the mesh as the curve was bound), ``CLEARANCE_ONLY`` if only their
+        clearance changed (:meth:`refreshed` gives them), ``STALE`` otherwise."""
+        if not _codes_match(owner, carried, self.watch, cid, related, self.codes):
+            return STALE
         o = owner[self.box]
         changed = self.box[_blocking(o, related) != self.blocked]
         if not changed.size:
-            return True
+            return HOLDS
         if self.queries is None:
-            return False
+            return STALE
         if self.tree is None:
             from scipy.spatial import cKDTree
 
@@ -442,7 +474,44 @@ class EndFactors:
         # a vertex that starts or stops blocking farther than the clearance from every vertex
         # that took it changes no distance the clearance uses (the margin errs on the safe side)
         d, _ = self.tree.query(shape.vertices[changed], distance_upper_bound=1.001 * CLEARANCE * shape.radius)
-        return bool(np.isinf(d).all())
+        return HOLDS if np.isinf(d).all() else CLEARANCE_ONLY
+
+    def refreshed(self, shape: Mesh, owner: np.ndarray, related) -> "EndFactors":
+        """These factors with the clearance computed again under ``owner``: what :func:`end_factors`
+        computes from scratch when only vertices of the box start or stop blocking (the watched
+        owners decide everything else: the reach, the scheme's weights, the zone's factors, the
+        own part; and so the queries and their box), the same bits."""
+        blocked = _blocking(owner, related)
+        where = np.zeros(shape.n_vertices, dtype=bool)
+        where[self.where] = True
+        clear = clearance(shape, blocked, where, self.in_box)
+        vertices, blend = _blend_of(self.support, self.factor, self.across, clear)
+        own = None if self.own is None else self.own.with_clearance(clear)
+        return EndFactors(self.region, self.points, vertices, blend, own, self.watch, self.codes, self.box,
+                          blocked[self.box], self.queries, self.support, self.factor, self.across, self.where,
+                          self.in_box, self.tree)
+
+
+#: :meth:`EndFactors.status`: the factors hold, need their clearance again, or everything.
+HOLDS, CLEARANCE_ONLY, STALE = "holds", "clearance only", "stale"
+
+
+def _blend_of(support: np.ndarray, factor: np.ndarray, across: np.ndarray, clear: np.ndarray) -> tuple:
+    """(vertices, blend): where ``factor * clear * across`` is not zero on ``support``, and its value
+    (elsewhere the factor or the transition is zero, and so is the product)."""
+    blend = factor * clear[support] * across
+    took = blend != 0
+    return support[took], blend[took]
+
+
+def _codes_match(owner: np.ndarray, carried: np.ndarray, watch: np.ndarray, cid: int, related,
+                 codes: np.ndarray) -> bool:
+    """``_owner_codes(owner, carried, watch, cid, related) == codes`` everywhere (compiled: one pass
+    that stops at the first difference, no temporaries)."""
+    kernel = setup_kernel("codes_match", owner.shape[0])
+    if kernel is None:
+        return np.array_equal(_owner_codes(owner, carried, watch, cid, related), codes)
+    return kernel(owner, carried, watch, cid, np.asarray(related, dtype=np.int64), codes)
 
 
 #: Owner states an end keeps per key (the current and the one before: undo and redo find theirs).
@@ -502,11 +571,20 @@ def end_factors(mesh: Mesh, shape: Mesh, curves: dict, cid: int, end: str, other
            linked_points.tobytes())
     kept = cache.pop(key, [])
     cache[key] = kept  # last used last: _forget drops the oldest keys
+    stale_clearance = None
     for i, hit in enumerate(kept):
-        if hit.region is c.region and hit.points is c.rest_control_points \
-                and hit.holds(shape, owner, carried, cid, related):
-            kept.insert(0, kept.pop(i))
-            return hit
+        if hit.region is c.region and hit.points is c.rest_control_points:
+            status = hit.status(shape, owner, carried, cid, related)
+            if status == HOLDS:
+                kept.insert(0, kept.pop(i))
+                return hit
+            if status == CLEARANCE_ONLY and stale_clearance is None:
+                stale_clearance = hit
+    if stale_clearance is not None:  # only vertices near the clearance's queries changed
+        found = stale_clearance.refreshed(shape, owner, related)
+        kept.insert(0, found)
+        del kept[_KEPT_STATES:]
+        return found
     side = c.region == (START if end == "start" else END)
     blocked = _blocking(owner, related)
     roi = c.region == ROI
@@ -526,10 +604,10 @@ def end_factors(mesh: Mesh, shape: Mesh, curves: dict, cid: int, end: str, other
         raise PluginError(f"blend scheme {name!r} returned weights of shape {w.shape} or non-finite values")
     w = np.where(allowed, np.clip(w, 0.0, 1.0), 0.0)
     own = np.zeros(0, dtype=np.int64)
-    transition = np.zeros(n)
     if zone is None:
         w[:] = 0.0
         scheme_w = w
+        support, factor, across = own, np.zeros(0), np.zeros(0)
     else:
         scheme_w = w.copy()
         near = np.flatnonzero(w > 0)
@@ -541,7 +619,8 @@ def end_factors(mesh: Mesh, shape: Mesh, curves: dict, cid: int, end: str, other
         near, across = near[ahead], across[ahead]
         w[near] *= zone.reach(shape.vertices[near])
         took = w[near] > 0
-        transition[near[took]] = across[took]
+        # where the factor and the transition are not zero: elsewhere the blend is zero
+        support, factor, across = near[took], w[near[took]], across[took]
         # its ROI continues the fades short of one radius past the border: which of those vertices
         # it still owns is all it depends on there
         roi_vertices = np.flatnonzero(roi)
@@ -549,7 +628,8 @@ def end_factors(mesh: Mesh, shape: Mesh, curves: dict, cid: int, end: str, other
         watch[close] = True
         own = close[owner[close] == cid]
     # The clearance is only needed where the transition lets the factor count, and on the own part.
-    where = (w > 1e-6) & (transition > 0)
+    where = np.zeros(n, dtype=bool)
+    where[support[factor > 1e-6]] = True
     where[own] = True
     box, queries, in_box = np.zeros(0, dtype=np.int64), None, None
     if where.any():
@@ -557,13 +637,13 @@ def end_factors(mesh: Mesh, shape: Mesh, curves: dict, cid: int, end: str, other
         in_box = _in_box(shape.vertices, *_box_of(queries, CLEARANCE * shape.radius))
         box = np.flatnonzero(in_box & ~watch)
     clear = clearance(shape, blocked, where, in_box)  # one query for the side and the ROI
-    blend = w * clear * transition
-    vertices = np.flatnonzero(blend)
+    vertices, blend = _blend_of(support, factor, across, clear)
     watch = np.flatnonzero(watch)
-    found = EndFactors(c.region, c.rest_control_points, vertices, blend[vertices],
+    found = EndFactors(c.region, c.rest_control_points, vertices, blend,
                        None if zone is None else OwnBlend.near_border(shape, zone, own, np.flatnonzero(seeds),
                                                                       clear, scheme_w),
-                       watch, _owner_codes(owner, carried, watch, cid, related), box, blocked[box], queries)
+                       watch, _owner_codes(owner, carried, watch, cid, related), box, blocked[box], queries,
+                       support, factor, across, np.flatnonzero(where), in_box)
     kept.insert(0, found)
     del kept[_KEPT_STATES:]
     return found
@@ -578,7 +658,7 @@ class OwnBlend:
     ``transition`` and ``inside`` the zone's functions there; ``fades`` the zone's reach times the
     clearance before unrelated ROIs at those vertices; ``nearest`` (m, k) border vertices of the
     side, ``closeness`` (m, k) their inverse-distance weights and ``scheme`` (m, k) the blend
-    scheme's weights there.
+    scheme's weights there; ``reach`` (m,) the zone's reach alone (for :meth:`with_clearance`).
     """
 
     vertices: np.ndarray
@@ -588,6 +668,7 @@ class OwnBlend:
     nearest: np.ndarray
     closeness: np.ndarray
     scheme: np.ndarray
+    reach: np.ndarray
 
     @staticmethod
     def near_border(mesh: Mesh, zone: JointZone, vertices: np.ndarray, border: np.ndarray,
@@ -606,8 +687,13 @@ class OwnBlend:
         closeness = 1.0 / np.maximum(d, 1e-12 * mesh.radius)
         closeness /= closeness.sum(axis=1, keepdims=True)
         nearest = border[nearest]
-        return OwnBlend(vertices, zone.transition(V), zone.inside(V), zone.reach(V) * clear[vertices],
-                        nearest, closeness, scheme[nearest])
+        reach = zone.reach(V)
+        return OwnBlend(vertices, zone.transition(V), zone.inside(V), reach * clear[vertices],
+                        nearest, closeness, scheme[nearest], reach)
+
+    def with_clearance(self, clear: np.ndarray) -> "OwnBlend":
+        """This part under another (n,) clearance factor (its other factors do not depend on it)."""
+        return replace(self, fades=self.reach * clear[self.vertices])
 
     def weights(self, scale: np.ndarray) -> np.ndarray:
         """(m,) the vertices' weights given the (n,) factors that normalise the side's weights across curves.
