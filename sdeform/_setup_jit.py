@@ -46,20 +46,41 @@ def bounding_sphere(vertices, referenced):
 
 
 @njit(cache=True)
+def _face_third(vertices, a, b, c):
+    """A third of the area of the triangle (a, b, c)."""
+    e0, e1, e2 = vertices[b, 0] - vertices[a, 0], vertices[b, 1] - vertices[a, 1], vertices[b, 2] - vertices[a, 2]
+    g0, g1, g2 = vertices[c, 0] - vertices[a, 0], vertices[c, 1] - vertices[a, 1], vertices[c, 2] - vertices[a, 2]
+    n0 = e1 * g2 - e2 * g1
+    n1 = e2 * g0 - e0 * g2
+    n2 = e0 * g1 - e1 * g0
+    return 0.5 * math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) / 3.0
+
+
+@njit(cache=True)
 def vertex_areas(vertices, faces, n_vertices):
     """(n,) a third of the area of each vertex's triangles, summed in face order (``np.bincount``'s)."""
     out = np.zeros(n_vertices)
     for f in range(faces.shape[0]):
         a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        e0, e1, e2 = vertices[b, 0] - vertices[a, 0], vertices[b, 1] - vertices[a, 1], vertices[b, 2] - vertices[a, 2]
-        g0, g1, g2 = vertices[c, 0] - vertices[a, 0], vertices[c, 1] - vertices[a, 1], vertices[c, 2] - vertices[a, 2]
-        n0 = e1 * g2 - e2 * g1
-        n1 = e2 * g0 - e0 * g2
-        n2 = e0 * g1 - e1 * g0
-        third = 0.5 * math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) / 3.0
+        third = _face_third(vertices, a, b, c)
         out[a] += third
         out[b] += third
         out[c] += third
+    return out
+
+
+@njit(cache=True)
+def vertex_areas_near(vertices, faces, near):
+    """:func:`vertex_areas` of the faces with a corner in ``near`` (n,) bool only: the same sums at
+    the ``near`` vertices (all their faces, in face order)."""
+    out = np.zeros(near.shape[0])
+    for f in range(faces.shape[0]):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        if near[a] or near[b] or near[c]:
+            third = _face_third(vertices, a, b, c)
+            out[a] += third
+            out[b] += third
+            out[c] += third
     return out
 
 
@@ -157,11 +178,12 @@ def seeded_components(indptr, indices, allowed, window, seeds):
 
 
 @njit(cache=True)
-def nearest_distances(points, near, lo, cell, dims):
+def nearest_distances(points, near, lo, cell, dims, span):
     """(p,) the distance from each of ``points`` (p, 3) to the nearest of ``near`` (b, 3) among those
-    in its own or a neighbouring cube of a grid of side ``cell`` from ``lo`` (``dims`` cubes a side,
-    covering both sets; inf if none): every one of ``near`` within ``cell`` of a point is among them.
-    The distance is scipy's cKDTree's to the bit: sqrt((d0 * d0 + d1 * d1) + d2 * d2) of the nearest
+    in the cubes up to ``span`` away from its own on a grid of side ``cell`` from ``lo`` (``dims``
+    cubes a side, covering both sets; inf if none): every one of ``near`` within ``span * cell`` of a
+    point is among them. Its own cube first, then the others that could hold a nearer one. The
+    distance is scipy's cKDTree's to the bit: sqrt((d0 * d0 + d1 * d1) + d2 * d2) of the nearest
     (blending.clearance)."""
     nx, ny, nz = dims[0], dims[1], dims[2]
     m = near.shape[0]
@@ -182,6 +204,7 @@ def nearest_distances(points, near, lo, cell, dims):
         fill[key[j]] = i + 1
         for c in range(3):
             by_cell[i, c] = near[j, c]
+    slack = 1e-6 * cell  # a cube's bounds are rounded: it is skipped only when clearly too far
     out = np.empty(points.shape[0])
     for i in range(points.shape[0]):
         q0, q1, q2 = points[i, 0], points[i, 1], points[i, 2]
@@ -189,16 +212,39 @@ def nearest_distances(points, near, lo, cell, dims):
         iy = min(max(int(math.floor((q1 - lo[1]) / cell)), 0), ny - 1)
         iz = min(max(int(math.floor((q2 - lo[2]) / cell)), 0), nz - 1)
         best = np.inf
-        for x in range(max(ix - 1, 0), min(ix + 2, nx)):
-            for y in range(max(iy - 1, 0), min(iy + 2, ny)):
-                k = (x * ny + y) * nz
-                for t in range(start[k + max(iz - 1, 0)], start[k + min(iz + 2, nz)]):
-                    d0 = q0 - by_cell[t, 0]
-                    d1 = q1 - by_cell[t, 1]
-                    d2 = q2 - by_cell[t, 2]
-                    s = d0 * d0 + d1 * d1 + d2 * d2
-                    if s < best:
-                        best = s
+        own = (ix * ny + iy) * nz + iz
+        for t in range(start[own], start[own + 1]):
+            d0 = q0 - by_cell[t, 0]
+            d1 = q1 - by_cell[t, 1]
+            d2 = q2 - by_cell[t, 2]
+            s = d0 * d0 + d1 * d1 + d2 * d2
+            if s < best:
+                best = s
+        for x in range(max(ix - span, 0), min(ix + span + 1, nx)):
+            gx = max(lo[0] + x * cell - q0, q0 - (lo[0] + (x + 1) * cell), 0.0)
+            gx = max(gx - slack, 0.0)
+            if gx * gx >= best:
+                continue
+            for y in range(max(iy - span, 0), min(iy + span + 1, ny)):
+                gy = max(lo[1] + y * cell - q1, q1 - (lo[1] + (y + 1) * cell), 0.0)
+                gy = max(gy - slack, 0.0)
+                if gx * gx + gy * gy >= best:
+                    continue
+                for z in range(max(iz - span, 0), min(iz + span + 1, nz)):
+                    k = (x * ny + y) * nz + z
+                    if k == own or start[k] == start[k + 1]:
+                        continue
+                    gz = max(lo[2] + z * cell - q2, q2 - (lo[2] + (z + 1) * cell), 0.0)
+                    gz = max(gz - slack, 0.0)
+                    if gx * gx + gy * gy + gz * gz >= best:
+                        continue
+                    for t in range(start[k], start[k + 1]):
+                        d0 = q0 - by_cell[t, 0]
+                        d1 = q1 - by_cell[t, 1]
+                        d2 = q2 - by_cell[t, 2]
+                        s = d0 * d0 + d1 * d1 + d2 * d2
+                        if s < best:
+                            best = s
         out[i] = math.sqrt(best)
     return out
 

@@ -217,13 +217,14 @@ def nearest_distances(points: np.ndarray, near: np.ndarray, reach: float, size: 
     cubes one ``reach`` wide around each point, or scipy's KD-tree, the same bits (a distance is
     sqrt((d0 * d0 + d1 * d1) + d2 * d2) in both, and the smallest is the smallest). ``size``: the
     mesh's vertices (compiled from ``COMPILED_FROM``); ``compiled`` forces one or the other."""
-    cell = 1.001 * reach  # wider than reach: rounding of the cells cannot drop a point within reach
+    # cubes half a reach wide, two a side around a point's own: all within 1.001 reach are among them
+    cell = 0.5005 * reach
     lo = np.minimum(np.minimum.reduce(points, axis=0), np.minimum.reduce(near, axis=0))
     hi = np.maximum(np.maximum.reduce(points, axis=0), np.maximum.reduce(near, axis=0))
     dims = (np.floor((hi - lo) / cell).astype(np.int64) + 1) if reach > 0 else None
     kernel = setup_kernel("nearest_distances", size, compiled)
     if kernel is not None and dims is not None and np.prod(dims.astype(np.float64)) <= _MAX_CELLS:
-        return kernel(np.ascontiguousarray(points), np.ascontiguousarray(near), lo, cell, dims)
+        return kernel(np.ascontiguousarray(points), np.ascontiguousarray(near), lo, cell, dims, 2)
     from scipy.spatial import cKDTree
 
     return cKDTree(near).query(points, distance_upper_bound=reach)[0]
@@ -353,7 +354,9 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
         carries = cid in shares and result[cid].carried
         if not mine and not carries:
             continue
-        weights = np.ones(n)
+        # float32 from the start: each value is a float64 one rounded once, as a cast at the end would
+        # (rounding is monotonic, so the smaller of two rounded values is the rounded smaller)
+        weights = np.ones(n, dtype=np.float32)
         for _, f in mine:
             if f.own is not None:
                 # its own part near the joint shares the parent's motion too, continuing the side's fades
@@ -365,7 +368,7 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
         if carries:
             held = np.flatnonzero(carried_mask[cid])
             weights[held] = shares[cid][held]
-        result[cid].weights = weights.astype(np.float32)
+        result[cid].weights = weights
     _forget(cache, curves)
     return _reuse(result, cache)
 

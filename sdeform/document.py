@@ -21,7 +21,7 @@ from .blending import frame_index
 from .history import Command, CommandStack
 from .io import posed_mesh, write_mesh
 from .keyframes import Pose, pose_at
-from .mesh import Mesh
+from .mesh import Mesh, differing_rows
 from .pluginmanager import call_observers, components_of, default_plugin_manager, get_plugin_manager
 from .session_writer import save_session
 from .skeleton import SCALE_COLUMNS, Curve, attachments, normalise_link
@@ -377,7 +377,7 @@ class Document:
                                f"above {MAX_ID}")
         posed_at = None
         if posed is not self.mesh:
-            moved = np.flatnonzero((before != self.mesh.vertices).any(axis=1))
+            moved = differing_rows(before, self.mesh.vertices)
             posed_at = (moved, before[moved])
         curves = []
         for i, spec in enumerate(specs):
@@ -426,9 +426,8 @@ class Document:
         displacement), as ``(indices, offsets)`` where that is not zero."""
         state = self._state.with_curves(curves)
         after = self.deformer.positions(list(state.curves.values()), state.links)
-        offsets = before - after
-        moved = np.flatnonzero(offsets.any(axis=1))
-        return moved, offsets[moved]
+        moved = differing_rows(before, after)  # finite positions: a difference is zero where they are equal
+        return moved, before[moved] - after[moved]
 
     def delete_curve(self, curve_id: int) -> None:
         """Remove a curve and its links (one undoable step)."""
@@ -512,12 +511,12 @@ class Document:
                 roll = curve.roll + _roll_correction(self, curve, R_own, points)
                 self._edit(cid, f"Keep curve {cid} in place", control_points=points, roll=roll)
             if changed:  # what the new blend moved at once, the curve that changed parent holds back
-                offsets = seen - self.positions
-                moved = np.flatnonzero(offsets.any(axis=1))
+                now = self.positions
+                moved = differing_rows(seen, now)
                 if moved.size:
                     cid = changed[0]
                     L, _ = self.world_map(cid)
-                    own = np.linalg.solve(L, offsets[moved].T).T
+                    own = np.linalg.solve(L, (seen[moved] - now[moved]).T).T
                     held = sum_offsets(self.curve(cid).held, (moved, own), self.mesh.n_vertices)
                     self._edit(cid, f"Keep curve {cid} in place", held=held)
         return True

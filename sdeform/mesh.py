@@ -284,6 +284,15 @@ def bounding_sphere_numpy(vertices: np.ndarray) -> tuple[np.ndarray, float]:
     return center, float(np.sqrt(((vertices - center) ** 2).sum(axis=1).max()))
 
 
+def differing_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(k,) int64 indices of the rows where two (n, 3) arrays differ (by value: -0.0 equals 0.0), by
+    columns: ``np.flatnonzero((a != b).any(axis=1))`` without its (n, 3) temporary and slow reduction."""
+    differ = a[:, 0] != b[:, 0]
+    differ |= a[:, 1] != b[:, 1]
+    differ |= a[:, 2] != b[:, 2]
+    return np.flatnonzero(differ)
+
+
 def unique_ints(values) -> np.ndarray:
     """Sorted unique values of a 1-D integer array.
 
@@ -323,17 +332,27 @@ def normalised(vectors: np.ndarray) -> np.ndarray:
     return vectors * inverse[:, None]
 
 
-def vertex_areas(vertices: np.ndarray, faces: np.ndarray, compiled: bool | None = None) -> np.ndarray:
+def vertex_areas(vertices: np.ndarray, faces: np.ndarray, compiled: bool | None = None,
+                 near: np.ndarray | None = None) -> np.ndarray:
     """(n,) float64 a third of the area of each vertex's triangles (zero for vertices no face uses).
 
     Compiled when numba is there (one pass over the faces, no (m, 3) temporaries), else numpy:
-    the same sums in the same order, the same bits (``compiled`` forces one or the other).
+    the same sums in the same order, the same bits (``compiled`` forces one or the other). With
+    ``near`` ((n,) bool), only the faces with a corner in it are summed: the same values at its
+    vertices (every face of theirs, in face order), partial sums next to them, zero elsewhere.
     """
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
-    kernel = setup_kernel("vertex_areas", len(v), compiled)
-    if kernel is not None:
-        return kernel(v, f, len(v))
+    if near is not None:
+        near = np.asarray(near, dtype=bool)
+        kernel = setup_kernel("vertex_areas_near", len(v), compiled)
+        if kernel is not None:
+            return kernel(v, f, near)
+        f = f[near[f[:, 0]] | near[f[:, 1]] | near[f[:, 2]]]
+    else:
+        kernel = setup_kernel("vertex_areas", len(v), compiled)
+        if kernel is not None:
+            return kernel(v, f, len(v))
     a = v[f[:, 0]]
     face_area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - a, v[f[:, 2]] - a), axis=1)
     return np.bincount(f.ravel(), weights=np.repeat(face_area / 3.0, 3), minlength=len(v))

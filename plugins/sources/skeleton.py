@@ -19,9 +19,6 @@ still gets one slab. A slab without any ROI vertex gives no control point.
 
 from __future__ import annotations
 
-import threading
-import weakref
-
 import numpy as np
 import scipy.sparse as sp
 
@@ -34,20 +31,12 @@ from .stroke import StrokeSource
 
 VERSION = "1.0"
 
-_AREAS: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
-_LOCK = threading.Lock()
-
-
-def vertex_areas(mesh) -> np.ndarray:
-    """(n,) a third of the area of each vertex's triangles (cached per mesh)."""
-    with _LOCK:
-        areas = _AREAS.get(mesh)
-    if areas is None:
-        areas = sdeform.mesh.vertex_areas(mesh.vertices, mesh.faces)
-        areas.flags.writeable = False
-        with _LOCK:
-            _AREAS[mesh] = areas
-    return areas
+def roi_areas(mesh, roi: np.ndarray) -> np.ndarray:
+    """(a,) a third of the area of the triangles of each ``roi`` vertex: from the faces around the ROI
+    only (a posed figure is a new mesh for each new curve, and the ROI a small part of it)."""
+    near = np.zeros(mesh.n_vertices, dtype=bool)
+    near[roi] = True
+    return sdeform.mesh.vertex_areas(mesh.vertices, mesh.faces, near=near)[roi]
 
 
 def slab_planes(control_points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -88,7 +77,7 @@ def skeleton_control_points(mesh, roi: np.ndarray, surface_points: np.ndarray) -
     k = len(surface_points)
     x = mesh.vertices[roi]
     slab = slab_of(x, surface_points)
-    w = vertex_areas(mesh)[roi]
+    w = roi_areas(mesh, roi)
     if not (w > 0).any():
         w = np.ones(len(roi))
     weight = np.bincount(slab, weights=w, minlength=k)
