@@ -33,6 +33,8 @@ import weakref
 
 import numpy as np
 
+from sdeform.compiled import setup_kernel
+
 #: Face boxes are widened by this many pixels, so a ray through a box's edge stays a candidate.
 BOX_MARGIN = 1e-3
 #: Cells are the typical projected face size, clamped to this range (pixels) ...
@@ -126,8 +128,7 @@ def candidate_pairs(relative, faces, camera, pixels) -> tuple[np.ndarray, np.nda
     with np.errstate(invalid="ignore"):
         vertex_cx = np.clip(np.floor((x - origin[0]) / cell), -1, nx).astype(np.int16)
         vertex_cy = np.clip(np.floor((y - origin[1]) / cell), -1, ny).astype(np.int16)
-    cx0, cx1 = _corner_extremes(np.take(vertex_cx, corners))
-    cy0, cy1 = _corner_extremes(np.take(vertex_cy, corners))
+    cx0, cx1, cy0, cy1 = _face_cell_boxes(vertex_cx, vertex_cy, corners)
 
     # A ray marks the cells within BOX_MARGIN of its pixel (up to four), so a pixel
     # on a cell's border still meets a face whose box ends there.
@@ -262,6 +263,15 @@ def _dot(axis, rows) -> np.ndarray:
     machine.
     """
     return axis[0] * rows[0] + axis[1] * rows[1] + axis[2] * rows[2]
+
+
+def _face_cell_boxes(vertex_cx, vertex_cy, corners) -> tuple:
+    """(cx0, cx1, cy0, cy1) (m,) int16: the smallest and largest cell of each face's corners in x and y
+    (compiled: one pass over the corners; else numpy's gathers, the same integers)."""
+    kernel = setup_kernel("face_cell_boxes", vertex_cx.shape[0])
+    if kernel is not None:
+        return kernel(vertex_cx, vertex_cy, corners)
+    return _corner_extremes(np.take(vertex_cx, corners)) + _corner_extremes(np.take(vertex_cy, corners))
 
 
 def _corner_extremes(values) -> tuple[np.ndarray, np.ndarray]:

@@ -250,6 +250,27 @@ def nearest_distances(points, near, lo, cell, dims, span):
 
 
 @njit(cache=True)
+def face_cell_boxes(vertex_cx, vertex_cy, corners):
+    """(cx0, cx1, cy0, cy1) (m,) int16: the smallest and largest of ``vertex_cx`` and ``vertex_cy`` (n,)
+    int16 over each face's corners (``corners`` (3, m), one row a corner) (the screen grid's boxes,
+    plugins/_screen_raycast.py)."""
+    m = corners.shape[1]
+    cx0 = np.empty(m, dtype=np.int16)
+    cx1 = np.empty(m, dtype=np.int16)
+    cy0 = np.empty(m, dtype=np.int16)
+    cy1 = np.empty(m, dtype=np.int16)
+    for f in range(m):
+        a, b, c = corners[0, f], corners[1, f], corners[2, f]
+        xa, xb, xc = vertex_cx[a], vertex_cx[b], vertex_cx[c]
+        ya, yb, yc = vertex_cy[a], vertex_cy[b], vertex_cy[c]
+        cx0[f] = min(min(xa, xb), xc)
+        cx1[f] = max(max(xa, xb), xc)
+        cy0[f] = min(min(ya, yb), yc)
+        cy1[f] = max(max(ya, yb), yc)
+    return cx0, cx1, cy0, cy1
+
+
+@njit(cache=True)
 def codes_match(owner, carried, watch, cid, related, codes):
     """True if ``blending._owner_codes(owner, carried, watch, cid, related)`` equals ``codes``
     (stopping at the first difference)."""
