@@ -557,11 +557,13 @@ def sort_by_group(group, n_groups):
 
 
 @njit(cache=True)
-def gather_rows(features, rows, out):
-    """``out[i] = features[rows[i]]`` for (n, 7) float32 rows."""
-    for i in range(rows.shape[0]):
-        r = rows[i]
-        for c in range(features.shape[1]):
+def gather_rows(features, inverse, order, out):
+    """``out[i] = features[inverse[order[i]]]`` for (n, 7) float32 rows: each sorted row of a new
+    binding from its vertex's row in the old one."""
+    k = features.shape[1]
+    for i in range(order.shape[0]):
+        r = inverse[order[i]]
+        for c in range(k):
             out[i, c] = features[r, c]
 
 

@@ -186,13 +186,12 @@ def bind_vertices(vertices: np.ndarray, frames: FrameField, roi, start, end, car
         rows = np.flatnonzero(changed)
         # each sorted row from the old sorted row of its vertex: both orders run by group, then
         # vertex, so for the groups that stayed this gather reads the old rows in sequence
-        source = np.take(old.inverse, order)
         gather = setup_kernel("gather_rows", n, compiled)
         if gather is not None:
             feats = np.empty((n, N_FEATURES), dtype=np.float32)
-            gather(old.features, source, feats)
+            gather(old.features, old.inverse, order, feats)
         else:
-            feats = np.take(old.features, source, axis=0)
+            feats = np.take(old.features, np.take(old.inverse, order), axis=0)
         if rows.size:
             feats[inverse[rows]] = features.of_rows(rows, group[rows])
     # The identity group keeps zero features: it never moves.
