@@ -250,27 +250,36 @@ def test_rings_weights_change_no_faster_along_an_edge_than_the_falloff_allows():
 
 
 @pytest.mark.parametrize("scheme", ["gaussian", "rings"])
-@pytest.mark.parametrize("place, recomputed", [("tip", 0), ("joint", 1)])
-def test_a_new_curve_recomputes_only_the_blends_it_reaches(tee, monkeypatch, scheme, place, recomputed):
+@pytest.mark.parametrize("place, recomputed, refreshed", [("tip", 0, 0), ("past the joint", 0, 1), ("joint", 1, 0)])
+def test_a_new_curve_recomputes_only_the_blends_it_reaches(tee, monkeypatch, scheme, place, recomputed, refreshed):
     """Each linked end's blend is kept on the owners of the vertices it reaches: a curve sketched on
-    the posed branch's tip keeps it, one across the joint computes it again. Kept or not, it is the
-    one a fresh Document computes for the same state, bit for bit, and undo is exact."""
+    the posed branch's tip keeps it, one on the branch just past the joint's zone (within the
+    clearance of the blend, outside what the joint reaches) computes its clearance again only, one
+    across the joint computes it all again. Kept, refreshed or recomputed, it is the one a fresh
+    Document computes for the same state, bit for bit, and undo is exact."""
     import sdeform.blending as blending
 
     doc, trunk, branch = tee_doc(tee)
     doc.set_blend(branch, scheme)
     bend_right_half(doc, trunk)
-    before = np.array(doc.positions)
+    before, weights = np.array(doc.positions), doc.blend_weights(branch)
     if place == "tip":
         p, q = doc.posed_control_points(branch)[2:4]
         points = [p + t * (q - p) for t in (0.2, 0.6, 1.0)]
+    elif place == "past the joint":
+        p, q = doc.posed_control_points(branch)[0:2]
+        u = (q - p) / np.linalg.norm(q - p)
+        points = [p + t * u for t in (0.5, 0.7, 0.9)]
     else:
         points = [[-0.45, 0, 0], [0.0, 0, 0], [0.45, 0, 0]]
-    calls = []
-    grow = blending.grow_region
+    calls, refreshes = [], []
+    grow, refresh = blending.grow_region, blending.EndFactors.refreshed
     monkeypatch.setattr(blending, "grow_region", lambda *a: calls.append(1) or grow(*a))
+    monkeypatch.setattr(blending.EndFactors, "refreshed", lambda self, *a: refreshes.append(1) or refresh(self, *a))
     new = doc.add_handle("polyline", points=points)[0]
-    assert len(calls) == recomputed
+    assert (len(calls), len(refreshes)) == (recomputed, refreshed)
+    if refreshed:  # the clearance of the branch's blend did change
+        assert not np.array_equal(doc.blend_weights(branch), weights)
     fresh = sdeform.Document(tee)
     fresh.restore(doc.state)
     assert np.array_equal(fresh.positions, doc.positions)

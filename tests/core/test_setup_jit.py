@@ -180,3 +180,71 @@ def test_touching_is_the_sparse_product(frac, monkeypatch):
     assert np.array_equal(regions.touching(mesh, mask), want)  # numpy below COMPILED_FROM
     monkeypatch.setattr(sdeform.compiled, "COMPILED_FROM", 0)
     assert np.array_equal(regions.touching(mesh, mask), want)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_nearest_distances_are_the_kd_trees_bits(seed):
+    """The clearance's distances by cubes around each point: the KD-tree's, bit for bit, wherever
+    they are below the reach (points on blocked vertices, halfway between two, far from all)."""
+    from sdeform.blending import nearest_distances
+
+    rng = np.random.default_rng(seed)
+    scale = 10.0 ** rng.uniform(-3, 3)
+    near = (rng.random((int(rng.integers(1, 3000)), 3)) * 10 + 100) * scale
+    points = (rng.random((int(rng.integers(20, 4000)), 3)) * 10 + 100) * scale
+    points[:10] = near[rng.integers(0, len(near), 10)]
+    points[10:20] = 0.5 * (near[0] + near[-1])
+    points[20:30] += 50 * scale  # far from all of them
+    reach = rng.uniform(0.05, 3.0) * scale
+    got = nearest_distances(points, near, reach, compiled=True)
+    want = nearest_distances(points, near, reach, compiled=False)
+    assert np.array_equal(np.minimum(got, reach), np.minimum(want, reach))
+    assert (got[:10] == 0).all() and (got < reach).any() and (want == np.inf).any()
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_owner_codes_match_compiled_and_in_numpy(seed, monkeypatch):
+    """An end's watched owner codes compared in one compiled pass: the comparison of the numpy codes."""
+    from sdeform import blending
+
+    rng = np.random.default_rng(seed)
+    n = 30_000
+    owner = rng.integers(-1, 6, n)
+    carried = rng.random(n) < 0.3
+    watch = np.flatnonzero(rng.random(n) < 0.5)
+    related = [1, 3]
+    codes = blending._owner_codes(owner, carried, watch, 3, related)
+    monkeypatch.setattr(sdeform.compiled, "COMPILED_FROM", 0)
+    assert blending._codes_match(owner, carried, watch, 3, related, codes)
+    wants = []
+    for v, o in ((watch[0], 5), (watch[-1], 1), (watch[len(watch) // 2], 3), (watch[7], -1)):
+        other = owner.copy()
+        other[v] = o if owner[v] != o else 4
+        wants.append(np.array_equal(blending._owner_codes(other, carried, watch, 3, related), codes))
+        assert blending._codes_match(other, carried, watch, 3, related, codes) == wants[-1]
+    assert False in wants  # some of the changes change a code
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_areas_near_a_mask_are_the_full_areas_there(compiled):
+    """The skeleton source's areas from the faces around its ROI: the whole mesh's, bit for bit, at the ROI."""
+    mesh = noisy_block(4)
+    near = np.random.default_rng(4).random(mesh.n_vertices) < 0.05
+    full = vertex_areas(mesh.vertices, mesh.faces, compiled=False)
+    got = vertex_areas(mesh.vertices, mesh.faces, compiled=compiled, near=near)
+    assert got[near].tobytes() == full[near].tobytes() and (got == 0).sum() > 0.5 * mesh.n_vertices
+
+
+def test_face_cell_boxes_are_numpy_gathers(monkeypatch):
+    """The screen grid's per-face cell boxes in one compiled pass: the numpy extremes."""
+    from sdeform_builtins import _screen_raycast as screen
+
+    rng = np.random.default_rng(5)
+    cx = rng.integers(-1, 300, 50_000).astype(np.int16)
+    cy = rng.integers(-1, 300, 50_000).astype(np.int16)
+    corners = rng.integers(0, 50_000, (3, 90_000))
+    want = screen._face_cell_boxes(cx, cy, corners)  # compiled: 50,000 vertices
+    monkeypatch.setattr(sdeform.compiled, "COMPILED_FROM", 10**9)
+    numpy_boxes = screen._face_cell_boxes(cx, cy, corners)
+    for a, b in zip(want, numpy_boxes):
+        assert a.dtype == b.dtype == np.int16 and np.array_equal(a, b)
