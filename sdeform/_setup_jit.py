@@ -535,7 +535,8 @@ def seed_components(indptr, indices, allowed, seeds):
 @njit(cache=True)
 def sort_by_group(group, n_groups):
     """(order, inverse, groups, bounds) of a stable sort of the vertices by ``group`` (n,) in
-    [0, n_groups): a counting sort, the same as ``np.argsort(group, kind="stable")``."""
+    [0, n_groups): a counting sort, the same as ``np.argsort(group, kind="stable")`` (groups int32:
+    4 bytes a vertex of every binding)."""
     n = group.shape[0]
     bounds = np.zeros(n_groups + 1, dtype=np.int64)
     for v in range(n):
@@ -545,7 +546,7 @@ def sort_by_group(group, n_groups):
     fill = bounds[:-1].copy()
     order = np.empty(n, dtype=np.intp)
     inverse = np.empty(n, dtype=np.intp)
-    groups = np.empty(n, dtype=np.int64)
+    groups = np.empty(n, dtype=np.int32)
     for v in range(n):
         g = group[v]
         i = fill[g]
@@ -558,13 +559,11 @@ def sort_by_group(group, n_groups):
 
 @njit(cache=True)
 def gather_rows(features, inverse, order, out):
-    """``out[i] = features[inverse[order[i]]]`` for (n, 7) float32 rows: each sorted row of a new
-    binding from its vertex's row in the old one."""
-    k = features.shape[1]
-    for i in range(order.shape[0]):
-        r = inverse[order[i]]
-        for c in range(k):
-            out[i, c] = features[r, c]
+    """``out[i] = features[inverse[order[i]]]`` for (n, 7) float32 features stored by column: each
+    sorted row of a new binding from its vertex's row in the old one, a column at a time."""
+    for c in range(features.shape[1]):
+        for i in range(order.shape[0]):
+            out[i, c] = features[inverse[order[i]], c]
 
 
 @njit(cache=True)
@@ -646,3 +645,26 @@ def pixel_bands(vertices, rows, view, samples):
                 arg = j
         out[i] = arg
     return out
+
+
+@njit(cache=True)
+def nearest_vertices(vertices, referenced, points):
+    """(p,) the referenced vertex nearest to each point: the smallest ``d0^2 + d1^2 + d2^2``, the lowest
+    index among equal ones (``Mesh.nearest_vertices``). Every vertex against every point, the points
+    innermost (independent: the compiler vectorises them); -1 for a point when no vertex is referenced."""
+    p = points.shape[0]
+    best = np.full(p, np.inf)
+    found = np.full(p, -1, dtype=np.int64)
+    for v in range(vertices.shape[0]):
+        if not referenced[v]:
+            continue
+        x0, x1, x2 = vertices[v, 0], vertices[v, 1], vertices[v, 2]
+        for j in range(p):
+            d0 = x0 - points[j, 0]
+            d1 = x1 - points[j, 1]
+            d2 = x2 - points[j, 2]
+            d = d0 * d0 + d1 * d1 + d2 * d2
+            if d < best[j]:
+                best[j] = d
+                found[j] = v
+    return found

@@ -31,6 +31,9 @@ from .binding import Binding
 
 #: A partial update recomputes at most this fraction of the vertices; beyond it one full pass is cheaper.
 PARTIAL_LIMIT = 0.5
+#: A turn (a child's world map) whose entries are all below this keeps a sum of finite float32
+#: displacements finite in float64 (3.4e38 * 3 * 1e200 terms' worth of headroom).
+TURN_LIMIT = 1e100
 #: Rows per chunk of the compiled pass (a run of one group's rows: the unit a parallel pass would share out).
 CHUNK = 2048
 
@@ -43,11 +46,10 @@ class Support:
     ----------
     vertices : (m,) int64 vertex of each row.
     features : (7, m) float32 their binding features, by column (the compiled pass vectorises over rows).
-    groups : (m,) int64 their groups.
+    groups : (m,) int32 their groups.
     chunks : (c, 3) int64 (group, first row, end row) runs of at most ``CHUNK`` rows of one group.
     scale : (m,) float32 influence, or None.
     weights : (m,) float32 blend weights, or None.
-    rows : (m,) int64 ``arange(m)``.
     slots : (n,) int32 row of each vertex, -1 outside (built on first use; 4 bytes a vertex).
     ascending : ((m,) vertices ascending, (m,) their rows), built on first use: the order sums walk.
     """
@@ -58,14 +60,13 @@ class Support:
     chunks: np.ndarray
     scale: np.ndarray | None
     weights: np.ndarray | None
-    rows: np.ndarray
     slots: np.ndarray | None = None
     ascending: tuple | None = None
 
     def slot_map(self, n: int) -> np.ndarray:
         if self.slots is None:
             slots = np.full(n, -1, dtype=np.int32)
-            slots[self.vertices] = self.rows
+            slots[self.vertices] = np.arange(self.vertices.size, dtype=np.int32)
             self.slots = slots
         return self.slots
 
@@ -89,19 +90,22 @@ def restrict(binding: Binding, weights: np.ndarray | None, influence: np.ndarray
     rows = np.flatnonzero(keep)
     every = rows.size == keep.size  # (a binding over the whole mesh, unweighted: its own arrays, no copies)
     vertices = binding.order if every else binding.order[rows]
+    by_column = binding.features.T  # (7, n), C-contiguous: the binding stores its features by column
     bounds = np.searchsorted(rows, binding.bounds)
     chunks = [(g, lo, min(lo + CHUNK, e)) for g, (s, e) in enumerate(zip(bounds[:-1].tolist(), bounds[1:].tolist()))
               for lo in range(s, e, CHUNK)]
     scale = None if influence is None else influence[vertices].astype(np.float32)
-    return Support(vertices, np.ascontiguousarray(binding.features[rows].T), binding.groups if every else binding.groups[rows],
+    return Support(vertices, np.ascontiguousarray(by_column if every else by_column[:, rows]),
+                   binding.groups if every else binding.groups[rows],
                    np.array(chunks, dtype=np.int64).reshape(-1, 3), scale,
-                   None if weights is None else np.ascontiguousarray(weights[vertices], dtype=np.float32),
-                   rows if every else np.arange(vertices.size))
+                   None if weights is None else np.ascontiguousarray(weights[vertices], dtype=np.float32))
 
 
 def matrix_change(binding: Binding, matrices: np.ndarray) -> np.ndarray:
-    """(G, 7, 3) float32 change of every group's matrix from rest, as ``displace_sorted`` forms it."""
-    return np.ascontiguousarray(matrices - binding.rest_matrices, dtype=np.float32)
+    """(G, 7, 3) float32 change of every group's matrix from rest, as ``displace_sorted`` forms it (a
+    change beyond float32 becomes infinite, and the sum says so: ``PoseSum.finite``)."""
+    with np.errstate(over="ignore"):
+        return np.ascontiguousarray(matrices - binding.rest_matrices, dtype=np.float32)
 
 
 # -- the numpy reference: the compiled kernels' arithmetic, operation for operation --------------
@@ -132,6 +136,12 @@ def add_own_numpy(out, targets, rows, own, turn) -> None:
     out[targets] += _turned_numpy(own, rows, turn)
 
 
+def add_own_at_slots_numpy(out, slots, own, turn) -> None:
+    """``out[v] += turn @ own[slots[v]]`` where ``slots[v] >= 0``."""
+    at = np.flatnonzero(slots >= 0)
+    out[at] += _turned_numpy(own, slots[at], turn)
+
+
 def set_own_numpy(out, start, slots, own, turn) -> None:
     """``out = start``, then ``out[v] += turn @ own[slots[v]]`` where ``slots[v] >= 0``."""
     out[:] = start
@@ -145,12 +155,12 @@ _KERNELS = []
 
 
 def _kernels():
-    """The compiled kernels (displace_chunks, add_own, set_own), or None without numba (imported on
-    first use)."""
+    """The compiled kernels (displace_chunks, add_own, set_own, add_own_at_slots), or None without
+    numba (imported on first use)."""
     if not _KERNELS:
         try:
-            from ._posesum_jit import add_own, displace_chunks, set_own
-            _KERNELS.append((displace_chunks, add_own, set_own))
+            from ._posesum_jit import add_own, add_own_at_slots, displace_chunks, set_own
+            _KERNELS.append((displace_chunks, add_own, set_own, add_own_at_slots))
         except ImportError:  # numba missing: the numpy passes give the same bits, slower
             _KERNELS.append(None)
     return _KERNELS[0]
@@ -171,18 +181,19 @@ def _turn_arguments(turn: np.ndarray | None) -> tuple:
     return (_NO_TURN, False) if turn is None else (np.ascontiguousarray(turn, dtype=np.float64), True)
 
 
-def displacement(support: Support, delta: np.ndarray, compiled: bool | None = None) -> np.ndarray:
-    """(m, 3) float32 the weighted displacement of every row of the support (a row's three together:
-    the sums gather one row per vertex)."""
+def displacement(support: Support, delta: np.ndarray, compiled: bool | None = None) -> tuple[np.ndarray, bool]:
+    """((m, 3) float32 the weighted displacement of every row of the support (a row's three together:
+    the sums gather one row per vertex), whether every one is finite)."""
     kernels = _compiled(compiled)
     if kernels is None:
-        return displacement_numpy(support, delta)
+        own = displacement_numpy(support, delta)
+        return own, bool(np.isfinite(own).all())
     empty = np.zeros(0, dtype=np.float32)
     out = np.empty((support.vertices.size, 3), dtype=np.float32)
-    kernels[0](support.chunks, support.features, delta, empty if support.scale is None else support.scale,
-               empty if support.weights is None else support.weights, support.scale is not None,
-               support.weights is not None, out)
-    return out
+    finite = kernels[0](support.chunks, support.features, delta, empty if support.scale is None else support.scale,
+                        empty if support.weights is None else support.weights, support.scale is not None,
+                        support.weights is not None, out)
+    return out, bool(finite)
 
 
 def add_own(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
@@ -194,6 +205,16 @@ def add_own(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, own: np.ndar
         add_own_numpy(out, targets, rows, own, turn)
     else:
         kernels[1](out, targets, rows, own, *_turn_arguments(turn))
+
+
+def add_own_at_slots(out: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
+                     compiled: bool | None = None) -> None:
+    """``out[v] += turn @ own[slots[v]]`` at every vertex v with ``slots[v] >= 0`` (out (n, 3) float64)."""
+    kernels = _compiled(compiled)
+    if kernels is None:
+        add_own_at_slots_numpy(out, slots, own, turn)
+    else:
+        kernels[3](out, slots, own, *_turn_arguments(turn))
 
 
 def set_own(out: np.ndarray, start: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
@@ -244,7 +265,9 @@ class PoseSum:
         self._dirty_sets: dict = {}
         self._plans: dict = {}
         self._flats: dict = {}
-        self._owns: dict = {}  # id(support) -> (support, delta, (m, 3) float32 own displacement)
+        self._owns: dict = {}  # id(support) -> (support, delta, (m, 3) float32 own displacement, finite)
+        self._finite_additions: dict = {}  # id(displacement) -> (displacement, every value finite)
+        self.finite = True
 
     def positions(self, terms: list[Term], additions: list) -> np.ndarray:
         """(n, 3) float64 read-only positions for ``terms`` (in order) and ``additions`` ((vertices (s,),
@@ -260,11 +283,32 @@ class PoseSum:
         for idx, disp in additions:
             flat[self._flat(idx)] += disp.reshape(-1)
         result.flags.writeable = False
+        self.finite = self._all_finite(terms, additions)
         self._terms, self._additions, self._result = tuple(terms), tuple(additions), result
         if len(self._owns) > len(terms):  # keep only the current terms' own displacements
             current = {id(t.support) for t in terms}
             self._owns = {k: v for k, v in self._owns.items() if k in current}
         return result
+
+    def _all_finite(self, terms: list[Term], additions: list) -> bool:
+        """Whether every coordinate of the sum is finite, from its inputs alone: the start is (a mesh's
+        vertices are checked), so the float64 sum is when every own displacement (float32, at most
+        3.4e38) is and every turn is finite and below ``TURN_LIMIT``, and every addition is finite."""
+        for t in terms:
+            if not self._owns[id(t.support)][3]:
+                return False
+            if t.turn is not None and not np.abs(t.turn).max() < TURN_LIMIT:
+                return False
+        found = {}
+        for _, disp in additions:
+            known = self._finite_additions.get(id(disp))
+            if known is None or known[0] is not disp:
+                known = (disp, bool(np.isfinite(disp).all()))
+            found[id(disp)] = known
+            if not known[1]:
+                return False
+        self._finite_additions = found
+        return True
 
     def _changed(self, terms: list[Term]) -> list[Term] | None:
         """The terms that differ from the last call's (same curves, same supports), or None if a full
@@ -291,9 +335,16 @@ class PoseSum:
             return found[1]
         parts = [t.support.vertices for t in changed] + [idx for idx, _ in additions] + \
                 [idx for idx, _ in self._additions]
-        vertices = np.unique(np.concatenate(parts)) if parts else np.zeros(0, dtype=np.int64)
-        if vertices.size > PARTIAL_LIMIT * self.rest.shape[0]:
-            vertices = None
+        n = self.rest.shape[0]
+        if any(p.size > PARTIAL_LIMIT * n for p in parts):
+            vertices = None  # the union is larger still
+        else:  # the union by a mask: numpy's unique (a hash table in numpy 2) took 1.2 s for 10^6
+            union = np.zeros(n, dtype=bool)
+            for p in parts:
+                union[p] = True
+            vertices = np.flatnonzero(union)
+            if vertices.size > PARTIAL_LIMIT * n:
+                vertices = None
         if len(self._dirty_sets) > 64:
             self._dirty_sets.clear()
             self._plans.clear()
@@ -324,15 +375,19 @@ class PoseSum:
              rows: np.ndarray | None = None) -> None:
         """``out[targets[i]] +=`` the term's displacement of support row ``rows[i]`` (every row into
         its vertex when ``targets`` is None)."""
+        n = self.rest.shape[0]
+        if targets is None and 2 * term.support.vertices.size > n:  # most of the mesh: walk the slot map
+            add_own_at_slots(out, term.support.slot_map(n), self._own(term), term.turn, compiled=self.compiled)
+            return
         if targets is None:
-            targets, rows = term.support.vertex_order(self.rest.shape[0])
+            targets, rows = term.support.vertex_order(n)
         add_own(out, targets, rows, self._own(term), term.turn, compiled=self.compiled)
 
     def _own(self, term: Term) -> np.ndarray:
         """(m, 3) the term's own displacement, recomputed only when its delta changes."""
         found = self._owns.get(id(term.support))
         if found is None or found[0] is not term.support or found[1] is not term.delta:
-            found = (term.support, term.delta, displacement(term.support, term.delta, compiled=self.compiled))
+            found = (term.support, term.delta, *displacement(term.support, term.delta, compiled=self.compiled))
             self._owns[id(term.support)] = found
         return found[2]
 
