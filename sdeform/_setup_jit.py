@@ -178,6 +178,20 @@ def seeded_components(indptr, indices, allowed, window, seeds):
 
 
 @njit(cache=True)
+def _nearest_square(points, first, last, q0, q1, q2, best):
+    """The smallest of ``best`` and the squared distances (d0 * d0 + d1 * d1) + d2 * d2 from (q0, q1, q2)
+    to ``points[first:last]``."""
+    for t in range(first, last):
+        d0 = q0 - points[t, 0]
+        d1 = q1 - points[t, 1]
+        d2 = q2 - points[t, 2]
+        s = d0 * d0 + d1 * d1 + d2 * d2
+        if s < best:
+            best = s
+    return best
+
+
+@njit(cache=True)
 def nearest_distances(points, near, lo, cell, dims, span):
     """(p,) the distance from each of ``points`` (p, 3) to the nearest of ``near`` (b, 3) among those
     in the cubes up to ``span`` away from its own on a grid of side ``cell`` from ``lo`` (``dims``
@@ -211,15 +225,8 @@ def nearest_distances(points, near, lo, cell, dims, span):
         ix = min(max(int(math.floor((q0 - lo[0]) / cell)), 0), nx - 1)
         iy = min(max(int(math.floor((q1 - lo[1]) / cell)), 0), ny - 1)
         iz = min(max(int(math.floor((q2 - lo[2]) / cell)), 0), nz - 1)
-        best = np.inf
         own = (ix * ny + iy) * nz + iz
-        for t in range(start[own], start[own + 1]):
-            d0 = q0 - by_cell[t, 0]
-            d1 = q1 - by_cell[t, 1]
-            d2 = q2 - by_cell[t, 2]
-            s = d0 * d0 + d1 * d1 + d2 * d2
-            if s < best:
-                best = s
+        best = _nearest_square(by_cell, start[own], start[own + 1], q0, q1, q2, np.inf)
         for x in range(max(ix - span, 0), min(ix + span + 1, nx)):
             gx = max(lo[0] + x * cell - q0, q0 - (lo[0] + (x + 1) * cell), 0.0)
             gx = max(gx - slack, 0.0)
@@ -238,13 +245,7 @@ def nearest_distances(points, near, lo, cell, dims, span):
                     gz = max(gz - slack, 0.0)
                     if gx * gx + gy * gy + gz * gz >= best:
                         continue
-                    for t in range(start[k], start[k + 1]):
-                        d0 = q0 - by_cell[t, 0]
-                        d1 = q1 - by_cell[t, 1]
-                        d2 = q2 - by_cell[t, 2]
-                        s = d0 * d0 + d1 * d1 + d2 * d2
-                        if s < best:
-                            best = s
+                    best = _nearest_square(by_cell, start[k], start[k + 1], q0, q1, q2, best)
         out[i] = math.sqrt(best)
     return out
 
