@@ -46,20 +46,41 @@ def bounding_sphere(vertices, referenced):
 
 
 @njit(cache=True)
+def _face_third(vertices, a, b, c):
+    """A third of the area of the triangle (a, b, c)."""
+    e0, e1, e2 = vertices[b, 0] - vertices[a, 0], vertices[b, 1] - vertices[a, 1], vertices[b, 2] - vertices[a, 2]
+    g0, g1, g2 = vertices[c, 0] - vertices[a, 0], vertices[c, 1] - vertices[a, 1], vertices[c, 2] - vertices[a, 2]
+    n0 = e1 * g2 - e2 * g1
+    n1 = e2 * g0 - e0 * g2
+    n2 = e0 * g1 - e1 * g0
+    return 0.5 * math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) / 3.0
+
+
+@njit(cache=True)
 def vertex_areas(vertices, faces, n_vertices):
     """(n,) a third of the area of each vertex's triangles, summed in face order (``np.bincount``'s)."""
     out = np.zeros(n_vertices)
     for f in range(faces.shape[0]):
         a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        e0, e1, e2 = vertices[b, 0] - vertices[a, 0], vertices[b, 1] - vertices[a, 1], vertices[b, 2] - vertices[a, 2]
-        g0, g1, g2 = vertices[c, 0] - vertices[a, 0], vertices[c, 1] - vertices[a, 1], vertices[c, 2] - vertices[a, 2]
-        n0 = e1 * g2 - e2 * g1
-        n1 = e2 * g0 - e0 * g2
-        n2 = e0 * g1 - e1 * g0
-        third = 0.5 * math.sqrt(n0 * n0 + n1 * n1 + n2 * n2) / 3.0
+        third = _face_third(vertices, a, b, c)
         out[a] += third
         out[b] += third
         out[c] += third
+    return out
+
+
+@njit(cache=True)
+def vertex_areas_near(vertices, faces, near):
+    """:func:`vertex_areas` of the faces with a corner in ``near`` (n,) bool only: the same sums at
+    the ``near`` vertices (all their faces, in face order)."""
+    out = np.zeros(near.shape[0])
+    for f in range(faces.shape[0]):
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        if near[a] or near[b] or near[c]:
+            third = _face_third(vertices, a, b, c)
+            out[a] += third
+            out[b] += third
+            out[c] += third
     return out
 
 
@@ -154,6 +175,117 @@ def seeded_components(indptr, indices, allowed, window, seeds):
         if allowed[v]:
             out[v] = hit[_root(parent, v)]
     return out
+
+
+@njit(cache=True)
+def _nearest_square(points, first, last, q0, q1, q2, best):
+    """The smallest of ``best`` and the squared distances (d0 * d0 + d1 * d1) + d2 * d2 from (q0, q1, q2)
+    to ``points[first:last]``."""
+    for t in range(first, last):
+        d0 = q0 - points[t, 0]
+        d1 = q1 - points[t, 1]
+        d2 = q2 - points[t, 2]
+        s = d0 * d0 + d1 * d1 + d2 * d2
+        if s < best:
+            best = s
+    return best
+
+
+@njit(cache=True)
+def nearest_distances(points, near, lo, cell, dims, span):
+    """(p,) the distance from each of ``points`` (p, 3) to the nearest of ``near`` (b, 3) among those
+    in the cubes up to ``span`` away from its own on a grid of side ``cell`` from ``lo`` (``dims``
+    cubes a side, covering both sets; inf if none): every one of ``near`` within ``span * cell`` of a
+    point is among them. Its own cube first, then the others that could hold a nearer one. The
+    distance is scipy's cKDTree's to the bit: sqrt((d0 * d0 + d1 * d1) + d2 * d2) of the nearest
+    (blending.clearance)."""
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    m = near.shape[0]
+    key = np.empty(m, dtype=np.int64)
+    start = np.zeros(nx * ny * nz + 1, dtype=np.int64)
+    for j in range(m):
+        ix = min(max(int(math.floor((near[j, 0] - lo[0]) / cell)), 0), nx - 1)
+        iy = min(max(int(math.floor((near[j, 1] - lo[1]) / cell)), 0), ny - 1)
+        iz = min(max(int(math.floor((near[j, 2] - lo[2]) / cell)), 0), nz - 1)
+        key[j] = (ix * ny + iy) * nz + iz
+        start[key[j] + 1] += 1
+    for k in range(nx * ny * nz):
+        start[k + 1] += start[k]
+    fill = start[:-1].copy()
+    by_cell = np.empty((m, 3))
+    for j in range(m):
+        i = fill[key[j]]
+        fill[key[j]] = i + 1
+        for c in range(3):
+            by_cell[i, c] = near[j, c]
+    slack = 1e-6 * cell  # a cube's bounds are rounded: it is skipped only when clearly too far
+    out = np.empty(points.shape[0])
+    for i in range(points.shape[0]):
+        q0, q1, q2 = points[i, 0], points[i, 1], points[i, 2]
+        ix = min(max(int(math.floor((q0 - lo[0]) / cell)), 0), nx - 1)
+        iy = min(max(int(math.floor((q1 - lo[1]) / cell)), 0), ny - 1)
+        iz = min(max(int(math.floor((q2 - lo[2]) / cell)), 0), nz - 1)
+        own = (ix * ny + iy) * nz + iz
+        best = _nearest_square(by_cell, start[own], start[own + 1], q0, q1, q2, np.inf)
+        for x in range(max(ix - span, 0), min(ix + span + 1, nx)):
+            gx = max(lo[0] + x * cell - q0, q0 - (lo[0] + (x + 1) * cell), 0.0)
+            gx = max(gx - slack, 0.0)
+            if gx * gx >= best:
+                continue
+            for y in range(max(iy - span, 0), min(iy + span + 1, ny)):
+                gy = max(lo[1] + y * cell - q1, q1 - (lo[1] + (y + 1) * cell), 0.0)
+                gy = max(gy - slack, 0.0)
+                if gx * gx + gy * gy >= best:
+                    continue
+                for z in range(max(iz - span, 0), min(iz + span + 1, nz)):
+                    k = (x * ny + y) * nz + z
+                    if k == own or start[k] == start[k + 1]:
+                        continue
+                    gz = max(lo[2] + z * cell - q2, q2 - (lo[2] + (z + 1) * cell), 0.0)
+                    gz = max(gz - slack, 0.0)
+                    if gx * gx + gy * gy + gz * gz >= best:
+                        continue
+                    best = _nearest_square(by_cell, start[k], start[k + 1], q0, q1, q2, best)
+        out[i] = math.sqrt(best)
+    return out
+
+
+@njit(cache=True)
+def face_cell_boxes(vertex_cx, vertex_cy, corners):
+    """(cx0, cx1, cy0, cy1) (m,) int16: the smallest and largest of ``vertex_cx`` and ``vertex_cy`` (n,)
+    int16 over each face's corners (``corners`` (3, m), one row a corner) (the screen grid's boxes,
+    plugins/_screen_raycast.py)."""
+    m = corners.shape[1]
+    cx0 = np.empty(m, dtype=np.int16)
+    cx1 = np.empty(m, dtype=np.int16)
+    cy0 = np.empty(m, dtype=np.int16)
+    cy1 = np.empty(m, dtype=np.int16)
+    for f in range(m):
+        a, b, c = corners[0, f], corners[1, f], corners[2, f]
+        xa, xb, xc = vertex_cx[a], vertex_cx[b], vertex_cx[c]
+        ya, yb, yc = vertex_cy[a], vertex_cy[b], vertex_cy[c]
+        cx0[f] = min(min(xa, xb), xc)
+        cx1[f] = max(max(xa, xb), xc)
+        cy0[f] = min(min(ya, yb), yc)
+        cy1[f] = max(max(ya, yb), yc)
+    return cx0, cx1, cy0, cy1
+
+
+@njit(cache=True)
+def codes_match(owner, carried, watch, cid, related, codes):
+    """True if ``blending._owner_codes(owner, carried, watch, cid, related)`` equals ``codes``
+    (stopping at the first difference)."""
+    for i in range(watch.shape[0]):
+        v = watch[i]
+        o = owner[v]
+        blocked = o != -1
+        for r in range(related.shape[0]):
+            if o == related[r]:
+                blocked = False
+        code = (1 if blocked else 0) | (2 if carried[v] else 0) | (4 if o == cid else 0)
+        if code != codes[i]:
+            return False
+    return True
 
 
 @njit(cache=True)
@@ -398,12 +530,12 @@ def sort_by_group(group, n_groups):
 
 
 @njit(cache=True)
-def gather_rows(features, rows, out):
-    """``out[i] = features[rows[i]]`` for (n, 7) float32 rows."""
-    for i in range(rows.shape[0]):
-        r = rows[i]
-        for c in range(features.shape[1]):
-            out[i, c] = features[r, c]
+def gather_rows(features, inverse, order, out):
+    """``out[i] = features[inverse[order[i]]]`` for (n, 7) float32 features stored by column: each
+    sorted row of a new binding from its vertex's row in the old one, a column at a time."""
+    for c in range(features.shape[1]):
+        for i in range(order.shape[0]):
+            out[i, c] = features[inverse[order[i]], c]
 
 
 @njit(cache=True)
