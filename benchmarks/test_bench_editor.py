@@ -65,7 +65,7 @@ class DragBench:
 
     def next_pixel(self) -> np.ndarray:
         self.step += 1
-        return self.start + np.array([0.0, -(self.step % 40) - 1.0])
+        return self.start + np.array([(self.step % 40) + 1.0, 0.0])
 
     def move_event(self, dragging: bool = True) -> float:
         """One mouse move through the controller to update_geometry; returns ms."""

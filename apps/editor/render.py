@@ -114,7 +114,7 @@ class SceneView:
         self._normals_mesh = tmesh.clone()
         self.positions = v
         self.normals = self.exact_normals(v) if normals is None else np.asarray(normals, dtype=np.float32)
-        self.albedo = np.broadcast_to(BASE_COLOUR, v.shape).copy()
+        self.albedo = BASE_COLOUR  # one colour for all (3,), or (n, 3) with regions tinted
         tmesh.vertex.normals = o3d.core.Tensor(self.normals)
         tmesh.vertex.colors = o3d.core.Tensor(headlight(self.normals, self.view_direction, self.albedo))
         self._tmesh = tmesh
@@ -450,8 +450,9 @@ class LiveMesh:
         key = (show_roi, selected, tuple((c.id, id(c.region)) for c in curves) if show_roi else ())
         if key != self._albedo_key:
             self._albedo_key = key
-            self._albedo = region_albedo(doc.mesh.n_vertices, curves, selected) if show_roi else \
-                np.broadcast_to(BASE_COLOUR, positions.shape).astype(np.float32)
+            # One colour for all unless regions are shown: the headlight broadcasts it (a full
+            # (n, 3) copy of one colour cost a pass per event, and its column order another).
+            self._albedo = region_albedo(doc.mesh.n_vertices, curves, selected) if show_roi else BASE_COLOUR
         self.view.update_mesh(positions, normals, self._albedo)
         ms = (time.perf_counter() - t0) * 1e3
         self.view.last_update_ms = ms

@@ -65,18 +65,43 @@ def prepared_normals(doc: sdeform.Document) -> CarriedNormals:
     return carried
 
 
-def headlight(normals: np.ndarray, view_direction, albedo: np.ndarray) -> np.ndarray:
-    """(n, 3) float32 vertex colours lit by a light at the eye, two-sided.
+#: From this many vertices on, the headlight runs compiled (:mod:`._shading_jit`) when numba is
+#: there; below it (control-point spheres, gizmo handles) numpy is quick and loads nothing.
+COMPILED_FROM = 20_000
+_KERNEL: list = []
+
+
+def _compiled_headlight():
+    """The compiled headlight pass, or None without numba (imported on first use)."""
+    if not _KERNEL:
+        try:
+            from ._shading_jit import headlight_into
+        except ImportError:  # numba missing: the numpy version gives the same colours, slower
+            headlight_into = None
+        _KERNEL.append(headlight_into)
+    return _KERNEL[0]
+
+
+def headlight(normals: np.ndarray, view_direction, albedo: np.ndarray, compiled: bool | None = None) -> np.ndarray:
+    """(n, 3) float32 C-ordered vertex colours lit by a light at the eye, two-sided.
 
     ``view_direction`` is the camera's forward vector; ``albedo`` is (3,) or
     (n, 3). A soft ambient term keeps silhouettes readable, and a small
-    specular lobe shows curvature while dragging.
+    specular lobe shows curvature while dragging. Normals need not be unit:
+    the cosine divides by their length (zero ones shade as ambient).
+    ``compiled``: the one-pass numba kernel (None: from ``COMPILED_FROM``
+    vertices on, when numba is there), else numpy.
     """
-    n = np.asarray(normals, dtype=np.float32)
+    n = np.ascontiguousarray(normals, dtype=np.float32)
     d = -np.asarray(view_direction, dtype=np.float32)
     d /= np.linalg.norm(d)
+    albedo = np.ascontiguousarray(albedo, dtype=np.float32).reshape(-1, 3)
+    kernel = _compiled_headlight() if compiled is not False and (compiled or len(n) >= COMPILED_FROM) else None
+    if kernel is not None:
+        out = np.empty((len(n), 3), dtype=np.float32)
+        kernel(n, d, albedo, out)
+        return out
     # Two-sided (scans have open and flipped patches); no BLAS call for a (n, 3) @ (3,) product.
-    # Normals need not be unit: the cosine divides by their length (zero ones shade as ambient).
     lambert = np.abs(n[:, 0] * d[0] + n[:, 1] * d[1] + n[:, 2] * d[2])
     length2 = np.einsum("ij,ij->i", n, n)
     np.maximum(length2, np.float32(1e-30), out=length2)
@@ -87,7 +112,7 @@ def headlight(normals: np.ndarray, view_direction, albedo: np.ndarray) -> np.nda
     p8 *= p8
     specular = p8 * p8 * p8  # lambert ** 24 without a pow per vertex
     shade = 0.22 + 0.78 * lambert
-    colours = np.asarray(albedo, dtype=np.float32) * shade[:, None]
+    colours = albedo * shade[:, None]  # (n, 3) C-ordered whether the albedo is one colour or one a vertex
     colours += (0.18 * specular)[:, None]
     return np.clip(colours, 0.0, 1.0, out=colours)
 

@@ -508,6 +508,24 @@ def test_headlight_is_brightest_facing_the_eye_and_two_sided():
     assert colours[0, 0] > colours[2, 0] > 0
 
 
+@pytest.mark.parametrize("per_vertex", [False, True])
+def test_compiled_headlight_gives_the_numpy_colours(per_vertex):
+    """The one-pass compiled headlight (large meshes) and numpy's agree, one albedo or one a vertex,
+    unit normals or not, zero normals shading as ambient; both C-ordered float32."""
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(3)
+    normals = rng.normal(size=(500, 3)) * rng.uniform(0.2, 3.0, size=(500, 1))
+    normals[:4] = 0.0
+    albedo = rng.uniform(size=(500, 3)) if per_vertex else np.array([0.78, 0.74, 0.68])
+    compiled = headlight(normals, (0.3, -0.2, -0.9), albedo, compiled=True)
+    plain = headlight(normals, (0.3, -0.2, -0.9), albedo, compiled=False)
+    assert compiled.dtype == plain.dtype == np.float32
+    assert compiled.flags.c_contiguous and plain.flags.c_contiguous
+    np.testing.assert_allclose(compiled, plain, atol=2e-6)
+    np.testing.assert_allclose(plain[:4], np.clip(0.22 * np.broadcast_to(albedo, (500, 3))[:4], 0, 1), atol=1e-6)
+    assert np.ptp(plain[4:, 0]) > 0.3  # the light really varies with the normals
+
+
 # -- suggestive-contour lines shown before they are curves -----------------------------------------
 
 
