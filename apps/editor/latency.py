@@ -55,6 +55,7 @@ class LatencyMeter:
     _shown: list = field(default_factory=list)  # [input time, frames still to draw, frame number]
     _latencies: list = field(default_factory=list)
     measured: bool = False  # True once a picture was confirmed on screen by its marker
+    _latest: float | None = None  # the latest picture's latency, from the oldest input it shows
 
     def input(self, now: float) -> None:
         """Input arrived at ``now`` (only the oldest since the last frame counts)."""
@@ -90,6 +91,8 @@ class LatencyMeter:
         return self._record(done)
 
     def _record(self, done: list[float]) -> list[float]:
+        if done:
+            self._latest = max(done)
         self._latencies.extend(done)
         del self._latencies[:-60]
         return done
@@ -103,6 +106,10 @@ class LatencyMeter:
     def backlog(self) -> int:
         """Frames handed to the renderer whose picture is not yet on screen."""
         return len(self._shown)
+
+    def latest_ms(self) -> float | None:
+        """The latest picture's latency (ms): from the oldest input it shows to it on screen (None before the first)."""
+        return self._latest
 
     def median_ms(self) -> float | None:
         """Median latency of the recent pictures (None before the first)."""

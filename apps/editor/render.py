@@ -57,6 +57,12 @@ def dimmed(colours):
     return HIDDEN_KEEP * np.asarray(colours) + (1 - HIDDEN_KEEP) * BACKGROUND
 
 
+#: Uploads kept alive whatever the screen shows (Filament reads an upload's memory later, on its
+#: render thread, without copying it), and the seconds after which older ones go where no frame is
+#: ever confirmed on screen (the marker cannot be read).
+KEEP_UPLOADS = 16
+UPLOAD_SECONDS = 3.0
+
 #: Seconds a replaced geometry stays in the scene (hidden) before it is removed (the render
 #: thread may still draw it for a frame or two; a frame is up to ~1 s under load).
 RETIRE_SECONDS = 1.5
@@ -84,7 +90,8 @@ class SceneView:
         self.line_material = _material("unlitLine", line_width=3.0)
         self.stroke_material = _material("unlitLine", line_width=2.0)
         self.point_material = _material("defaultLit")
-        self._in_flight: list = []
+        self._uploads: list = []  # (frame number that first draws it, time, cloud): memory Filament may still read
+        self._marked = 0  # number of the last frame marker set
         self._shown: dict[str, str] = {}  # key -> scene name of the geometry shown for it
         self._retired: list[tuple[str, int]] = []  # (scene name, tick after which to remove it)
         self._serial = itertools.count(1)
@@ -158,10 +165,7 @@ class SceneView:
         cloud.point.colors = o3d.core.Tensor(colours)
         flags = rendering.Scene.UPDATE_COLORS_FLAG | (rendering.Scene.UPDATE_POINTS_FLAG if points else 0)
         self.scene.scene.update_geometry(MESH, cloud, flags)
-        # Filament uploads from this memory later, on its render thread, without
-        # copying it: the cloud must outlive the next few frames.
-        self._in_flight.append(cloud)
-        del self._in_flight[:-16]
+        self._keep(cloud, self._marked + 1)
 
     # -- the frame marker --------------------------------------------------------
 
@@ -177,6 +181,7 @@ class SceneView:
         # Filament culls by the bounding box of the geometry as it was added (an in-place update
         # keeps it): two far points, drawn by no triangle, make a box that holds any view.
         reach = 100.0 * self.radius
+        self._marked = serial
         points = np.vstack([square, self.center - reach, self.center + reach]).astype(np.float32)
         colours = np.tile(marker_colour(serial), (len(points), 1)).astype(np.float32)
         if not self.scene.has_geometry(MARKER):
@@ -194,8 +199,30 @@ class SceneView:
         cloud.point.colors = o3d.core.Tensor(colours)
         self.scene.scene.update_geometry(MARKER, cloud, rendering.Scene.UPDATE_POINTS_FLAG
                                          | rendering.Scene.UPDATE_COLORS_FLAG)
-        self._in_flight.append(cloud)
-        del self._in_flight[:-16]
+        self._keep(cloud, serial)
+
+    # -- memory Filament reads later ---------------------------------------------------
+
+    def _keep(self, cloud, frame: int) -> None:
+        """Keep an uploaded cloud alive until frame ``frame`` (the next frame marked) is on screen.
+
+        Filament uploads from the cloud's memory later, on its render thread, without
+        copying it. The last 16 clouds were kept before, but under a software GPU a drag
+        pushes an upload every turn of the loop while Filament is behind (0.1-0.5 s a
+        frame, dropped frames between), so more than 16 could be waiting: a freed one was
+        read as garbage (a nearly black, tinted frame of a bone drag, issue 15).
+        """
+        now = time.perf_counter()
+        self._uploads.append((frame, now, cloud))
+        if len(self._uploads) > KEEP_UPLOADS:
+            old, recent = self._uploads[:-KEEP_UPLOADS], self._uploads[-KEEP_UPLOADS:]
+            self._uploads = [u for u in old if now - u[1] < UPLOAD_SECONDS] + recent
+
+    def uploads_done(self, shown: int) -> None:
+        """Frame ``shown`` is on the screen: every upload made before it was handed has been read."""
+        if len(self._uploads) > KEEP_UPLOADS:
+            old, recent = self._uploads[:-KEEP_UPLOADS], self._uploads[-KEEP_UPLOADS:]
+            self._uploads = [u for u in old if u[0] > shown] + recent
 
     # -- curves and control points ---------------------------------------------
 

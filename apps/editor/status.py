@@ -67,7 +67,9 @@ class StatusLine:
         if ctl is None:
             return message or "Open a mesh or a session (Ctrl+O)"
         mesh = ctl.doc.mesh
-        shown = self.latency.median_ms() if self.latency is not None else None
+        # The latest picture's figure, not a median: a median of the last 60 moved so little that
+        # the line kept showing "81 ms" while pictures took a second (issue 15).
+        shown = self.latency.latest_ms() if self.latency is not None else None
         # "picture" once the frame marker was read back from the screen (latency.py): the time
         # to what the user sees; else the time to the frames that should bring it out.
         what = "input to picture" if self.latency is not None and self.latency.measured else "input to frame"

@@ -51,19 +51,29 @@ PROGRESS_PERIOD = 0.2
 #: editor's key callback (measured: the close request, then the key, in one turn of the
 #: loop); Escape only ever abandons a gesture.
 ESCAPE_GUARD = 1.0
-#: A frame asked for is asked for again when its marker is not on screen after twice the recent
-#: median time from an ask to the screen, within these bounds (seconds): Filament drops frames
-#: asked for while the (software) GPU is behind, and a dropped last frame would leave the
-#: screen stale until the next input.
+#: Seconds between asks for a window frame while the newest handed frame's marker is not on
+#: screen, during the first ASK_FAST seconds; PRESENT_RETRY after that. Measured under Xvfb with
+#: llvmpipe (docs/editor.md, *Where the second went*): frames asked for within about 0.3-0.5 s
+#: of a handed one are dropped by Filament (the software GPU is still behind), and a drawn frame
+#: reaches the screen only once the next frame is drawn. So the newest picture needs two drawn
+#: frames after the input, and a fixed three asks 0.1 s apart (all dropped) followed by a
+#: retry after 1 s put the picture 1.3-2.3 s after the input at any load. Asking every
+#: ASK_GAP until the marker shows draws the next frame as soon as Filament takes one. Not
+#: every turn of the loop: a dropped ask still lays out and records the whole window, and
+#: asking every 10 ms made the picture later (2.3-3.0 s against 1.3-2.3 s, load 3-4).
+ASK_GAP = 0.15
+ASK_FAST = 3.0
 PRESENT_RETRY = 1.0
-#: Seconds between the window frames that push a handed frame out to the screen.
-FLUSH_GAP = 0.1
-#: Asks for one frame after which the editor stops waiting for its marker (a menu or dialog over the
+#: Seconds a handed frame is waited for, after which the editor stops (a menu or dialog over the
 #: view's corner).
-PRESENT_GIVE_UP = 10
-#: Asks for the first frames without the marker ever seen, after which the screen is taken as
-#: unreadable (another window system, a remote display) and frames are counted instead (latency.py).
-PRESENT_UNREADABLE = 15
+PRESENT_GIVE_UP = 10.0
+#: Seconds waited for the first frames without the marker ever seen, after which the screen is taken
+#: as unreadable (another window system, a remote display) and frames are counted instead (latency.py).
+PRESENT_UNREADABLE = 15.0
+#: Seconds at least between two handed frames: input arriving faster waits, coalesced. Filament
+#: draws at most one frame in 0.1-0.5 s here, so frames handed faster were dropped unseen, each
+#: after its own deformation and upload (at 172,966 vertices, ~10 ms of the GUI thread each).
+HAND_GAP = 0.05
 #: Open3D's wheel_dy for one step of the wheel turned forward (away from the user).
 WHEEL_FORWARD_DY = 1.0
 
@@ -128,8 +138,8 @@ class EditorWindow:
         self._asks = 0  # times it was asked for
         self._read_back = True  # the screen can be read (False once the marker was never seen)
         self._marker_seen = False
-        self._last_flush = 0.0
-        self._flushes = 0  # frames drawn after the last handed one to push it out
+        self._last_flush = 0.0  # when a window frame was last asked for to bring a handed one out
+        self._last_hand = -1e9  # when the last frame was handed
         self._widget_frames = 0  # window frames still to draw after a key went to a widget
         self._escape_at = -1e9
         self._closing = False
@@ -447,6 +457,8 @@ class EditorWindow:
                 for ms in self.latency.drawn(now):
                     self.trace("latency", ms=round(ms, 1), backlog=self.latency.backlog, seen=False)
         self._in_flight(now)
+        if now - self._last_hand < HAND_GAP:
+            return False  # input waits, coalesced, for the next step
         view = self.viewport.view
         handed, self._applied = self._applied, False  # edits applied by event handlers or job results
         if self.nav.pending and self.viewport.orbit is not None:
@@ -488,11 +500,12 @@ class EditorWindow:
         self.viewport.mark(self._serial)
         self.latency.handed(self._serial)
         self.trace("frame", serial=self._serial)
+        self._last_hand = now
         if self._read_back:
-            self._awaiting, self._asks, self._flushes = now, 1, 0
-        # The spaced redraws too: with the marker they were seen to be needed still (a frame
-        # left one behind on the screen while the asks for it were dropped).
-        self.viewport.changed(now)
+            self._awaiting, self._asks, self._last_flush = now, 1, now
+        else:
+            # The screen cannot be read: a few spaced redraws bring the last frame out.
+            self.viewport.changed(now)
         self._draw()
 
     def _draw(self) -> None:
@@ -501,7 +514,11 @@ class EditorWindow:
         self._drew = True
 
     def _in_flight(self, now: float) -> bool:
-        """True while the last handed frame is not yet on screen (its marker read back from the X server)."""
+        """True while the last handed frame is not yet on screen (its marker read back from the X server).
+
+        Meanwhile a window frame is asked for every ASK_GAP (PRESENT_RETRY after ASK_FAST seconds),
+        until the marker shows or PRESENT_GIVE_UP seconds passed.
+        """
         if self._awaiting is None:
             return False
         rgb = self.pointer_query.pixel(*self.viewport.marker_pixel(self.window))
@@ -511,18 +528,12 @@ class EditorWindow:
             for ms in self.latency.presented(self._serial, now):
                 self.trace("latency", ms=round(ms, 1), backlog=self.latency.backlog, seen=True,
                            asks=self._asks)
+            # Filament has read every upload handed before this frame: their memory may go.
+            self.viewport.view.uploads_done(self._serial)
             self._awaiting = None
             return False
-        if self._flushes < FLUSH_FRAMES and now - self._last_flush >= FLUSH_GAP:
-            # The X server shows the image Filament drew a few frames ago (the swapchain's
-            # images in flight), and Filament drops frames asked for while the renderer is
-            # behind: a few more frames bring the newest one out. Not more: frames drawn back
-            # to back under load were seen to stall the renderer for 10-16 s.
-            self._last_flush, self._flushes = now, self._flushes + 1
-            self._draw()
-        if now - self._awaiting < PRESENT_RETRY:
-            return True
-        if self._asks >= (PRESENT_GIVE_UP if self._marker_seen else PRESENT_UNREADABLE):
+        waited = now - self._awaiting
+        if waited >= (PRESENT_GIVE_UP if self._marker_seen else PRESENT_UNREADABLE):
             # Covered (a menu, a dialog) or never readable: stop waiting for this frame.
             self.trace("present_unconfirmed", serial=self._serial, rgb=None if rgb is None else list(rgb),
                        ever_seen=self._marker_seen)
@@ -530,9 +541,11 @@ class EditorWindow:
             if not self._marker_seen:
                 self._read_back = False
             return False
-        self._awaiting, self._asks = now, self._asks + 1
-        self.trace("present_retry", serial=self._serial, rgb=None if rgb is None else list(rgb))
-        self._draw()
+        if now - self._last_flush >= (ASK_GAP if waited < ASK_FAST else PRESENT_RETRY):
+            if waited >= ASK_FAST:
+                self.trace("present_retry", serial=self._serial, rgb=None if rgb is None else list(rgb))
+            self._last_flush, self._asks = now, self._asks + 1
+            self._draw()
         return True
 
     def _on_close(self) -> bool:

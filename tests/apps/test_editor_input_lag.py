@@ -14,17 +14,23 @@ input-to-picture latency with the frames still waiting (``latency``,
   every drag's last frame reaches the screen, and the final screen is the
   document's final pose (read back from the saved session).
 
-How soon the screen settles after the last event is measured here (screen
-pixels polled through XGetImage) and printed; the issue's 1 s is asserted as
-an expected failure where it is missed, with the figure, because on this
-2-core machine under load the software renderer alone takes longer
-(docs/editor.md, *Input lag*).
+How soon the screen shows the final picture after the last event is measured
+here from outside: a thread reads the frame marker's screen pixel every 20 ms
+(:class:`MarkerWatch`), and the time is when it turned to the code of the
+newest frame (the one whose ``presented`` the editor reported; the pose is
+drawn in the same frame). Not by polling screenshots: an ImageMagick ``import``
+per poll kept a CPU busy, which the software renderer shares, and made the
+picture it was timing up to twice as late (docs/editor.md, *Where the second
+went*). The issue's 1 s is asserted as an expected failure where it is missed,
+with the figure, because on this 2-core machine under load the software
+renderer alone takes longer.
 """
 
 from __future__ import annotations
 
 import os
 import subprocess
+import threading
 import time
 
 import numpy as np
@@ -66,6 +72,55 @@ def _settle(editor: Editor, box, since: float, quiet: float = 3.0, timeout: floa
         if not np.array_equal(current, previous):
             previous, changed = current, time.time()
     return changed - since
+
+
+class MarkerWatch:
+    """The frame marker's screen pixel read every 20 ms on a thread (one pixel through XGetImage)."""
+
+    def __init__(self, editor: Editor, layout: dict):
+        from sdeform_apps.editor.pointer import PointerQuery
+        from sdeform_apps.editor.render import MARKER_PX
+
+        old = os.environ.get("DISPLAY")
+        os.environ["DISPLAY"] = editor.env["DISPLAY"]
+        try:
+            self.query = PointerQuery()
+        finally:
+            if old is None:
+                del os.environ["DISPLAY"]
+            else:
+                os.environ["DISPLAY"] = old
+        origin = editor.window_origin() + np.array(layout["frame"][:2], dtype=float)
+        self.at = tuple(int(v) + MARKER_PX // 2 for v in origin)
+        self.log: list[tuple[float, int | None]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        from sdeform_apps.editor.latency import marker_code
+
+        while not self._stop.is_set():
+            rgb = self.query.pixel(*self.at)
+            code = None if rgb is None else marker_code(rgb)
+            if not self.log or self.log[-1][1] != code:
+                self.log.append((time.time(), code))
+            time.sleep(0.02)
+
+    def shown_after(self, serial: int, since: float) -> float:
+        """Seconds after ``since`` at which the pixel turned to frame ``serial``'s code (and kept it)."""
+        from sdeform_apps.editor.latency import MARKER_COLOURS
+
+        time.sleep(0.1)  # the watch reads at least once more
+        code = serial % len(MARKER_COLOURS)
+        log = list(self.log)
+        if not log or log[-1][1] != code:  # the editor gave up on it (present_unconfirmed): late
+            return time.time() - since
+        return log[-1][0] - since
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(5)
 
 
 def _camera(event: dict) -> sdeform.Camera:
@@ -153,12 +208,16 @@ def test_200_motion_orbit_ends_on_the_documents_pose(display, tmp_path):
         origin = editor.window_origin() + np.array(first["frame"][:2], dtype=float)
         mesh = sdeform.load_mesh(mesh_path)
         settles = []
-        for k in range(2):
-            start = origin + np.array([first["frame"][2] * 0.3, first["frame"][3] * 0.5])
-            last = _burst(editor, start, 200, (1.5, 0.2 * (-1) ** k), button=2)
-            settles.append(_settle(editor, box, last))
-            _wait_for_frames(editor, after=last)
+        watch = MarkerWatch(editor, first)
+        try:
+            for k in range(2):
+                start = origin + np.array([first["frame"][2] * 0.3, first["frame"][3] * 0.5])
+                last = _burst(editor, start, 200, (1.5, 0.2 * (-1) ** k), button=2)
+                settles.append(watch.shown_after(_wait_for_frames(editor, after=last)["serial"], last))
+        finally:
+            watch.stop()
         assert editor.proc.poll() is None, "the editor died during the orbit"
+        _settle(editor, box, time.time(), quiet=2.0)  # a still screen to compare (not timed)
         camera = _camera(_last(editor, "camera"))
         assert camera.eye != _camera(first).eye  # the orbit turned the camera
         on_screen = _model_mask(_grab(editor, box))
@@ -173,9 +232,9 @@ def test_200_motion_orbit_ends_on_the_documents_pose(display, tmp_path):
     _check_settle(settles)
 
 
-def _presented_after(editor: Editor, last: float) -> float:
-    """Seconds from ``last`` to the newest frame on screen (the editor's marker read-back, its trace)."""
-    return _wait_for_frames(editor, after=last)["t"] - last
+def _presented_after(editor: Editor, watch: MarkerWatch, last: float) -> float:
+    """Seconds from ``last`` to the newest frame on screen (its marker, read from outside)."""
+    return watch.shown_after(_wait_for_frames(editor, after=last)["serial"], last)
 
 
 def test_50_orbit_and_50_control_point_drags_then_200_motion_drag(display, tmp_path):
@@ -188,15 +247,18 @@ def test_50_orbit_and_50_control_point_drags_then_200_motion_drag(display, tmp_p
     session = tmp_path / "pose.sdeform"
     doc.save(session)  # Ctrl+S writes the posed document back to it
     editor = Editor(display, tmp_path, str(session))
+    watches = []
     try:
         first = editor.wait_for(lambda e: e["event"] == "camera" and e["width"] > 1, "the first layout")
         _wait_for_frames(editor, timeout=60)
         origin = editor.window_origin() + np.array(first["frame"][:2], dtype=float)
         fw, fh = first["frame"][2:]
         settles = {"orbit": [], "drag": []}
+        watch = MarkerWatch(editor, first)
+        watches.append(watch)
         for k in range(50):  # orbit drags, back and forth
             last = _burst(editor, origin + [0.3 * fw, 0.6 * fh], 10, (4.0 * (-1) ** k, 0.0), button=2)
-            settles["orbit"].append(_presented_after(editor, last))
+            settles["orbit"].append(_presented_after(editor, watch, last))
         assert editor.proc.poll() is None, "the editor died during the orbit drags"
         editor.xdo("key", "--clearmodifiers", "3")
         editor.wait_for(lambda e: e["event"] == "state" and e["mode"] == "edit", "Edit mode")
@@ -209,7 +271,7 @@ def test_50_orbit_and_50_control_point_drags_then_200_motion_drag(display, tmp_p
         for k in range(50):  # the first control point moves with the cursor: up, then back down
             step = np.array([0.0, -4.0 * (-1) ** k])
             last = _burst(editor, origin + first_point(), 10, step, button=1)
-            settles["drag"].append(_presented_after(editor, last))
+            settles["drag"].append(_presented_after(editor, watch, last))
             editor.wait_for(lambda e: e["event"] == "state" and e["n_commands"] == k + 1, f"drag {k + 1}'s step")
         assert editor.proc.poll() is None, "the editor died during the control-point drags"
         state = _last(editor, "state")
@@ -218,7 +280,7 @@ def test_50_orbit_and_50_control_point_drags_then_200_motion_drag(display, tmp_p
         steps = state["n_commands"]
         # One more: 200 motion events as fast as xdotool sends them.
         last = _burst(editor, origin + first_point(), 200, (0.0, -0.5), button=1)
-        settles["drag"].append(_presented_after(editor, last))
+        settles["drag"].append(_presented_after(editor, watch, last))
         editor.wait_for(lambda e: e["event"] == "state" and e["n_commands"] == steps + 1, "the 200-event drag")
         box = _view_box(editor, first)
         _settle(editor, box, time.time(), quiet=2.0)
@@ -228,6 +290,8 @@ def test_50_orbit_and_50_control_point_drags_then_200_motion_drag(display, tmp_p
         latencies = [e for e in editor.events() if e["event"] == "latency"]
         assert latencies and latencies[-1]["backlog"] == 0
     finally:
+        for watch in watches:
+            watch.stop()
         editor.close()
     posed = sdeform.open_session(session)
     assert len(posed.history.commands) == steps + 1

@@ -36,5 +36,6 @@ def test_a_picture_seen_on_screen_measures_from_its_oldest_input():
     (ms,) = meter.presented(3, 1.60)  # a newer frame on screen shows the older ones' input too
     assert ms == pytest.approx(400.0) and meter.backlog == 0
     assert meter.median_ms() == pytest.approx(450.0)
+    assert meter.latest_ms() == pytest.approx(400.0)  # the status line's figure: the latest picture's
     meter.handed(4)  # a frame with no new input measures nothing
     assert meter.backlog == 0
