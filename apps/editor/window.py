@@ -52,17 +52,18 @@ PROGRESS_PERIOD = 0.2
 #: loop); Escape only ever abandons a gesture.
 ESCAPE_GUARD = 1.0
 #: Seconds between asks for a window frame while the newest handed frame's marker is not on
-#: screen, during the first ASK_FAST seconds; PRESENT_RETRY after that. Measured under Xvfb with
+#: screen, for the first ASK_COUNT asks; PRESENT_RETRY after that. Measured under Xvfb with
 #: llvmpipe (docs/editor.md, *Where the second went*): frames asked for within about 0.3-0.5 s
 #: of a handed one are dropped by Filament (the software GPU is still behind), and a drawn frame
 #: reaches the screen only once the next frame is drawn. So the newest picture needs two drawn
-#: frames after the input, and a fixed three asks 0.1 s apart (all dropped) followed by a
-#: retry after 1 s put the picture 1.3-2.3 s after the input at any load. Asking every
-#: ASK_GAP until the marker shows draws the next frame as soon as Filament takes one. Not
-#: every turn of the loop: a dropped ask still lays out and records the whole window, and
-#: asking every 10 ms made the picture later (2.3-3.0 s against 1.3-2.3 s, load 3-4).
+#: frames after the input, and main's three asks 0.1 s apart (dropped) followed by a retry after
+#: 1 s could not bring it out before the second retry. Asking every ASK_GAP spreads the asks over
+#: the time Filament drops them. Not every turn of the loop: a dropped ask still lays out and
+#: records the whole window, and asking every 10 ms made the picture later (2.3-3.0 s against
+#: 1.3-2.3 s, load 3-4); not without a bound either: frames drawn back to back under load were
+#: seen to stall the renderer (docs/editor.md, *Known limits*).
 ASK_GAP = 0.15
-ASK_FAST = 3.0
+ASK_COUNT = 6
 PRESENT_RETRY = 1.0
 #: Seconds a handed frame is waited for, after which the editor stops (a menu or dialog over the
 #: view's corner).
@@ -516,8 +517,8 @@ class EditorWindow:
     def _in_flight(self, now: float) -> bool:
         """True while the last handed frame is not yet on screen (its marker read back from the X server).
 
-        Meanwhile a window frame is asked for every ASK_GAP (PRESENT_RETRY after ASK_FAST seconds),
-        until the marker shows or PRESENT_GIVE_UP seconds passed.
+        Meanwhile a window frame is asked for every ASK_GAP (every PRESENT_RETRY after ASK_COUNT
+        asks), until the marker shows or PRESENT_GIVE_UP seconds passed.
         """
         if self._awaiting is None:
             return False
@@ -541,8 +542,8 @@ class EditorWindow:
             if not self._marker_seen:
                 self._read_back = False
             return False
-        if now - self._last_flush >= (ASK_GAP if waited < ASK_FAST else PRESENT_RETRY):
-            if waited >= ASK_FAST:
+        if now - self._last_flush >= (ASK_GAP if self._asks <= ASK_COUNT else PRESENT_RETRY):
+            if self._asks > ASK_COUNT:
                 self.trace("present_retry", serial=self._serial, rgb=None if rgb is None else list(rgb))
             self._last_flush, self._asks = now, self._asks + 1
             self._draw()
