@@ -443,10 +443,11 @@ class EditorWindow:
 
         Runs once per turn of the app loop. However many events came in since the
         last step, the camera turns once and a drag is deformed once (coalescing).
-        A new frame is handed only when the screen shows the last one (its marker,
-        :mod:`~.latency`): input arriving meanwhile waits, summed, for the next frame,
-        so frames never queue up behind the software renderer and the picture is at
-        most one frame behind the input.
+        A new frame is handed at most every HAND_GAP: input arriving meanwhile waits,
+        summed, for the next frame. Filament drops frames asked for while the software
+        renderer is behind rather than queueing them, so the newest state is always the
+        next one drawn; the asks in :meth:`_in_flight` bring it to the screen (its
+        marker, :mod:`~.latency`).
         """
         now = time.perf_counter()
         ctl = self.state.controller

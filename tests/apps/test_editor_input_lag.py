@@ -191,10 +191,10 @@ def _wait_for_frames(editor: Editor, after: float = 0.0, timeout: float = 150.0)
 
 
 def _check_settle(settles: list[float]) -> None:
-    print(f"settled after the last event: median {np.median(settles):.2f} s, max {max(settles):.2f} s, "
-          f"load average {os.getloadavg()[0]:.1f}")
+    print(f"newest picture on screen after the last event: median {np.median(settles):.2f} s, "
+          f"max {max(settles):.2f} s, load average {os.getloadavg()[0]:.1f}")
     if max(settles) > SETTLE_LIMIT:
-        pytest.xfail(f"the screen settled {max(settles):.2f} s after the last event (median "
+        pytest.xfail(f"the newest picture was on screen {max(settles):.2f} s after the last event (median "
                      f"{np.median(settles):.2f} s, load {os.getloadavg()[0]:.1f}), over the issue's {SETTLE_LIMIT} s")
 
 
