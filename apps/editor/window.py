@@ -51,30 +51,19 @@ PROGRESS_PERIOD = 0.2
 #: editor's key callback (measured: the close request, then the key, in one turn of the
 #: loop); Escape only ever abandons a gesture.
 ESCAPE_GUARD = 1.0
-#: Seconds between asks for a window frame while the newest handed frame's marker is not on
-#: screen, for the first ASK_COUNT asks; PRESENT_RETRY after that. Measured under Xvfb with
-#: llvmpipe (docs/editor.md, *Where the second went*): frames asked for within about 0.3-0.5 s
-#: of a handed one are dropped by Filament (the software GPU is still behind), and a drawn frame
-#: reaches the screen only once the next frame is drawn. So the newest picture needs two drawn
-#: frames after the input, and main's three asks 0.1 s apart (dropped) followed by a retry after
-#: 1 s could not bring it out before the second retry. Asking every ASK_GAP spreads the asks over
-#: the time Filament drops them. Not every turn of the loop: a dropped ask still lays out and
-#: records the whole window, and asking every 10 ms made the picture later (2.3-3.0 s against
-#: 1.3-2.3 s, load 3-4); not without a bound either: frames drawn back to back under load were
-#: seen to stall the renderer (docs/editor.md, *Known limits*).
-ASK_GAP = 0.15
-ASK_COUNT = 6
+#: A frame asked for is asked for again when its marker is not on screen after twice the recent
+#: median time from an ask to the screen, within these bounds (seconds): Filament drops frames
+#: asked for while the (software) GPU is behind, and a dropped last frame would leave the
+#: screen stale until the next input.
 PRESENT_RETRY = 1.0
-#: Seconds a handed frame is waited for, after which the editor stops (a menu or dialog over the
+#: Seconds between the window frames that push a handed frame out to the screen.
+FLUSH_GAP = 0.1
+#: Asks for one frame after which the editor stops waiting for its marker (a menu or dialog over the
 #: view's corner).
-PRESENT_GIVE_UP = 10.0
-#: Seconds waited for the first frames without the marker ever seen, after which the screen is taken
-#: as unreadable (another window system, a remote display) and frames are counted instead (latency.py).
-PRESENT_UNREADABLE = 15.0
-#: Seconds at least between two handed frames: input arriving faster waits, coalesced. Filament
-#: draws at most one frame in 0.1-0.5 s here, so frames handed faster were dropped unseen, each
-#: after its own deformation and upload (at 172,966 vertices, ~10 ms of the GUI thread each).
-HAND_GAP = 0.05
+PRESENT_GIVE_UP = 10
+#: Asks for the first frames without the marker ever seen, after which the screen is taken as
+#: unreadable (another window system, a remote display) and frames are counted instead (latency.py).
+PRESENT_UNREADABLE = 15
 #: Open3D's wheel_dy for one step of the wheel turned forward (away from the user).
 WHEEL_FORWARD_DY = 1.0
 
@@ -139,8 +128,8 @@ class EditorWindow:
         self._asks = 0  # times it was asked for
         self._read_back = True  # the screen can be read (False once the marker was never seen)
         self._marker_seen = False
-        self._last_flush = 0.0  # when a window frame was last asked for to bring a handed one out
-        self._last_hand = -1e9  # when the last frame was handed
+        self._last_flush = 0.0
+        self._flushes = 0  # frames drawn after the last handed one to push it out
         self._widget_frames = 0  # window frames still to draw after a key went to a widget
         self._escape_at = -1e9
         self._closing = False
@@ -184,6 +173,12 @@ class EditorWindow:
             self.set_document(document)
         else:
             self.refresh()
+        # The status line is a top-level widget with an ImGui buffer of its own: a line of
+        # glyphs as wide as the window sizes it at start-up too. Its figure changes with every
+        # picture now (the latest input-to-picture time), so a longer text than ever would
+        # otherwise come early in a session (see docs/editor.md, *Known limits*: a buffer that
+        # grows waits for Filament, which was seen to hang with llvmpipe).
+        self.status.widget.text = "." * 300
 
     @property
     def ready(self) -> bool:
@@ -422,6 +417,8 @@ class EditorWindow:
             self._warm_up -= 1
             if not self._warm_up:
                 self.panel.show_info("")
+                ctl = self.state.controller
+                self.status.show(ctl.message or None if ctl is not None else None)
                 self.window.set_needs_layout()
             return True
         redraw = self.viewport.tick(now)
@@ -443,11 +440,10 @@ class EditorWindow:
 
         Runs once per turn of the app loop. However many events came in since the
         last step, the camera turns once and a drag is deformed once (coalescing).
-        A new frame is handed at most every HAND_GAP: input arriving meanwhile waits,
-        summed, for the next frame. Filament drops frames asked for while the software
-        renderer is behind rather than queueing them, so the newest state is always the
-        next one drawn; the asks in :meth:`_in_flight` bring it to the screen (its
-        marker, :mod:`~.latency`).
+        A new frame is handed only when the screen shows the last one (its marker,
+        :mod:`~.latency`): input arriving meanwhile waits, summed, for the next frame,
+        so frames never queue up behind the software renderer and the picture is at
+        most one frame behind the input.
         """
         now = time.perf_counter()
         ctl = self.state.controller
@@ -459,8 +455,6 @@ class EditorWindow:
                 for ms in self.latency.drawn(now):
                     self.trace("latency", ms=round(ms, 1), backlog=self.latency.backlog, seen=False)
         self._in_flight(now)
-        if now - self._last_hand < HAND_GAP:
-            return False  # input waits, coalesced, for the next step
         view = self.viewport.view
         handed, self._applied = self._applied, False  # edits applied by event handlers or job results
         if self.nav.pending and self.viewport.orbit is not None:
@@ -502,12 +496,11 @@ class EditorWindow:
         self.viewport.mark(self._serial)
         self.latency.handed(self._serial)
         self.trace("frame", serial=self._serial)
-        self._last_hand = now
         if self._read_back:
-            self._awaiting, self._asks, self._last_flush = now, 1, now
-        else:
-            # The screen cannot be read: a few spaced redraws bring the last frame out.
-            self.viewport.changed(now)
+            self._awaiting, self._asks, self._flushes = now, 1, 0
+        # The spaced redraws too: with the marker they were seen to be needed still (a frame
+        # left one behind on the screen while the asks for it were dropped).
+        self.viewport.changed(now)
         self._draw()
 
     def _draw(self) -> None:
@@ -516,11 +509,7 @@ class EditorWindow:
         self._drew = True
 
     def _in_flight(self, now: float) -> bool:
-        """True while the last handed frame is not yet on screen (its marker read back from the X server).
-
-        Meanwhile a window frame is asked for every ASK_GAP (every PRESENT_RETRY after ASK_COUNT
-        asks), until the marker shows or PRESENT_GIVE_UP seconds passed.
-        """
+        """True while the last handed frame is not yet on screen (its marker read back from the X server)."""
         if self._awaiting is None:
             return False
         rgb = self.pointer_query.pixel(*self.viewport.marker_pixel(self.window))
@@ -534,8 +523,16 @@ class EditorWindow:
             self.viewport.view.uploads_done(self._serial)
             self._awaiting = None
             return False
-        waited = now - self._awaiting
-        if waited >= (PRESENT_GIVE_UP if self._marker_seen else PRESENT_UNREADABLE):
+        if self._flushes < FLUSH_FRAMES and now - self._last_flush >= FLUSH_GAP:
+            # The X server shows the image Filament drew a few frames ago (the swapchain's
+            # images in flight), and Filament drops frames asked for while the renderer is
+            # behind: a few more frames bring the newest one out. Not more: frames drawn back
+            # to back under load were seen to stall the renderer for 10-16 s.
+            self._last_flush, self._flushes = now, self._flushes + 1
+            self._draw()
+        if now - self._awaiting < PRESENT_RETRY:
+            return True
+        if self._asks >= (PRESENT_GIVE_UP if self._marker_seen else PRESENT_UNREADABLE):
             # Covered (a menu, a dialog) or never readable: stop waiting for this frame.
             self.trace("present_unconfirmed", serial=self._serial, rgb=None if rgb is None else list(rgb),
                        ever_seen=self._marker_seen)
@@ -543,11 +540,9 @@ class EditorWindow:
             if not self._marker_seen:
                 self._read_back = False
             return False
-        if now - self._last_flush >= (ASK_GAP if self._asks <= ASK_COUNT else PRESENT_RETRY):
-            if self._asks > ASK_COUNT:
-                self.trace("present_retry", serial=self._serial, rgb=None if rgb is None else list(rgb))
-            self._last_flush, self._asks = now, self._asks + 1
-            self._draw()
+        self._awaiting, self._asks = now, self._asks + 1
+        self.trace("present_retry", serial=self._serial, rgb=None if rgb is None else list(rgb))
+        self._draw()
         return True
 
     def _on_close(self) -> bool:
