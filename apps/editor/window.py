@@ -173,6 +173,12 @@ class EditorWindow:
             self.set_document(document)
         else:
             self.refresh()
+        # The status line is a top-level widget with an ImGui buffer of its own: a line of
+        # glyphs as wide as the window sizes it at start-up too. Its figure changes with every
+        # picture now (the latest input-to-picture time), so a longer text than ever would
+        # otherwise come early in a session (see docs/editor.md, *Known limits*: a buffer that
+        # grows waits for Filament, which was seen to hang with llvmpipe).
+        self.status.widget.text = "." * 300
 
     @property
     def ready(self) -> bool:
@@ -411,6 +417,8 @@ class EditorWindow:
             self._warm_up -= 1
             if not self._warm_up:
                 self.panel.show_info("")
+                ctl = self.state.controller
+                self.status.show(ctl.message or None if ctl is not None else None)
                 self.window.set_needs_layout()
             return True
         redraw = self.viewport.tick(now)
@@ -511,6 +519,8 @@ class EditorWindow:
             for ms in self.latency.presented(self._serial, now):
                 self.trace("latency", ms=round(ms, 1), backlog=self.latency.backlog, seen=True,
                            asks=self._asks)
+            # Filament has read every upload handed before this frame: their memory may go.
+            self.viewport.view.uploads_done(self._serial)
             self._awaiting = None
             return False
         if self._flushes < FLUSH_FRAMES and now - self._last_flush >= FLUSH_GAP:
