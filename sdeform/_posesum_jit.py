@@ -89,21 +89,25 @@ def displace_chunks(chunks, features, delta, scale, weights, use_scale, use_weig
     return widest != EXPONENT
 
 
+@njit(cache=True, inline="always")
+def _add_row(out, v, own, r, turn, use_turn):
+    """``out[v] += own[r]`` in float64, turned by ``turn`` if ``use_turn``."""
+    o0, o1, o2 = float(own[r, 0]), float(own[r, 1]), float(own[r, 2])
+    if use_turn:
+        out[v, 0] += turn[0, 0] * o0 + turn[0, 1] * o1 + turn[0, 2] * o2
+        out[v, 1] += turn[1, 0] * o0 + turn[1, 1] * o1 + turn[1, 2] * o2
+        out[v, 2] += turn[2, 0] * o0 + turn[2, 1] * o1 + turn[2, 2] * o2
+    else:
+        out[v, 0] += o0
+        out[v, 1] += o1
+        out[v, 2] += o2
+
+
 @njit(cache=True)
 def add_own(out, targets, rows, own, turn, use_turn):
     """``out[targets[i]] += own[rows[i]]``, turned by ``turn`` (3, 3) if ``use_turn``."""
     for i in range(targets.shape[0]):
-        r = rows[i]
-        t = targets[i]
-        o0, o1, o2 = float(own[r, 0]), float(own[r, 1]), float(own[r, 2])
-        if use_turn:
-            out[t, 0] += turn[0, 0] * o0 + turn[0, 1] * o1 + turn[0, 2] * o2
-            out[t, 1] += turn[1, 0] * o0 + turn[1, 1] * o1 + turn[1, 2] * o2
-            out[t, 2] += turn[2, 0] * o0 + turn[2, 1] * o1 + turn[2, 2] * o2
-        else:
-            out[t, 0] += o0
-            out[t, 1] += o1
-            out[t, 2] += o2
+        _add_row(out, targets[i], own, rows[i], turn, use_turn)
 
 
 @njit(cache=True)
@@ -111,18 +115,8 @@ def add_own_at_slots(out, slots, own, turn, use_turn):
     """``out[v] += own[slots[v]]`` (turned if ``use_turn``) where ``slots[v] >= 0``: ``add_own`` over
     a support that covers most of the mesh, without its (m,) vertex and row lists (12 bytes a row)."""
     for v in range(out.shape[0]):
-        r = slots[v]
-        if r < 0:
-            continue
-        o0, o1, o2 = float(own[r, 0]), float(own[r, 1]), float(own[r, 2])
-        if use_turn:
-            out[v, 0] += turn[0, 0] * o0 + turn[0, 1] * o1 + turn[0, 2] * o2
-            out[v, 1] += turn[1, 0] * o0 + turn[1, 1] * o1 + turn[1, 2] * o2
-            out[v, 2] += turn[2, 0] * o0 + turn[2, 1] * o1 + turn[2, 2] * o2
-        else:
-            out[v, 0] += o0
-            out[v, 1] += o1
-            out[v, 2] += o2
+        if slots[v] >= 0:
+            _add_row(out, v, own, slots[v], turn, use_turn)
 
 
 @njit(cache=True)
