@@ -73,7 +73,7 @@ def _displace_chunk(g, s, e, features, delta, scale, weights, use_scale, use_wei
     return widest
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def displace_chunks(chunks, features, delta, scale, weights, use_scale, use_weights, out):
     """``out[r]`` = the displacement of row r, for the rows of every chunk ((m, 3) float32). Returns
     whether every one is finite."""
@@ -103,14 +103,14 @@ def _add_row(out, v, own, r, turn, use_turn):
         out[v, 2] += o2
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def add_own(out, targets, rows, own, turn, use_turn):
     """``out[targets[i]] += own[rows[i]]``, turned by ``turn`` (3, 3) if ``use_turn``."""
     for i in range(targets.shape[0]):
         _add_row(out, targets[i], own, rows[i], turn, use_turn)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def add_own_at_slots(out, slots, own, turn, use_turn):
     """``out[v] += own[slots[v]]`` (turned if ``use_turn``) where ``slots[v] >= 0``: ``add_own`` over
     a support that covers most of the mesh, without its (m,) vertex and row lists (12 bytes a row)."""
@@ -119,7 +119,7 @@ def add_own_at_slots(out, slots, own, turn, use_turn):
             _add_row(out, v, own, slots[v], turn, use_turn)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def set_own(out, start, slots, own, turn, use_turn):
     """``out[v] = start[v] + own[slots[v]]`` (turned if ``use_turn``) where ``slots[v] >= 0``,
     ``start[v]`` elsewhere: ``add_own`` on a copy of ``start``, in one pass."""

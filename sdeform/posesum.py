@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import threads
 from .binding import Binding
 
 #: A partial update recomputes at most this fraction of the vertices; beyond it one full pass is cheaper.
@@ -190,10 +191,13 @@ def displacement(support: Support, delta: np.ndarray, compiled: bool | None = No
         return own, bool(np.isfinite(own).all())
     empty = np.zeros(0, dtype=np.float32)
     out = np.empty((support.vertices.size, 3), dtype=np.float32)
-    finite = kernels[0](support.chunks, support.features, delta, empty if support.scale is None else support.scale,
-                        empty if support.weights is None else support.weights, support.scale is not None,
-                        support.weights is not None, out)
-    return out, bool(finite)
+    chunks = support.chunks
+    rest = (support.features, delta, empty if support.scale is None else support.scale,
+            empty if support.weights is None else support.weights, support.scale is not None,
+            support.weights is not None, out)
+    cuts = [np.searchsorted(chunks[:, 1], lo) for lo, _ in threads.bounds(out.shape[0])] + [chunks.shape[0]]
+    finite = threads.run_pieces(kernels[0], [(chunks[a:b], *rest) for a, b in zip(cuts[:-1], cuts[1:]) if b > a])
+    return out, all(finite)
 
 
 def add_own(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
@@ -204,7 +208,9 @@ def add_own(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, own: np.ndar
     if kernels is None:
         add_own_numpy(out, targets, rows, own, turn)
     else:
-        kernels[1](out, targets, rows, own, *_turn_arguments(turn))
+        turn = _turn_arguments(turn)
+        threads.run_pieces(kernels[1], [(out, targets[lo:hi], rows[lo:hi], own, *turn)
+                                        for lo, hi in threads.bounds(targets.shape[0])])
 
 
 def add_own_at_slots(out: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
@@ -214,7 +220,9 @@ def add_own_at_slots(out: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: 
     if kernels is None:
         add_own_at_slots_numpy(out, slots, own, turn)
     else:
-        kernels[3](out, slots, own, *_turn_arguments(turn))
+        turn = _turn_arguments(turn)
+        threads.run_pieces(kernels[3], [(out[lo:hi], slots[lo:hi], own, *turn)
+                                        for lo, hi in threads.bounds(out.shape[0])])
 
 
 def set_own(out: np.ndarray, start: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
@@ -224,7 +232,9 @@ def set_own(out: np.ndarray, start: np.ndarray, slots: np.ndarray, own: np.ndarr
     if kernels is None:
         set_own_numpy(out, start, slots, own, turn)
     else:
-        kernels[2](out, start, slots, own, *_turn_arguments(turn))
+        turn = _turn_arguments(turn)
+        threads.run_pieces(kernels[2], [(out[lo:hi], start[lo:hi], slots[lo:hi], own, *turn)
+                                        for lo, hi in threads.bounds(out.shape[0])])
 
 
 @dataclass(frozen=True, eq=False)

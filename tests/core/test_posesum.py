@@ -86,21 +86,30 @@ def test_both_passes_tell_a_non_finite_displacement(bad):
         assert not np.isfinite(own).all() and not finite
 
 
-@pytest.mark.filterwarnings("ignore:The TBB threading layer")  # numba's optional layer; the default one runs
-def test_one_and_two_threads_give_the_same_bits():
-    """The kernels are serial today; this holds the result when the pass is shared out between threads."""
-    numba = pytest.importorskip("numba")
-    mesh, doc, _, _ = posed_t()
+def test_one_and_two_threads_give_the_same_bits(monkeypatch):
+    """Every pass cut into pieces of 64 rows, run on one thread and shared with a helper: the same
+    bits, for a full pass and for a child's partial one."""
+    pytest.importorskip("numba")
+    from sdeform import threads
+    monkeypatch.setattr(threads, "MIN_PIECE", 64)
+    mesh, doc, trunk, branch = posed_t()
     terms, additions = terms_and_additions(doc)
-    before = numba.get_num_threads()
+    before = threads.count()
     results = []
     try:
-        for n in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
-            numba.set_num_threads(n)
-            results.append(PoseSum(mesh.vertices, compiled=True).positions(terms, additions))
+        for n in (1, 2):
+            threads.set_count(n)
+            pose_sum = PoseSum(mesh.vertices, compiled=True)
+            full = np.array(pose_sum.positions(terms, additions))
+            doc.rotate_joint(branch, 0, rot(15))
+            partial = np.array(pose_sum.positions(*terms_and_additions(doc)))
+            doc.undo()
+            results.append((full, partial))
     finally:
-        numba.set_num_threads(before)
-    assert np.array_equal(results[0], results[1])
+        threads.set_count(before)
+    assert len(threads.bounds(mesh.n_vertices)) > 1
+    assert np.array_equal(results[0][0], results[1][0]) and np.array_equal(results[0][1], results[1][1])
+    assert not np.array_equal(results[0][0], results[0][1])
 
 
 def test_a_childs_drag_updates_only_its_vertices_and_equals_a_full_pass():
