@@ -371,33 +371,6 @@ def group_matrices(frames: FrameField, carried_frames=()) -> np.ndarray:
     return M  # the identity group K+1 stays zero
 
 
-
-def displace_sorted(binding: Binding, matrices: np.ndarray, out: np.ndarray | None = None,
-                    turn: np.ndarray | None = None) -> np.ndarray:
-    """(n, 3) float32 displacements in sorted (group) order: one product per moved group.
-
-    ``turn`` (3, 3), if given, is applied to every displacement (``d -> turn @ d``),
-    folded into the small group matrices rather than applied per vertex.
-    """
-    feats = binding.features
-    if out is None:
-        out = np.empty((feats.shape[0], 3), dtype=np.float32)
-    delta = matrices - binding.rest_matrices
-    if turn is not None:
-        delta = delta @ np.asarray(turn).T
-    delta = delta.astype(np.float32)
-    moved = np.any(delta != 0, axis=(1, 2)).tolist()
-    b = binding.bounds.tolist()
-    for g in range(len(b) - 1):
-        s, e = b[g], b[g + 1]
-        if e > s:
-            if moved[g]:
-                np.matmul(feats[s:e], delta[g], out=out[s:e])
-            else:
-                out[s:e] = 0.0
-    return out
-
-
 def direction_features(binding: Binding, frames: FrameField, directions: np.ndarray) -> np.ndarray:
     """(n, 7) float32 sorted features of the derivative along each vertex's rest direction.
 
@@ -406,7 +379,7 @@ def direction_features(binding: Binding, frames: FrameField, directions: np.ndar
     ``(df/dx . d) @ M_rest = d``. These are those derivatives: for rigid
     groups ``(0, d.v, d.w, 0, 0, 0, d.u)`` in the group's frame; for a slab
     vertex that stretches, the derivative of ``r = alpha / d_rest`` and its
-    products too. ``displace_sorted`` applied to them gives ``J d - d``,
+    products too. The pose sum's displacement of them gives ``J d - d``,
     carried through the frames like the positions (docs/editor.md: shading normals
     without recomputing them from the triangles).
 

@@ -25,12 +25,12 @@ from typing import Callable
 import numpy as np
 
 from .blending import CurveBlend, compute_blends, frame_index
-from .binding import Binding, bind_vertices, direction_features, displace_sorted, group_matrices
+from .binding import Binding, bind_vertices, direction_features, group_matrices
 from .curves import catmull_rom_tangents
 from .frames import (FrameField, interpolate_values, rest_frames, segment_means, stretch_polygon, transported_frames,
                      twist_and_scale)
 from .mesh import Mesh, fitted_rotations
-from .posesum import PoseSum, Term, matrix_change, restrict
+from .posesum import PoseSum, Support, Term, matrix_change, restrict
 from .protocols import PosedCurve
 from .skeleton import Curve, attachments
 
@@ -46,6 +46,7 @@ class _Setup:
     radii: np.ndarray | None = None  # circles of influence, computed on first use
     directions: tuple | None = None  # (rest directions, their derivative features), on first use
     support: tuple | None = None  # (weights, influence, posesum.Support) the last term used
+    direction_support: tuple | None = None  # (rest directions, that support, it with direction features)
 
 
 @dataclass(eq=False)
@@ -56,7 +57,6 @@ class _Pose:
     anchor_end: bool = False  # scaled along about its last frame (it hangs from its parent by its end)
     turn: bytes | None = None  # the turn (world map's L) of the curve's last term
     weights: np.ndarray | None = None  # the blend weights of the curve's last term
-    carried: tuple | None = None  # (rest directions, weights, (n, 3) float32 J d - d), see Deformer.directions
     delta: np.ndarray | None = None  # (G, 7, 3) float32 group matrix changes
     matrices: np.ndarray | None = None  # (G, 7, 3) float64 group matrices of ``frames`` (a parent's drag
     # changes its children's turns, not their frames)
@@ -75,17 +75,6 @@ def _same(a: tuple, b: tuple) -> bool:
         x is y or (not isinstance(x, (np.ndarray, _Pose)) and type(x) is type(y) and x == y)
         for x, y in zip(a, b)
     )
-
-
-def _weighted(sorted_displacement: np.ndarray, binding: Binding, curve: Curve, weights) -> np.ndarray:
-    """(n, 3) float32 a curve's sorted displacement in vertex order, times its influence
-    and blend weights."""
-    disp = np.take(sorted_displacement, binding.inverse, axis=0)
-    if curve.influence is not None:
-        disp *= curve.influence[:, None].astype(np.float32)
-    if weights is not None:
-        disp *= weights[:, None]
-    return disp
 
 
 def along_stretch(curve: Curve) -> tuple[np.ndarray, np.ndarray] | None:
@@ -140,6 +129,7 @@ class Deformer:
         self._current: dict[int, Curve] = {}  # the curves of the last positions(), to bind on demand
         self.scheme_lookup: Callable | None = None
         self._sum: PoseSum | None = None
+        self._direction_sum: tuple | None = None  # (rest directions, the PoseSum of their carried values)
         self._world_key = None
         self._last_call = None  # ((curves, links), result) of the last call
         self._finite = None  # (a result, whether every coordinate of it is finite) when known from its inputs
@@ -483,44 +473,55 @@ class Deformer:
         features are cached per binding, the result per pose).
         """
         self.positions(curves, links)
-        out = np.array(rest_directions, dtype=np.float32)
+        found = self._direction_sum
+        if found is None or found[0] is not rest_directions:
+            found = self._direction_sum = (rest_directions, PoseSum(np.asarray(rest_directions, dtype=np.float64)))
         blends = self._blends if links else {}
-        for c in sorted(curves, key=lambda c: c.id):
-            if c.id not in self._poses:
-                continue  # at rest, not bound: J = I
-            setup, pose = self._setups[c.id], self._poses[c.id]
-            if pose.frames is setup.rest:
-                continue
-            w = pose.weights
+        terms, seams = [], []
+        for c in sorted(curves, key=lambda c: c.id):  # the order of the positions' sum
+            pose = self._poses.get(c.id)
+            if pose is None or pose.frames is self._setups[c.id].rest:
+                continue  # at rest: J = I
             L = self._world.get(c.id, (None,))[0]
-            if pose.carried is None or pose.carried[0] is not rest_directions or pose.carried[1] is not w \
-                    or pose.carried[3] != pose.turn:
-                b = setup.binding
-                moved = replace(b, features=self._direction_features(setup, rest_directions))
-                sorted_d = displace_sorted(moved, self._matrices(pose), turn=L)
-                pose.carried = (rest_directions, w, _weighted(sorted_d, b, c, w), pose.turn)
-            out += pose.carried[2]
-            blend = blends.get(c.id)
-            cached = self._seams.get(c.id)
-            if blend is not None and blend.seam is not None and cached is not None:
-                _, rest, binding, _, _ = cached
-                key = self._seam_directions.get(c.id)
-                if key is None or key[0] is not binding or key[1] is not rest_directions:
-                    feats = direction_features(binding, rest, np.asarray(rest_directions)[blend.seam])
-                    key = (binding, rest_directions, replace(binding, features=feats))
-                    self._seam_directions[c.id] = key  # setup: once per seam binding
-                seam = np.take(displace_sorted(key[2], self._matrices(pose)[:setup.rest.n_frames + 2]),
-                               binding.inverse, axis=0)
-                seam = seam * blend.seam_share[:, None].astype(np.float32)
-                out[blend.seam] += seam if L is None else seam @ L.T.astype(np.float32)
+            terms.append(Term(c.id, self._direction_support(self._setups[c.id], rest_directions), pose.delta, L))
+            seam = self._seam_directions_term(c, blends.get(c.id), rest_directions, L)
+            if seam is not None:
+                seams.append(seam)
+        additions = []
         for c in curves:  # what curves made on a posed figure keep of that pose's turn of each vertex
             if c.held is not None:
                 idx = c.held[0]
                 d = np.asarray(rest_directions, dtype=np.float32)[idx]
-                turned = np.einsum("mij,mj->mi", self.held_rotations(c), d) - d
+                turned = (np.einsum("mij,mj->mi", self.held_rotations(c), d) - d).astype(np.float64)
                 L = self._world.get(c.id, (None,))[0]
-                out[idx] += turned if L is None else turned @ L.T.astype(np.float32)
-        return out
+                additions.append((idx, turned if L is None else turned @ L.T))
+        if not terms and not additions:
+            return np.array(rest_directions, dtype=np.float32)
+        return found[1].positions(terms + seams, additions).astype(np.float32)
+
+    def _direction_support(self, setup: _Setup, rest_directions: np.ndarray) -> Support:
+        """The support of the curve's last term with its rows' direction features (cached)."""
+        weights, influence, support = setup.support
+        cached = setup.direction_support
+        if cached is None or cached[0] is not rest_directions or cached[1] is not support:
+            moved = replace(setup.binding, features=self._direction_features(setup, rest_directions))
+            cached = setup.direction_support = (rest_directions, support, restrict(moved, weights, influence))
+        return cached[2]
+
+    def _seam_directions_term(self, curve: Curve, blend: CurveBlend | None, rest_directions: np.ndarray,
+                              turn) -> Term | None:
+        """The directions' term of the curve's share on its children's joint seams, or None."""
+        cached = self._seams.get(curve.id)
+        if blend is None or blend.seam is None or cached is None:
+            return None
+        _, rest, binding, support, last = cached
+        key = self._seam_directions.get(curve.id)
+        if key is None or key[0] is not support or key[1] is not rest_directions:
+            feats = direction_features(binding, rest, np.asarray(rest_directions)[blend.seam])
+            local = restrict(replace(binding, features=feats), blend.seam_share, None)
+            key = (support, rest_directions, replace(local, vertices=blend.seam[local.vertices]))
+            self._seam_directions[curve.id] = key  # setup: once per seam binding
+        return Term(curve.id, key[2], last[1], turn)
 
     def held_rotations(self, curve: Curve) -> np.ndarray:
         """(b, 3, 3) float32 how the pose a curve was made on turned each vertex it holds (fitted to
