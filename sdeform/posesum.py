@@ -23,6 +23,7 @@ result: the same additions, in the same order, as a full pass.
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -277,6 +278,7 @@ class PoseSum:
         self._flats: dict = {}
         self._owns: dict = {}  # id(support) -> (support, delta, (m, 3) float32 own displacement, finite)
         self._finite_additions: dict = {}  # id(displacement) -> (displacement, every value finite)
+        self._spares: list = []  # results written earlier, whose memory the next one may reuse (_buffer)
         self.finite = True
 
     def positions(self, terms: list[Term], additions: list) -> np.ndarray:
@@ -287,7 +289,8 @@ class PoseSum:
         if vertices is None:
             result = self._full(terms)
         else:
-            result = self._result.copy()
+            result = self._buffer()
+            np.copyto(result, self._result)
             result.reshape(-1)[self._flat(vertices)] = self._partial(terms, vertices).reshape(-1)
         flat = result.reshape(-1)
         for idx, disp in additions:
@@ -365,12 +368,27 @@ class PoseSum:
         if not terms:
             return self.rest.copy()
         n = self.rest.shape[0]
-        result = np.empty_like(self.start)
+        result = self._buffer()
         first = terms[0]
         set_own(result, self.start, first.support.slot_map(n), self._own(first), first.turn, compiled=self.compiled)
         for t in terms[1:]:
             self._add(result, t)
         return result
+
+    def _buffer(self) -> np.ndarray:
+        """(n, 3) float64 memory for the next result: the result before the last one when nothing but
+        this sum holds it any more (CPython's reference count: no caller's variable, view or
+        buffer), else a new array, kept with the last result for the next call.
+
+        A new array is fresh pages the kernel zeroes on first touch: at 2,767,426 vertices (66 MB)
+        that was a fifth of a drag event (21 ms against 17 ms with the memory reused)."""
+        for b in self._spares:
+            if b is not self._result and sys.getrefcount(b) == 3:  # the list, ``b`` and the call's argument
+                b.flags.writeable = True
+                return b
+        b = np.empty_like(self.start)
+        self._spares = [x for x in self._spares if x is self._result] + [b]  # one held elsewhere is its holder's
+        return b
 
     def _partial(self, terms: list[Term], vertices: np.ndarray) -> np.ndarray:
         """(v, 3) the sum at ``vertices`` (sorted): the full pass's additions there, in its order."""

@@ -153,3 +153,30 @@ def test_the_support_is_where_weights_and_influence_do_not_vanish():
     everywhere = restrict(binding, None, None)
     assert everywhere.weights is None and everywhere.vertices.size == np.count_nonzero(
         groups != binding.identity_group)
+
+
+def test_a_result_still_held_is_never_written_again():
+    """The sum reuses the memory of an earlier result only when nothing else holds it: every result
+    a caller kept keeps its values through later drags, and one let go is reused."""
+    mesh, doc, trunk, branch = posed_t()
+    kept, copies = [], []
+    for k in range(6):
+        doc.rotate_joint(trunk if k % 2 else branch, 1, rot(3 + k))
+        kept.append(doc.positions)
+        copies.append(np.array(doc.positions))
+        assert not kept[-1].flags.writeable
+    for held, copy in zip(kept, copies):
+        assert np.array_equal(held, copy)
+    assert len({id(a) for a in kept}) == len(kept)
+    view = doc.positions[:5]  # a view holds its base
+    before = np.array(view)
+    doc.rotate_joint(trunk, 1, rot(4))
+    doc.rotate_joint(trunk, 1, rot(4))
+    assert np.array_equal(view, before)
+    kept.clear()
+    del view
+    addresses = set()
+    for k in range(4):
+        doc.rotate_joint(trunk, 1, rot(2))
+        addresses.add(doc.positions.__array_interface__["data"][0])
+    assert len(addresses) <= 2
