@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, nogil=True)
 def headlight_into(normals, light, albedo, out):  # pragma: no cover (compiled)
     """Write the headlit colours of ``normals`` (n, 3) float32 into ``out`` (n, 3) float32.
 

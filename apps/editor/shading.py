@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 import sdeform
+from sdeform.threads import bounds, run_pieces
 
 #: Base colour of the model and the tints of region-of-interest colouring (linear RGB).
 BASE_COLOUR = np.array([0.78, 0.74, 0.68], dtype=np.float32)
@@ -82,7 +83,8 @@ def _compiled_headlight():
     return _KERNEL[0]
 
 
-def headlight(normals: np.ndarray, view_direction, albedo: np.ndarray, compiled: bool | None = None) -> np.ndarray:
+def headlight(normals: np.ndarray, view_direction, albedo: np.ndarray, compiled: bool | None = None,
+              out: np.ndarray | None = None) -> np.ndarray:
     """(n, 3) float32 C-ordered vertex colours lit by a light at the eye, two-sided.
 
     ``view_direction`` is the camera's forward vector; ``albedo`` is (3,) or
@@ -90,7 +92,9 @@ def headlight(normals: np.ndarray, view_direction, albedo: np.ndarray, compiled:
     specular lobe shows curvature while dragging. Normals need not be unit:
     the cosine divides by their length (zero ones shade as ambient).
     ``compiled``: the one-pass numba kernel (None: from ``COMPILED_FROM``
-    vertices on, when numba is there), else numpy.
+    vertices on, when numba is there; its pieces shared with a helper
+    thread, :mod:`sdeform.threads`), else numpy. ``out``: an (n, 3) float32
+    C-ordered array to write them into.
     """
     n = np.ascontiguousarray(normals, dtype=np.float32)
     d = -np.asarray(view_direction, dtype=np.float32)
@@ -98,8 +102,10 @@ def headlight(normals: np.ndarray, view_direction, albedo: np.ndarray, compiled:
     albedo = np.ascontiguousarray(albedo, dtype=np.float32).reshape(-1, 3)
     kernel = _compiled_headlight() if compiled is not False and (compiled or len(n) >= COMPILED_FROM) else None
     if kernel is not None:
-        out = np.empty((len(n), 3), dtype=np.float32)
-        kernel(n, d, albedo, out)
+        if out is None:
+            out = np.empty((len(n), 3), dtype=np.float32)
+        run_pieces(kernel, [(n[lo:hi], d, albedo if albedo.shape[0] == 1 else albedo[lo:hi], out[lo:hi])
+                            for lo, hi in bounds(len(n))])
         return out
     # Two-sided (scans have open and flipped patches); no BLAS call for a (n, 3) @ (3,) product.
     lambert = np.abs(n[:, 0] * d[0] + n[:, 1] * d[1] + n[:, 2] * d[2])
@@ -114,7 +120,9 @@ def headlight(normals: np.ndarray, view_direction, albedo: np.ndarray, compiled:
     shade = 0.22 + 0.78 * lambert
     colours = albedo * shade[:, None]  # (n, 3) C-ordered whether the albedo is one colour or one a vertex
     colours += (0.18 * specular)[:, None]
-    return np.clip(colours, 0.0, 1.0, out=colours)
+    if out is None:
+        return np.clip(colours, 0.0, 1.0, out=colours)
+    return np.clip(colours, 0.0, 1.0, out=out)
 
 
 def region_albedo(n_vertices: int, curves, selected: int | None = None) -> np.ndarray:
