@@ -218,11 +218,11 @@ class SceneView:
         cloud.point.colors = o3d.core.Tensor(colours)
         self.scene.scene.update_geometry(MARKER, cloud, rendering.Scene.UPDATE_POINTS_FLAG
                                          | rendering.Scene.UPDATE_COLORS_FLAG)
-        self._keep(cloud, serial)
+        self._keep(cloud, None, serial)
 
     # -- memory Filament reads later ---------------------------------------------------
 
-    def _keep(self, cloud, buffers: tuple, frame: int) -> None:
+    def _keep(self, cloud, buffers: tuple | None, frame: int) -> None:
         """Keep an uploaded cloud alive until frame ``frame`` (the next frame marked) is on screen.
 
         Filament uploads from the cloud's memory later, on its render thread, without
@@ -230,7 +230,7 @@ class SceneView:
         pushes an upload every turn of the loop while Filament is behind (0.1-0.5 s a
         frame, dropped frames between), so more than 16 could be waiting: a freed one was
         read as garbage (a nearly black, tinted frame of a bone drag, issue 15). A released
-        upload's arrays (``buffers``) are written again by a later push.
+        upload's arrays (``buffers``, None for the marker's) are written again by a later push.
         """
         now = time.perf_counter()
         self._uploads.append((frame, now, cloud, buffers))
@@ -246,7 +246,7 @@ class SceneView:
             return
         old, recent = self._uploads[:-KEEP_UPLOADS], self._uploads[-KEEP_UPLOADS:]
         kept = [u for u in old if still_read(u)]
-        self._free += [u[3] for u in old if not still_read(u)]
+        self._free += [u[3] for u in old if u[3] is not None and not still_read(u)]
         self._uploads = kept + recent
 
     # -- curves and control points ---------------------------------------------
