@@ -25,7 +25,7 @@ from sdeform.mesh import normalised
 from .latency import marker_colour
 from .gizmo import HANDLE_PX, RING_PX, SCALE_AXES, Gizmo
 from .overlay import depth_buffer, hidden, link_segments, to_front
-from .shading import BASE_COLOUR, CarriedNormals, headlight, region_albedo
+from .shading import BASE_COLOUR, CarriedNormals, headlight, region_albedo, shade_for_upload
 
 MESH = "model"
 STROKE = "stroke"
@@ -142,13 +142,13 @@ class SceneView:
         normals during a drag.
         """
         t0 = time.perf_counter()
-        buffers = self._upload_buffers(len(positions))
-        np.copyto(buffers[0], positions)  # float64 to float32, into memory no upload in flight reads
-        self.positions = buffers[0]
-        self.normals = self.exact_normals(self.positions) if normals is None else np.asarray(normals, dtype=np.float32)
+        self.normals = self.exact_normals(positions) if normals is None else np.asarray(normals, dtype=np.float32)
         if albedo is not None:
             self.albedo = albedo
-        self._push(buffers, points=True)
+        buffers = self._upload_buffers(len(positions))  # memory no upload in flight reads
+        shade_for_upload(positions, self.normals, self.view_direction, self.albedo, *buffers)
+        self.positions = buffers[0]
+        self._send(buffers, points=True)
         self.last_update_ms = (time.perf_counter() - t0) * 1e3
         return self.last_update_ms
 
@@ -160,8 +160,9 @@ class SceneView:
         self.view_direction = forward
         buffers = self._upload_buffers(len(self.positions))
         np.copyto(buffers[0], self.positions)
+        headlight(self.normals, self.view_direction, self.albedo, out=buffers[1])
         self.positions = buffers[0]
-        self._push(buffers, points=False)
+        self._send(buffers, points=False)
         return True
 
     def _upload_buffers(self, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -176,9 +177,9 @@ class SceneView:
                 return pair
         return np.empty((n, 3), dtype=np.float32), np.empty((n, 3), dtype=np.float32)
 
-    def _push(self, buffers: tuple[np.ndarray, np.ndarray], points: bool) -> None:
+    def _send(self, buffers: tuple[np.ndarray, np.ndarray], points: bool) -> None:
+        """Hand Open3D the model's new positions (if ``points``) and colours, ``buffers``."""
         positions, colours = buffers
-        headlight(self.normals, self.view_direction, self.albedo, out=colours)
         # Shared, not copied: the pair is not written again until it is released (_keep).
         cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor.from_numpy(positions))
         cloud.point.colors = o3d.core.Tensor.from_numpy(colours)

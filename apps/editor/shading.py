@@ -73,14 +73,37 @@ _KERNEL: list = []
 
 
 def _compiled_headlight():
-    """The compiled headlight pass, or None without numba (imported on first use)."""
+    """The compiled passes (headlight_into, shade_and_copy), or None without numba (imported on first use)."""
     if not _KERNEL:
         try:
-            from ._shading_jit import headlight_into
+            from ._shading_jit import headlight_into, shade_and_copy
         except ImportError:  # numba missing: the numpy version gives the same colours, slower
-            headlight_into = None
-        _KERNEL.append(headlight_into)
+            _KERNEL.append(None)
+        else:
+            _KERNEL.append((headlight_into, shade_and_copy))
     return _KERNEL[0]
+
+
+def _light(view_direction) -> np.ndarray:
+    d = -np.asarray(view_direction, dtype=np.float32)
+    return d / np.linalg.norm(d)
+
+
+def shade_for_upload(positions: np.ndarray, normals: np.ndarray, view_direction, albedo: np.ndarray,
+                     positions_out: np.ndarray, colours_out: np.ndarray) -> None:
+    """What the editor uploads each event: ``positions`` (n, 3) as float32 into ``positions_out`` and
+    the :func:`headlight` colours into ``colours_out``, compiled in one pass over the vertices (in
+    pieces shared with a helper thread) from ``COMPILED_FROM`` vertices on."""
+    n = np.ascontiguousarray(normals, dtype=np.float32)
+    kernels = _compiled_headlight() if len(n) >= COMPILED_FROM else None
+    if kernels is None:
+        np.copyto(positions_out, positions)
+        headlight(n, view_direction, albedo, compiled=False, out=colours_out)
+        return
+    p = np.ascontiguousarray(positions, dtype=np.float64)
+    d, albedo = _light(view_direction), np.ascontiguousarray(albedo, dtype=np.float32).reshape(-1, 3)
+    run_pieces(kernels[1], [(p[lo:hi], n[lo:hi], d, albedo if albedo.shape[0] == 1 else albedo[lo:hi],
+                             positions_out[lo:hi], colours_out[lo:hi]) for lo, hi in bounds(len(n))])
 
 
 def headlight(normals: np.ndarray, view_direction, albedo: np.ndarray, compiled: bool | None = None,
@@ -97,15 +120,14 @@ def headlight(normals: np.ndarray, view_direction, albedo: np.ndarray, compiled:
     C-ordered array to write them into.
     """
     n = np.ascontiguousarray(normals, dtype=np.float32)
-    d = -np.asarray(view_direction, dtype=np.float32)
-    d /= np.linalg.norm(d)
+    d = _light(view_direction)
     albedo = np.ascontiguousarray(albedo, dtype=np.float32).reshape(-1, 3)
-    kernel = _compiled_headlight() if compiled is not False and (compiled or len(n) >= COMPILED_FROM) else None
-    if kernel is not None:
+    kernels = _compiled_headlight() if compiled is not False and (compiled or len(n) >= COMPILED_FROM) else None
+    if kernels is not None:
         if out is None:
             out = np.empty((len(n), 3), dtype=np.float32)
-        run_pieces(kernel, [(n[lo:hi], d, albedo if albedo.shape[0] == 1 else albedo[lo:hi], out[lo:hi])
-                            for lo, hi in bounds(len(n))])
+        run_pieces(kernels[0], [(n[lo:hi], d, albedo if albedo.shape[0] == 1 else albedo[lo:hi], out[lo:hi])
+                                for lo, hi in bounds(len(n))])
         return out
     # Two-sided (scans have open and flipped patches); no BLAS call for a (n, 3) @ (3,) product.
     lambert = np.abs(n[:, 0] * d[0] + n[:, 1] * d[1] + n[:, 2] * d[2])

@@ -526,6 +526,34 @@ def test_compiled_headlight_gives_the_numpy_colours(per_vertex):
     assert np.ptp(plain[4:, 0]) > 0.3  # the light really varies with the normals
 
 
+@pytest.mark.parametrize("per_vertex", [False, True])
+def test_the_upload_pass_writes_float32_positions_and_the_headlight_colours(per_vertex, monkeypatch):
+    """The editor's per-event pass (compiled above ``COMPILED_FROM`` vertices, in pieces shared with a
+    helper thread): positions rounded to float32 exactly as numpy rounds them, colours as the
+    headlight's, on one and on two threads."""
+    pytest.importorskip("numba")
+    from sdeform import threads
+    from sdeform_apps.editor import shading
+
+    n = shading.COMPILED_FROM + 1001
+    rng = np.random.default_rng(5)
+    positions = rng.normal(size=(n, 3)) * 1e3
+    normals = (rng.normal(size=(n, 3)) * rng.uniform(0.2, 3.0, size=(n, 1))).astype(np.float32)
+    albedo = rng.uniform(size=(n, 3)) if per_vertex else np.array([0.78, 0.74, 0.68])
+    monkeypatch.setattr(threads, "MIN_PIECE", 1000)
+    before = threads.count()
+    try:
+        for count in (1, 2):
+            threads.set_count(count)
+            p_out, c_out = np.full((n, 3), np.nan, np.float32), np.full((n, 3), np.nan, np.float32)
+            shading.shade_for_upload(positions, normals, (0.3, -0.2, -0.9), albedo, p_out, c_out)
+            assert np.array_equal(p_out, positions.astype(np.float32))
+            np.testing.assert_allclose(c_out, headlight(normals, (0.3, -0.2, -0.9), albedo, compiled=False),
+                                       atol=2e-6)
+    finally:
+        threads.set_count(before)
+
+
 # -- suggestive-contour lines shown before they are curves -----------------------------------------
 
 
