@@ -129,6 +129,7 @@ class Deformer:
         self._current: dict[int, Curve] = {}  # the curves of the last positions(), to bind on demand
         self.scheme_lookup: Callable | None = None
         self._sum: PoseSum | None = None
+        self._transported: dict = {}  # curve id -> (rest frames, (control points' bytes, constraints), frames)
         self._direction_sum: tuple | None = None  # (rest directions, the PoseSum of their carried values)
         self._world_key = None
         self._last_call = None  # ((curves, links), result) of the last call
@@ -304,7 +305,7 @@ class Deformer:
         if stretch is None and (pts is curve.rest_control_points or np.array_equal(pts, curve.rest_control_points)):
             frames = rest  # exactly: an unedited curve displaces by exactly zero
         elif stretch is None:
-            frames = transported_frames(pts, self.tangents(curve, pts), rest)
+            frames = self._transported_frames(curve, rest)
         else:  # each segment's chord times its factor, each tangent times its point's: a segment whose
             # factors are all 1 keeps its shape, bit for bit
             tangents = self.tangents(curve, pts) * stretch[1][:, None]
@@ -321,6 +322,20 @@ class Deformer:
             adjust = getattr(constraint, "adjust_frames", None)
             if adjust is not None:
                 frames = adjust(frames, rest, self.radii(curve), **params)
+        return frames
+
+    def _transported_frames(self, curve: Curve, rest: FrameField) -> FrameField:
+        """The curve's rest frames transported along its control points, before any twist or scale:
+        kept for the curve's last control points, so that a joint's turn, which asks for the frames it
+        will give to work out its twist (``Document.rotate_joint``), and the positions then computed
+        with that twist transport them once."""
+        pts = curve.control_points
+        key = (pts.tobytes(), curve.constraints)
+        hit = self._transported.get(curve.id)
+        if hit is not None and hit[0] is rest and hit[1] == key:
+            return hit[2]
+        frames = transported_frames(pts, self.tangents(curve, pts), rest)
+        self._transported[curve.id] = (rest, key, frames)
         return frames
 
     def radii(self, curve: Curve) -> np.ndarray:
