@@ -279,6 +279,8 @@ class PoseSum:
         self._owns: dict = {}  # id(support) -> (support, delta, (m, 3) float32 own displacement, finite)
         self._finite_additions: dict = {}  # id(displacement) -> (displacement, every value finite)
         self._spares: list = []  # results written earlier, whose memory the next one may reuse (_buffer)
+        self._before: np.ndarray | None = None  # the result before the last one
+        self._changed_last: np.ndarray | None = None  # where the last result differs from it (None: anywhere)
         self.finite = True
 
     def positions(self, terms: list[Term], additions: list) -> np.ndarray:
@@ -290,13 +292,20 @@ class PoseSum:
             result = self._full(terms)
         else:
             result = self._buffer()
-            np.copyto(result, self._result)
+            if result is self._before and self._changed_last is not None:
+                # it holds the result before the last one: bring it up to the last where that changed
+                # (a child's drag: its support, not the whole mesh)
+                last = self._flat(self._changed_last)
+                result.reshape(-1)[last] = self._result.reshape(-1)[last]
+            else:
+                np.copyto(result, self._result)
             result.reshape(-1)[self._flat(vertices)] = self._partial(terms, vertices).reshape(-1)
         flat = result.reshape(-1)
-        for idx, disp in additions:
+        for idx, disp in additions:  # their vertices are among the partial pass's
             flat[self._flat(idx)] += disp.reshape(-1)
         result.flags.writeable = False
         self.finite = self._all_finite(terms, additions)
+        self._before, self._changed_last = self._result, vertices
         self._terms, self._additions, self._result = tuple(terms), tuple(additions), result
         if len(self._owns) > len(terms):  # keep only the current terms' own displacements
             current = {id(t.support) for t in terms}
@@ -383,7 +392,8 @@ class PoseSum:
         A new array is fresh pages the kernel zeroes on first touch: at 2,767,426 vertices (66 MB)
         that was a fifth of a drag event (21 ms against 17 ms with the memory reused)."""
         for b in self._spares:
-            if b is not self._result and sys.getrefcount(b) == 3:  # the list, ``b`` and the call's argument
+            # held by the list, ``b``, the call's argument and, the result before the last, ``_before``
+            if b is not self._result and sys.getrefcount(b) == 3 + (b is self._before):
                 b.flags.writeable = True
                 return b
         b = np.empty_like(self.start)

@@ -180,3 +180,15 @@ def test_a_result_still_held_is_never_written_again():
         doc.rotate_joint(trunk, 1, rot(2))
         addresses.add(doc.positions.__array_interface__["data"][0])
     assert len(addresses) <= 2
+
+
+def test_drags_of_a_child_and_its_parent_in_turn_equal_full_passes():
+    """Partial passes one after another (each result written into the memory of the one before the
+    last, brought up to date where the last one changed) give a full pass's bits at every step."""
+    mesh, doc, trunk, branch = posed_t()
+    for k in range(8):
+        cid, index = [(branch, 0), (branch, 0), (branch, 1), (trunk, 1)][k % 4]
+        doc.rotate_joint(cid, index, rot(4 - k))
+        got = np.array(doc.positions)
+        terms, additions = terms_and_additions(doc)
+        assert np.array_equal(got, PoseSum(mesh.vertices).positions(terms, additions)), k
