@@ -294,12 +294,13 @@ class PoseSum:
             result = self._buffer()
             if result is self._before and self._changed_last is not None:
                 # it holds the result before the last one: bring it up to the last where that changed
-                # (a child's drag: its support, not the whole mesh)
-                last = self._flat(self._changed_last)
-                result.reshape(-1)[last] = self._result.reshape(-1)[last]
+                # and the partial pass will not write (a child's drag: nowhere, the same support)
+                if self._changed_last is not vertices:
+                    last = self._flat(self._changed_last)
+                    result.reshape(-1)[last] = self._result.reshape(-1)[last]
             else:
                 np.copyto(result, self._result)
-            result.reshape(-1)[self._flat(vertices)] = self._partial(terms, vertices).reshape(-1)
+            self._partial(result, terms, vertices)
         flat = result.reshape(-1)
         for idx, disp in additions:  # their vertices are among the partial pass's
             flat[self._flat(idx)] += disp.reshape(-1)
@@ -400,14 +401,13 @@ class PoseSum:
         self._spares = [x for x in self._spares if x is self._result] + [b]  # one held elsewhere is its holder's
         return b
 
-    def _partial(self, terms: list[Term], vertices: np.ndarray) -> np.ndarray:
-        """(v, 3) the sum at ``vertices`` (sorted): the full pass's additions there, in its order."""
-        if not terms:
-            return self.rest[vertices]
-        acc = self.start.reshape(-1)[self._flat(vertices)].reshape(-1, 3)
+    def _partial(self, result: np.ndarray, terms: list[Term], vertices: np.ndarray) -> None:
+        """Write the sum at ``vertices`` (sorted) into ``result``: the full pass's additions there, in
+        its order, each term's straight into the vertices it moves."""
+        flat = self._flat(vertices)
+        result.reshape(-1)[flat] = (self.start if terms else self.rest).reshape(-1)[flat]
         for t in terms:
-            self._add(acc, t, *self._plan(t.support, vertices))
-        return acc
+            self._add(result, t, *self._plan(t.support, vertices))
 
     def _add(self, out: np.ndarray, term: Term, targets: np.ndarray | None = None,
              rows: np.ndarray | None = None) -> None:
@@ -441,13 +441,13 @@ class PoseSum:
         return found[1]
 
     def _plan(self, support: Support, vertices: np.ndarray):
-        """(positions in ``vertices``, rows of the support) of the vertices both hold."""
+        """(vertices, their rows of the support) of the ``vertices`` the support holds, ascending."""
         key = (id(support), id(vertices))
         found = self._plans.get(key)
         if found is not None and found[0] is support and found[1] is vertices:
             return found[2]
         slots = support.slot_map(self.rest.shape[0])[vertices]
         at = np.flatnonzero(slots >= 0)
-        plan = (at, slots[at])
+        plan = (vertices[at], slots[at])
         self._plans[key] = (support, vertices, plan)
         return plan
