@@ -84,3 +84,44 @@ def test_bind_vertices_only(benchmark, armadillo_mesh, level):
     all_vertices = np.arange(mesh.n_vertices)
     empty = np.zeros(0, dtype=np.int64)
     benchmark(bind_vertices, mesh.vertices, frames, all_vertices, empty, empty)
+
+
+@pytest.mark.parametrize("threads", [pytest.param(1, id="1thread"), pytest.param(2, id="2threads")])
+@pytest.mark.parametrize("level", LEVELS + [pytest.param(3, id="2767426")])
+def test_drag_beside_copy(benchmark, armadillo_mesh, level, threads):
+    """Issue 17's figure: one drag event through the Document (a whole-mesh curve's control point
+    moved, ``doc.positions`` read) on one thread or shared with a helper (``sdeform.threads``), each
+    round also timing a numpy copy of 9 float32 a vertex; the medians and their ratio in
+    ``extra_info``."""
+    import time
+
+    from sdeform import threads as work
+
+    mesh = armadillo_mesh(level)
+    doc, cid = bound_document(mesh)
+    base = np.array(doc.curves[cid].control_points[2])
+    src = np.ones(mesh.n_vertices * 9, dtype=np.float32)
+    dst = np.empty_like(src)
+    times: list[list[float]] = [[], []]
+    step = iter(range(10**9))
+
+    def event():
+        i = next(step)
+        t = time.perf_counter()
+        doc.move_control_points(cid, {2: base + (0.001 * (i % 50 + 1), 0.0, 0.0)}, drag="bench")
+        doc.positions
+        t1 = time.perf_counter()
+        np.copyto(dst, src)
+        times[0].append(t1 - t)
+        times[1].append(time.perf_counter() - t1)
+
+    before = work.count()
+    work.set_count(threads)
+    try:
+        warmup = 10
+        benchmark.pedantic(event, rounds={1: 300, 2: 150, 3: 60}[level], warmup_rounds=warmup)
+    finally:
+        work.set_count(before)
+    update, copy = (float(np.median(t[warmup:])) * 1e3 for t in times)
+    benchmark.extra_info.update(vertices=mesh.n_vertices, threads=threads, update_ms=round(update, 3),
+                                copy_ms=round(copy, 3), update_over_copy=round(update / copy, 2))

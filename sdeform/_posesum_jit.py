@@ -21,7 +21,9 @@ operation (float32 products summed over the features in order, the turn's
 products summed in float64 left to right; no fast-math, so no reassociation
 and no fused multiply-add), so both give the same bits; rows are
 independent (each writes its own vertex), so the thread count does not
-change the result either. Compiled on first use and cached on disk
+change the result either: ``sdeform.posesum`` calls them on pieces (slices
+of the rows or vertices) shared with a helper thread, and they release the
+GIL (``nogil``) so that the pieces run at once. Compiled on first use and cached on disk
 (``cache=True``).
 """
 

@@ -10,15 +10,19 @@ its rows in the binding's group order). Each frame a term is one small (G, 7, 3)
 change per group; one pass over the support computes its own displacement
 ``f @ D[g]`` times the weights, kept while the term's matrices do not change,
 and one pass adds it, turned by a child's world map, into the sum
-(compiled, ``sdeform._posesum_jit``; the numpy functions here are the
-reference and the fallback, to the bit).
+(compiled, ``sdeform._posesum_jit``, each pass cut into pieces that this
+thread and a helper claim, :mod:`sdeform.threads`; the numpy functions here
+are the reference and the fallback, to the bit).
 
 Adding a zero changes nothing except ``-0.0 + 0.0``; the sum therefore starts
 from ``rest + 0.0`` (no negative zeros), so a vertex skipped by a term and a
 vertex the term adds zero to have the same bits, and :class:`PoseSum` may,
 when only some terms changed, recompute only the vertices they can move (the
 union of their supports, and every fixed addition) and keep the rest of the previous
-result: the same additions, in the same order, as a full pass.
+result: the same additions, in the same order, as a full pass. A result is written
+into the memory of the one before the last when nothing outside the sum holds that
+any more (brought up to date where the last pass changed it): no fresh pages and,
+for a child's drag, no copy of the whole mesh.
 """
 
 from __future__ import annotations
@@ -36,7 +40,8 @@ PARTIAL_LIMIT = 0.5
 #: A turn (a child's world map) whose entries are all below this keeps a sum of finite float32
 #: displacements finite in float64 (3.4e38 * 3 * 1e200 terms' worth of headroom).
 TURN_LIMIT = 1e100
-#: Rows per chunk of the compiled pass (a run of one group's rows: the unit a parallel pass would share out).
+#: Rows per chunk of the compiled pass (a run of one group's rows; a pass's pieces, shared between
+#: threads by :mod:`sdeform.threads`, are whole chunks).
 CHUNK = 2048
 
 
