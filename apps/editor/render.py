@@ -90,8 +90,8 @@ class SceneView:
         self.line_material = _material("unlitLine", line_width=3.0)
         self.stroke_material = _material("unlitLine", line_width=2.0)
         self.point_material = _material("defaultLit")
-        self._uploads: list = []  # (frame that first draws it, time, cloud, its arrays): memory Filament may still read
-        self._free: list = []  # (positions, colours) arrays of released uploads, to write again
+        self._uploads: list = []  # (frame number that first draws it, time, cloud): memory Filament may still read
+        self._staging: tuple | None = None  # (positions, colours) float32 the model's uploads are written into
         self._marked = 0  # number of the last frame marker set
         self._shown: dict[str, str] = {}  # key -> scene name of the geometry shown for it
         self._retired: list[tuple[str, int]] = []  # (scene name, tick after which to remove it)
@@ -145,10 +145,10 @@ class SceneView:
         self.normals = self.exact_normals(positions) if normals is None else np.asarray(normals, dtype=np.float32)
         if albedo is not None:
             self.albedo = albedo
-        buffers = self._upload_buffers(len(positions))  # memory no upload in flight reads
-        shade_for_upload(positions, self.normals, self.view_direction, self.albedo, *buffers)
-        self.positions = buffers[0]
-        self._send(buffers, points=True)
+        staged = self._staged(len(positions))
+        shade_for_upload(positions, self.normals, self.view_direction, self.albedo, *staged)
+        self.positions = staged[0]
+        self._send(staged, points=True)
         self.last_update_ms = (time.perf_counter() - t0) * 1e3
         return self.last_update_ms
 
@@ -158,34 +158,31 @@ class SceneView:
         if self._tmesh is None or np.allclose(forward, self.view_direction, atol=1e-4):
             return False
         self.view_direction = forward
-        buffers = self._upload_buffers(len(self.positions))
-        np.copyto(buffers[0], self.positions)
-        headlight(self.normals, self.view_direction, self.albedo, out=buffers[1])
-        self.positions = buffers[0]
-        self._send(buffers, points=False)
+        staged = self._staged(len(self.positions))
+        np.copyto(staged[0], self.positions)
+        headlight(self.normals, self.view_direction, self.albedo, out=staged[1])
+        self.positions = staged[0]
+        self._send(staged, points=False)
         return True
 
-    def _upload_buffers(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """(positions, colours) (n, 3) float32 arrays no upload in flight reads: a released pair, or new.
+    def _staged(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """(positions, colours) (n, 3) float32 arrays to write an upload into, the same ones every event
+        (Open3D copies them): new arrays were 2 x 512 fresh pages an event at 172,966 vertices."""
+        if self._staging is None or self._staging[0].shape[0] != n:
+            self._staging = (np.empty((n, 3), dtype=np.float32), np.empty((n, 3), dtype=np.float32))
+        return self._staging
 
-        Reused rather than allocated per event: a new 2 MB array is 512 fresh pages, and at
-        172,966 vertices the page faults of a pushed positions-and-colours pair cost 2.4 ms
-        (0.2 ms with the memory reused, this machine)."""
-        while self._free:
-            pair = self._free.pop()
-            if pair[0].shape[0] == n:
-                return pair
-        return np.empty((n, 3), dtype=np.float32), np.empty((n, 3), dtype=np.float32)
-
-    def _send(self, buffers: tuple[np.ndarray, np.ndarray], points: bool) -> None:
-        """Hand Open3D the model's new positions (if ``points``) and colours, ``buffers``."""
-        positions, colours = buffers
-        # Shared, not copied: the pair is not written again until it is released (_keep).
-        cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor.from_numpy(positions))
-        cloud.point.colors = o3d.core.Tensor.from_numpy(colours)
+    def _send(self, staged: tuple[np.ndarray, np.ndarray], points: bool) -> None:
+        """Hand Open3D the model's positions (if ``points``) and colours."""
+        positions, colours = staged
+        # Copies: Tensor.from_numpy's zero-copy buffers came out as noise on screen, and in an
+        # editor drag test they made Open3D's draws ever slower (ticks of 1 s growing to 16 s,
+        # against 0.15-0.4 s with copies in the same test).
+        cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(positions))
+        cloud.point.colors = o3d.core.Tensor(colours)
         flags = rendering.Scene.UPDATE_COLORS_FLAG | (rendering.Scene.UPDATE_POINTS_FLAG if points else 0)
         self.scene.scene.update_geometry(MESH, cloud, flags)
-        self._keep(cloud, buffers, self._marked + 1)
+        self._keep(cloud, self._marked + 1)
 
     # -- the frame marker --------------------------------------------------------
 
@@ -219,36 +216,30 @@ class SceneView:
         cloud.point.colors = o3d.core.Tensor(colours)
         self.scene.scene.update_geometry(MARKER, cloud, rendering.Scene.UPDATE_POINTS_FLAG
                                          | rendering.Scene.UPDATE_COLORS_FLAG)
-        self._keep(cloud, None, serial)
+        self._keep(cloud, serial)
 
     # -- memory Filament reads later ---------------------------------------------------
 
-    def _keep(self, cloud, buffers: tuple | None, frame: int) -> None:
+    def _keep(self, cloud, frame: int) -> None:
         """Keep an uploaded cloud alive until frame ``frame`` (the next frame marked) is on screen.
 
         Filament uploads from the cloud's memory later, on its render thread, without
         copying it. The last 16 clouds were kept before, but under a software GPU a drag
         pushes an upload every turn of the loop while Filament is behind (0.1-0.5 s a
         frame, dropped frames between), so more than 16 could be waiting: a freed one was
-        read as garbage (a nearly black, tinted frame of a bone drag, issue 15). A released
-        upload's arrays (``buffers``, None for the marker's) are written again by a later push.
+        read as garbage (a nearly black, tinted frame of a bone drag, issue 15).
         """
         now = time.perf_counter()
-        self._uploads.append((frame, now, cloud, buffers))
-        self._release(lambda u: now - u[1] < UPLOAD_SECONDS)
+        self._uploads.append((frame, now, cloud))
+        if len(self._uploads) > KEEP_UPLOADS:
+            old, recent = self._uploads[:-KEEP_UPLOADS], self._uploads[-KEEP_UPLOADS:]
+            self._uploads = [u for u in old if now - u[1] < UPLOAD_SECONDS] + recent
 
     def uploads_done(self, shown: int) -> None:
         """Frame ``shown`` is on the screen: every upload made before it was handed has been read."""
-        self._release(lambda u: u[0] > shown)
-
-    def _release(self, still_read) -> None:
-        """Let go of the uploads older than the last ``KEEP_UPLOADS`` that ``still_read`` says are not."""
-        if len(self._uploads) <= KEEP_UPLOADS:
-            return
-        old, recent = self._uploads[:-KEEP_UPLOADS], self._uploads[-KEEP_UPLOADS:]
-        kept = [u for u in old if still_read(u)]
-        self._free += [u[3] for u in old if u[3] is not None and not still_read(u)]
-        self._uploads = kept + recent
+        if len(self._uploads) > KEEP_UPLOADS:
+            old, recent = self._uploads[:-KEEP_UPLOADS], self._uploads[-KEEP_UPLOADS:]
+            self._uploads = [u for u in old if u[0] > shown] + recent
 
     # -- curves and control points ---------------------------------------------
 
