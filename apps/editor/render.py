@@ -175,9 +175,9 @@ class SceneView:
     def _send(self, staged: tuple[np.ndarray, np.ndarray], points: bool) -> None:
         """Hand Open3D the model's positions (if ``points``) and colours."""
         positions, colours = staged
-        # Copies: Tensor.from_numpy's zero-copy buffers came out as noise on screen, and in an
-        # editor drag test they made Open3D's draws ever slower (ticks of 1 s growing to 16 s,
-        # against 0.15-0.4 s with copies in the same test).
+        # Copies: Tensor.from_numpy's zero-copy buffers came out as noise on screen, and in the
+        # one run of the 50-drag window test with them (kept until their frame was on screen)
+        # Open3D's draws stalled for ever longer (docs/benchmarks.md, eighth session).
         cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(positions))
         cloud.point.colors = o3d.core.Tensor(colours)
         flags = rendering.Scene.UPDATE_COLORS_FLAG | (rendering.Scene.UPDATE_POINTS_FLAG if points else 0)
