@@ -111,3 +111,26 @@ def test_linked_curves_carry_directions_like_positions():
     # away from group boundaries of either binding (a step there, not a derivative) they agree
     assert close.mean() > 0.97
     assert (np.abs(got - d).max(axis=1) > 1e-3).mean() > 0.3
+
+
+def test_one_and_two_threads_carry_directions_to_the_same_bits(block_mesh, monkeypatch):
+    """The directions' pose sum runs in pieces shared with a helper thread like the positions'."""
+    pytest.importorskip("numba")
+    from sdeform import threads
+
+    monkeypatch.setattr(threads, "MIN_PIECE", 64)
+    d = random_directions(block_mesh.n_vertices, seed=4)
+    before = threads.count()
+    results = []
+    try:
+        for n in (1, 2):
+            threads.set_count(n)
+            doc, cid = new_doc(block_mesh)
+            doc.set_twist(cid, 3, 0.7)
+            doc.move_control_points(cid, {4: (2.0, 0.6, 0.2)})
+            results.append(doc.carried_directions(d))
+    finally:
+        threads.set_count(before)
+    assert len(threads.bounds(block_mesh.n_vertices)) > 1
+    assert not np.array_equal(results[0], d.astype(np.float32))
+    assert np.array_equal(results[0], results[1])
