@@ -129,8 +129,10 @@ def test_one_and_two_threads_carry_directions_to_the_same_bits(block_mesh, monke
             doc.set_twist(cid, 3, 0.7)
             doc.move_control_points(cid, {4: (2.0, 0.6, 0.2)})
             results.append(doc.carried_directions(d))
+            if n == 2:
+                cut = len(threads.bounds(block_mesh.n_vertices)) > 1
     finally:
         threads.set_count(before)
-    assert len(threads.bounds(block_mesh.n_vertices)) > 1
+    assert cut  # the pass was cut into pieces
     assert not np.array_equal(results[0], d.astype(np.float32))
     assert np.array_equal(results[0], results[1])

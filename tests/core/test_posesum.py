@@ -105,9 +105,11 @@ def test_one_and_two_threads_give_the_same_bits(monkeypatch):
             partial = np.array(pose_sum.positions(*terms_and_additions(doc)))
             doc.undo()
             results.append((full, partial))
+            if n == 2:
+                cut = len(threads.bounds(mesh.n_vertices)) > 1
     finally:
         threads.set_count(before)
-    assert len(threads.bounds(mesh.n_vertices)) > 1
+    assert cut  # the passes were cut into pieces
     assert np.array_equal(results[0][0], results[1][0]) and np.array_equal(results[0][1], results[1][1])
     assert not np.array_equal(results[0][0], results[0][1])
 
