@@ -10,10 +10,6 @@ import sys
 # synchronisation, which costs the most when the GUI and the renderer compete for cores.
 # Set before numpy is imported (it is not, until main() runs).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-# The same for the pose sum's passes (sdeform.threads): the editor keeps them on its own thread
-# unless asked (a software renderer draws on every core; with a helper thread the window tests
-# once saw Filament's handle arena fill and its draws stall for minutes: docs/editor.md).
-os.environ.setdefault("SDEFORM_THREADS", "1")
 
 
 def build_parser() -> argparse.ArgumentParser:
