@@ -188,6 +188,13 @@ def _turn_arguments(turn: np.ndarray | None) -> tuple:
     return (_NO_TURN, False) if turn is None else (np.ascontiguousarray(turn, dtype=np.float64), True)
 
 
+def _in_pieces(kernel, sliced: tuple, shared: tuple, before: tuple = ()) -> None:
+    """``kernel(*before, *sliced, *shared)`` over pieces of the rows of the ``sliced`` arrays (each
+    cut the same way), shared with a helper thread (:mod:`sdeform.threads`)."""
+    threads.run_pieces(kernel, [(*before, *(a[lo:hi] for a in sliced), *shared)
+                                for lo, hi in threads.bounds(sliced[0].shape[0])])
+
+
 def displacement(support: Support, delta: np.ndarray, compiled: bool | None = None) -> tuple[np.ndarray, bool]:
     """((m, 3) float32 the weighted displacement of every row of the support (a row's three together:
     the sums gather one row per vertex), whether every one is finite)."""
@@ -214,9 +221,7 @@ def add_own(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, own: np.ndar
     if kernels is None:
         add_own_numpy(out, targets, rows, own, turn)
     else:
-        turn = _turn_arguments(turn)
-        threads.run_pieces(kernels[1], [(out, targets[lo:hi], rows[lo:hi], own, *turn)
-                                        for lo, hi in threads.bounds(targets.shape[0])])
+        _in_pieces(kernels[1], (targets, rows), (own, *_turn_arguments(turn)), before=(out,))
 
 
 def add_own_at_slots(out: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
@@ -226,9 +231,7 @@ def add_own_at_slots(out: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: 
     if kernels is None:
         add_own_at_slots_numpy(out, slots, own, turn)
     else:
-        turn = _turn_arguments(turn)
-        threads.run_pieces(kernels[3], [(out[lo:hi], slots[lo:hi], own, *turn)
-                                        for lo, hi in threads.bounds(out.shape[0])])
+        _in_pieces(kernels[3], (out, slots), (own, *_turn_arguments(turn)))
 
 
 def set_own(out: np.ndarray, start: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
@@ -238,9 +241,7 @@ def set_own(out: np.ndarray, start: np.ndarray, slots: np.ndarray, own: np.ndarr
     if kernels is None:
         set_own_numpy(out, start, slots, own, turn)
     else:
-        turn = _turn_arguments(turn)
-        threads.run_pieces(kernels[2], [(out[lo:hi], start[lo:hi], slots[lo:hi], own, *turn)
-                                        for lo, hi in threads.bounds(out.shape[0])])
+        _in_pieces(kernels[2], (out, start, slots), (own, *_turn_arguments(turn)))
 
 
 @dataclass(frozen=True, eq=False)

@@ -113,7 +113,8 @@ class SceneView:
         """Show a new model (once per document): the one full upload."""
         if self.scene.has_geometry(MESH):
             self.scene.remove_geometry(MESH)
-        v = np.asarray(positions, dtype=np.float32)
+        v = self._staged(len(positions))[0]
+        np.copyto(v, positions)
         self.center = mesh.vertices.mean(axis=0)
         self.radius = float(np.linalg.norm(mesh.vertices - self.center, axis=1).max())
         tmesh = o3d.t.geometry.TriangleMesh()
@@ -158,10 +159,8 @@ class SceneView:
         if self._tmesh is None or np.allclose(forward, self.view_direction, atol=1e-4):
             return False
         self.view_direction = forward
-        staged = self._staged(len(self.positions))
-        np.copyto(staged[0], self.positions)
+        staged = self._staged(len(self.positions))  # the positions are its first array already
         headlight(self.normals, self.view_direction, self.albedo, out=staged[1])
-        self.positions = staged[0]
         self._send(staged, points=False)
         return True
 
