@@ -274,18 +274,25 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
     for a in atts:
         children.setdefault(a.parent, []).append(a)
 
-    def subtree(cid: int, seen: set) -> np.ndarray:
-        """(n,) bool: vertices owned by cid and its descendants, and their free far sides."""
-        mask = owner == cid
-        c = curves[cid]
-        parent_ends = [a.child_end for a in atts if a.child == cid]
-        for end in ("start", "end"):
-            if end not in parent_ends:  # the side away from the parent
-                mask |= (c.region == (START if end == "start" else END)) & (owner == -1)
-        for a in children.get(cid, []):
-            if a.child not in seen:
-                seen.add(a.child)
-                mask |= subtree(a.child, seen)
+    def subtree(top: int, seen: set) -> np.ndarray:
+        """(n,) bool: vertices owned by ``top`` and its descendants, and their free far sides.
+
+        (A walk with a list, not a recursive closure: that would be a reference cycle, keeping
+        the arrays it reaches until Python's cycle collector runs.)"""
+        mask = np.zeros(n, dtype=bool)
+        todo = [top]
+        while todo:
+            cid = todo.pop()
+            mask |= owner == cid
+            c = curves[cid]
+            parent_ends = [a.child_end for a in atts if a.child == cid]
+            for end in ("start", "end"):
+                if end not in parent_ends:  # the side away from the parent
+                    mask |= (c.region == (START if end == "start" else END)) & (owner == -1)
+            for a in children.get(cid, []):
+                if a.child not in seen:
+                    seen.add(a.child)
+                    todo.append(a.child)
         return mask
 
     result: dict[int, CurveBlend] = {}

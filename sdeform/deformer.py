@@ -624,29 +624,29 @@ class Deformer:
             parent.setdefault(a.child, a)  # a curve linked to two parents hangs from the first, as it is carried
         world: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
-        def resolve(cid: int, depth: int = 0):
-            if cid not in parent or depth > len(by_id):
-                return None
-            if cid in world:
-                return world[cid]
-            a = parent[cid]
+        def own_map(a) -> tuple[np.ndarray, np.ndarray]:
+            """The motion of the parent's frame at the joint of attachment ``a``, rest to now."""
             rest, now = self._setups[a.parent].rest, poses[a.parent].frames
-            k = frame_index(by_id[a.parent], a.parent_index)
             if now is rest:  # an unedited parent carries exactly nothing
-                L, t = np.eye(3), np.zeros(3)
-            else:
-                before = np.stack([rest.u[k], rest.v[k], rest.w[k]], axis=1)
-                after = np.stack([now.u_axis[k], now.v[k], now.w[k]], axis=1)
-                L = after @ before.T
-                t = now.positions[k] - L @ rest.positions[k]
-            up = resolve(a.parent, depth + 1)
-            if up is not None:
-                L, t = up[0] @ L, up[0] @ t + up[1]
-            world[cid] = (L, t)
-            return world[cid]
+                return np.eye(3), np.zeros(3)
+            k = frame_index(by_id[a.parent], a.parent_index)
+            before = np.stack([rest.u[k], rest.v[k], rest.w[k]], axis=1)
+            after = np.stack([now.u_axis[k], now.v[k], now.w[k]], axis=1)
+            L = after @ before.T
+            return L, now.positions[k] - L @ rest.positions[k]
 
-        for cid in parent:
-            resolve(cid)
+        for top in parent:
+            chain = []  # top, its parent, ... up to a resolved curve or a root (a cycle stops at its length)
+            cid = top
+            while cid in parent and cid not in world and len(chain) <= len(by_id):
+                chain.append(cid)
+                cid = parent[cid].parent
+            up = world.get(cid)
+            for cid in reversed(chain):  # from the root's side down
+                L, t = own_map(parent[cid])
+                if up is not None:
+                    L, t = up[0] @ L, up[0] @ t + up[1]
+                world[cid] = up = (L, t)
         return world
 
     def world_map(self, curve_id: int) -> tuple[np.ndarray, np.ndarray]:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import time
+import weakref
 from contextlib import contextmanager
 from typing import Any, Iterable, Mapping
 
@@ -90,7 +91,11 @@ class Document:
         self.version = 0
         self._running = False  # inside _run: the document refuses re-entrant changes
         self._bounds = mesh.bounding_sphere
-        self.history = CommandStack(self._run)
+        # The history reaches the document through a weak reference: no cycle, so a document
+        # nobody holds is freed at once (its arrays can be hundreds of MB), not at the next full
+        # collection of Python's cycle collector.
+        run = weakref.WeakMethod(self._run)
+        self.history = CommandStack(lambda command, direction: run()(command, direction))
         self._posed = None  # (positions, the mesh posed there) for handle sources, while the pose stands
         self.deformer = Deformer(mesh, self.components.constraints.get)
         self.deformer.scheme_lookup = self.components.blend_schemes.get

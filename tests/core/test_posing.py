@@ -326,3 +326,29 @@ def test_a_curve_made_on_a_posed_figure_keeps_the_shading_normals_it_takes_over(
     assert np.median(angle[big]) < 1.0 and angle.mean() < 0.2 * turned.mean()
     others = np.setdiff1d(np.arange(mesh.n_vertices), held)
     np.testing.assert_allclose(after[others], before[others], atol=1e-6)
+
+
+def test_a_posed_document_nobody_holds_is_freed_at_once():
+    """No reference cycle keeps a document (and its arrays) alive after its last user lets go:
+    with the cycle collector off, a posed, linked, edited and undone figure is gone on ``del``."""
+    import gc
+    import weakref
+
+    enabled = gc.isenabled()
+    gc.collect()
+    gc.disable()
+    try:
+        mesh, doc, trunk, branch = posed_figure()
+        elbow, hand = doc.posed_control_points(branch)[1:3]
+        doc.add_handle("polyline", points=[elbow + 0.1 * (hand - elbow), hand])
+        doc.positions
+        doc.carried_directions(mesh.vertex_normals)
+        doc.undo()
+        doc.positions
+        gone = weakref.ref(doc)
+        held = weakref.ref(doc.deformer)
+        del doc
+        assert gone() is None and held() is None
+    finally:
+        if enabled:
+            gc.enable()
