@@ -432,7 +432,7 @@ def nearest_origin(points, origins_by_coordinate, block, out):
 
 
 @njit(cache=True)
-def side_labels(indptr, indices, roi, start_value, end_value, roi_label, start_label, end_label):
+def side_labels(indptr, indices, roi, start_value, end_value, components, roi_label, start_label, end_label):
     """(region (n,) int8, unreached (n,) bool) of :func:`sdeform.regions.label_sides` before its
     unreached components are labelled: the border (outside vertices with a ROI neighbour) seeds
     START where ``start_value < end_value``, else END; an outside vertex takes the side whose seeds
@@ -443,7 +443,15 @@ def side_labels(indptr, indices, roi, start_value, end_value, roi_label, start_l
     One breadth-first search from both sides' seeds: each vertex keeps its ring and the sides
     (bits 1: START, 2: END) whose seeds are that near, the union of those of its neighbours one
     ring nearer (all of them are expanded before it is). The border is found from the smaller of
-    the ROI and the outside."""
+    the ROI and the outside.
+
+    The search stops once no vertex waiting to be expanded carries one of the sides: that side's
+    flood has reached all it can, so the other side's would label every vertex still unreached
+    whose piece of the outside it reaches, which are those of the mesh's ``components`` (n,) that
+    hold ROI vertices (a piece of the outside in such a component touches the ROI, so it holds
+    seeds; and none of END's, or END's flood would have reached it). A small curve's far side
+    (a foot's toes) is searched, and as many rings of the rest, not the whole mesh.
+    """
     n = roi.shape[0]
     n_roi = 0
     for v in range(n):
@@ -471,13 +479,25 @@ def side_labels(indptr, indices, roi, start_value, end_value, roi_label, start_l
                         queue[tail] = v
                         tail += 1
                         break
+    waiting_start = 0  # vertices queued, not yet expanded, carrying each side
+    waiting_end = 0
     for i in range(tail):
         v = queue[i]
-        sides[v] = 1 if start_value[v] < end_value[v] else 2
+        if start_value[v] < end_value[v]:
+            sides[v] = 1
+            waiting_start += 1
+        else:
+            sides[v] = 2
+            waiting_end += 1
     head = 0
-    while head < tail:
+    while head < tail and waiting_start > 0 and waiting_end > 0:
         v = queue[head]
         head += 1
+        bits = sides[v]
+        if bits & 1:
+            waiting_start -= 1
+        if bits & 2:
+            waiting_end -= 1
         nxt = ring[v] + 1
         for j in range(indptr[v], indptr[v + 1]):
             w = indices[j]
@@ -485,21 +505,40 @@ def side_labels(indptr, indices, roi, start_value, end_value, roi_label, start_l
                 continue
             if ring[w] < 0:
                 ring[w] = nxt
-                sides[w] = sides[v]
+                sides[w] = bits
                 queue[tail] = w
                 tail += 1
-            elif ring[w] == nxt:
-                sides[w] |= sides[v]
+                if bits & 1:
+                    waiting_start += 1
+                if bits & 2:
+                    waiting_end += 1
+            elif ring[w] == nxt:  # waiting: one ring beyond the one being expanded
+                gained = bits & ~sides[w]
+                if gained & 1:
+                    waiting_start += 1
+                if gained & 2:
+                    waiting_end += 1
+                sides[w] |= bits
+    # the side still flooding, if one is: its flood would reach what is left of ROI components
+    rest = 1 if waiting_start > 0 else (2 if waiting_end > 0 else 0)
+    holds_roi = np.zeros(components.max() + 1 if n else 0, dtype=np.bool_)
+    for v in range(n):
+        if roi[v]:
+            holds_roi[components[v]] = True
     region = np.empty(n, dtype=np.int8)
     unreached = np.zeros(n, dtype=np.bool_)
     for v in range(n):
         if roi[v]:
             region[v] = roi_label
-        elif sides[v] == 1 or (sides[v] == 3 and start_value[v] < end_value[v]):
+            continue
+        b = sides[v]
+        if ring[v] < 0 and rest and holds_roi[components[v]]:
+            b = rest
+        if b == 1 or (b == 3 and start_value[v] < end_value[v]):
             region[v] = start_label
         else:
             region[v] = end_label
-            if sides[v] == 0:
+            if b == 0:
                 unreached[v] = True
     return region, unreached
 

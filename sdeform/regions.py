@@ -222,7 +222,8 @@ def label_sides(mesh: Mesh, roi: np.ndarray, start_value: np.ndarray, end_value:
     adj = mesh.vertex_adjacency
     kernel = setup_kernel("side_labels", n, compiled)
     if kernel is not None:
-        region, unreached = kernel(adj.indptr, adj.indices, roi, start_value, end_value, ROI, START, END)
+        region, unreached = kernel(adj.indptr, adj.indices, roi, start_value, end_value, mesh.components, ROI,
+                                   START, END)
     else:
         region = np.full(n, END, dtype=np.int8)
         region[roi] = ROI

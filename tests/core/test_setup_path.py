@@ -227,6 +227,37 @@ def test_label_sides_matches_one_flood_from_every_border_seed(cut, monkeypatch):
     assert len(np.unique(got)) == 3
 
 
+
+@pytest.mark.parametrize("shape", ["u", "pieces", "pieces and a loose vertex"])
+def test_label_sides_stopping_when_one_side_is_done_labels_as_the_whole_flood(shape, monkeypatch):
+    """The compiled flood stops once one side has reached all it can: on bands of every width and
+    direction (a side of a few rings, a side of the rest, several components, pieces no band
+    touches, a vertex no face uses) the labels are those of both sides' floods to the end."""
+    from sdeform.shapes import u_shape
+
+    mesh = u_shape() if shape == "u" else pieces(4, seed=5)
+    if shape == "pieces and a loose vertex":
+        mesh = sdeform.Mesh(np.vstack([mesh.vertices, [[50.0, 50.0, 50.0]]]), mesh.faces)
+    v = mesh.vertices
+    rng = np.random.default_rng(11)
+    monkeypatch.setattr(sdeform.compiled, "COMPILED_FROM", 0)
+    for _ in range(25):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        t = v @ axis
+        lo = rng.uniform(t.min(), t.max())
+        hi = lo + rng.uniform(0.02, 0.3) * (t.max() - t.min())
+        roi = (t > lo) & (t < hi)
+        if shape != "u":  # the band across one piece only: the other pieces are reached by no seed
+            roi &= mesh.components == mesh.components[np.argmin(np.abs(t - lo))]
+        if not roi.any():
+            continue
+        s0, s1 = t - lo, hi - t
+        got = regions.label_sides(mesh, roi, s0, s1, compiled=True)
+        assert np.array_equal(got, label_sides_reference(mesh, roi, s0, s1))
+        assert np.array_equal(got, regions.label_sides(mesh, roi, s0, s1, compiled=False))
+
+
 def half_band():
     """The U with the front half of a band across one arm as the ROI: its outside is one piece
     reached from both sides' borders."""
