@@ -521,10 +521,11 @@ def side_labels(indptr, indices, roi, start_value, end_value, components, roi_la
                 sides[w] |= bits
     # the side still flooding, if one is: its flood would reach what is left of ROI components
     rest = 1 if waiting_start > 0 else (2 if waiting_end > 0 else 0)
-    holds_roi = np.zeros(components.max() + 1 if n else 0, dtype=np.bool_)
-    for v in range(n):
-        if roi[v]:
-            holds_roi[components[v]] = True
+    holds_roi = np.zeros(components.max() + 1 if rest and n else 0, dtype=np.bool_)
+    if rest:
+        for v in range(n):
+            if roi[v]:
+                holds_roi[components[v]] = True
     region = np.empty(n, dtype=np.int8)
     unreached = np.zeros(n, dtype=np.bool_)
     for v in range(n):
