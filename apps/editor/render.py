@@ -6,8 +6,10 @@ positions and colours are then rewritten in place with
 at 173k vertices against 100 to 300 ms for removing and re-adding it
 (measured in docs/editor.md). Normals cannot be updated in place in Open3D
 0.20, so the mesh is unlit and its colours carry the shading
-(:mod:`shading`). Curves, control-point spheres and the stroke overlay are
-small and simply re-added when they change.
+(:mod:`shading`). The x-ray overlay is two geometries: one line set (curves,
+links, contour lines, gizmo rings), re-added when it changes, and one mesh of
+balls (control points, gizmo handles), rewritten in place like the model while
+their number stays the same. The stroke is re-added as it grows.
 """
 
 from __future__ import annotations
@@ -29,6 +31,9 @@ from .shading import BASE_COLOUR, CarriedNormals, headlight, region_albedo, shad
 
 MESH = "model"
 STROKE = "stroke"
+#: The x-ray overlay's two geometries: every line, and every ball (control points, gizmo handles).
+OVERLAY_LINES = "overlay-lines"
+OVERLAY_BALLS = "overlay-balls"
 MARKER = "frame-marker"
 #: The frame marker's square, view pixels [0, MARKER_PX) in x and y from the top-left corner.
 MARKER_PX = 4
@@ -97,6 +102,7 @@ class SceneView:
         self._retired: list[tuple[str, int]] = []  # (scene name, tick after which to remove it)
         self._serial = itertools.count(1)
         self._digests: dict[str, bytes] = {}  # key -> fingerprint of the geometry shown for it
+        self._ball_count = 0  # balls in the overlay's ball mesh shown
         self._tmesh = None
         self._normals_mesh = None
         self.positions = None
@@ -251,7 +257,6 @@ class SceneView:
         front of it, :func:`~.overlay.to_front`), at the posed positions, dimmed where
         the model hides it; the selected control point is never dimmed.
         """
-        keep = set()
         xray = None
         in_front = None
         if camera is not None and self.positions is not None:
@@ -276,11 +281,14 @@ class SceneView:
                 eye = np.asarray(camera.eye)
                 scale = np.linalg.norm(moved - eye, axis=1) / np.maximum(np.linalg.norm(points - eye, axis=1), 1e-12)
                 return moved, scale
-        ball = o3d.geometry.TriangleMesh.create_sphere(1.0, resolution=12)
-        ball.compute_vertex_normals()
-        ball_v, ball_f = np.asarray(ball.vertices), np.asarray(ball.triangles)
-        ball_n = np.asarray(ball.vertex_normals)
-        forward = self.view_direction
+        # Everything goes into two geometries: one line set (curves, links, contour lines, the
+        # gizmo's rings and stems) and one mesh of balls (control points, the gizmo's handles).
+        # An orbit or a drag redraws the overlay every turn of the loop, and each geometry added
+        # costs Filament handles that are freed only when it is removed, 1.5 s later: with two
+        # per curve, a seven-curve horse added about 17 a turn and filled Filament's handle
+        # arena. The balls are rewritten in place while their number stays the same.
+        lines = _Parts()
+        balls = _Parts()
         for cid, curve in doc.curves.items():
             path = np.asarray(doc.frame_field(cid).positions)
             colour = np.array(SKELETON_COLOUR if curve.kind == "skeleton" else CURVE_COLOUR)
@@ -288,12 +296,7 @@ class SceneView:
             if xray is not None:
                 hide, path, _ = xray(path)
                 seg_colours[hide[:-1] & hide[1:]] = dimmed(colour)
-            lines = o3d.geometry.LineSet(o3d.utility.Vector3dVector(path),
-                                         o3d.utility.Vector2iVector(np.stack([np.arange(len(path) - 1),
-                                                                              np.arange(1, len(path))], 1)))
-            lines.colors = o3d.utility.Vector3dVector(seg_colours)
-            self._replace(f"curve-{cid}", lines, self.line_material)
-            keep.add(f"curve-{cid}")
+            lines.add_path(path, seg_colours)
             k = curve.n_points
             centres = doc.posed_control_points(cid)
             radii = np.full(k, point_radius)
@@ -313,15 +316,7 @@ class SceneView:
                     hide[selected] = False
                 colours[hide] = dimmed(colours[hide])
                 radii = radii * scale
-            spheres = o3d.geometry.TriangleMesh()
-            spheres.vertices = o3d.utility.Vector3dVector(
-                (ball_v[None] * radii[:, None, None] + centres[:, None]).reshape(-1, 3))
-            spheres.triangles = o3d.utility.Vector3iVector(
-                (ball_f[None] + len(ball_v) * np.arange(k)[:, None, None]).reshape(-1, 3))
-            shade = headlight(np.tile(ball_n, (k, 1)), forward, np.repeat(colours, len(ball_v), axis=0))
-            spheres.vertex_colors = o3d.utility.Vector3dVector(shade.astype(np.float64))
-            self._replace(f"points-{cid}", spheres, self.mesh_material)
-            keep.add(f"points-{cid}")
+            balls.add_balls(centres, radii, colours)
         segments = link_segments(doc)
         if len(segments):
             ends = segments.reshape(-1, 3)
@@ -330,14 +325,9 @@ class SceneView:
                 hide, ends, _ = xray(ends)
                 hide = hide.reshape(-1, 2).all(axis=1)
                 seg_colours[hide] = dimmed(seg_colours[hide])
-            links = o3d.geometry.LineSet(o3d.utility.Vector3dVector(ends),
-                                         o3d.utility.Vector2iVector(np.arange(len(ends)).reshape(-1, 2)))
-            links.colors = o3d.utility.Vector3dVector(seg_colours)
-            self._replace("links", links, self.line_material)
-            keep.add("links")
+            lines.add_segments(ends.reshape(-1, 2, 3), seg_colours)
         if contours is not None and contours.lines:
             # the suggestive-contour lines not yet curves (contours.py): kept yellow, dropped grey
-            ends, colours = [], []
             for i, (points, closed) in enumerate(zip(contours.lines, contours.closed)):
                 path = np.vstack([points, points[:1]]) if closed else points
                 colour = CONTOUR_DROPPED_COLOUR if i in contours.dropped else CONTOUR_COLOUR
@@ -345,57 +335,54 @@ class SceneView:
                 if xray is not None:
                     hide, path, _ = xray(path)
                     seg_colours[hide[:-1] & hide[1:]] = dimmed(colour)
-                ends.append(np.stack([path[:-1], path[1:]], axis=1).reshape(-1, 3))
-                colours.append(seg_colours)
-            ends = np.concatenate(ends)
-            lines = o3d.geometry.LineSet(o3d.utility.Vector3dVector(ends),
-                                         o3d.utility.Vector2iVector(np.arange(len(ends)).reshape(-1, 2)))
-            lines.colors = o3d.utility.Vector3dVector(np.concatenate(colours))
-            self._replace("contours", lines, self.line_material)
-            keep.add("contours")
+                lines.add_path(path, seg_colours)
         if gizmo is not None and in_front is not None:
-            keep |= self._set_gizmo(gizmo, active_part, in_front, ball_v, ball_f, ball_n)
-        for key in [k for k in self._shown if k.startswith(("curve-", "points-", "links", "gizmo-", "contours"))
-                    and k not in keep]:
-            self._drop(key)
+            self._add_gizmo(gizmo, active_part, in_front, lines, balls)
+        if lines.n:
+            self._replace(OVERLAY_LINES, lines.line_set(), self.line_material)
+        else:
+            self._drop(OVERLAY_LINES)
+        self._set_balls(balls)
 
-    def _set_gizmo(self, gizmo: Gizmo, active_part: str | None, in_front, ball_v, ball_f, ball_n) -> set[str]:
-        """Draw the selected point's gizmos on top of everything; return their keys."""
+    def _add_gizmo(self, gizmo: Gizmo, active_part: str | None, in_front, lines: "_Parts", balls: "_Parts") -> None:
+        """The selected point's gizmos, drawn on top of everything: rings and stems into ``lines``,
+        the scale handles into ``balls``."""
         def colour(part):
             return ACTIVE_GIZMO_COLOUR if part == active_part else GIZMO_COLOURS[part]
 
         loops = [("twist", gizmo.twist_ring())] + ([("rotate", gizmo.rotate_ring())] if gizmo.rotate else [])
-        points, segments, colours = [], [], []
         for part, loop in loops:
-            start = sum(len(p) for p in points)
-            n = len(loop)
-            points.append(loop)
-            segments.append(np.stack([np.arange(n), (np.arange(n) + 1) % n], 1) + start)
-            colours.append(np.tile(colour(part), (n, 1)))
-        handles = [part for part in SCALE_AXES]
-        for part in handles:  # a line from the point to each scale handle
-            start = sum(len(p) for p in points)
-            points.append(np.stack([gizmo.center, gizmo.handle(part)]))
-            segments.append(np.array([[start, start + 1]]))
-            colours.append(np.tile(colour(part), (1, 1)))
-        pts, _ = in_front(np.concatenate(points))
-        lines = o3d.geometry.LineSet(o3d.utility.Vector3dVector(pts),
-                                     o3d.utility.Vector2iVector(np.concatenate(segments)))
-        lines.colors = o3d.utility.Vector3dVector(np.concatenate(colours))
-        self._replace("gizmo-lines", lines, self.line_material)
+            path, _ = in_front(np.vstack([loop, loop[:1]]))
+            lines.add_path(path, np.tile(colour(part), (len(loop), 1)))
+        handles = list(SCALE_AXES)
+        stems = np.stack([np.stack([gizmo.center, gizmo.handle(part)]) for part in handles])  # a line to each handle
+        stems, _ = in_front(stems.reshape(-1, 3))
+        lines.add_segments(stems.reshape(-1, 2, 3), np.stack([colour(part) for part in handles]))
         centres, scale = in_front(np.stack([gizmo.handle(part) for part in handles]))
-        radius = gizmo.size * HANDLE_PX / RING_PX * scale
-        k = len(handles)
-        balls = o3d.geometry.TriangleMesh()
-        balls.vertices = o3d.utility.Vector3dVector(
-            (ball_v[None] * radius[:, None, None] + centres[:, None]).reshape(-1, 3))
-        balls.triangles = o3d.utility.Vector3iVector(
-            (ball_f[None] + len(ball_v) * np.arange(k)[:, None, None]).reshape(-1, 3))
-        albedo = np.repeat(np.stack([colour(part) for part in handles]), len(ball_v), axis=0)
-        shade = headlight(np.tile(ball_n, (k, 1)), self.view_direction, albedo)
-        balls.vertex_colors = o3d.utility.Vector3dVector(shade.astype(np.float64))
-        self._replace("gizmo-handles", balls, self.mesh_material)
-        return {"gizmo-lines", "gizmo-handles"}
+        balls.add_balls(centres, gizmo.size * HANDLE_PX / RING_PX * scale, np.stack([colour(part) for part in handles]))
+
+    def _set_balls(self, balls: "_Parts") -> None:
+        """Show the overlay's balls: rewritten in place while their number is the one shown (no new
+        Filament handles), else added anew (the old mesh retired like any replaced geometry)."""
+        if not balls.n:
+            self._drop(OVERLAY_BALLS)
+            return
+        points, colours, triangles = balls.ball_mesh(self.view_direction, self.center, 100.0 * self.radius)
+        name = self._shown.get(OVERLAY_BALLS)
+        if name is not None and self._ball_count == balls.n:
+            cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(points))
+            cloud.point.colors = o3d.core.Tensor(colours)
+            self.scene.scene.update_geometry(name, cloud, rendering.Scene.UPDATE_POINTS_FLAG
+                                             | rendering.Scene.UPDATE_COLORS_FLAG)
+            self._keep(cloud, self._marked + 1)
+            return
+        mesh = o3d.t.geometry.TriangleMesh()
+        mesh.vertex.positions = o3d.core.Tensor(points)
+        mesh.vertex.colors = o3d.core.Tensor(colours)
+        mesh.vertex.normals = o3d.core.Tensor(np.tile(np.float32([0, 0, 1]), (len(points), 1)))
+        mesh.triangle.indices = o3d.core.Tensor(triangles)
+        self._replace(OVERLAY_BALLS, mesh, self.mesh_material, check=False)
+        self._ball_count = balls.n
 
     # -- stroke overlay --------------------------------------------------------
 
@@ -415,7 +402,7 @@ class SceneView:
 
     # -- replacing small geometries safely ---------------------------------------
 
-    def _replace(self, key: str, geometry, material) -> None:
+    def _replace(self, key: str, geometry, material, check: bool = True) -> None:
         """Show ``geometry`` for ``key`` under a fresh name; the old one is hidden now, removed later.
 
         Removing a geometry and adding one under the same name at event rate
@@ -425,9 +412,11 @@ class SceneView:
         Filament handles, and re-adding the whole overlay on every change (the
         gizmos made it more) was seen to fill Filament's handle arena ("HandleAllocator
         arena is full"), after which the 3D view stopped being redrawn.
+        The fingerprint is of a legacy geometry's arrays; ``check=False`` (a tensor geometry)
+        adds it whatever is shown.
         """
-        digest = _digest(geometry)
-        if key in self._shown and self._digests.get(key) == digest:
+        digest = _digest(geometry) if check else None
+        if digest is not None and key in self._shown and self._digests.get(key) == digest:
             return
         name = f"{key}#{next(self._serial)}"
         self.scene.add_geometry(name, geometry, material)
@@ -449,6 +438,70 @@ class SceneView:
         self._retired = [(name, when) for name, when in self._retired if when > now]
         for name in due:
             self.scene.remove_geometry(name)
+
+
+class _Parts:
+    """The overlay's lines or balls, gathered from every curve, link and gizmo into one geometry."""
+
+    def __init__(self):
+        self.ends: list[np.ndarray] = []  # (m, 2, 3) segments
+        self.colours: list[np.ndarray] = []  # (m, 3) a colour per segment or per ball
+        self.centres: list[np.ndarray] = []
+        self.radii: list[np.ndarray] = []
+        self.n = 0  # segments or balls so far
+
+    def add_segments(self, ends: np.ndarray, colours: np.ndarray) -> None:
+        self.ends.append(np.asarray(ends, dtype=np.float64).reshape(-1, 2, 3))
+        self.colours.append(np.asarray(colours, dtype=np.float64).reshape(-1, 3))
+        self.n += len(self.ends[-1])
+
+    def add_path(self, path: np.ndarray, colours: np.ndarray) -> None:
+        """A polyline's segments, ``colours`` one per segment."""
+        path = np.asarray(path, dtype=np.float64)
+        self.add_segments(np.stack([path[:-1], path[1:]], axis=1), colours)
+
+    def add_balls(self, centres: np.ndarray, radii: np.ndarray, colours: np.ndarray) -> None:
+        self.centres.append(np.asarray(centres, dtype=np.float64).reshape(-1, 3))
+        self.radii.append(np.broadcast_to(np.asarray(radii, dtype=np.float64), (len(self.centres[-1]),)))
+        self.colours.append(np.asarray(colours, dtype=np.float64).reshape(-1, 3))
+        self.n += len(self.centres[-1])
+
+    def line_set(self) -> o3d.geometry.LineSet:
+        ends = np.concatenate(self.ends).reshape(-1, 3)
+        lines = o3d.geometry.LineSet(o3d.utility.Vector3dVector(ends),
+                                     o3d.utility.Vector2iVector(np.arange(len(ends)).reshape(-1, 2)))
+        lines.colors = o3d.utility.Vector3dVector(np.concatenate(self.colours))
+        return lines
+
+    def ball_mesh(self, forward: np.ndarray, center: np.ndarray, reach: float) -> tuple:
+        """(points, colours) (m, 3) float32 and triangles (t, 3) int32 of the balls, shaded by the
+        headlight from ``forward``; two far points (``center`` -+ ``reach``, drawn by no triangle)
+        make the bounding box Filament culls by, fixed when the mesh is added, hold any view."""
+        ball_v, ball_f, ball_n = _unit_ball()
+        centres, radii = np.concatenate(self.centres), np.concatenate(self.radii)
+        k, nv = len(centres), len(ball_v)
+        points = (ball_v[None] * radii[:, None, None] + centres[:, None]).reshape(-1, 3)
+        shade = headlight(np.tile(ball_n, (k, 1)), forward, np.repeat(np.concatenate(self.colours), nv, axis=0))
+        far = np.stack([center - reach, center + reach])
+        points = np.vstack([points, far]).astype(np.float32)
+        colours = np.vstack([shade, np.zeros((2, 3))]).astype(np.float32)
+        triangles = (ball_f[None] + nv * np.arange(k)[:, None, None]).reshape(-1, 3)
+        triangles = np.vstack([triangles, [[k * nv, k * nv + 1, k * nv]]]).astype(np.int32)
+        return points, colours, triangles
+
+
+_BALL = None
+
+
+def _unit_ball() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(vertices, triangles, normals) of the unit sphere every overlay ball is drawn with (made once)."""
+    global _BALL
+    if _BALL is None:
+        ball = o3d.geometry.TriangleMesh.create_sphere(1.0, resolution=12)
+        ball.compute_vertex_normals()
+        _BALL = (np.asarray(ball.vertices).copy(), np.asarray(ball.triangles).copy(),
+                 np.asarray(ball.vertex_normals).copy())
+    return _BALL
 
 
 def _digest(geometry) -> bytes:

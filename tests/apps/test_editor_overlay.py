@@ -1,0 +1,127 @@
+"""The x-ray overlay in the scene, without a window: what it hands Open3D each redraw.
+
+Every geometry added costs Filament handles until it is removed (1.5 s later); an
+orbit or a drag redraws the overlay every turn of the loop. With two geometries a
+curve, the seven-curve horse filled Filament's handle arena (issue 15). So the
+whole overlay is one line set and one ball mesh, the balls rewritten in place.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sdeform
+from sdeform.shapes import t_shape
+from sdeform_apps.editor import render
+from sdeform_apps.editor.gizmo import gizmo_for
+from sdeform_apps.editor.interaction import Selection
+
+
+class FakeScene:
+    """The calls SceneView makes on an Open3DScene (and its Filament scene), recorded."""
+
+    def __init__(self):
+        self.geometries: dict[str, object] = {}
+        self.added: list[str] = []
+        self.updated: list[tuple[str, int]] = []  # (name, points handed)
+        self.scene = self
+
+    def has_geometry(self, name):
+        return name in self.geometries
+
+    def add_geometry(self, name, geometry, material):
+        assert name not in self.geometries  # names are never reused
+        self.geometries[name] = geometry
+        self.added.append(name)
+
+    def remove_geometry(self, name):
+        del self.geometries[name]
+
+    def show_geometry(self, name, show):
+        assert name in self.geometries
+
+    def update_geometry(self, name, cloud, flags):
+        assert name in self.geometries
+        self.updated.append((name, len(cloud.point.positions)))
+
+
+def posed_t():
+    mesh = t_shape()
+    doc = sdeform.Document(mesh)
+    trunk = doc.add_handle("polyline", points=[[-2, 0, 0], [-1, 0, 0], [0, 0, 0], [1, 0, 0], [2, 0, 0]])[0]
+    branch = doc.add_handle("polyline", points=[[0, 0.35, 0], [0, 1.0, 0], [0, 1.65, 0], [0, 2.3, 0]])[0]
+    doc.link((branch, 0), (trunk, 2))
+    return doc, trunk, branch
+
+
+def orbit(k: int):
+    a = np.radians(10.0 * k)
+    eye = (6.0 * np.sin(a), 1.0, 6.0 * np.cos(a))
+    return sdeform.Camera.look_at(eye, (0.0, 0.5, 0.0), up=(0, 1, 0), fov_y=45.0, width=640, height=480)
+
+
+@pytest.fixture
+def view():
+    scene = FakeScene()
+    v = render.SceneView(scene)
+    return v, scene
+
+
+def test_an_orbit_adds_one_geometry_a_redraw_and_rewrites_the_balls_in_place(view):
+    v, scene = view
+    doc, trunk, branch = posed_t()
+    v.set_mesh(doc.mesh, doc.positions)
+    selection = Selection(branch, 1)
+    for k in range(12):
+        camera = orbit(k)
+        v.set_view_direction(camera.basis[2])
+        scene.added.clear()
+        scene.updated.clear()
+        v.set_curves(doc, selection, camera=camera, gizmo=gizmo_for(doc, branch, 1, camera))
+        lines = [n for n in scene.added if n.startswith(render.OVERLAY_LINES)]
+        balls = [n for n in scene.added if n.startswith(render.OVERLAY_BALLS)]
+        assert len(lines) == 1 and len(scene.added) == (2 if k == 0 else 1)  # the balls only the first time
+        if k:
+            (name, count), = [u for u in scene.updated if u[0].startswith(render.OVERLAY_BALLS)]
+            assert name == v._shown[render.OVERLAY_BALLS]
+        else:
+            assert balls
+        v.tick()
+    # every curve's frame origins, the link and the gizmo's rings and stems are in the one line set
+    line_set = scene.geometries[v._shown[render.OVERLAY_LINES]]
+    origins = sum(len(doc.frame_field(c).positions) - 1 for c in doc.curves)
+    assert len(line_set.lines) == origins + 1 + 64 + 64 + len(render.SCALE_AXES)
+
+
+def test_the_ball_mesh_holds_every_control_point_and_handle_at_its_posed_place(view):
+    v, scene = view
+    doc, trunk, branch = posed_t()
+    doc.rotate_joint(trunk, 0, np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]))
+    v.set_mesh(doc.mesh, doc.positions)
+    v.set_curves(doc, None, point_radius=0.05)  # no camera: no x-ray, the balls where the points are
+    mesh = scene.geometries[v._shown[render.OVERLAY_BALLS]]
+    points = mesh.vertex.positions.numpy()
+    ball = len(render._unit_ball()[0])
+    posed = np.vstack([doc.posed_control_points(c) for c in doc.curves])
+    assert len(points) == len(posed) * ball + 2  # and the two far points of the culling box
+    centres = points[:-2].reshape(len(posed), ball, 3).mean(axis=1)
+    np.testing.assert_allclose(centres, posed, atol=1e-5)
+    assert mesh.triangle.indices.numpy().max() == len(points) - 1
+
+
+def test_a_new_number_of_balls_adds_a_new_mesh_and_retires_the_old(view, monkeypatch):
+    v, scene = view
+    doc, trunk, branch = posed_t()
+    v.set_mesh(doc.mesh, doc.positions)
+    v.set_curves(doc, None, camera=orbit(0))
+    first = v._shown[render.OVERLAY_BALLS]
+    doc.add_handle("polyline", points=[[-1.8, 0, 0], [-1.2, 0, 0]])
+    scene.added.clear()
+    v.set_curves(doc, None, camera=orbit(0))
+    second = v._shown[render.OVERLAY_BALLS]
+    assert second != first and second in scene.added
+    assert first in scene.geometries  # hidden, removed once the render thread is surely done with it
+    monkeypatch.setattr(render.time, "perf_counter", lambda: 1e12)
+    v.tick()
+    assert first not in scene.geometries and second in scene.geometries
