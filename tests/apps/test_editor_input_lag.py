@@ -153,8 +153,9 @@ def _view_box(editor: Editor, camera_event: dict) -> tuple:
     return (wx + fx + 8, wy + fy + 8, fw - 16, fh - 16)
 
 
-def _burst(editor: Editor, start, n: int, step, button: int) -> float:
-    """Press ``button`` at ``start``, send ``n`` motion events in one xdotool call, release; the time of the last."""
+def _burst(editor: Editor, start, n: int, step, button: int) -> tuple[float, float]:
+    """Press ``button`` at ``start``, send ``n`` motion events in one xdotool call, release: the
+    times just before the motion was sent and just after its last event."""
     x0, y0 = start
     editor.xdo("mousemove", int(x0), int(y0))
     time.sleep(0.2)
@@ -162,15 +163,23 @@ def _burst(editor: Editor, start, n: int, step, button: int) -> float:
     moves = []
     for i in range(1, n + 1):
         moves += ["mousemove", int(round(x0 + step[0] * i)), int(round(y0 + step[1] * i))]
+    sent = time.time()
     editor.xdo(*moves)
     last = time.time()
     editor.xdo("mouseup", button)
-    return last
+    return sent, last
 
 
-def _wait_for_frames(editor: Editor, after: float = 0.0, timeout: float = 150.0) -> dict:
+def _wait_for_frames(editor: Editor, sent: float | None = None, timeout: float = 150.0) -> dict:
     """The ``presented`` event of the newest frame handed, once it is on screen (or the editor's
-    ``present_unconfirmed`` if it stopped waiting for it); that frame handed after ``after``.
+    ``present_unconfirmed`` if it stopped waiting for it).
+
+    With ``sent`` (a burst's start), only once the editor has handled the burst's release, and
+    the newest frame was handed after ``sent``: it shows the burst's last motion when it was
+    handed after the release (the turn that handled them applied it), or when no frame followed
+    the release for a second (the last motion was applied in an earlier turn). A fast editor
+    hands that frame before xdotool has even returned, so "a frame after the last event was
+    sent" is not a condition to wait for (it waited 150 s for a frame that had no reason to come).
 
     The timeout is long: under load Filament was seen to hold one turn of Open3D's loop for
     10-35 s (docs/editor.md, *Known limits*); the editor comes back, and the time counts.
@@ -178,11 +187,14 @@ def _wait_for_frames(editor: Editor, after: float = 0.0, timeout: float = 150.0)
     deadline = time.time() + timeout
     while time.time() < deadline:
         events = editor.events()
-        frames = [e["serial"] for e in events if e["event"] == "frame"]
-        if not any(e["event"] == "frame" and e["t"] >= after for e in events):
-            frames = []
+        frames = [e for e in events if e["event"] == "frame"]
         done = [e for e in events if e["event"] in ("presented", "present_unconfirmed")]
-        if frames and done and done[-1]["serial"] == frames[-1]:
+        ready = bool(frames and done and done[-1]["serial"] == frames[-1]["serial"])
+        if ready and sent is not None:
+            ends = [e["t"] for e in events if e["event"] in ("navigate_end", "release") and e["t"] >= sent]
+            ready = bool(ends) and frames[-1]["t"] >= sent \
+                and (frames[-1]["t"] >= ends[-1] or time.time() - ends[-1] > 1.0)
+        if ready:
             return done[-1]
         if editor.proc.poll() is not None:
             raise AssertionError(f"the editor exited ({editor.proc.returncode})")
@@ -212,8 +224,8 @@ def test_200_motion_orbit_ends_on_the_documents_pose(display, tmp_path):
         try:
             for k in range(2):
                 start = origin + np.array([first["frame"][2] * 0.3, first["frame"][3] * 0.5])
-                last = _burst(editor, start, 200, (1.5, 0.2 * (-1) ** k), button=2)
-                settles.append(watch.shown_after(_wait_for_frames(editor, after=last)["serial"], last))
+                sent, last = _burst(editor, start, 200, (1.5, 0.2 * (-1) ** k), button=2)
+                settles.append(watch.shown_after(_wait_for_frames(editor, sent)["serial"], last))
         finally:
             watch.stop()
         assert editor.proc.poll() is None, "the editor died during the orbit"
@@ -232,9 +244,10 @@ def test_200_motion_orbit_ends_on_the_documents_pose(display, tmp_path):
     _check_settle(settles)
 
 
-def _presented_after(editor: Editor, watch: MarkerWatch, last: float) -> float:
-    """Seconds from ``last`` to the newest frame on screen (its marker, read from outside)."""
-    return watch.shown_after(_wait_for_frames(editor, after=last)["serial"], last)
+def _presented_after(editor: Editor, watch: MarkerWatch, burst: tuple[float, float]) -> float:
+    """Seconds from a burst's last event to the newest frame on screen (its marker, read from outside)."""
+    sent, last = burst
+    return watch.shown_after(_wait_for_frames(editor, sent)["serial"], last)
 
 
 def test_50_orbit_and_50_control_point_drags_then_200_motion_drag(display, tmp_path):
@@ -257,8 +270,8 @@ def test_50_orbit_and_50_control_point_drags_then_200_motion_drag(display, tmp_p
         watch = MarkerWatch(editor, first)
         watches.append(watch)
         for k in range(50):  # orbit drags, back and forth
-            last = _burst(editor, origin + [0.3 * fw, 0.6 * fh], 10, (4.0 * (-1) ** k, 0.0), button=2)
-            settles["orbit"].append(_presented_after(editor, watch, last))
+            burst = _burst(editor, origin + [0.3 * fw, 0.6 * fh], 10, (4.0 * (-1) ** k, 0.0), button=2)
+            settles["orbit"].append(_presented_after(editor, watch, burst))
         assert editor.proc.poll() is None, "the editor died during the orbit drags"
         editor.xdo("key", "--clearmodifiers", "3")
         editor.wait_for(lambda e: e["event"] == "state" and e["mode"] == "edit", "Edit mode")
@@ -270,8 +283,8 @@ def test_50_orbit_and_50_control_point_drags_then_200_motion_drag(display, tmp_p
 
         for k in range(50):  # the first control point moves with the cursor: up, then back down
             step = np.array([0.0, -4.0 * (-1) ** k])
-            last = _burst(editor, origin + first_point(), 10, step, button=1)
-            settles["drag"].append(_presented_after(editor, watch, last))
+            burst = _burst(editor, origin + first_point(), 10, step, button=1)
+            settles["drag"].append(_presented_after(editor, watch, burst))
             editor.wait_for(lambda e: e["event"] == "state" and e["n_commands"] == k + 1, f"drag {k + 1}'s step")
         assert editor.proc.poll() is None, "the editor died during the control-point drags"
         state = _last(editor, "state")
@@ -279,8 +292,8 @@ def test_50_orbit_and_50_control_point_drags_then_200_motion_drag(display, tmp_p
         assert state["n_commands"] >= 50 and state["undo"].startswith("Move curve"), state
         steps = state["n_commands"]
         # One more: 200 motion events as fast as xdotool sends them.
-        last = _burst(editor, origin + first_point(), 200, (0.0, -0.5), button=1)
-        settles["drag"].append(_presented_after(editor, watch, last))
+        burst = _burst(editor, origin + first_point(), 200, (0.0, -0.5), button=1)
+        settles["drag"].append(_presented_after(editor, watch, burst))
         editor.wait_for(lambda e: e["event"] == "state" and e["n_commands"] == steps + 1, "the 200-event drag")
         box = _view_box(editor, first)
         _settle(editor, box, time.time(), quiet=2.0)
