@@ -95,8 +95,8 @@ class SceneView:
         self.line_material = _material("unlitLine", line_width=3.0)
         self.stroke_material = _material("unlitLine", line_width=2.0)
         self.point_material = _material("defaultLit")
-        self._uploads: list = []  # (frame number that first draws it, time, cloud): memory Filament may still read
-        self._staging: tuple | None = None  # (positions, colours) float32 the model's uploads are written into
+        self._uploads: list = []  # (frame that first draws it, time, cloud, its arrays): memory Filament may still read
+        self._free: list = []  # (positions, colours) arrays of released uploads, to write the next ones into
         self._marked = 0  # number of the last frame marker set
         self._shown: dict[str, str] = {}  # key -> scene name of the geometry shown for it
         self._retired: list[tuple[str, int]] = []  # (scene name, tick after which to remove it)
@@ -119,8 +119,7 @@ class SceneView:
         """Show a new model (once per document): the one full upload."""
         if self.scene.has_geometry(MESH):
             self.scene.remove_geometry(MESH)
-        v = self._staged(len(positions))[0]
-        np.copyto(v, positions)
+        v = np.array(positions, dtype=np.float32)
         self.center = mesh.vertices.mean(axis=0)
         self.radius = float(np.linalg.norm(mesh.vertices - self.center, axis=1).max())
         tmesh = o3d.t.geometry.TriangleMesh()
@@ -165,29 +164,34 @@ class SceneView:
         if self._tmesh is None or np.allclose(forward, self.view_direction, atol=1e-4):
             return False
         self.view_direction = forward
-        staged = self._staged(len(self.positions))  # the positions are its first array already
+        staged = self._staged(len(self.positions))
+        np.copyto(staged[0], self.positions)
         headlight(self.normals, self.view_direction, self.albedo, out=staged[1])
+        self.positions = staged[0]
         self._send(staged, points=False)
         return True
 
     def _staged(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """(positions, colours) (n, 3) float32 arrays to write an upload into, the same ones every event
-        (Open3D copies them): new arrays were 2 x 512 fresh pages an event at 172,966 vertices."""
-        if self._staging is None or self._staging[0].shape[0] != n:
-            self._staging = (np.empty((n, 3), dtype=np.float32), np.empty((n, 3), dtype=np.float32))
-        return self._staging
+        """(positions, colours) (n, 3) float32 arrays to write an upload into that no upload in flight
+        reads: a released pair, or a new one. Open3D shares them (no copy), so an event makes no
+        new pages: the copies' fresh pages were 2 x 512 page faults, 1 to 2 ms an event at
+        172,966 vertices on this machine."""
+        while self._free:
+            pair = self._free.pop()
+            if pair[0].shape[0] == n:
+                return pair
+        return np.empty((n, 3), dtype=np.float32), np.empty((n, 3), dtype=np.float32)
 
     def _send(self, staged: tuple[np.ndarray, np.ndarray], points: bool) -> None:
         """Hand Open3D the model's positions (if ``points``) and colours."""
         positions, colours = staged
-        # Copies: Tensor.from_numpy's zero-copy buffers came out as noise on screen, and in the
-        # one run of the 50-drag window test with them (kept until their frame was on screen)
-        # Open3D's draws stalled for ever longer (docs/benchmarks.md, eighth session).
-        cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(positions))
-        cloud.point.colors = o3d.core.Tensor(colours)
+        # Shared, not copied: Filament reads them on its render thread later, so the pair is not
+        # written again until a frame handed after it is on screen (_keep, uploads_done).
+        cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor.from_numpy(positions))
+        cloud.point.colors = o3d.core.Tensor.from_numpy(colours)
         flags = rendering.Scene.UPDATE_COLORS_FLAG | (rendering.Scene.UPDATE_POINTS_FLAG if points else 0)
         self.scene.scene.update_geometry(MESH, cloud, flags)
-        self._keep(cloud, self._marked + 1)
+        self._keep(cloud, self._marked + 1, staged)
 
     # -- the frame marker --------------------------------------------------------
 
@@ -225,26 +229,31 @@ class SceneView:
 
     # -- memory Filament reads later ---------------------------------------------------
 
-    def _keep(self, cloud, frame: int) -> None:
+    def _keep(self, cloud, frame: int, arrays: tuple | None = None) -> None:
         """Keep an uploaded cloud alive until frame ``frame`` (the next frame marked) is on screen.
 
         Filament uploads from the cloud's memory later, on its render thread, without
         copying it. The last 16 clouds were kept before, but under a software GPU a drag
         pushes an upload every turn of the loop while Filament is behind (0.1-0.5 s a
         frame, dropped frames between), so more than 16 could be waiting: a freed one was
-        read as garbage (a nearly black, tinted frame of a bone drag, issue 15).
+        read as garbage (a nearly black, tinted frame of a bone drag, issue 15). The
+        ``arrays`` the cloud shares are written again by a later upload once it is let go.
         """
         now = time.perf_counter()
-        self._uploads.append((frame, now, cloud))
-        if len(self._uploads) > KEEP_UPLOADS:
-            old, recent = self._uploads[:-KEEP_UPLOADS], self._uploads[-KEEP_UPLOADS:]
-            self._uploads = [u for u in old if now - u[1] < UPLOAD_SECONDS] + recent
+        self._uploads.append((frame, now, cloud, arrays))
+        self._release(lambda u: now - u[1] < UPLOAD_SECONDS)
 
     def uploads_done(self, shown: int) -> None:
         """Frame ``shown`` is on the screen: every upload made before it was handed has been read."""
-        if len(self._uploads) > KEEP_UPLOADS:
-            old, recent = self._uploads[:-KEEP_UPLOADS], self._uploads[-KEEP_UPLOADS:]
-            self._uploads = [u for u in old if u[0] > shown] + recent
+        self._release(lambda u: u[0] > shown)
+
+    def _release(self, still_read) -> None:
+        """Let go of the uploads older than the last ``KEEP_UPLOADS`` that ``still_read`` says are not read."""
+        if len(self._uploads) <= KEEP_UPLOADS:
+            return
+        old, recent = self._uploads[:-KEEP_UPLOADS], self._uploads[-KEEP_UPLOADS:]
+        self._free += [u[3] for u in old if u[3] is not None and not still_read(u)]
+        self._uploads = [u for u in old if still_read(u)] + recent
 
     # -- curves and control points ---------------------------------------------
 
