@@ -40,13 +40,25 @@ from sdeform_apps.editor.shading import CarriedNormals, headlight  # noqa: E402
 from sdeform.mesh import normalised  # noqa: E402
 
 
+_RENDERER: list = []
+
+
+def offscreen_renderer():
+    """The process's one offscreen renderer: Filament panics at exit with two (a material
+    instance destroyed while the other's renderable uses it)."""
+    if not _RENDERER:
+        _RENDERER.append(rendering.OffscreenRenderer(800, 600))
+    return _RENDERER[0]
+
+
 class DragBench:
     """A bound document, an offscreen scene showing it, and a drag in progress."""
 
     def __init__(self, mesh: sdeform.Mesh):
         self.doc = sdeform.Document(mesh)
         (self.cid,) = self.doc.add_handle("polyline", points=axis_points(mesh))
-        self.renderer = rendering.OffscreenRenderer(800, 600)
+        self.renderer = offscreen_renderer()
+        self.renderer.scene.clear_geometry()  # one renderer a process: the bench before this one is done
         self.view = SceneView(self.renderer.scene)
         self.view.set_mesh(mesh, self.doc.positions)
         rest_normals = self.view.exact_normals(mesh.vertices)
@@ -75,7 +87,12 @@ class DragBench:
         assert changes.mesh
         self.live.refresh(dragging=dragging)
         self.cpu_ms.append((time.process_time() - c0) * 1e3)
-        return (time.perf_counter() - t0) * 1e3
+        took = (time.perf_counter() - t0) * 1e3
+        # Not timed: what the editor's loop does once a frame is on screen (its marker read back),
+        # which lets the uploads older than the last few be written again. Offscreen nothing is
+        # drawn; every upload here is "frame 1", the marker never being set.
+        self.view.uploads_done(1)
+        return took
 
 
 @pytest.fixture(scope="module")
@@ -211,6 +228,16 @@ FRAME_SCRIPT = textwrap.dedent("""
 
 
 @pytest.mark.skipif(shutil.which("Xvfb") is None, reason="needs Xvfb for the window frame time")
+def test_move_event_carried_normals_691858(benchmark, armadillo_mesh):
+    """The editor's drag path at 691,858 vertices (issue 17: at most 16 ms). On the process's one
+    renderer, after the 172,966-vertex bench's tests (it clears their scene): keep it after them."""
+    bench = DragBench(armadillo_mesh(2))
+    _report(benchmark, bench, "carried")
+    bench.cpu_ms.clear()
+    benchmark.pedantic(bench.move_event, kwargs=dict(dragging=True), rounds=40, iterations=1, warmup_rounds=3)
+    benchmark.extra_info["cpu_ms_median"] = round(float(np.median(bench.cpu_ms[3:])), 2)
+
+
 def test_window_frame_time_under_xvfb(benchmark, armadillo_mesh, tmp_path):
     """Context only: frame time of the real window (software Vulkan) while dragging at 173k."""
     armadillo_mesh(1)  # skip early when the model is absent; fills the cache the script reads
