@@ -16,8 +16,8 @@ from .commands import (AddHandle, DeleteCurve, DeleteKey, EditCurve, MoveKey, Se
 from .deformer import Deformer, along_stretch, hanging_by_end
 from .errors import CommandError, HandleError, KeyframeError, MeshError, PluginError, SdeformError
 from .curves import catmull_rom_tangents
-from .frames import (DEFAULT_FRAMES, FrameField, adaptive_frame_count, rotate_onto, sample_curve, stretch_polygon,
-                     unstretch_polygon)
+from .frames import (DEFAULT_FRAMES, FrameField, adaptive_frame_count, cross3, rotate_onto, sample_curve,
+                     stretch_polygon, unstretch_polygon)
 from .blending import frame_index
 from .history import Command, CommandStack
 from .io import posed_mesh, write_mesh
@@ -607,7 +607,7 @@ class Document:
         # The same motion in the curve's own space: L^-1 (R (L y + shift) + t - shift).
         R_own = np.linalg.solve(L, R @ L)
         t_own = np.linalg.solve(L, R @ shift + t - shift)
-        if not np.allclose(R_own @ R_own.T, np.eye(3), atol=1e-9):
+        if not _orthonormal(R_own):
             raise CommandError(f"curve {curve.id} is carried by a scaled parent frame: a rigid motion in the "
                                "world is not rigid in its own space; move its control points instead")
         points = curve.control_points @ R_own.T + t_own
@@ -845,9 +845,20 @@ def _rotation(rotation) -> np.ndarray:
         raise CommandError(f"rotation must be a finite 3x3 matrix, got {rotation!r}") from None
     if R.shape != (3, 3) or not np.isfinite(R).all():
         raise CommandError(f"rotation must be a finite 3x3 matrix, got shape {R.shape}")
-    if not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) <= 0:
+    if not _orthonormal(R) or np.linalg.det(R) <= 0:
         raise CommandError("rotation must be a proper rotation matrix (orthonormal, det +1)")
     return R
+
+
+_IDENTITY = np.eye(3)
+#: What ``np.allclose(R @ R.T, I, atol=1e-9)`` allows each entry: atol + rtol |I| (rtol 1e-5).
+_ORTHONORMAL_TOLERANCE = 1e-9 + 1e-5 * _IDENTITY
+
+
+def _orthonormal(R: np.ndarray) -> bool:
+    """``R @ R.T`` is the identity as ``np.allclose(..., atol=1e-9)`` says (the same test, without
+    its general machinery: three of them an event of a drag)."""
+    return bool((np.abs(R @ R.T - _IDENTITY) <= _ORTHONORMAL_TOLERANCE).all())
 
 
 def _twist_to_follow(doc: Document, curve: Curve, index: int, new_points: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -877,7 +888,7 @@ def _twist_to_follow(doc: Document, curve: Curve, index: int, new_points: np.nda
         k = frame_index(curve, j)
         target = R_own @ now.v[k]
         u, v = moved.u[k], moved.v[k]
-        twist[j] += float(np.arctan2(np.dot(np.cross(v, target), u), np.dot(v, target)))
+        twist[j] += float(np.arctan2(np.dot(cross3(v, target), u), np.dot(v, target)))
     if index + 1 < curve.n_points and curve.twist_spread[index] <= 1:  # a wider spread would reach past the bone
         twist[index] += 0.5 * (twist[index + 1] - curve.twist[index + 1])
     return twist
@@ -895,4 +906,4 @@ def _roll_correction(doc: Document, curve: Curve, R: np.ndarray, new_points: np.
     u_new = sample_curve(new_points, doc.deformer.tangents(curve, new_points), 2)[2][0]
     target = R @ rotate_onto(rest.u[0], u_now, rest.v[0])
     moved = rotate_onto(rest.u[0], u_new, rest.v[0])
-    return float(np.arctan2(np.dot(np.cross(moved, target), u_new), np.dot(moved, target)))
+    return float(np.arctan2(np.dot(cross3(moved, target), u_new), np.dot(moved, target)))

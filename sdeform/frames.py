@@ -126,6 +126,14 @@ def first_frame_v(u0) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
+def cross3(a, b) -> np.ndarray:
+    """The cross product of two 3-vectors: ``np.cross``'s bits (the same products and differences,
+    in float64) without its axis handling, which costs about ten times the product for one pair."""
+    a0, a1, a2 = (float(x) for x in a)
+    b0, b1, b2 = (float(x) for x in b)
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def rotate_onto(a, b, vector) -> np.ndarray:
     """``vector`` rotated by the smallest rotation taking unit a onto unit b."""
     a = np.asarray(a, dtype=np.float64)
@@ -133,7 +141,7 @@ def rotate_onto(a, b, vector) -> np.ndarray:
     vector = np.asarray(vector, dtype=np.float64)
     if np.array_equal(a, b):
         return vector.copy()
-    axis = np.cross(a, b)
+    axis = cross3(a, b)
     s = np.linalg.norm(axis)
     c = float(np.dot(a, b))
     if s < 1e-12:
@@ -143,7 +151,7 @@ def rotate_onto(a, b, vector) -> np.ndarray:
         perp = first_frame_v(a)
         return 2 * np.dot(vector, perp) * perp - vector
     k = axis / s
-    return vector * c + np.cross(k, vector) * s + k * np.dot(k, vector) * (1 - c)
+    return vector * c + cross3(k, vector) * s + k * np.dot(k, vector) * (1 - c)
 
 
 def propagate_frames(positions: np.ndarray, tangents: np.ndarray, v0,

@@ -118,3 +118,13 @@ def test_rotate_onto_takes_a_to_b():
         b /= np.linalg.norm(b)
         np.testing.assert_allclose(rotate_onto(a, b, a), b, atol=1e-12)
     np.testing.assert_allclose(rotate_onto(a, -a, a), -a, atol=1e-12)
+
+
+def test_cross3_is_numpys_cross_to_the_bit():
+    """The frames' small cross product gives np.cross's bits (the same products and differences)."""
+    from sdeform.frames import cross3
+
+    rng = np.random.default_rng(7)
+    for _ in range(2000):
+        a, b = rng.normal(size=3) * 10.0 ** rng.uniform(-6, 6), rng.normal(size=3) * 10.0 ** rng.uniform(-6, 6)
+        assert cross3(a, b).tobytes() == np.cross(a, b).tobytes()
