@@ -74,9 +74,8 @@ def timed_beside_copy(benchmark, mesh, run, rounds: int):
     times: list[list[float]] = [[], [], []]
 
     def setup():
-        # The previous round's Document (a few arrays the mesh's size, held in
-        # reference cycles with its command stack) is collected here, not
-        # inside the next timed stroke.
+        # Any garbage of earlier rounds is collected here, not inside the next timed stroke
+        # (a Document itself is freed when let go: it is in no reference cycle).
         gc.collect()
         t = time.perf_counter()
         np.copyto(dst, src)
