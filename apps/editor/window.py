@@ -627,6 +627,9 @@ class EditorWindow:
             self.nav.cancel()
         if ctl is None or (ctl.busy and action != "cancel" and not action.startswith("mode_")):
             return
+        # input like a mouse event: the status line's "input to picture" is then the undo's, the
+        # redo's or the Escape's, not the last drag's (an action that changes nothing is discarded)
+        self.latency.input(time.perf_counter())
         changes = ctl.perform(action)
         self.trace("action", name=action, undo=ctl.doc.history.undo_label, index=ctl.doc.history.index)
         self.apply(changes)
