@@ -35,6 +35,9 @@ STROKE = "stroke"
 OVERLAY_LINES = "overlay-lines"
 OVERLAY_BALLS = "overlay-balls"
 MARKER = "frame-marker"
+#: The largest radius, in pixels, a control point's ball is drawn with (zoomed in, the model's
+#: scale would make them cover the gizmo; zoomed out they keep the model's scale and shrink).
+POINT_MAX_PX = 9.0
 #: The frame marker's square, view pixels [0, MARKER_PX) in x and y from the top-left corner.
 MARKER_PX = 4
 CURVE_COLOUR = (0.10, 0.45, 0.90)
@@ -309,6 +312,8 @@ class SceneView:
             k = curve.n_points
             centres = doc.posed_control_points(cid)
             radii = np.full(k, point_radius)
+            if camera is not None:  # zoomed in, a ball's radius is at most POINT_MAX_PX pixels
+                radii = np.minimum(radii, POINT_MAX_PX * _pixel_size(camera, centres))
             colours = np.tile(POINT_COLOUR, (k, 1))
             selected = None
             if selection is not None and selection.curve == cid:
@@ -447,6 +452,15 @@ class SceneView:
         self._retired = [(name, when) for name, when in self._retired if when > now]
         for name in due:
             self.scene.remove_geometry(name)
+
+
+def _pixel_size(camera: sdeform.Camera, points: np.ndarray) -> np.ndarray:
+    """(k,) the world size of one pixel of ``camera`` at the depth of each of (k, 3) ``points``."""
+    eye = np.asarray(camera.eye, dtype=np.float64)
+    forward = np.asarray(camera.target, dtype=np.float64) - eye
+    forward /= np.linalg.norm(forward)
+    depth = np.maximum((np.asarray(points, dtype=np.float64) - eye) @ forward, 1e-9)
+    return 2.0 * depth * np.tan(np.radians(camera.fov_y) / 2.0) / camera.height
 
 
 class _Parts:

@@ -125,3 +125,27 @@ def test_a_new_number_of_balls_adds_a_new_mesh_and_retires_the_old(view, monkeyp
     monkeypatch.setattr(render.time, "perf_counter", lambda: 1e12)
     v.tick()
     assert first not in scene.geometries and second in scene.geometries
+
+
+def test_zoomed_in_the_control_points_stay_a_few_pixels_wide(view):
+    """A ball is drawn at the model's scale, but never more than POINT_MAX_PX pixels in radius:
+    zoomed in on a point it does not cover the gizmo."""
+    v, scene = view
+    doc, trunk, branch = posed_t()
+    v.set_mesh(doc.mesh, doc.positions)
+    ball = len(render._unit_ball()[0])
+    point = doc.posed_control_points(branch)[1]
+
+    def radii(camera):
+        v.set_curves(doc, None, point_radius=0.05, camera=camera)
+        mesh = scene.geometries[v._shown[render.OVERLAY_BALLS]]
+        balls = mesh.vertex.positions.numpy()[:-2].reshape(-1, ball, 3)
+        pixels = np.stack([camera.project(b.astype(np.float64))[0] for b in balls])
+        return (pixels.max(axis=1) - pixels.min(axis=1)).max(axis=1) / 2  # each ball's radius on screen
+
+    far = sdeform.Camera.look_at(point + [0.0, 0.0, 8.0], point, up=(0, 1, 0), fov_y=45.0, width=640, height=480)
+    near = sdeform.Camera.look_at(point + [0.0, 0.0, 0.4], point, up=(0, 1, 0), fov_y=45.0, width=640, height=480)
+    far_px, near_px = radii(far), radii(near)
+    assert far_px.max() < render.POINT_MAX_PX  # the model's scale: small from afar
+    assert np.all(near_px <= render.POINT_MAX_PX * 1.05)  # and capped up close (x-ray scaling keeps pixels)
+    assert near_px.max() > 0.8 * render.POINT_MAX_PX
