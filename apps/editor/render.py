@@ -70,6 +70,8 @@ def dimmed(colours):
 #: ever confirmed on screen (the marker cannot be read).
 KEEP_UPLOADS = 16
 UPLOAD_SECONDS = 3.0
+#: Released uploads' arrays kept to write the next uploads into (one is taken an event).
+FREE_UPLOADS = 4
 
 #: Seconds a replaced geometry stays in the scene (hidden) before it is removed (the render
 #: thread may still draw it for a frame or two; a frame is up to ~1 s under load).
@@ -256,6 +258,7 @@ class SceneView:
             return
         old, recent = self._uploads[:-KEEP_UPLOADS], self._uploads[-KEEP_UPLOADS:]
         self._free += [u[3] for u in old if u[3] is not None and not still_read(u)]
+        del self._free[:-FREE_UPLOADS]  # a stall's worth let go at once is not kept (66 MB a pair at 2.77M)
         self._uploads = [u for u in old if still_read(u)] + recent
 
     # -- curves and control points ---------------------------------------------

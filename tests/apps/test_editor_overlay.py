@@ -1,4 +1,5 @@
-"""The x-ray overlay in the scene, without a window: what it hands Open3D each redraw.
+"""What the editor's scene hands Open3D, without a window: the x-ray overlay each redraw, and the
+model's uploads (arrays Filament reads later, reused only once a later frame is on screen).
 
 Every geometry added costs Filament handles until it is removed (1.5 s later); an
 orbit or a drag redraws the overlay every turn of the loop. With two geometries a
@@ -149,3 +150,26 @@ def test_zoomed_in_the_control_points_stay_a_few_pixels_wide(view):
     assert far_px.max() < render.POINT_MAX_PX  # the model's scale: small from afar
     assert np.all(near_px <= render.POINT_MAX_PX * 1.05)  # and capped up close (x-ray scaling keeps pixels)
     assert near_px.max() > 0.8 * render.POINT_MAX_PX
+
+
+def test_uploads_are_written_again_only_once_a_later_frame_is_on_screen(view):
+    """The model's upload arrays are shared with Open3D: an array pair is reused only after
+    uploads_done says a frame handed after it is on screen, and only a few released pairs are kept."""
+    v, scene = view
+    doc, trunk, branch = posed_t()
+    v.set_mesh(doc.mesh, doc.positions)
+    held = []
+    for k in range(render.KEEP_UPLOADS + 10):
+        v._marked = k  # the frame marker's serial: this upload is first drawn by frame k + 1
+        v.update_mesh(doc.positions)
+        held.append(v.positions)
+    ids = [id(a) for a in held]
+    assert len(set(ids)) == len(ids)  # nothing confirmed on screen: every upload in new arrays
+    v.uploads_done(5)  # frames up to 5 are on screen: uploads first drawn by frames 1-5 are read
+    assert len(v._free) == min(5, render.FREE_UPLOADS)
+    v._marked = 100
+    v.update_mesh(doc.positions)
+    assert id(v.positions) in ids[:5]  # written into a released pair
+    assert all(v.positions is not a for a in held[5:])  # never into one Filament may still read
+    v.uploads_done(1000)
+    assert len(v._free) <= render.FREE_UPLOADS
