@@ -571,8 +571,23 @@ class Controller:
         except sdeform.SdeformError as exc:
             return self._report(exc)
         self.last_link = (first, hit)
-        self.message = f"Linked curve {first[0]} point {first[1]} with curve {hit[0]} point {hit[1]}"
+        self.message = self._link_message(first, hit)
         return self.select(Selection(*hit)) | Changes(mesh=True, curves=True, panel=True)
+
+    def _link_message(self, first, second) -> str:
+        """Which curve the new link hangs from which: the click order does not decide it, so say so
+        when it went against it (a new user sketching limbs before the body got a rig upside down)."""
+        from sdeform.skeleton import attachments
+
+        pair = {first[0], second[0]}
+        found = next((a for a in attachments(self.doc.curves, self.doc.links) if {a.child, a.parent} == pair), None)
+        if found is None:  # the link closes a cycle: it carries nothing
+            return (f"Linked curve {first[0]} point {first[1]} with curve {second[0]} point {second[1]} "
+                    "(it closes a loop: it carries nothing)")
+        text = f"Linked: curve {found.child} now hangs from curve {found.parent} at its point {found.parent_index}"
+        if found.child != first[0]:
+            text += " (between two end points, the curve made later hangs: sketch the trunk before the limbs)"
+        return text
 
     def cancel(self) -> Changes:
         """Abandon the current gesture (Escape): a stroke is dropped, a drag is undone.

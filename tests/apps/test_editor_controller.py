@@ -627,3 +627,22 @@ def test_discarding_the_lines_makes_nothing_and_dropping_every_line_is_refused(l
     assert ctl.contours is not None and not doc.curves and "Every line is dropped" in ctl.message
     ctl.discard_contours()
     assert ctl.contours is None and not doc.curves and doc.history.index == 0
+
+
+def test_link_mode_says_which_curve_hangs_from_which():
+    """Two curves linked end to end: the one made later hangs whatever the click order, and the
+    status message says so when the clicks suggested the other way round."""
+    mesh = cylinder(radius=0.5, length=4.0, segments=24, rings=48)
+    doc = sdeform.Document(mesh)
+    (a,) = doc.add_handle("polyline", points=[[-1.8, 0, 0], [-1.0, 0, 0], [-0.2, 0, 0]])
+    (b,) = doc.add_handle("polyline", points=[[0.2, 0, 0], [1.0, 0, 0], [1.8, 0, 0]])
+    ctl = Controller(doc, point_radius=0.05, mode=Mode.LINK)
+    pa, pb = _px(doc.curves[a].control_points[2]), _px(doc.curves[b].control_points[0])
+    _events(ctl, [("press", pb), ("release", pb)])  # the later curve first: it hangs, as clicked
+    _events(ctl, [("press", pa), ("release", pa)])
+    assert ctl.message == f"Linked: curve {b} now hangs from curve {a} at its point 2"
+    doc.undo()
+    _events(ctl, [("press", pa), ("release", pa)])  # the earlier curve first: it still does not hang
+    _events(ctl, [("press", pb), ("release", pb)])
+    assert ctl.message.startswith(f"Linked: curve {b} now hangs from curve {a} at its point 2 (")
+    assert "sketch the trunk before the limbs" in ctl.message
