@@ -104,6 +104,18 @@ def drag_history(doc: sdeform.Document, n_steps: int, seed: int = 0) -> None:
 
 
 
+def linked_tee():
+    """The T shape with a five-point trunk along x and a four-point branch up its middle, the branch's
+    first point linked to the trunk's middle one: (document, trunk id, branch id)."""
+    from sdeform.shapes import t_shape
+
+    doc = sdeform.Document(t_shape())
+    trunk = doc.add_handle("polyline", points=[[-2, 0, 0], [-1, 0, 0], [0, 0, 0], [1, 0, 0], [2, 0, 0]])[0]
+    branch = doc.add_handle("polyline", points=[[0, 0.35, 0], [0, 1.0, 0], [0, 1.65, 0], [0, 2.3, 0]])[0]
+    doc.link((branch, 0), (trunk, 2))
+    return doc, trunk, branch
+
+
 def tube_with_polyline(n: int = 4):
     """A cylinder along x (radius 0.5, length 4) with one n-point polyline curve on its axis, x from -1.5
     to 1.5: (document, curve id). The editor's controller and gizmo tests share it."""

@@ -11,7 +11,7 @@ from sdeform_apps.editor import interaction as ia
 from sdeform_apps.editor.interaction import Changes, Chord, Controller, Mode, Pointer, Selection
 from sdeform.mesh import normalised, vertex_face_incidence, vertex_normals
 from sdeform_apps.editor.shading import CarriedNormals, headlight
-from sdeform_test_support import project_point, tube_with_polyline
+from sdeform_test_support import linked_tee, project_point, tube_with_polyline
 
 CAM = sdeform.Camera.look_at((0.3, 0.2, 6.0), (0.0, 0.0, 0.0), up=(0, 1, 0), fov_y=45.0, width=800, height=600)
 
@@ -168,13 +168,7 @@ def test_one_shift_drag_is_one_undo_step_and_lands_under_the_cursor():
 
 
 def test_a_carried_childs_point_is_picked_where_it_is_posed_and_lands_under_the_cursor():
-    from sdeform.shapes import t_shape
-
-    mesh = t_shape()
-    doc = sdeform.Document(mesh)
-    trunk = doc.add_handle("polyline", points=[[-2, 0, 0], [-1, 0, 0], [0, 0, 0], [1, 0, 0], [2, 0, 0]])[0]
-    branch = doc.add_handle("polyline", points=[[0, 0.35, 0], [0, 1.0, 0], [0, 1.65, 0], [0, 2.3, 0]])[0]
-    doc.link((branch, 0), (trunk, 2))
+    doc, trunk, branch = linked_tee()
     t = np.radians(35)
     doc.rotate_joint(trunk, 0, [[np.cos(t), -np.sin(t), 0], [np.sin(t), np.cos(t), 0], [0, 0, 1]])
     cam = sdeform.Camera.look_at((0.0, 0.5, 9.0), (0.0, 0.5, 0.0), fov_y=45.0, width=800, height=600)

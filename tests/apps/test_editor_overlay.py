@@ -13,10 +13,10 @@ import numpy as np
 import pytest
 
 import sdeform
-from sdeform.shapes import t_shape
 from sdeform_apps.editor import render
 from sdeform_apps.editor.gizmo import gizmo_for
 from sdeform_apps.editor.interaction import Selection
+from sdeform_test_support import linked_tee
 
 
 class FakeScene:
@@ -47,15 +47,6 @@ class FakeScene:
         self.updated.append((name, len(cloud.point.positions)))
 
 
-def posed_t():
-    mesh = t_shape()
-    doc = sdeform.Document(mesh)
-    trunk = doc.add_handle("polyline", points=[[-2, 0, 0], [-1, 0, 0], [0, 0, 0], [1, 0, 0], [2, 0, 0]])[0]
-    branch = doc.add_handle("polyline", points=[[0, 0.35, 0], [0, 1.0, 0], [0, 1.65, 0], [0, 2.3, 0]])[0]
-    doc.link((branch, 0), (trunk, 2))
-    return doc, trunk, branch
-
-
 def orbit(k: int):
     a = np.radians(10.0 * k)
     eye = (6.0 * np.sin(a), 1.0, 6.0 * np.cos(a))
@@ -71,7 +62,7 @@ def view():
 
 def test_an_orbit_adds_one_geometry_a_redraw_and_rewrites_the_balls_in_place(view):
     v, scene = view
-    doc, trunk, branch = posed_t()
+    doc, trunk, branch = linked_tee()
     v.set_mesh(doc.mesh, doc.positions)
     selection = Selection(branch, 1)
     for k in range(12):
@@ -97,7 +88,7 @@ def test_an_orbit_adds_one_geometry_a_redraw_and_rewrites_the_balls_in_place(vie
 
 def test_the_ball_mesh_holds_every_control_point_and_handle_at_its_posed_place(view):
     v, scene = view
-    doc, trunk, branch = posed_t()
+    doc, trunk, branch = linked_tee()
     doc.rotate_joint(trunk, 0, np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]))
     v.set_mesh(doc.mesh, doc.positions)
     v.set_curves(doc, None, point_radius=0.05)  # no camera: no x-ray, the balls where the points are
@@ -113,7 +104,7 @@ def test_the_ball_mesh_holds_every_control_point_and_handle_at_its_posed_place(v
 
 def test_a_new_number_of_balls_adds_a_new_mesh_and_retires_the_old(view, monkeypatch):
     v, scene = view
-    doc, trunk, branch = posed_t()
+    doc, trunk, branch = linked_tee()
     v.set_mesh(doc.mesh, doc.positions)
     v.set_curves(doc, None, camera=orbit(0))
     first = v._shown[render.OVERLAY_BALLS]
@@ -132,7 +123,7 @@ def test_zoomed_in_the_control_points_stay_a_few_pixels_wide(view):
     """A ball is drawn at the model's scale, but never more than POINT_MAX_PX pixels in radius:
     zoomed in on a point it does not cover the gizmo."""
     v, scene = view
-    doc, trunk, branch = posed_t()
+    doc, trunk, branch = linked_tee()
     v.set_mesh(doc.mesh, doc.positions)
     ball = len(render._unit_ball()[0])
     point = doc.posed_control_points(branch)[1]
@@ -156,7 +147,7 @@ def test_uploads_are_written_again_only_once_a_later_frame_is_on_screen(view):
     """The model's upload arrays are shared with Open3D: an array pair is reused only after
     uploads_done says a frame handed after it is on screen, and only a few released pairs are kept."""
     v, scene = view
-    doc, trunk, branch = posed_t()
+    doc, trunk, branch = linked_tee()
     v.set_mesh(doc.mesh, doc.positions)
     held = []
     for k in range(render.KEEP_UPLOADS + 10):

@@ -13,6 +13,7 @@ from scipy.spatial.transform import Rotation
 import sdeform
 from sdeform.deformer import Deformer
 from sdeform.shapes import block
+from sdeform_test_support import linked_tee
 
 AXIS = np.array([[-2.0, 0, 0], [-1, 0, 0], [0, 0, 0], [1, 0, 0], [2, 0, 0]])
 
@@ -90,13 +91,8 @@ def test_directions_match_finite_differences_of_the_deformation(block_mesh, edit
 
 def test_linked_curves_carry_directions_like_positions():
     """With a link (carried branch, blend weights, the joint seam) J d still matches finite differences."""
-    from sdeform.shapes import t_shape
-
-    mesh = t_shape()
-    doc = sdeform.Document(mesh)
-    trunk = doc.add_handle("polyline", points=[[-2, 0, 0], [-1, 0, 0], [0, 0, 0], [1, 0, 0], [2, 0, 0]])[0]
-    branch = doc.add_handle("polyline", points=[[0, 0.35, 0], [0, 1.0, 0], [0, 1.65, 0], [0, 2.3, 0]])[0]
-    doc.link((branch, 0), (trunk, 2))
+    doc, trunk, branch = linked_tee()
+    mesh = doc.mesh
     pts = doc.curves[trunk].control_points
     R = Rotation.from_rotvec([0, 0, 0.5]).as_matrix()
     doc.move_control_points(trunk, {1: R @ pts[1], 0: R @ pts[0]})
