@@ -43,8 +43,13 @@ class FakeScene:
         assert name in self.geometries
 
     def update_geometry(self, name, cloud, flags):
-        assert name in self.geometries
+        """Rewrite a tensor mesh's positions and colours in place, as Filament does (same count)."""
+        geometry = self.geometries[name]
         self.updated.append((name, len(cloud.point.positions)))
+        if hasattr(geometry, "vertex"):
+            assert len(cloud.point.positions) == len(geometry.vertex.positions)
+            geometry.vertex.positions = cloud.point.positions
+            geometry.vertex.colors = cloud.point.colors
 
 
 def orbit(k: int):
@@ -128,19 +133,21 @@ def test_zoomed_in_the_control_points_stay_a_few_pixels_wide(view):
     ball = len(render._unit_ball()[0])
     point = doc.posed_control_points(branch)[1]
 
-    def radii(camera):
+    def radius_on_screen(camera):
+        """The on-screen radius (pixels) of the ball of the branch's point 1, in the middle of the view."""
         v.set_curves(doc, None, point_radius=0.05, camera=camera)
         mesh = scene.geometries[v._shown[render.OVERLAY_BALLS]]
-        balls = mesh.vertex.positions.numpy()[:-2].reshape(-1, ball, 3)
-        pixels = np.stack([camera.project(b.astype(np.float64))[0] for b in balls])
-        return (pixels.max(axis=1) - pixels.min(axis=1)).max(axis=1) / 2  # each ball's radius on screen
+        balls = mesh.vertex.positions.numpy()[:-2].reshape(-1, ball, 3).astype(np.float64)
+        centres = camera.project(balls.mean(axis=1))[0]
+        (middle,) = np.flatnonzero(np.linalg.norm(centres - [320, 240], axis=1) < 1.0)
+        pixels = camera.project(balls[middle])[0]  # (balls off screen are stretched by the perspective)
+        return float((pixels.max(axis=0) - pixels.min(axis=0)).max() / 2)
 
     far = sdeform.Camera.look_at(point + [0.0, 0.0, 8.0], point, up=(0, 1, 0), fov_y=45.0, width=640, height=480)
     near = sdeform.Camera.look_at(point + [0.0, 0.0, 0.4], point, up=(0, 1, 0), fov_y=45.0, width=640, height=480)
-    far_px, near_px = radii(far), radii(near)
-    assert far_px.max() < render.POINT_MAX_PX  # the model's scale: small from afar
-    assert np.all(near_px <= render.POINT_MAX_PX * 1.05)  # and capped up close (x-ray scaling keeps pixels)
-    assert near_px.max() > 0.8 * render.POINT_MAX_PX
+    # from afar the model's scale: 0.05 at 8 units is 3.6 pixels; up close it would be 72, capped
+    assert 3.0 < radius_on_screen(far) < 4.2
+    assert abs(radius_on_screen(near) - render.POINT_MAX_PX) < 0.3
 
 
 def test_uploads_are_written_again_only_once_a_later_frame_is_on_screen(view):
@@ -164,3 +171,4 @@ def test_uploads_are_written_again_only_once_a_later_frame_is_on_screen(view):
     assert all(v.positions is not a for a in held[5:])  # never into one Filament may still read
     v.uploads_done(1000)
     assert len(v._free) <= render.FREE_UPLOADS
+
