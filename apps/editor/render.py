@@ -279,6 +279,12 @@ class SceneView:
             dist = float(np.linalg.norm(np.asarray(camera.eye) - self.center))
             r = self.radius
             front, shell = max(dist - 1.3 * r, 0.05 * dist), 0.02 * r
+            # Zoomed in close, the model's nearest surface can be nearer than that: the whole
+            # overlay (the gizmos just in front of the rest) stays within three quarters of its depth.
+            seen = buffer[np.isfinite(buffer)]
+            if seen.size:
+                nearest = float(seen.min())
+                front, shell = min(front, 0.5 * nearest), min(shell, 0.25 * nearest)
             span = (max(dist - r, 1e-6), dist + r)
 
             def xray(points):

@@ -172,3 +172,23 @@ def test_uploads_are_written_again_only_once_a_later_frame_is_on_screen(view):
     v.uploads_done(1000)
     assert len(v._free) <= render.FREE_UPLOADS
 
+
+def test_zoomed_in_close_to_the_surface_the_overlay_stays_in_front_of_it(view):
+    """The x-ray overlay is slid along its rays in front of the model; with the eye a little way off
+    the surface (closer than 5% of its distance to the model's centre) it must still be in front of
+    the nearest surface, or the model hides every curve, point and gizmo (seen zoomed in on the horse)."""
+    v, scene = view
+    doc, trunk, branch = linked_tee()
+    v.set_mesh(doc.mesh, doc.positions)
+    V = doc.mesh.vertices
+    spot = V[np.argmax(V[:, 2] - 0.1 * np.abs(V[:, 0] - 1.0))]  # on the front face of the trunk, near x = 1
+    camera = sdeform.Camera.look_at(spot + [0.0, 0.0, 0.03], spot, up=(0, 1, 0), fov_y=45.0, width=640, height=480)
+    v.set_curves(doc, Selection(trunk, 3), camera=camera, gizmo=gizmo_for(doc, trunk, 3, camera))
+    _, model_depth = camera.project(V)
+    nearest = model_depth[model_depth > 0].min()
+    lines = np.asarray(scene.geometries[v._shown[render.OVERLAY_LINES]].points)
+    balls = scene.geometries[v._shown[render.OVERLAY_BALLS]].vertex.positions.numpy()[:-2].astype(np.float64)
+    for points in (lines, balls):
+        _, depth = camera.project(points)
+        ahead = depth > 0
+        assert ahead.any() and depth[ahead].max() < nearest
