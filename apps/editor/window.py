@@ -457,13 +457,14 @@ class EditorWindow:
         self._in_flight(now)
         view = self.viewport.view
         handed, self._applied = self._applied, False  # edits applied by event handlers or job results
+        navigated = False
         if self.nav.pending and self.viewport.orbit is not None:
             events, first = self.nav.apply(self.viewport.orbit, self.viewport.frame()[3])
             self.viewport.apply_camera()
             self.trace("camera_step", events=events, wait_ms=round((now - first) * 1e3, 1) if first else None,
                        camera=self.viewport.camera().to_dict())
             self._trace_camera()
-            handed = True
+            handed = navigated = True
         if self._stroke_dirty:
             self._stroke_dirty = False
             view.set_stroke(ctl.stroke, self.viewport.camera() if ctl.stroke else None)
@@ -475,7 +476,10 @@ class EditorWindow:
                 self._applied = False
                 handed = True
         camera = self.viewport.camera()
-        if view.set_view_direction(camera.basis[2]):
+        # The overlay is slid towards the eye along its rays (x-ray), so it is redrawn whenever the
+        # camera moved, not only when the view turned: a zoom or a pan left it where the old eye
+        # saw it (zoomed in, behind the new eye: every curve and point vanished).
+        if view.set_view_direction(camera.basis[2]) or navigated:
             self._show_curves()
             handed = True
         if handed:
