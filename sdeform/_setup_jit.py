@@ -521,7 +521,7 @@ def side_labels(indptr, indices, roi, start_value, end_value, components, roi_la
                 sides[w] |= bits
     # the side still flooding, if one is: its flood would reach what is left of ROI components
     rest = 1 if waiting_start > 0 else (2 if waiting_end > 0 else 0)
-    holds_roi = np.zeros(components.max() + 1 if rest and n else 0, dtype=np.bool_)
+    holds_roi = np.zeros(components.max() + 1 if rest else 0, dtype=np.bool_)  # (a side flooding: n > 0)
     if rest:
         for v in range(n):
             if roi[v]:
