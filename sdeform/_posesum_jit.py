@@ -141,3 +141,28 @@ def set_own(out, start, slots, own, turn, use_turn):
             out[v, 0] = start[v, 0] + o0
             out[v, 1] = start[v, 1] + o1
             out[v, 2] = start[v, 2] + o2
+
+
+@njit(cache=True, nogil=True)
+def add_merged(out, targets, terms, rows, own, turns):
+    """``out[targets[e]] += turns[terms[e]] @ own[rows[e]]`` for every entry e, in order: the terms
+    after a full pass's first, their rows merged by vertex (``posesum.Merged``), so the positions are
+    read and written once, ascending, however many terms cover a vertex. Every term has a turn here
+    (the identity for one without: ``x * 1.0 + y * 0.0 + z * 0.0`` is ``x`` when finite, and adding
+    a zero of either sign to a sum that is never ``-0.0`` changes nothing): no branch per entry."""
+    for e in range(targets.shape[0]):
+        v, t, r = targets[e], terms[e], rows[e]
+        o0, o1, o2 = float(own[r, 0]), float(own[r, 1]), float(own[r, 2])
+        out[v, 0] += turns[t, 0, 0] * o0 + turns[t, 0, 1] * o1 + turns[t, 0, 2] * o2
+        out[v, 1] += turns[t, 1, 0] * o0 + turns[t, 1, 1] * o1 + turns[t, 1, 2] * o2
+        out[v, 2] += turns[t, 2, 0] * o0 + turns[t, 2, 1] * o1 + turns[t, 2, 2] * o2
+
+
+@njit(cache=True, nogil=True)
+def gather_rows(out, own, rows):
+    """``out[i] = own[rows[i]]`` ((m, 3) float32): a term's own displacement in its vertices' order."""
+    for i in range(rows.shape[0]):
+        r = rows[i]
+        out[i, 0] = own[r, 0]
+        out[i, 1] = own[r, 1]
+        out[i, 2] = own[r, 2]

@@ -162,12 +162,12 @@ _KERNELS = []
 
 
 def _kernels():
-    """The compiled kernels (displace_chunks, add_own, set_own, add_own_at_slots), or None without
-    numba (imported on first use)."""
+    """The compiled kernels (displace_chunks, add_own, set_own, add_own_at_slots, add_merged,
+    gather_rows), or None without numba (imported on first use)."""
     if not _KERNELS:
         try:
-            from ._posesum_jit import add_own, add_own_at_slots, displace_chunks, set_own
-            _KERNELS.append((displace_chunks, add_own, set_own, add_own_at_slots))
+            from ._posesum_jit import add_merged, add_own, add_own_at_slots, displace_chunks, gather_rows, set_own
+            _KERNELS.append((displace_chunks, add_own, set_own, add_own_at_slots, add_merged, gather_rows))
         except ImportError:  # numba missing: the numpy passes give the same bits, slower
             _KERNELS.append(None)
     return _KERNELS[0]
@@ -244,6 +244,101 @@ def set_own(out: np.ndarray, start: np.ndarray, slots: np.ndarray, own: np.ndarr
         _in_pieces(kernels[2], (out, start, slots), (own, *_turn_arguments(turn)))
 
 
+@dataclass(eq=False)
+class Merged:
+    """The rows of several supports (a full pass's terms after its first) as one list of *entries*
+    ascending by vertex and, at a vertex, in the terms' order (the sum's), so that one pass adds them
+    all (``add_merged``): each vertex's positions read and written once, in order, where term by term
+    each support's vertices were walked apart (a root's drag at 691,858 vertices: nine terms after
+    the first, 680,000 rows; docs/benchmarks.md).
+
+    Each term's own displacement is gathered into ``own`` in its vertices' ascending order (its block
+    ``starts[k]:starts[k + 1]``), again only when that term's own displacement changed.
+
+    Attributes
+    ----------
+    supports : the terms' supports, in order.
+    targets : (e,) int32 the vertex of each entry.
+    terms : (e,) int16 the term (0 for the first merged) of each entry.
+    rows : (e,) int32 the row of ``own`` each entry adds.
+    starts : (k + 1,) int64 each term's first row of ``own``.
+    own : (e, 3) float32 the terms' own displacements, each in its vertices' order.
+    orders : each term's (m,) int32 rows of its support in its vertices' order (what ``own`` gathers).
+    filled : the own displacement each block was gathered from (compared by identity), or None.
+    """
+
+    supports: tuple
+    targets: np.ndarray
+    terms: np.ndarray
+    rows: np.ndarray
+    starts: np.ndarray
+    own: np.ndarray
+    orders: list
+    filled: list
+
+    @classmethod
+    def of(cls, supports: tuple, n: int) -> "Merged":
+        """The entries of ``supports`` over a mesh of ``n`` vertices (a counting sort: each support's
+        vertices are distinct, and are placed in its order after the terms before it)."""
+        sizes = [s.vertices.size for s in supports]
+        starts = np.zeros(len(supports) + 1, dtype=np.int64)
+        np.cumsum(sizes, out=starts[1:])
+        count = np.zeros(n, dtype=np.int64)
+        for s in supports:
+            count[s.vertices] += 1
+        first = np.cumsum(count) - count  # each vertex's first entry
+        del count
+        size = int(starts[-1])
+        targets = np.empty(size, dtype=np.int32)
+        terms = np.empty(size, dtype=np.int16)
+        rows = np.empty(size, dtype=np.int32)
+        orders = []
+        for k, s in enumerate(supports):
+            slots = s.slot_map(n)
+            vertices = np.flatnonzero(slots >= 0)  # ascending: the order of the term's block
+            orders.append(slots[vertices])
+            at = first[vertices]
+            targets[at] = vertices
+            terms[at] = k
+            rows[at] = np.arange(starts[k], starts[k + 1], dtype=np.int32)
+            first[vertices] += 1
+        return cls(tuple(supports), targets, terms, rows, starts, np.empty((size, 3), dtype=np.float32), orders,
+                   [None] * len(supports))
+
+    def fill(self, owns: list, gather) -> None:
+        """Gather each term's own displacement into its block where it changed (``gather``:
+        ``gather_rows``)."""
+        for k, own in enumerate(owns):
+            if self.filled[k] is not own:
+                gather(self.own[self.starts[k]:self.starts[k + 1]], own, self.orders[k])
+                self.filled[k] = own
+
+    def pieces(self) -> list[tuple[int, int]]:
+        """Entry ranges for the threads, cut between vertices (a vertex's entries in one piece: its
+        additions in order, and no two threads writing one vertex)."""
+        cuts = [lo for lo, _ in threads.bounds(self.targets.size)]
+        cuts = sorted({int(np.searchsorted(self.targets, self.targets[c])) for c in cuts if c < self.targets.size})
+        cuts.append(self.targets.size)
+        return [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+
+
+def add_merged(out: np.ndarray, merged: Merged, owns: list, turns: list, compiled: bool | None = None) -> None:
+    """``out[v] +=`` each merged term's ``turn @ own`` at its vertices, term after term at each vertex:
+    the sum ``add_own`` makes term by term, in one pass (compiled), the same bits."""
+    kernels = _compiled(compiled)
+    if kernels is None:
+        n = out.shape[0]
+        for support, own, turn in zip(merged.supports, owns, turns):
+            add_own_numpy(out, *support.vertex_order(n), own, turn)
+        return
+    merged.fill(owns, kernels[5])
+    stacked = np.empty((len(turns), 3, 3))
+    for k, turn in enumerate(turns):
+        stacked[k] = _NO_TURN if turn is None else turn
+    threads.run_pieces(kernels[4], [(out, merged.targets[a:b], merged.terms[a:b], merged.rows[a:b], merged.own,
+                                     stacked) for a, b in merged.pieces()])
+
+
 @dataclass(frozen=True, eq=False)
 class Term:
     """One term of the sum: a curve's own (or its share on its children's joint seams): its support,
@@ -284,6 +379,7 @@ class PoseSum:
         self._flats: dict = {}
         self._owns: dict = {}  # id(support) -> (support, delta, (m, 3) float32 own displacement, finite)
         self._finite_additions: dict = {}  # id(displacement) -> (displacement, every value finite)
+        self._merged: Merged | None = None  # the last full pass's terms after its first, merged
         self._spares: list = []  # results written earlier, whose memory the next one may reuse (_buffer)
         self._before: np.ndarray | None = None  # the result before the last one
         self._changed_last: np.ndarray | None = None  # where the last result differs from it (None: anywhere)
@@ -387,9 +483,20 @@ class PoseSum:
         result = self._buffer()
         first = terms[0]
         set_own(result, self.start, first.support.slot_map(n), self._own(first), first.turn, compiled=self.compiled)
-        for t in terms[1:]:
-            self._add(result, t)
+        if len(terms) > 1:
+            rest = terms[1:]
+            add_merged(result, self._merged_of(tuple(t.support for t in rest)), [self._own(t) for t in rest],
+                       [t.turn for t in rest], compiled=self.compiled)
         return result
+
+    def _merged_of(self, supports: tuple) -> Merged:
+        """The :class:`Merged` entries of these supports (the last set's kept: a drag repeats it)."""
+        found = self._merged
+        if found is None or len(found.supports) != len(supports) or \
+                any(a is not b for a, b in zip(found.supports, supports)):
+            self._merged = None  # its memory goes before the new one's is taken
+            found = self._merged = Merged.of(supports, self.rest.shape[0])
+        return found
 
     def _buffer(self) -> np.ndarray:
         """(n, 3) float64 memory for the next result: the result before the last one when nothing but

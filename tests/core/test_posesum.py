@@ -194,3 +194,49 @@ def test_drags_of_a_child_and_its_parent_in_turn_equal_full_passes():
         got = np.array(doc.positions)
         terms, additions = terms_and_additions(doc)
         assert np.array_equal(got, PoseSum(mesh.vertices).positions(terms, additions)), k
+
+
+def test_merged_terms_add_what_term_by_term_adds_to_the_bit(monkeypatch):
+    """The terms after a full pass's first are added in one pass over their rows merged by vertex
+    (``Merged``): the same bits as adding them term after term, turned or not, on one thread or two
+    (pieces cut between vertices), and again after one term's own displacement changes."""
+    pytest.importorskip("numba")
+    from sdeform import threads
+    from sdeform.posesum import Merged, Support, add_merged, add_own
+    monkeypatch.setattr(threads, "MIN_PIECE", 64)
+    rng = np.random.default_rng(7)
+    n = 3000
+
+    def support(m):
+        vertices = rng.choice(n, size=m, replace=False)  # in no particular order, as a binding's groups are
+        return Support(vertices, np.zeros((7, m), np.float32), np.zeros(m, np.int32), np.zeros((0, 3), np.int64),
+                       None, None)
+
+    supports = tuple(support(m) for m in (2500, 900, 1700, 40))
+    owns = [rng.normal(size=(s.vertices.size, 3)).astype(np.float32) for s in supports]
+    turns = [rot(20), None, rot(-75) @ rot(10).T, rot(3)]
+    base = rng.normal(size=(n, 3))
+    merged = Merged.of(supports, n)
+    vertex, term = merged.targets.astype(np.int64), merged.terms.astype(np.int64)
+    assert np.all(np.diff(vertex * len(supports) + term) > 0)  # by vertex, then in the terms' order
+    before = threads.count()
+    try:
+        for change in range(2):
+            if change:
+                owns[2] = rng.normal(size=owns[2].shape).astype(np.float32)  # one term's own changed
+            expected = base.copy()
+            for s, own, turn in zip(supports, owns, turns):
+                add_own(expected, *s.vertex_order(n), own, turn, compiled=False)
+            for count in (1, 2):
+                threads.set_count(count)
+                pieces = merged.pieces()
+                assert all(merged.targets[a - 1] != merged.targets[a] for a, _ in pieces[1:])
+                assert (len(pieces) > 1) == (count == 2)
+                out = base.copy()
+                add_merged(out, merged, owns, turns, compiled=True)
+                assert np.array_equal(out, expected)
+                out = base.copy()
+                add_merged(out, merged, owns, turns, compiled=False)
+                assert np.array_equal(out, expected)
+    finally:
+        threads.set_count(before)
