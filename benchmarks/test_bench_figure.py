@@ -1,5 +1,6 @@
 """Issue 13's speed: a ten-curve linked skeleton on the armadillo Loop-subdivided once
-(172,966 vertices), posed as the thesis' figure 1.1 (tests/scenes/armadillo_pose.py).
+(172,966 vertices), posed as the thesis' figure 1.1 (tests/scenes/armadillo_pose.py); and
+issue 17's, the same figure's drags on the armadillo subdivided twice (691,858 vertices).
 
 The ten curves are that scene's seven, with the viewer's left arm cut at the
 elbow into an upper arm and a forearm (the chain body -> upper arm ->
@@ -9,7 +10,7 @@ the subdivided mesh: it has the shape of ``armadillo.obj``.
 Per-frame updates (one drag event: ``rotate_joint(..., drag=token)`` then
 ``doc.positions``) of a leaf (the left forearm, about its elbow) and of the
 root (the body, which carries all nine others), each round also timing a
-numpy copy of an array the size of the positions ((n, 3) float64), so that
+numpy copy of 9 float32 a vertex (issue 17's measure), so that
 the ratio is measured under the same load: the median of each (the update's
 also in CPU time) and their ratio are in ``extra_info``. Then the link-time cost on the posed figure: a
 link (``doc.link`` then ``doc.positions``) and a new curve
@@ -59,9 +60,19 @@ def figure_cameras(mesh):
 
 @pytest.fixture(scope="module")
 def figure(armadillo_mesh):
+    """The figure on the armadillo Loop-subdivided once (172,966 vertices): see :func:`posed_figure`."""
+    return posed_figure(armadillo_mesh(1))
+
+
+@pytest.fixture(scope="module")
+def figure_691858(armadillo_mesh):
+    """The figure on the armadillo Loop-subdivided twice (691,858 vertices; issue 17)."""
+    return posed_figure(armadillo_mesh(2))
+
+
+def posed_figure(mesh):
     """(mesh, cameras, ids, posed state with all ten curves, the same without the last link,
     the same without the last curve)."""
-    mesh = armadillo_mesh(1)
     mesh.vertex_adjacency, mesh.referenced, mesh.radius  # per-mesh caches, built once per session
     cams = figure_cameras(mesh)
     strokes = {k: s for k, s in FIGURE.items() if k != LAST}
@@ -88,12 +99,12 @@ def posed_document(mesh, state) -> sdeform.Document:
 
 def drag_beside_copy(benchmark, figure, curve: str, index: int, rounds: int = 200):
     """Drag events turning ``curve`` about control point ``index`` by +-1 degree, each timed beside a
-    same-size numpy copy."""
+    numpy copy of 9 float32 a vertex (issue 17's measure: about what an update has to move)."""
     mesh, _, ids, posed, _, _ = figure
     doc = posed_document(mesh, posed)
     cid = ids[curve]
     turns = [rotation(1.0, (1.0, 0.3, 0.0)), rotation(-1.0, (1.0, 0.3, 0.0))]
-    src = np.array(doc.positions)
+    src = np.ones(mesh.n_vertices * 9, dtype=np.float32)
     dst = np.empty_like(src)
     times: list[list[float]] = [[], [], []]
     step = iter(range(10**9))
@@ -127,6 +138,17 @@ def test_figure_drag_leaf_172966(benchmark, figure):
 def test_figure_drag_root_172966(benchmark, figure):
     """The body turned about its pelvis: every curve moves (the nine others hang from it)."""
     drag_beside_copy(benchmark, figure, "body", 0)
+
+
+def test_figure_drag_leaf_691858(benchmark, figure_691858):
+    """The left forearm turned about its elbow, on the twice-subdivided armadillo."""
+    drag_beside_copy(benchmark, figure_691858, "left_forearm", 0, rounds=150)
+
+
+def test_figure_drag_root_691858(benchmark, figure_691858):
+    """The body turned about its pelvis, on the twice-subdivided armadillo (issue 17: at most 3x the
+    copy)."""
+    drag_beside_copy(benchmark, figure_691858, "body", 0, rounds=150)
 
 
 def test_figure_link_172966(benchmark, figure):

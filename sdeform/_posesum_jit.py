@@ -159,7 +159,7 @@ def add_merged(out, targets, terms, rows, own, turns):
 
 
 @njit(cache=True, nogil=True)
-def gather_rows(out, own, rows):
+def gather_rows(out, rows, own):
     """``out[i] = own[rows[i]]`` ((m, 3) float32): a term's own displacement in its vertices' order."""
     for i in range(rows.shape[0]):
         r = rows[i]

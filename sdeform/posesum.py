@@ -310,7 +310,7 @@ class Merged:
         ``gather_rows``)."""
         for k, own in enumerate(owns):
             if self.filled[k] is not own:
-                gather(self.own[self.starts[k]:self.starts[k + 1]], own, self.orders[k])
+                _in_pieces(gather, (self.own[self.starts[k]:self.starts[k + 1]], self.orders[k]), (own,))
                 self.filled[k] = own
 
     def pieces(self) -> list[tuple[int, int]]:
@@ -422,8 +422,8 @@ class PoseSum:
         for t in terms:
             if not self._owns[id(t.support)][3]:
                 return False
-            if t.turn is not None and not np.abs(t.turn).max() < TURN_LIMIT:
-                return False
+            if t.turn is not None and not all(abs(x) < TURN_LIMIT for x in t.turn.ravel().tolist()):
+                return False  # (a NaN fails the comparison; nine numbers: faster in Python than in numpy)
         found = {}
         for _, disp in additions:
             known = self._finite_additions.get(id(disp))

@@ -240,3 +240,20 @@ def test_merged_terms_add_what_term_by_term_adds_to_the_bit(monkeypatch):
                 assert np.array_equal(out, expected)
     finally:
         threads.set_count(before)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, 1e101])
+def test_a_turn_that_is_not_finite_or_too_large_makes_the_sum_not_finite(bad):
+    """The sum's finiteness is known from its inputs: a child's turn with a NaN, an infinity or an
+    entry past ``TURN_LIMIT`` anywhere in it (not only first) makes the sum say it is not finite."""
+    from dataclasses import replace
+    mesh, doc, _, _ = posed_t()
+    terms, additions = terms_and_additions(doc)
+    child = next(i for i, t in enumerate(terms) if t.turn is not None)
+    pose_sum = PoseSum(mesh.vertices)
+    pose_sum.positions(terms, additions)
+    assert pose_sum.finite
+    turn = terms[child].turn.copy()
+    turn[1, 2] = bad
+    pose_sum.positions(terms[:child] + [replace(terms[child], turn=turn)] + terms[child + 1:], additions)
+    assert not pose_sum.finite
