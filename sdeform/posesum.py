@@ -379,7 +379,7 @@ class PoseSum:
         self._flats: dict = {}
         self._owns: dict = {}  # id(support) -> (support, delta, (m, 3) float32 own displacement, finite)
         self._finite_additions: dict = {}  # id(displacement) -> (displacement, every value finite)
-        self._merged: Merged | None = None  # the last full pass's terms after its first, merged
+        self._merged: dict = {}  # the last full pass's runs of narrow terms after its first, merged
         self._spares: list = []  # results written earlier, whose memory the next one may reuse (_buffer)
         self._before: np.ndarray | None = None  # the result before the last one
         self._changed_last: np.ndarray | None = None  # where the last result differs from it (None: anywhere)
@@ -483,19 +483,34 @@ class PoseSum:
         result = self._buffer()
         first = terms[0]
         set_own(result, self.start, first.support.slot_map(n), self._own(first), first.turn, compiled=self.compiled)
-        if len(terms) > 1:
-            rest = terms[1:]
-            add_merged(result, self._merged_of(tuple(t.support for t in rest)), [self._own(t) for t in rest],
-                       [t.turn for t in rest], compiled=self.compiled)
+        # the terms after the first: each run of terms over less than half the mesh in one merged pass,
+        # a term over more by its slot map (no lists: 26 bytes a row merged, 4 bytes a vertex so)
+        steps, run = [], []
+        for t in terms[1:] + [None]:
+            if t is not None and 2 * t.support.vertices.size <= n:
+                run.append(t)
+                continue
+            if run:
+                steps.append(run)
+                run = []
+            if t is not None:
+                steps.append(t)
+        keys = {tuple(id(r.support) for r in step) for step in steps if isinstance(step, list)}
+        self._merged = {k: m for k, m in self._merged.items() if k in keys}  # the others' memory goes first
+        for step in steps:
+            if isinstance(step, list):
+                add_merged(result, self._merged_of(tuple(r.support for r in step)), [self._own(r) for r in step],
+                           [r.turn for r in step], compiled=self.compiled)
+            else:
+                self._add(result, step)
         return result
 
     def _merged_of(self, supports: tuple) -> Merged:
-        """The :class:`Merged` entries of these supports (the last set's kept: a drag repeats it)."""
-        found = self._merged
-        if found is None or len(found.supports) != len(supports) or \
-                any(a is not b for a, b in zip(found.supports, supports)):
-            self._merged = None  # its memory goes before the new one's is taken
-            found = self._merged = Merged.of(supports, self.rest.shape[0])
+        """The :class:`Merged` entries of these supports (kept from the last full pass: a drag repeats it)."""
+        key = tuple(map(id, supports))
+        found = self._merged.get(key)
+        if found is None or any(a is not b for a, b in zip(found.supports, supports)):
+            found = self._merged[key] = Merged.of(supports, self.rest.shape[0])
         return found
 
     def _buffer(self) -> np.ndarray:

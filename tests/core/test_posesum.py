@@ -257,3 +257,18 @@ def test_a_turn_that_is_not_finite_or_too_large_makes_the_sum_not_finite(bad):
     turn[1, 2] = bad
     pose_sum.positions(terms[:child] + [replace(terms[child], turn=turn)] + terms[child + 1:], additions)
     assert not pose_sum.finite
+
+
+def test_a_full_pass_with_wide_and_narrow_terms_equals_the_numpy_pass():
+    """After the first term, runs of terms over less than half the mesh are merged and a term over
+    more is added by its slot map: in the terms' order, so the same bits as term by term."""
+    pytest.importorskip("numba")
+    mesh, doc, _, _ = posed_t()
+    trunk, branch, seam = terms_and_additions(doc)[0]
+    n = mesh.n_vertices
+    assert 2 * trunk.support.vertices.size > n and 2 * branch.support.vertices.size <= n
+    terms = [trunk, seam, trunk, branch, seam]  # merged [seam], the trunk by its slots, merged [branch, seam]
+    compiled = PoseSum(mesh.vertices, compiled=True)
+    positions = compiled.positions(terms, [])
+    assert len(compiled._merged) == 2  # noqa: SLF001
+    assert np.array_equal(positions, PoseSum(mesh.vertices, compiled=False).positions(terms, []))
