@@ -407,11 +407,13 @@ class Document:
         length = float(np.linalg.norm(np.diff(samples, axis=0), axis=1).sum())
         region = np.asarray(spec.region)
         edges = self.mesh.edges
-        edges = np.ascontiguousarray(edges[::max(1, len(edges) // EDGE_SAMPLE)])  # a median needs no more
-        edges = edges[(region[edges[:, 0]] == ROI) & (region[edges[:, 1]] == ROI)]
-        if not len(edges):
+        # a median needs no more; each end's column contiguous (numpy indexes by a strided array
+        # several times slower: 1 ms of a whole-body stroke at 172,966 vertices)
+        a, b = np.ascontiguousarray(edges[::max(1, len(edges) // EDGE_SAMPLE)].T)
+        inside = (region[a] == ROI) & (region[b] == ROI)
+        if not inside.any():
             return DEFAULT_FRAMES
-        d = self.mesh.vertices[edges[:, 0]] - self.mesh.vertices[edges[:, 1]]
+        d = np.take(self.mesh.vertices, a[inside], axis=0) - np.take(self.mesh.vertices, b[inside], axis=0)
         return adaptive_frame_count(length, float(np.median(np.sqrt(np.einsum("ij,ij->i", d, d)))))
 
     def _posed_mesh(self, positions: np.ndarray) -> Mesh:
