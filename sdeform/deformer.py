@@ -81,7 +81,7 @@ def along_stretch(curve: Curve) -> tuple[np.ndarray, np.ndarray] | None:
     """How ``curve``'s scale along itself stretches it, or None where it has none: (k-1,) the factor
     of each segment (the mean of the spread factor over it) and (k,) the factor at each control
     point (docs/math.md, Scale along the curve)."""
-    if not (curve.scale[:, 2] != 1).any():
+    if not curve.scales_along:
         return None
     log_u, n = np.log(curve.scale[:, 2]), curve.n_points
     at_points = np.exp(interpolate_values(log_u, curve.scale_spread, n, np.arange(n) / (n - 1)))
@@ -91,7 +91,7 @@ def along_stretch(curve: Curve) -> tuple[np.ndarray, np.ndarray] | None:
 def hanging_by_end(curves: list[Curve], links) -> set[int]:
     """Ids of the curves scaled along the curve that hang from a parent by their last control point:
     they scale along about that joint, not about their start (docs/math.md, Scale along the curve)."""
-    along = {c.id: c for c in curves if (c.scale[:, 2] != 1).any()}
+    along = {c.id for c in curves if c.scales_along}
     if not along or not links:
         return set()
     return {a.child for a in attachments({c.id: c for c in curves}, links)
@@ -132,6 +132,8 @@ class Deformer:
         self._transported: dict = {}  # curve id -> (rest frames, (control points' bytes, constraints), frames)
         self._direction_sum: tuple | None = None  # (rest directions, the PoseSum of their carried values)
         self._world_key = None
+        self._attachments: tuple | None = None  # ((links, (curve id, points) each), their attachments)
+        self._own_maps: dict = {}  # (parent id, frame) -> (rest frames, frames, L, t) of the last call
         self._last_call = None  # ((curves, links), result) of the last call
         self._finite = None  # (a result, whether every coordinate of it is finite) when known from its inputs
 
@@ -619,21 +621,30 @@ class Deformer:
         if not links:
             return {}
         by_id = {c.id: c for c in curves}
+        shape = (links, tuple((c.id, c.n_points) for c in curves))  # all the attachments depend on
+        if self._attachments is None or self._attachments[0] != shape:
+            self._attachments = (shape, attachments(by_id, links))
         parent: dict = {}
-        for a in attachments(by_id, links):
+        for a in self._attachments[1]:
             parent.setdefault(a.child, a)  # a curve linked to two parents hangs from the first, as it is carried
         world: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        last, maps = self._own_maps, {}
 
         def own_map(a) -> tuple[np.ndarray, np.ndarray]:
-            """The motion of the parent's frame at the joint of attachment ``a``, rest to now."""
+            """The motion of the parent's frame at the joint of attachment ``a``, rest to now (kept while
+            the parent's frames stand: a root's drag turns its children, not its grandchildren's joints)."""
             rest, now = self._setups[a.parent].rest, poses[a.parent].frames
             if now is rest:  # an unedited parent carries exactly nothing
                 return np.eye(3), np.zeros(3)
             k = frame_index(by_id[a.parent], a.parent_index)
-            before = np.stack([rest.u[k], rest.v[k], rest.w[k]], axis=1)
-            after = np.stack([now.u_axis[k], now.v[k], now.w[k]], axis=1)
-            L = after @ before.T
-            return L, now.positions[k] - L @ rest.positions[k]
+            found = last.get((a.parent, k))
+            if found is None or found[0] is not rest or found[1] is not now:
+                before = np.stack([rest.u[k], rest.v[k], rest.w[k]], axis=1)
+                after = np.stack([now.u_axis[k], now.v[k], now.w[k]], axis=1)
+                L = after @ before.T
+                found = (rest, now, L, now.positions[k] - L @ rest.positions[k])
+            maps[(a.parent, k)] = found
+            return found[2], found[3]
 
         for top in parent:
             chain = []  # top, its parent, ... up to a resolved curve or a root (a cycle stops at its length)
@@ -647,6 +658,7 @@ class Deformer:
                 if up is not None:
                     L, t = up[0] @ L, up[0] @ t + up[1]
                 world[cid] = up = (L, t)
+        self._own_maps = maps
         return world
 
     def world_map(self, curve_id: int) -> tuple[np.ndarray, np.ndarray]:

@@ -19,7 +19,10 @@ from ``rest + 0.0`` (no negative zeros), so a vertex skipped by a term and a
 vertex the term adds zero to have the same bits, and :class:`PoseSum` may,
 when only some terms changed, recompute only the vertices they can move (the
 union of their supports, and every fixed addition) and keep the rest of the previous
-result: the same additions, in the same order, as a full pass. A result is written
+result: the same additions, in the same order, as a full pass. In a full pass the terms after the
+first that each cover less than half the mesh (a figure's limbs and seams) are added together, their
+rows merged by vertex (:class:`Merged`), so each vertex is read and written once however many of
+them cover it: the same additions in the same order. A result is written
 into the memory of the one before the last when nothing outside the sum holds that
 any more (brought up to date where the last pass changed it): no fresh pages and,
 for a child's drag, no copy of the whole mesh.

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -152,6 +153,12 @@ class Curve:
             if n == name:
                 return dict(params)
         return None
+
+    @functools.cached_property
+    def scales_along(self) -> bool:
+        """True if any control point scales the curve along itself (its own value: a curve is
+        immutable, and every drag event asks each curve of a figure)."""
+        return bool((self.scale[:, 2] != 1).any())
 
     @property
     def is_edited(self) -> bool:
