@@ -51,3 +51,71 @@ def propagate_from(P, T, V, start):
             return k + 1
         V[k + 1, 0], V[k + 1, 1], V[k + 1, 2] = r0 / n, r1 / n, r2 / n
     return -1
+
+
+@njit(cache=True)
+def sample_hermite(seg, weights, derivatives, points, tangents, pos, unit):
+    """:func:`sdeform.frames.sample_curve`'s positions and unit tangents of a Hermite spline at the
+    parameters of its basis (``seg`` (m,), ``weights`` and ``derivatives`` (4, m, 1)), written into
+    ``pos`` and ``unit`` (m, 3): its products and sums in its order (left to right), the length as
+    ``np.linalg.norm`` sums the squares. Returns False, leaving the rest to numpy, where a derivative
+    is too short to divide by (coincident control points) or a value is NaN."""
+    m = seg.shape[0]
+    steps = float(points.shape[0] - 1)
+    biggest = 0.0
+    for i in range(m):
+        s = seg[i]
+        h00, h10, h01, h11 = weights[0, i, 0], weights[1, i, 0], weights[2, i, 0], weights[3, i, 0]
+        d00, d10, d01, d11 = derivatives[0, i, 0], derivatives[1, i, 0], derivatives[2, i, 0], derivatives[3, i, 0]
+        for c in range(3):
+            p0, p1, m0, m1 = points[s, c], points[s + 1, c], tangents[s, c], tangents[s + 1, c]
+            x = h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
+            if x != x:
+                return False
+            pos[i, c] = x
+            biggest = max(biggest, abs(x))
+            unit[i, c] = (d00 * p0 + d10 * m0 + d01 * p1 + d11 * m1) * steps
+    least = 1e-12 * (biggest + 1.0)
+    for i in range(m):
+        length = math.sqrt(unit[i, 0] * unit[i, 0] + unit[i, 1] * unit[i, 1] + unit[i, 2] * unit[i, 2])
+        if not length > least:
+            return False
+        unit[i, 0] = unit[i, 0] / length
+        unit[i, 1] = unit[i, 1] / length
+        unit[i, 2] = unit[i, 2] / length
+    return True
+
+
+@njit(cache=True)
+def cross_rows(a, b, out):
+    """``out[i] = np.cross(a[i], b[i])`` ((K, 3) float64): its products and differences."""
+    for i in range(a.shape[0]):
+        a0, a1, a2 = a[i, 0], a[i, 1], a[i, 2]
+        b0, b1, b2 = b[i, 0], b[i, 1], b[i, 2]
+        out[i, 0] = a1 * b2 - a2 * b1
+        out[i, 1] = a2 * b0 - a0 * b2
+        out[i, 2] = a0 * b1 - a1 * b0
+
+
+@njit(cache=True)
+def fill_group_matrices(p, u, v, w, u_axis, rigid, frame, A, B, C, D, M):
+    """:func:`sdeform.binding.group_matrices`' rows, written into ``M`` (zeros): the rigid groups
+    ``rigid`` from their frames ``frame``, then slab group k + 1 from frames k and k + 1 (``A``-``D``:
+    ``slab_terms``), the same products as numpy's."""
+    for i in range(rigid.shape[0]):
+        g, f = rigid[i], frame[i]
+        for c in range(3):
+            M[g, 0, c] = p[f, c]
+            M[g, 1, c] = v[f, c]
+            M[g, 2, c] = w[f, c]
+            M[g, 6, c] = u_axis[f, c]
+    for k in range(p.shape[0] - 1):
+        a, b, e = A[k] / D[k], -(B[k] / D[k]), -(C[k] / D[k])
+        for c in range(3):
+            M[k + 1, 0, c] = p[k, c]
+            M[k + 1, 1, c] = v[k, c]
+            M[k + 1, 2, c] = w[k, c]
+            M[k + 1, 3, c] = a * u[k, c]
+            M[k + 1, 4, c] = b * u[k, c]
+            M[k + 1, 5, c] = e * u[k, c]
+            M[k + 1, 6, c] = u_axis[k, c]

@@ -351,16 +351,25 @@ def slab_terms(frames: FrameField):
     return A, B, C, D
 
 
-def group_matrices(frames: FrameField, carried_frames=()) -> np.ndarray:
-    """(K+2+c, 7, 3) matrices of every group for the (deformed) frames."""
+def group_matrices(frames: FrameField, carried_frames=(), compiled: bool | None = None) -> np.ndarray:
+    """(K+2+c, 7, 3) matrices of every group for the (deformed) frames (compiled when numba is there:
+    a drag event asks for its curve's, and numpy's dozen assignments cost about 0.1 ms; the same
+    bits, ``compiled=False`` the reference)."""
     K = frames.n_frames
     p, u, v, w = frames.positions, frames.u, frames.v, frames.w
     carried_frames = np.asarray(carried_frames, dtype=np.int64)
     M = np.zeros((K + 2 + len(carried_frames), N_FEATURES, 3), dtype=np.float64)
     rigid = np.concatenate([[0, K, ], K + 2 + np.arange(len(carried_frames))]).astype(np.int64)
     frame = np.concatenate([[0, K - 1], carried_frames]).astype(np.int64)
-    M[rigid, 0], M[rigid, 1], M[rigid, 2], M[rigid, 6] = p[frame], v[frame], w[frame], frames.u_axis[frame]
     A, B, C, D = slab_terms(frames)
+    kernel = _fill_kernel() if compiled is not False else None
+    if kernel is None and compiled:
+        raise ImportError("the compiled group matrices need numba")
+    if kernel is not None:
+        contiguous = [np.ascontiguousarray(a, dtype=np.float64) for a in (p, u, v, w, frames.u_axis, A, B, C, D)]
+        kernel(*contiguous[:5], rigid, frame, *contiguous[5:], M)
+        return M  # the identity group K+1 stays zero
+    M[rigid, 0], M[rigid, 1], M[rigid, 2], M[rigid, 6] = p[frame], v[frame], w[frame], frames.u_axis[frame]
     M[1:K, 0] = p[:-1]
     M[1:K, 1] = v[:-1]
     M[1:K, 2] = w[:-1]
@@ -369,6 +378,20 @@ def group_matrices(frames: FrameField, carried_frames=()) -> np.ndarray:
     M[1:K, 5] = -(C / D)[:, None] * u[:-1]
     M[1:K, 6] = frames.u_axis[:-1]  # alpha_fixed: scaled along like the slab's stretch
     return M  # the identity group K+1 stays zero
+
+
+_FILL = []
+
+
+def _fill_kernel():
+    """``sdeform._frames_jit.fill_group_matrices``, or None without numba (imported on first use)."""
+    if not _FILL:
+        try:
+            from ._frames_jit import fill_group_matrices
+            _FILL.append(fill_group_matrices)
+        except ImportError:  # numba missing: numpy gives the same bits
+            _FILL.append(None)
+    return _FILL[0]
 
 
 def direction_features(binding: Binding, frames: FrameField, directions: np.ndarray) -> np.ndarray:

@@ -74,13 +74,25 @@ class FrameField:
         return self.t.shape[0]
 
 
-def sample_curve(control_points, tangents, n_frames: int = DEFAULT_FRAMES):
+def sample_curve(control_points, tangents, n_frames: int = DEFAULT_FRAMES, compiled: bool | None = None):
     """Parameters (K,), positions (K, 3) and unit tangents (K, 3) of a Hermite curve.
 
     Where the derivative vanishes (coincident control points) the previous
-    sample's tangent is kept, or the chord direction at the start.
+    sample's tangent is kept, or the chord direction at the start. Compiled when numba is there
+    (``sdeform._frames_jit.sample_hermite``: a drag event samples its curve once; numpy's dozen
+    passes over 200 frames cost about 0.1 ms), the same bits as numpy, which takes the curves the
+    compiled pass hands back (a vanishing derivative) and is the reference (``compiled=False``).
     """
     t, basis = _frame_basis(np.asarray(control_points).shape[0], int(n_frames))
+    kernels = _kernels() if compiled is not False else None
+    if kernels is None and compiled:
+        raise ImportError("the compiled curve sampling needs numba")
+    if kernels is not None:
+        points = np.ascontiguousarray(control_points, dtype=np.float64)
+        slopes = np.ascontiguousarray(tangents, dtype=np.float64)
+        pos, unit = np.empty((t.shape[0], 3)), np.empty((t.shape[0], 3))
+        if kernels[1](*basis, points, slopes, pos, unit):
+            return t, pos, unit
     pos, der = hermite_evaluate(basis, control_points, tangents)
     length = np.linalg.norm(der, axis=1)
     scale = np.abs(pos).max() + 1.0
@@ -166,11 +178,12 @@ def propagate_frames(positions: np.ndarray, tangents: np.ndarray, v0,
     compiled : the numba loop (``sdeform._frames_jit``) when numba is there (None), or
         forced on (True) or off (False: the Python loop, the reference). Both give the same bits.
     """
-    kernel = _kernel() if compiled is not False else None
-    if kernel is None and compiled:
+    kernels = _kernels() if compiled is not False else None
+    if kernels is None and compiled:
         raise ImportError("the compiled frame propagation needs numba")
-    if kernel is None:
+    if kernels is None:
         return _propagate_python(positions, tangents, v0)
+    kernel = kernels[0]
     P = np.ascontiguousarray(positions, dtype=np.float64)
     T = np.ascontiguousarray(tangents, dtype=np.float64)
     V = np.empty_like(T)
@@ -181,21 +194,24 @@ def propagate_frames(positions: np.ndarray, tangents: np.ndarray, v0,
         if k < 0:
             break
         V[k] = first_frame_v(T[k])  # tangent turned onto the previous v: keep going from any normal
-    return V, np.cross(tangents, V)
+    W = np.empty_like(V)
+    kernels[2](T, V, W)  # np.cross(tangents, V)'s bits
+    return V, W
 
 
-_KERNEL = []
+_KERNELS = []
 
 
-def _kernel():
-    """The compiled propagation loop, or None without numba (imported on first use)."""
-    if not _KERNEL:
+def _kernels():
+    """The compiled loops (propagate_from, sample_hermite, cross_rows), or None without numba
+    (imported on first use)."""
+    if not _KERNELS:
         try:
-            from ._frames_jit import propagate_from
-            _KERNEL.append(propagate_from)
-        except ImportError:  # numba missing: the Python loop gives the same bits, slower
-            _KERNEL.append(None)
-    return _KERNEL[0]
+            from ._frames_jit import cross_rows, propagate_from, sample_hermite
+            _KERNELS.append((propagate_from, sample_hermite, cross_rows))
+        except ImportError:  # numba missing: the Python loop and numpy give the same bits, slower
+            _KERNELS.append(None)
+    return _KERNELS[0]
 
 
 def _first_normal(t0: list, v0) -> list:

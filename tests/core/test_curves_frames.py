@@ -110,6 +110,31 @@ def test_compiled_propagation_gives_the_python_loops_bits():
         assert np.array_equal(a, b)
 
 
+def test_compiled_sampling_gives_numpys_bits():
+    """Positions and unit tangents of the compiled curve sampling equal numpy's to the bit, at every
+    scale, with coincident control points (handed back to numpy: the kept tangent) and for rest
+    frames; so does the compiled cross product of the frames' w."""
+    pytest.importorskip("numba")
+    from sdeform.frames import rest_frames, sample_curve
+
+    rng = np.random.default_rng(11)
+    for i in range(90):
+        cps = rng.normal(size=(int(rng.integers(2, 9)), 3)) * [1e-3, 1.0, 1e3][i % 3] + rng.normal(size=3)
+        if i % 5 == 0:
+            cps[1] = cps[0]  # a vanishing derivative
+        if i % 7 == 0:
+            cps[:] = cps[0]  # every point the same: the default direction
+        tangents = catmull_rom_tangents(cps)
+        for n in (2, 17, 200):
+            for a, b in zip(sample_curve(cps, tangents, n, compiled=False), sample_curve(cps, tangents, n, compiled=True)):
+                assert np.array_equal(a, b)
+        if i % 7:
+            fast = rest_frames(cps, tangents, 50)
+            _, pos, u = sample_curve(cps, tangents, 50, compiled=False)
+            v, w = propagate_frames(pos, u, first_frame_v(u[0]), compiled=False)
+            assert np.array_equal(fast.v, v) and np.array_equal(fast.w, w) and np.array_equal(fast.u, u)
+
+
 def test_rotate_onto_takes_a_to_b():
     rng = np.random.default_rng(3)
     for _ in range(20):
@@ -128,3 +153,24 @@ def test_cross3_is_numpys_cross_to_the_bit():
     for _ in range(2000):
         a, b = rng.normal(size=3) * 10.0 ** rng.uniform(-6, 6), rng.normal(size=3) * 10.0 ** rng.uniform(-6, 6)
         assert cross3(a, b).tobytes() == np.cross(a, b).tobytes()
+
+
+def test_compiled_group_matrices_give_numpys_bits():
+    """Every group's matrix from the compiled assembly equals numpy's to the bit: bent, twisted and
+    scaled frames (v and w not unit), scaled along, with carried frames and without."""
+    pytest.importorskip("numba")
+    from dataclasses import replace
+
+    from sdeform.binding import group_matrices
+    from sdeform.frames import rest_frames, twist_and_scale
+
+    rng = np.random.default_rng(17)
+    for i in range(30):
+        cps = np.cumsum(rng.normal(size=(int(rng.integers(2, 7)), 3)), axis=0)
+        frames = rest_frames(cps, catmull_rom_tangents(cps), int(rng.integers(3, 120)))
+        K = frames.n_frames
+        frames = twist_and_scale(frames, rng.normal(size=K), np.exp(rng.normal(size=K)), np.exp(rng.normal(size=K)))
+        if i % 2:
+            frames = replace(frames, along=np.exp(0.3 * rng.normal(size=K)))
+        carried = rng.integers(0, K, size=int(rng.integers(0, 4)))
+        assert np.array_equal(group_matrices(frames, carried, compiled=True), group_matrices(frames, carried, compiled=False))
