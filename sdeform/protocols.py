@@ -51,7 +51,11 @@ class HandleSpec:
         region = np.asarray(self.region)
         if region.shape != (n_vertices,):
             raise HandleError(f"handle source {source!r} produced a region of shape {region.shape}, mesh has {n_vertices} vertices")
-        if not np.isin(region, (START, ROI, END, FIXED)).all():
+        if region.dtype.kind in "iub":  # the labels are the integers START..FIXED: a range check (isin: 0.6 ms)
+            labelled = region.size == 0 or (region.min() >= START and region.max() <= FIXED)
+        else:
+            labelled = np.isin(region, (START, ROI, END, FIXED)).all()
+        if not labelled:
             raise HandleError(f"handle source {source!r} produced region labels other than 0, 1, 2, 3")
         if not (region == ROI).any():
             raise HandleError(f"handle source {source!r} produced an empty region of interest")

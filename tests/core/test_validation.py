@@ -495,3 +495,17 @@ def test_camera_arguments_of_the_wrong_type_raise_camera_errors(kwargs):
     args = dict(eye=(0.0, 0.0, 5.0), target=(0.0, 0.0, 0.0)) | kwargs
     with pytest.raises(sdeform.CameraError):
         sdeform.Camera(**args)
+
+
+@pytest.mark.parametrize("labels", [np.array([0, 1, 4]), np.array([-1, 1, 2]), np.array([0.0, 1.5, 2.0]),
+                                    np.array([0, 1, 2], dtype=np.uint8) + 250])
+def test_a_handle_spec_with_labels_outside_the_four_is_refused(labels):
+    """A handle source's region must hold only START, ROI, END and FIXED (0-3): another integer, a
+    fraction or a wrapped unsigned value is refused, naming the source."""
+    from sdeform.errors import HandleError
+    from sdeform.protocols import HandleSpec
+    spec = HandleSpec(np.zeros((2, 3)) + [[0, 0, 0], [1, 0, 0]], labels)
+    with pytest.raises(HandleError, match="'mine' produced region labels"):
+        spec.validate(3, "mine")
+    good = HandleSpec(spec.control_points, np.array([0, 1, 3], dtype=labels.dtype if labels.dtype.kind != "f" else float))
+    assert np.array_equal(good.validate(3, "mine").region, [0, 1, 3])
