@@ -1,8 +1,11 @@
-"""The double-reflection loop of :func:`sdeform.frames.propagate_frames`, compiled with numba.
+"""The per-frame curve work of a drag event, compiled with numba: the double-reflection loop of
+:func:`sdeform.frames.propagate_frames`, the Hermite sampling of ``sample_curve``, the frames' w
+(a cross product per frame) and the assembly of ``binding.group_matrices``.
 
-The same recurrence as the Python loop there (Wang et al. 2008), operation for
-operation in the same order on float64 (no fast-math: no reassociation and no
-fused multiply-add), so both give the same bits (tests/core/test_curves_frames.py).
+Each is its reference (the Python loop, numpy) operation for operation in the same order on
+float64 (no fast-math: no reassociation and no fused multiply-add), so both give the same bits
+(tests/core/test_curves_frames.py). For 200 frames numpy's passes cost more in calls than in
+arithmetic: about 0.2 ms an event at 172,966 vertices went to them.
 A frame whose propagated normal vanishes (the tangent turned onto the previous
 normal) is handed back to the caller, which restarts it from ``first_frame_v``
 as the Python loop does. Compiled on first use and cached on disk (``cache=True``).

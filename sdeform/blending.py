@@ -318,7 +318,7 @@ def compute_blends(mesh: Mesh, curves: dict, links, owner: np.ndarray, scheme_lo
                 or hit[2] is not zone or hit[3] is not shape:
             roi = np.flatnonzero(child.region == ROI)
             full = np.ones(n)
-            full[roi] = joint_share(child, a.child_end, shape.vertices[roi], zone)
+            full[roi] = joint_share(child, a.child_end, np.take(shape.vertices, roi, axis=0), zone)
             full.flags.writeable = False
             hit = cache[key] = (child.region, child.rest_control_points, zone, shape, full)
         return hit[4]
@@ -624,17 +624,17 @@ def end_factors(mesh: Mesh, shape: Mesh, curves: dict, cid: int, end: str, other
         # The transition first: more than a radius behind the border plane it is zero, and so is the
         # factor whatever the reach (w there is left as it is: only the product counts); the reach
         # only where it is not.
-        across = zone.transition(shape.vertices[near])
+        across = zone.transition(np.take(shape.vertices, near, axis=0))
         ahead = across > 0
         near, across = near[ahead], across[ahead]
-        w[near] *= zone.reach(shape.vertices[near])
+        w[near] *= zone.reach(np.take(shape.vertices, near, axis=0))
         took = w[near] > 0
         # where the factor and the transition are not zero: elsewhere the blend is zero
         support, factor, across = near[took], w[near[took]], across[took]
         # its ROI continues the fades short of one radius past the border: which of those vertices
         # it still owns is all it depends on there
         roi_vertices = np.flatnonzero(roi)
-        close = roi_vertices[zone.inside(shape.vertices[roi_vertices]) < 1.0]
+        close = roi_vertices[zone.inside(np.take(shape.vertices, roi_vertices, axis=0)) < 1.0]
         watch[close] = True
         own = close[owner[close] == cid]
     # The clearance is only needed where the transition lets the factor count, and on the own part.

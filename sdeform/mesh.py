@@ -183,6 +183,14 @@ class Mesh:
         return adj
 
     @cached_property
+    def vertex_areas(self) -> np.ndarray:
+        """(n,) float64 a third of the area of each vertex's triangles (:func:`vertex_areas`), read-only:
+        a stroke over most of the mesh weighs its vertices by them (the skeleton source)."""
+        areas = vertex_areas(self._vertices, self._faces)
+        areas.flags.writeable = False
+        return areas
+
+    @cached_property
     def components(self) -> np.ndarray:
         """(n,) int64 connected-component label of each vertex (edge connectivity)."""
         _, labels = csgraph.connected_components(self.vertex_adjacency, directed=False)

@@ -33,7 +33,11 @@ VERSION = "1.0"
 
 def roi_areas(mesh, roi: np.ndarray) -> np.ndarray:
     """(a,) a third of the area of the triangles of each ``roi`` vertex: from the faces around the ROI
-    only (a posed figure is a new mesh for each new curve, and the ROI a small part of it)."""
+    only (a posed figure is a new mesh for each new curve, and the ROI a small part of it), or the
+    mesh's own areas, kept with it, for a ROI over most of it (the same sums: every face of a
+    vertex, in face order)."""
+    if 2 * len(roi) > mesh.n_vertices:
+        return np.take(mesh.vertex_areas, roi)
     near = np.zeros(mesh.n_vertices, dtype=bool)
     near[roi] = True
     return sdeform.mesh.vertex_areas(mesh.vertices, mesh.faces, near=near)[roi]
@@ -75,7 +79,7 @@ def skeleton_control_points(mesh, roi: np.ndarray, surface_points: np.ndarray) -
     surface_points : (k, 3) control points of the surface curve C.
     """
     k = len(surface_points)
-    x = mesh.vertices[roi]
+    x = np.take(mesh.vertices, roi, axis=0)  # numpy's take: several times faster than indexing
     slab = slab_of(x, surface_points)
     w = roi_areas(mesh, roi)
     if not (w > 0).any():

@@ -235,6 +235,23 @@ def test_areas_near_a_mask_are_the_full_areas_there(compiled):
     assert got[near].tobytes() == full[near].tobytes() and (got == 0).sum() > 0.5 * mesh.n_vertices
 
 
+def test_the_skeleton_sources_areas_are_the_same_from_the_mesh_or_near_its_roi():
+    """A ROI over most of the mesh takes the mesh's kept areas, a smaller one the faces around it: the
+    same bits; a posed mesh computes its own (its areas are not the rest mesh's)."""
+    from sdeform_builtins.sources.skeleton import roi_areas
+    mesh = noisy_block(5)
+    rng = np.random.default_rng(5)
+    for share in (0.1, 0.9):
+        roi = np.flatnonzero(rng.random(mesh.n_vertices) < share)
+        near = np.zeros(mesh.n_vertices, dtype=bool)
+        near[roi] = True
+        expected = vertex_areas(mesh.vertices, mesh.faces, near=near)[roi]
+        assert roi_areas(mesh, roi).tobytes() == expected.tobytes()
+    assert "vertex_areas" in mesh.__dict__  # kept with the mesh
+    posed = mesh.with_vertices(mesh.vertices * 2.0)
+    assert np.allclose(posed.vertex_areas, 4.0 * mesh.vertex_areas)
+
+
 def test_face_cell_boxes_are_numpy_gathers(monkeypatch):
     """The screen grid's per-face cell boxes in one compiled pass: the numpy extremes."""
     from sdeform_builtins import _screen_raycast as screen
