@@ -357,12 +357,13 @@ class Term:
     turn: np.ndarray | None = None
 
     def same_motion(self, other: "Term") -> bool:
-        """Whether the two terms displace the same (the same delta, turns of equal value)."""
+        """Whether the two terms displace the same bits (the same delta, turns of the same bits: equal
+        values are not enough, ``-0.0`` and ``0.0`` turn a displacement into zeros of either sign)."""
         if self.delta is not other.delta:
             return False
         if self.turn is None or other.turn is None:
             return self.turn is other.turn
-        return self.turn is other.turn or np.array_equal(self.turn, other.turn)
+        return self.turn is other.turn or self.turn.tobytes() == other.turn.tobytes()
 
 
 class PoseSum:

@@ -272,3 +272,18 @@ def test_a_full_pass_with_wide_and_narrow_terms_equals_the_numpy_pass():
     positions = compiled.positions(terms, [])
     assert len(compiled._merged) == 2  # noqa: SLF001
     assert np.array_equal(positions, PoseSum(mesh.vertices, compiled=False).positions(terms, []))
+
+
+def test_terms_move_the_same_only_with_turns_of_the_same_bits():
+    """A partial update keeps a term whose delta and turn are the same bits: a turn equal in value
+    but with a zero of the other sign is a new motion (its products' zeros change sign)."""
+    from dataclasses import replace
+    _, doc, _, _ = posed_t()
+    child = next(t for t in terms_and_additions(doc)[0] if t.turn is not None)
+    turn = child.turn.copy()
+    turn[0, 2] = 0.0
+    same, signed = turn.copy(), turn.copy()
+    signed[0, 2] = -0.0
+    a = replace(child, turn=turn)
+    assert a.same_motion(replace(child, turn=same)) and not a.same_motion(replace(child, turn=signed))
+    assert not a.same_motion(replace(child, turn=None)) and not a.same_motion(replace(child, delta=child.delta.copy()))
