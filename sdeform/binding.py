@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .compiled import setup_kernel
+from .compiled import frame_kernel, setup_kernel
 from .frames import FrameField
 
 N_FEATURES = 7
@@ -362,9 +362,7 @@ def group_matrices(frames: FrameField, carried_frames=(), compiled: bool | None 
     rigid = np.concatenate([[0, K, ], K + 2 + np.arange(len(carried_frames))]).astype(np.int64)
     frame = np.concatenate([[0, K - 1], carried_frames]).astype(np.int64)
     A, B, C, D = slab_terms(frames)
-    kernel = _fill_kernel() if compiled is not False else None
-    if kernel is None and compiled:
-        raise ImportError("the compiled group matrices need numba")
+    kernel = frame_kernel("fill_group_matrices", compiled)
     if kernel is not None:
         contiguous = [np.ascontiguousarray(a, dtype=np.float64) for a in (p, u, v, w, frames.u_axis, A, B, C, D)]
         kernel(*contiguous[:5], rigid, frame, *contiguous[5:], M)
@@ -378,20 +376,6 @@ def group_matrices(frames: FrameField, carried_frames=(), compiled: bool | None 
     M[1:K, 5] = -(C / D)[:, None] * u[:-1]
     M[1:K, 6] = frames.u_axis[:-1]  # alpha_fixed: scaled along like the slab's stretch
     return M  # the identity group K+1 stays zero
-
-
-_FILL = []
-
-
-def _fill_kernel():
-    """``sdeform._frames_jit.fill_group_matrices``, or None without numba (imported on first use)."""
-    if not _FILL:
-        try:
-            from ._frames_jit import fill_group_matrices
-            _FILL.append(fill_group_matrices)
-        except ImportError:  # numba missing: numpy gives the same bits
-            _FILL.append(None)
-    return _FILL[0]
 
 
 def direction_features(binding: Binding, frames: FrameField, directions: np.ndarray) -> np.ndarray:

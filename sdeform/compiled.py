@@ -1,10 +1,13 @@
-"""The compiled set-up kernels of :mod:`sdeform._setup_jit`, or None where numba is missing.
+"""The compiled kernels of :mod:`sdeform._setup_jit` (set-up) and :mod:`sdeform._frames_jit` (a drag
+event's curve work), or None where numba is missing.
 
 Every caller keeps the numpy code a kernel stands for as its fallback: the two give the same
-results (bits, for the floating-point ones; tests/core/test_setup_jit.py).
+results (bits, for the floating-point ones; tests/core/test_setup_jit.py, test_curves_frames.py).
 """
 
 from __future__ import annotations
+
+import importlib
 
 _KERNELS: dict = {}
 
@@ -19,11 +22,29 @@ def setup_kernel(name: str, size: int | None = None, compiled: bool | None = Non
     ``COMPILED_FROM`` vertices (``size``). ``compiled=True`` asks for it whatever the size."""
     if compiled is False or (compiled is None and size is not None and size < COMPILED_FROM):
         return None
-    if name not in _KERNELS:
+    return _load("_setup_jit", name)
+
+
+def frame_kernel(name: str, compiled: bool | None = None):
+    """The kernel ``name`` of :mod:`sdeform._frames_jit` (compiled on first use, cached on disk), or
+    None without numba or with ``compiled=False``; ``compiled=True`` without numba is an ImportError
+    (a test of the two against each other must not compare numpy with itself)."""
+    if compiled is False:
+        return None
+    kernel = _load("_frames_jit", name)
+    if kernel is None and compiled:
+        raise ImportError(f"the compiled {name} needs numba")
+    return kernel
+
+
+def _load(module: str, name: str):
+    """``sdeform.<module>.<name>``, or None where numba is missing (imported on first use)."""
+    key = (module, name)
+    if key not in _KERNELS:
         try:
-            from . import _setup_jit
+            jit = importlib.import_module(f"{__package__}.{module}")
         except ImportError:  # numba missing: the numpy code gives the same results, slower
-            _KERNELS[name] = None
+            _KERNELS[key] = None
         else:
-            _KERNELS[name] = getattr(_setup_jit, name)
-    return _KERNELS[name]
+            _KERNELS[key] = getattr(jit, name)
+    return _KERNELS[key]

@@ -133,7 +133,7 @@ class Deformer:
         self._direction_sum: tuple | None = None  # (rest directions, the PoseSum of their carried values)
         self._world_key = None
         self._attachments: tuple | None = None  # ((links, (curve id, points) each), their attachments)
-        self._twists: dict = {}  # curve id -> (its twist and scale arrays, roll, their values at its frames)
+        self._twists: dict = {}  # curve id -> ((its twist and scale arrays, frames' t, roll), their values there)
         self._own_maps: dict = {}  # (parent id, frame) -> (rest frames, frames, L, t) of the last call
         self._last_call = None  # ((curves, links), result) of the last call
         self._finite = None  # (a result, whether every coordinate of it is finite) when known from its inputs
@@ -314,23 +314,21 @@ class Deformer:
             tangents = self.tangents(curve, pts) * stretch[1][:, None]
             frames = transported_frames(stretch_polygon(pts, stretch[0], anchor_end), tangents, rest)
         n = curve.n_points
-        fields = (curve.twist, curve.twist_spread, curve.scale, curve.scale_spread, frames.t)
+        # a control point's drag keeps the twist and scale arrays: their values along the curve too
+        fields = (curve.twist, curve.twist_spread, curve.scale, curve.scale_spread, frames.t, curve.roll)
         found = self._twists.get(curve.id)
-        if found is None or found[1] != curve.roll or not all(a is b for a, b in zip(found[0], fields)):
-            # a control point's drag keeps the twist and scale arrays: their values along the curve too
+        if found is None or found[0][5] != curve.roll or not all(a is b for a, b in zip(found[0][:5], fields)):
             log_scale = np.log(curve.scale)
-            found = (fields, curve.roll, curve.roll + interpolate_values(curve.twist, curve.twist_spread, n, frames.t),
-                     np.exp(interpolate_values(log_scale[:, 0], curve.scale_spread, n, frames.t)),
-                     np.exp(interpolate_values(log_scale[:, 1], curve.scale_spread, n, frames.t)),
-                     None if stretch is None else
-                     np.exp(interpolate_values(log_scale[:, 2], curve.scale_spread, n, frames.t)))
-            for values in found[2:]:
-                if values is not None:
-                    values.flags.writeable = False
-            self._twists[curve.id] = found
-        frames = twist_and_scale(frames, *found[2:5])
+            scales = [np.exp(interpolate_values(log_scale[:, i], curve.scale_spread, n, frames.t))
+                      for i in range(3 if stretch is not None else 2)]  # v, w (and u: along the curve)
+            values = [curve.roll + interpolate_values(curve.twist, curve.twist_spread, n, frames.t), *scales]
+            for v in values:
+                v.flags.writeable = False
+            self._twists[curve.id] = found = (fields, values)
+        angles, sv, sw, *stretched = found[1]
+        frames = twist_and_scale(frames, angles, sv, sw)
         if stretch is not None:
-            frames = replace(frames, along=found[5])
+            frames = replace(frames, along=stretched[0])
         for constraint, params in self._constraints(curve):
             adjust = getattr(constraint, "adjust_frames", None)
             if adjust is not None:

@@ -23,6 +23,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from .compiled import frame_kernel
 from .curves import hermite_basis, hermite_evaluate
 
 #: Frames per curve where no count is given and none is derived (the thesis uses 200), and the
@@ -84,14 +85,12 @@ def sample_curve(control_points, tangents, n_frames: int = DEFAULT_FRAMES, compi
     compiled pass hands back (a vanishing derivative) and is the reference (``compiled=False``).
     """
     t, basis = _frame_basis(np.asarray(control_points).shape[0], int(n_frames))
-    kernels = _kernels() if compiled is not False else None
-    if kernels is None and compiled:
-        raise ImportError("the compiled curve sampling needs numba")
-    if kernels is not None:
+    kernel = frame_kernel("sample_hermite", compiled)
+    if kernel is not None:
         points = np.ascontiguousarray(control_points, dtype=np.float64)
         slopes = np.ascontiguousarray(tangents, dtype=np.float64)
         pos, unit = np.empty((t.shape[0], 3)), np.empty((t.shape[0], 3))
-        if kernels[1](*basis, points, slopes, pos, unit):
+        if kernel(*basis, points, slopes, pos, unit):
             return t, pos, unit
     pos, der = hermite_evaluate(basis, control_points, tangents)
     length = np.linalg.norm(der, axis=1)
@@ -178,12 +177,9 @@ def propagate_frames(positions: np.ndarray, tangents: np.ndarray, v0,
     compiled : the numba loop (``sdeform._frames_jit``) when numba is there (None), or
         forced on (True) or off (False: the Python loop, the reference). Both give the same bits.
     """
-    kernels = _kernels() if compiled is not False else None
-    if kernels is None and compiled:
-        raise ImportError("the compiled frame propagation needs numba")
-    if kernels is None:
+    kernel = frame_kernel("propagate_from", compiled)
+    if kernel is None:
         return _propagate_python(positions, tangents, v0)
-    kernel = kernels[0]
     P = np.ascontiguousarray(positions, dtype=np.float64)
     T = np.ascontiguousarray(tangents, dtype=np.float64)
     V = np.empty_like(T)
@@ -195,23 +191,8 @@ def propagate_frames(positions: np.ndarray, tangents: np.ndarray, v0,
             break
         V[k] = first_frame_v(T[k])  # tangent turned onto the previous v: keep going from any normal
     W = np.empty_like(V)
-    kernels[2](T, V, W)  # np.cross(tangents, V)'s bits
+    frame_kernel("cross_rows")(T, V, W)  # np.cross(tangents, V)'s bits
     return V, W
-
-
-_KERNELS = []
-
-
-def _kernels():
-    """The compiled loops (propagate_from, sample_hermite, cross_rows), or None without numba
-    (imported on first use)."""
-    if not _KERNELS:
-        try:
-            from ._frames_jit import cross_rows, propagate_from, sample_hermite
-            _KERNELS.append((propagate_from, sample_hermite, cross_rows))
-        except ImportError:  # numba missing: the Python loop and numpy give the same bits, slower
-            _KERNELS.append(None)
-    return _KERNELS[0]
 
 
 def _first_normal(t0: list, v0) -> list:

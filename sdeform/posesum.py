@@ -30,6 +30,7 @@ for a child's drag, no copy of the whole mesh.
 
 from __future__ import annotations
 
+import itertools
 import sys
 from dataclasses import dataclass
 
@@ -265,8 +266,8 @@ class Merged:
     terms : (e,) int16 the term (0 for the first merged) of each entry.
     rows : (e,) int32 the row of ``own`` each entry adds.
     starts : (k + 1,) int64 each term's first row of ``own``.
-    own : (e, 3) float32 the terms' own displacements, each in its vertices' order.
-    orders : each term's (m,) int32 rows of its support in its vertices' order (what ``own`` gathers).
+    own : (e, 3) float32 the terms' own displacements, each in its vertices' order
+        (:meth:`Support.vertex_order`).
     filled : the own displacement each block was gathered from (compared by identity), or None.
     """
 
@@ -276,7 +277,6 @@ class Merged:
     rows: np.ndarray
     starts: np.ndarray
     own: np.ndarray
-    orders: list
     filled: list
 
     @classmethod
@@ -295,25 +295,23 @@ class Merged:
         targets = np.empty(size, dtype=np.int32)
         terms = np.empty(size, dtype=np.int16)
         rows = np.empty(size, dtype=np.int32)
-        orders = []
         for k, s in enumerate(supports):
-            slots = s.slot_map(n)
-            vertices = np.flatnonzero(slots >= 0)  # ascending: the order of the term's block
-            orders.append(slots[vertices])
+            vertices = s.vertex_order(n)[0]  # ascending: the order of the term's block
             at = first[vertices]
             targets[at] = vertices
             terms[at] = k
             rows[at] = np.arange(starts[k], starts[k + 1], dtype=np.int32)
             first[vertices] += 1
-        return cls(tuple(supports), targets, terms, rows, starts, np.empty((size, 3), dtype=np.float32), orders,
+        return cls(tuple(supports), targets, terms, rows, starts, np.empty((size, 3), dtype=np.float32),
                    [None] * len(supports))
 
-    def fill(self, owns: list, gather) -> None:
+    def fill(self, owns: list, gather, n: int) -> None:
         """Gather each term's own displacement into its block where it changed (``gather``:
-        ``gather_rows``)."""
-        for k, own in enumerate(owns):
+        ``gather_rows``; ``n`` vertices)."""
+        for k, (support, own) in enumerate(zip(self.supports, owns)):
             if self.filled[k] is not own:
-                _in_pieces(gather, (self.own[self.starts[k]:self.starts[k + 1]], self.orders[k]), (own,))
+                block = self.own[self.starts[k]:self.starts[k + 1]]
+                _in_pieces(gather, (block, support.vertex_order(n)[1]), (own,))
                 self.filled[k] = own
 
     def pieces(self) -> list[tuple[int, int]]:
@@ -334,7 +332,7 @@ def add_merged(out: np.ndarray, merged: Merged, owns: list, turns: list, compile
         for support, own, turn in zip(merged.supports, owns, turns):
             add_own_numpy(out, *support.vertex_order(n), own, turn)
         return
-    merged.fill(owns, kernels[5])
+    merged.fill(owns, kernels[5], out.shape[0])
     stacked = np.empty((len(turns), 3, 3))
     for k, turn in enumerate(turns):
         stacked[k] = _NO_TURN if turn is None else turn
@@ -488,25 +486,19 @@ class PoseSum:
         first = terms[0]
         set_own(result, self.start, first.support.slot_map(n), self._own(first), first.turn, compiled=self.compiled)
         # the terms after the first: each run of terms over less than half the mesh in one merged pass,
-        # a term over more by its slot map (no lists: 26 bytes a row merged, 4 bytes a vertex so)
-        steps, run = [], []
-        for t in terms[1:] + [None]:
-            if t is not None and 2 * t.support.vertices.size <= n:
-                run.append(t)
-                continue
-            if run:
-                steps.append(run)
-                run = []
-            if t is not None:
-                steps.append(t)
-        keys = {tuple(id(r.support) for r in step) for step in steps if isinstance(step, list)}
+        # a term over more by its slot map (no lists: 38 bytes a row merged, its vertex order included;
+        # 4 bytes a vertex so)
+        runs = [(narrow, list(run)) for narrow, run in
+                itertools.groupby(terms[1:], key=lambda t: 2 * t.support.vertices.size <= n)]
+        keys = {tuple(id(t.support) for t in run) for narrow, run in runs if narrow}
         self._merged = {k: m for k, m in self._merged.items() if k in keys}  # the others' memory goes first
-        for step in steps:
-            if isinstance(step, list):
-                add_merged(result, self._merged_of(tuple(r.support for r in step)), [self._own(r) for r in step],
-                           [r.turn for r in step], compiled=self.compiled)
+        for narrow, run in runs:
+            if narrow:
+                add_merged(result, self._merged_of(tuple(t.support for t in run)), [self._own(t) for t in run],
+                           [t.turn for t in run], compiled=self.compiled)
             else:
-                self._add(result, step)
+                for t in run:
+                    self._add(result, t)
         return result
 
     def _merged_of(self, supports: tuple) -> Merged:

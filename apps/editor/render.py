@@ -465,11 +465,7 @@ class SceneView:
 
 def _pixel_size(camera: sdeform.Camera, points: np.ndarray) -> np.ndarray:
     """(k,) the world size of one pixel of ``camera`` at the depth of each of (k, 3) ``points``."""
-    eye = np.asarray(camera.eye, dtype=np.float64)
-    forward = np.asarray(camera.target, dtype=np.float64) - eye
-    forward /= np.linalg.norm(forward)
-    depth = np.maximum((np.asarray(points, dtype=np.float64) - eye) @ forward, 1e-9)
-    return 2.0 * depth * np.tan(np.radians(camera.fov_y) / 2.0) / camera.height
+    return np.maximum(camera.project(points)[1], 1e-9) / camera.focal
 
 
 class _Parts:

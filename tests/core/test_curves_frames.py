@@ -110,13 +110,25 @@ def test_compiled_propagation_gives_the_python_loops_bits():
         assert np.array_equal(a, b)
 
 
-def test_compiled_sampling_gives_numpys_bits():
+def test_compiled_sampling_gives_numpys_bits(monkeypatch):
     """Positions and unit tangents of the compiled curve sampling equal numpy's to the bit, at every
     scale, with coincident control points (handed back to numpy: the kept tangent) and for rest
-    frames; so does the compiled cross product of the frames' w."""
+    frames; so does the compiled cross product of the frames' w. The compiled pass itself
+    samples every curve whose derivative does not vanish (not numpy compared with itself)."""
     pytest.importorskip("numba")
+    from sdeform import frames
+    from sdeform.compiled import frame_kernel
     from sdeform.frames import rest_frames, sample_curve
 
+    sampled = []
+
+    def watched(name, compiled=None):
+        kernel = frame_kernel(name, compiled)
+        if name != "sample_hermite" or kernel is None:
+            return kernel
+        return lambda *args: sampled.append(kernel(*args)) or sampled[-1]
+
+    monkeypatch.setattr(frames, "frame_kernel", watched)
     rng = np.random.default_rng(11)
     for i in range(90):
         cps = rng.normal(size=(int(rng.integers(2, 9)), 3)) * [1e-3, 1.0, 1e3][i % 3] + rng.normal(size=3)
@@ -126,8 +138,10 @@ def test_compiled_sampling_gives_numpys_bits():
             cps[:] = cps[0]  # every point the same: the default direction
         tangents = catmull_rom_tangents(cps)
         for n in (2, 17, 200):
+            sampled.clear()
             for a, b in zip(sample_curve(cps, tangents, n, compiled=False), sample_curve(cps, tangents, n, compiled=True)):
                 assert np.array_equal(a, b)
+            assert sampled == [bool(i % 5 and i % 7)]  # handed back to numpy only where a derivative vanishes
         if i % 7:
             fast = rest_frames(cps, tangents, 50)
             _, pos, u = sample_curve(cps, tangents, 50, compiled=False)
