@@ -1,9 +1,9 @@
 """Input-to-picture latency: from the oldest input a picture shows to that picture on the screen.
 
 The window hands the renderer numbered frames. Each frame carries a *frame
-marker*: a 3x3-pixel square in the top-left corner of the 3D view whose colour
-codes the frame's number (:func:`marker_colour`). The window reads that pixel
-back from the X server (:class:`~.pointer.PointerQuery`) and decodes it
+marker*: two small squares in the top-left corner of the 3D view whose colours
+code the frame's number (:func:`marker_colours`). The window reads their centre pixels
+back from the X server (:class:`~.pointer.PointerQuery`) and decodes them
 (:func:`marker_code`): once the screen shows the code of the newest frame,
 that frame is what the user sees, and its latency is the time from the oldest
 input it shows (when Open3D handed the event to the editor) to that moment.
@@ -31,13 +31,35 @@ FLUSH_FRAMES = 3
 MARKER_COLOURS = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 0], [0, 1, 1], [1, 0, 1]], dtype=np.float32)
 
 
-def marker_colour(serial: int) -> np.ndarray:
-    """(3,) float32 colour of the marker of frame ``serial``."""
-    return MARKER_COLOURS[serial % len(MARKER_COLOURS)]
+#: Squares in the marker, each one digit of the frame number in base ``len(MARKER_COLOURS)``: 36
+#: codes. With one square (6 codes) a picture six frames old, which the software renderer is often
+#: that far behind during a drag, read as the newest: the latency shown was too low (a drag's
+#: "presented" came 1 ms after its frame was handed while the screen changed for another second),
+#: and the uploads of the frames between were let go while they could still be read.
+MARKER_SQUARES = 2
+MARKER_CODES = len(MARKER_COLOURS) ** MARKER_SQUARES
 
 
-def marker_code(rgb) -> int | None:
-    """The frame number modulo ``len(MARKER_COLOURS)`` a screen pixel (0-255 RGB) shows, or None if no code."""
+def marker_colours(serial: int) -> np.ndarray:
+    """(MARKER_SQUARES, 3) float32 colours of the marker of frame ``serial``, its first square first."""
+    digits = [(serial // len(MARKER_COLOURS) ** i) % len(MARKER_COLOURS) for i in range(MARKER_SQUARES)]
+    return MARKER_COLOURS[digits]
+
+
+def marker_code(pixels) -> int | None:
+    """The frame number modulo ``MARKER_CODES`` the squares' screen pixels (0-255 RGB each, first
+    square first) show, or None if one of them shows no code (or was not read)."""
+    code = 0
+    for i, rgb in enumerate(pixels):
+        digit = None if rgb is None else _digit(rgb)
+        if digit is None:
+            return None
+        code += digit * len(MARKER_COLOURS) ** i
+    return code
+
+
+def _digit(rgb) -> int | None:
+    """The colour index one square's screen pixel shows, or None."""
     on = tuple(int(c) > 127 for c in np.asarray(rgb).reshape(-1)[:3])
     off = all(int(c) < 64 or int(c) > 127 for c in np.asarray(rgb).reshape(-1)[:3])
     for code, colour in enumerate(MARKER_COLOURS):

@@ -24,7 +24,7 @@ import open3d.visualization.rendering as rendering
 import sdeform
 from sdeform.mesh import normalised
 
-from .latency import marker_colour
+from .latency import MARKER_SQUARES, marker_colours
 from .gizmo import HANDLE_PX, RING_PX, SCALE_AXES, Gizmo
 from .overlay import depth_buffer, hidden, link_segments, to_front
 from .shading import BASE_COLOUR, CarriedNormals, headlight, region_albedo, shade_for_upload
@@ -38,7 +38,8 @@ MARKER = "frame-marker"
 #: The largest radius, in pixels, a control point's ball is drawn with (zoomed in, the model's
 #: scale would make them cover the gizmo; zoomed out they keep the model's scale and shrink).
 POINT_MAX_PX = 9.0
-#: The frame marker's square, view pixels [0, MARKER_PX) in x and y from the top-left corner.
+#: The frame marker's squares, view pixels [i MARKER_PX, (i + 1) MARKER_PX) in x and [0, MARKER_PX)
+#: in y from the top-left corner for square i.
 MARKER_PX = 4
 CURVE_COLOUR = (0.10, 0.45, 0.90)
 SKELETON_COLOUR = (0.55, 0.20, 0.85)
@@ -203,27 +204,30 @@ class SceneView:
     def set_marker(self, camera: sdeform.Camera, serial: int, depth: float) -> None:
         """Colour the frame marker for frame ``serial`` and keep it in the view's corner (see :mod:`~.latency`).
 
-        A square of MARKER_PX pixels at ``depth`` (just beyond the near plane, in front of
-        everything), added once and then rewritten in place like the model.
+        ``MARKER_SQUARES`` squares of MARKER_PX pixels side by side at ``depth`` (just beyond the
+        near plane, in front of everything), added once and then rewritten in place like the model.
         """
         corners = np.array([[0.0, 0.0], [MARKER_PX, 0.0], [MARKER_PX, MARKER_PX], [0.0, MARKER_PX]])
-        # A little beyond the square's pixels, so the sampled centre is covered whatever the rounding.
-        square = camera.unproject(corners * 1.25 - 0.5, depth)
+        # A little beyond each square's pixels, so its sampled centre is covered whatever the
+        # rounding (and not by its neighbour: they overlap by a pixel at the edge only).
+        squares = [camera.unproject((corners - MARKER_PX / 2) * 1.25 + [(i + 0.5) * MARKER_PX, MARKER_PX / 2] - 0.5,
+                                    depth) for i in range(MARKER_SQUARES)]
         # Filament culls by the bounding box of the geometry as it was added (an in-place update
         # keeps it): two far points, drawn by no triangle, make a box that holds any view.
         reach = 100.0 * self.radius
         self._marked = serial
-        points = np.vstack([square, self.center - reach, self.center + reach]).astype(np.float32)
-        colours = np.tile(marker_colour(serial), (len(points), 1)).astype(np.float32)
+        points = np.vstack([*squares, self.center - reach, self.center + reach]).astype(np.float32)
+        colours = np.vstack([np.repeat(marker_colours(serial), 4, axis=0), np.zeros((2, 3))]).astype(np.float32)
         if not self.scene.has_geometry(MARKER):
             marker = o3d.t.geometry.TriangleMesh()
             marker.vertex.positions = o3d.core.Tensor(points)
             marker.vertex.colors = o3d.core.Tensor(colours)
             marker.vertex.normals = o3d.core.Tensor(np.tile(np.float32([0, 0, 1]), (len(points), 1)))
-            # Both windings (the square is seen from either side); the far points only in a
+            # Both windings (a square is seen from either side); the far points only in a
             # zero-area triangle, which draws nothing.
-            marker.triangle.indices = o3d.core.Tensor(np.array([[0, 1, 2], [0, 2, 3], [0, 2, 1], [0, 3, 2],
-                                                                [4, 5, 4]], dtype=np.int32))
+            far = 4 * MARKER_SQUARES
+            faces = [4 * i + np.array([[0, 1, 2], [0, 2, 3], [0, 2, 1], [0, 3, 2]]) for i in range(MARKER_SQUARES)]
+            marker.triangle.indices = o3d.core.Tensor(np.vstack([*faces, [[far, far + 1, far]]]).astype(np.int32))
             self.scene.add_geometry(MARKER, marker, self.mesh_material)
             return
         cloud = o3d.t.geometry.PointCloud(o3d.core.Tensor(points))

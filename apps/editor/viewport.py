@@ -10,6 +10,7 @@ import sdeform
 
 from .interaction import Pointer
 from .navigation import OrbitView, opening_view
+from .latency import MARKER_SQUARES
 from .render import MARKER_PX, SceneView
 
 #: Seconds after a change at which the scene is drawn again, and the idle refresh period.
@@ -115,10 +116,11 @@ class Viewport:
         near, _ = self.orbit.near_far()
         self.view.set_marker(self.camera(), serial, 1.02 * near)
 
-    def marker_pixel(self, window: gui.Window) -> tuple[int, int]:
-        """Where on the screen the frame marker's centre is (X root window pixels)."""
+    def marker_pixels(self, window: gui.Window) -> list[tuple[int, int]]:
+        """Where on the screen the frame marker's squares' centres are (X root window pixels), first first."""
         origin, f = window.os_frame, self.widget.frame
-        return origin.x + f.x + MARKER_PX // 2, origin.y + f.y + MARKER_PX // 2
+        return [(origin.x + f.x + i * MARKER_PX + MARKER_PX // 2, origin.y + f.y + MARKER_PX // 2)
+                for i in range(MARKER_SQUARES)]
 
     def redraw(self) -> None:
         """Draw the scene on the next frame."""

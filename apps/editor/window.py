@@ -26,7 +26,7 @@ from .files import FileActions
 from .gizmo import SCALE_AXES
 from .interaction import KEYMAP, Changes, Chord, Controller, action_for
 from .jobs import Jobs
-from .latency import FLUSH_FRAMES, MARKER_COLOURS, LatencyMeter, marker_code
+from .latency import FLUSH_FRAMES, MARKER_CODES, LatencyMeter, marker_code
 from .menus import Menus
 from .navigation import MOUSE_BINDINGS, NavigationInput, drag_navigation, up_axis_from_name
 from .panel import Panel
@@ -516,8 +516,9 @@ class EditorWindow:
         """True while the last handed frame is not yet on screen (its marker read back from the X server)."""
         if self._awaiting is None:
             return False
-        rgb = self.pointer_query.pixel(*self.viewport.marker_pixel(self.window))
-        if rgb is not None and marker_code(rgb) == self._serial % len(MARKER_COLOURS):
+        pixels = [self.pointer_query.pixel(*at) for at in self.viewport.marker_pixels(self.window)]
+        rgb = None if None in pixels else [list(p) for p in pixels]  # as the trace shows them
+        if marker_code(pixels) == self._serial % MARKER_CODES:
             self._marker_seen = True
             self.trace("presented", serial=self._serial, asks=self._asks)
             for ms in self.latency.presented(self._serial, now):
@@ -538,14 +539,13 @@ class EditorWindow:
             return True
         if self._asks >= (PRESENT_GIVE_UP if self._marker_seen else PRESENT_UNREADABLE):
             # Covered (a menu, a dialog) or never readable: stop waiting for this frame.
-            self.trace("present_unconfirmed", serial=self._serial, rgb=None if rgb is None else list(rgb),
-                       ever_seen=self._marker_seen)
+            self.trace("present_unconfirmed", serial=self._serial, rgb=rgb, ever_seen=self._marker_seen)
             self._awaiting = None
             if not self._marker_seen:
                 self._read_back = False
             return False
         self._awaiting, self._asks = now, self._asks + 1
-        self.trace("present_retry", serial=self._serial, rgb=None if rgb is None else list(rgb))
+        self.trace("present_retry", serial=self._serial, rgb=rgb)
         self._draw()
         return True
 

@@ -75,10 +75,11 @@ def _settle(editor: Editor, box, since: float, quiet: float = 3.0, timeout: floa
 
 
 class MarkerWatch:
-    """The frame marker's screen pixel read every 20 ms on a thread (one pixel through XGetImage)."""
+    """The frame marker's squares' centre pixels read every 20 ms on a thread (one XGetImage each)."""
 
     def __init__(self, editor: Editor, layout: dict):
         from sdeform_apps.editor.pointer import PointerQuery
+        from sdeform_apps.editor.latency import MARKER_SQUARES
         from sdeform_apps.editor.render import MARKER_PX
 
         old = os.environ.get("DISPLAY")
@@ -91,7 +92,8 @@ class MarkerWatch:
             else:
                 os.environ["DISPLAY"] = old
         origin = editor.window_origin() + np.array(layout["frame"][:2], dtype=float)
-        self.at = tuple(int(v) + MARKER_PX // 2 for v in origin)
+        self.at = [(int(origin[0]) + i * MARKER_PX + MARKER_PX // 2, int(origin[1]) + MARKER_PX // 2)
+                   for i in range(MARKER_SQUARES)]  # each square's centre
         self.log: list[tuple[float, int | None]] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -101,18 +103,17 @@ class MarkerWatch:
         from sdeform_apps.editor.latency import marker_code
 
         while not self._stop.is_set():
-            rgb = self.query.pixel(*self.at)
-            code = None if rgb is None else marker_code(rgb)
+            code = marker_code([self.query.pixel(*at) for at in self.at])
             if not self.log or self.log[-1][1] != code:
                 self.log.append((time.time(), code))
             time.sleep(0.02)
 
     def shown_after(self, serial: int, since: float) -> float:
         """Seconds after ``since`` at which the pixel turned to frame ``serial``'s code (and kept it)."""
-        from sdeform_apps.editor.latency import MARKER_COLOURS
+        from sdeform_apps.editor.latency import MARKER_CODES
 
         time.sleep(0.1)  # the watch reads at least once more
-        code = serial % len(MARKER_COLOURS)
+        code = serial % MARKER_CODES
         log = list(self.log)
         if not log or log[-1][1] != code:  # the editor gave up on it (present_unconfirmed): late
             return time.time() - since

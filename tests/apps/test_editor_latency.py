@@ -5,22 +5,25 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sdeform_apps.editor.latency import MARKER_COLOURS, LatencyMeter, marker_code, marker_colour
+from sdeform_apps.editor.latency import MARKER_CODES, LatencyMeter, marker_code, marker_colours
 
 
 def test_every_frame_number_reads_back_as_its_code_through_a_transfer_curve():
-    for serial in range(20):
-        colour = marker_colour(serial)
+    for serial in range(80):
+        colours = marker_colours(serial)
         for curve in (lambda c: c, lambda c: c ** (1 / 2.2), lambda c: 0.9 * c + 0.04):  # linear, sRGB-ish, dimmed
-            screen = np.round(255 * curve(colour)).astype(int)
-            assert marker_code(screen) == serial % len(MARKER_COLOURS)
-    # consecutive frames never share a code, so a stale picture is never taken for the newest
-    assert all(marker_code(255 * marker_colour(s)) != marker_code(255 * marker_colour(s + 1)) for s in range(10))
+            screen = np.round(255 * curve(colours)).astype(int)
+            assert marker_code(screen) == serial % MARKER_CODES
+    # the last 35 frames never share a code with the newest: a picture that many frames behind
+    # (the software renderer was seen six behind in a drag) is never taken for it
+    codes = [marker_code(255 * marker_colours(s)) for s in range(200)]
+    assert MARKER_CODES >= 36 and all(codes[s] not in codes[s - MARKER_CODES + 1:s] for s in range(MARKER_CODES, 200))
 
 
 @pytest.mark.parametrize("rgb", [(6, 6, 8), (200, 190, 170), (100, 100, 100), (255, 255, 255), (0, 0, 0)])
 def test_background_model_and_grey_pixels_carry_no_code(rgb):
-    assert marker_code(rgb) is None
+    assert marker_code([rgb, (255, 0, 0)]) is None and marker_code([(255, 0, 0), rgb]) is None
+    assert marker_code([(255, 0, 0), None]) is None  # a square not read
 
 
 def test_a_picture_seen_on_screen_measures_from_its_oldest_input():
