@@ -67,10 +67,12 @@ def test_adding_by_the_slot_map_equals_adding_by_the_vertex_list():
             assert np.array_equal(out, expected)
 
 
+@pytest.mark.parametrize("coordinate", [0, 1, 2])
 @pytest.mark.parametrize("bad", [np.inf, np.nan, 3e38])
-def test_both_passes_tell_a_non_finite_displacement(bad):
+def test_both_passes_tell_a_non_finite_displacement(bad, coordinate):
     """The sum's finiteness comes from each own displacement's flag (docs/reliability.md): an infinite
-    or NaN matrix change, and a finite one whose products overflow float32, are flagged; the rest not."""
+    or NaN matrix change, and a finite one whose products overflow float32, are flagged, in any one
+    coordinate; the rest not."""
     pytest.importorskip("numba")
     from sdeform.posesum import displacement
     _, doc, _, _ = posed_t()
@@ -80,7 +82,7 @@ def test_both_passes_tell_a_non_finite_displacement(bad):
         assert finite and np.isfinite(own).all()
         delta = term.delta.copy()
         group = term.support.groups[term.support.groups.size // 2]  # a group the support has rows of
-        delta[group, :3, 0] = bad  # 3e38 (1 + beta + gamma) overflows float32 where beta + gamma > 0.14
+        delta[group, :3, coordinate] = bad  # 3e38 (1 + beta + gamma) overflows float32 where beta + gamma > 0.14
         with np.errstate(over="ignore", invalid="ignore"):
             own, finite = displacement(term.support, delta, compiled=compiled)
         assert not np.isfinite(own).all() and not finite
