@@ -35,7 +35,35 @@ GIL (``nogil``) so that the pieces run at once. Compiled on first use and cached
 
 from __future__ import annotations
 
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+#: How many vertices ahead the gathering passes ask for the row they will read (``_prefetch``):
+#: a support's rows lie in group order, so a walk in vertex order reads from as many places as the
+#: curve has groups, too many for the CPU to foresee; asked for early, the rows are there when read
+#: (set_own at 691,858 vertices 3.4 -> 2.0 ms, at 2,767,426 17.5 -> 12.2 ms; 16 ahead gained a
+#: fifth of that, 256 and 1024 about the same).
+AHEAD = 256
+
+
+@intrinsic
+def _prefetch(typingctx, array, index):
+    """Ask the CPU to bring the cache line of ``array[index]`` (1-D, a valid index) in, without
+    waiting for it (``llvm.prefetch``: a read, kept in every cache level): nothing else changes."""
+    def codegen(context, builder, signature, args):
+        array_type = signature.args[0]
+        view = context.make_array(array_type)(context, builder, args[0])
+        pointer = cgutils.get_item_pointer(context, builder, array_type, view, [args[1]], wraparound=False)
+        byte_pointer = ir.IntType(8).as_pointer()
+        int32 = ir.IntType(32)
+        function = builder.module.declare_intrinsic(
+            "llvm.prefetch", [byte_pointer], ir.FunctionType(ir.VoidType(), [byte_pointer, int32, int32, int32]))
+        builder.call(function, [builder.bitcast(pointer, byte_pointer), ir.Constant(int32, 0),
+                                ir.Constant(int32, 3), ir.Constant(int32, 1)])
+        return context.get_dummy_value()
+    return types.void(array, index), codegen
 
 
 @njit(cache=True, inline="always")
@@ -128,6 +156,9 @@ def add_own(out, targets, rows, own, turn, use_turn):
     """``out[targets[i]] += own[rows[i]]``, turned by ``turn`` (3, 3) if ``use_turn``."""
     o, w = out.reshape(-1), own.reshape(-1)
     for i in range(targets.shape[0]):
+        u = i + AHEAD  # (written out: through a helper function the pass was six times slower)
+        if u < rows.shape[0] and rows[u] >= 0:
+            _prefetch(w, 3 * rows[u])
         _add_row(o, targets[i], w, rows[i], turn, use_turn)
 
 
@@ -137,6 +168,9 @@ def add_own_at_slots(out, slots, own, turn, use_turn):
     a support that covers most of the mesh, without its (m,) vertex and row lists (12 bytes a row)."""
     o, w = out.reshape(-1), own.reshape(-1)
     for v in range(slots.shape[0]):
+        u = v + AHEAD  # (written out: through a helper function the pass was six times slower)
+        if u < slots.shape[0] and slots[u] >= 0:
+            _prefetch(w, 3 * slots[u])
         if slots[v] >= 0:
             _add_row(o, v, w, slots[v], turn, use_turn)
 
@@ -147,6 +181,9 @@ def set_own(out, start, slots, own, turn, use_turn):
     ``start[v]`` elsewhere: ``add_own`` on a copy of ``start``, in one pass."""
     o, st, w = out.reshape(-1), start.reshape(-1), own.reshape(-1)
     for v in range(slots.shape[0]):
+        u = v + AHEAD  # (written out: through a helper function the pass was six times slower)
+        if u < slots.shape[0] and slots[u] >= 0:
+            _prefetch(w, 3 * slots[u])
         r = slots[v]
         if r < 0:
             o[3 * v] = st[3 * v]
@@ -185,6 +222,9 @@ def gather_rows(out, rows, own):
     """``out[i] = own[rows[i]]`` ((m, 3) float32): a term's own displacement in its vertices' order."""
     o, w = out.reshape(-1), own.reshape(-1)
     for i in range(rows.shape[0]):
+        u = i + AHEAD  # (written out: through a helper function the pass was six times slower)
+        if u < rows.shape[0] and rows[u] >= 0:
+            _prefetch(w, 3 * rows[u])
         r = rows[i]
         o[3 * i] = w[3 * r]
         o[3 * i + 1] = w[3 * r + 1]
