@@ -101,19 +101,32 @@ def cross_rows(a, b, out):
 
 
 @njit(cache=True)
-def fill_group_matrices(p, u, v, w, u_axis, rigid, frame, A, B, C, D, M):
-    """:func:`sdeform.binding.group_matrices`' rows, written into ``M`` (zeros): the rigid groups
-    ``rigid`` from their frames ``frame``, then slab group k + 1 from frames k and k + 1 (``A``-``D``:
-    ``slab_terms``), the same products as numpy's."""
-    for i in range(rigid.shape[0]):
-        g, f = rigid[i], frame[i]
+def _dot(a, i, b, j):
+    """``(a[i] . b[j])`` summed ``(a0 b0 + a1 b1) + a2 b2`` (``binding.dot_rows``)."""
+    return (a[i, 0] * b[j, 0] + a[i, 1] * b[j, 1]) + a[i, 2] * b[j, 2]
+
+
+@njit(cache=True)
+def fill_group_matrices(p, u, v, w, u_axis, carried, d_floor, M):
+    """:func:`sdeform.binding.group_matrices`' rows, written into ``M`` (zeros): the rigid groups (0 and
+    K from frames 0 and K - 1, K + 2 + i from frame ``carried[i]``), then slab group k + 1 from frames
+    k and k + 1 with ``slab_terms``' A-D, the same products and sums as numpy's."""
+    K = p.shape[0]
+    for i in range(2 + carried.shape[0]):
+        g = 0 if i == 0 else (K if i == 1 else K + 2 + (i - 2))
+        f = 0 if i == 0 else (K - 1 if i == 1 else carried[i - 2])
         for c in range(3):
             M[g, 0, c] = p[f, c]
             M[g, 1, c] = v[f, c]
             M[g, 2, c] = w[f, c]
             M[g, 6, c] = u_axis[f, c]
-    for k in range(p.shape[0] - 1):
-        a, b, e = A[k] / D[k], -(B[k] / D[k]), -(C[k] / D[k])
+    for k in range(K - 1):
+        d0, d1, d2 = p[k + 1, 0] - p[k, 0], p[k + 1, 1] - p[k, 1], p[k + 1, 2] - p[k, 2]
+        A = (d0 * u[k + 1, 0] + d1 * u[k + 1, 1]) + d2 * u[k + 1, 2]
+        B, C, D = _dot(v, k, u, k + 1), _dot(w, k, u, k + 1), _dot(u, k, u, k + 1)
+        if abs(D) < d_floor:
+            D = math.copysign(d_floor, D)
+        a, b, e = A / D, -(B / D), -(C / D)
         for c in range(3):
             M[k + 1, 0, c] = p[k, c]
             M[k + 1, 1, c] = v[k, c]

@@ -332,7 +332,7 @@ def local_maps(frames: FrameField) -> np.ndarray:
     T = np.zeros((K, 4, 4))
     for c, axis in enumerate((u, v, w)):
         T[:, :3, c] = axis
-        T[:, 3, c] = -np.einsum("ij,ij->i", p, axis)
+        T[:, 3, c] = -dot_rows(p, axis)
     A, B, C, D = slab_terms(frames)
     T[:-1, :3, 3] = -(B[:, None] * v[:-1] + C[:, None] * w[:-1]) / D[:, None]
     T[:-1, 3, 3] = (A - B * T[:-1, 3, 1] - C * T[:-1, 3, 2]) / D
@@ -340,33 +340,45 @@ def local_maps(frames: FrameField) -> np.ndarray:
 
 
 def slab_terms(frames: FrameField):
-    """Per-slab A, B, C, D (K-1,) of docs/math.md (Binding and reconstruction), with D kept away from zero."""
+    """Per-slab A, B, C, D (K-1,) of docs/math.md (Binding and reconstruction), with D kept away from zero.
+
+    Each a dot product of rows summed ``(x0 y0 + x1 y1) + x2 y2``, as the compiled group matrices
+    sum them (``np.einsum`` sums in an order of its own that depends on the CPU)."""
     p, u, v, w = frames.positions, frames.u, frames.v, frames.w
     un = u[1:]
-    A = np.einsum("ij,ij->i", p[1:] - p[:-1], un)
-    B = np.einsum("ij,ij->i", v[:-1], un)
-    C = np.einsum("ij,ij->i", w[:-1], un)
-    D = np.einsum("ij,ij->i", u[:-1], un)
-    D = np.where(np.abs(D) < 1e-6, np.copysign(1e-6, D), D)
+    A = dot_rows(p[1:] - p[:-1], un)
+    B = dot_rows(v[:-1], un)
+    C = dot_rows(w[:-1], un)
+    D = dot_rows(u[:-1], un)
+    D = np.where(np.abs(D) < D_FLOOR, np.copysign(D_FLOOR, D), D)
     return A, B, C, D
+
+
+#: The smallest |D| of a slab (``slab_terms``): a slab whose planes are nearly orthogonal to its axis.
+D_FLOOR = 1e-6
+
+
+def dot_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(k,) the dot products of the rows of two (k, 3) arrays, summed ``(a0 b0 + a1 b1) + a2 b2``."""
+    return (a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1]) + a[:, 2] * b[:, 2]
 
 
 def group_matrices(frames: FrameField, carried_frames=(), compiled: bool | None = None) -> np.ndarray:
     """(K+2+c, 7, 3) matrices of every group for the (deformed) frames (compiled when numba is there:
-    a drag event asks for its curve's, and numpy's dozen assignments cost about 0.1 ms; the same
-    bits, ``compiled=False`` the reference)."""
+    a drag event asks for its curve's, and numpy's dozen assignments and the slab terms cost about
+    0.05 ms; the same bits, ``compiled=False`` the reference)."""
     K = frames.n_frames
     p, u, v, w = frames.positions, frames.u, frames.v, frames.w
     carried_frames = np.asarray(carried_frames, dtype=np.int64)
     M = np.zeros((K + 2 + len(carried_frames), N_FEATURES, 3), dtype=np.float64)
+    kernel = frame_kernel("fill_group_matrices", compiled)
+    if kernel is not None:
+        kernel(*(np.ascontiguousarray(a, dtype=np.float64) for a in (p, u, v, w, frames.u_axis)), carried_frames,
+               D_FLOOR, M)
+        return M  # the identity group K+1 stays zero
     rigid = np.concatenate([[0, K, ], K + 2 + np.arange(len(carried_frames))]).astype(np.int64)
     frame = np.concatenate([[0, K - 1], carried_frames]).astype(np.int64)
     A, B, C, D = slab_terms(frames)
-    kernel = frame_kernel("fill_group_matrices", compiled)
-    if kernel is not None:
-        contiguous = [np.ascontiguousarray(a, dtype=np.float64) for a in (p, u, v, w, frames.u_axis, A, B, C, D)]
-        kernel(*contiguous[:5], rigid, frame, *contiguous[5:], M)
-        return M  # the identity group K+1 stays zero
     M[rigid, 0], M[rigid, 1], M[rigid, 2], M[rigid, 6] = p[frame], v[frame], w[frame], frames.u_axis[frame]
     M[1:K, 0] = p[:-1]
     M[1:K, 1] = v[:-1]

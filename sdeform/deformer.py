@@ -133,7 +133,8 @@ class Deformer:
         self._direction_sum: tuple | None = None  # (rest directions, the PoseSum of their carried values)
         self._world_key = None
         self._attachments: tuple | None = None  # ((links, (curve id, points) each), their attachments)
-        self._twists: dict = {}  # curve id -> ((its twist and scale arrays, frames' t, roll), their values there)
+        # curve id -> ((its twist and scale arrays, frames' t, roll), their values there, whether they turn or scale)
+        self._twists: dict = {}
         self._own_maps: dict = {}  # (parent id, frame) -> (rest frames, frames, L, t) of the last call
         self._last_call = None  # ((curves, links), result) of the last call
         self._finite = None  # (a result, whether every coordinate of it is finite) when known from its inputs
@@ -324,9 +325,11 @@ class Deformer:
             values = [curve.roll + interpolate_values(curve.twist, curve.twist_spread, n, frames.t), *scales]
             for v in values:
                 v.flags.writeable = False
-            self._twists[curve.id] = found = (fields, values)
-        angles, sv, sw, *stretched = found[1]
-        frames = twist_and_scale(frames, angles, sv, sw)
+            turns = bool(values[0].any()) or not all(np.all(s == 1) for s in scales[:2])
+            self._twists[curve.id] = found = (fields, values, turns)
+        (angles, sv, sw, *stretched), turns = found[1], found[2]
+        if turns:  # (twist_and_scale's own test of the values, once per twist and scale arrays)
+            frames = twist_and_scale(frames, angles, sv, sw)
         if stretch is not None:
             frames = replace(frames, along=stretched[0])
         for constraint, params in self._constraints(curve):

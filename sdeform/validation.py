@@ -155,11 +155,18 @@ def _array(value, name: str, shape: tuple, where: str) -> np.ndarray:
 
 
 def _in_range(value, name: str, where: str) -> None:
+    """``value`` (a float, or an array of them) lies in ``LIMITS[name]``; CommandError naming it."""
     low, high = LIMITS[name]
-    if np.size(value) and not (np.min(value) >= low and np.max(value) <= high):
+    if type(value) is float:  # (np.min of a float costs 10 us: the roll is checked every drag event)
+        smallest = largest = value
+    elif np.size(value):
+        smallest, largest = np.min(value), np.max(value)
+    else:
+        return
+    if not (smallest >= low and largest <= high):
         unit = " radians" if name in ("twist", "roll") else ""
         raise CommandError(f"{where}: {name} must lie in [{low:g}, {high:g}]{unit}, "
-                           f"got {float(np.min(value)):g}..{float(np.max(value)):g}")
+                           f"got {float(smallest):g}..{float(largest):g}")
 
 
 def _check_points(value, name: str, k: int, where: str, bounds) -> None:

@@ -80,6 +80,8 @@ def resign(outer: dict, payload: dict) -> bytes:
     (lambda c: {"control_points": c.control_points + [1e7 * 2.2, 0, 0]}, "1e\\+06 mesh radii"),
     (lambda c: {"twist_spread": np.zeros(0)}, "twist_spread has shape"),
     (lambda c: {"roll": float("nan")}, "roll must be a finite number"),
+    (lambda c: {"roll": 2e6}, r"roll must lie in \[-1e\+06, 1e\+06\] radians, got 2e\+06\.\.2e\+06"),
+    (lambda c: {"roll": -2e6}, "roll must lie in"),
 ])
 def test_values_the_reader_refuses_the_api_refuses_with_the_same_message(new, message):
     doc, cid = one_curve()
