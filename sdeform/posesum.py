@@ -167,11 +167,12 @@ _KERNELS = []
 
 def _kernels():
     """The compiled kernels (displace_chunks, add_own, set_own, add_own_at_slots, add_merged,
-    gather_rows), or None without numba (imported on first use)."""
+    gather_rows, copy_rows), or None without numba (imported on first use)."""
     if not _KERNELS:
         try:
-            from ._posesum_jit import add_merged, add_own, add_own_at_slots, displace_chunks, gather_rows, set_own
-            _KERNELS.append((displace_chunks, add_own, set_own, add_own_at_slots, add_merged, gather_rows))
+            from ._posesum_jit import (add_merged, add_own, add_own_at_slots, copy_rows, displace_chunks, gather_rows,
+                                       set_own)
+            _KERNELS.append((displace_chunks, add_own, set_own, add_own_at_slots, add_merged, gather_rows, copy_rows))
         except ImportError:  # numba missing: the numpy passes give the same bits, slower
             _KERNELS.append(None)
     return _KERNELS[0]
@@ -246,6 +247,15 @@ def set_own(out: np.ndarray, start: np.ndarray, slots: np.ndarray, own: np.ndarr
         set_own_numpy(out, start, slots, own, turn)
     else:
         _in_pieces(kernels[2], (out, start, slots), (own, *_turn_arguments(turn)))
+
+
+def copy_rows(out: np.ndarray, source: np.ndarray, vertices: np.ndarray, compiled: bool | None = None) -> None:
+    """``out[v] = source[v]`` for every v of ``vertices`` (out, source (n, 3) float64)."""
+    kernels = _compiled(compiled)
+    if kernels is None:
+        out[vertices] = source[vertices]
+    else:
+        _in_pieces(kernels[6], (vertices,), (), before=(out, source))
 
 
 @dataclass(eq=False)
@@ -400,8 +410,7 @@ class PoseSum:
                 # it holds the result before the last one: bring it up to the last where that changed
                 # and the partial pass will not write (a child's drag: nowhere, the same support)
                 if self._changed_last is not vertices:
-                    last = self._flat(self._changed_last)
-                    result.reshape(-1)[last] = self._result.reshape(-1)[last]
+                    copy_rows(result, self._result, self._changed_last, compiled=self.compiled)
             else:
                 np.copyto(result, self._result)
             self._partial(result, terms, vertices)
@@ -528,8 +537,7 @@ class PoseSum:
     def _partial(self, result: np.ndarray, terms: list[Term], vertices: np.ndarray) -> None:
         """Write the sum at ``vertices`` (sorted) into ``result``: the full pass's additions there, in
         its order, each term's straight into the vertices it moves."""
-        flat = self._flat(vertices)
-        result.reshape(-1)[flat] = (self.start if terms else self.rest).reshape(-1)[flat]
+        copy_rows(result, self.start if terms else self.rest, vertices, compiled=self.compiled)
         for t in terms:
             self._add(result, t, *self._plan(t.support, vertices))
 
