@@ -993,3 +993,70 @@ def nearest_vertices(vertices, referenced, points):
                 best[j] = d
                 found[j] = v
     return found
+
+
+#: Points a block of the slab test: their coordinates copied by column, so the test of each plane
+#: vectorises over them (a point at a time, its planes in a short loop, took four times as long).
+_SLAB_BLOCK = 512
+
+
+@njit(cache=True)
+def _slab_block(points, s, e, normals, offsets, columns, out):
+    """``out[:e - s]`` = the slab of points s..e-1: how many of the planes (unit ``normals``, ``offsets``
+    o_j . n_j) each lies on or in front of, ``x . n_j >= o_j . n_j`` with each dot product summed
+    ``(x0 n0 + x1 n1) + x2 n2``."""
+    m = e - s
+    c0, c1, c2 = columns[0, :m], columns[1, :m], columns[2, :m]
+    for i in range(m):
+        c0[i], c1[i], c2[i] = points[s + i, 0], points[s + i, 1], points[s + i, 2]
+    o = out[:m]
+    o[:] = 0
+    for j in range(normals.shape[0]):
+        n0, n1, n2, offset = normals[j, 0], normals[j, 1], normals[j, 2], offsets[j]
+        for i in range(m):
+            o[i] += ((c0[i] * n0 + c1[i] * n1) + c2[i] * n2) >= offset
+
+
+@njit(cache=True)
+def _plane_offsets(origins, normals):
+    offsets = np.empty(normals.shape[0])
+    for j in range(normals.shape[0]):
+        offsets[j] = (origins[j, 0] * normals[j, 0] + origins[j, 1] * normals[j, 1]) + origins[j, 2] * normals[j, 2]
+    return offsets
+
+
+@njit(cache=True)
+def slab_counts(points, origins, normals):
+    """(a,) int64 the slab of each of ``points`` (a, 3): how many of the planes (``origins``, unit
+    ``normals`` (k, 3)) it lies on or in front of (the skeleton source's ``slab_of``; its numpy code
+    the reference)."""
+    offsets = _plane_offsets(origins, normals)
+    a = points.shape[0]
+    out = np.empty(a, dtype=np.int64)
+    columns = np.empty((3, _SLAB_BLOCK))
+    for s in range(0, a, _SLAB_BLOCK):
+        _slab_block(points, s, min(a, s + _SLAB_BLOCK), normals, offsets, columns, out[s:])
+    return out
+
+
+@njit(cache=True)
+def slab_sums(points, origins, normals, weights, k):
+    """((k,) the sum of the ``weights`` of each slab's points, (k, 3) the sum of weight times point):
+    :func:`slab_counts` and the sums in one pass over the points, added in their order (as the
+    skeleton source's ``np.bincount`` and sparse product add them: the same bits)."""
+    offsets = _plane_offsets(origins, normals)
+    total = np.zeros(k)
+    sums = np.zeros((k, 3))
+    a = points.shape[0]
+    columns = np.empty((3, _SLAB_BLOCK))
+    slab = np.empty(_SLAB_BLOCK, dtype=np.int64)
+    for s in range(0, a, _SLAB_BLOCK):
+        e = min(a, s + _SLAB_BLOCK)
+        _slab_block(points, s, e, normals, offsets, columns, slab)
+        for i in range(e - s):
+            g, w = slab[i], weights[s + i]
+            total[g] += w
+            sums[g, 0] += w * points[s + i, 0]
+            sums[g, 1] += w * points[s + i, 1]
+            sums[g, 2] += w * points[s + i, 2]
+    return total, sums

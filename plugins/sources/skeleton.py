@@ -23,6 +23,7 @@ import numpy as np
 import scipy.sparse as sp
 
 import sdeform
+from sdeform.compiled import setup_kernel
 from sdeform.curves import catmull_rom
 from sdeform.errors import HandleError
 from sdeform.protocols import HandleSpec
@@ -55,21 +56,31 @@ def slab_planes(control_points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return pos, der / np.linalg.norm(der, axis=1, keepdims=True)
 
 
-def slab_of(points: np.ndarray, control_points: np.ndarray) -> np.ndarray:
+def slab_of(points: np.ndarray, control_points: np.ndarray, compiled: bool | None = None) -> np.ndarray:
     """(a,) slab 0 .. k-1 of each point: how many halfway planes it lies in front of.
 
     Between planes j-1 and j this is j, the thesis' two dot products. Where
     a bent curve's planes cross inside the mesh, a point in front of one and
     behind an earlier one still gets one slab, between the two.
+
+    Each dot product is summed ``(x0 n0 + x1 n1) + x2 n2``, compiled when numba is there (one pass
+    over the points; the matrix product it replaces went to OpenBLAS, whose threads then spun on
+    the other core) or with numpy (``compiled=False``): the same slabs.
     """
     origins, normals = slab_planes(control_points)
-    # signed distances x.n_j - o_j.n_j as (k-1, a): one product, no (a, k-1, 3)
-    # temporary, and the count runs down contiguous rows
-    ahead = normals @ np.asarray(points, dtype=np.float64).T >= np.einsum("jc,jc->j", origins, normals)[:, None]
-    return np.count_nonzero(ahead, axis=0)
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    kernel = setup_kernel("slab_counts", len(points), compiled)
+    if kernel is not None:
+        return kernel(points, np.ascontiguousarray(origins), np.ascontiguousarray(normals))
+    offsets = (origins[:, 0] * normals[:, 0] + origins[:, 1] * normals[:, 1]) + origins[:, 2] * normals[:, 2]
+    count = np.zeros(len(points), dtype=np.int64)
+    for n, offset in zip(normals, offsets):  # (a,) a plane at a time: no (k, a) temporaries
+        count += ((points[:, 0] * n[0] + points[:, 1] * n[1]) + points[:, 2] * n[2]) >= offset
+    return count
 
 
-def skeleton_control_points(mesh, roi: np.ndarray, surface_points: np.ndarray) -> np.ndarray:
+def skeleton_control_points(mesh, roi: np.ndarray, surface_points: np.ndarray,
+                            compiled: bool | None = None) -> np.ndarray:
     """(k', 3) area-weighted centroids of the ROI in the slabs of the surface curve (k' <= k).
 
     Parameters
@@ -77,18 +88,33 @@ def skeleton_control_points(mesh, roi: np.ndarray, surface_points: np.ndarray) -
     mesh : the mesh.
     roi : (a,) int vertex indices of the region of interest.
     surface_points : (k, 3) control points of the surface curve C.
+    compiled : the compiled slab sums (None: when numba is there; False: numpy's, the reference).
     """
+    weight, sums = slab_sums(mesh, roi, surface_points, compiled)
+    full = weight > 0
+    return sums[full] / weight[full, None]
+
+
+def slab_sums(mesh, roi: np.ndarray, surface_points: np.ndarray, compiled: bool | None = None):
+    """((k,) the area of the ROI in each slab, (k, 3) the area-weighted sum of its vertices there):
+    compiled when numba is there (one pass: the slab test and the sums; 4.0 -> 1.7 ms for a
+    whole-body stroke's 119,518 vertices at 172,966, their gather and areas included), or with
+    numpy (``compiled=False``), the same sums in the same order."""
     k = len(surface_points)
     x = np.take(mesh.vertices, roi, axis=0)  # numpy's take: several times faster than indexing
-    slab = slab_of(x, surface_points)
     w = roi_areas(mesh, roi)
     if not (w > 0).any():
         w = np.ones(len(roi))
+    kernel = setup_kernel("slab_sums", len(roi), compiled)
+    if kernel is not None:
+        origins, normals = slab_planes(surface_points)
+        return kernel(x, np.ascontiguousarray(origins), np.ascontiguousarray(normals),
+                      np.ascontiguousarray(w, dtype=np.float64), k)
+    slab = slab_of(x, surface_points, compiled=False)
     weight = np.bincount(slab, weights=w, minlength=k)
     # the weighted sums per slab as one sparse (k, a) x (a, 3) product: column i holds w_i at row slab_i
     sums = sp.csc_matrix((w, slab, np.arange(len(slab) + 1)), shape=(k, len(slab))) @ x
-    full = weight > 0
-    return sums[full] / weight[full, None]
+    return weight, sums
 
 
 class SkeletonSource(StrokeSource):

@@ -94,6 +94,24 @@ def test_slabs_are_between_the_halfway_planes():
     assert np.array_equal(slab_of(x, points), expected)
 
 
+@pytest.mark.parametrize("bend", [0.0, 1.5])
+def test_the_compiled_slab_test_gives_numpys_slabs(bend):
+    """The compiled pass and numpy sum each dot product in one order: the same slabs, also for points
+    exactly on a plane (an origin is on its plane: in front of it, counted) and where a bent curve's
+    planes cross."""
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(5)
+    points = np.array([[0.0, 0, 0], [1, 0.2, 0], [2, bend, 0.3], [3, 0, 1], [3.5, -bend, 1.2]]) \
+        + rng.uniform(-0.01, 0.01, size=(5, 3))  # (no round numbers: the sums' order shows at the ties)
+    origins, _ = slab_planes(points)
+    x = np.concatenate([rng.uniform(-1, 4, size=(2000, 3)), origins])
+    compiled, reference = slab_of(x, points, compiled=True), slab_of(x, points, compiled=False)
+    assert np.array_equal(compiled, reference)
+    assert len(set(compiled.tolist())) == len(points)  # every slab holds points
+    if not bend:  # planes that do not cross: origin j is in front of planes 0..j, behind the rest
+        assert np.array_equal(compiled[-len(origins):], np.arange(1, len(origins) + 1))
+
+
 def test_horse_leg_skeleton_is_inside_the_near_leg(models):
     horse = sdeform.load_mesh(models("horse.ply"))
     cam, stroke = hind_leg_view(horse)
@@ -123,3 +141,19 @@ def test_horse_leg_skeleton_is_inside_the_near_leg(models):
     assert np.linalg.norm(doc.positions[hoof] - v[hoof], axis=1).min() > 0.006
     doc.undo()
     assert np.array_equal(doc.positions, before)
+
+
+def test_the_compiled_slab_sums_give_numpys_bits():
+    """The skeleton's weighted sums per slab, compiled in one pass or by numpy's count and sparse
+    product: the same additions in the same order, the same bits (the T shape's vertices, some
+    slabs empty)."""
+    pytest.importorskip("numba")
+    from sdeform.shapes import t_shape
+    from sdeform_builtins.sources.skeleton import slab_sums
+    mesh = t_shape()
+    roi = np.arange(mesh.n_vertices)
+    lo, hi = mesh.vertices.min(axis=0), mesh.vertices.max(axis=0)
+    points = np.linspace(lo - 0.3 * (hi - lo), hi, 9) + np.random.default_rng(2).uniform(-0.05, 0.05, size=(9, 3))
+    compiled, reference = slab_sums(mesh, roi, points, compiled=True), slab_sums(mesh, roi, points, compiled=False)
+    assert (compiled[0] == 0).any() and (compiled[0] > 0).sum() >= 4  # empty slabs and full ones
+    assert np.array_equal(compiled[0], reference[0]) and np.array_equal(compiled[1], reference[1])
