@@ -254,7 +254,8 @@ def test_window_frame_time_under_xvfb(benchmark, armadillo_mesh, tmp_path):
         result = {}
 
         def run():
-            out = subprocess.run([sys.executable, str(script), "60", str(Path(__file__).parent)], env=env,
+            support = Path(__file__).parent.parent / "tests"  # where sdeform_test_support lives
+            out = subprocess.run([sys.executable, str(script), "60", str(support)], env=env,
                                  capture_output=True, text=True, timeout=600)
             line = next((l for l in out.stdout.splitlines() if l.startswith("RESULT ")), None)
             assert line, out.stdout[-2000:] + out.stderr[-2000:]
