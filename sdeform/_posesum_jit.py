@@ -43,8 +43,9 @@ from numba.extending import intrinsic
 #: How many vertices ahead the gathering passes ask for the row they will read (``_prefetch``):
 #: a support's rows lie in group order, so a walk in vertex order reads from as many places as the
 #: curve has groups, too many for the CPU to foresee; asked for early, the rows are there when read
-#: (set_own at 691,858 vertices 3.4 -> 2.0 ms, at 2,767,426 17.5 -> 12.2 ms; 16 ahead gained a
-#: fifth of that, 256 and 1024 about the same).
+#: (set_own at 691,858 vertices 3.4 -> 2.0 ms, at 2,767,426 17.5 -> 12.2 ms; 16 ahead gained
+#: half of that, 256 and 1024 about the same). Each kernel writes its three lines out: through a
+#: helper function (``inline="always"``) the pass was five to six times slower.
 AHEAD = 256
 
 
@@ -156,7 +157,7 @@ def add_own(out, targets, rows, own, turn, use_turn):
     """``out[targets[i]] += own[rows[i]]``, turned by ``turn`` (3, 3) if ``use_turn``."""
     o, w = out.reshape(-1), own.reshape(-1)
     for i in range(targets.shape[0]):
-        u = i + AHEAD  # (written out: through a helper function the pass was six times slower)
+        u = i + AHEAD
         if u < rows.shape[0] and rows[u] >= 0:
             _prefetch(w, 3 * rows[u])
         _add_row(o, targets[i], w, rows[i], turn, use_turn)
@@ -168,7 +169,7 @@ def add_own_at_slots(out, slots, own, turn, use_turn):
     a support that covers most of the mesh, without its (m,) vertex and row lists (12 bytes a row)."""
     o, w = out.reshape(-1), own.reshape(-1)
     for v in range(slots.shape[0]):
-        u = v + AHEAD  # (written out: through a helper function the pass was six times slower)
+        u = v + AHEAD
         if u < slots.shape[0] and slots[u] >= 0:
             _prefetch(w, 3 * slots[u])
         if slots[v] >= 0:
@@ -181,7 +182,7 @@ def set_own(out, start, slots, own, turn, use_turn):
     ``start[v]`` elsewhere: ``add_own`` on a copy of ``start``, in one pass."""
     o, st, w = out.reshape(-1), start.reshape(-1), own.reshape(-1)
     for v in range(slots.shape[0]):
-        u = v + AHEAD  # (written out: through a helper function the pass was six times slower)
+        u = v + AHEAD
         if u < slots.shape[0] and slots[u] >= 0:
             _prefetch(w, 3 * slots[u])
         r = slots[v]
@@ -222,7 +223,7 @@ def gather_rows(out, rows, own):
     """``out[i] = own[rows[i]]`` ((m, 3) float32): a term's own displacement in its vertices' order."""
     o, w = out.reshape(-1), own.reshape(-1)
     for i in range(rows.shape[0]):
-        u = i + AHEAD  # (written out: through a helper function the pass was six times slower)
+        u = i + AHEAD
         if u < rows.shape[0] and rows[u] >= 0:
             _prefetch(w, 3 * rows[u])
         r = rows[i]

@@ -166,13 +166,12 @@ _KERNELS = []
 
 
 def _kernels():
-    """The compiled kernels (displace_chunks, add_own, set_own, add_own_at_slots, add_merged,
-    gather_rows, copy_rows), or None without numba (imported on first use)."""
+    """The module of the compiled kernels (``sdeform._posesum_jit``: ``kernels.set_own``, ...), or None
+    without numba (imported on first use)."""
     if not _KERNELS:
         try:
-            from ._posesum_jit import (add_merged, add_own, add_own_at_slots, copy_rows, displace_chunks, gather_rows,
-                                       set_own)
-            _KERNELS.append((displace_chunks, add_own, set_own, add_own_at_slots, add_merged, gather_rows, copy_rows))
+            from . import _posesum_jit
+            _KERNELS.append(_posesum_jit)
         except ImportError:  # numba missing: the numpy passes give the same bits, slower
             _KERNELS.append(None)
     return _KERNELS[0]
@@ -214,7 +213,8 @@ def displacement(support: Support, delta: np.ndarray, compiled: bool | None = No
             empty if support.weights is None else support.weights, support.scale is not None,
             support.weights is not None, out)
     cuts = [np.searchsorted(chunks[:, 1], lo) for lo, _ in threads.bounds(out.shape[0])] + [chunks.shape[0]]
-    finite = threads.run_pieces(kernels[0], [(chunks[a:b], *rest) for a, b in zip(cuts[:-1], cuts[1:]) if b > a])
+    pieces = [(chunks[a:b], *rest) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+    finite = threads.run_pieces(kernels.displace_chunks, pieces)
     return out, all(finite)
 
 
@@ -226,7 +226,7 @@ def add_own(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, own: np.ndar
     if kernels is None:
         add_own_numpy(out, targets, rows, own, turn)
     else:
-        _in_pieces(kernels[1], (targets, rows), (own, *_turn_arguments(turn)), before=(out,))
+        _in_pieces(kernels.add_own, (targets, rows), (own, *_turn_arguments(turn)), before=(out,))
 
 
 def add_own_at_slots(out: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
@@ -236,7 +236,7 @@ def add_own_at_slots(out: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: 
     if kernels is None:
         add_own_at_slots_numpy(out, slots, own, turn)
     else:
-        _in_pieces(kernels[3], (out, slots), (own, *_turn_arguments(turn)))
+        _in_pieces(kernels.add_own_at_slots, (out, slots), (own, *_turn_arguments(turn)))
 
 
 def set_own(out: np.ndarray, start: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
@@ -246,7 +246,7 @@ def set_own(out: np.ndarray, start: np.ndarray, slots: np.ndarray, own: np.ndarr
     if kernels is None:
         set_own_numpy(out, start, slots, own, turn)
     else:
-        _in_pieces(kernels[2], (out, start, slots), (own, *_turn_arguments(turn)))
+        _in_pieces(kernels.set_own, (out, start, slots), (own, *_turn_arguments(turn)))
 
 
 def copy_rows(out: np.ndarray, source: np.ndarray, vertices: np.ndarray, compiled: bool | None = None) -> None:
@@ -255,7 +255,7 @@ def copy_rows(out: np.ndarray, source: np.ndarray, vertices: np.ndarray, compile
     if kernels is None:
         out[vertices] = source[vertices]
     else:
-        _in_pieces(kernels[6], (vertices,), (), before=(out, source))
+        _in_pieces(kernels.copy_rows, (vertices,), (), before=(out, source))
 
 
 @dataclass(eq=False)
@@ -342,11 +342,11 @@ def add_merged(out: np.ndarray, merged: Merged, owns: list, turns: list, compile
         for support, own, turn in zip(merged.supports, owns, turns):
             add_own_numpy(out, *support.vertex_order(n), own, turn)
         return
-    merged.fill(owns, kernels[5], out.shape[0])
+    merged.fill(owns, kernels.gather_rows, out.shape[0])
     stacked = np.empty((len(turns), 3, 3))
     for k, turn in enumerate(turns):
         stacked[k] = _NO_TURN if turn is None else turn
-    threads.run_pieces(kernels[4], [(out, merged.targets[a:b], merged.terms[a:b], merged.rows[a:b], merged.own,
+    threads.run_pieces(kernels.add_merged, [(out, merged.targets[a:b], merged.terms[a:b], merged.rows[a:b], merged.own,
                                      stacked) for a, b in merged.pieces()])
 
 
