@@ -68,31 +68,24 @@ def _prefetch(typingctx, array, index):
 
 
 @njit(cache=True, inline="always")
+def _dot7(f0, f1, f2, f3, f4, f5, f6, r, d):
+    """Row r's features times one column ``d`` (7 numbers) of its group's matrix change, summed over
+    the features in order, in float32."""
+    x = f0[r] * d[0]
+    x = x + f1[r] * d[1]
+    x = x + f2[r] * d[2]
+    x = x + f3[r] * d[3]
+    x = x + f4[r] * d[4]
+    x = x + f5[r] * d[5]
+    return x + f6[r] * d[6]
+
+
+@njit(cache=True, inline="always")
 def _row(f0, f1, f2, f3, f4, f5, f6, r, a, b, c):
     """Row r's displacement (x, y, z): its features times the group's matrix change by column
-    (``a``, ``b``, ``c``: 7 numbers each), summed over the features in order, in float32."""
-    x = f0[r] * a[0]
-    x = x + f1[r] * a[1]
-    x = x + f2[r] * a[2]
-    x = x + f3[r] * a[3]
-    x = x + f4[r] * a[4]
-    x = x + f5[r] * a[5]
-    x = x + f6[r] * a[6]
-    y = f0[r] * b[0]
-    y = y + f1[r] * b[1]
-    y = y + f2[r] * b[2]
-    y = y + f3[r] * b[3]
-    y = y + f4[r] * b[4]
-    y = y + f5[r] * b[5]
-    y = y + f6[r] * b[6]
-    z = f0[r] * c[0]
-    z = z + f1[r] * c[1]
-    z = z + f2[r] * c[2]
-    z = z + f3[r] * c[3]
-    z = z + f4[r] * c[4]
-    z = z + f5[r] * c[5]
-    z = z + f6[r] * c[6]
-    return x, y, z
+    (``a``, ``b``, ``c``)."""
+    return (_dot7(f0, f1, f2, f3, f4, f5, f6, r, a), _dot7(f0, f1, f2, f3, f4, f5, f6, r, b),
+            _dot7(f0, f1, f2, f3, f4, f5, f6, r, c))
 
 
 @njit(cache=True)

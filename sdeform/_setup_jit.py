@@ -1026,24 +1026,11 @@ def _plane_offsets(origins, normals):
 
 
 @njit(cache=True)
-def slab_counts(points, origins, normals):
-    """(a,) int64 the slab of each of ``points`` (a, 3): how many of the planes (``origins``, unit
-    ``normals`` (k, 3)) it lies on or in front of (the skeleton source's ``slab_of``; its numpy code
-    the reference)."""
-    offsets = _plane_offsets(origins, normals)
-    a = points.shape[0]
-    out = np.empty(a, dtype=np.int64)
-    columns = np.empty((3, _SLAB_BLOCK))
-    for s in range(0, a, _SLAB_BLOCK):
-        _slab_block(points, s, min(a, s + _SLAB_BLOCK), normals, offsets, columns, out[s:])
-    return out
-
-
-@njit(cache=True)
 def slab_sums(points, origins, normals, weights, k):
     """((k,) the sum of the ``weights`` of each slab's points, (k, 3) the sum of weight times point):
-    :func:`slab_counts` and the sums in one pass over the points, added in their order (as the
-    skeleton source's ``np.bincount`` and sparse product add them: the same bits)."""
+    the slab test of the skeleton source's ``slab_of`` (how many of the planes, ``origins`` and unit
+    ``normals`` (k - 1, 3), a point lies on or in front of) and the sums in one pass over the points,
+    added in their order (as its ``np.bincount`` and sparse product add them: the same bits)."""
     offsets = _plane_offsets(origins, normals)
     total = np.zeros(k)
     sums = np.zeros((k, 3))

@@ -1,5 +1,5 @@
-"""The compiled kernels of :mod:`sdeform._setup_jit` (set-up) and :mod:`sdeform._frames_jit` (a drag
-event's curve work), or None where numba is missing.
+"""The compiled kernels of :mod:`sdeform._setup_jit` (set-up), :mod:`sdeform._frames_jit` (a drag
+event's curve work) and :mod:`sdeform._posesum_jit` (its sum), or None where numba is missing.
 
 Every caller keeps the numpy code a kernel stands for as its fallback: the two give the same
 results (bits, for the floating-point ones; tests/core/test_setup_jit.py, test_curves_frames.py).
@@ -29,9 +29,19 @@ def frame_kernel(name: str, compiled: bool | None = None):
     """The kernel ``name`` of :mod:`sdeform._frames_jit` (compiled on first use, cached on disk), or
     None without numba or with ``compiled=False``; ``compiled=True`` without numba is an ImportError
     (a test of the two against each other must not compare numpy with itself)."""
+    return _asked("_frames_jit", name, compiled)
+
+
+def sum_kernel(name: str, compiled: bool | None = None):
+    """The kernel ``name`` of :mod:`sdeform._posesum_jit` (the per-frame sum's passes), as
+    :func:`frame_kernel` gives its own."""
+    return _asked("_posesum_jit", name, compiled)
+
+
+def _asked(module: str, name: str, compiled: bool | None):
     if compiled is False:
         return None
-    kernel = _load("_frames_jit", name)
+    kernel = _load(module, name)
     if kernel is None and compiled:
         raise ImportError(f"the compiled {name} needs numba")
     return kernel

@@ -38,6 +38,7 @@ import numpy as np
 
 from . import threads
 from .binding import Binding
+from .compiled import sum_kernel
 
 #: A partial update recomputes at most this fraction of the vertices; beyond it one full pass is cheaper.
 PARTIAL_LIMIT = 0.5
@@ -162,28 +163,6 @@ def set_own_numpy(out, start, slots, own, turn) -> None:
 
 # -- the passes, compiled when numba is there -----------------------------------------------------
 
-_KERNELS = []
-
-
-def _kernels():
-    """The module of the compiled kernels (``sdeform._posesum_jit``: ``kernels.set_own``, ...), or None
-    without numba (imported on first use)."""
-    if not _KERNELS:
-        try:
-            from . import _posesum_jit
-            _KERNELS.append(_posesum_jit)
-        except ImportError:  # numba missing: the numpy passes give the same bits, slower
-            _KERNELS.append(None)
-    return _KERNELS[0]
-
-
-def _compiled(compiled: bool | None):
-    kernels = _kernels() if compiled is not False else None
-    if kernels is None and compiled:
-        raise ImportError("the compiled pose sum needs numba")
-    return kernels
-
-
 _NO_TURN = np.eye(3)
 
 
@@ -202,8 +181,8 @@ def _in_pieces(kernel, sliced: tuple, shared: tuple, before: tuple = ()) -> None
 def displacement(support: Support, delta: np.ndarray, compiled: bool | None = None) -> tuple[np.ndarray, bool]:
     """((m, 3) float32 the weighted displacement of every row of the support (a row's three together:
     the sums gather one row per vertex), whether every one is finite)."""
-    kernels = _compiled(compiled)
-    if kernels is None:
+    kernel = sum_kernel("displace_chunks", compiled)
+    if kernel is None:
         own = displacement_numpy(support, delta)
         return own, bool(np.isfinite(own).all())
     empty = np.zeros(0, dtype=np.float32)
@@ -214,7 +193,7 @@ def displacement(support: Support, delta: np.ndarray, compiled: bool | None = No
             support.weights is not None, out)
     cuts = [np.searchsorted(chunks[:, 1], lo) for lo, _ in threads.bounds(out.shape[0])] + [chunks.shape[0]]
     pieces = [(chunks[a:b], *rest) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
-    finite = threads.run_pieces(kernels.displace_chunks, pieces)
+    finite = threads.run_pieces(kernel, pieces)
     return out, all(finite)
 
 
@@ -222,40 +201,40 @@ def add_own(out: np.ndarray, targets: np.ndarray, rows: np.ndarray, own: np.ndar
             compiled: bool | None = None) -> None:
     """``out[targets[i]] += turn @ own[rows[i]]`` (out (p, 3) float64, own (m, 3) float32, turn (3, 3)
     float64 or None for none)."""
-    kernels = _compiled(compiled)
-    if kernels is None:
+    kernel = sum_kernel("add_own", compiled)
+    if kernel is None:
         add_own_numpy(out, targets, rows, own, turn)
     else:
-        _in_pieces(kernels.add_own, (targets, rows), (own, *_turn_arguments(turn)), before=(out,))
+        _in_pieces(kernel, (targets, rows), (own, *_turn_arguments(turn)), before=(out,))
 
 
 def add_own_at_slots(out: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
                      compiled: bool | None = None) -> None:
     """``out[v] += turn @ own[slots[v]]`` at every vertex v with ``slots[v] >= 0`` (out (n, 3) float64)."""
-    kernels = _compiled(compiled)
-    if kernels is None:
+    kernel = sum_kernel("add_own_at_slots", compiled)
+    if kernel is None:
         add_own_at_slots_numpy(out, slots, own, turn)
     else:
-        _in_pieces(kernels.add_own_at_slots, (out, slots), (own, *_turn_arguments(turn)))
+        _in_pieces(kernel, (out, slots), (own, *_turn_arguments(turn)))
 
 
 def set_own(out: np.ndarray, start: np.ndarray, slots: np.ndarray, own: np.ndarray, turn: np.ndarray | None,
             compiled: bool | None = None) -> None:
     """``out = start`` plus ``turn @ own[slots[v]]`` at every vertex v with ``slots[v] >= 0``."""
-    kernels = _compiled(compiled)
-    if kernels is None:
+    kernel = sum_kernel("set_own", compiled)
+    if kernel is None:
         set_own_numpy(out, start, slots, own, turn)
     else:
-        _in_pieces(kernels.set_own, (out, start, slots), (own, *_turn_arguments(turn)))
+        _in_pieces(kernel, (out, start, slots), (own, *_turn_arguments(turn)))
 
 
 def copy_rows(out: np.ndarray, source: np.ndarray, vertices: np.ndarray, compiled: bool | None = None) -> None:
     """``out[v] = source[v]`` for every v of ``vertices`` (out, source (n, 3) float64)."""
-    kernels = _compiled(compiled)
-    if kernels is None:
+    kernel = sum_kernel("copy_rows", compiled)
+    if kernel is None:
         out[vertices] = source[vertices]
     else:
-        _in_pieces(kernels.copy_rows, (vertices,), (), before=(out, source))
+        _in_pieces(kernel, (vertices,), (), before=(out, source))
 
 
 @dataclass(eq=False)
@@ -336,18 +315,18 @@ class Merged:
 def add_merged(out: np.ndarray, merged: Merged, owns: list, turns: list, compiled: bool | None = None) -> None:
     """``out[v] +=`` each merged term's ``turn @ own`` at its vertices, term after term at each vertex:
     the sum ``add_own`` makes term by term, in one pass (compiled), the same bits."""
-    kernels = _compiled(compiled)
-    if kernels is None:
+    kernel = sum_kernel("add_merged", compiled)
+    if kernel is None:
         n = out.shape[0]
         for support, own, turn in zip(merged.supports, owns, turns):
             add_own_numpy(out, *support.vertex_order(n), own, turn)
         return
-    merged.fill(owns, kernels.gather_rows, out.shape[0])
+    merged.fill(owns, sum_kernel("gather_rows", compiled), out.shape[0])
     stacked = np.empty((len(turns), 3, 3))
     for k, turn in enumerate(turns):
         stacked[k] = _NO_TURN if turn is None else turn
-    threads.run_pieces(kernels.add_merged, [(out, merged.targets[a:b], merged.terms[a:b], merged.rows[a:b], merged.own,
-                                     stacked) for a, b in merged.pieces()])
+    threads.run_pieces(kernel, [(out, merged.targets[a:b], merged.terms[a:b], merged.rows[a:b], merged.own, stacked)
+                                for a, b in merged.pieces()])
 
 
 @dataclass(frozen=True, eq=False)

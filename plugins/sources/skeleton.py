@@ -56,22 +56,16 @@ def slab_planes(control_points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return pos, der / np.linalg.norm(der, axis=1, keepdims=True)
 
 
-def slab_of(points: np.ndarray, control_points: np.ndarray, compiled: bool | None = None) -> np.ndarray:
+def slab_of(points: np.ndarray, control_points: np.ndarray) -> np.ndarray:
     """(a,) slab 0 .. k-1 of each point: how many halfway planes it lies in front of.
 
     Between planes j-1 and j this is j, the thesis' two dot products. Where
     a bent curve's planes cross inside the mesh, a point in front of one and
-    behind an earlier one still gets one slab, between the two.
-
-    Each dot product is summed ``(x0 n0 + x1 n1) + x2 n2``, compiled when numba is there (one pass
-    over the points; the matrix product it replaces went to OpenBLAS, whose threads then spun on
-    the other core) or with numpy (``compiled=False``): the same slabs.
+    behind an earlier one still gets one slab, between the two. Each dot product is summed
+    ``(x0 n0 + x1 n1) + x2 n2``, as the compiled :func:`slab_sums` sums it.
     """
     origins, normals = slab_planes(control_points)
-    points = np.ascontiguousarray(points, dtype=np.float64)
-    kernel = setup_kernel("slab_counts", len(points), compiled)
-    if kernel is not None:
-        return kernel(points, np.ascontiguousarray(origins), np.ascontiguousarray(normals))
+    points = np.asarray(points, dtype=np.float64)
     offsets = (origins[:, 0] * normals[:, 0] + origins[:, 1] * normals[:, 1]) + origins[:, 2] * normals[:, 2]
     count = np.zeros(len(points), dtype=np.int64)
     for n, offset in zip(normals, offsets):  # (a,) a plane at a time: no (k, a) temporaries
@@ -97,7 +91,7 @@ def skeleton_control_points(mesh, roi: np.ndarray, surface_points: np.ndarray,
 
 def slab_sums(mesh, roi: np.ndarray, surface_points: np.ndarray, compiled: bool | None = None):
     """((k,) the area of the ROI in each slab, (k, 3) the area-weighted sum of its vertices there):
-    compiled when numba is there (one pass: the slab test and the sums; 4.0 -> 1.7 ms for a
+    compiled when numba is there (one pass: :func:`slab_of`'s test and the sums; 4.0 -> 1.7 ms for a
     whole-body stroke's 119,518 vertices at 172,966, their gather and areas included), or with
     numpy (``compiled=False``), the same sums in the same order."""
     k = len(surface_points)
@@ -110,7 +104,7 @@ def slab_sums(mesh, roi: np.ndarray, surface_points: np.ndarray, compiled: bool 
         origins, normals = slab_planes(surface_points)
         return kernel(x, np.ascontiguousarray(origins), np.ascontiguousarray(normals),
                       np.ascontiguousarray(w, dtype=np.float64), k)
-    slab = slab_of(x, surface_points, compiled=False)
+    slab = slab_of(x, surface_points)
     weight = np.bincount(slab, weights=w, minlength=k)
     # the weighted sums per slab as one sparse (k, a) x (a, 3) product: column i holds w_i at row slab_i
     sums = sp.csc_matrix((w, slab, np.arange(len(slab) + 1)), shape=(k, len(slab))) @ x

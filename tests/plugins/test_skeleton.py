@@ -96,20 +96,26 @@ def test_slabs_are_between_the_halfway_planes():
 
 @pytest.mark.parametrize("bend", [0.0, 1.5])
 def test_the_compiled_slab_test_gives_numpys_slabs(bend):
-    """The compiled pass and numpy sum each dot product in one order: the same slabs, also for points
-    exactly on a plane (an origin is on its plane: in front of it, counted) and where a bent curve's
-    planes cross."""
+    """The compiled slab sums and numpy's ``slab_of`` sum each dot product in one order: the same slab
+    for every point (counted with weight 1), also for points exactly on a plane (an origin is on its
+    plane: in front of it) and where a bent curve's planes cross."""
     pytest.importorskip("numba")
+    from sdeform.compiled import setup_kernel
     rng = np.random.default_rng(5)
     points = np.array([[0.0, 0, 0], [1, 0.2, 0], [2, bend, 0.3], [3, 0, 1], [3.5, -bend, 1.2]]) \
         + rng.uniform(-0.01, 0.01, size=(5, 3))  # (no round numbers: the sums' order shows at the ties)
-    origins, _ = slab_planes(points)
+    origins, normals = slab_planes(points)
     x = np.concatenate([rng.uniform(-1, 4, size=(2000, 3)), origins])
-    compiled, reference = slab_of(x, points, compiled=True), slab_of(x, points, compiled=False)
-    assert np.array_equal(compiled, reference)
-    assert len(set(compiled.tolist())) == len(points)  # every slab holds points
+    slab = slab_of(x, points)
+    assert len(set(slab.tolist())) == len(points)  # every slab holds points
     if not bend:  # planes that do not cross: origin j is in front of planes 0..j, behind the rest
-        assert np.array_equal(compiled[-len(origins):], np.arange(1, len(origins) + 1))
+        assert np.array_equal(slab[-len(origins):], np.arange(1, len(origins) + 1))
+    kernel = setup_kernel("slab_sums", compiled=True)
+    for i in range(len(x)):  # each point alone: the slab it is counted in
+        total, _ = kernel(x[i:i + 1], origins, normals, np.ones(1), len(points))
+        assert total[slab[i]] == 1.0, i
+    total, _ = kernel(x, origins, normals, np.ones(len(x)), len(points))
+    assert np.array_equal(total, np.bincount(slab, minlength=len(points)).astype(float))
 
 
 def test_horse_leg_skeleton_is_inside_the_near_leg(models):
